@@ -1,0 +1,1 @@
+"""The `bomp` command line: plan, plot and bench."""

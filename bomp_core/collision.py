@@ -1,0 +1,171 @@
+"""Collision formulations that plug into a transcription: MAKKT-relaxed MJ (eq. 20) and APMJ (eq. 22).
+
+All geometry is in the J2 frame of the paper: origin at the footprint centre, axes of the body.
+The footprint A is constant there; an obstacle's vertices become B(x) = R(θ)ᵀ (O − c(x)) with
+c(x) = (x, y) + R(θ) c_b.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from bomp_core.nlp import NlpBuilder, NlpCall
+
+
+def obstacle_in_vehicle_frame(pose: ca.SX, obstacle_w: ca.SX, center_b: np.ndarray) -> ca.SX:
+    """2 × n obstacle vertices in the J2 frame for a 3-vector pose (x, y, θ); obstacle_w is n × 2."""
+    c, s = ca.cos(pose[2]), ca.sin(pose[2])
+    cx = pose[0] + c * center_b[0] - s * center_b[1]
+    cy = pose[1] + s * center_b[0] + c * center_b[1]
+    dx = obstacle_w[:, 0].T - cx
+    dy = obstacle_w[:, 1].T - cy
+    return ca.vertcat(c * dx + s * dy, -s * dx + c * dy)
+
+
+@dataclass(frozen=True)
+class MakktJ2:
+    """Stage 1 (Algorithm 1, steps 1–8): for every constraint point and obstacle, the lower-level
+    MJ LP is replaced by its ε-MAKKT conditions (eq. 20d–f):
+
+        1 + cᵀp ≥ ε + δ,  Q p = b,  p ≥ 0,  λ ≥ 0,  ‖c − λ + Qᵀv‖² ≤ ε,  λᵀp ≤ ε.
+
+    ε and δ enter only through constraint bounds, so one built NLP serves the whole ε sequence.
+    Variables per (point, obstacle pair of n_a + n_b vertices): p, λ ∈ R^(n_a+n_b), v ∈ R³.
+    """
+
+    def declare(
+        self,
+        builder: NlpBuilder,
+        poses: ca.SX,
+        footprint_c: np.ndarray,
+        center_b: np.ndarray,
+        obstacles: list[ca.SX],
+    ) -> None:
+        na, m = len(footprint_c), poses.shape[1]
+        a_t = ca.DM(footprint_c.T)
+        for j, obs in enumerate(obstacles):
+            nb = obs.shape[0]
+            p = builder.var(f"mk_p{j}", na + nb, m)
+            lam = builder.var(f"mk_lam{j}", na + nb, m)
+            v = builder.var(f"mk_v{j}", 3, m)
+            c = ca.DM(np.concatenate([np.zeros(na), -np.ones(nb)]))
+            eq, stat, comp, val = [], [], [], []
+            for k in range(m):
+                b_k = obstacle_in_vehicle_frame(poses[:, k], obs, center_b)
+                q = ca.vertcat(ca.horzcat(a_t, -b_k), ca.horzcat(ca.DM.ones(1, na), ca.DM.zeros(1, nb)))
+                eq.append(ca.mtimes(q, p[:, k]) - ca.DM([0.0, 0.0, 1.0]))
+                r = c - lam[:, k] + ca.mtimes(q.T, v[:, k])
+                stat.append(ca.sumsqr(r))
+                comp.append(ca.dot(lam[:, k], p[:, k]))
+                val.append(1.0 + ca.dot(c, p[:, k]))
+            builder.con(f"mk_eq{j}", ca.horzcat(*eq))
+            builder.con(f"mk_stat{j}", ca.horzcat(*stat))
+            builder.con(f"mk_comp{j}", ca.horzcat(*comp))
+            builder.con(f"mk_val{j}", ca.horzcat(*val))
+
+    @staticmethod
+    def set_bounds(call: NlpCall, epsilon: float, margins: np.ndarray) -> None:
+        """margins: (n_obstacles, n_points) lower bounds on the MJ value, δ away from the ends."""
+        inf = np.inf
+        for j in range(margins.shape[0]):
+            call.set_var_bounds(f"mk_p{j}", 0.0, inf)
+            call.set_var_bounds(f"mk_lam{j}", 0.0, inf)
+            call.set_con_bounds(f"mk_eq{j}", 0.0, 0.0)
+            call.set_con_bounds(f"mk_stat{j}", -inf, epsilon)
+            call.set_con_bounds(f"mk_comp{j}", -inf, epsilon)
+            call.set_con_bounds(f"mk_val{j}", epsilon + margins[j][None, :], inf)
+
+
+@dataclass(frozen=True)
+class ActiveConstraint:
+    """One APMJ constraint: at τ, obstacle j, vehicle points a_idx and obstacle points b_idx."""
+
+    tau: float
+    obstacle: int
+    a_idx: tuple[int, ...]
+    b_idx: tuple[int, ...]
+    x_guess: tuple[float, ...]
+    y_guess: tuple[float, ...]
+    value: float  # exact MJ of the seed trajectory here
+
+
+@dataclass(frozen=True)
+class Apmj:
+    """Stage 2 (step 11, eq. 22): on each active constraint only the active points remain,
+
+        A_a x − B_a(x) y = 0,  Σ x = 1,  1 − Σ y ≥ δ,  x, y ≥ 0,
+
+    a system of linear equations in (x, y) for a fixed state, with no multipliers.
+
+    The NLP has a fixed structure so that it is built once: every constraint point carries
+    `slots` slots of two vehicle and two obstacle points, given as parameters (a vertex is a
+    point given twice). A slot with on = 0 is inert: its equations become A_a (x − y) = 0, always
+    solvable, and its value bound is lifted.
+    """
+
+    slots: int
+
+    def declare(self, builder: NlpBuilder, poses: ca.SX, center_b: np.ndarray) -> None:
+        m = poses.shape[1] * self.slots
+        p = builder.var("ap_p", 4, m)
+        a_pts = builder.par("ap_a", 4, m)  # columns: (a1x, a1y, a2x, a2y) in the J2 frame
+        o_pts = builder.par("ap_o", 4, m)  # columns: (o1x, o1y, o2x, o2y) in the world frame
+        on = builder.par("ap_on", 1, m)
+        eq, val = [], []
+        for k in range(m):
+            pose = poses[:, k // self.slots]
+            a_k = ca.reshape(a_pts[:, k], 2, 2)
+            obs = ca.reshape(o_pts[:, k], 2, 2).T
+            b_k = on[k] * obstacle_in_vehicle_frame(pose, obs, center_b) + (1.0 - on[k]) * a_k
+            x, y = p[0:2, k], p[2:4, k]
+            eq.append(ca.vertcat(ca.mtimes(a_k, x) - ca.mtimes(b_k, y), ca.sum1(x) - 1.0))
+            val.append(1.0 - ca.sum1(y))
+        builder.con("ap_eq", ca.horzcat(*eq))
+        builder.con("ap_val", ca.horzcat(*val))
+
+    def fill(
+        self,
+        call: NlpCall,
+        n_points: int,
+        active: list[list[ActiveConstraint]],
+        footprint_c: np.ndarray,
+        obstacles: tuple[np.ndarray, ...],
+        margins: list[list[float]],
+    ) -> None:
+        """Parameters, bounds and seeds for the active constraints of each point (≤ slots each)."""
+        m = n_points * self.slots
+        a_par = np.tile(np.concatenate([footprint_c[0], footprint_c[1]])[:, None], (1, m))
+        o_par = np.zeros((4, m))
+        on = np.zeros((1, m))
+        seed = np.full((4, m), 0.5)
+        lb = np.full((1, m), -np.inf)
+        for i, acts in enumerate(active):
+            for s, act in enumerate(acts[: self.slots]):
+                k = i * self.slots + s
+                a_i, b_i = _two(act.a_idx), _two(act.b_idx)
+                a_par[:, k] = footprint_c[list(a_i)].ravel()
+                o_par[:, k] = obstacles[act.obstacle][list(b_i)].ravel()
+                on[0, k] = 1.0
+                seed[:, k] = np.concatenate([_split(act.x_guess), _split(act.y_guess)])
+                lb[0, k] = margins[i][s]
+        call.set_par("ap_a", a_par)
+        call.set_par("ap_o", o_par)
+        call.set_par("ap_on", on)
+        call.set_var_bounds("ap_p", 0.0, np.inf)
+        call.set_x0("ap_p", seed)
+        call.set_con_bounds("ap_eq", 0.0, 0.0)
+        call.set_con_bounds("ap_val", lb, np.inf)
+
+
+def _two(idx: tuple[int, ...]) -> tuple[int, int]:
+    return (idx[0], idx[-1])
+
+
+def _split(weights: tuple[float, ...]) -> np.ndarray:
+    """Weights over one or two points as two columns (a single point's weight is halved)."""
+    if len(weights) == 1:
+        return np.array([weights[0] / 2, weights[0] / 2])
+    return np.array(weights[:2])

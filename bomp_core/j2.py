@@ -1,0 +1,130 @@
+"""The modified J2-function (MJ, eq. 14/15): an LP pseudo-distance between convex polygons.
+
+With A the vehicle footprint in a frame whose origin lies inside it and B an obstacle in that
+frame, MJ(A, B) = min 1 − Σ y  s.t.  A x − B y = 0, Σ x = 1, Σ y ≤ 1, x, y ≥ 0.
+Geometrically (eq. 13) J = 1 − σ*, σ* the largest scale σ ≤ 1 for which σ·conv B meets conv A:
+J = 0 exactly when the polygons overlap, and J grows with separation up to 1.
+
+Two evaluations of the same optimum live here: `mj_lp`, the LP as written (HiGHS through scipy),
+and `mj_eval`, a closed form for the plane that the planner uses on its hot paths. The closed
+form writes σ* = 1 / min_{q ∈ conv B} g_A(q) with the gauge g_A(q) = max_k n_k·q / h_k of
+A = {q : n_k·q ≤ h_k}; g_A is linear on each cone spanned by the origin and an edge of A, so the
+minimum lies at a vertex of B or where an edge of B crosses a ray through a vertex of A. The
+minimizer also names the active points of eq. 16 (the nonzero x*, y* of a basic LP solution).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linprog
+
+from bomp_core.geometry import halfplanes
+
+FloatArray = np.ndarray
+
+
+@dataclass(frozen=True)
+class MjLpSolution:
+    value: float  # J = 1 + cᵀp at the optimum
+    x: FloatArray  # weights on the vertices of A
+    y: FloatArray  # weights on the vertices of B
+    duals_eq: FloatArray  # v of eq. 19 for Q p = b (paper sign: c − λ + Qᵀ v = 0)
+    duals_bound: FloatArray  # λ ≥ 0 for p ≥ 0
+
+
+@dataclass(frozen=True)
+class MjEval:
+    value: float  # J ∈ [0, 1]; 0 when the polygons overlap
+    scale: float  # σ* without the cap σ ≤ 1 (∞ when B contains the origin)
+    active_a: tuple[int, ...]  # indices into A of the active points
+    active_b: tuple[int, ...]  # indices into B
+
+
+def compact_form(a_pts: FloatArray, b_pts: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """c, Q, b of eq. 15 for vertex arrays (n1, 2) and (n2, 2): p = [x; y], Q p = b."""
+    n1, n2 = len(a_pts), len(b_pts)
+    c = np.concatenate([np.zeros(n1), -np.ones(n2)])
+    q = np.zeros((3, n1 + n2))
+    q[:2, :n1] = a_pts.T
+    q[:2, n1:] = -b_pts.T
+    q[2, :n1] = 1.0
+    return c, q, np.array([0.0, 0.0, 1.0])
+
+
+def mj_lp(a_pts: FloatArray, b_pts: FloatArray, capped: bool = True) -> MjLpSolution | None:
+    """Solve the MJ LP with HiGHS. capped=False drops Σ y ≤ 1 (the constraint the MAKKT stage
+    omits as inactive); it returns None when that LP is unbounded (B contains the origin)."""
+    c, q, b = compact_form(a_pts, b_pts)
+    n1, n2 = len(a_pts), len(b_pts)
+    a_ub = np.concatenate([np.zeros(n1), np.ones(n2)])[None, :] if capped else None
+    b_ub = np.array([1.0]) if capped else None
+    res = linprog(c, A_ub=a_ub, b_ub=b_ub, A_eq=q, b_eq=b, bounds=(0, None), method="highs")
+    if res.status != 0:
+        return None
+    # scipy reports ∂f/∂b_eq = w with c − Qᵀw − λ = 0 (capped: minus the ub term); paper's v = −w.
+    return MjLpSolution(
+        value=1.0 + float(res.fun),
+        x=res.x[:n1],
+        y=res.x[n1:],
+        duals_eq=-np.asarray(res.eqlin.marginals),
+        duals_bound=np.asarray(res.lower.marginals),
+    )
+
+
+def mj_eval(a_pts: FloatArray, b_pts: FloatArray) -> MjEval:
+    """Closed-form MJ value and active points; a_pts must contain the origin in its interior."""
+    normals, offsets = halfplanes(a_pts)
+    nb = len(b_pts)
+    # Candidates 1: the vertices of B.
+    cand = [b_pts]
+    kind_b = [np.stack([np.arange(nb), np.full(nb, -1)], axis=1)]
+    # Candidates 2: edge j of B crossing the ray through vertex i of A, solved by Cramer's rule
+    # from b_j + s e_j = t a_i with 0 ≤ s ≤ 1, t ≥ 0.
+    e = np.roll(b_pts, -1, axis=0) - b_pts
+    ai = a_pts[:, None, :]
+    det = e[None, :, 0] * (-ai[..., 1]) - e[None, :, 1] * (-ai[..., 0])
+    rhs = -b_pts[None, :, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (rhs[..., 0] * (-ai[..., 1]) - rhs[..., 1] * (-ai[..., 0])) / det
+        t = (e[None, :, 0] * rhs[..., 1] - e[None, :, 1] * rhs[..., 0]) / det
+    ok = np.isfinite(s) & (s > 1e-12) & (s < 1.0 - 1e-12) & (t > 0)
+    ii, jj = np.nonzero(ok)
+    if len(ii):
+        cand.append(b_pts[jj] + s[ii, jj, None] * e[jj])
+        kind_b.append(np.stack([jj, ii], axis=1))
+    points = np.concatenate(cand)
+    kinds = np.concatenate(kind_b)
+    gauge_k = (points @ normals.T) / offsets[None, :]
+    gauge = np.max(gauge_k, axis=1)
+    best = int(np.argmin(gauge))
+    g_min = float(gauge[best])
+    if _contains_origin(b_pts):
+        return MjEval(0.0, np.inf, (), ())
+    scale = 1.0 / g_min if g_min > 0 else np.inf
+    value = float(np.clip(1.0 - scale, 0.0, 1.0))
+    j, i = int(kinds[best, 0]), int(kinds[best, 1])
+    na = len(a_pts)
+    if i < 0:
+        k = int(np.argmax(gauge_k[best]))
+        return MjEval(value, scale, (k, (k + 1) % na), (j,))
+    return MjEval(value, scale, (i,), (j, (j + 1) % nb))
+
+
+def _contains_origin(ccw: FloatArray) -> bool:
+    e = np.roll(ccw, -1, axis=0) - ccw
+    cross = e[:, 0] * (-ccw[:, 1]) - e[:, 1] * (-ccw[:, 0])
+    return bool(np.all(cross >= 0.0))
+
+
+def to_vehicle_frame(points_w: FloatArray, pose: FloatArray, center_b: FloatArray) -> FloatArray:
+    """World points into the J2 frame: origin at the footprint centre, axes of the body."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    rot = np.array([[c, -s], [s, c]])
+    origin = pose[:2] + rot @ center_b
+    return (points_w - origin) @ rot
+
+
+def mj_at_pose(a_centered: FloatArray, obstacle_w: FloatArray, pose: FloatArray, center_b: FloatArray) -> MjEval:
+    return mj_eval(a_centered, to_vehicle_frame(obstacle_w, pose, center_b))

@@ -1,0 +1,470 @@
+"""The two-stage BOMP algorithm (Algorithm 1) with validation between nodes.
+
+Stage 1 solves the ε-MAKKT problem (eq. 20) on `stage1_nodes` LGL nodes for a decreasing ε
+sequence until the trajectory is collision-free by the exact test. Stage 2 interpolates it to
+`stage2_nodes` nodes, picks the active constraints (exact MJ ≤ J_a) at the nodes and at points
+between them, and solves the APMJ problem (eq. 22) on their active points. The result is
+validated densely; where it still touches an obstacle, stage 2 is solved again with denser
+constraint points (`stage2_between`, one entry per round). Only a validated trajectory is
+reported as a success.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import shapely
+
+from bomp_core.collision import ActiveConstraint, Apmj, MakktJ2
+from bomp_core.collocation import interpolation_matrix, lgl_nodes, lgl_weights
+from bomp_core.geometry import wrap_angle
+from bomp_core.j2 import mj_eval, mj_lp, to_vehicle_frame
+from bomp_core.nlp import BuiltNlp, NlpBuilder, NlpCall, NlpOutcome
+from bomp_core.problem import PlanningProblem
+from bomp_core.trajectory import Trajectory
+from bomp_core.transcription import OcpSymbols, Pseudospectral
+from bomp_core.validation import ValidationReport, validate
+from bomp_core.vehicles import VehicleModel, footprint_array, footprint_center
+
+DEFAULT_IPOPT: tuple[tuple[str, Any], ...] = (
+    ("ipopt.print_level", 0),
+    ("ipopt.sb", "yes"),
+    ("print_time", False),
+    ("ipopt.tol", 1e-8),
+    ("ipopt.acceptable_tol", 1e-6),
+    ("ipopt.acceptable_iter", 10),
+    ("ipopt.max_iter", 3000),
+    ("ipopt.linear_solver", "mumps"),
+)
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    stage1_nodes: int = 15
+    stage2_nodes: int = 30
+    epsilons: tuple[float, ...] = (0.1, 0.01, 0.001)
+    active_threshold: float = 0.3  # J_a of Algorithm 1, step 9
+    stage1_between: int = 0  # extra MAKKT constraint points inside each stage-1 node interval
+    # Candidate APMJ points inside each stage-2 node interval; one entry per refinement round.
+    stage2_between: tuple[int, ...] = (1, 3, 7)
+    stage2_slots: int = 2  # APMJ constraints per point (the nearest obstacles)
+    stage2_aux_states: bool = True
+    bound_between: int = 4  # points per node interval where state bounds are imposed too
+    end_ramp: float = 0.15  # fraction of t_f over which the margin may ramp up near tight ends
+    t_final_bounds_s: tuple[float, float] = (0.1, 600.0)
+    t_final_guess_s: float | None = None
+    # "line": start to goal along a straight line at a moderate speed (default); "constant": the
+    # paper's τ₀, the start state held for the whole horizon.
+    initial_guess: str = "line"
+    solver: str = "ipopt"
+    solver_options: tuple[tuple[str, Any], ...] = DEFAULT_IPOPT
+    # Stage 1 only seeds stage 2 and picks its active points, so it need not be solved tightly.
+    stage1_solver_options: tuple[tuple[str, Any], ...] = (("ipopt.tol", 1e-6), ("ipopt.acceptable_tol", 1e-4))
+
+
+@dataclass(frozen=True)
+class StageStats:
+    name: str
+    epsilon: float | None
+    nodes: int
+    iterations: int
+    status: str
+    solve_s: float
+    build_s: float
+    n_variables: int
+    n_constraints: int
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    status: str  # "success" or "failed"
+    reason: str
+    problem: PlanningProblem
+    trajectory: Trajectory | None = None
+    stage1: Trajectory | None = None
+    stages: tuple[StageStats, ...] = ()
+    total_s: float = 0.0
+    validation: ValidationReport | None = None
+    unvalidated: Trajectory | None = None  # the best failed candidate, for diagnosis only
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "success"
+
+    @property
+    def objective(self) -> float:
+        """β t_f + (1 − β) ∫ v² dt of the returned trajectory."""
+        return objective_value(self.trajectory, self.problem.beta) if self.trajectory else math.nan
+
+    @property
+    def v_star(self) -> float:
+        """The paper's reported value t_f + ∫ v² dt."""
+        return objective_value(self.trajectory, 0.5) * 2.0 if self.trajectory else math.nan
+
+
+def objective_value(traj: Trajectory, beta: float) -> float:
+    w = lgl_weights(traj.tau)
+    integral = 0.5 * traj.t_final_s * float(np.dot(w, traj.controls[0] ** 2))
+    return beta * traj.t_final_s + (1.0 - beta) * integral
+
+
+def endpoint_collision(problem: PlanningProblem) -> str | None:
+    """A reason string when the start or goal footprint overlaps an obstacle, else None."""
+    for label, pose in (("start", problem.start.pose), ("goal", problem.goal.pose)):
+        foot = shapely.Polygon(problem.footprint_at(pose))
+        for j, obs in enumerate(problem.obstacles):
+            if foot.intersects(shapely.Polygon(obs)):
+                return f"{label} footprint overlaps obstacle {j}"
+    return None
+
+
+@dataclass
+class _Context:
+    problem: PlanningProblem  # in the local frame: start position at the origin
+    footprint_c: np.ndarray
+    center_b: np.ndarray
+    stages: list[StageStats] = field(default_factory=list)
+
+
+class BompPlanner:
+    """Plans with Algorithm 1. Holds the built stage-1 NLPs, keyed by problem structure."""
+
+    def __init__(self, config: PlannerConfig | None = None) -> None:
+        self.config = config or PlannerConfig()
+        self._cache: dict[tuple, BuiltNlp] = {}
+
+    # ------------------------------------------------------------------ public
+    def plan(self, problem: PlanningProblem, initial_guess: Trajectory | None = None) -> PlanResult:
+        t0 = time.perf_counter()
+        blocked = endpoint_collision(problem)
+        if blocked:
+            return PlanResult("failed", f"infeasible: {blocked}", problem)
+        dx, dy = -problem.start.pose.x, -problem.start.pose.y
+        local = problem.translated(dx, dy)
+        center_b = footprint_center(problem.vehicle)
+        ctx = _Context(local, footprint_array(problem.vehicle) - center_b, center_b)
+        guess = initial_guess.translated(dx, dy) if initial_guess else self._default_guess(local)
+        result = self._solve(ctx, guess)
+        traj = result[0].translated(-dx, -dy) if result[0] is not None else None
+        stage1 = result[1].translated(-dx, -dy) if result[1] is not None else None
+        report = validate(problem, traj) if traj is not None else None
+        status, reason = result[2], result[3]
+        if status == "success" and (report is None or not report.ok):
+            status, reason = "failed", "validation failed: " + "; ".join(report.reasons if report else ())
+        return PlanResult(
+            status, reason, problem, traj if status == "success" else None, stage1,
+            tuple(ctx.stages), time.perf_counter() - t0, report, unvalidated=None if status == "success" else traj,
+        )
+
+    # ------------------------------------------------------------------ algorithm
+    def _solve(self, ctx: _Context, guess: Trajectory) -> tuple[Trajectory | None, Trajectory | None, str, str]:
+        stage1, out1 = self._stage1(ctx, guess)
+        if stage1 is None:
+            return None, None, "failed", f"stage 1 solver failed ({out1.status if out1 else 'not run'})"
+        cfg = self.config
+        seed = stage1.resampled(cfg.stage2_nodes)
+        best: Trajectory | None = None
+        reason = "stage 2 not run"
+        # Mesh refinement: where validation finds contact, solve again with denser constraint points.
+        for attempt, between in enumerate(cfg.stage2_between):
+            traj, out = self._stage2(ctx, seed, between, attempt)
+            if traj is None:
+                reason = f"stage 2 solver failed ({out.status})"
+                continue
+            best = traj
+            report = validate(ctx.problem, traj)
+            if report.ok:
+                return traj, stage1, "success", "validated"
+            reason = "validation failed: " + "; ".join(report.reasons)
+        return best, stage1, "failed", reason
+
+    def _stage1(self, ctx: _Context, guess: Trajectory) -> tuple[Trajectory | None, NlpOutcome | None]:
+        cfg = self.config
+        problem = ctx.problem
+        nlp, build_s = self._stage1_nlp(ctx)
+        seed = guess.resampled(cfg.stage1_nodes) if guess.n_nodes != cfg.stage1_nodes else guess
+        x0: np.ndarray | None = None
+        traj: Trajectory | None = None
+        out: NlpOutcome | None = None
+        taus = Pseudospectral(cfg.stage1_nodes).constraint_taus(cfg.stage1_between)
+        for eps in cfg.epsilons:
+            call = nlp.new_call()
+            self._set_common(call, ctx)
+            MakktJ2.set_bounds(call, eps, self._margins(ctx, taus, eps))
+            if x0 is None:
+                self._seed_stage1(call, ctx, seed, taus)
+            else:
+                call.x0[:] = x0
+            t = time.perf_counter()
+            out = call.run()
+            ctx.stages.append(self._stats("stage1", eps, cfg.stage1_nodes, out, time.perf_counter() - t, build_s))
+            build_s = 0.0
+            if not out.success and out.status not in ("Solved_To_Acceptable_Level",):
+                if traj is not None:
+                    break  # keep the previous ε's trajectory
+                return None, out
+            x0 = out.x
+            traj = _trajectory(problem.vehicle, out)
+            if _collision_free(problem, traj):
+                break
+        return traj, out
+
+    def _stage2(self, ctx: _Context, seed: Trajectory, between: int, attempt: int) -> tuple[Trajectory | None, NlpOutcome]:
+        cfg = self.config
+        problem = ctx.problem
+        formulation = Apmj(cfg.stage2_slots)
+        nlp, build_s = self._stage2_nlp(ctx, between)
+        taus = Pseudospectral(cfg.stage2_nodes).constraint_taus(between)
+        active = self._active_constraints(ctx, seed, taus)
+        margins = self._margins(ctx, taus, 0.0)
+        call = nlp.new_call()
+        self._set_common(call, ctx)
+        formulation.fill(
+            call, len(taus), active, ctx.footprint_c, problem.obstacles,
+            [[margins[a.obstacle, i] for a in acts] for i, acts in enumerate(active)],
+        )
+        self._seed_ocp(call, seed, taus)
+        t = time.perf_counter()
+        out = call.run()
+        name = "stage2" if attempt == 0 else f"stage2-refine{attempt}"
+        ctx.stages.append(self._stats(name, None, cfg.stage2_nodes, out, time.perf_counter() - t, build_s))
+        if not out.success and out.status != "Solved_To_Acceptable_Level":
+            return None, out
+        return _trajectory(problem.vehicle, out), out
+
+    def _margins(self, ctx: _Context, taus: np.ndarray, epsilon: float) -> np.ndarray:
+        """Lower bounds on MJ − ε per (obstacle, τ): δ, except near a start or goal pose that
+        itself clears an obstacle by less than ε + δ. There the bound ramps linearly from 90 % of
+        that end's own value to ε + δ over the first (last) `end_ramp` of the time span, so a
+        robot that starts close to a wall may still leave it."""
+        problem = ctx.problem
+        delta = problem.safety_margin
+        ramp = self.config.end_ramp
+        s = 0.5 * (np.asarray(taus) + 1.0)
+        out = np.full((len(problem.obstacles), len(s)), delta)
+        ends = ((problem.start.pose.as_array(), s), (problem.goal.pose.as_array(), 1.0 - s))
+        for j, obs in enumerate(problem.obstacles):
+            for pose, dist in ends:
+                j_end = mj_eval(ctx.footprint_c, to_vehicle_frame(obs, pose, ctx.center_b)).value
+                target = epsilon + delta
+                if j_end >= target:
+                    continue
+                w = np.clip(dist / ramp, 0.0, 1.0)
+                bound = 0.9 * j_end + w * (target - 0.9 * j_end) - epsilon
+                out[j] = np.minimum(out[j], bound)
+        return out
+
+    # ------------------------------------------------------------------ active sets
+    def _active_constraints(self, ctx: _Context, traj: Trajectory, taus: np.ndarray) -> list[list[ActiveConstraint]]:
+        """Steps 9–10: per constraint point, the obstacles with exact MJ ≤ J_a, nearest first,
+        with their active points (eq. 16)."""
+        states, _ = traj.at(0.5 * traj.t_final_s * (taus + 1.0))
+        found = []
+        for k, tau in enumerate(taus):
+            acts = [self._active_at(ctx, states[:3, k], j, obs, float(tau)) for j, obs in enumerate(ctx.problem.obstacles)]
+            found.append(sorted((a for a in acts if a is not None), key=lambda a: a.value))
+        return found
+
+    def _active_at(self, ctx: _Context, pose: np.ndarray, j: int, obs: np.ndarray, tau: float) -> ActiveConstraint | None:
+        b_pts = to_vehicle_frame(obs, pose, ctx.center_b)
+        ev = mj_eval(ctx.footprint_c, b_pts)
+        if not ev.active_a or ev.value > self.config.active_threshold:
+            return None
+        x, y = _active_weights(ctx.footprint_c[list(ev.active_a)], b_pts[list(ev.active_b)])
+        return ActiveConstraint(tau, j, ev.active_a, ev.active_b, tuple(x), tuple(y), ev.value)
+
+    # ------------------------------------------------------------------ NLP assembly
+    def _stage1_nlp(self, ctx: _Context) -> tuple[BuiltNlp, float]:
+        cfg = self.config
+        key = ("stage1", ctx.problem.vehicle, cfg.stage1_nodes, cfg.stage1_between, tuple(len(o) for o in ctx.problem.obstacles))
+        return self._cached(key, lambda: self._build_stage1(ctx))
+
+    def _stage2_nlp(self, ctx: _Context, between: int) -> tuple[BuiltNlp, float]:
+        cfg = self.config
+        key = ("stage2", ctx.problem.vehicle, cfg.stage2_nodes, between, cfg.stage2_slots)
+        return self._cached(key, lambda: self._build_stage2(ctx, between))
+
+    def _cached(self, key: tuple, build) -> tuple[BuiltNlp, float]:
+        """The NLP for key and the seconds spent building it now (0 when it was cached)."""
+        if key in self._cache:
+            return self._cache[key], 0.0
+        t = time.perf_counter()
+        self._cache[key] = build()
+        return self._cache[key], time.perf_counter() - t
+
+    def _build_stage1(self, ctx: _Context) -> BuiltNlp:
+        cfg = self.config
+        b, ps, syms = self._declare_ocp(ctx.problem.vehicle, cfg.stage1_nodes)
+        obstacles = [b.par(f"obs{j}", len(o), 2) for j, o in enumerate(ctx.problem.obstacles)]
+        taus = ps.constraint_taus(cfg.stage1_between)
+        if obstacles:
+            poses = ps.states_at(syms, taus, b)[:3, :]
+            MakktJ2().declare(b, poses, ctx.footprint_c, ctx.center_b, obstacles)
+        options = dict(cfg.solver_options) | dict(cfg.stage1_solver_options)
+        return self._finish(b, ps, syms, ctx.problem.vehicle, ctx.problem.beta, options)
+
+    def _build_stage2(self, ctx: _Context, between: int) -> BuiltNlp:
+        cfg = self.config
+        b, ps, syms = self._declare_ocp(ctx.problem.vehicle, cfg.stage2_nodes)
+        taus = ps.constraint_taus(between)
+        poses = ps.states_at(syms, taus, b if cfg.stage2_aux_states else None)[:3, :]
+        Apmj(cfg.stage2_slots).declare(b, poses, ctx.center_b)
+        return self._finish(b, ps, syms, ctx.problem.vehicle, ctx.problem.beta, dict(cfg.solver_options))
+
+    def _declare_ocp(self, vehicle: VehicleModel, n_nodes: int) -> tuple[NlpBuilder, Pseudospectral, OcpSymbols]:
+        b = NlpBuilder()
+        ps = Pseudospectral(n_nodes)
+        syms = ps.declare(b, vehicle)
+        goal = b.par("goal", 3)
+        xf = syms.states[:, -1]
+        b.con("goal_position", (xf[0] - goal[0]) ** 2 + (xf[1] - goal[1]) ** 2)
+        b.con("goal_heading", 1.0 - ca.cos(xf[2] - goal[2]))
+        return b, ps, syms
+
+    def _finish(
+        self, b: NlpBuilder, ps: Pseudospectral, syms: OcpSymbols, vehicle: VehicleModel, beta: float, options: dict
+    ) -> BuiltNlp:
+        """State bounds between the nodes, then build. (Controls are interpolated linearly between
+        nodes, so their node bounds hold everywhere.)"""
+        cfg = self.config
+        dense = ps.inner_taus(ps.constraint_taus(cfg.bound_between))
+        lo_x, hi_x = vehicle.state_bounds()
+        bounded = [i for i in range(len(lo_x)) if np.isfinite(lo_x[i]) or np.isfinite(hi_x[i])]
+        if bounded and len(dense):
+            # Linear rows touching only the bounded states' node values: cheap to factorize.
+            mat = ca.DM(interpolation_matrix(ps.tau, dense).T)
+            b.con("between_state_bounds", ca.mtimes(syms.states[bounded, :], mat))
+        options = dict(cfg.solver_options) if cfg.solver == "ipopt" else {}
+        return b.build(ps.objective(syms, beta), cfg.solver, options)
+
+    def _set_common(self, call: NlpCall, ctx: _Context) -> None:
+        cfg = self.config
+        problem = ctx.problem
+        vehicle = problem.vehicle
+        nlp = call.nlp
+        n = nlp.var_blocks["X"].cols
+        lo_x, hi_x = vehicle.state_bounds()
+        lo_u, hi_u = vehicle.control_bounds()
+        lbx = np.repeat(lo_x[:, None], n, axis=1)
+        ubx = np.repeat(hi_x[:, None], n, axis=1)
+        start = problem.start
+        lbx[:3, 0] = ubx[:3, 0] = start.pose.as_array()
+        if len(lo_x) > 3 and start.steer_rad is not None:
+            lbx[3, 0] = ubx[3, 0] = start.steer_rad
+        call.set_var_bounds("X", lbx, ubx)
+        lbu = np.repeat(lo_u[:, None], n, axis=1)
+        ubu = np.repeat(hi_u[:, None], n, axis=1)
+        lbu[0, 0] = ubu[0, 0] = 0.0  # v(0) = 0
+        lbu[0, -1] = ubu[0, -1] = 0.0  # v(t_f) = 0
+        call.set_var_bounds("U", lbu, ubu)
+        call.set_var_bounds("tf", *cfg.t_final_bounds_s)
+        call.set_con_bounds("dynamics", 0.0, 0.0)
+        if "interp" in nlp.con_blocks:
+            call.set_con_bounds("interp", 0.0, 0.0)
+        goal = problem.goal
+        call.set_par("goal", goal.pose.as_array()[:, None])
+        call.set_con_bounds("goal_position", -np.inf, goal.position_tolerance_m**2)
+        call.set_con_bounds("goal_heading", -np.inf, 1.0 - math.cos(goal.heading_tolerance_rad))
+        for j, obs in enumerate(problem.obstacles):
+            if f"obs{j}" in nlp.par_blocks:
+                call.set_par(f"obs{j}", obs)
+        if "between_state_bounds" in nlp.con_blocks:
+            bounded = np.isfinite(lo_x) | np.isfinite(hi_x)
+            cols = nlp.con_blocks["between_state_bounds"].size // int(np.sum(bounded))
+            rep = lambda v: np.repeat(v[bounded][:, None], cols, 1)  # noqa: E731
+            call.set_con_bounds("between_state_bounds", rep(lo_x), rep(hi_x))
+        if "Z" in nlp.var_blocks:
+            cols = nlp.var_blocks["Z"].cols
+            call.set_var_bounds("Z", np.repeat(lo_x[:, None], cols, 1), np.repeat(hi_x[:, None], cols, 1))
+
+    def _seed_ocp(self, call: NlpCall, seed: Trajectory, taus: np.ndarray | None = None) -> None:
+        call.set_x0("X", seed.states)
+        call.set_x0("U", seed.controls)
+        call.set_x0("tf", seed.t_final_s)
+        if "Z" in call.nlp.var_blocks and taus is not None:
+            inner = Pseudospectral(seed.n_nodes).inner_taus(taus)
+            states, _ = seed.at(0.5 * seed.t_final_s * (inner + 1.0))
+            call.set_x0("Z", states)
+
+    def _seed_stage1(self, call: NlpCall, ctx: _Context, seed: Trajectory, taus: np.ndarray) -> None:
+        """Initial guess: the given trajectory, and for every constraint point the primal and
+        dual solution of the exact (uncapped) MJ LP at the guessed pose."""
+        self._seed_ocp(call, seed, taus)
+        times = 0.5 * seed.t_final_s * (taus + 1.0)
+        states, _ = seed.at(times)
+        for j, obs in enumerate(ctx.problem.obstacles):
+            cache: dict[tuple, Any] = {}
+            p = np.zeros((len(ctx.footprint_c) + len(obs), len(taus)))
+            lam = np.zeros_like(p)
+            v = np.zeros((3, len(taus)))
+            for k in range(len(taus)):
+                key = tuple(np.round(states[:3, k], 12))
+                if key not in cache:
+                    cache[key] = mj_lp(ctx.footprint_c, to_vehicle_frame(obs, states[:3, k], ctx.center_b), capped=False)
+                sol = cache[key]
+                if sol is not None:
+                    p[:, k] = np.concatenate([sol.x, sol.y])
+                    lam[:, k] = sol.duals_bound
+                    v[:, k] = sol.duals_eq
+            call.set_x0(f"mk_p{j}", p)
+            call.set_x0(f"mk_lam{j}", lam)
+            call.set_x0(f"mk_v{j}", v)
+
+    def _default_guess(self, problem: PlanningProblem) -> Trajectory:
+        """τ₀ of Algorithm 1. "constant" is the paper's: the start state held, zero controls. "line"
+        runs the body origin along the straight segment to the goal (heading turning the short way)
+        at half the speed limit, a guess that already points the solver at the goal."""
+        vehicle = problem.vehicle
+        n = self.config.stage1_nodes
+        start = problem.start.pose.as_array()
+        goal = problem.goal.pose.as_array()
+        dist = math.hypot(*(goal[:2] - start[:2]))
+        tf = self.config.t_final_guess_s or max(2.0, 2.0 * dist / vehicle.v_max_mps)
+        x = np.zeros((len(vehicle.state_names), n))
+        u = np.zeros((len(vehicle.control_names), n))
+        x[:3] = start[:, None]
+        if len(x) > 3 and problem.start.steer_rad is not None:
+            x[3] = problem.start.steer_rad
+        if self.config.initial_guess == "line":
+            s = 0.5 * (lgl_nodes(n) + 1.0)
+            x[:2] = start[:2, None] + s[None, :] * (goal[:2] - start[:2])[:, None]
+            x[2] = start[2] + s * float(wrap_angle(goal[2] - start[2]))
+            u[0, 1:-1] = dist / tf
+        elif self.config.initial_guess != "constant":
+            raise ValueError(f"initial_guess must be 'line' or 'constant', got {self.config.initial_guess!r}")
+        return Trajectory(vehicle.state_names, vehicle.control_names, x, u, tf)
+
+    @staticmethod
+    def _stats(name: str, eps: float | None, nodes: int, out: NlpOutcome, solve_s: float, build_s: float) -> StageStats:
+        return StageStats(name, eps, nodes, out.iterations, out.status, solve_s, build_s, out.nlp.nx, out.nlp.ng)
+
+
+def _trajectory(vehicle: VehicleModel, out: NlpOutcome) -> Trajectory:
+    return Trajectory(
+        vehicle.state_names, vehicle.control_names, out.value("X"), out.value("U"), float(out.value("tf")[0, 0])
+    )
+
+
+def _collision_free(problem: PlanningProblem, traj: Trajectory) -> bool:
+    report = validate(problem, traj)
+    return not report.collisions
+
+
+def _active_weights(a_pts: np.ndarray, b_pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A nonnegative (x, y) with A_a x ≈ B_a y and Σ x = 1: the APMJ seed."""
+    na, nb = len(a_pts), len(b_pts)
+    q = np.zeros((3, na + nb))
+    q[:2, :na] = a_pts.T
+    q[:2, na:] = -b_pts.T
+    q[2, :na] = 1.0
+    sol, *_ = np.linalg.lstsq(q, np.array([0.0, 0.0, 1.0]), rcond=None)
+    sol = np.maximum(sol, 0.0)
+    return sol[:na], sol[na:]

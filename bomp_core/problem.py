@@ -1,0 +1,79 @@
+"""The planning problem: one object that declares what is to be solved, and nothing of how."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bomp_core.geometry import convex_polygon, footprints_at
+from bomp_core.vehicles import VehicleModel, footprint_array
+
+
+@dataclass(frozen=True)
+class Pose:
+    x: float
+    y: float
+    theta: float
+
+    def as_array(self) -> np.ndarray:
+        return np.array([self.x, self.y, self.theta])
+
+
+@dataclass(frozen=True)
+class Start:
+    """Initial pose of the body origin; steer_rad=None leaves the initial steering angle free (paper)."""
+
+    pose: Pose
+    steer_rad: float | None = None
+
+
+@dataclass(frozen=True)
+class Goal:
+    """Terminal set: body origin within position_tolerance_m (Euclidean) and heading within tolerance."""
+
+    pose: Pose
+    position_tolerance_m: float = 0.1
+    heading_tolerance_rad: float = 0.17
+
+
+@dataclass(frozen=True)
+class PlanningProblem:
+    """Start, goal, convex obstacles (world frame, CCW (n, 2) arrays) and the objective weight.
+
+    Objective: β t_f + (1 − β) ∫ v² dt (eq. 2 with g = t_f, L = v²); β = 0.5 is the paper's
+    t_f + ∫ v² dt up to the factor 1/2.
+    """
+
+    vehicle: VehicleModel
+    start: Start
+    goal: Goal
+    obstacles: tuple[np.ndarray, ...] = field(default_factory=tuple)
+    safety_margin: float = 0.05
+    beta: float = 0.5
+    name: str = "problem"
+
+    def __post_init__(self) -> None:
+        obstacles = tuple(
+            convex_polygon(o, f"obstacle {i}") for i, o in enumerate(self.obstacles)
+        )
+        object.__setattr__(self, "obstacles", obstacles)
+        if not 0.0 <= self.beta <= 1.0:
+            raise ValueError(f"beta must lie in [0, 1], got {self.beta}")
+        if not 0.0 <= self.safety_margin < 1.0:
+            raise ValueError(f"safety_margin must lie in [0, 1), got {self.safety_margin}")
+
+    def translated(self, dx: float, dy: float) -> PlanningProblem:
+        """The same problem with every coordinate shifted by (dx, dy)."""
+        shift = np.array([dx, dy])
+        start = Start(Pose(self.start.pose.x + dx, self.start.pose.y + dy, self.start.pose.theta), self.start.steer_rad)
+        goal = dataclasses.replace(
+            self.goal, pose=Pose(self.goal.pose.x + dx, self.goal.pose.y + dy, self.goal.pose.theta)
+        )
+        return dataclasses.replace(
+            self, start=start, goal=goal, obstacles=tuple(o + shift for o in self.obstacles)
+        )
+
+    def footprint_at(self, pose: Pose) -> np.ndarray:
+        return footprints_at(footprint_array(self.vehicle), pose.as_array()[None, :])[0]

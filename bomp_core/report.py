@@ -1,0 +1,43 @@
+"""A plan result as the TRAJ.json document of `bomp plan`."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from bomp_core.planner import PlanResult
+
+SAMPLE_DT_S = 0.05
+
+
+def result_to_dict(result: PlanResult, sample_dt_s: float = SAMPLE_DT_S) -> dict[str, Any]:
+    traj = result.trajectory
+    doc: dict[str, Any] = {
+        "status": result.status,
+        "reason": result.reason,
+        "name": result.problem.name,
+        "model": result.problem.vehicle.kind,
+        "vehicle": result.problem.vehicle.name,
+        "objective": result.objective if traj else None,
+        "v_star": result.v_star if traj else None,
+        "beta": result.problem.beta,
+        "t_final_s": traj.t_final_s if traj else None,
+        "samples": traj.as_table(traj.uniform_times(sample_dt_s)) if traj else None,
+        "nodes": traj.nodes_table() if traj else None,
+        "stats": {
+            "stages": [s.as_dict() for s in result.stages],
+            "total_s": result.total_s,
+        },
+    }
+    if result.validation is not None:
+        v = result.validation
+        doc["validation"] = {
+            "ok": v.ok,
+            "reasons": list(v.reasons),
+            "n_samples": v.n_samples,
+            "max_vertex_step_m": v.max_vertex_step_m,
+            "min_clearance_m": v.min_clearance_m,
+            "max_bound_violation": v.max_bound_violation,
+            "final_position_error_m": v.final_position_error_m,
+            "final_heading_error_rad": v.final_heading_error_rad,
+        }
+    return doc

@@ -1,0 +1,149 @@
+"""Dense validation of a trajectory between its collocation nodes.
+
+Collocation enforces constraints only at points; a footprint can cut an obstacle corner between
+them. Before any trajectory is called a success it is sampled so finely that no footprint vertex
+moves more than `max_step_m` between samples (which bounds both travel and heading steps), and
+every sample is tested against every obstacle with an exact polygon test (shapely/GEOS), together
+with the bounds, the start and the terminal set.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from bomp_core.geometry import footprints_at, wrap_angle
+from bomp_core.problem import PlanningProblem
+from bomp_core.trajectory import Trajectory
+from bomp_core.vehicles import footprint_array, footprint_radius
+
+
+@dataclass(frozen=True)
+class Collision:
+    time_s: float
+    obstacle: int
+
+
+@dataclass(frozen=True)
+class ValidationReport:
+    ok: bool
+    reasons: tuple[str, ...]
+    n_samples: int
+    max_vertex_step_m: float
+    min_clearance_m: float
+    collisions: tuple[Collision, ...]
+    max_bound_violation: float
+    final_position_error_m: float
+    final_heading_error_rad: float
+
+
+def dense_times(traj: Trajectory, radius_m: float, max_step_m: float, max_heading_step_rad: float) -> np.ndarray:
+    """Uniform times fine enough that vertex travel ≤ max_step_m and heading steps ≤ the bound.
+
+    The rate bound comes from the interpolant's own derivative on a pilot grid, with a 25 %
+    allowance for the polynomial between pilot samples; the result is checked after sampling.
+    """
+    pilot = np.linspace(0.0, traj.t_final_s, 400)
+    rates = traj.state_rates(pilot)
+    speed = np.hypot(rates[0], rates[1])
+    turn = np.abs(rates[2])
+    need = max(np.max(speed + radius_m * turn) / max_step_m, np.max(turn) / max_heading_step_rad)
+    n = int(np.ceil(1.25 * need * traj.t_final_s)) + 2
+    return np.linspace(0.0, traj.t_final_s, max(n, 50))
+
+
+def validate(
+    problem: PlanningProblem,
+    traj: Trajectory,
+    max_step_m: float = 0.01,
+    max_heading_step_rad: float = 0.01,
+    tol: float = 1e-6,
+    bound_rel_tol: float = 0.02,
+) -> ValidationReport:
+    vehicle = problem.vehicle
+    radius = footprint_radius(vehicle)
+    times = dense_times(traj, radius, max_step_m, max_heading_step_rad)
+    states, controls = traj.at(times)
+    poses = states[:3].T
+    verts = footprints_at(footprint_array(vehicle), poses)
+    step = float(np.max(np.linalg.norm(np.diff(verts, axis=0), axis=2))) if len(times) > 1 else 0.0
+    reasons: list[str] = []
+    if step > max_step_m * 1.5:
+        reasons.append(f"sampling too coarse: vertex step {step:.4f} m")
+
+    collisions, clearance = _collisions(problem, verts, times)
+    if collisions:
+        first = collisions[0]
+        reasons.append(
+            f"footprint overlaps obstacle {first.obstacle} at t={first.time_s:.3f} s "
+            f"({len(collisions)} colliding samples)"
+        )
+
+    # Bounds hold exactly at the nodes; between them the polynomial interpolant of a bang-bang
+    # input may overshoot a little, which is allowed up to bound_rel_tol of the bound.
+    node_violation = _bound_violation(vehicle, traj.states, traj.controls, 0.0)
+    violation = _bound_violation(vehicle, states, controls, bound_rel_tol)
+    if node_violation > tol:
+        reasons.append(f"bounds exceeded at a node by {node_violation:.3g}")
+    if violation > tol:
+        reasons.append(f"bounds exceeded between nodes by {violation:.3g} beyond {bound_rel_tol:.0%} of the bound")
+
+    start = problem.start.pose.as_array()
+    start_err = float(np.max(np.abs(np.append(states[:2, 0] - start[:2], wrap_angle(states[2, 0] - start[2])))))
+    if start_err > 1e-5:
+        reasons.append(f"trajectory does not begin at the start pose (error {start_err:.3g})")
+
+    goal = problem.goal
+    final = traj.states[:, -1]
+    pos_err = float(np.hypot(final[0] - goal.pose.x, final[1] - goal.pose.y))
+    head_err = float(abs(wrap_angle(final[2] - goal.pose.theta)))
+    if pos_err > goal.position_tolerance_m + tol:
+        reasons.append(f"final position error {pos_err:.4f} m exceeds {goal.position_tolerance_m} m")
+    if head_err > goal.heading_tolerance_rad + tol:
+        reasons.append(f"final heading error {head_err:.4f} rad exceeds {goal.heading_tolerance_rad} rad")
+    if not np.all(np.isfinite(traj.states)) or not np.all(np.isfinite(traj.controls)):
+        reasons.append("trajectory contains NaN")
+    return ValidationReport(
+        ok=not reasons,
+        reasons=tuple(reasons),
+        n_samples=len(times),
+        max_vertex_step_m=step,
+        min_clearance_m=clearance,
+        collisions=tuple(collisions),
+        max_bound_violation=violation,
+        final_position_error_m=pos_err,
+        final_heading_error_rad=head_err,
+    )
+
+
+def _collisions(problem: PlanningProblem, verts: np.ndarray, times: np.ndarray) -> tuple[list[Collision], float]:
+    if not problem.obstacles:
+        return [], float("inf")
+    feet = shapely.polygons(verts)
+    found: list[Collision] = []
+    clearance = float("inf")
+    for j, obs in enumerate(problem.obstacles):
+        poly = shapely.Polygon(obs)
+        hits = np.nonzero(shapely.intersects(feet, poly))[0]
+        found.extend(Collision(float(times[i]), j) for i in hits)
+        clearance = min(clearance, float(np.min(shapely.distance(feet, poly))))
+    found.sort(key=lambda c: c.time_s)
+    return found, clearance
+
+
+def _bound_violation(vehicle, states: np.ndarray, controls: np.ndarray, rel_tol: float) -> float:
+    """Largest excess over the bounds widened by rel_tol of their magnitude (0 when within)."""
+    lo_u, hi_u = vehicle.control_bounds()
+    lo_x, hi_x = vehicle.state_bounds()
+    worst = 0.0
+    for vals, lo, hi in ((controls, lo_u, hi_u), (states, lo_x, hi_x)):
+        finite = np.isfinite(lo) & np.isfinite(hi)
+        lo = np.where(finite, lo - rel_tol * np.abs(np.where(finite, lo, 0.0)), lo)
+        hi = np.where(finite, hi + rel_tol * np.abs(np.where(finite, hi, 0.0)), hi)
+        excess = np.maximum(vals - hi[:, None], lo[:, None] - vals)
+        finite = np.isfinite(excess)
+        if np.any(finite):
+            worst = max(worst, float(np.max(excess[finite])))
+    return max(worst, 0.0)

@@ -3,18 +3,26 @@
 PYTHON ?= python3.11
 VENV := $(CURDIR)/.venv
 STAMP := $(VENV)/.installed
+PKG_STAMP := $(VENV)/.package
+SOURCES := setup.py setup.cfg package.xml $(shell find bomp_core bomp_ros sim config launch -type f \( -name '*.py' -o -name '*.yaml' \) 2>/dev/null)
 # ament_index_python (and rclpy's middleware lookup) find the ROS wheels through the venv prefix.
 RUN := env AMENT_PREFIX_PATH=$(VENV) $(VENV)/bin/python
 
 .PHONY: venv test demo bench clean
 
-venv: $(STAMP)
+venv: $(PKG_STAMP)
 
-$(STAMP): requirements.txt setup.py
+$(STAMP): requirements.txt
 	$(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check -r requirements.txt
-	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
 	touch $(STAMP)
+
+# A regular (non-editable) install, so that console scripts land in .venv/bin and the ament
+# index marker in .venv/share; it is redone whenever a source file changes.
+$(PKG_STAMP): $(STAMP) $(SOURCES)
+	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation --force-reinstall .
+	rm -rf build bomp_ros.egg-info
+	touch $(PKG_STAMP)
 
 test: venv
 	$(RUN) -m pytest -q tests

@@ -24,6 +24,8 @@ setup(
     entry_points={
         "console_scripts": [
             "bomp = bomp_core.cli.main:main",
+            "planner = bomp_ros.planner_node:main",
+            "sim = sim.sim_node:main",
         ],
     },
 )

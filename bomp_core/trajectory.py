@@ -58,6 +58,16 @@ class Trajectory:
         mat = interpolation_matrix(self.tau, lgl_nodes(n_nodes))
         return Trajectory(self.state_names, self.control_names, self.states @ mat.T, self.controls @ mat.T, self.t_final_s)
 
+    def remainder(self, t_from_s: float, n_nodes: int | None = None) -> Trajectory:
+        """The part after t_from_s as a trajectory of its own (time restarts at 0), on n_nodes
+        LGL nodes: the warm start for a replan from a point along this plan."""
+        n = n_nodes or self.n_nodes
+        t0 = float(np.clip(t_from_s, 0.0, self.t_final_s))
+        span = max(self.t_final_s - t0, 1e-3)
+        times = t0 + 0.5 * span * (lgl_nodes(n) + 1.0)
+        states, controls = self.at(times)
+        return Trajectory(self.state_names, self.control_names, states, controls, span)
+
     def uniform_times(self, dt_max_s: float) -> np.ndarray:
         n = max(2, int(np.ceil(self.t_final_s / dt_max_s)) + 1)
         return np.linspace(0.0, self.t_final_s, n)

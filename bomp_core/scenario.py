@@ -134,10 +134,12 @@ def _vehicle(spec: Any, limits: Any) -> VehicleModel:
         missing = [k for k in names if k not in overrides]
         if missing:
             raise ScenarioError(f"limits: missing {missing} for an explicit {model} footprint")
+        name = str(spec.get("name", model))
         if model == "bicycle":
-            return BicycleModel(wheelbase_m=_number(spec, "wheelbase_m", where="vehicle"), footprint=footprint, **overrides)
+            wheelbase = _number(spec, "wheelbase_m", where="vehicle")
+            return BicycleModel(wheelbase_m=wheelbase, footprint=footprint, name=name, **overrides)
         extra = {k: _number(spec, k, where="vehicle") for k in ("wheel_radius_m", "wheel_separation_m") if k in spec}
-        return UnicycleModel(footprint=footprint, **overrides, **extra)
+        return UnicycleModel(footprint=footprint, name=name, **overrides, **extra)
     except ValueError as exc:
         if isinstance(exc, ScenarioError):
             raise
@@ -147,7 +149,7 @@ def _vehicle(spec: Any, limits: Any) -> VehicleModel:
 def scenario_to_dict(problem: PlanningProblem) -> dict[str, Any]:
     """The inverse of parse_scenario, for writing generated scenes."""
     v = problem.vehicle
-    vehicle: dict[str, Any] = {"model": v.kind, "footprint": [list(p) for p in v.footprint]}
+    vehicle: dict[str, Any] = {"model": v.kind, "name": v.name, "footprint": [list(p) for p in v.footprint]}
     if v.kind == "bicycle":
         vehicle["wheelbase_m"] = v.wheelbase_m
         limits = {k: getattr(v, k) for k in _BICYCLE_LIMITS}

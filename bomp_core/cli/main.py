@@ -70,6 +70,12 @@ def _bench(args: argparse.Namespace) -> int:
     return run_bench(args)
 
 
+def _demo(args: argparse.Namespace) -> int:
+    from bomp_core.cli.demo import run_demo
+
+    return run_demo(args)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bomp", description="Bilevel optimal motion planning (BOMP).")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -88,6 +94,9 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--repeat", type=int, default=1, help="median of N runs per case")
     b.add_argument("--csv", help="also write the rows as CSV")
     b.set_defaults(func=_bench)
+    d = sub.add_parser("demo", help="plan the TurtleBot3 scene and a parking case, write figures")
+    d.add_argument("--out", default="out")
+    d.set_defaults(func=_demo)
     args = parser.parse_args(argv)
     return args.func(args)
 

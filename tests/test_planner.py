@@ -1,0 +1,104 @@
+"""End-to-end planning: every paper case and the TurtleBot3 scene come back validated."""
+
+import json
+
+import numpy as np
+import pytest
+
+from bomp_core.cli.main import main as bomp_main
+from bomp_core.geometry import wrap_angle
+from bomp_core.planner import BompPlanner
+from bomp_core.problem import Goal, PlanningProblem, Pose, Start
+from bomp_core.scenario import bundled_scenarios, load_scenario
+from bomp_core.validation import validate
+from bomp_core.vehicles import BURGER
+
+CASES = [p.stem for p in bundled_scenarios("S")] + ["tb3_experiment"]
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return BompPlanner()  # shared so the NLPs are built once per structure
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_case_is_planned_and_validated(planner, case):
+    problem = load_scenario(bundled_scenarios(case)[0])
+    result = planner.plan(problem)
+    assert result.ok, result.reason
+    traj = result.trajectory
+    # Independent, finer check than the planner's own: no footprint vertex moves more than 5 mm.
+    report = validate(problem, traj, max_step_m=0.005, max_heading_step_rad=0.005)
+    assert report.ok, report.reasons
+    assert not report.collisions and report.min_clearance_m > 0.0
+    lo_u, hi_u = problem.vehicle.control_bounds()
+    assert np.all(traj.controls >= lo_u[:, None] - 1e-6) and np.all(traj.controls <= hi_u[:, None] + 1e-6)
+    lo_x, hi_x = problem.vehicle.state_bounds()
+    assert np.all(traj.states >= lo_x[:, None] - 1e-6) and np.all(traj.states <= hi_x[:, None] + 1e-6)
+    final = traj.states[:, -1]
+    goal = problem.goal
+    assert np.hypot(final[0] - goal.pose.x, final[1] - goal.pose.y) <= goal.position_tolerance_m + 1e-6
+    assert abs(wrap_angle(final[2] - goal.pose.theta)) <= goal.heading_tolerance_rad + 1e-6
+    assert np.allclose(traj.states[:3, 0], problem.start.pose.as_array(), atol=1e-6)
+    assert traj.controls[0, 0] == pytest.approx(0.0, abs=1e-9) and traj.controls[0, -1] == pytest.approx(0.0, abs=1e-9)
+    assert [s.name for s in result.stages][0] == "stage1" and result.stages[0].nodes == 15
+    assert any(s.name == "stage2" and s.nodes == 30 for s in result.stages)
+
+
+def test_walled_in_goal_fails_without_a_trajectory(planner):
+    walls = [
+        [[0.6, 0.3], [1.4, 0.3], [1.4, 0.4], [0.6, 0.4]],
+        [[0.6, -0.4], [1.4, -0.4], [1.4, -0.3], [0.6, -0.3]],
+        [[0.6, -0.3], [0.7, -0.3], [0.7, 0.3], [0.6, 0.3]],
+        [[1.3, -0.3], [1.4, -0.3], [1.4, 0.3], [1.3, 0.3]],
+    ]
+    problem = PlanningProblem(
+        BURGER, Start(Pose(0.0, 0.0, 0.0)), Goal(Pose(1.0, 0.0, 0.0), 0.02, 0.1), tuple(np.array(w) for w in walls)
+    )
+    result = planner.plan(problem)
+    assert not result.ok and result.status == "failed"
+    assert result.trajectory is None and result.reason
+
+
+def test_start_in_obstacle_is_reported(planner):
+    problem = PlanningProblem(
+        BURGER, Start(Pose(0.0, 0.0, 0.0)), Goal(Pose(1.0, 0.0, 0.0)),
+        (np.array([[-0.05, -0.05], [0.05, -0.05], [0.05, 0.05], [-0.05, 0.05]]),),
+    )
+    result = planner.plan(problem)
+    assert result.status == "failed" and "start footprint overlaps obstacle 0" in result.reason
+
+
+def test_far_from_origin_scene_plans_the_same(planner):
+    problem = load_scenario(bundled_scenarios("S2C3")[0])
+    near = planner.plan(problem)
+    far = planner.plan(problem.translated(1.0e6, -2.0e6))
+    assert near.ok and far.ok
+    assert far.trajectory.t_final_s == pytest.approx(near.trajectory.t_final_s, rel=1e-6)
+    assert np.allclose(far.trajectory.states[0] - 1.0e6, near.trajectory.states[0], atol=1e-6)
+
+
+def test_cli_plan_writes_trajectory_json(tmp_path, capsys):
+    out = tmp_path / "traj.json"
+    scenario = str(bundled_scenarios("S2C3")[0])
+    assert bomp_main(["plan", scenario, "-o", str(out), "--verbose"]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["status"] == "success" and doc["model"] == "bicycle"
+    for key in ("t", "x", "y", "theta", "v", "steer", "steer_rate"):
+        assert key in doc["samples"] and key in doc["nodes"]
+    assert np.max(np.diff(doc["samples"]["t"])) <= 0.05 + 1e-12
+    assert doc["samples"]["t"][-1] == pytest.approx(doc["t_final_s"])
+    stages = doc["stats"]["stages"]
+    assert {"name", "epsilon", "nodes", "iterations", "status", "solve_s"} <= set(stages[0])
+    assert doc["stats"]["total_s"] > 0
+    assert "stage1" in capsys.readouterr().out
+    png = tmp_path / "fig.png"
+    assert bomp_main(["plot", str(out), "--scenario", scenario, "-o", str(png)]) == 0
+    assert png.stat().st_size > 10_000
+
+
+def test_cli_rejects_bad_scenario(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("vehicle: {model: tank}\nstart: {x: 0, y: 0, theta: 0}\ngoal: {x: 1, y: 0, theta: 0}\n")
+    assert bomp_main(["plan", str(bad)]) == 2
+    assert "vehicle.model" in capsys.readouterr().err

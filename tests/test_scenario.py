@@ -1,0 +1,88 @@
+"""Scenario files: the bundled cases load, and bad input fails with an error naming the field."""
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from bomp_core.scenario import ScenarioError, bundled_scenarios, load_scenario, parse_scenario, scenario_to_dict
+
+BASE = {
+    "name": "t",
+    "vehicle": {"model": "unicycle", "preset": "burger"},
+    "limits": {"v_max_mps": 0.22, "omega_max_radps": 2.84},
+    "start": {"x": 0.0, "y": 0.0, "theta": 0.0},
+    "goal": {"x": 1.0, "y": 0.0, "theta": 0.0},
+    "obstacles": [[[0.4, 0.3], [0.6, 0.3], [0.6, 0.5], [0.4, 0.5]]],
+}
+
+
+def _with(**changes):
+    data = yaml.safe_load(yaml.safe_dump(BASE))
+    for dotted, value in changes.items():
+        node = data
+        *path, last = dotted.split("__")
+        for key in path:
+            node = node[key]
+        node[last] = value
+    return data
+
+
+def test_all_bundled_scenarios_load():
+    paths = bundled_scenarios()
+    names = {p.stem for p in paths}
+    assert {f"S{s}C{c}" for s in range(1, 5) for c in range(1, 4)} <= names
+    assert "tb3_experiment" in names
+    for p in paths:
+        problem = load_scenario(p)
+        assert problem.obstacles
+
+
+def test_paper_case_geometry_matches_the_paper():
+    s1c1 = load_scenario(bundled_scenarios("S1C1")[0])
+    assert s1c1.vehicle.name == "paper_car" and s1c1.vehicle.wheelbase_m == 2.8
+    assert (s1c1.start.pose.x, s1c1.start.pose.y) == (-6.0, -2.75)
+    # O1 at (-5.6, 0.6, -10 deg) spans [0, L] x [0, W]: its far corner lies at R(-10°)(L, W) + origin
+    corner = np.array([-5.6, 0.6]) + np.array(
+        [[math.cos(-0.1745329), -math.sin(-0.1745329)], [math.sin(-0.1745329), math.cos(-0.1745329)]]
+    ) @ np.array([4.689, 1.942])
+    assert np.min(np.linalg.norm(s1c1.obstacles[0] - corner, axis=1)) < 1e-3
+
+
+def test_round_trip_through_dict():
+    problem = parse_scenario(BASE)
+    again = parse_scenario(scenario_to_dict(problem))
+    assert again.vehicle == problem.vehicle
+    assert np.allclose(again.obstacles[0], problem.obstacles[0])
+
+
+@pytest.mark.parametrize(
+    "changes, field",
+    [
+        ({"obstacles": [[[0.4, 0.3], [0.6, 0.3]]]}, "obstacles[0]"),  # fewer than 3 points
+        ({"obstacles": [[[0.4, 0.3], [0.6, 0.3], [0.6, 0.3], [0.4, 0.3]]]}, "obstacles[0]"),  # 2 distinct
+        ({"obstacles": [[[0.4, 0.3], [float("nan"), 0.3], [0.6, 0.5]]]}, "obstacles[0]"),
+        ({"obstacles": [[[0.4, 0.3], [float("inf"), 0.3], [0.6, 0.5]]]}, "obstacles[0]"),
+        ({"obstacles": [[[0, 0], [1, 0], [0.5, 0.1], [1, 1], [0, 1]]]}, "obstacles[0]"),  # not convex
+        ({"start__x": float("nan")}, "start.x"),
+        ({"goal__theta": "north"}, "goal.theta"),
+        ({"start__x": 0.5, "start__y": 0.4}, "start"),  # start footprint overlaps the obstacle
+        ({"goal__x": 0.5, "goal__y": 0.35}, "goal"),  # goal footprint overlaps the obstacle
+        ({"vehicle__model": "tank"}, "vehicle.model"),
+        ({"vehicle__preset": "roomba"}, "preset"),
+        ({"vehicle__preset": "paper_car"}, "vehicle.preset"),  # a bicycle preset on a unicycle
+        ({"limits__v_max_mps": -1.0}, "v_max_mps"),
+        ({"limits__wheelbase": 1.0}, "limits"),
+    ],
+)
+def test_bad_input_names_the_field(changes, field):
+    with pytest.raises(ScenarioError, match=field.replace("[", r"\[").replace("]", r"\]")):
+        parse_scenario(_with(**changes))
+
+
+def test_unreadable_file(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("start: [unclosed")
+    with pytest.raises(ScenarioError, match="cannot read"):
+        load_scenario(bad)

@@ -1,0 +1,49 @@
+"""The dense check finds what node-only checks miss."""
+
+import numpy as np
+
+from bomp_core.collocation import lgl_nodes
+from bomp_core.problem import Goal, PlanningProblem, Pose, Start
+from bomp_core.trajectory import Trajectory
+from bomp_core.validation import validate
+from bomp_core.vehicles import BURGER, footprint_array
+from bomp_core.geometry import footprints_at
+import shapely
+
+
+def _straight(n=5, length=1.0, t_f=5.0):
+    s = 0.5 * (lgl_nodes(n) + 1.0)
+    states = np.vstack([s * length, np.zeros(n), np.zeros(n)])
+    controls = np.vstack([np.full(n, length / t_f), np.zeros(n)])
+    controls[0, [0, -1]] = 0.0
+    return Trajectory(("x", "y", "theta"), ("v", "omega"), states, controls, t_f)
+
+
+def test_obstacle_between_nodes_is_found():
+    traj = _straight()
+    # a thin obstacle right between the two middle nodes (x = 0.5 and x = 0.83)
+    gap_x = 0.5 * (traj.states[0, 2] + traj.states[0, 3])
+    obstacle = np.array([[gap_x, 0.0], [gap_x + 0.01, 0.0], [gap_x + 0.01, 0.5], [gap_x, 0.5]])
+    problem = PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(1.0, 0, 0)), (obstacle,))
+    feet = footprints_at(footprint_array(BURGER), traj.states.T)
+    assert not any(shapely.Polygon(f).intersects(shapely.Polygon(obstacle)) for f in feet)  # nodes clear
+    report = validate(problem, traj)
+    assert not report.ok and report.collisions
+    assert report.max_vertex_step_m <= 0.01
+
+
+def test_terminal_and_bound_violations_are_reported():
+    traj = _straight()
+    problem = PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(1.5, 0, 0), 0.05, 0.1))
+    report = validate(problem, traj)
+    assert not report.ok and any("final position" in r for r in report.reasons)
+    fast = _straight(length=3.0, t_f=5.0)  # 0.6 m/s > 0.22 m/s
+    report = validate(PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(3.0, 0, 0))), fast)
+    assert not report.ok and any("bounds" in r for r in report.reasons)
+
+
+def test_clean_trajectory_passes():
+    traj = _straight(length=1.0, t_f=5.0)
+    problem = PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(1.0, 0, 0), 0.01, 0.01))
+    report = validate(problem, traj)
+    assert report.ok, report.reasons

@@ -128,3 +128,22 @@ def to_vehicle_frame(points_w: FloatArray, pose: FloatArray, center_b: FloatArra
 
 def mj_at_pose(a_centered: FloatArray, obstacle_w: FloatArray, pose: FloatArray, center_b: FloatArray) -> MjEval:
     return mj_eval(a_centered, to_vehicle_frame(obstacle_w, pose, center_b))
+
+
+def mj_kkt_point(a_pts: FloatArray, b_pts: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+    """(p, λ, v) of the uncapped MJ LP from the closed form, without an LP solve.
+
+    The active points give the basic columns B of Q; duality gives v from Q_Bᵀ v = −c_B (λ_B = 0)
+    and then λ = c + Qᵀ v. None when B contains the origin (the uncapped LP is unbounded).
+    """
+    ev = mj_eval(a_pts, b_pts)
+    if not ev.active_a:
+        return None
+    c, q, rhs = compact_form(a_pts, b_pts)
+    na = len(a_pts)
+    basis = list(ev.active_a) + [na + j for j in ev.active_b]
+    p = np.zeros(q.shape[1])
+    p[basis] = np.maximum(np.linalg.lstsq(q[:, basis], rhs, rcond=None)[0], 0.0)
+    v = np.linalg.lstsq(q[:, basis].T, -c[basis], rcond=None)[0]
+    lam = np.maximum(c + q.T @ v, 0.0)
+    return p, lam, v

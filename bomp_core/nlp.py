@@ -136,11 +136,13 @@ class NlpCall:
         target[block.slice()] = arr.reshape(-1, order="F")
 
     def run(self) -> NlpOutcome:
-        sol = self.nlp.solver(x0=self.x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg, p=self.p)
-        stats = self.nlp.solver.stats()
+        fn = self.nlp.solver
+        sol = fn(x0=self.x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg, p=self.p)
+        stats = fn.stats()
         return NlpOutcome(
             x=np.asarray(sol["x"]).ravel(),
             lam_g=np.asarray(sol["lam_g"]).ravel(),
+            lam_x=np.asarray(sol["lam_x"]).ravel(),
             f=float(sol["f"]),
             status=str(stats.get("return_status", "unknown")),
             success=bool(stats.get("success", False)),
@@ -154,6 +156,7 @@ class NlpCall:
 class NlpOutcome:
     x: np.ndarray
     lam_g: np.ndarray
+    lam_x: np.ndarray
     f: float
     status: str
     success: bool

@@ -23,7 +23,7 @@ import shapely
 from bomp_core.collision import ActiveConstraint, Apmj, MakktJ2
 from bomp_core.collocation import interpolation_matrix, lgl_nodes, lgl_weights
 from bomp_core.geometry import wrap_angle
-from bomp_core.j2 import mj_eval, mj_lp, to_vehicle_frame
+from bomp_core.j2 import mj_eval, mj_kkt_point, to_vehicle_frame
 from bomp_core.nlp import BuiltNlp, NlpBuilder, NlpCall, NlpOutcome
 from bomp_core.problem import PlanningProblem
 from bomp_core.trajectory import Trajectory
@@ -152,26 +152,29 @@ class BompPlanner:
         center_b = footprint_center(problem.vehicle)
         ctx = _Context(local, footprint_array(problem.vehicle) - center_b, center_b)
         guess = initial_guess.translated(dx, dy) if initial_guess else self._default_guess(local)
-        result = self._solve(ctx, guess)
-        traj = result[0].translated(-dx, -dy) if result[0] is not None else None
-        stage1 = result[1].translated(-dx, -dy) if result[1] is not None else None
-        report = validate(problem, traj) if traj is not None else None
-        status, reason = result[2], result[3]
+        local_traj, local_stage1, status, reason, report = self._solve(ctx, guess)
+        # Validation is translation-invariant, so the local-frame report stands for the caller's frame.
+        traj = local_traj.translated(-dx, -dy) if local_traj is not None else None
+        stage1 = local_stage1.translated(-dx, -dy) if local_stage1 is not None else None
         if status == "success" and (report is None or not report.ok):
-            status, reason = "failed", "validation failed: " + "; ".join(report.reasons if report else ())
+            status, reason = "failed", "validation failed"
         return PlanResult(
             status, reason, problem, traj if status == "success" else None, stage1,
             tuple(ctx.stages), time.perf_counter() - t0, report, unvalidated=None if status == "success" else traj,
         )
 
     # ------------------------------------------------------------------ algorithm
-    def _solve(self, ctx: _Context, guess: Trajectory) -> tuple[Trajectory | None, Trajectory | None, str, str]:
+    def _solve(
+        self, ctx: _Context, guess: Trajectory
+    ) -> tuple[Trajectory | None, Trajectory | None, str, str, ValidationReport | None]:
+        """(trajectory, stage-1 trajectory, status, reason, validation report), in the local frame."""
         stage1, out1 = self._stage1(ctx, guess)
         if stage1 is None:
-            return None, None, "failed", f"stage 1 solver failed ({out1.status if out1 else 'not run'})"
+            return None, None, "failed", f"stage 1 solver failed ({out1.status if out1 else 'not run'})", None
         cfg = self.config
         seed = stage1.resampled(cfg.stage2_nodes)
         best: Trajectory | None = None
+        best_report: ValidationReport | None = None
         reason = "stage 2 not run"
         # Mesh refinement: where validation finds contact, solve again with denser constraint points.
         for attempt, between in enumerate(cfg.stage2_between):
@@ -179,30 +182,30 @@ class BompPlanner:
             if traj is None:
                 reason = f"stage 2 solver failed ({out.status})"
                 continue
-            best = traj
             report = validate(ctx.problem, traj)
+            best, best_report = traj, report
             if report.ok:
-                return traj, stage1, "success", "validated"
+                return traj, stage1, "success", "validated", report
             reason = "validation failed: " + "; ".join(report.reasons)
-        return best, stage1, "failed", reason
+        return best, stage1, "failed", reason, best_report
 
     def _stage1(self, ctx: _Context, guess: Trajectory) -> tuple[Trajectory | None, NlpOutcome | None]:
         cfg = self.config
         problem = ctx.problem
         nlp, build_s = self._stage1_nlp(ctx)
         seed = guess.resampled(cfg.stage1_nodes) if guess.n_nodes != cfg.stage1_nodes else guess
-        x0: np.ndarray | None = None
         traj: Trajectory | None = None
         out: NlpOutcome | None = None
         taus = Pseudospectral(cfg.stage1_nodes).constraint_taus(cfg.stage1_between)
+        prev: NlpOutcome | None = None
         for eps in cfg.epsilons:
             call = nlp.new_call()
             self._set_common(call, ctx)
             MakktJ2.set_bounds(call, eps, self._margins(ctx, taus, eps))
-            if x0 is None:
+            if prev is None:
                 self._seed_stage1(call, ctx, seed, taus)
             else:
-                call.x0[:] = x0
+                call.x0[:] = prev.x
             t = time.perf_counter()
             out = call.run()
             ctx.stages.append(self._stats("stage1", eps, cfg.stage1_nodes, out, time.perf_counter() - t, build_s))
@@ -211,7 +214,7 @@ class BompPlanner:
                 if traj is not None:
                     break  # keep the previous ε's trajectory
                 return None, out
-            x0 = out.x
+            prev = out
             traj = _trajectory(problem.vehicle, out)
             if _collision_free(problem, traj):
                 break
@@ -330,7 +333,8 @@ class BompPlanner:
         return b, ps, syms
 
     def _finish(
-        self, b: NlpBuilder, ps: Pseudospectral, syms: OcpSymbols, vehicle: VehicleModel, beta: float, options: dict
+        self, b: NlpBuilder, ps: Pseudospectral, syms: OcpSymbols, vehicle: VehicleModel, beta: float,
+        options: dict,
     ) -> BuiltNlp:
         """State bounds between the nodes, then build. (Controls are interpolated linearly between
         nodes, so their node bounds hold everywhere.)"""
@@ -342,8 +346,7 @@ class BompPlanner:
             # Linear rows touching only the bounded states' node values: cheap to factorize.
             mat = ca.DM(interpolation_matrix(ps.tau, dense).T)
             b.con("between_state_bounds", ca.mtimes(syms.states[bounded, :], mat))
-        options = dict(cfg.solver_options) if cfg.solver == "ipopt" else {}
-        return b.build(ps.objective(syms, beta), cfg.solver, options)
+        return b.build(ps.objective(syms, beta), cfg.solver, options if cfg.solver == "ipopt" else {})
 
     def _set_common(self, call: NlpCall, ctx: _Context) -> None:
         cfg = self.config
@@ -398,22 +401,16 @@ class BompPlanner:
         """Initial guess: the given trajectory, and for every constraint point the primal and
         dual solution of the exact (uncapped) MJ LP at the guessed pose."""
         self._seed_ocp(call, seed, taus)
-        times = 0.5 * seed.t_final_s * (taus + 1.0)
-        states, _ = seed.at(times)
+        states, _ = seed.at(0.5 * seed.t_final_s * (taus + 1.0))
+        na = len(ctx.footprint_c)
         for j, obs in enumerate(ctx.problem.obstacles):
-            cache: dict[tuple, Any] = {}
-            p = np.zeros((len(ctx.footprint_c) + len(obs), len(taus)))
+            p = np.zeros((na + len(obs), len(taus)))
             lam = np.zeros_like(p)
             v = np.zeros((3, len(taus)))
             for k in range(len(taus)):
-                key = tuple(np.round(states[:3, k], 12))
-                if key not in cache:
-                    cache[key] = mj_lp(ctx.footprint_c, to_vehicle_frame(obs, states[:3, k], ctx.center_b), capped=False)
-                sol = cache[key]
-                if sol is not None:
-                    p[:, k] = np.concatenate([sol.x, sol.y])
-                    lam[:, k] = sol.duals_bound
-                    v[:, k] = sol.duals_eq
+                kkt = mj_kkt_point(ctx.footprint_c, to_vehicle_frame(obs, states[:3, k], ctx.center_b))
+                if kkt is not None:
+                    p[:, k], lam[:, k], v[:, k] = kkt
             call.set_x0(f"mk_p{j}", p)
             call.set_x0(f"mk_lam{j}", lam)
             call.set_x0(f"mk_v{j}", v)
@@ -454,8 +451,7 @@ def _trajectory(vehicle: VehicleModel, out: NlpOutcome) -> Trajectory:
 
 
 def _collision_free(problem: PlanningProblem, traj: Trajectory) -> bool:
-    report = validate(problem, traj)
-    return not report.collisions
+    return not validate(problem, traj, clearance=False).collisions
 
 
 def _active_weights(a_pts: np.ndarray, b_pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

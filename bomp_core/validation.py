@@ -61,7 +61,9 @@ def validate(
     max_heading_step_rad: float = 0.01,
     tol: float = 1e-6,
     bound_rel_tol: float = 0.02,
+    clearance: bool = True,
 ) -> ValidationReport:
+    """Check traj against problem; clearance=False skips the (costlier) distance computation."""
     vehicle = problem.vehicle
     radius = footprint_radius(vehicle)
     times = dense_times(traj, radius, max_step_m, max_heading_step_rad)
@@ -73,7 +75,7 @@ def validate(
     if step > max_step_m * 1.5:
         reasons.append(f"sampling too coarse: vertex step {step:.4f} m")
 
-    collisions, clearance = _collisions(problem, verts, times)
+    collisions, min_clear = _collisions(problem, verts, times, clearance)
     if collisions:
         first = collisions[0]
         reasons.append(
@@ -110,7 +112,7 @@ def validate(
         reasons=tuple(reasons),
         n_samples=len(times),
         max_vertex_step_m=step,
-        min_clearance_m=clearance,
+        min_clearance_m=min_clear,
         collisions=tuple(collisions),
         max_bound_violation=violation,
         final_position_error_m=pos_err,
@@ -118,17 +120,20 @@ def validate(
     )
 
 
-def _collisions(problem: PlanningProblem, verts: np.ndarray, times: np.ndarray) -> tuple[list[Collision], float]:
+def _collisions(
+    problem: PlanningProblem, verts: np.ndarray, times: np.ndarray, with_clearance: bool
+) -> tuple[list[Collision], float]:
     if not problem.obstacles:
         return [], float("inf")
     feet = shapely.polygons(verts)
     found: list[Collision] = []
-    clearance = float("inf")
+    clearance = float("inf") if with_clearance else float("nan")
     for j, obs in enumerate(problem.obstacles):
         poly = shapely.Polygon(obs)
         hits = np.nonzero(shapely.intersects(feet, poly))[0]
         found.extend(Collision(float(times[i]), j) for i in hits)
-        clearance = min(clearance, float(np.min(shapely.distance(feet, poly))))
+        if with_clearance:
+            clearance = min(clearance, float(np.min(shapely.distance(feet, poly))))
     found.sort(key=lambda c: c.time_s)
     return found, clearance
 

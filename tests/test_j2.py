@@ -81,3 +81,23 @@ def test_uncapped_lp_duals_satisfy_kkt():
     assert np.allclose(c - sol.duals_bound + q.T @ sol.duals_eq, 0.0, atol=1e-8)  # c − λ + Qᵀv = 0
     assert np.all(sol.duals_bound >= -1e-12)
     assert abs(sol.duals_bound @ p) < 1e-8  # complementarity
+
+
+def test_closed_form_kkt_point_matches_lp():
+    from bomp_core.j2 import compact_form, mj_kkt_point
+
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        a = _vehicle(rng)
+        b = _random_convex(rng, scale=0.5, center=rng.normal(size=2) * 4 + 3)
+        lp = mj_lp(a, b, capped=False)
+        kkt = mj_kkt_point(a, b)
+        if lp is None:
+            assert kkt is None
+            continue
+        p, lam, v = kkt
+        c, q, rhs = compact_form(a, b)
+        assert np.allclose(q @ p, rhs, atol=1e-8)
+        assert 1.0 + c @ p == pytest.approx(lp.value, abs=1e-8)
+        assert np.allclose(c - lam + q.T @ v, 0.0, atol=1e-7)
+        assert abs(lam @ p) < 1e-8

@@ -13,23 +13,23 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
-import casadi as ca
 import numpy as np
 import shapely
 
 from bomp_core.collision import ActiveConstraint, Apmj, MakktJ2
-from bomp_core.collocation import interpolation_matrix, lgl_nodes, lgl_weights
+from bomp_core.collocation import lgl_nodes, lgl_weights
 from bomp_core.geometry import wrap_angle
 from bomp_core.j2 import mj_eval, mj_kkt_point, to_vehicle_frame
-from bomp_core.nlp import BuiltNlp, NlpBuilder, NlpCall, NlpOutcome
+from bomp_core.nlp import BuiltNlp, NlpCall, NlpOutcome
+from bomp_core.ocp import declare_ocp, finish_ocp, seed_ocp, set_ocp_bounds, trajectory_of
 from bomp_core.problem import PlanningProblem
 from bomp_core.trajectory import Trajectory
-from bomp_core.transcription import OcpSymbols, Pseudospectral
+from bomp_core.transcription import Pseudospectral
 from bomp_core.validation import ValidationReport, validate
-from bomp_core.vehicles import VehicleModel, footprint_array, footprint_center
+from bomp_core.vehicles import footprint_array, footprint_center
 
 DEFAULT_IPOPT: tuple[tuple[str, Any], ...] = (
     ("ipopt.print_level", 0),
@@ -200,7 +200,7 @@ class BompPlanner:
         prev: NlpOutcome | None = None
         for eps in cfg.epsilons:
             call = nlp.new_call()
-            self._set_common(call, ctx)
+            set_ocp_bounds(call, ctx.problem, self.config.t_final_bounds_s)
             MakktJ2.set_bounds(call, eps, self._margins(ctx, taus, eps))
             if prev is None:
                 self._seed_stage1(call, ctx, seed, taus)
@@ -215,7 +215,7 @@ class BompPlanner:
                     break  # keep the previous ε's trajectory
                 return None, out
             prev = out
-            traj = _trajectory(problem.vehicle, out)
+            traj = trajectory_of(problem.vehicle, out)
             if _collision_free(problem, traj):
                 break
         return traj, out
@@ -229,19 +229,19 @@ class BompPlanner:
         active = self._active_constraints(ctx, seed, taus)
         margins = self._margins(ctx, taus, 0.0)
         call = nlp.new_call()
-        self._set_common(call, ctx)
+        set_ocp_bounds(call, ctx.problem, self.config.t_final_bounds_s)
         formulation.fill(
             call, len(taus), active, ctx.footprint_c, problem.obstacles,
             [[margins[a.obstacle, i] for a in acts] for i, acts in enumerate(active)],
         )
-        self._seed_ocp(call, seed, taus)
+        seed_ocp(call, seed, taus)
         t = time.perf_counter()
         out = call.run()
         name = "stage2" if attempt == 0 else f"stage2-refine{attempt}"
         ctx.stages.append(self._stats(name, None, cfg.stage2_nodes, out, time.perf_counter() - t, build_s))
         if not out.success and out.status != "Solved_To_Acceptable_Level":
             return None, out
-        return _trajectory(problem.vehicle, out), out
+        return trajectory_of(problem.vehicle, out), out
 
     def _margins(self, ctx: _Context, taus: np.ndarray, epsilon: float) -> np.ndarray:
         """Lower bounds on MJ − ε per (obstacle, τ): δ, except near a start or goal pose that
@@ -305,102 +305,29 @@ class BompPlanner:
 
     def _build_stage1(self, ctx: _Context) -> BuiltNlp:
         cfg = self.config
-        b, ps, syms = self._declare_ocp(ctx.problem.vehicle, cfg.stage1_nodes)
+        draft = declare_ocp(ctx.problem.vehicle, cfg.stage1_nodes)
+        b, ps = draft.builder, draft.transcription
         obstacles = [b.par(f"obs{j}", len(o), 2) for j, o in enumerate(ctx.problem.obstacles)]
-        taus = ps.constraint_taus(cfg.stage1_between)
         if obstacles:
-            poses = ps.states_at(syms, taus, b)[:3, :]
+            poses = ps.states_at(draft.syms, ps.constraint_taus(cfg.stage1_between), b)[:3, :]
             MakktJ2().declare(b, poses, ctx.footprint_c, ctx.center_b, obstacles)
         options = dict(cfg.solver_options) | dict(cfg.stage1_solver_options)
-        return self._finish(b, ps, syms, ctx.problem.vehicle, ctx.problem.beta, options)
+        return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.bound_between)
 
     def _build_stage2(self, ctx: _Context, between: int) -> BuiltNlp:
         cfg = self.config
-        b, ps, syms = self._declare_ocp(ctx.problem.vehicle, cfg.stage2_nodes)
+        draft = declare_ocp(ctx.problem.vehicle, cfg.stage2_nodes)
+        ps = draft.transcription
         taus = ps.constraint_taus(between)
-        poses = ps.states_at(syms, taus, b if cfg.stage2_aux_states else None)[:3, :]
-        Apmj(cfg.stage2_slots).declare(b, poses, ctx.center_b)
-        return self._finish(b, ps, syms, ctx.problem.vehicle, ctx.problem.beta, dict(cfg.solver_options))
-
-    def _declare_ocp(self, vehicle: VehicleModel, n_nodes: int) -> tuple[NlpBuilder, Pseudospectral, OcpSymbols]:
-        b = NlpBuilder()
-        ps = Pseudospectral(n_nodes)
-        syms = ps.declare(b, vehicle)
-        goal = b.par("goal", 3)
-        xf = syms.states[:, -1]
-        b.con("goal_position", (xf[0] - goal[0]) ** 2 + (xf[1] - goal[1]) ** 2)
-        b.con("goal_heading", 1.0 - ca.cos(xf[2] - goal[2]))
-        return b, ps, syms
-
-    def _finish(
-        self, b: NlpBuilder, ps: Pseudospectral, syms: OcpSymbols, vehicle: VehicleModel, beta: float,
-        options: dict,
-    ) -> BuiltNlp:
-        """State bounds between the nodes, then build. (Controls are interpolated linearly between
-        nodes, so their node bounds hold everywhere.)"""
-        cfg = self.config
-        dense = ps.inner_taus(ps.constraint_taus(cfg.bound_between))
-        lo_x, hi_x = vehicle.state_bounds()
-        bounded = [i for i in range(len(lo_x)) if np.isfinite(lo_x[i]) or np.isfinite(hi_x[i])]
-        if bounded and len(dense):
-            # Linear rows touching only the bounded states' node values: cheap to factorize.
-            mat = ca.DM(interpolation_matrix(ps.tau, dense).T)
-            b.con("between_state_bounds", ca.mtimes(syms.states[bounded, :], mat))
-        return b.build(ps.objective(syms, beta), cfg.solver, options if cfg.solver == "ipopt" else {})
-
-    def _set_common(self, call: NlpCall, ctx: _Context) -> None:
-        cfg = self.config
-        problem = ctx.problem
-        vehicle = problem.vehicle
-        nlp = call.nlp
-        n = nlp.var_blocks["X"].cols
-        lo_x, hi_x = vehicle.state_bounds()
-        lo_u, hi_u = vehicle.control_bounds()
-        lbx = np.repeat(lo_x[:, None], n, axis=1)
-        ubx = np.repeat(hi_x[:, None], n, axis=1)
-        start = problem.start
-        lbx[:3, 0] = ubx[:3, 0] = start.pose.as_array()
-        if len(lo_x) > 3 and start.steer_rad is not None:
-            lbx[3, 0] = ubx[3, 0] = start.steer_rad
-        call.set_var_bounds("X", lbx, ubx)
-        lbu = np.repeat(lo_u[:, None], n, axis=1)
-        ubu = np.repeat(hi_u[:, None], n, axis=1)
-        lbu[0, 0] = ubu[0, 0] = 0.0  # v(0) = 0
-        lbu[0, -1] = ubu[0, -1] = 0.0  # v(t_f) = 0
-        call.set_var_bounds("U", lbu, ubu)
-        call.set_var_bounds("tf", *cfg.t_final_bounds_s)
-        call.set_con_bounds("dynamics", 0.0, 0.0)
-        if "interp" in nlp.con_blocks:
-            call.set_con_bounds("interp", 0.0, 0.0)
-        goal = problem.goal
-        call.set_par("goal", goal.pose.as_array()[:, None])
-        call.set_con_bounds("goal_position", -np.inf, goal.position_tolerance_m**2)
-        call.set_con_bounds("goal_heading", -np.inf, 1.0 - math.cos(goal.heading_tolerance_rad))
-        for j, obs in enumerate(problem.obstacles):
-            if f"obs{j}" in nlp.par_blocks:
-                call.set_par(f"obs{j}", obs)
-        if "between_state_bounds" in nlp.con_blocks:
-            bounded = np.isfinite(lo_x) | np.isfinite(hi_x)
-            cols = nlp.con_blocks["between_state_bounds"].size // int(np.sum(bounded))
-            rep = lambda v: np.repeat(v[bounded][:, None], cols, 1)  # noqa: E731
-            call.set_con_bounds("between_state_bounds", rep(lo_x), rep(hi_x))
-        if "Z" in nlp.var_blocks:
-            cols = nlp.var_blocks["Z"].cols
-            call.set_var_bounds("Z", np.repeat(lo_x[:, None], cols, 1), np.repeat(hi_x[:, None], cols, 1))
-
-    def _seed_ocp(self, call: NlpCall, seed: Trajectory, taus: np.ndarray | None = None) -> None:
-        call.set_x0("X", seed.states)
-        call.set_x0("U", seed.controls)
-        call.set_x0("tf", seed.t_final_s)
-        if "Z" in call.nlp.var_blocks and taus is not None:
-            inner = Pseudospectral(seed.n_nodes).inner_taus(taus)
-            states, _ = seed.at(0.5 * seed.t_final_s * (inner + 1.0))
-            call.set_x0("Z", states)
+        poses = ps.states_at(draft.syms, taus, draft.builder if cfg.stage2_aux_states else None)[:3, :]
+        Apmj(cfg.stage2_slots).declare(draft.builder, poses, ctx.center_b)
+        options = dict(cfg.solver_options)
+        return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.bound_between)
 
     def _seed_stage1(self, call: NlpCall, ctx: _Context, seed: Trajectory, taus: np.ndarray) -> None:
         """Initial guess: the given trajectory, and for every constraint point the primal and
         dual solution of the exact (uncapped) MJ LP at the guessed pose."""
-        self._seed_ocp(call, seed, taus)
+        seed_ocp(call, seed, taus)
         states, _ = seed.at(0.5 * seed.t_final_s * (taus + 1.0))
         na = len(ctx.footprint_c)
         for j, obs in enumerate(ctx.problem.obstacles):
@@ -442,12 +369,6 @@ class BompPlanner:
     @staticmethod
     def _stats(name: str, eps: float | None, nodes: int, out: NlpOutcome, solve_s: float, build_s: float) -> StageStats:
         return StageStats(name, eps, nodes, out.iterations, out.status, solve_s, build_s, out.nlp.nx, out.nlp.ng)
-
-
-def _trajectory(vehicle: VehicleModel, out: NlpOutcome) -> Trajectory:
-    return Trajectory(
-        vehicle.state_names, vehicle.control_names, out.value("X"), out.value("U"), float(out.value("tf")[0, 0])
-    )
 
 
 def _collision_free(problem: PlanningProblem, traj: Trajectory) -> bool:

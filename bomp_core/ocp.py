@@ -1,0 +1,118 @@
+"""The optimal control problem shared by every method: kinematics, bounds, boundary conditions and
+objective on a transcription, with collision constraints left to a formulation.
+
+    min β t_f + (1 − β) ∫ v² dt   s.t.  ẋ = f(x, u),  x(0) = x_s, v(0) = v(t_f) = 0,
+        x ∈ X, u ∈ U,  ‖p(t_f) − p_g‖ ≤ tol_p,  1 − cos(θ(t_f) − θ_g) ≤ 1 − cos(tol_θ)
+
+Everything problem-specific (start, goal, bounds, obstacles) is filled in per call, so a built
+NLP is reused across scenarios of the same structure.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from bomp_core.collocation import interpolation_matrix
+from bomp_core.nlp import BuiltNlp, NlpBuilder, NlpCall, NlpOutcome
+from bomp_core.problem import PlanningProblem
+from bomp_core.trajectory import Trajectory
+from bomp_core.transcription import OcpSymbols, Pseudospectral
+from bomp_core.vehicles import VehicleModel
+
+
+@dataclass(frozen=True)
+class OcpDraft:
+    builder: NlpBuilder
+    transcription: Pseudospectral
+    syms: OcpSymbols
+
+
+def declare_ocp(vehicle: VehicleModel, n_nodes: int) -> OcpDraft:
+    """Variables, dynamics and the terminal set; collision constraints are added by the caller."""
+    b = NlpBuilder()
+    ps = Pseudospectral(n_nodes)
+    syms = ps.declare(b, vehicle)
+    goal = b.par("goal", 3)
+    xf = syms.states[:, -1]
+    b.con("goal_position", (xf[0] - goal[0]) ** 2 + (xf[1] - goal[1]) ** 2)
+    b.con("goal_heading", 1.0 - ca.cos(xf[2] - goal[2]))
+    return OcpDraft(b, ps, syms)
+
+
+def finish_ocp(
+    draft: OcpDraft, vehicle: VehicleModel, beta: float, solver: str, options: dict, bound_between: int
+) -> BuiltNlp:
+    """State bounds at `bound_between` points inside every node interval, then build.
+
+    Linear rows touching only the bounded states' node values, cheap to factorize. Controls need
+    none: they are interpolated linearly between nodes, so node bounds hold everywhere.
+    """
+    ps, syms = draft.transcription, draft.syms
+    dense = ps.inner_taus(ps.constraint_taus(bound_between))
+    lo_x, hi_x = vehicle.state_bounds()
+    bounded = [i for i in range(len(lo_x)) if np.isfinite(lo_x[i]) or np.isfinite(hi_x[i])]
+    if bounded and len(dense):
+        mat = ca.DM(interpolation_matrix(ps.tau, dense).T)
+        draft.builder.con("between_state_bounds", ca.mtimes(syms.states[bounded, :], mat))
+    return draft.builder.build(ps.objective(syms, beta), solver, options if solver == "ipopt" else {})
+
+
+def set_ocp_bounds(call: NlpCall, problem: PlanningProblem, t_final_bounds_s: tuple[float, float]) -> None:
+    """Bounds, start, terminal set and obstacle parameters of one solve."""
+    vehicle = problem.vehicle
+    nlp = call.nlp
+    n = nlp.var_blocks["X"].cols
+    lo_x, hi_x = vehicle.state_bounds()
+    lo_u, hi_u = vehicle.control_bounds()
+    lbx, ubx = _tile(lo_x, n), _tile(hi_x, n)
+    start = problem.start
+    lbx[:3, 0] = ubx[:3, 0] = start.pose.as_array()
+    if len(lo_x) > 3 and start.steer_rad is not None:
+        lbx[3, 0] = ubx[3, 0] = start.steer_rad
+    call.set_var_bounds("X", lbx, ubx)
+    lbu, ubu = _tile(lo_u, n), _tile(hi_u, n)
+    lbu[0, [0, -1]] = ubu[0, [0, -1]] = 0.0  # v(0) = v(t_f) = 0
+    call.set_var_bounds("U", lbu, ubu)
+    call.set_var_bounds("tf", *t_final_bounds_s)
+    call.set_con_bounds("dynamics", 0.0, 0.0)
+    goal = problem.goal
+    call.set_par("goal", goal.pose.as_array()[:, None])
+    call.set_con_bounds("goal_position", -np.inf, goal.position_tolerance_m**2)
+    call.set_con_bounds("goal_heading", -np.inf, 1.0 - math.cos(goal.heading_tolerance_rad))
+    for j, obs in enumerate(problem.obstacles):
+        if f"obs{j}" in nlp.par_blocks:
+            call.set_par(f"obs{j}", obs)
+    if "interp" in nlp.con_blocks:
+        call.set_con_bounds("interp", 0.0, 0.0)
+    if "Z" in nlp.var_blocks:
+        cols = nlp.var_blocks["Z"].cols
+        call.set_var_bounds("Z", _tile(lo_x, cols), _tile(hi_x, cols))
+    if "between_state_bounds" in nlp.con_blocks:
+        bounded = np.isfinite(lo_x) | np.isfinite(hi_x)
+        cols = nlp.con_blocks["between_state_bounds"].size // int(np.sum(bounded))
+        call.set_con_bounds("between_state_bounds", _tile(lo_x[bounded], cols), _tile(hi_x[bounded], cols))
+
+
+def seed_ocp(call: NlpCall, seed: Trajectory, taus: np.ndarray | None = None) -> None:
+    """Initial guess for the OCP variables (and the states Z at the non-node points of taus)."""
+    call.set_x0("X", seed.states)
+    call.set_x0("U", seed.controls)
+    call.set_x0("tf", seed.t_final_s)
+    if "Z" in call.nlp.var_blocks and taus is not None:
+        inner = Pseudospectral(seed.n_nodes).inner_taus(taus)
+        states, _ = seed.at(0.5 * seed.t_final_s * (inner + 1.0))
+        call.set_x0("Z", states)
+
+
+def trajectory_of(vehicle: VehicleModel, out: NlpOutcome) -> Trajectory:
+    return Trajectory(
+        vehicle.state_names, vehicle.control_names, out.value("X"), out.value("U"), float(out.value("tf")[0, 0])
+    )
+
+
+def _tile(values: np.ndarray, cols: int) -> np.ndarray:
+    return np.repeat(np.asarray(values, dtype=float)[:, None], cols, axis=1)

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from bomp_core.decompose import obstacle_pieces
 from bomp_core.geometry import PolygonError, convex_polygon
 from bomp_core.planner import endpoint_collision
 from bomp_core.problem import Goal, PlanningProblem, Pose, Start
@@ -48,7 +49,7 @@ def parse_scenario(data: Any, default_name: str = "scenario") -> PlanningProblem
     obstacles = []
     for i, poly in enumerate(raw_obstacles):
         try:
-            obstacles.append(convex_polygon(poly, f"obstacles[{i}]"))
+            obstacles.extend(obstacle_pieces(poly, f"obstacles[{i}]"))
         except PolygonError as exc:
             raise ScenarioError(str(exc)) from None
     margin = _number(data, "safety_margin", 0.05)

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+import shapely
 import yaml
 
 from bomp_core.scenario import ScenarioError, bundled_scenarios, load_scenario, parse_scenario, scenario_to_dict
@@ -64,7 +65,7 @@ def test_round_trip_through_dict():
         ({"obstacles": [[[0.4, 0.3], [0.6, 0.3], [0.6, 0.3], [0.4, 0.3]]]}, "obstacles[0]"),  # 2 distinct
         ({"obstacles": [[[0.4, 0.3], [float("nan"), 0.3], [0.6, 0.5]]]}, "obstacles[0]"),
         ({"obstacles": [[[0.4, 0.3], [float("inf"), 0.3], [0.6, 0.5]]]}, "obstacles[0]"),
-        ({"obstacles": [[[0, 0], [1, 0], [0.5, 0.1], [1, 1], [0, 1]]]}, "obstacles[0]"),  # not convex
+        ({"obstacles": [[[3, 0], [5, 2], [5, 0], [3, 2], [4, 1.2]]]}, "obstacles[0]"),  # self-intersecting
         ({"start__x": float("nan")}, "start.x"),
         ({"goal__theta": "north"}, "goal.theta"),
         ({"start__x": 0.5, "start__y": 0.4}, "start"),  # start footprint overlaps the obstacle
@@ -79,6 +80,20 @@ def test_round_trip_through_dict():
 def test_bad_input_names_the_field(changes, field):
     with pytest.raises(ScenarioError, match=field.replace("[", r"\[").replace("]", r"\]")):
         parse_scenario(_with(**changes))
+
+
+def test_non_convex_obstacle_is_decomposed():
+    u_wall = [[0.4, 0.3], [0.9, 0.3], [0.9, 0.8], [0.8, 0.8], [0.8, 0.4], [0.5, 0.4], [0.5, 0.8], [0.4, 0.8]]
+    problem = parse_scenario(_with(obstacles=[u_wall]))
+    assert len(problem.obstacles) == 3
+    total = sum(shapely.Polygon(o).area for o in problem.obstacles)
+    assert total == pytest.approx(0.5 * 0.1 + 2 * 0.4 * 0.1, rel=1e-9)
+
+
+def test_convex_obstacle_in_any_vertex_order():
+    shuffled = [[0.4, 0.3], [0.6, 0.5], [0.6, 0.3], [0.4, 0.5]]  # a square listed crosswise
+    problem = parse_scenario(_with(obstacles=[shuffled]))
+    assert len(problem.obstacles) == 1 and len(problem.obstacles[0]) == 4
 
 
 def test_unreadable_file(tmp_path):

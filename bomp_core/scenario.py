@@ -11,6 +11,7 @@ import yaml
 
 from bomp_core.decompose import obstacle_pieces
 from bomp_core.geometry import PolygonError, convex_polygon
+from bomp_core.gridmap import GridConversion, grid_to_polygons, load_map_yaml
 from bomp_core.planner import endpoint_collision
 from bomp_core.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.vehicles import BicycleModel, UnicycleModel, VehicleModel, preset
@@ -32,12 +33,12 @@ def load_scenario(path: str | Path) -> PlanningProblem:
     except (OSError, yaml.YAMLError) as exc:
         raise ScenarioError(f"{path}: cannot read scenario ({exc})") from None
     try:
-        return parse_scenario(data, default_name=path.stem)
+        return parse_scenario(data, default_name=path.stem, base_dir=path.parent)
     except ScenarioError as exc:
         raise ScenarioError(f"{path}: {exc}") from None
 
 
-def parse_scenario(data: Any, default_name: str = "scenario") -> PlanningProblem:
+def parse_scenario(data: Any, default_name: str = "scenario", base_dir: Path | None = None) -> PlanningProblem:
     if not isinstance(data, dict):
         raise ScenarioError("scenario must be a mapping")
     vehicle = _vehicle(data.get("vehicle"), data.get("limits"))
@@ -52,6 +53,8 @@ def parse_scenario(data: Any, default_name: str = "scenario") -> PlanningProblem
             obstacles.extend(obstacle_pieces(poly, f"obstacles[{i}]"))
         except PolygonError as exc:
             raise ScenarioError(str(exc)) from None
+    if data.get("map") is not None:
+        obstacles.extend(_map_obstacles(data, base_dir or Path.cwd()))
     margin = _number(data, "safety_margin", 0.05)
     beta = _number(data, "beta", 0.5)
     try:
@@ -65,6 +68,22 @@ def parse_scenario(data: Any, default_name: str = "scenario") -> PlanningProblem
         field = "start" if blocked.startswith("start") else "goal"
         raise ScenarioError(f"{field}: {blocked}")
     return problem
+
+
+def _map_obstacles(data: dict, base_dir: Path) -> list[np.ndarray]:
+    """Convex pieces of an occupancy map in the map_server format (path relative to the scenario)."""
+    path = base_dir / str(data["map"])
+    options = data.get("map_conversion") or {}
+    if not isinstance(options, dict):
+        raise ScenarioError("map_conversion: must be a mapping")
+    try:
+        conv = GridConversion(**options)
+    except TypeError as exc:
+        raise ScenarioError(f"map_conversion: {exc}") from None
+    try:
+        return grid_to_polygons(load_map_yaml(path), conv)
+    except (OSError, ValueError, yaml.YAMLError) as exc:
+        raise ScenarioError(f"map: cannot use {path} ({exc})") from None
 
 
 def _mapping(data: dict, key: str) -> dict:

@@ -36,6 +36,10 @@ def declare_ocp(vehicle: VehicleModel, n_nodes: int) -> OcpDraft:
     b = NlpBuilder()
     ps = Pseudospectral(n_nodes)
     syms = ps.declare(b, vehicle)
+    if vehicle.kind == "unicycle" and math.isfinite(vehicle.wheel_speed_max_radps):
+        v, w = syms.controls[0, :], syms.controls[1, :]
+        half = 0.5 * vehicle.wheel_separation_m
+        b.con("wheel_speeds", ca.vertcat(v + half * w, v - half * w))  # linear: rim speeds of both wheels
     goal = b.par("goal", 3)
     xf = syms.states[:, -1]
     b.con("goal_position", (xf[0] - goal[0]) ** 2 + (xf[1] - goal[1]) ** 2)
@@ -78,6 +82,9 @@ def set_ocp_bounds(call: NlpCall, problem: PlanningProblem, t_final_bounds_s: tu
     lbu[0, [0, -1]] = ubu[0, [0, -1]] = 0.0  # v(0) = v(t_f) = 0
     call.set_var_bounds("U", lbu, ubu)
     call.set_var_bounds("tf", *t_final_bounds_s)
+    if "wheel_speeds" in nlp.con_blocks:
+        rim = vehicle.wheel_rim_speed_max_mps
+        call.set_con_bounds("wheel_speeds", -rim, rim)
     call.set_con_bounds("dynamics", 0.0, 0.0)
     goal = problem.goal
     call.set_par("goal", goal.pose.as_array()[:, None])

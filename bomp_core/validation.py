@@ -143,6 +143,9 @@ def _bound_violation(vehicle, states: np.ndarray, controls: np.ndarray, rel_tol:
     lo_u, hi_u = vehicle.control_bounds()
     lo_x, hi_x = vehicle.state_bounds()
     worst = 0.0
+    if vehicle.kind == "unicycle" and np.isfinite(vehicle.wheel_speed_max_radps):
+        rim = np.abs(controls[0]) + 0.5 * vehicle.wheel_separation_m * np.abs(controls[1])
+        worst = max(worst, float(np.max(rim)) - vehicle.wheel_rim_speed_max_mps * (1.0 + rel_tol))
     for vals, lo, hi in ((controls, lo_u, hi_u), (states, lo_x, hi_x)):
         finite = np.isfinite(lo) & np.isfinite(hi)
         lo = np.where(finite, lo - rel_tol * np.abs(np.where(finite, lo, 0.0)), lo)

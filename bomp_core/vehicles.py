@@ -8,6 +8,7 @@ validation and the simulator.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -84,6 +85,9 @@ class UnicycleModel:
     omega_max_radps: float
     wheel_radius_m: float = 0.033
     wheel_separation_m: float = 0.160
+    # Per-wheel speed limit: |v| + |ω| L/2 ≤ r · wheel_speed_max_radps couples the two limits
+    # (a TurtleBot3 cannot drive at full v and full ω at once). inf: no coupling.
+    wheel_speed_max_radps: float = math.inf
     name: str = "unicycle"
 
     kind: Literal["unicycle"] = "unicycle"
@@ -96,6 +100,12 @@ class UnicycleModel:
             value = getattr(self, field)
             if not np.isfinite(value) or value <= 0:
                 raise ValueError(f"{field} must be a positive finite number, got {value}")
+        if not self.wheel_speed_max_radps > 0:
+            raise ValueError(f"wheel_speed_max_radps must be positive, got {self.wheel_speed_max_radps}")
+
+    @property
+    def wheel_rim_speed_max_mps(self) -> float:
+        return self.wheel_radius_m * self.wheel_speed_max_radps
 
     def rhs(self, state: Any, control: Any, lib: Any) -> list[Any]:
         _, _, theta = state
@@ -143,13 +153,16 @@ PAPER_CAR = BicycleModel(
 
 # ROBOTIS URDFs: burger body box 0.140 m centred 0.032 m behind the wheel axle, wheels 18 mm wide at
 # y = ±0.080; waffle_pi body box 0.266 m centred 0.064 m behind the axle, wheels at y = ±0.1435.
-# The polygons are the union's bounding rectangle, rounded outward to the next 5 mm.
+# The polygons are the union's bounding rectangle, rounded outward to the next 5 mm. The OpenCR
+# firmware clamps each wheel at 337 Dynamixel velocity units × 0.229 rpm = 8.08 rad/s.
+TB3_WHEEL_SPEED_MAX_RADPS = 337 * 0.229 * 2 * math.pi / 60
 BURGER = UnicycleModel(
     footprint=_rectangle(-0.105, 0.040, 0.090),
     v_max_mps=0.22,
     omega_max_radps=2.84,
     wheel_radius_m=0.033,
     wheel_separation_m=0.160,
+    wheel_speed_max_radps=TB3_WHEEL_SPEED_MAX_RADPS,
     name="burger",
 )
 
@@ -159,6 +172,7 @@ WAFFLE_PI = UnicycleModel(
     omega_max_radps=1.82,
     wheel_radius_m=0.033,
     wheel_separation_m=0.287,
+    wheel_speed_max_radps=TB3_WHEEL_SPEED_MAX_RADPS,
     name="waffle_pi",
 )
 

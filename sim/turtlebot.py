@@ -218,7 +218,7 @@ class TurtleBotSim:
         events: list[ContactEvent] = []
         for _ in range(steps):
             v, omega = (0.0, 0.0) if self.stopped_by_timeout else self._cmd
-            limit = self.geometry.hardware.max_wheel_speed_radps
+            limit = self.model.wheel_speed_max_radps  # the limit the planner plans with
             self._apply_wheels(*self._ramped(wheel_speeds(v, omega, self.model, limit)))
             self._client.stepSimulation()
             self._steps += 1

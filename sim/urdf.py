@@ -34,8 +34,6 @@ class Hardware:
     body_height_m: float
     caster_offsets_y_m: tuple[float, ...]
     max_wheel_torque_nm: float
-    # OpenCR firmware clamps wheel speed at 337 Dynamixel units (x 0.229 rpm) = 8.08 rad/s.
-    max_wheel_speed_radps: float = 337 * 0.229 * 2 * math.pi / 60
     wheel_mass_kg: float = 0.0285
     wheel_width_m: float = 0.018
     caster_mass_kg: float = 0.005

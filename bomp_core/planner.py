@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -21,15 +21,17 @@ import shapely
 
 from bomp_core.collision import ActiveConstraint, Apmj, MakktJ2
 from bomp_core.collocation import lgl_nodes, lgl_weights
-from bomp_core.geometry import wrap_angle
+from bomp_core.geometry import footprints_at, wrap_angle
 from bomp_core.j2 import mj_eval, mj_kkt_point, to_vehicle_frame
 from bomp_core.nlp import BuiltNlp, NlpCall, NlpOutcome
 from bomp_core.ocp import declare_ocp, finish_ocp, seed_ocp, set_ocp_bounds, trajectory_of
 from bomp_core.problem import PlanningProblem
 from bomp_core.trajectory import Trajectory
 from bomp_core.transcription import Pseudospectral
+from bomp_core.search import SearchConfig
 from bomp_core.validation import ValidationReport, validate
-from bomp_core.vehicles import footprint_array, footprint_center
+from bomp_core.warmstart import search_guess
+from bomp_core.vehicles import footprint_array, footprint_center, footprint_radius
 
 DEFAULT_IPOPT: tuple[tuple[str, Any], ...] = (
     ("ipopt.print_level", 0),
@@ -53,14 +55,20 @@ class PlannerConfig:
     # Candidate APMJ points inside each stage-2 node interval; one entry per refinement round.
     stage2_between: tuple[int, ...] = (1, 3, 7)
     stage2_slots: int = 2  # APMJ constraints per point (the nearest obstacles)
+    refine_from_last: bool = True  # refinement rounds start from the last stage-2 result
     stage2_aux_states: bool = True
     bound_between: int = 4  # points per node interval where state bounds are imposed too
     end_ramp: float = 0.15  # fraction of t_f over which the margin may ramp up near tight ends
+    # Obstacles farther than this many footprint radii from the guessed path stay out of the NLP
+    # until a result touches them.
+    obstacle_horizon: float = 3.0
     t_final_bounds_s: tuple[float, float] = (0.1, 600.0)
     t_final_guess_s: float | None = None
-    # "line": start to goal along a straight line at a moderate speed (default); "constant": the
-    # paper's τ₀, the start state held for the whole horizon.
-    initial_guess: str = "line"
+    # "search": a Hybrid A* path, timed (bomp_core.warmstart), falling back to "line" when the
+    # search finds nothing; "line": start to goal along a straight line; "constant": the paper's
+    # τ₀, the start state held for the whole horizon.
+    initial_guess: str = "search"
+    search: SearchConfig = SearchConfig()
     solver: str = "ipopt"
     solver_options: tuple[tuple[str, Any], ...] = DEFAULT_IPOPT
     # Stage 1 only seeds stage 2 and picks its active points, so it need not be solved tightly.
@@ -149,10 +157,10 @@ class BompPlanner:
             return PlanResult("failed", f"infeasible: {blocked}", problem)
         dx, dy = -problem.start.pose.x, -problem.start.pose.y
         local = problem.translated(dx, dy)
-        center_b = footprint_center(problem.vehicle)
-        ctx = _Context(local, footprint_array(problem.vehicle) - center_b, center_b)
-        guess = initial_guess.translated(dx, dy) if initial_guess else self._default_guess(local)
-        local_traj, local_stage1, status, reason, report = self._solve(ctx, guess)
+        stages: list[StageStats] = []
+        guess = initial_guess.translated(dx, dy) if initial_guess else self._default_guess(local, stages)
+        outcome = self._solve_relevant(local, guess, stages)
+        local_traj, local_stage1, status, reason, report = outcome
         # Validation is translation-invariant, so the local-frame report stands for the caller's frame.
         traj = local_traj.translated(-dx, -dy) if local_traj is not None else None
         stage1 = local_stage1.translated(-dx, -dy) if local_stage1 is not None else None
@@ -160,8 +168,42 @@ class BompPlanner:
             status, reason = "failed", "validation failed"
         return PlanResult(
             status, reason, problem, traj if status == "success" else None, stage1,
-            tuple(ctx.stages), time.perf_counter() - t0, report, unvalidated=None if status == "success" else traj,
+            tuple(stages), time.perf_counter() - t0, report, unvalidated=None if status == "success" else traj,
         )
+
+    def _solve_relevant(self, local: PlanningProblem, guess: Trajectory, stages: list[StageStats]):
+        """Plan against the obstacles near the guess only (the paper's step-9 idea applied to
+        whole obstacles); obstacles the result then touches are added and the plan is repeated."""
+        center_b = footprint_center(local.vehicle)
+        footprint_c = footprint_array(local.vehicle) - center_b
+        included = self._relevant_obstacles(local, guess)
+        while True:
+            # Sorted by vertex count so that equal structures share one cached NLP.
+            order = sorted(included, key=lambda i: (len(local.obstacles[i]), i))
+            sub = replace(local, obstacles=tuple(local.obstacles[i] for i in order))
+            ctx = _Context(sub, footprint_c, center_b, stages)
+            traj, stage1, status, reason, report = self._solve(ctx, guess)
+            if traj is None:
+                return traj, stage1, status, reason, report
+            if order == list(range(len(local.obstacles))):
+                return traj, stage1, status, reason, report  # numbering already the caller's
+            full = validate(local, traj)
+            missing = {c.obstacle for c in full.collisions} - included
+            if not missing:
+                reason = reason if full.ok else "validation failed: " + "; ".join(full.reasons)
+                return traj, stage1, status if full.ok else "failed", reason, full
+            included |= missing
+
+    def _relevant_obstacles(self, problem: PlanningProblem, guess: Trajectory) -> set[int]:
+        """Obstacles within `obstacle_horizon` footprint radii of the guessed footprints."""
+        if not problem.obstacles:
+            return set()
+        radius = footprint_radius(problem.vehicle)
+        states, _ = guess.at(np.linspace(0.0, guess.t_final_s, 60))
+        swept = shapely.union_all(shapely.polygons(footprints_at(footprint_array(problem.vehicle), states[:3].T)))
+        obstacles = np.array([shapely.Polygon(o) for o in problem.obstacles])
+        near = shapely.distance(obstacles, swept) <= self.config.obstacle_horizon * radius
+        return set(np.flatnonzero(near).tolist())
 
     # ------------------------------------------------------------------ algorithm
     def _solve(
@@ -187,6 +229,8 @@ class BompPlanner:
             if report.ok:
                 return traj, stage1, "success", "validated", report
             reason = "validation failed: " + "; ".join(report.reasons)
+            if cfg.refine_from_last:
+                seed = traj  # nearer the optimum than stage 1, and contact only in places
         return best, stage1, "failed", reason, best_report
 
     def _stage1(self, ctx: _Context, guess: Trajectory) -> tuple[Trajectory | None, NlpOutcome | None]:
@@ -342,10 +386,26 @@ class BompPlanner:
             call.set_x0(f"mk_lam{j}", lam)
             call.set_x0(f"mk_v{j}", v)
 
-    def _default_guess(self, problem: PlanningProblem) -> Trajectory:
-        """τ₀ of Algorithm 1. "constant" is the paper's: the start state held, zero controls. "line"
-        runs the body origin along the straight segment to the goal (heading turning the short way)
-        at half the speed limit, a guess that already points the solver at the goal."""
+    def _default_guess(self, problem: PlanningProblem, stages: list[StageStats] | None = None) -> Trajectory:
+        """τ₀ of Algorithm 1. "search" is a collision-free Hybrid A* path in the right homotopy;
+        "constant" is the paper's: the start state held, zero controls; "line" runs the body origin
+        along the straight segment to the goal (heading turning the short way) at half the speed
+        limit."""
+        kind = self.config.initial_guess
+        if kind == "search":
+            t = time.perf_counter()
+            found = search_guess(problem, self.config.stage1_nodes, self.config.search)
+            if stages is not None:
+                status = "found" if found else "no path (straight-line guess instead)"
+                its = found[1].expansions if found else 0
+                stages.append(StageStats("search", None, self.config.stage1_nodes, its, status,
+                                         time.perf_counter() - t, 0.0, 0, 0))
+            if found is not None:
+                return found[0]
+            kind = "line"
+        return self._simple_guess(problem, kind)
+
+    def _simple_guess(self, problem: PlanningProblem, kind: str) -> Trajectory:
         vehicle = problem.vehicle
         n = self.config.stage1_nodes
         start = problem.start.pose.as_array()
@@ -357,13 +417,13 @@ class BompPlanner:
         x[:3] = start[:, None]
         if len(x) > 3 and problem.start.steer_rad is not None:
             x[3] = problem.start.steer_rad
-        if self.config.initial_guess == "line":
+        if kind == "line":
             s = 0.5 * (lgl_nodes(n) + 1.0)
             x[:2] = start[:2, None] + s[None, :] * (goal[:2] - start[:2])[:, None]
             x[2] = start[2] + s * float(wrap_angle(goal[2] - start[2]))
             u[0, 1:-1] = dist / tf
-        elif self.config.initial_guess != "constant":
-            raise ValueError(f"initial_guess must be 'line' or 'constant', got {self.config.initial_guess!r}")
+        elif kind != "constant":
+            raise ValueError(f"initial_guess must be 'search', 'line' or 'constant', got {kind!r}")
         return Trajectory(vehicle.state_names, vehicle.control_names, x, u, tf)
 
     @staticmethod

@@ -41,7 +41,8 @@ def test_case_is_planned_and_validated(planner, case):
     assert abs(wrap_angle(final[2] - goal.pose.theta)) <= goal.heading_tolerance_rad + 1e-6
     assert np.allclose(traj.states[:3, 0], problem.start.pose.as_array(), atol=1e-6)
     assert traj.controls[0, 0] == pytest.approx(0.0, abs=1e-9) and traj.controls[0, -1] == pytest.approx(0.0, abs=1e-9)
-    assert [s.name for s in result.stages][0] == "stage1" and result.stages[0].nodes == 15
+    names = [s.name for s in result.stages]
+    assert names[0] == "search" and names[1] == "stage1" and result.stages[1].nodes == 15
     assert any(s.name == "stage2" and s.nodes == 30 for s in result.stages)
 
 

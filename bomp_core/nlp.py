@@ -7,11 +7,45 @@ are done once.
 
 from __future__ import annotations
 
+import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
 import numpy as np
+
+
+class _Deadline(ca.Callback):
+    """IPOPT iteration callback that asks the solver to stop once a wall-clock deadline passes.
+
+    A built solver keeps its options for life, so a per-call time budget cannot be an IPOPT
+    option; the callback reads the deadline set for the current call instead.
+    """
+
+    def __init__(self, nx: int, ng: int, np_: int) -> None:
+        ca.Callback.__init__(self)
+        self._sizes = {"f": 1, "x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "p": np_, "lam_p": np_}
+        self.at_s = math.inf
+        self.construct("deadline", {})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "stop"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(self._sizes[ca.nlpsol_out(i)], 1)
+
+    def eval(self, arg: list) -> list:
+        return [1 if time.perf_counter() > self.at_s else 0]
 
 
 @dataclass(frozen=True)
@@ -66,8 +100,12 @@ class NlpBuilder:
             "f": objective,
             "g": ca.vertcat(*self._g) if self._g else ca.SX(0, 1),
         }
+        deadline = _Deadline(self._nx, self._ng, self._np)
+        if solver == "ipopt":
+            options = dict(options, iteration_callback=deadline)
         return BuiltNlp(
             solver=ca.nlpsol("bomp", solver, nlp, options),
+            deadline=deadline,
             var_blocks=dict(self.var_blocks),
             par_blocks=dict(self.par_blocks),
             con_blocks=dict(self.con_blocks),
@@ -80,6 +118,7 @@ class NlpBuilder:
 @dataclass
 class BuiltNlp:
     solver: ca.Function
+    deadline: _Deadline
     var_blocks: dict[str, Block]
     par_blocks: dict[str, Block]
     con_blocks: dict[str, Block]
@@ -135,8 +174,10 @@ class NlpCall:
             arr = np.broadcast_to(arr, (block.rows, block.cols))
         target[block.slice()] = arr.reshape(-1, order="F")
 
-    def run(self) -> NlpOutcome:
+    def run(self, deadline_s: float = math.inf) -> NlpOutcome:
+        """Solve; IPOPT stops with User_Requested_Stop once time.perf_counter() passes deadline_s."""
         fn = self.nlp.solver
+        self.nlp.deadline.at_s = deadline_s
         sol = fn(x0=self.x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg, p=self.p)
         stats = fn.stats()
         return NlpOutcome(

@@ -93,7 +93,7 @@ class StageStats:
 
 @dataclass(frozen=True)
 class PlanResult:
-    status: str  # "success" or "failed"
+    status: str  # "success", "partial" (validated, not the final stage) or "failed"
     reason: str
     problem: PlanningProblem
     trajectory: Trajectory | None = None
@@ -140,6 +140,11 @@ class _Context:
     footprint_c: np.ndarray
     center_b: np.ndarray
     stages: list[StageStats] = field(default_factory=list)
+    deadline_s: float = math.inf  # time.perf_counter() value at which to give up
+    fallback: Trajectory | None = None  # a stage-1 result that passed the full validation
+
+    def out_of_time(self) -> bool:
+        return time.perf_counter() > self.deadline_s
 
 
 class BompPlanner:
@@ -150,8 +155,13 @@ class BompPlanner:
         self._cache: dict[tuple, BuiltNlp] = {}
 
     # ------------------------------------------------------------------ public
-    def plan(self, problem: PlanningProblem, initial_guess: Trajectory | None = None) -> PlanResult:
+    def plan(
+        self, problem: PlanningProblem, initial_guess: Trajectory | None = None, time_limit_s: float | None = None
+    ) -> PlanResult:
+        """Plan; status "success" (validated optimum), "partial" (the budget ran out or stage 2
+        failed, and `trajectory` is an earlier result that did validate) or "failed"."""
         t0 = time.perf_counter()
+        deadline = t0 + time_limit_s if time_limit_s is not None else math.inf
         blocked = endpoint_collision(problem)
         if blocked:
             return PlanResult("failed", f"infeasible: {blocked}", problem)
@@ -159,19 +169,20 @@ class BompPlanner:
         local = problem.translated(dx, dy)
         stages: list[StageStats] = []
         guess = initial_guess.translated(dx, dy) if initial_guess else self._default_guess(local, stages)
-        outcome = self._solve_relevant(local, guess, stages)
+        outcome = self._solve_relevant(local, guess, stages, deadline)
         local_traj, local_stage1, status, reason, report = outcome
         # Validation is translation-invariant, so the local-frame report stands for the caller's frame.
         traj = local_traj.translated(-dx, -dy) if local_traj is not None else None
         stage1 = local_stage1.translated(-dx, -dy) if local_stage1 is not None else None
-        if status == "success" and (report is None or not report.ok):
+        if status in ("success", "partial") and (report is None or not report.ok):
             status, reason = "failed", "validation failed"
+        validated = status in ("success", "partial")
         return PlanResult(
-            status, reason, problem, traj if status == "success" else None, stage1,
-            tuple(stages), time.perf_counter() - t0, report, unvalidated=None if status == "success" else traj,
+            status, reason, problem, traj if validated else None, stage1,
+            tuple(stages), time.perf_counter() - t0, report, unvalidated=None if validated else traj,
         )
 
-    def _solve_relevant(self, local: PlanningProblem, guess: Trajectory, stages: list[StageStats]):
+    def _solve_relevant(self, local: PlanningProblem, guess: Trajectory, stages: list[StageStats], deadline_s: float):
         """Plan against the obstacles near the guess only (the paper's step-9 idea applied to
         whole obstacles); obstacles the result then touches are added and the plan is repeated."""
         center_b = footprint_center(local.vehicle)
@@ -181,9 +192,9 @@ class BompPlanner:
             # Sorted by vertex count so that equal structures share one cached NLP.
             order = sorted(included, key=lambda i: (len(local.obstacles[i]), i))
             sub = replace(local, obstacles=tuple(local.obstacles[i] for i in order))
-            ctx = _Context(sub, footprint_c, center_b, stages)
+            ctx = _Context(sub, footprint_c, center_b, stages, deadline_s)
             traj, stage1, status, reason, report = self._solve(ctx, guess)
-            if traj is None:
+            if traj is None or ctx.out_of_time():
                 return traj, stage1, status, reason, report
             if order == list(range(len(local.obstacles))):
                 return traj, stage1, status, reason, report  # numbering already the caller's
@@ -212,7 +223,8 @@ class BompPlanner:
         """(trajectory, stage-1 trajectory, status, reason, validation report), in the local frame."""
         stage1, out1 = self._stage1(ctx, guess)
         if stage1 is None:
-            return None, None, "failed", f"stage 1 solver failed ({out1.status if out1 else 'not run'})", None
+            why = "time limit reached" if ctx.out_of_time() else f"stage 1 solver failed ({out1.status if out1 else 'not run'})"
+            return None, None, "failed", why, None
         cfg = self.config
         seed = stage1.resampled(cfg.stage2_nodes)
         best: Trajectory | None = None
@@ -220,9 +232,12 @@ class BompPlanner:
         reason = "stage 2 not run"
         # Mesh refinement: where validation finds contact, solve again with denser constraint points.
         for attempt, between in enumerate(cfg.stage2_between):
+            if ctx.out_of_time():
+                reason = "time limit reached"
+                break
             traj, out = self._stage2(ctx, seed, between, attempt)
             if traj is None:
-                reason = f"stage 2 solver failed ({out.status})"
+                reason = "time limit reached" if ctx.out_of_time() else f"stage 2 solver failed ({out.status})"
                 continue
             report = validate(ctx.problem, traj)
             best, best_report = traj, report
@@ -231,6 +246,9 @@ class BompPlanner:
             reason = "validation failed: " + "; ".join(report.reasons)
             if cfg.refine_from_last:
                 seed = traj  # nearer the optimum than stage 1, and contact only in places
+        if ctx.fallback is not None:
+            return ctx.fallback, stage1, "partial", f"{reason}; returning the validated stage-1 trajectory", validate(
+                ctx.problem, ctx.fallback)
         return best, stage1, "failed", reason, best_report
 
     def _stage1(self, ctx: _Context, guess: Trajectory) -> tuple[Trajectory | None, NlpOutcome | None]:
@@ -251,7 +269,7 @@ class BompPlanner:
             else:
                 call.x0[:] = prev.x
             t = time.perf_counter()
-            out = call.run()
+            out = call.run(ctx.deadline_s)
             ctx.stages.append(self._stats("stage1", eps, cfg.stage1_nodes, out, time.perf_counter() - t, build_s))
             build_s = 0.0
             if not out.success and out.status not in ("Solved_To_Acceptable_Level",):
@@ -260,7 +278,10 @@ class BompPlanner:
                 return None, out
             prev = out
             traj = trajectory_of(problem.vehicle, out)
-            if _collision_free(problem, traj):
+            report = validate(problem, traj, clearance=False)
+            if report.ok:
+                ctx.fallback = traj
+            if not report.collisions or ctx.out_of_time():
                 break
         return traj, out
 
@@ -280,7 +301,7 @@ class BompPlanner:
         )
         seed_ocp(call, seed, taus)
         t = time.perf_counter()
-        out = call.run()
+        out = call.run(ctx.deadline_s)
         name = "stage2" if attempt == 0 else f"stage2-refine{attempt}"
         ctx.stages.append(self._stats(name, None, cfg.stage2_nodes, out, time.perf_counter() - t, build_s))
         if not out.success and out.status != "Solved_To_Acceptable_Level":
@@ -429,10 +450,6 @@ class BompPlanner:
     @staticmethod
     def _stats(name: str, eps: float | None, nodes: int, out: NlpOutcome, solve_s: float, build_s: float) -> StageStats:
         return StageStats(name, eps, nodes, out.iterations, out.status, solve_s, build_s, out.nlp.nx, out.nlp.ng)
-
-
-def _collision_free(problem: PlanningProblem, traj: Trajectory) -> bool:
-    return not validate(problem, traj, clearance=False).collisions
 
 
 def _active_weights(a_pts: np.ndarray, b_pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -21,6 +21,7 @@ def result_to_dict(result: PlanResult, sample_dt_s: float = SAMPLE_DT_S) -> dict
         "v_star": result.v_star if traj else None,
         "beta": result.problem.beta,
         "t_final_s": traj.t_final_s if traj else None,
+        # Only validated trajectories ("success", or "partial": an earlier stage that validated).
         "samples": traj.as_table(traj.uniform_times(sample_dt_s)) if traj else None,
         "nodes": traj.nodes_table() if traj else None,
         "stats": {

@@ -103,3 +103,36 @@ def test_cli_rejects_bad_scenario(tmp_path, capsys):
     bad.write_text("vehicle: {model: tank}\nstart: {x: 0, y: 0, theta: 0}\ngoal: {x: 1, y: 0, theta: 0}\n")
     assert bomp_main(["plan", str(bad)]) == 2
     assert "vehicle.model" in capsys.readouterr().err
+
+
+def test_time_limit_gives_up_quickly_without_an_unvalidated_trajectory(planner):
+    import time
+
+    problem = load_scenario(bundled_scenarios("S3C1")[0])
+    planner.plan(problem)  # build the NLPs first, so the budget measures solving only
+    t0 = time.perf_counter()
+    result = planner.plan(problem, time_limit_s=0.05)
+    assert time.perf_counter() - t0 < 1.0
+    assert result.status in ("failed", "partial")
+    assert "time limit" in result.reason
+    if result.status == "partial":
+        assert validate(problem, result.trajectory).ok
+
+
+def test_validated_stage1_is_returned_as_partial_when_stage2_cannot_run():
+    from bomp_core.planner import PlannerConfig
+
+    problem = load_scenario(bundled_scenarios("S2C3")[0])
+    result = BompPlanner(PlannerConfig(stage2_between=())).plan(problem)
+    assert result.status == "partial" and not result.ok
+    assert result.trajectory is not None and result.trajectory.n_nodes == 15
+    assert validate(problem, result.trajectory).ok
+
+
+def test_cli_time_limit_exit_code(tmp_path, capsys):
+    out = tmp_path / "traj.json"
+    code = bomp_main(["plan", str(bundled_scenarios("S3C1")[0]), "-o", str(out), "--time-limit", "0.01"])
+    assert code in (1, 3)
+    doc = json.loads(out.read_text())
+    assert doc["status"] in ("failed", "partial") and "time limit" in doc["reason"]
+    assert (doc["samples"] is None) == (doc["status"] == "failed")

@@ -19,7 +19,7 @@ def _plan(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         print(f"bomp plan: invalid scenario: {exc}", file=sys.stderr)
         return 2
-    result = BompPlanner().plan(problem)
+    result = BompPlanner().plan(problem, time_limit_s=args.time_limit)
     doc = result_to_dict(result)
     if args.output:
         Path(args.output).write_text(json.dumps(doc, indent=1))
@@ -43,8 +43,8 @@ def _plan(args: argparse.Namespace) -> int:
             f"v* = {result.v_star:.2f}, solved in {result.total_s:.2f} s"
         )
         return 0
-    print(f"bomp plan: {problem.name}: failed: {result.reason}", file=sys.stderr)
-    return 1
+    print(f"bomp plan: {problem.name}: {result.status}: {result.reason}", file=sys.stderr)
+    return 3 if result.status == "partial" else 1
 
 
 def _plot(args: argparse.Namespace) -> int:
@@ -83,16 +83,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("scenario")
     p.add_argument("-o", "--output", help="write TRAJ.json here")
     p.add_argument("-v", "--verbose", action="store_true", help="print the stage timings")
+    p.add_argument("--time-limit", type=float, metavar="S", help="wall-clock budget in seconds")
     p.set_defaults(func=_plan)
     q = sub.add_parser("plot", help="draw a TRAJ.json over its scenario")
     q.add_argument("trajectory")
     q.add_argument("--scenario", required=True)
     q.add_argument("-o", "--output", required=True)
     q.set_defaults(func=_plot)
-    b = sub.add_parser("bench", help="the paper's 12 cases with the paper's numbers beside ours")
+    b = sub.add_parser("bench", help="BOMP and its peers on the paper's 12 cases, the paper's numbers beside")
     b.add_argument("--cases", nargs="+", default=["paper"], help="paper, tb3, all, or scenario paths")
-    b.add_argument("--repeat", type=int, default=1, help="median of N runs per case")
+    b.add_argument("--methods", default="bomp,mjac,ac,obca,circles",
+                   help="comma-separated: bomp, mjac, ac, obca (= obca15,obca30), obca15, obca30, circles")
+    b.add_argument("--repeat", type=int, default=1, help="median of N runs per case and method")
     b.add_argument("--csv", help="also write the rows as CSV")
+    b.add_argument("--plot", help="write the total-time bar chart (PNG) here")
+    b.add_argument("--scaling", action="store_true", help="corridor scenes with 1..64 obstacles instead of cases")
+    b.add_argument("--scaling-max", type=int, help="largest obstacle count for every method in --scaling")
+    b.add_argument("--max-solve-s", type=float, default=None,
+                   help="IPOPT wall-time cap per NLP, for every method (default: none; --scaling: 120)")
     b.set_defaults(func=_bench)
     d = sub.add_parser("demo", help="plan the TurtleBot3 scene and a parking case, write figures")
     d.add_argument("--out", default="out")

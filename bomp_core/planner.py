@@ -124,13 +124,22 @@ def objective_value(traj: Trajectory, beta: float) -> float:
     return beta * traj.t_final_s + (1.0 - beta) * integral
 
 
-def endpoint_collision(problem: PlanningProblem) -> str | None:
-    """A reason string when the start or goal footprint overlaps an obstacle, else None."""
+@dataclass(frozen=True)
+class EndpointCollision:
+    end: str  # "start" or "goal"
+    obstacle: int  # index into problem.obstacles
+
+    def __str__(self) -> str:
+        return f"{self.end} footprint overlaps obstacle {self.obstacle}"
+
+
+def endpoint_collision(problem: PlanningProblem) -> EndpointCollision | None:
+    """Which end (start or goal) footprint overlaps which obstacle, or None when both are free."""
     for label, pose in (("start", problem.start.pose), ("goal", problem.goal.pose)):
         foot = shapely.Polygon(problem.footprint_at(pose))
         for j, obs in enumerate(problem.obstacles):
             if foot.intersects(shapely.Polygon(obs)):
-                return f"{label} footprint overlaps obstacle {j}"
+                return EndpointCollision(label, j)
     return None
 
 
@@ -352,12 +361,13 @@ class BompPlanner:
     # ------------------------------------------------------------------ NLP assembly
     def _stage1_nlp(self, ctx: _Context) -> tuple[BuiltNlp, float]:
         cfg = self.config
-        key = ("stage1", ctx.problem.vehicle, cfg.stage1_nodes, cfg.stage1_between, tuple(len(o) for o in ctx.problem.obstacles))
+        shape = tuple(len(o) for o in ctx.problem.obstacles)
+        key = ("stage1", ctx.problem.vehicle, ctx.problem.beta, cfg.stage1_nodes, cfg.stage1_between, shape)
         return self._cached(key, lambda: self._build_stage1(ctx))
 
     def _stage2_nlp(self, ctx: _Context, between: int) -> tuple[BuiltNlp, float]:
         cfg = self.config
-        key = ("stage2", ctx.problem.vehicle, cfg.stage2_nodes, between, cfg.stage2_slots)
+        key = ("stage2", ctx.problem.vehicle, ctx.problem.beta, cfg.stage2_nodes, between, cfg.stage2_slots)
         return self._cached(key, lambda: self._build_stage2(ctx, between))
 
     def _cached(self, key: tuple, build) -> tuple[BuiltNlp, float]:

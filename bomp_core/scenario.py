@@ -65,8 +65,7 @@ def parse_scenario(data: Any, default_name: str = "scenario", base_dir: Path | N
         raise ScenarioError(str(exc)) from None
     blocked = endpoint_collision(problem)
     if blocked:
-        field = "start" if blocked.startswith("start") else "goal"
-        raise ScenarioError(f"{field}: {blocked}")
+        raise ScenarioError(f"{blocked.end}: {blocked}")
     return problem
 
 
@@ -93,7 +92,7 @@ def _mapping(data: dict, key: str) -> dict:
     return value
 
 
-def _number(data: dict, key: str, default: float | None = None, where: str = "") -> float:
+def _number(data: dict, key: str, default: float | None = None, where: str = "", finite: bool = True) -> float:
     label = f"{where}.{key}" if where else key
     if key not in data or data[key] is None:
         if default is None:
@@ -102,7 +101,7 @@ def _number(data: dict, key: str, default: float | None = None, where: str = "")
     value = data[key]
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ScenarioError(f"{label}: must be a number, got {value!r}")
-    if not math.isfinite(value):
+    if math.isnan(value) or (finite and not math.isfinite(value)):
         raise ScenarioError(f"{label}: must be finite, got {value}")
     return float(value)
 
@@ -158,7 +157,8 @@ def _vehicle(spec: Any, limits: Any) -> VehicleModel:
         if model == "bicycle":
             wheelbase = _number(spec, "wheelbase_m", where="vehicle")
             return BicycleModel(wheelbase_m=wheelbase, footprint=footprint, name=name, **overrides)
-        extra = {k: _number(spec, k, where="vehicle") for k in ("wheel_radius_m", "wheel_separation_m") if k in spec}
+        wheel_keys = ("wheel_radius_m", "wheel_separation_m", "wheel_speed_max_radps")
+        extra = {k: _number(spec, k, where="vehicle", finite=False) for k in wheel_keys if k in spec}
         return UnicycleModel(footprint=footprint, name=name, **overrides, **extra)
     except ValueError as exc:
         if isinstance(exc, ScenarioError):
@@ -174,7 +174,8 @@ def scenario_to_dict(problem: PlanningProblem) -> dict[str, Any]:
         vehicle["wheelbase_m"] = v.wheelbase_m
         limits = {k: getattr(v, k) for k in _BICYCLE_LIMITS}
     else:
-        vehicle.update(wheel_radius_m=v.wheel_radius_m, wheel_separation_m=v.wheel_separation_m)
+        vehicle.update(wheel_radius_m=v.wheel_radius_m, wheel_separation_m=v.wheel_separation_m,
+                       wheel_speed_max_radps=v.wheel_speed_max_radps)
         limits = {k: getattr(v, k) for k in _UNICYCLE_LIMITS}
     s, g = problem.start.pose, problem.goal
     start = {"x": s.x, "y": s.y, "theta": s.theta}

@@ -1,19 +1,27 @@
-"""`bomp bench`: the paper's parking table, measured here beside the paper's own numbers.
+"""`bomp bench`: the paper's comparison table, measured here for BOMP and its peers side by side,
+with the paper's own numbers beside; `bomp bench --scaling` for growth with the obstacle count.
 
-Times are wall-clock seconds of the solves in one process. NLP construction (once per problem
-structure, then cached) is reported apart as "build"; "T" is total planning time without it,
-which is what a long-running planner pays per plan.
+Every method runs on every case in one process, on the same OCP, guess and IPOPT settings, and
+every result is validated with the dense check of `bomp plan`; a cell counts as solved only when
+it validates. Times are wall-clock seconds. NLP construction (once per problem structure, then
+cached) is reported apart as "build"; "T" is planning time without it, what a long-running
+planner pays per plan; I and F split T's solver time into initial and final stages.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import math
+import os
 import platform
 import statistics
 from pathlib import Path
 
-from bomp_core.planner import BompPlanner, PlanResult
+from bomp_core.methods import expand_method_names, make_method
+from bomp_core.methods.runner import CONVERGED, MethodConfig
+from bomp_core.planner import DEFAULT_IPOPT, PlannerConfig, PlanResult
+from bomp_core.problem import PlanningProblem
 from bomp_core.scenario import ScenarioError, bundled_scenarios, load_scenario
 
 # Table "computation results comparison" of the paper: BOMP I, F, T (s) and v*.
@@ -23,6 +31,21 @@ PAPER_BOMP = {
     "S3C1": (4.25, 0.49, 4.74, 17.36), "S3C2": (4.36, 0.32, 4.68, 14.55), "S3C3": (3.82, 0.44, 4.26, 19.65),
     "S4C1": (5.05, 0.45, 5.50, 16.58), "S4C2": (6.03, 0.59, 6.62, 17.81), "S4C3": (6.95, 0.35, 7.30, 18.35),
 }
+# The same table, MJAC: I is BOMP's ("∗"), then F, T (s) and v*.
+PAPER_MJAC = {
+    "S1C1": (42.46, 45.28, 16.52), "S1C2": (10.20, 12.65, 12.76), "S1C3": (17.40, 19.81, 17.18),
+    "S2C1": (21.86, 25.71, 15.41), "S2C2": (14.81, 18.36, 19.13), "S2C3": (12.54, 14.10, 14.88),
+    "S3C1": (33.22, 37.47, 16.65), "S3C2": (19.34, 23.70, 13.73), "S3C3": (57.08, 60.90, 18.11),
+    "S4C1": (31.18, 36.23, 16.39), "S4C2": (42.68, 48.11, 14.64), "S4C3": (26.92, 33.87, 15.89),
+}
+# The same table, AC: I, F, T (s) and v*; None where AC failed (all in the initial stage).
+PAPER_AC = {
+    "S1C1": (86.43, 62.61, 149.04, 16.98), "S1C2": (96.34, 58.50, 154.84, 14.64), "S1C3": (83.15, 58.47, 141.62, 17.58),
+    "S2C1": (94.01, 50.95, 144.96, 15.26), "S2C2": None, "S2C3": (80.82, 46.84, 127.66, 14.88),
+    "S3C1": None, "S3C2": (132.64, 71.00, 203.64, 13.57), "S3C3": (123.78, 84.73, 208.51, 18.46),
+    "S4C1": None, "S4C2": None, "S4C3": None,
+}
+FAIL = "✗"
 
 
 def case_paths(selectors: list[str]) -> list[Path]:
@@ -39,82 +62,293 @@ def case_paths(selectors: list[str]) -> list[Path]:
     return paths
 
 
-def _times(result: PlanResult) -> tuple[float, float, float, int, int]:
-    """(stage-1 s, stage-2 s, build s, stage-1 iterations, stage-2 iterations)."""
-    s1 = [s for s in result.stages if s.name == "stage1"]
-    s2 = [s for s in result.stages if s.name.startswith("stage2")]
+def paper_total_s(method: str, case: str) -> float | None:
+    """The paper's T for a method and case (None: not reported or failed)."""
+    if method == "bomp" and case in PAPER_BOMP:
+        return PAPER_BOMP[case][2]
+    if method == "mjac" and case in PAPER_MJAC:
+        return PAPER_MJAC[case][1]
+    if method == "ac" and PAPER_AC.get(case):
+        return PAPER_AC[case][2]
+    return None
+
+
+def make_methods(names: tuple[str, ...], max_solve_s: float | None) -> dict:
+    """One instance per method (each with its NLP cache), all with the same IPOPT settings."""
+    options = DEFAULT_IPOPT + ((("ipopt.max_wall_time", float(max_solve_s)),) if max_solve_s else ())
+    config = MethodConfig(solver_options=DEFAULT_IPOPT, max_solve_s=max_solve_s)
+    planner = PlannerConfig(solver_options=options)
+    return {n: make_method(n, config, planner) for n in names}
+
+
+def result_row(case: str, method: str, result: PlanResult) -> dict:
+    """One table cell: the stage times split as the paper's I (initial) and F (final)."""
+    initial = [s for s in result.stages if s.name.startswith("stage1")]
+    final = [s for s in result.stages if not s.name.startswith("stage1")]
     build = sum(s.build_s for s in result.stages)
-    return (
-        sum(s.solve_s for s in s1), sum(s.solve_s for s in s2), build,
-        sum(s.iterations for s in s1), sum(s.iterations for s in s2),
-    )
+    largest = max(result.stages, key=lambda s: s.n_variables, default=None)
+    return {
+        "case": case, "method": method, "ok": result.ok,
+        "solved": bool(final) and final[-1].status in CONVERGED,
+        "I_s": sum(s.solve_s for s in initial) if initial else math.nan,
+        "F_s": sum(s.solve_s for s in final), "T_s": result.total_s - build, "build_s": build,
+        "iterations": sum(s.iterations for s in result.stages), "rounds": len(final),
+        "v_star": result.v_star if result.ok else math.nan,
+        "n_variables": largest.n_variables if largest else 0, "n_constraints": largest.n_constraints if largest else 0,
+        "reason": "" if result.ok else result.reason,
+    }
+
+
+def run_case(problem: PlanningProblem, methods: dict, repeat: int) -> list[dict]:
+    """Every method on one case; with repeat > 1 the run with the median T per method."""
+    rows = []
+    for name, method in methods.items():
+        runs = [result_row(problem.name, name, method.plan(problem)) for _ in range(max(1, repeat))]
+        runs.sort(key=lambda r: r["T_s"])
+        rows.append(runs[(len(runs) - 1) // 2])
+        _print_line(rows[-1])
+    return rows
 
 
 def run_bench(args: argparse.Namespace) -> int:
-    planner = BompPlanner()
-    rows = []
-    _print_header()
+    if getattr(args, "scaling", False):
+        return run_scaling_cli(args)
+    try:
+        names = expand_method_names(args.methods)
+    except ValueError as exc:
+        print(f"bomp bench: {exc}")
+        return 2
+    methods = make_methods(names, args.max_solve_s)
+    _print_machine()
+    rows: list[dict] = []
     for path in case_paths(args.cases):
         try:
             problem = load_scenario(path)
         except ScenarioError as exc:
             print(f"skip {path}: {exc}")
             continue
-        runs = [planner.plan(problem) for _ in range(max(1, args.repeat))]
-        totals = [r.total_s - _times(r)[2] for r in runs]
-        k = totals.index(statistics.median_low(totals))
-        result = runs[k]
-        t1, t2, build, it1, it2 = _times(result)
-        rows.append({
-            "case": problem.name, "ok": result.ok, "I_s": t1, "F_s": t2, "T_s": totals[k], "build_s": build,
-            "iter_1": it1, "iter_2": it2, "v_star": result.v_star if result.ok else float("nan"),
-            "rounds": sum(1 for s in result.stages if s.name.startswith("stage2")),
-            "reason": "" if result.ok else result.reason,
-        })
-        _print_row(rows[-1])
-    _print_summary(rows)
+        rows += run_case(problem, methods, args.repeat)
+    if not rows:
+        print("bomp bench: no cases")
+        return 2
+    print_table(rows, names)
+    print_summary(rows, names)
     if args.csv:
         with open(args.csv, "w", newline="") as fh:
             writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
             writer.writeheader()
             writer.writerows(rows)
-    return 0 if rows and all(r["ok"] for r in rows) else 1
+    if args.plot:
+        plot_totals(rows, names, args.plot)
+        print(f"wrote {args.plot}")
+    bomp = [r for r in rows if r["method"] == "bomp"]
+    return 0 if all(r["ok"] for r in bomp) else 1
 
 
-_HEADER = (
-    f"{'case':<7}{'ok':<4}{'I (s)':>7}{'F (s)':>7}{'T (s)':>7}{'build':>7}{'it1':>6}{'it2':>5}"
-    f"{'rnd':>4}{'v*':>8} | {'paper I':>8}{'F':>6}{'T':>6}{'v*':>7}"
-)
+# ---------------------------------------------------------------------------- printing
+def _print_machine() -> None:
+    cpu = _cpu_model()
+    print(f"machine: {cpu}, {os.cpu_count()} CPUs, python {platform.python_version()}, load {_load()}")
 
 
-def _print_header() -> None:
-    print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")
-    print(_HEADER)
-    print("-" * len(_HEADER))
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
 
 
-def _print_row(row: dict) -> None:
-    paper = PAPER_BOMP.get(row["case"])
-    tail = f"{paper[0]:>8.2f}{paper[1]:>6.2f}{paper[2]:>6.2f}{paper[3]:>7.2f}" if paper else f"{'-':>8}"
-    mark = "yes" if row["ok"] else "✗"
+def _load() -> str:
+    try:
+        return " ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        return "n/a"
+
+
+def _num(value: float, width: int = 7, digits: int = 2) -> str:
+    return f"{'-':>{width}}" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:>{width}.{digits}f}"
+
+
+def _print_line(row: dict) -> None:
+    """Progress line per (case, method), with the paper's T beside where it has one."""
+    paper = paper_total_s(row["method"], row["case"])
+    mark = "yes" if row["ok"] else FAIL
     print(
-        f"{row['case']:<7}{mark:<4}{row['I_s']:>7.2f}{row['F_s']:>7.2f}{row['T_s']:>7.2f}{row['build_s']:>7.2f}"
-        f"{row['iter_1']:>6}{row['iter_2']:>5}{row['rounds']:>4}{row['v_star']:>8.2f} | {tail}"
-        + (f"  {row['reason'][:60]}" if row["reason"] else ""),
+        f"  {row['case']:<7}{row['method']:<8}{mark:<4}I{_num(row['I_s'])} F{_num(row['F_s'])} T{_num(row['T_s'])}"
+        f" build{_num(row['build_s'], 6)} it{row['iterations']:>5} rnd{row['rounds']:>2} v*{_num(row['v_star'])}"
+        f" nx{row['n_variables']:>6} ng{row['n_constraints']:>6} | paper T {_num(paper, 6)}"
+        + (f"  {row['reason'][:70]}" if row["reason"] else ""),
         flush=True,
     )
 
 
-def _print_summary(rows: list[dict]) -> None:
-    ok = [r for r in rows if r["ok"]]
-    print("-" * len(_HEADER))
-    print(f"validated: {len(ok)}/{len(rows)}")
-    if ok:
-        totals = [r["T_s"] for r in ok]
-        print(
-            f"total solve time T: median {statistics.median(totals):.3f} s, max {max(totals):.3f} s, "
-            f"min {min(totals):.3f} s (NLP builds, once per structure: {sum(r['build_s'] for r in rows):.2f} s)"
+def _cell(row: dict | None) -> str:
+    """I F T v* of one method and case, ✗ throughout where it did not validate."""
+    if row is None:
+        return f"{'':>27}"
+    if not row["ok"]:
+        return f"{FAIL:>6} {FAIL:>6} {FAIL:>6} {FAIL:>6}"
+    return f"{_num(row['I_s'], 6)} {_num(row['F_s'], 6)} {_num(row['T_s'], 6)} {_num(row['v_star'], 6)}"
+
+
+def print_table(rows: list[dict], names: tuple[str, ...]) -> None:
+    """The paper's layout: per case, I, F, T and v* for each method; then the paper's own."""
+    cases = list(dict.fromkeys(r["case"] for r in rows))
+    by = {(r["case"], r["method"]): r for r in rows}
+    head = f"{'case':<6}" + "".join(f" | {n:^27}" for n in names)
+    sub = f"{'':<6}" + " | ".join([""] + [f"{'I':>6} {'F':>6} {'T':>6} {'v*':>6}"] * len(names))
+    print("\nmeasured (s; ✗ = failed or did not validate; I '-' = single-stage method)")
+    print(head)
+    print(sub)
+    print("-" * len(head))
+    for case in cases:
+        print(f"{case:<6}" + "".join(f" | {_cell(by.get((case, n)))}" for n in names))
+    paper_cases = [c for c in cases if c in PAPER_BOMP]
+    if paper_cases:
+        print("\npaper (C++, i7-7700K, MA86; MJAC's I is BOMP's)")
+        print(f"{'case':<6} | {'BOMP':^27} | {'MJAC':^20} | {'AC':^27}")
+        for c in paper_cases:
+            b, m, a = PAPER_BOMP[c], PAPER_MJAC[c], PAPER_AC[c]
+            ac = " ".join(f"{v:>6.2f}" for v in a) if a else f"{FAIL:>6} {FAIL:>6} {FAIL:>6} {FAIL:>6}"
+            print(f"{c:<6} | {' '.join(f'{v:>6.2f}' for v in b)} | {' '.join(f'{v:>6.2f}' for v in m)} | {ac}")
+
+
+def summary_stats(rows: list[dict], names: tuple[str, ...]) -> dict[str, dict]:
+    """Per method: cases, solver-converged and validated counts, median and max T over the
+    validated cases, and the ratio of its median T to BOMP's on the cases both validated."""
+    ok_t = {n: {r["case"]: r["T_s"] for r in rows if r["method"] == n and r["ok"]} for n in names}
+    out = {}
+    for n in names:
+        mine = [r for r in rows if r["method"] == n]
+        times = list(ok_t[n].values())
+        both = sorted(set(ok_t[n]) & set(ok_t.get("bomp", {})))
+        ratio = (
+            statistics.median(ok_t[n][c] for c in both) / statistics.median(ok_t["bomp"][c] for c in both)
+            if both and "bomp" in ok_t else math.nan
         )
-        paper = [PAPER_BOMP[r["case"]][2] for r in ok if r["case"] in PAPER_BOMP]
-        if paper:
-            print(f"paper's BOMP (C++, i7-7700K): median {statistics.median(paper):.2f} s, max {max(paper):.2f} s")
+        out[n] = {
+            "cases": len(mine), "solved": sum(r["solved"] for r in mine), "validated": len(times),
+            "median_s": statistics.median(times) if times else math.nan, "max_s": max(times) if times else math.nan,
+            "ratio_to_bomp": ratio, "n_both": len(both),
+        }
+    return out
+
+
+def print_summary(rows: list[dict], names: tuple[str, ...]) -> None:
+    stats = summary_stats(rows, names)
+    print("\nsummary (T over validated cases; ratio = median T / BOMP's median T on the cases both validated)")
+    print(f"{'method':<9}{'solved':>8}{'valid':>7}{'median T':>10}{'max T':>9}{'× BOMP':>8}{'on':>4} | {'paper median T':>14}")
+    for n in names:
+        s = stats[n]
+        paper = [t for c in PAPER_BOMP if (t := paper_total_s(n, c)) is not None]
+        paper_med = statistics.median(paper) if paper else None
+        print(
+            f"{n:<9}{s['solved']:>4}/{s['cases']:<3}{s['validated']:>3}/{s['cases']:<3}{_num(s['median_s'], 10, 3)}"
+            f"{_num(s['max_s'], 9, 3)}{_num(s['ratio_to_bomp'], 8)}{s['n_both']:>4} | {_num(paper_med, 14)}"
+        )
+    _print_targets(rows, stats)
+
+
+def _print_targets(rows: list[dict], stats: dict[str, dict]) -> None:
+    """The issue's targets, each marked met or missed on this run."""
+    if "bomp" not in stats:
+        return
+    b = stats["bomp"]
+    others = [n for n in stats if n != "bomp"]
+    most = all(b["validated"] >= stats[n]["validated"] for n in others)
+    print(f"target: BOMP validates at least as many cases as every other method: {'met' if most else 'MISSED'}")
+    if "obca15" in stats:
+        met = b["median_s"] <= stats["obca15"]["median_s"]
+        print(f"target: BOMP median T <= OBCA-15 median T ({b['median_s']:.3f} vs {stats['obca15']['median_s']:.3f} s): "
+              f"{'met' if met else 'MISSED'}")
+    if "ac" in stats and stats["ac"]["n_both"]:
+        r = stats["ac"]["ratio_to_bomp"]
+        print(f"target: AC median T >= 20 x BOMP's on the cases both solve ({r:.2f} x): {'met' if r >= 20 else 'MISSED'}")
+
+
+def plot_totals(rows: list[dict], names: tuple[str, ...], path: str) -> None:
+    """The paper's total-time bar chart: T per case and method, log scale, ✗ for failures."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    cases = list(dict.fromkeys(r["case"] for r in rows))
+    by = {(r["case"], r["method"]): r for r in rows}
+    width = 0.8 / len(names)
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.9 * len(cases) * len(names) / 3), 4.0))
+    x = np.arange(len(cases))
+    for i, n in enumerate(names):
+        cells = [by.get((c, n)) for c in cases]
+        vals = [r["T_s"] if r and r["ok"] else np.nan for r in cells]
+        pos = x + (i - (len(names) - 1) / 2) * width
+        ax.bar(pos, vals, width, label=n)
+        for p, r in zip(pos, cells):
+            if r and not r["ok"]:
+                ax.text(p, 0.0, "×", ha="center", va="bottom", fontsize=8, transform=ax.get_xaxis_transform())
+    ax.set_yscale("log")
+    ax.set_xticks(x, cases, rotation=45)
+    ax.set_ylabel("total time T (s)")
+    ax.set_title("planning time per case (× = failed or not validated)")
+    ax.legend(ncol=len(names), fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------------------- scaling
+# Largest obstacle count per method in the default `--scaling` run, so that the whole run stays
+# within about ten minutes on a 2-core machine; --scaling-max N overrides them all.
+SCALING_FIT_MIN = 4
+SCALING_MAX = {"bomp": 64, "mjac": 64, "ac": 32, "obca15": 64, "obca30": 32, "circles": 64}
+
+
+def run_scaling_cli(args: argparse.Namespace) -> int:
+    from bomp_core.scaling import COUNTS, growth_exponent, run_scaling
+
+    try:
+        names = expand_method_names(args.methods)
+    except ValueError as exc:
+        print(f"bomp bench: {exc}")
+        return 2
+    limits = {n: args.scaling_max or SCALING_MAX.get(n, max(COUNTS)) for n in names}
+    _print_machine()
+    print("scaling: corridor scenes (bomp_core.scaling.corridor_scene), caps per method:",
+          ", ".join(f"{n} <= {limits[n]}" for n in names))
+    print(f"  {'method':<9}{'n':>4}{'ok':>4}{'T (s)':>9}{'build':>8}{'vars1':>8}{'cons1':>8}{'varsF':>8}{'consF':>8}")
+    rows = run_scaling(names, limits, max_solve_s=args.max_solve_s or 120.0, progress=_print_scaling_row)
+    print(f"\ngrowth exponents: log-log least squares over n >= {SCALING_FIT_MIN} (time: validated runs only);"
+          " 1 = initial-stage NLP, F = final-stage NLP")
+    print(f"  {'method':<9}{'valid':>7}{'time':>8}{'vars1':>8}{'cons1':>8}{'varsF':>8}{'consF':>8}")
+    for n in names:
+        mine = [r for r in rows if r.method == n]
+        ok = [r for r in mine if r.ok]
+        counts = [r.n_obstacles for r in mine]
+
+        def fit(xs, ys):
+            return _num(growth_exponent(xs, ys, SCALING_FIT_MIN), 8)
+
+        print(
+            f"  {n:<9}{len(ok):>3}/{len(mine):<3}{fit([r.n_obstacles for r in ok], [r.total_s for r in ok])}"
+            + "".join(fit(counts, [getattr(r, f) for r in mine])
+                      for f in ("stage1_variables", "stage1_constraints", "final_variables", "final_constraints"))
+        )
+    if args.csv:
+        with open(args.csv, "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0].__dict__))
+            writer.writeheader()
+            writer.writerows(r.__dict__ for r in rows)
+    return 0
+
+
+def _print_scaling_row(r) -> None:
+    mark = "yes" if r.ok else FAIL
+    print(
+        f"  {r.method:<9}{r.n_obstacles:>4}{mark:>4}{r.total_s:>9.2f}{r.build_s:>8.2f}{r.stage1_variables:>8}"
+        f"{r.stage1_constraints:>8}{r.final_variables:>8}{r.final_constraints:>8}",
+        flush=True,
+    )

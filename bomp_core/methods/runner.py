@@ -1,0 +1,278 @@
+"""The comparison methods as planners: same OCP, initial guess, solver settings, frame and dense
+validation as BOMP, differing only in the collision formulation and its stages.
+
+    ac       Algorithm 2: AC at 15 nodes from the guess, then AC at 30 from its interpolation.
+    mjac     BOMP's stage 1 (the planner, Algorithm 1 steps 1–8), then AC at 30 nodes on the
+             active constraints only: (point, obstacle) pairs with MJ ≤ J_a on the stage-1 path.
+    obca15   OBCA in one stage at 15 nodes; obca30 the same at 30 nodes.
+    circles  three-disc covers in one stage at 30 nodes.
+
+Every final stage is validated densely and, where it touches an obstacle between nodes, solved
+again with `refine_between` constraint points per node interval seeded from the last solution
+(BOMP refines its stage 2 the same way), so no method loses a case to a coarse grid alone.
+Each returns the planner's `PlanResult`; only a validated trajectory is a success.
+"""
+
+from __future__ import annotations
+
+import abc
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from bomp_core.collocation import lgl_nodes
+from bomp_core.geometry import wrap_angle
+from bomp_core.j2 import mj_at_pose
+from bomp_core.methods.formulations import AreaCriterion, Pairs, VehicleGeometry
+from bomp_core.nlp import BuiltNlp
+from bomp_core.ocp import declare_ocp, finish_ocp, seed_ocp, set_ocp_bounds, trajectory_of
+from bomp_core.planner import DEFAULT_IPOPT, BompPlanner, PlannerConfig, PlanResult, StageStats, endpoint_collision
+from bomp_core.problem import PlanningProblem
+from bomp_core.trajectory import Trajectory
+from bomp_core.transcription import Pseudospectral
+from bomp_core.validation import ValidationReport, validate
+
+CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+@dataclass(frozen=True)
+class MethodConfig:
+    initial_nodes: int = 15
+    final_nodes: int = 30
+    # Constraint points inside each node interval, per round: the paper's nodes-only round, then
+    # BOMP's refinement rounds (PlannerConfig.stage2_between).
+    refine_between: tuple[int, ...] = (0, 1, 3, 7)
+    active_threshold: float = 0.3  # MJAC's J_a, as BOMP's
+    bound_between: int = 4  # as PlannerConfig.bound_between
+    t_final_bounds_s: tuple[float, float] = (0.1, 600.0)
+    solver_options: tuple[tuple[str, Any], ...] = DEFAULT_IPOPT
+    max_solve_s: float | None = None  # IPOPT wall-time cap per NLP (None: only max_iter)
+
+
+class Method(Protocol):
+    name: str
+
+    def plan(self, problem: PlanningProblem) -> PlanResult: ...
+
+
+def line_guess(problem: PlanningProblem, n_nodes: int, t_final_guess_s: float | None = None) -> Trajectory:
+    """The planner's default τ₀ ("line", BompPlanner._default_guess), copied so every method
+    starts from the same trajectory: the body origin along the straight segment to the goal,
+    heading turning the short way, at half the speed limit."""
+    vehicle = problem.vehicle
+    start, goal = problem.start.pose.as_array(), problem.goal.pose.as_array()
+    dist = math.hypot(*(goal[:2] - start[:2]))
+    tf = t_final_guess_s or max(2.0, 2.0 * dist / vehicle.v_max_mps)
+    x = np.zeros((len(vehicle.state_names), n_nodes))
+    u = np.zeros((len(vehicle.control_names), n_nodes))
+    x[:3] = start[:, None]
+    if len(x) > 3 and problem.start.steer_rad is not None:
+        x[3] = problem.start.steer_rad
+    s = 0.5 * (lgl_nodes(n_nodes) + 1.0)
+    x[:2] = start[:2, None] + s[None, :] * (goal[:2] - start[:2])[:, None]
+    x[2] = start[2] + s * float(wrap_angle(goal[2] - start[2]))
+    u[0, 1:-1] = dist / tf
+    return Trajectory(vehicle.state_names, vehicle.control_names, x, u, tf)
+
+
+def all_pairs(n_points: int, n_obstacles: int) -> Pairs:
+    return tuple((k, j) for k in range(n_points) for j in range(n_obstacles))
+
+
+@dataclass(frozen=True)
+class _Local:
+    """A problem in the local frame (start at the origin, as the planner solves) and its geometry."""
+
+    problem: PlanningProblem
+    geom: VehicleGeometry
+
+    @property
+    def n_vertices(self) -> tuple[int, ...]:
+        return tuple(len(o) for o in self.problem.obstacles)
+
+
+@dataclass(frozen=True)
+class _Outcome:
+    trajectory: Trajectory | None  # local frame, validated or the best failed candidate
+    initial: Trajectory | None  # local frame
+    report: ValidationReport | None
+    reason: str
+
+
+class CollocationMethod(abc.ABC):
+    """A planner with one collision formulation; holds its built NLPs keyed by structure."""
+
+    name = "collocation"
+
+    def __init__(self, config: MethodConfig | None = None) -> None:
+        self.config = config or MethodConfig()
+        self._cache: dict[tuple, BuiltNlp] = {}
+
+    def plan(self, problem: PlanningProblem) -> PlanResult:
+        t0 = time.perf_counter()
+        blocked = endpoint_collision(problem)
+        if blocked:
+            return PlanResult("failed", f"infeasible: {blocked}", problem)
+        dx, dy = -problem.start.pose.x, -problem.start.pose.y
+        local = _Local(problem.translated(dx, dy), VehicleGeometry.of(problem.vehicle))
+        stages: list[StageStats] = []
+        outcome = self._run(local, stages)
+        return _result(problem, outcome, stages, time.perf_counter() - t0, dx, dy)
+
+    @abc.abstractmethod
+    def _run(self, local: _Local, stages: list[StageStats]) -> _Outcome:
+        """The method's stages in the local frame, appending their stats to stages."""
+
+    # ------------------------------------------------------------------ stages
+    def _solve_stage(
+        self, local: _Local, formulation: Any, nodes: int, between: int, seed: Trajectory,
+        pairs: Pairs, name: str, stages: list[StageStats],
+    ) -> Trajectory | None:
+        """One NLP solve; its stats go to stages; the trajectory when the solver converged."""
+        taus = Pseudospectral(nodes).constraint_taus(between)
+        nlp, build_s = self._nlp(local, formulation, nodes, between, pairs)
+        seed = seed if seed.n_nodes == nodes else seed.resampled(nodes)
+        call = nlp.new_call()
+        set_ocp_bounds(call, local.problem, self.config.t_final_bounds_s)
+        seed_ocp(call, seed, taus)
+        seed_states, _ = seed.at(0.5 * seed.t_final_s * (taus + 1.0))
+        formulation.fill(call, local.problem, local.geom, pairs, seed_states[:3])
+        t = time.perf_counter()
+        out = call.run()
+        stages.append(StageStats(name, None, nodes, out.iterations, out.status, time.perf_counter() - t, build_s, nlp.nx, nlp.ng))
+        return trajectory_of(local.problem.vehicle, out) if out.status in CONVERGED else None
+
+    def _final_stage(
+        self, local: _Local, formulation: Any, nodes: int, seed: Trajectory,
+        pairs_at: Callable[[np.ndarray], Pairs], stages: list[StageStats], initial: Trajectory | None,
+    ) -> _Outcome:
+        """The validated stage: solve, validate, and refine the constraint grid on contact."""
+        best: Trajectory | None = None
+        report: ValidationReport | None = None
+        for attempt, between in enumerate(self.config.refine_between):
+            taus = Pseudospectral(nodes).constraint_taus(between)
+            name = "stage2" if attempt == 0 else f"stage2-refine{attempt}"
+            traj = self._solve_stage(local, formulation, nodes, between, best or seed, pairs_at(taus), name, stages)
+            if traj is None:
+                # A solver failure on a denser grid does not come back on a still denser one.
+                return _Outcome(best, initial, report, f"{name} solver failed ({stages[-1].status})")
+            best, report = traj, validate(local.problem, traj)
+            if report.ok:
+                return _Outcome(traj, initial, report, "validated")
+        return _Outcome(best, initial, report, "validation failed: " + "; ".join(report.reasons if report else ()))
+
+    def _nlp(self, local: _Local, formulation: Any, nodes: int, between: int, pairs: Pairs) -> tuple[BuiltNlp, float]:
+        """The NLP for this structure and the seconds spent building it now (0 when cached)."""
+        p = local.problem
+        key = (formulation, p.vehicle, p.beta, nodes, between, local.n_vertices, pairs)
+        if key in self._cache:
+            return self._cache[key], 0.0
+        t = time.perf_counter()
+        draft = declare_ocp(p.vehicle, nodes)
+        ps = draft.transcription
+        # Non-node constraint points get auxiliary states (sparser Hessian), as in BOMP's stage 2.
+        poses = ps.states_at(draft.syms, ps.constraint_taus(between), draft.builder)[:3, :]
+        formulation.declare(draft.builder, poses, local.geom, local.n_vertices, pairs)
+        cfg = self.config
+        options = dict(cfg.solver_options)
+        if cfg.max_solve_s:
+            options["ipopt.max_wall_time"] = float(cfg.max_solve_s)
+        self._cache[key] = finish_ocp(draft, p.vehicle, p.beta, "ipopt", options, cfg.bound_between)
+        return self._cache[key], time.perf_counter() - t
+
+
+class AcMethod(CollocationMethod):
+    """Algorithm 2 of the paper."""
+
+    name = "ac"
+
+    def _run(self, local: _Local, stages: list[StageStats]) -> _Outcome:
+        cfg, ac = self.config, AreaCriterion()
+        n_obs = len(local.problem.obstacles)
+        guess = line_guess(local.problem, cfg.initial_nodes)
+        initial = self._solve_stage(
+            local, ac, cfg.initial_nodes, 0, guess, all_pairs(cfg.initial_nodes, n_obs), "stage1", stages
+        )
+        if initial is None:
+            return _Outcome(None, None, None, f"stage 1 solver failed ({stages[-1].status})")
+        seed = initial.resampled(cfg.final_nodes)
+        return self._final_stage(local, ac, cfg.final_nodes, seed, lambda t: all_pairs(len(t), n_obs), stages, initial)
+
+
+class MjacMethod(CollocationMethod):
+    """BOMP's stage 1, then AC on its active constraints only (the paper's MJAC)."""
+
+    name = "mjac"
+
+    def __init__(self, config: MethodConfig | None = None, planner_config: PlannerConfig | None = None) -> None:
+        super().__init__(config)
+        # No stage-2 rounds: the planner stops after stage 1 and reports its trajectory.
+        self._stage1 = BompPlanner(dataclasses.replace(planner_config or PlannerConfig(initial_guess="line"), stage2_between=()))
+
+    def _run(self, local: _Local, stages: list[StageStats]) -> _Outcome:
+        # Its own stage-1 run rather than BOMP's from the same bench row, so that MJAC's time is
+        # the wall time of everything it does (MJ seeds, collision checks), as BOMP's is.
+        first = self._stage1.plan(local.problem)  # local frame in, local frame out
+        stages.extend(s for s in first.stages if s.name == "stage1")
+        stage1 = first.stage1
+        if stage1 is None:
+            return _Outcome(None, None, None, f"MJ stage 1: {first.reason}")
+        seed = stage1.resampled(self.config.final_nodes)
+        return self._final_stage(
+            local, AreaCriterion(), self.config.final_nodes, seed,
+            lambda taus: self._active_pairs(local, seed, taus), stages, stage1,
+        )
+
+    def _active_pairs(self, local: _Local, stage1: Trajectory, taus: np.ndarray) -> Pairs:
+        """Algorithm 1, step 9 on the interpolated stage-1 trajectory: pairs with MJ ≤ J_a."""
+        states, _ = stage1.at(0.5 * stage1.t_final_s * (taus + 1.0))
+        geom = local.geom
+        return tuple(
+            (k, j)
+            for k in range(len(taus))
+            for j, obs in enumerate(local.problem.obstacles)
+            if mj_at_pose(geom.footprint_c, obs, states[:3, k], geom.center_b).value <= self.config.active_threshold
+        )
+
+
+class SingleStageMethod(CollocationMethod):
+    """One formulation in one validated stage at `nodes` nodes from the shared guess."""
+
+    def __init__(self, name: str, formulation: Any, nodes: int, config: MethodConfig | None = None) -> None:
+        super().__init__(config)
+        self.name = name
+        self.formulation = formulation
+        self.nodes = nodes
+
+    def _run(self, local: _Local, stages: list[StageStats]) -> _Outcome:
+        n_obs = len(local.problem.obstacles)
+        guess = line_guess(local.problem, self.nodes)
+        return self._final_stage(local, self.formulation, self.nodes, guess, lambda t: all_pairs(len(t), n_obs), stages, None)
+
+
+class BompMethod:
+    """BOMP itself (Algorithm 1), through the planner."""
+
+    name = "bomp"
+
+    def __init__(self, config: PlannerConfig | None = None) -> None:
+        self.planner = BompPlanner(config or PlannerConfig(initial_guess="line"))
+
+    def plan(self, problem: PlanningProblem) -> PlanResult:
+        return self.planner.plan(problem)
+
+
+def _result(problem: PlanningProblem, outcome: _Outcome, stages: list[StageStats], total_s: float, dx: float, dy: float) -> PlanResult:
+    """The outcome in the caller's frame (validation is translation-invariant)."""
+    ok = outcome.report is not None and outcome.report.ok and outcome.reason == "validated"
+    traj = outcome.trajectory.translated(-dx, -dy) if outcome.trajectory is not None else None
+    initial = outcome.initial.translated(-dx, -dy) if outcome.initial is not None else None
+    return PlanResult(
+        "success" if ok else "failed", outcome.reason, problem, traj if ok else None, initial, tuple(stages),
+        total_s, outcome.report, unvalidated=None if ok else traj,
+    )

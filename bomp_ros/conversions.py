@@ -1,0 +1,123 @@
+"""ROS messages ↔ bomp_core values. Message modules only: no node, no middleware.
+
+Conventions: REP 103 (x forward, y left, z up, metres, radians, counter-clockwise yaw) and REP 105
+(one planning frame, default `odom`). Times cross as integer nanoseconds of the node clock.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Pose as PoseMsg
+from geometry_msgs.msg import PoseStamped, Quaternion, Twist, TwistStamped
+from nav_msgs.msg import Path
+
+from bomp_core.problem import Pose
+from bomp_core.trajectory import Trajectory
+
+# A goal must be a rotation about z; rviz2 and hand-typed quaternions are well within this.
+MAX_GOAL_TILT_RAD = 0.02
+PATH_SAMPLE_S = 0.05
+
+
+class MessageError(ValueError):
+    """A message the node cannot use; the text says why."""
+
+
+def to_ns(stamp: Time) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def time_msg(ns: int) -> Time:
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def yaw_and_tilt(q: Quaternion) -> tuple[float, float]:
+    """Yaw about z and the tilt of the body z axis from vertical, both in radians."""
+    values = np.array([q.x, q.y, q.z, q.w], dtype=float)
+    norm = float(np.linalg.norm(values))
+    if not np.all(np.isfinite(values)) or norm < 1e-9:
+        raise MessageError(f"orientation is not a rotation (quaternion {values.tolist()})")
+    x, y, z, w = values / norm
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    tilt = math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y))))
+    return yaw, tilt
+
+
+def planar_pose(msg: PoseMsg, what: str, max_tilt_rad: float | None = None) -> Pose:
+    """(x, y, yaw) of a pose; z is ignored. With max_tilt_rad, a tilted orientation is refused."""
+    p = msg.position
+    if not all(math.isfinite(v) for v in (p.x, p.y, p.z)):
+        raise MessageError(f"{what}: position is not finite ({p.x}, {p.y}, {p.z})")
+    try:
+        yaw, tilt = yaw_and_tilt(msg.orientation)
+    except MessageError as exc:
+        raise MessageError(f"{what}: {exc}") from None
+    if max_tilt_rad is not None and tilt > max_tilt_rad:
+        raise MessageError(f"{what}: orientation is tilted {tilt:.3f} rad out of the ground plane")
+    return Pose(float(p.x), float(p.y), yaw)
+
+
+def quaternion_from_yaw(yaw: float) -> Quaternion:
+    return Quaternion(x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw))
+
+
+def polygon_points(points: Sequence) -> list[tuple[float, float]]:
+    """geometry_msgs/Point32 list → (x, y) pairs; validation is the obstacle store's job."""
+    return [(float(p.x), float(p.y)) for p in points]
+
+
+def twist_message(v: float, omega: float, stamped: bool, stamp_ns: int, frame_id: str) -> Twist | TwistStamped:
+    twist = Twist()
+    twist.linear.x = float(v)
+    twist.angular.z = float(omega)
+    if not stamped:
+        return twist
+    msg = TwistStamped(twist=twist)
+    msg.header.stamp = time_msg(stamp_ns)
+    msg.header.frame_id = frame_id
+    return msg
+
+
+def trajectory_samples(traj: Trajectory, dt_s: float = PATH_SAMPLE_S) -> tuple[np.ndarray, np.ndarray]:
+    """Times and (x, y, θ) poses (3 × m) along a trajectory, fine enough for display."""
+    times = traj.uniform_times(dt_s)
+    states, _ = traj.at(times)
+    return times, states[:3]
+
+
+def path_message(traj: Trajectory | None, frame_id: str, start_ns: int) -> Path:
+    """The plan as nav_msgs/Path; each pose is stamped with the time it is due. None → empty path."""
+    path = Path()
+    path.header.frame_id = frame_id
+    path.header.stamp = time_msg(start_ns)
+    if traj is None:
+        return path
+    times, poses = trajectory_samples(traj)
+    for t, (x, y, theta) in zip(times, poses.T):
+        pose = PoseStamped()
+        pose.header.frame_id = frame_id
+        pose.header.stamp = time_msg(start_ns + int(round(t * 1e9)))
+        pose.pose.position.x = float(x)
+        pose.pose.position.y = float(y)
+        pose.pose.orientation = quaternion_from_yaw(float(theta))
+        path.poses.append(pose)
+    return path
+
+
+def diagnostics_message(name: str, level: bytes, values: dict[str, str], stamp_ns: int,
+                        hardware_id: str = "") -> DiagnosticArray:
+    status = DiagnosticStatus(level=level, name=name, message=values.get("state", ""), hardware_id=hardware_id,
+                              values=[KeyValue(key=k, value=v) for k, v in values.items()])
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = time_msg(stamp_ns)
+    return array
+
+
+def status_values(array: DiagnosticArray) -> dict[str, str]:
+    """The key/values of the first status of a bomp/status message (for tools and tests)."""
+    return {kv.key: kv.value for kv in array.status[0].values} if array.status else {}

@@ -1,0 +1,69 @@
+"""rviz2 markers for `plan_markers`: obstacles, the planned path, footprints along it, the goal."""
+
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import Point
+from std_msgs.msg import ColorRGBA
+from visualization_msgs.msg import Marker, MarkerArray
+
+from bomp_core.geometry import footprints_at
+from bomp_core.problem import Pose
+from bomp_core.trajectory import Trajectory
+from bomp_core.vehicles import VehicleModel, footprint_array
+from bomp_ros.conversions import time_msg, trajectory_samples
+
+FOOTPRINT_EVERY_S = 0.5
+LINE_WIDTH_M = 0.005
+OBSTACLE_RGBA = (0.85, 0.2, 0.2, 1.0)
+PATH_RGBA = (0.1, 0.4, 0.9, 1.0)
+FOOTPRINT_RGBA = (0.1, 0.4, 0.9, 0.5)
+GOAL_RGBA = (0.1, 0.7, 0.2, 1.0)
+
+
+def _marker(ns: int | str, marker_id: int, kind: int, rgba: tuple, frame_id: str, stamp_ns: int) -> Marker:
+    m = Marker(ns=ns, id=marker_id, type=kind, action=Marker.ADD)
+    m.header.frame_id = frame_id
+    m.header.stamp = time_msg(stamp_ns)
+    m.pose.orientation.w = 1.0
+    m.scale.x = LINE_WIDTH_M
+    m.color = ColorRGBA(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3])
+    return m
+
+
+def _closed_loop(polygon: np.ndarray) -> list[Point]:
+    return [Point(x=float(x), y=float(y)) for x, y in np.vstack([polygon, polygon[:1]])]
+
+
+def _segments(polygons: np.ndarray) -> list[Point]:
+    """LINE_LIST points for the outlines of many polygons ((k, n, 2) array)."""
+    points = []
+    for poly in polygons:
+        for a, b in zip(poly, np.roll(poly, -1, axis=0)):
+            points += [Point(x=float(a[0]), y=float(a[1])), Point(x=float(b[0]), y=float(b[1]))]
+    return points
+
+
+def plan_markers(obstacles: tuple[tuple[int, np.ndarray], ...], plan: Trajectory | None, goal: Pose | None,
+                 vehicle: VehicleModel, frame_id: str, stamp_ns: int) -> MarkerArray:
+    """Everything at once, after a DELETEALL, so stale markers never linger in rviz2."""
+    markers = [Marker(action=Marker.DELETEALL)]
+    for obstacle_id, polygon in obstacles:
+        m = _marker("obstacles", int(obstacle_id) % 2**31, Marker.LINE_STRIP, OBSTACLE_RGBA, frame_id, stamp_ns)
+        m.points = _closed_loop(polygon)
+        markers.append(m)
+    foot = footprint_array(vehicle)
+    if plan is not None:
+        times, poses = trajectory_samples(plan)
+        path = _marker("path", 0, Marker.LINE_STRIP, PATH_RGBA, frame_id, stamp_ns)
+        path.points = [Point(x=float(x), y=float(y)) for x, y in poses[:2].T]
+        every = max(1, int(round(FOOTPRINT_EVERY_S / max(times[1] - times[0], 1e-9))))
+        picked = np.append(poses[:, ::every], poses[:, -1:], axis=1)
+        feet = _marker("footprints", 0, Marker.LINE_LIST, FOOTPRINT_RGBA, frame_id, stamp_ns)
+        feet.points = _segments(footprints_at(foot, picked.T))
+        markers += [path, feet]
+    if goal is not None:
+        g = _marker("goal", 0, Marker.LINE_STRIP, GOAL_RGBA, frame_id, stamp_ns)
+        g.points = _closed_loop(footprints_at(foot, goal.as_array()[None, :])[0])
+        markers.append(g)
+    return MarkerArray(markers=markers)

@@ -1,0 +1,221 @@
+"""Parameters of the planner node: one table of specs, a typed frozen config, and validation.
+
+The table is the single source of truth: the node declares every entry with a ROS
+`ParameterDescriptor` built from it (type, range, description, read-only), and `config_from_values`
+checks the same ranges plus the cross-field rules a descriptor cannot express (a footprint that
+parses and is convex, a known robot model, positive limits for an explicit footprint). The node
+runs it on start and on every parameter change, so both paths reject the same things.
+
+ROS-free except `descriptor()`, which only builds `rcl_interfaces` messages (no middleware needed).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import yaml
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+
+from bomp_core.geometry import PolygonError, convex_polygon, simple_polygon
+from bomp_core.vehicles import PRESETS, UnicycleModel, VehicleModel, preset
+from bomp_ros.execution import ExecutionConfig
+
+CUSTOM_UNICYCLE = "unicycle"
+ROBOT_MODELS = tuple(sorted(PRESETS)) + (CUSTOM_UNICYCLE,)
+
+
+class ConfigError(ValueError):
+    """A parameter set the node cannot run with; the message names the parameter."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    name: str
+    default: bool | int | float | str
+    description: str
+    min_value: float | None = None
+    max_value: float | None = None
+    read_only: bool = False
+
+
+SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("frame_id", "odom", "Planning frame: goals, odometry and obstacles must be stamped in it "
+              "(REP 105; tf2 is not used, other frames are rejected).", read_only=True),
+    ParamSpec("base_frame_id", "base_footprint", "Robot body frame, written into TwistStamped cmd_vel "
+              "headers and expected as odometry child_frame_id (warned once if different).", read_only=True),
+    ParamSpec("robot_model", "burger", f"Vehicle preset or '{CUSTOM_UNICYCLE}' for an explicit footprint; "
+              f"one of: {', '.join(ROBOT_MODELS)}."),
+    ParamSpec("footprint", "", "Body-frame footprint polygon (REP 103, metres) as a Nav2-style string "
+              "'[[x, y], [x, y], ...]', convex; empty keeps the preset's."),
+    ParamSpec("v_max_mps", 0.0, "Speed limit |v| in m/s; 0 uses the preset's.", 0.0, 20.0),
+    ParamSpec("omega_max_radps", 0.0, "Yaw-rate limit |omega| in rad/s (unicycle); 0 uses the preset's.", 0.0, 20.0),
+    ParamSpec("control_rate_hz", 20.0, "Rate of cmd_vel publication and drift checks.", 1.0, 200.0, read_only=True),
+    ParamSpec("cmd_vel_stamped", True, "Publish geometry_msgs/TwistStamped (TurtleBot3 on Jazzy); "
+              "false publishes plain Twist.", read_only=True),
+    ParamSpec("goal_position_tolerance_m", 0.05, "Goal region radius for the planner and for success.", 0.001, 5.0),
+    ParamSpec("goal_heading_tolerance_rad", 0.1, "Goal heading tolerance for the planner and for success.",
+              0.001, math.pi),
+    ParamSpec("replan_position_tolerance_m", 0.03, "Replan when odometry is farther than this from the "
+              "planned position at the same time.", 0.001, 5.0),
+    ParamSpec("replan_heading_tolerance_rad", 0.1, "Replan when the heading differs more than this from "
+              "the planned heading at the same time.", 0.001, math.pi),
+    ParamSpec("max_replans", 3, "Planning failures in a row after which the goal fails.", 1, 100),
+    ParamSpec("odom_timeout_s", 0.5, "Odometry older than this stops the robot and fails the goal.", 0.01, 60.0),
+    ParamSpec("obstacle_timeout_s", 0.0, "Drop obstacles not refreshed within this time; 0 keeps them.", 0.0, 3600.0),
+    ParamSpec("obstacles_transient_local", False, "Subscribe to obstacles with transient-local durability "
+              "(for latched publishers; then volatile publishers do not match).", read_only=True),
+    ParamSpec("safety_margin", 0.15, "Planner MJ safety margin delta (dimensionless, see bomp_core).", 0.0, 0.99),
+    ParamSpec("beta", 0.5, "Objective weight: beta t_f + (1 - beta) integral of v^2.", 0.0, 1.0),
+    ParamSpec("max_goal_distance_m", 10.0, "Goals farther than this from the robot are rejected.", 0.01, 1000.0),
+    ParamSpec("status_rate_hz", 2.0, "Rate of bomp/status publication (also published on every change).",
+              0.1, 50.0, read_only=True),
+    ParamSpec("stop_publish_s", 1.0, "After stopping (idle, succeeded, failed) zero velocity is published for "
+              "this long, then cmd_vel goes quiet so other sources (teleop) can drive.", 0.0, 60.0),
+)
+
+SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in SPECS}
+
+
+@dataclass(frozen=True)
+class NodeConfig:
+    frame_id: str = "odom"
+    base_frame_id: str = "base_footprint"
+    robot_model: str = "burger"
+    footprint: str = ""
+    v_max_mps: float = 0.0
+    omega_max_radps: float = 0.0
+    control_rate_hz: float = 20.0
+    cmd_vel_stamped: bool = True
+    goal_position_tolerance_m: float = 0.05
+    goal_heading_tolerance_rad: float = 0.1
+    replan_position_tolerance_m: float = 0.03
+    replan_heading_tolerance_rad: float = 0.1
+    max_replans: int = 3
+    odom_timeout_s: float = 0.5
+    obstacle_timeout_s: float = 0.0
+    obstacles_transient_local: bool = False
+    safety_margin: float = 0.15
+    beta: float = 0.5
+    max_goal_distance_m: float = 10.0
+    status_rate_hz: float = 2.0
+    stop_publish_s: float = 1.0
+    # Built from the fields above by config_from_values; not a parameter.
+    vehicle: VehicleModel | None = None
+
+    @property
+    def control_period_s(self) -> float:
+        return 1.0 / self.control_rate_hz
+
+
+def defaults() -> dict[str, Any]:
+    return {s.name: s.default for s in SPECS}
+
+
+def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
+    """Validate parameter values (missing names take their defaults) and build the config."""
+    unknown = set(values) - set(SPEC_BY_NAME)
+    if unknown:
+        raise ConfigError(f"unknown parameters: {sorted(unknown)}")
+    merged = defaults() | dict(values)
+    checked = {name: _checked(SPEC_BY_NAME[name], value) for name, value in merged.items()}
+    for name in ("frame_id", "base_frame_id"):
+        if not checked[name] or checked[name].startswith("/"):
+            raise ConfigError(f"{name}: must be a non-empty frame name without a leading '/' (REP 105), "
+                              f"got {checked[name]!r}")
+    vehicle = build_vehicle(checked["robot_model"], checked["footprint"], checked["v_max_mps"],
+                            checked["omega_max_radps"])
+    return NodeConfig(**checked, vehicle=vehicle)
+
+
+def _checked(spec: ParamSpec, value: Any) -> Any:
+    kind = type(spec.default)
+    # Strict like rclpy: an integer for a double parameter is refused there too, so a YAML file
+    # with "1" for 1.0 fails here (in tests) rather than on a robot.
+    if type(value) is not kind:
+        raise ConfigError(f"{spec.name}: expected {kind.__name__}, got {type(value).__name__} {value!r}")
+    if kind in (int, float):
+        if not math.isfinite(value):
+            raise ConfigError(f"{spec.name}: must be finite, got {value}")
+        if spec.min_value is not None and not spec.min_value <= value <= spec.max_value:
+            raise ConfigError(f"{spec.name}: {value} outside [{spec.min_value}, {spec.max_value}]")
+    return value
+
+
+def parse_footprint(text: str) -> tuple[tuple[float, float], ...] | None:
+    """'[[x, y], ...]' → CCW convex vertices; '' or '[]' → None (keep the preset's)."""
+    if not text.strip():
+        return None
+    try:
+        points = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"footprint: not a list of [x, y] pairs ({exc})") from None
+    if points == []:
+        return None
+    try:
+        # Ordered like a Nav2 footprint: a self-intersecting order is refused, not re-ordered.
+        ccw = convex_polygon(simple_polygon(points, "footprint"), "footprint")
+    except PolygonError as exc:
+        raise ConfigError(str(exc)) from None
+    return tuple((float(x), float(y)) for x, y in ccw)
+
+
+def build_vehicle(model: str, footprint: str, v_max_mps: float, omega_max_radps: float) -> VehicleModel:
+    """The planner's vehicle: a preset with optional footprint and limit overrides, or an explicit unicycle."""
+    if model not in ROBOT_MODELS:
+        raise ConfigError(f"robot_model: unknown {model!r}; known: {', '.join(ROBOT_MODELS)}")
+    polygon = parse_footprint(footprint)
+    try:
+        if model == CUSTOM_UNICYCLE:
+            if polygon is None or v_max_mps <= 0 or omega_max_radps <= 0:
+                raise ConfigError(f"robot_model '{CUSTOM_UNICYCLE}' needs footprint, v_max_mps > 0 and "
+                                  "omega_max_radps > 0")
+            return UnicycleModel(footprint=polygon, v_max_mps=v_max_mps, omega_max_radps=omega_max_radps,
+                                 name=CUSTOM_UNICYCLE)
+        vehicle = preset(model)
+        overrides: dict[str, Any] = {"footprint": polygon} if polygon is not None else {}
+        if v_max_mps > 0:
+            overrides["v_max_mps"] = v_max_mps
+        if omega_max_radps > 0:
+            if vehicle.kind != "unicycle":
+                raise ConfigError(f"omega_max_radps: {model} is a {vehicle.kind}; its yaw rate follows from "
+                                  "speed and steering, leave omega_max_radps at 0")
+            overrides["omega_max_radps"] = omega_max_radps
+        return vehicle.with_limits(**overrides) if overrides else vehicle
+    except ConfigError:
+        raise
+    except ValueError as exc:
+        raise ConfigError(f"robot_model {model!r}: {exc}") from None
+
+
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """The ROS descriptor of a spec: type, description, range and read-only flag."""
+    types = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+             float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
+    desc = ParameterDescriptor(name=spec.name, type=types[type(spec.default)], description=spec.description,
+                               read_only=spec.read_only)
+    if isinstance(spec.default, float):
+        desc.floating_point_range = [FloatingPointRange(from_value=float(spec.min_value),
+                                                        to_value=float(spec.max_value), step=0.0)]
+    elif isinstance(spec.default, int) and not isinstance(spec.default, bool):
+        desc.integer_range = [IntegerRange(from_value=int(spec.min_value), to_value=int(spec.max_value), step=1)]
+    return desc
+
+
+def execution_config(cfg: NodeConfig) -> ExecutionConfig:
+    """The part of the node config the execution state machine uses."""
+    return ExecutionConfig(
+        vehicle=cfg.vehicle,
+        control_period_s=cfg.control_period_s,
+        goal_position_tolerance_m=cfg.goal_position_tolerance_m,
+        goal_heading_tolerance_rad=cfg.goal_heading_tolerance_rad,
+        replan_position_tolerance_m=cfg.replan_position_tolerance_m,
+        replan_heading_tolerance_rad=cfg.replan_heading_tolerance_rad,
+        max_replans=cfg.max_replans,
+        odom_timeout_s=cfg.odom_timeout_s,
+        safety_margin=cfg.safety_margin,
+        beta=cfg.beta,
+        max_goal_distance_m=cfg.max_goal_distance_m,
+        stop_publish_s=cfg.stop_publish_s,
+    )

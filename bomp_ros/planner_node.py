@@ -1,0 +1,319 @@
+"""The `bomp_planner` node: goals in, open-loop cmd_vel out, replanning on drift and obstacle updates.
+
+    ros2 run bomp_ros planner --ros-args --params-file config/burger.yaml
+
+The node only adapts messages and parameters: `bomp_ros.execution.Supervisor` decides what to do,
+`bomp_core` plans (on a worker thread, `bomp_ros.worker`), `bomp_ros.obstacles` keeps the obstacles.
+
+Topics (all relative, so namespaces and remapping work)
+-------------------------------------------------------
+subscribed
+  goal_pose   geometry_msgs/msg/PoseStamped          reliable, volatile, depth 10 (rviz2 "2D Goal Pose").
+                                                     A new goal preempts the current one.
+  odom        nav_msgs/msg/Odometry                  sensor-data QoS (best effort, depth 5): only the
+                                                     latest pose matters, and a best-effort reader matches
+                                                     reliable and best-effort writers alike.
+  obstacles   geometry_msgs/msg/PolygonInstanceStamped  reliable, volatile, depth 100 (a burst of one
+                                                     message per obstacle must not be cut short);
+                                                     transient local with `obstacles_transient_local`.
+                                                     Keyed by polygon.id; an empty polygon removes its id.
+published
+  cmd_vel     geometry_msgs/msg/TwistStamped (default; header.frame_id = base_frame_id) or
+              geometry_msgs/msg/Twist with cmd_vel_stamped:=false; reliable, depth 10.
+  plan        nav_msgs/msg/Path, reliable, transient local, depth 1. Pose stamps are the times the
+              poses are due; an empty path is published when a plan is dropped (goal failed/preempted).
+  plan_markers  visualization_msgs/msg/MarkerArray, transient local, depth 1: obstacles, path,
+              footprints every 0.5 s along it, goal footprint.
+  bomp/status diagnostic_msgs/msg/DiagnosticArray, reliable, depth 10, at status_rate_hz and on every
+              change. One DiagnosticStatus: name = node's fully qualified name, hardware_id = robot
+              model, level OK / WARN (odometry missing or stale) / ERROR (state failed), message =
+              state. Key/values (numbers as decimal strings, '' when not available):
+                state                 idle | planning | executing | replanning | succeeded | failed
+                reason                why the node is in that state (failure reason, ...)
+                goal                  "(x, y, theta)" of the current goal in frame_id
+                goal_count            goals received so far
+                replan_count          planning requests for the current goal after the first one
+                failures_in_row       consecutive planning failures (goal fails at max_replans)
+                last_plan_time_s      wall-clock seconds the last planner call took
+                last_plan_stamp_s     node-clock time the last plan was published
+                last_plan_cause       goal | drift | obstacle | goal not reached | retry
+                last_replan_latency_s replan trigger (drift or obstacle detected) → new plan published,
+                                      node-clock seconds
+                plan_duration_s       t_f of the plan being executed
+                plan_elapsed_s        time into that plan
+                position_error_m, heading_error_rad   last odometry-vs-plan error
+                odom_age_s            age of the latest odometry
+                obstacle_count, rejected_obstacles, robot_model, frame_id
+
+Behaviour: see `bomp_ros.execution`. All timing uses the node clock, so `use_sim_time:=true` with a
+simulator publishing /clock works unchanged. Frames: everything must be stamped in `frame_id`;
+tf2 is not available in this environment (no tf2_ros wheel), so other frames are rejected with a
+warning rather than transformed. Parameters: `bomp_ros.params.SPECS` (declared with descriptors;
+`ros2 param describe bomp_planner <name>` shows type, range and description).
+"""
+
+from __future__ import annotations
+
+import queue
+import signal
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PolygonInstanceStamped, PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry as OdometryMsg
+from nav_msgs.msg import Path
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.logging import get_logger
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.signals import SignalHandlerOptions
+from visualization_msgs.msg import MarkerArray
+
+from bomp_core.planner import BompPlanner
+from bomp_ros.conversions import (MAX_GOAL_TILT_RAD, MessageError, diagnostics_message, path_message,
+                                  planar_pose, polygon_points, to_ns, twist_message)
+from bomp_ros.execution import Effects, Odometry, PlanOutcome, State, Supervisor, odometry_sample
+from bomp_ros.markers import plan_markers
+from bomp_ros.obstacles import ObstacleStore
+from bomp_ros.params import SPEC_BY_NAME, SPECS, ConfigError, NodeConfig, config_from_values, descriptor, \
+    execution_config
+from bomp_ros.worker import PlanWorker
+
+NODE_NAME = "bomp_planner"
+WARN_THROTTLE_S = 5.0
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class PlannerNode(Node):
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        self._config = self._declare_parameters()
+        self._store = ObstacleStore()
+        self._supervisor = Supervisor(execution_config(self._config))
+        self._odom: Odometry | None = None
+        self._warned_child_frame = False
+        self._outcomes: queue.SimpleQueue[PlanOutcome] = queue.SimpleQueue()
+        # Planner results arrive on the worker thread; the guard condition hands them to the executor.
+        self._outcome_ready = self.create_guard_condition(self._drain_outcomes)
+        self._worker = PlanWorker(BompPlanner(), self._on_plan_done, self._supervisor.is_current)
+        self._create_interfaces(self._config)
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+        cfg = self._config
+        self.get_logger().info(
+            f"ready: robot_model {cfg.robot_model} (v_max {cfg.vehicle.v_max_mps} m/s), frame '{cfg.frame_id}', "
+            f"cmd_vel as {'TwistStamped' if cfg.cmd_vel_stamped else 'Twist'} at {cfg.control_rate_hz} Hz, "
+            f"replan beyond {cfg.replan_position_tolerance_m} m / {cfg.replan_heading_tolerance_rad} rad")
+
+    # ------------------------------------------------------------------ set-up
+    def _declare_parameters(self) -> NodeConfig:
+        values = {}
+        for spec in SPECS:
+            try:
+                values[spec.name] = self.declare_parameter(spec.name, spec.default, descriptor(spec)).value
+            except ParameterException as exc:
+                raise ConfigError(f"{spec.name}: {exc}") from None
+        return config_from_values(values)
+
+    def _create_interfaces(self, cfg: NodeConfig) -> None:
+        self._cmd_pub = self.create_publisher(TwistStamped if cfg.cmd_vel_stamped else Twist, "cmd_vel", 10)
+        self._plan_pub = self.create_publisher(Path, "plan", LATCHED)
+        self._marker_pub = self.create_publisher(MarkerArray, "plan_markers", LATCHED)
+        self._status_pub = self.create_publisher(DiagnosticArray, "bomp/status", 10)
+        obstacle_qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=(
+            DurabilityPolicy.TRANSIENT_LOCAL if cfg.obstacles_transient_local else DurabilityPolicy.VOLATILE))
+        self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10)
+        self.create_subscription(OdometryMsg, "odom", self._on_odom, qos_profile_sensor_data)
+        self.create_subscription(PolygonInstanceStamped, "obstacles", self._on_obstacle, obstacle_qos)
+        self.create_timer(cfg.control_period_s, self._on_control_tick)
+        self.create_timer(1.0 / cfg.status_rate_hz, self._publish_status)
+
+    # ------------------------------------------------------------------ callbacks
+    def _on_goal(self, msg: PoseStamped) -> None:
+        try:
+            self._check_frame(msg.header.frame_id, "goal_pose")
+            pose = planar_pose(msg.pose, "goal_pose", MAX_GOAL_TILT_RAD)
+        except MessageError as exc:
+            self.get_logger().warning(f"goal rejected: {exc}")
+            self._apply(self._supervisor.reject_goal(self._now_s(), str(exc)))
+            return
+        self._apply(self._supervisor.new_goal(pose, self._now_s(), self._odom))
+
+    def _on_odom(self, msg: OdometryMsg) -> None:
+        try:
+            self._check_frame(msg.header.frame_id, "odom")
+            pose = planar_pose(msg.pose.pose, "odom")
+        except MessageError as exc:
+            self.get_logger().warning(f"odometry dropped: {exc}", throttle_duration_sec=WARN_THROTTLE_S)
+            return
+        if msg.child_frame_id != self._config.base_frame_id and not self._warned_child_frame:
+            self._warned_child_frame = True
+            self.get_logger().warning(f"odometry child_frame_id '{msg.child_frame_id}' is not base_frame_id "
+                                      f"'{self._config.base_frame_id}'; using the pose anyway")
+        twist = msg.twist.twist
+        now_s = self._now_s()
+        self._odom = odometry_sample(pose, to_ns(msg.header.stamp) * 1e-9, now_s, self._config.odom_timeout_s,
+                                     (twist.linear.x, twist.angular.z))
+        self._apply(self._supervisor.odometry(now_s, self._odom))
+
+    def _on_obstacle(self, msg: PolygonInstanceStamped) -> None:
+        try:
+            self._check_frame(msg.header.frame_id, "obstacles")
+        except MessageError as exc:
+            self.get_logger().warning(f"obstacle id {msg.polygon.id} dropped: {exc}",
+                                      throttle_duration_sec=WARN_THROTTLE_S)
+            return
+        update = self._store.update(msg.polygon.id, polygon_points(msg.polygon.polygon.points), self._now_s())
+        if update.warning:
+            self.get_logger().warning(update.warning)
+        if update.changed:
+            self.get_logger().info(f"obstacle id {update.obstacle_id} {update.kind.value}; {len(self._store)} held")
+            self._obstacles_changed()
+
+    def _on_control_tick(self) -> None:
+        now_s = self._now_s()
+        expired = self._store.expire(now_s, self._config.obstacle_timeout_s)
+        if expired:
+            self.get_logger().warning(f"obstacles {expired} not refreshed within obstacle_timeout_s "
+                                      f"{self._config.obstacle_timeout_s}: dropped")
+            self._obstacles_changed()
+        self._apply(self._supervisor.tick(now_s, self._odom))
+
+    def _on_plan_done(self, outcome: PlanOutcome) -> None:
+        """Worker thread: queue the outcome and wake the executor."""
+        self._outcomes.put(outcome)
+        self._outcome_ready.trigger()
+
+    def _drain_outcomes(self) -> None:
+        while not self._outcomes.empty():
+            self._apply(self._supervisor.plan_finished(self._outcomes.get(), self._now_s(), self._odom))
+
+    # ------------------------------------------------------------------ parameters
+    def _current_values(self) -> dict:
+        return {name: self.get_parameter(name).value for name in SPEC_BY_NAME}
+
+    def _validate_parameters(self, params: list) -> SetParametersResult:
+        changed = {p.name: p.value for p in params if p.name in SPEC_BY_NAME}
+        try:
+            config_from_values(self._current_values() | changed)
+        except ConfigError as exc:
+            self.get_logger().warning(f"parameter change refused: {exc}")
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params: list) -> None:
+        if not any(p.name in SPEC_BY_NAME for p in params):
+            return
+        self._config = config_from_values(self._current_values())
+        self._supervisor.configure(execution_config(self._config))
+        names = ", ".join(f"{p.name}={p.value!r}" for p in params if p.name in SPEC_BY_NAME)
+        self.get_logger().info(f"parameters changed ({names}); they apply from the next plan")
+
+    # ------------------------------------------------------------------ outputs
+    def _apply(self, fx: Effects) -> None:
+        for severity, text in fx.logs:
+            self._log(severity, text)
+        if fx.request is not None:
+            self._worker.submit(fx.request)
+        if fx.plan is not None or fx.clear_plan:
+            self._publish_plan()
+        if fx.command is not None:
+            self._publish_command(*fx.command)
+        if fx.status_changed:
+            self._publish_status()
+
+    def _log(self, severity: str, text: str) -> None:
+        # One call site per severity: rclpy's logger refuses a severity change at the same line.
+        if severity == "error":
+            self.get_logger().error(text)
+        elif severity == "warn":
+            self.get_logger().warning(text)
+        else:
+            self.get_logger().info(text)
+
+    def _publish_command(self, v: float, omega: float) -> None:
+        cfg = self._config
+        self._cmd_pub.publish(twist_message(v, omega, cfg.cmd_vel_stamped, self._now_ns(), cfg.base_frame_id))
+
+    def _publish_plan(self) -> None:
+        # Published on arrival; the plan's clock starts at the next control tick, so the pose
+        # stamps are early by less than one control period.
+        self._plan_pub.publish(path_message(self._supervisor.plan, self._config.frame_id, self._now_ns()))
+        self._publish_markers()
+
+    def _publish_markers(self) -> None:
+        goal = self._supervisor.goal
+        self._marker_pub.publish(plan_markers(self._store.items(), self._supervisor.plan,
+                                              goal.pose if goal else None, self._config.vehicle,
+                                              self._config.frame_id, self._now_ns()))
+
+    def _publish_status(self) -> None:
+        now_s = self._now_s()
+        values = self._supervisor.status(now_s, self._odom)
+        values |= {"obstacle_count": str(len(self._store)), "rejected_obstacles": str(self._store.rejected_count),
+                   "robot_model": self._config.robot_model, "frame_id": self._config.frame_id}
+        self._status_pub.publish(diagnostics_message(self.get_fully_qualified_name(), self._level(now_s), values,
+                                                     self._now_ns(), self._config.robot_model))
+
+    def _level(self, now_s: float) -> bytes:
+        if self._supervisor.state is State.FAILED:
+            return DiagnosticStatus.ERROR
+        if self._odom is None or now_s - self._odom.received_s > self._config.odom_timeout_s:
+            return DiagnosticStatus.WARN
+        return DiagnosticStatus.OK
+
+    def _obstacles_changed(self) -> None:
+        self._apply(self._supervisor.set_obstacles(self._store.items(), self._store.version, self._now_s(),
+                                                   self._odom))
+        self._publish_markers()
+
+    # ------------------------------------------------------------------ helpers
+    def _check_frame(self, frame_id: str, topic: str) -> None:
+        if frame_id != self._config.frame_id:
+            raise MessageError(f"{topic} is in frame '{frame_id}', not the planning frame "
+                               f"'{self._config.frame_id}' (no tf2 here: publish in '{self._config.frame_id}')")
+
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _now_s(self) -> float:
+        return self._now_ns() * 1e-9
+
+    def stop(self) -> None:
+        """Zero velocity and no more planning; call before destroy_node (the context must be valid)."""
+        self._apply(self._supervisor.shutdown(self._now_s()))
+        self._worker.shutdown()
+        self.get_logger().info("stopped: zero velocity sent")
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt  # SIGTERM ends the node like SIGINT: through stop(), with a zero command
+
+
+def main(args: list[str] | None = None) -> int:
+    # rclpy's own signal handler would shut the context down before we could send the final
+    # zero velocity, so SIGINT arrives as KeyboardInterrupt instead.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGTERM, _interrupt)
+    node = None
+    code = 0
+    try:
+        node = PlannerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigError as exc:
+        get_logger(NODE_NAME).fatal(f"invalid parameters: {exc}")
+        code = 1
+    finally:
+        if node is not None:
+            node.stop()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

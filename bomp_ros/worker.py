@@ -1,0 +1,45 @@
+"""Runs planning requests off the executor thread, one at a time, with one planner.
+
+One `BompPlanner` lives as long as the worker: it caches its CasADi NLPs per problem structure,
+so only the first plan of a structure pays for building them. It is touched by the worker thread
+only (the cache is not thread-safe). IPOPT cannot be interrupted, so a superseded request that
+is already running finishes and its outcome is ignored by the caller; requests still queued when
+superseded are skipped.
+"""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import ThreadPoolExecutor
+from typing import Callable
+
+from bomp_core.planner import BompPlanner
+from bomp_ros.execution import PlanOutcome, PlanRequest
+
+
+class PlanWorker:
+    def __init__(self, planner: BompPlanner, on_done: Callable[[PlanOutcome], None],
+                 is_current: Callable[[int], bool]) -> None:
+        self._planner = planner
+        self._on_done = on_done  # called on the worker thread
+        self._is_current = is_current
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bomp_planning")
+
+    def submit(self, request: PlanRequest) -> None:
+        self._pool.submit(self._run, request)
+
+    def _run(self, request: PlanRequest) -> None:
+        if not self._is_current(request.seq):
+            return
+        t0 = time.perf_counter()
+        try:
+            result = self._planner.plan(request.problem, request.initial_guess)
+            outcome = PlanOutcome(request, result, compute_s=time.perf_counter() - t0)
+        except Exception as exc:  # noqa: BLE001 - any planner fault must become a failed plan, not a dead thread
+            outcome = PlanOutcome(request, None, f"planner raised {type(exc).__name__}: {exc}",
+                                  time.perf_counter() - t0)
+        self._on_done(outcome)
+
+    def shutdown(self) -> None:
+        """Skip queued requests; a solve in progress finishes in the background."""
+        self._pool.shutdown(wait=False, cancel_futures=True)

@@ -1,0 +1,27 @@
+# bomp_planner for a TurtleBot3 burger (ROS 2 Jazzy). Use with
+#   ros2 run bomp_ros planner --ros-args --params-file $(ros2 pkg prefix bomp_ros)/share/bomp_ros/config/burger.yaml
+# "/**/bomp_planner" matches the node in any namespace. Every parameter is listed with its
+# value; `ros2 param describe /bomp_planner <name>` prints its range and meaning.
+/**/bomp_planner:
+  ros__parameters:
+    frame_id: odom                    # REP 105: plan in odom; goals, odometry, obstacles stamped in it
+    base_frame_id: base_footprint     # TurtleBot3's odometry child frame
+    robot_model: burger
+    footprint: ""                     # "" keeps the preset's (ROBOTIS URDF bounding box)
+    v_max_mps: 0.22                   # TurtleBot3 burger limits (turtlebot3_teleop)
+    omega_max_radps: 2.84
+    control_rate_hz: 20.0
+    cmd_vel_stamped: true             # Jazzy turtlebot3_node takes TwistStamped
+    goal_position_tolerance_m: 0.05
+    goal_heading_tolerance_rad: 0.1
+    replan_position_tolerance_m: 0.03 # a few centimetres of open-loop drift
+    replan_heading_tolerance_rad: 0.1
+    max_replans: 3
+    odom_timeout_s: 0.5               # turtlebot3_node publishes odom at 30 Hz (sim: 50 Hz)
+    obstacle_timeout_s: 0.0           # keep obstacles until removed (the sim republishes at 1 Hz)
+    obstacles_transient_local: false
+    safety_margin: 0.15               # MJ margin: about 1.5 cm of clearance for a TurtleBot3 footprint
+    beta: 0.5
+    max_goal_distance_m: 10.0
+    status_rate_hz: 2.0
+    stop_publish_s: 1.0

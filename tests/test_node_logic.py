@@ -1,0 +1,179 @@
+"""The node's ROS-free parts: obstacle store, odometry stamps, and the execution state machine.
+
+No DDS here: the supervisor is driven with hand-made trajectories and planner outcomes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import shapely
+
+from bomp_core.collocation import lgl_nodes
+from bomp_core.planner import PlanResult
+from bomp_core.problem import Pose
+from bomp_core.trajectory import Trajectory
+from bomp_core.validation import validate
+from bomp_core.vehicles import BURGER
+from bomp_ros.execution import ExecutionConfig, Odometry, PlanOutcome, State, Supervisor, odometry_sample
+from bomp_ros.obstacles import ObstacleStore, UpdateKind
+
+SQUARE = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)]
+
+
+def line(v_of_t, t_final: float = 2.0, n: int = 15) -> Trajectory:
+    """A straight drive along x with speed profile v_of_t (states integrated exactly on the nodes)."""
+    t = 0.5 * t_final * (lgl_nodes(n) + 1.0)
+    fine = np.linspace(0.0, t_final, 4001)
+    x = np.interp(t, fine, np.concatenate([[0.0], np.cumsum(v_of_t(fine[1:]) * np.diff(fine))]))
+    states = np.vstack([x, np.zeros(n), np.zeros(n)])
+    controls = np.vstack([v_of_t(t), np.zeros(n)])
+    return Trajectory(BURGER.state_names, BURGER.control_names, states, controls, t_final)
+
+
+def at_rest(x: float, now: float, y: float = 0.0) -> Odometry:
+    return Odometry(Pose(x, y, 0.0), now, now)
+
+
+def outcome_for(request, traj: Trajectory, ok: bool = True) -> PlanOutcome:
+    report = validate(request.problem, traj)
+    result = PlanResult("success" if ok else "failed", "validated" if ok else "stage 2 solver failed",
+                        request.problem, traj if ok else None, validation=report)
+    return PlanOutcome(request, result, compute_s=0.1)
+
+
+def executing(traj: Trajectory, **cfg) -> tuple[Supervisor, float]:
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER, **cfg))
+    fx = sup.new_goal(Pose(float(traj.states[0, -1]), 0.0, 0.0), 0.0, at_rest(0.0, 0.0))
+    assert fx.request is not None and fx.command == (0.0, 0.0) and sup.state is State.PLANNING
+    fx = sup.plan_finished(outcome_for(fx.request, traj), 0.1, at_rest(0.0, 0.1))
+    assert fx.plan is traj and sup.state is State.EXECUTING
+    return sup, 0.1
+
+
+# ---------------------------------------------------------------- obstacle store
+def test_store_adds_refreshes_updates_removes_and_expires():
+    store = ObstacleStore()
+    assert store.update(1, SQUARE, 0.0).kind is UpdateKind.ADDED
+    assert store.update(1, SQUARE[::-1], 1.0).kind is UpdateKind.REFRESHED  # same polygon, other order
+    version = store.version
+    assert store.update(1, [(0.0, 0.0), (2.0, 0.0), (2.0, 1.0)], 1.0).kind is UpdateKind.UPDATED
+    assert store.version == version + 1
+    store.update(2, SQUARE, 1.0)
+    assert store.expire(2.5, 1.0) == [1, 2] and len(store) == 0
+    store.update(3, SQUARE, 3.0)
+    assert store.expire(100.0, 0.0) == []  # timeout 0 keeps obstacles
+    assert store.update(3, [], 3.0).kind is UpdateKind.REMOVED and len(store) == 0
+    assert store.update(3, [], 3.0).kind is UpdateKind.UNKNOWN_REMOVAL
+
+
+@pytest.mark.parametrize("points", [
+    [(0.0, 0.0), (math.nan, 0.0), (1.0, 1.0)],
+    [(0.0, 0.0), (1.0, 1.0)],
+    [(0.0, 0.0), (1.0, 1.0), (1.0, 0.0), (0.0, 1.0)],
+    [(0.0, 0.0), (1.0, 0.0), (2.0, 0.0)],
+])
+def test_malformed_polygons_are_rejected_and_the_old_one_kept(points):
+    store = ObstacleStore()
+    store.update(7, SQUARE, 0.0)
+    update = store.update(7, points, 1.0)
+    assert update.kind is UpdateKind.REJECTED and "obstacle id 7" in update.warning
+    assert len(store) == 1 and shapely.Polygon(store.items()[0][1]).equals(shapely.Polygon(SQUARE))
+
+
+def test_non_convex_polygon_becomes_convex_pieces_with_a_note():
+    import shapely
+
+    store = ObstacleStore()
+    ell = [(0.0, 0.0), (2.0, 0.0), (2.0, 2.0), (1.0, 2.0), (1.0, 1.0), (0.0, 1.0)]
+    update = store.update(1, ell, 0.0)
+    assert update.kind is UpdateKind.ADDED and "convex pieces" in update.warning
+    items = store.items()
+    assert len(items) >= 2 and all(obstacle_id == 1 for obstacle_id, _ in items)
+    union = shapely.union_all([shapely.Polygon(p) for _, p in items])
+    assert union.symmetric_difference(shapely.Polygon(ell)).area < 1e-9  # exactly the L, not its hull
+    assert store.update(1, list(reversed(ell)), 1.0).kind is UpdateKind.REFRESHED
+
+
+# ---------------------------------------------------------------- odometry
+def test_odometry_stamp_falls_back_to_arrival_time():
+    assert odometry_sample(Pose(0, 0, 0), 9.95, 10.0, 0.5).stamp_s == 9.95
+    assert odometry_sample(Pose(0, 0, 0), 0.0, 10.0, 0.5).stamp_s == 10.0
+    assert odometry_sample(Pose(0, 0, 0), 3.0, 10.0, 0.5).stamp_s == 10.0  # unsynchronised clock
+
+
+# ---------------------------------------------------------------- supervisor
+def test_commands_follow_the_plan_at_the_period_midpoint_and_stop_after_it():
+    traj = line(lambda t: 0.1 + 0.0 * t)
+    sup, now = executing(traj)
+    fx = sup.tick(now, at_rest(0.0, now))
+    assert fx.command == pytest.approx((0.1, 0.0))
+    fx = sup.tick(now + 2.5, Odometry(Pose(0.2, 0.0, 0.0), now + 2.45, now + 2.5))
+    assert fx.command == (0.0, 0.0) and sup.state is State.SUCCEEDED
+
+
+def test_commands_are_clamped_and_direction_changes_stop_once():
+    sup, now = executing(line(lambda t: np.where(t < 1.0, 0.2, -0.2)))
+    slower = BURGER.with_limits(v_max_mps=0.15)
+    sup.configure(ExecutionConfig(vehicle=slower))  # new limits clamp at once
+    commands = [sup.tick(now + k * 0.05, Odometry(Pose(0, 0, 0), -1.0, now + k * 0.05)).command[0]
+                for k in range(40)]
+    assert max(commands) == slower.v_max_mps and min(commands) == -slower.v_max_mps
+    flip = next(i for i, v in enumerate(commands) if v <= 0.0)
+    assert commands[flip] == 0.0 and commands[flip + 1] < 0.0
+
+
+def test_drift_stops_waits_for_rest_and_replans_from_the_drifted_pose():
+    traj = line(lambda t: 0.1 + 0.0 * t)
+    sup, now = executing(traj)
+    sup.tick(now, at_rest(0.0, now))
+    drifted = Odometry(Pose(0.1, 0.05, 0.0), now + 1.0, now + 1.0, 0.1, 0.0)
+    fx = sup.tick(now + 1.0, drifted)
+    assert fx.command == (0.0, 0.0) and sup.state is State.REPLANNING and fx.request is None
+    assert "drift" in fx.logs[0][1]
+    still_moving = Odometry(Pose(0.101, 0.05, 0.0), now + 1.01, now + 1.01, 0.1, 0.0)
+    assert sup.odometry(now + 1.01, still_moving).request is None
+    fx = sup.odometry(now + 1.03, Odometry(Pose(0.102, 0.05, 0.0), now + 1.03, now + 1.03))
+    assert fx.request is not None and fx.request.cause == "drift"
+    assert fx.request.problem.start.pose == Pose(0.102, 0.05, 0.0)
+    assert fx.request.initial_guess is not None and fx.request.requested_s == now + 1.0
+    assert sup.replan_count == 1
+
+
+def test_failures_in_a_row_end_in_failed_and_stale_outcomes_are_ignored():
+    traj = line(lambda t: 0.1 + 0.0 * t)
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER, max_replans=2))
+    first = sup.new_goal(Pose(0.2, 0.0, 0.0), 0.0, at_rest(0.0, 0.0)).request
+    retry = sup.plan_finished(outcome_for(first, traj, ok=False), 0.1, at_rest(0.0, 0.1)).request
+    assert retry is not None and retry.cause == "retry" and retry.initial_guess is None
+    assert sup.plan_finished(outcome_for(first, traj), 0.15, at_rest(0.0, 0.15)).plan is None  # superseded
+    fx = sup.plan_finished(outcome_for(retry, traj, ok=False), 0.2, at_rest(0.0, 0.2))
+    assert sup.state is State.FAILED and fx.command == (0.0, 0.0) and "2 in a row" in sup.reason
+
+
+def test_an_unvalidated_plan_is_never_executed():
+    traj = line(lambda t: 0.1 + 0.0 * t)
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER, max_replans=1))
+    request = sup.new_goal(Pose(0.5, 0.0, 0.0), 0.0, at_rest(0.0, 0.0)).request
+    # The planner claims success, but the trajectory misses the goal: validation says no.
+    fx = sup.plan_finished(outcome_for(request, traj), 0.1, at_rest(0.0, 0.1))
+    assert fx.plan is None and sup.state is State.FAILED
+
+
+def test_stale_odometry_while_executing_fails_with_zero():
+    sup, now = executing(line(lambda t: 0.1 + 0.0 * t), odom_timeout_s=0.2)
+    sup.tick(now, at_rest(0.0, now))
+    fx = sup.tick(now + 0.5, at_rest(0.0, now))
+    assert sup.state is State.FAILED and fx.command == (0.0, 0.0) and "odometry stale" in sup.reason
+
+
+def test_obstacle_on_the_remaining_plan_triggers_a_replan():
+    sup, now = executing(line(lambda t: 0.1 + 0.0 * t))
+    sup.tick(now, at_rest(0.0, now))
+    behind = ((1, np.array([(-0.5, -0.1), (-0.4, -0.1), (-0.4, 0.1), (-0.5, 0.1)])),)
+    assert sup.set_obstacles(behind, 1, now + 0.5, at_rest(0.05, now + 0.5)).command is None
+    ahead = behind + ((2, np.array([(0.18, -0.1), (0.3, -0.1), (0.3, 0.1), (0.18, 0.1)])),)
+    fx = sup.set_obstacles(ahead, 2, now + 0.5, Odometry(Pose(0.05, 0.0, 0.0), now + 0.5, now + 0.5, 0.1, 0.0))
+    assert sup.state is State.REPLANNING and fx.command == (0.0, 0.0)
+    assert any("obstacle id 2" in text for _, text in fx.logs)

@@ -1,0 +1,87 @@
+"""Bad input and lost odometry: the right status, a log line, zero velocity, and no crash."""
+
+from __future__ import annotations
+
+import math
+
+START = (0.0, 0.0, 0.0)
+
+
+def all_zero(commands) -> bool:
+    return all(v == 0.0 and w == 0.0 for _, v, w in commands)
+
+
+def test_goal_inside_an_obstacle_fails_with_zero_velocity(harness):
+    robot = harness.start(START)
+    robot.send_obstacle(5, [(0.5, -0.15), (0.8, -0.15), (0.8, 0.15), (0.5, 0.15)])
+    harness.spin_until(lambda: robot.status().get("obstacle_count") == "1", 5.0, "the obstacle")
+    robot.send_goal(0.65, 0.0, 0.0)
+    status = harness.wait_state("failed", 5.0)
+    assert "goal footprint overlaps obstacle id 5" in status["reason"]
+    harness.spin_for(0.3)
+    assert robot.commands and all_zero(robot.commands)
+    assert not any(p.poses for p in robot.plans)
+
+
+def test_malformed_polygons_are_dropped_and_the_node_keeps_working(harness):
+    robot = harness.start(START)
+    robot.send_obstacle(1, [(0.5, 0.5), (math.nan, 0.6), (0.6, 0.7)])
+    robot.send_obstacle(2, [(0.5, 0.5), (0.6, 0.6)])
+    robot.send_obstacle(3, [(0.5, 0.5), (0.7, 0.7), (0.7, 0.5), (0.5, 0.7)])  # a bow-tie
+    robot.send_obstacle(4, [(0.5, 0.5), (math.inf, 0.5), (0.5, 0.7)])
+    harness.spin_until(lambda: robot.status().get("rejected_obstacles") == "4", 5.0, "four rejections")
+    status = robot.status()
+    assert status["obstacle_count"] == "0" and status["state"] == "idle"
+    assert all_zero(robot.commands)
+    # A simple but non-convex polygon is kept as its convex hull.
+    robot.send_obstacle(6, [(1.0, 1.0), (1.3, 1.0), (1.3, 1.3), (1.2, 1.3), (1.2, 1.1), (1.0, 1.1)])
+    harness.spin_until(lambda: robot.status().get("obstacle_count") == "1", 5.0, "the L-shaped obstacle")
+    robot.send_obstacle(6, [(1.0, math.nan), (1.3, 1.0), (1.3, 1.3)])  # a bad update keeps the old polygon
+    harness.spin_until(lambda: robot.status().get("rejected_obstacles") == "5", 5.0, "the bad update")
+    assert robot.status()["obstacle_count"] == "1"
+    robot.send_goal(0.3, 0.0, 0.0)
+    harness.wait_state("succeeded", 20.0)
+
+
+def test_stale_odometry_stops_the_robot_and_fails(harness):
+    robot = harness.start(START, odom_timeout_s=0.3)
+    robot.send_goal(0.9, 0.0, 0.0)
+    harness.spin_until(lambda: robot.status().get("state") == "executing"
+                       and float(robot.status().get("plan_elapsed_s") or 0.0) > 0.5, 20.0, "motion")
+    assert not all_zero(robot.commands)
+    robot.odom_enabled = False
+    status = harness.wait_state("failed", 2.0)
+    assert status["reason"].startswith("stopped: odometry stale")
+    failed_at = len(robot.commands)
+    harness.spin_for(0.5)
+    assert robot.commands[failed_at - 1][1:] == (0.0, 0.0)
+    assert all_zero(robot.commands[failed_at:])
+    pose = robot.pose.copy()
+    harness.spin_for(0.3)
+    assert (robot.pose == pose).all()
+
+
+def test_unusable_goals_fail_with_a_reason(harness):
+    robot = harness.start(START, max_goal_distance_m=5.0)
+    robot.odom_enabled = False
+    harness.spin_for(0.7)
+    robot.send_goal(0.5, 0.0, 0.0)
+    assert "odometry stale" in harness.wait_state("failed", 5.0)["reason"]
+
+    robot.odom_enabled = True
+    harness.spin_until(lambda: float(robot.status().get("odom_age_s") or "inf") < 0.2, 5.0, "odometry again")
+    robot.send_goal(0.5, 0.0, 0.0, frame_id="map")
+    harness.spin_until(lambda: robot.status().get("goal_count") == "2", 5.0, "the second goal")
+    reason = robot.status()["reason"]
+    assert robot.status()["state"] == "failed" and "'map'" in reason and "'odom'" in reason
+
+    robot.send_goal(7.0, 0.0, 0.0)
+    harness.spin_until(lambda: robot.status().get("goal_count") == "3", 5.0, "the third goal")
+    assert "max_goal_distance_m" in robot.status()["reason"]
+
+    robot.frame_id = "map"  # odometry in the wrong frame is not used
+    harness.spin_for(0.7)
+    robot.send_goal(0.5, 0.0, 0.0)
+    harness.spin_until(lambda: robot.status().get("goal_count") == "4", 5.0, "the fourth goal")
+    assert "odometry stale" in robot.status()["reason"]
+    assert all_zero(robot.commands)

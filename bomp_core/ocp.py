@@ -1,7 +1,8 @@
 """The optimal control problem shared by every method: kinematics, bounds, boundary conditions and
 objective on a transcription, with collision constraints left to a formulation.
 
-    min β t_f + (1 − β) ∫ v² dt   s.t.  ẋ = f(x, u),  x(0) = x_s, v(0) = v(t_f) = 0,
+    min β t_f + (1 − β) ∫ v² dt   s.t.  ẋ = f(x, u),  x(0) = x_s, v(0) = v(t_f) = 0 (and ω for a
+        differential drive),
         x ∈ X, u ∈ U,  ‖p(t_f) − p_g‖ ≤ tol_p,  1 − cos(θ(t_f) − θ_g) ≤ 1 − cos(tol_θ)
 
 Everything problem-specific (start, goal, bounds, obstacles) is filled in per call, so a built
@@ -36,15 +37,30 @@ def declare_ocp(vehicle: VehicleModel, n_nodes: int) -> OcpDraft:
     b = NlpBuilder()
     ps = Pseudospectral(n_nodes)
     syms = ps.declare(b, vehicle)
-    if vehicle.kind == "unicycle" and math.isfinite(vehicle.wheel_speed_max_radps):
-        v, w = syms.controls[0, :], syms.controls[1, :]
-        half = 0.5 * vehicle.wheel_separation_m
-        b.con("wheel_speeds", ca.vertcat(v + half * w, v - half * w))  # linear: rim speeds of both wheels
+    if vehicle.kind == "unicycle":
+        _declare_wheel_limits(b, ps, syms, vehicle)
     goal = b.par("goal", 3)
     xf = syms.states[:, -1]
     b.con("goal_position", (xf[0] - goal[0]) ** 2 + (xf[1] - goal[1]) ** 2)
     b.con("goal_heading", 1.0 - ca.cos(xf[2] - goal[2]))
     return OcpDraft(b, ps, syms)
+
+
+def _declare_wheel_limits(b: NlpBuilder, ps: Pseudospectral, syms: OcpSymbols, vehicle: VehicleModel) -> None:
+    """Rim speeds w = v ± ω L/2 of both wheels within ±r ω_w,max, and their change between nodes
+    within r α_w,max Δt. Controls are linear between nodes, so node values bound them everywhere;
+    Δt = (t_f / 2) Δτ makes the acceleration rows linear in (U, t_f) too."""
+    v, w = syms.controls[0, :], syms.controls[1, :]
+    half = 0.5 * vehicle.wheel_separation_m
+    rims = ca.vertcat(v + half * w, v - half * w)
+    if math.isfinite(vehicle.wheel_speed_max_radps):
+        b.con("wheel_speeds", rims)
+    if math.isfinite(vehicle.wheel_accel_max_radps2):
+        step = rims[:, 1:] - rims[:, :-1]
+        allowance = vehicle.wheel_radius_m * vehicle.wheel_accel_max_radps2 * 0.5 * syms.t_final
+        dtau = ca.DM(np.diff(ps.tau)).T
+        b.con("wheel_accel_up", step - allowance * ca.repmat(dtau, 2, 1))
+        b.con("wheel_accel_down", step + allowance * ca.repmat(dtau, 2, 1))
 
 
 def finish_ocp(
@@ -80,11 +96,16 @@ def set_ocp_bounds(call: NlpCall, problem: PlanningProblem, t_final_bounds_s: tu
     call.set_var_bounds("X", lbx, ubx)
     lbu, ubu = _tile(lo_u, n), _tile(hi_u, n)
     lbu[0, [0, -1]] = ubu[0, [0, -1]] = 0.0  # v(0) = v(t_f) = 0
+    if vehicle.kind == "unicycle":
+        lbu[1, [0, -1]] = ubu[1, [0, -1]] = 0.0  # a differential drive at rest does not turn either
     call.set_var_bounds("U", lbu, ubu)
     call.set_var_bounds("tf", *t_final_bounds_s)
     if "wheel_speeds" in nlp.con_blocks:
         rim = vehicle.wheel_rim_speed_max_mps
         call.set_con_bounds("wheel_speeds", -rim, rim)
+    if "wheel_accel_up" in nlp.con_blocks:
+        call.set_con_bounds("wheel_accel_up", -np.inf, 0.0)
+        call.set_con_bounds("wheel_accel_down", 0.0, np.inf)
     call.set_con_bounds("dynamics", 0.0, 0.0)
     goal = problem.goal
     call.set_par("goal", goal.pose.as_array()[:, None])

@@ -56,6 +56,9 @@ class PlannerConfig:
     stage2_between: tuple[int, ...] = (1, 3, 7)
     stage2_slots: int = 2  # APMJ constraints per point (the nearest obstacles)
     refine_from_last: bool = True  # refinement rounds start from the last stage-2 result
+    # A caller's initial guess (e.g. the rest of the plan being driven, when replanning) goes
+    # straight to stage 2; stage 1 runs only if that does not validate.
+    direct_stage2: bool = True
     stage2_aux_states: bool = True
     bound_between: int = 4  # points per node interval where state bounds are imposed too
     end_ramp: float = 0.15  # fraction of t_f over which the margin may ramp up near tight ends
@@ -178,7 +181,8 @@ class BompPlanner:
         local = problem.translated(dx, dy)
         stages: list[StageStats] = []
         guess = initial_guess.translated(dx, dy) if initial_guess else self._default_guess(local, stages)
-        outcome = self._solve_relevant(local, guess, stages, deadline)
+        direct = initial_guess is not None and self.config.direct_stage2
+        outcome = self._solve_relevant(local, guess, stages, deadline, direct)
         local_traj, local_stage1, status, reason, report = outcome
         # Validation is translation-invariant, so the local-frame report stands for the caller's frame.
         traj = local_traj.translated(-dx, -dy) if local_traj is not None else None
@@ -191,7 +195,9 @@ class BompPlanner:
             tuple(stages), time.perf_counter() - t0, report, unvalidated=None if validated else traj,
         )
 
-    def _solve_relevant(self, local: PlanningProblem, guess: Trajectory, stages: list[StageStats], deadline_s: float):
+    def _solve_relevant(
+        self, local: PlanningProblem, guess: Trajectory, stages: list[StageStats], deadline_s: float, direct: bool
+    ):
         """Plan against the obstacles near the guess only (the paper's step-9 idea applied to
         whole obstacles); obstacles the result then touches are added and the plan is repeated."""
         center_b = footprint_center(local.vehicle)
@@ -202,7 +208,7 @@ class BompPlanner:
             order = sorted(included, key=lambda i: (len(local.obstacles[i]), i))
             sub = replace(local, obstacles=tuple(local.obstacles[i] for i in order))
             ctx = _Context(sub, footprint_c, center_b, stages, deadline_s)
-            traj, stage1, status, reason, report = self._solve(ctx, guess)
+            traj, stage1, status, reason, report = self._solve(ctx, guess, direct)
             if traj is None or ctx.out_of_time():
                 return traj, stage1, status, reason, report
             if order == list(range(len(local.obstacles))):
@@ -227,38 +233,54 @@ class BompPlanner:
 
     # ------------------------------------------------------------------ algorithm
     def _solve(
-        self, ctx: _Context, guess: Trajectory
+        self, ctx: _Context, guess: Trajectory, direct: bool = False
     ) -> tuple[Trajectory | None, Trajectory | None, str, str, ValidationReport | None]:
-        """(trajectory, stage-1 trajectory, status, reason, validation report), in the local frame."""
+        """(trajectory, stage-1 trajectory, status, reason, validation report), in the local frame.
+
+        direct: the guess is itself a good approximate solution (the rest of a validated plan), so
+        it takes stage 1's role: APMJ on its active points first, the full algorithm only if that
+        does not validate.
+        """
+        cfg = self.config
+        if direct and cfg.stage2_between:
+            seed = guess.resampled(cfg.stage2_nodes)
+            traj, report, _ = self._stage2_rounds(ctx, seed, cfg.stage2_between[:1], "stage2-direct")
+            if traj is not None and report.ok:
+                return traj, None, "success", "validated", report
         stage1, out1 = self._stage1(ctx, guess)
         if stage1 is None:
             why = "time limit reached" if ctx.out_of_time() else f"stage 1 solver failed ({out1.status if out1 else 'not run'})"
             return None, None, "failed", why, None
-        cfg = self.config
-        seed = stage1.resampled(cfg.stage2_nodes)
-        best: Trajectory | None = None
-        best_report: ValidationReport | None = None
-        reason = "stage 2 not run"
-        # Mesh refinement: where validation finds contact, solve again with denser constraint points.
-        for attempt, between in enumerate(cfg.stage2_between):
-            if ctx.out_of_time():
-                reason = "time limit reached"
-                break
-            traj, out = self._stage2(ctx, seed, between, attempt)
-            if traj is None:
-                reason = "time limit reached" if ctx.out_of_time() else f"stage 2 solver failed ({out.status})"
-                continue
-            report = validate(ctx.problem, traj)
-            best, best_report = traj, report
-            if report.ok:
-                return traj, stage1, "success", "validated", report
-            reason = "validation failed: " + "; ".join(report.reasons)
-            if cfg.refine_from_last:
-                seed = traj  # nearer the optimum than stage 1, and contact only in places
+        best, best_report, reason = self._stage2_rounds(ctx, stage1.resampled(cfg.stage2_nodes), cfg.stage2_between)
+        if best_report is not None and best_report.ok:
+            return best, stage1, "success", "validated", best_report
         if ctx.fallback is not None:
             return ctx.fallback, stage1, "partial", f"{reason}; returning the validated stage-1 trajectory", validate(
                 ctx.problem, ctx.fallback)
         return best, stage1, "failed", reason, best_report
+
+    def _stage2_rounds(
+        self, ctx: _Context, seed: Trajectory, rounds: tuple[int, ...], name: str = "stage2"
+    ) -> tuple[Trajectory | None, ValidationReport | None, str]:
+        """Stage 2 with mesh refinement: where validation finds contact, solve again with denser
+        constraint points. Returns the last trajectory, its report and the reason of a failure."""
+        best: Trajectory | None = None
+        best_report: ValidationReport | None = None
+        reason = "stage 2 not run"
+        for attempt, between in enumerate(rounds):
+            if ctx.out_of_time():
+                return best, best_report, "time limit reached"
+            traj, out = self._stage2(ctx, seed, between, name if attempt == 0 else f"{name}-refine{attempt}")
+            if traj is None:
+                reason = "time limit reached" if ctx.out_of_time() else f"stage 2 solver failed ({out.status})"
+                continue
+            best, best_report = traj, validate(ctx.problem, traj)
+            if best_report.ok:
+                return best, best_report, "validated"
+            reason = "validation failed: " + "; ".join(best_report.reasons)
+            if self.config.refine_from_last:
+                seed = traj  # nearer the optimum than stage 1, and contact only in places
+        return best, best_report, reason
 
     def _stage1(self, ctx: _Context, guess: Trajectory) -> tuple[Trajectory | None, NlpOutcome | None]:
         cfg = self.config
@@ -294,7 +316,7 @@ class BompPlanner:
                 break
         return traj, out
 
-    def _stage2(self, ctx: _Context, seed: Trajectory, between: int, attempt: int) -> tuple[Trajectory | None, NlpOutcome]:
+    def _stage2(self, ctx: _Context, seed: Trajectory, between: int, name: str) -> tuple[Trajectory | None, NlpOutcome]:
         cfg = self.config
         problem = ctx.problem
         formulation = Apmj(cfg.stage2_slots)
@@ -311,7 +333,6 @@ class BompPlanner:
         seed_ocp(call, seed, taus)
         t = time.perf_counter()
         out = call.run(ctx.deadline_s)
-        name = "stage2" if attempt == 0 else f"stage2-refine{attempt}"
         ctx.stages.append(self._stats(name, None, cfg.stage2_nodes, out, time.perf_counter() - t, build_s))
         if not out.success and out.status != "Solved_To_Acceptable_Level":
             return None, out
@@ -344,11 +365,28 @@ class BompPlanner:
         """Steps 9–10: per constraint point, the obstacles with exact MJ ≤ J_a, nearest first,
         with their active points (eq. 16)."""
         states, _ = traj.at(0.5 * traj.t_final_s * (taus + 1.0))
+        candidates = self._within_reach(ctx, states[:3])
         found = []
         for k, tau in enumerate(taus):
-            acts = [self._active_at(ctx, states[:3, k], j, obs, float(tau)) for j, obs in enumerate(ctx.problem.obstacles)]
+            acts = [self._active_at(ctx, states[:3, k], j, ctx.problem.obstacles[j], float(tau)) for j in candidates[k]]
             found.append(sorted((a for a in acts if a is not None), key=lambda a: a.value))
         return found
+
+    def _within_reach(self, ctx: _Context, poses: np.ndarray) -> list[np.ndarray]:
+        """Per pose, the obstacles that can have MJ ≤ J_a at all: MJ ≤ J_a needs σ* ≥ 1 − J_a, so
+        some obstacle point within r_max / (1 − J_a) of the footprint centre (r_max the largest
+        centre-to-vertex distance). A cheap vectorized distance test spares most exact MJ
+        evaluations."""
+        if not ctx.problem.obstacles:
+            return [np.empty(0, dtype=int)] * poses.shape[1]
+        reach = np.max(np.linalg.norm(ctx.footprint_c, axis=1)) / max(1.0 - self.config.active_threshold, 1e-6)
+        c, s = np.cos(poses[2]), np.sin(poses[2])
+        cx = poses[0] + c * ctx.center_b[0] - s * ctx.center_b[1]
+        cy = poses[1] + s * ctx.center_b[0] + c * ctx.center_b[1]
+        centres = shapely.points(np.column_stack([cx, cy]))
+        obstacles = np.array([shapely.Polygon(o) for o in ctx.problem.obstacles])
+        dist = shapely.distance(centres[:, None], obstacles[None, :])
+        return [np.flatnonzero(row <= reach * (1.0 + 1e-9)) for row in dist]
 
     def _active_at(self, ctx: _Context, pose: np.ndarray, j: int, obs: np.ndarray, tau: float) -> ActiveConstraint | None:
         b_pts = to_vehicle_frame(obs, pose, ctx.center_b)

@@ -157,7 +157,7 @@ def _vehicle(spec: Any, limits: Any) -> VehicleModel:
         if model == "bicycle":
             wheelbase = _number(spec, "wheelbase_m", where="vehicle")
             return BicycleModel(wheelbase_m=wheelbase, footprint=footprint, name=name, **overrides)
-        wheel_keys = ("wheel_radius_m", "wheel_separation_m", "wheel_speed_max_radps")
+        wheel_keys = ("wheel_radius_m", "wheel_separation_m", "wheel_speed_max_radps", "wheel_accel_max_radps2")
         extra = {k: _number(spec, k, where="vehicle", finite=False) for k in wheel_keys if k in spec}
         return UnicycleModel(footprint=footprint, name=name, **overrides, **extra)
     except ValueError as exc:
@@ -175,7 +175,7 @@ def scenario_to_dict(problem: PlanningProblem) -> dict[str, Any]:
         limits = {k: getattr(v, k) for k in _BICYCLE_LIMITS}
     else:
         vehicle.update(wheel_radius_m=v.wheel_radius_m, wheel_separation_m=v.wheel_separation_m,
-                       wheel_speed_max_radps=v.wheel_speed_max_radps)
+                       wheel_speed_max_radps=v.wheel_speed_max_radps, wheel_accel_max_radps2=v.wheel_accel_max_radps2)
         limits = {k: getattr(v, k) for k in _UNICYCLE_LIMITS}
     s, g = problem.start.pose, problem.goal
     start = {"x": s.x, "y": s.y, "theta": s.theta}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -23,7 +24,7 @@ class Trajectory:
     def n_nodes(self) -> int:
         return self.states.shape[1]
 
-    @property
+    @cached_property
     def tau(self) -> np.ndarray:
         return lgl_nodes(self.n_nodes)
 

@@ -4,6 +4,7 @@ problem ↔ transcription ↔ solver). One is implemented: global LGL pseudospec
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -26,7 +27,7 @@ class Pseudospectral:
 
     n_nodes: int
 
-    @property
+    @cached_property
     def tau(self) -> np.ndarray:
         return lgl_nodes(self.n_nodes)
 

@@ -85,7 +85,7 @@ def validate(
 
     # Bounds hold exactly at the nodes; between them the polynomial interpolant of a bang-bang
     # input may overshoot a little, which is allowed up to bound_rel_tol of the bound.
-    node_violation = _bound_violation(vehicle, traj.states, traj.controls, 0.0)
+    node_violation = max(_bound_violation(vehicle, traj.states, traj.controls, 0.0), _accel_violation(vehicle, traj))
     violation = _bound_violation(vehicle, states, controls, bound_rel_tol)
     if node_violation > tol:
         reasons.append(f"bounds exceeded at a node by {node_violation:.3g}")
@@ -136,6 +136,17 @@ def _collisions(
             clearance = min(clearance, float(np.min(shapely.distance(feet, poly))))
     found.sort(key=lambda c: c.time_s)
     return found, clearance
+
+
+def _accel_violation(vehicle, traj: Trajectory) -> float:
+    """Excess of the wheels' rim acceleration over the limit, on the node intervals (the controls
+    are linear between nodes, so the slope of each interval is the acceleration there)."""
+    if vehicle.kind != "unicycle" or not np.isfinite(vehicle.wheel_accel_max_radps2):
+        return 0.0
+    half = 0.5 * vehicle.wheel_separation_m
+    rims = np.vstack([traj.controls[0] + half * traj.controls[1], traj.controls[0] - half * traj.controls[1]])
+    slopes = np.abs(np.diff(rims, axis=1)) / np.diff(traj.node_times)[None, :]
+    return max(0.0, float(np.max(slopes)) - vehicle.wheel_radius_m * vehicle.wheel_accel_max_radps2)
 
 
 def _bound_violation(vehicle, states: np.ndarray, controls: np.ndarray, rel_tol: float) -> float:

@@ -88,6 +88,8 @@ class UnicycleModel:
     # Per-wheel speed limit: |v| + |ω| L/2 ≤ r · wheel_speed_max_radps couples the two limits
     # (a TurtleBot3 cannot drive at full v and full ω at once). inf: no coupling.
     wheel_speed_max_radps: float = math.inf
+    # Per-wheel angular acceleration limit (spin-up of the wheel motors); inf: none.
+    wheel_accel_max_radps2: float = math.inf
     name: str = "unicycle"
 
     kind: Literal["unicycle"] = "unicycle"
@@ -100,8 +102,9 @@ class UnicycleModel:
             value = getattr(self, field)
             if not np.isfinite(value) or value <= 0:
                 raise ValueError(f"{field} must be a positive finite number, got {value}")
-        if not self.wheel_speed_max_radps > 0:
-            raise ValueError(f"wheel_speed_max_radps must be positive, got {self.wheel_speed_max_radps}")
+        for field in ("wheel_speed_max_radps", "wheel_accel_max_radps2"):
+            if not getattr(self, field) > 0:
+                raise ValueError(f"{field} must be positive, got {getattr(self, field)}")
 
     @property
     def wheel_rim_speed_max_mps(self) -> float:
@@ -156,6 +159,8 @@ PAPER_CAR = BicycleModel(
 # The polygons are the union's bounding rectangle, rounded outward to the next 5 mm. The OpenCR
 # firmware clamps each wheel at 337 Dynamixel velocity units × 0.229 rpm = 8.08 rad/s.
 TB3_WHEEL_SPEED_MAX_RADPS = 337 * 0.229 * 2 * math.pi / 60
+# 75 rad/s² is 2.5 m/s² at the rim: the TurtleBot3 acceleration limit in ROBOTIS' Nav2 parameters.
+TB3_WHEEL_ACCEL_MAX_RADPS2 = 75.0
 BURGER = UnicycleModel(
     footprint=_rectangle(-0.105, 0.040, 0.090),
     v_max_mps=0.22,
@@ -163,6 +168,7 @@ BURGER = UnicycleModel(
     wheel_radius_m=0.033,
     wheel_separation_m=0.160,
     wheel_speed_max_radps=TB3_WHEEL_SPEED_MAX_RADPS,
+    wheel_accel_max_radps2=TB3_WHEEL_ACCEL_MAX_RADPS2,
     name="burger",
 )
 
@@ -173,6 +179,7 @@ WAFFLE_PI = UnicycleModel(
     wheel_radius_m=0.033,
     wheel_separation_m=0.287,
     wheel_speed_max_radps=TB3_WHEEL_SPEED_MAX_RADPS,
+    wheel_accel_max_radps2=TB3_WHEEL_ACCEL_MAX_RADPS2,
     name="waffle_pi",
 )
 

@@ -40,11 +40,6 @@ class SimConfig:
     ground_friction: float = 1.0
     obstacle_friction: float = 0.5
     solver_iterations: int = 50
-    # Wheel spin-up limit, standing in for the Dynamixel's velocity loop: pybullet's velocity
-    # motor would otherwise reach any speed in one step and spin the tyres on every step
-    # command, asymmetrically. 75 rad/s² is 2.5 m/s² at the rim: the TurtleBot3 acceleration
-    # limit in ROBOTIS' Nav2 parameters, and below the tyres' grip (about 3 m/s² here).
-    wheel_accel_max_radps2: float = 75.0
     gravity_mps2: float = 9.81
 
     def __post_init__(self) -> None:
@@ -209,7 +204,10 @@ class TurtleBotSim:
 
     def _ramped(self, targets: tuple[float, float]) -> tuple[float, float]:
         """The wheel targets moved toward `targets` by at most one step of spin-up."""
-        limit = self.config.wheel_accel_max_radps2 * self.config.time_step_s
+        # The robot model's wheel spin-up limit (the one the planner plans with), standing in for
+        # the Dynamixel's velocity loop: pybullet's velocity motor would otherwise reach any speed
+        # in one step and spin the tyres on every step command, asymmetrically.
+        limit = self.model.wheel_accel_max_radps2 * self.config.time_step_s
         current = self._wheel_targets
         return tuple(c + float(np.clip(t - c, -limit, limit)) for c, t in zip(current, targets))
 

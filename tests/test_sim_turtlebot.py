@@ -136,7 +136,7 @@ def test_step_command_lags_the_model_by_the_spin_up_distance() -> None:
             sim.command(0.2, 0.0)
             sim.step()
         truth = sim.ground_truth()
-    accel = config.wheel_accel_max_radps2 * BURGER.wheel_radius_m
+    accel = BURGER.wheel_accel_max_radps2 * BURGER.wheel_radius_m
     expected_lag = 0.2**2 / (2 * accel)
     assert 0.6 - truth.pose.x == pytest.approx(expected_lag, abs=0.002)
     assert abs(truth.pose.y) < 0.002 and abs(truth.pose.theta) < 0.005

@@ -14,13 +14,17 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose as PoseMsg
 from geometry_msgs.msg import PoseStamped, Quaternion, Twist, TwistStamped
+from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
 from nav_msgs.msg import Path
 
+from bomp_core.gridmap import OccupancyGrid
 from bomp_core.problem import Pose
 from bomp_core.trajectory import Trajectory
 
 # A goal must be a rotation about z; rviz2 and hand-typed quaternions are well within this.
 MAX_GOAL_TILT_RAD = 0.02
+# A map origin likewise (map_server and SLAM write a yaw-only origin).
+MAX_MAP_TILT_RAD = 0.02
 PATH_SAMPLE_S = 0.05
 
 
@@ -69,6 +73,40 @@ def quaternion_from_yaw(yaw: float) -> Quaternion:
 def polygon_points(points: Sequence) -> list[tuple[float, float]]:
     """geometry_msgs/Point32 list → (x, y) pairs; validation is the obstacle store's job."""
     return [(float(p.x), float(p.y)) for p in points]
+
+
+def grid_from_message(msg: OccupancyGridMsg) -> OccupancyGrid:
+    """nav_msgs/OccupancyGrid → bomp_core OccupancyGrid (row-major, row 0 at the origin, both sides).
+
+    The origin's z is ignored; a tilted origin, a non-positive resolution or a data array that does
+    not match width × height is refused with MessageError. The frame is the caller's to check."""
+    info = msg.info
+    width, height = int(info.width), int(info.height)
+    if len(msg.data) != width * height:
+        raise MessageError(f"map: {len(msg.data)} cells for width {width} x height {height}")
+    if not (math.isfinite(info.resolution) and info.resolution > 0.0):
+        raise MessageError(f"map: resolution must be positive, got {info.resolution}")
+    origin = planar_pose(info.origin, "map origin", MAX_MAP_TILT_RAD)
+    data = np.array(msg.data, dtype=np.int8).reshape(height, width)
+    # The resolution is a float32 on the wire: take the decimal the publisher wrote (0.05, not
+    # 0.05000000074505806), so cell edges fall where the map file puts them.
+    resolution_m = float(str(np.float32(info.resolution)))
+    return OccupancyGrid(data, resolution_m, origin.x, origin.y, origin.theta)
+
+
+def grid_message(grid: OccupancyGrid, frame_id: str, stamp_ns: int) -> OccupancyGridMsg:
+    """bomp_core OccupancyGrid → nav_msgs/OccupancyGrid, as map_server publishes it."""
+    msg = OccupancyGridMsg()
+    msg.header.frame_id = frame_id
+    msg.header.stamp = time_msg(stamp_ns)
+    msg.info.map_load_time = time_msg(stamp_ns)
+    msg.info.resolution = float(grid.resolution_m)
+    msg.info.height, msg.info.width = (int(n) for n in grid.data.shape)
+    msg.info.origin.position.x = float(grid.origin_x_m)
+    msg.info.origin.position.y = float(grid.origin_y_m)
+    msg.info.origin.orientation = quaternion_from_yaw(float(grid.origin_yaw_rad))
+    msg.data = np.asarray(grid.data, dtype=np.int8).ravel().tobytes()
+    return msg
 
 
 def twist_message(v: float, omega: float, stamped: bool, stamp_ns: int, frame_id: str) -> Twist | TwistStamped:

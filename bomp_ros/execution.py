@@ -9,6 +9,15 @@ whole behaviour is unit-testable without DDS.
 States: idle → planning → executing ⇄ replanning → succeeded | failed; a new goal preempts from any
 state. While planning or replanning the command is zero; after stopping for good (idle, succeeded,
 failed) zero is sent for `stop_publish_s`, then nothing.
+
+Planner results: "success" and "partial" (the time budget ran out, and the planner returned an
+earlier trajectory that passed the same full validation) are both executed: a partial plan is
+collision-free and within the limits, only not fully optimised, and stopping instead would leave
+the robot standing for nothing. "failed" is retried, up to `max_replans` in a row.
+
+Obstacles are (id, convex polygon) pairs; ids name them in logs (`bomp_ros.maps.obstacle_label`:
+message ids, or "map piece k" for pieces of the occupancy map). While an obstacle update is known
+to be on its way (a map being converted), `hold_planning` keeps new planning requests waiting.
 """
 
 from __future__ import annotations
@@ -16,15 +25,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import Callable
 
 import numpy as np
+import shapely
 
-from bomp_core.geometry import wrap_angle
-from bomp_core.planner import EndpointCollision, PlanResult, endpoint_collision
+from bomp_core.geometry import footprints_at, wrap_angle
+from bomp_core.planner import BompPlanner, EndpointCollision, PlanResult, endpoint_collision
 from bomp_core.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.trajectory import Trajectory
-from bomp_core.validation import validate
-from bomp_core.vehicles import VehicleModel
+from bomp_core.validation import dense_times
+from bomp_core.vehicles import VehicleModel, footprint_array, footprint_radius
+from bomp_ros.maps import obstacle_label
 
 ZERO = (0.0, 0.0)
 # The planner is asked for this fraction of the goal tolerances. A time-optimal plan ends on the
@@ -38,6 +50,9 @@ PLAN_TOLERANCE_FRACTION = 0.5
 REST_SPEED_MPS = 0.005
 REST_YAW_RATE_RADPS = 0.02
 REST_TIMEOUT_S = 1.0
+# Footprint sampling of the remaining-plan collision check: bomp_core.validation.validate's defaults.
+VALIDATION_STEP_M = 0.01
+VALIDATION_STEP_RAD = 0.01
 
 
 class State(Enum):
@@ -50,6 +65,7 @@ class State(Enum):
 
 
 ACTIVE = (State.PLANNING, State.EXECUTING, State.REPLANNING)
+EXECUTABLE_STATUSES = ("success", "partial")
 
 
 @dataclass(frozen=True)
@@ -118,9 +134,15 @@ class PlanOutcome:
 
     @property
     def ok(self) -> bool:
+        """A plan to execute: "success" or "partial", and validated (see the module docstring)."""
         r = self.result
         # Belt and braces: a plan is used only when the planner says it validated.
-        return bool(r and r.ok and r.trajectory is not None and r.validation is not None and r.validation.ok)
+        return bool(r and r.status in EXECUTABLE_STATUSES and r.trajectory is not None
+                    and r.validation is not None and r.validation.ok)
+
+    @property
+    def status(self) -> str:
+        return self.result.status if self.result is not None else "failed"
 
     @property
     def reason(self) -> str:
@@ -135,6 +157,21 @@ class Effects:
     clear_plan: bool = False  # the published plan no longer holds
     logs: list[tuple[str, str]] = field(default_factory=list)  # (severity, text)
     status_changed: bool = False
+
+
+class TimeLimitedPlanner:
+    """A BompPlanner whose calls get the current time budget (`time_limit_s()`, 0 = none).
+
+    PlanWorker calls `plan(problem, initial_guess)`; the budget is read when the call starts, so
+    a parameter change applies from the next planner call."""
+
+    def __init__(self, planner: BompPlanner, time_limit_s: Callable[[], float]) -> None:
+        self._planner = planner
+        self._time_limit_s = time_limit_s
+
+    def plan(self, problem: PlanningProblem, initial_guess: Trajectory | None = None) -> PlanResult:
+        limit = self._time_limit_s()
+        return self._planner.plan(problem, initial_guess, time_limit_s=limit if limit > 0 else None)
 
 
 def pose_error(planned: np.ndarray, actual: Pose) -> tuple[float, float]:
@@ -158,6 +195,7 @@ class Supervisor:
         self.last_plan_compute_s = math.nan
         self.last_plan_stamp_s = math.nan
         self.last_plan_cause = ""
+        self.last_plan_status = ""
         self.last_replan_latency_s = math.nan
         self.last_error = (math.nan, math.nan)
         self._seq = 0
@@ -165,9 +203,11 @@ class Supervisor:
         self._deferred: _Deferred | None = None
         self._moving_until_s = -math.inf  # +inf while moving commands go out, else when the stop went out
         self._obstacles: tuple[tuple[int, np.ndarray], ...] = ()
+        self._obstacle_tree: shapely.STRtree | None = None
         self._obstacles_version = 0
         self._stopped_s: float | None = None
         self._last_v = 0.0
+        self._hold = ""  # non-empty: why new planning requests wait (an obstacle update on its way)
 
     # ------------------------------------------------------------------ inputs
     def configure(self, config: ExecutionConfig) -> None:
@@ -208,16 +248,33 @@ class Supervisor:
                       odom: Odometry | None) -> Effects:
         """New obstacle set; replan when the rest of the current plan would now collide."""
         self._obstacles = obstacles
+        self._obstacle_tree = shapely.STRtree([shapely.Polygon(p) for _, p in obstacles]) if obstacles else None
         self._obstacles_version = version
         fx = Effects(status_changed=True)
         if self.state is not State.EXECUTING:
             return fx  # a plan in flight is re-checked against this set when it arrives
         elapsed = self._elapsed(now_s)
-        hit = self._collision(self.plan.remainder(elapsed), self.goal)
+        hit = self._collision(self.plan.remainder(elapsed))
         if hit is None:
             return fx
-        detail = f"the remaining plan now overlaps obstacle id {hit[0]} at t={elapsed + hit[1]:.2f} s"
+        detail = f"the remaining plan now overlaps {obstacle_label(hit[0])} at t={elapsed + hit[1]:.2f} s"
         return self._replan(fx, now_s, odom, "obstacle", detail, None)
+
+    def hold_planning(self, reason: str) -> Effects:
+        """An obstacle update is on its way (a map being converted): new planning requests wait
+        for it, so no plan is made against obstacles about to be replaced. A running plan goes on."""
+        self._hold = reason
+        if self._deferred is not None:
+            self.reason = self._stopping_reason(self._deferred.cause)
+        return Effects(status_changed=True)
+
+    def release_planning(self, now_s: float, odom: Odometry | None) -> Effects:
+        """The awaited update arrived (or failed): waiting requests start."""
+        self._hold = ""
+        fx = Effects(status_changed=True)
+        if self._deferred is not None:
+            self.reason = self._stopping_reason(self._deferred.cause)
+        return self._maybe_start(fx, now_s, odom)
 
     def tick(self, now_s: float, odom: Odometry | None) -> Effects:
         """One control period: the command to send, and any replan the odometry calls for."""
@@ -250,17 +307,18 @@ class Supervisor:
         self.pending_seq = -1
         self.last_plan_compute_s = outcome.compute_s
         self.last_plan_cause = request.cause
+        self.last_plan_status = outcome.status
         fx.status_changed = True
         if not outcome.ok:
             return self._plan_failed(fx, now_s, odom, outcome)
         traj = outcome.result.trajectory
         if request.obstacles_version != self._obstacles_version:
-            hit = self._collision(traj, request.problem.goal)
+            hit = self._collision(traj)
             if hit is not None:
-                detail = f"obstacles changed while planning; the new plan overlaps obstacle id {hit[0]}"
+                detail = f"obstacles changed while planning; the new plan overlaps {obstacle_label(hit[0])}"
                 fx.logs.append(("warn", f"replanning (obstacle): {detail}"))
                 return self._request(fx, now_s, odom, "obstacle", None)
-        return self._accept(fx, now_s, request, traj, outcome.compute_s)
+        return self._accept(fx, now_s, request, traj, outcome)
 
     def shutdown(self, now_s: float) -> Effects:
         fx = Effects(command=ZERO, status_changed=True)
@@ -370,14 +428,14 @@ class Supervisor:
         if cause != "goal":
             self.replan_count += 1
         self.state = State.REPLANNING if self.plan is not None or cause != "goal" else State.PLANNING
-        self.reason = f"stopping to plan ({cause})"
+        self.reason = self._stopping_reason(cause)
         fx.command = ZERO
         fx.status_changed = True
         return self._maybe_start(fx, now_s, odom)
 
     def _maybe_start(self, fx: Effects, now_s: float, odom: Odometry | None) -> Effects:
         deferred = self._deferred
-        if deferred is None or odom is None:
+        if deferred is None or odom is None or self._hold:
             return fx
         at_rest = (odom.stamp_s > self._moving_until_s and abs(odom.v_mps) <= REST_SPEED_MPS
                    and abs(odom.omega_radps) <= REST_YAW_RATE_RADPS)
@@ -412,7 +470,8 @@ class Supervisor:
         fx.status_changed = True
         return fx
 
-    def _accept(self, fx: Effects, now_s: float, request: PlanRequest, traj: Trajectory, compute_s: float) -> Effects:
+    def _accept(self, fx: Effects, now_s: float, request: PlanRequest, traj: Trajectory,
+                outcome: PlanOutcome) -> Effects:
         # The robot was held at rest while planning, so the plan starts now from where it stands; a
         # robot that coasted meanwhile is caught by the drift check on the next tick.
         self.plan = traj
@@ -426,7 +485,9 @@ class Supervisor:
             self.last_replan_latency_s = now_s - request.requested_s
         fx.plan = traj
         fx.logs.append(("info", f"plan accepted ({request.cause}): duration {traj.t_final_s:.2f} s, computed in "
-                                f"{compute_s:.3f} s, {now_s - request.requested_s:.3f} s after the request"))
+                                f"{outcome.compute_s:.3f} s, {now_s - request.requested_s:.3f} s after the request"))
+        if outcome.status == "partial":
+            fx.logs.append(("warn", f"the plan is partial (validated, not fully optimised): {outcome.reason}"))
         return fx
 
     def _plan_failed(self, fx: Effects, now_s: float, odom: Odometry | None, outcome: PlanOutcome) -> Effects:
@@ -441,21 +502,27 @@ class Supervisor:
             return self._fail(fx, now_s, f"stopped: {problem}")
         return self._request(fx, now_s, odom, "retry", None)
 
-    def _collision(self, traj: Trajectory, goal: Goal) -> tuple[int, float] | None:
-        """(obstacle id, time) of the first overlap of traj with the current obstacles, or None."""
-        if not self._obstacles:
+    def _collision(self, traj: Trajectory) -> tuple[int, float] | None:
+        """(obstacle id, time) of the first overlap of traj with the current obstacles, or None.
+
+        The footprint is sampled exactly as bomp_core's validation samples it, and tested exactly
+        (GEOS), through a spatial index: a map brings many pieces, and this runs on the executor."""
+        if self._obstacle_tree is None:
             return None
-        cfg = self.config
-        start = Start(Pose(*(float(v) for v in traj.states[:3, 0])))
-        problem = PlanningProblem(cfg.vehicle, start, goal, tuple(p for _, p in self._obstacles),
-                                  cfg.safety_margin, cfg.beta)
-        report = validate(problem, traj)
-        if not report.collisions:
+        vehicle = self.config.vehicle
+        times = dense_times(traj, footprint_radius(vehicle), VALIDATION_STEP_M, VALIDATION_STEP_RAD)
+        states, _ = traj.at(times)
+        feet = shapely.polygons(footprints_at(footprint_array(vehicle), states[:3].T))
+        sample, piece = self._obstacle_tree.query(feet, predicate="intersects")
+        if len(sample) == 0:
             return None
-        first = report.collisions[0]
-        return self._obstacles[first.obstacle][0], first.time_s
+        first = np.lexsort((piece, sample))[0]  # earliest sample, then the lowest obstacle index
+        return self._obstacles[piece[first]][0], float(times[sample[first]])
 
     # ------------------------------------------------------------------ helpers
+    def _stopping_reason(self, cause: str) -> str:
+        return f"stopping to plan ({cause})" + (f"; waiting for {self._hold}" if self._hold else "")
+
     def _planning_goal(self) -> Goal:
         goal = self.goal
         return Goal(goal.pose, PLAN_TOLERANCE_FRACTION * goal.position_tolerance_m,
@@ -501,7 +568,7 @@ class Supervisor:
 
     def _name_obstacle(self, blocked: EndpointCollision) -> str:
         """bomp_core numbers obstacles by position; the user knows them by message id."""
-        return f"{blocked.end} footprint overlaps obstacle id {self._obstacles[blocked.obstacle][0]}"
+        return f"{blocked.end} footprint overlaps {obstacle_label(self._obstacles[blocked.obstacle][0])}"
 
     def status(self, now_s: float, odom: Odometry | None) -> dict[str, str]:
         """The key/values of bomp/status (documented in planner_node)."""
@@ -517,6 +584,7 @@ class Supervisor:
             "last_plan_time_s": _num(self.last_plan_compute_s),
             "last_plan_stamp_s": _num(self.last_plan_stamp_s),
             "last_plan_cause": self.last_plan_cause,
+            "last_plan_status": self.last_plan_status,
             "last_replan_latency_s": _num(self.last_replan_latency_s),
             "plan_duration_s": _num(self.plan.t_final_s if self.plan is not None else math.nan),
             "plan_elapsed_s": _num(elapsed),

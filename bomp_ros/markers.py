@@ -1,4 +1,8 @@
-"""rviz2 markers for `plan_markers`: obstacles, the planned path, footprints along it, the goal."""
+"""rviz2 markers for `plan_markers`: obstacles, map polygons, the planned path, footprints along it, the goal.
+
+Namespaces: "obstacles" (one LINE_STRIP per convex piece of the `obstacles` topic, id = message id
+mod 2^31), "map_polygons" (one LINE_LIST with the outlines of all convex pieces of the `map`),
+"path", "footprints", "goal"."""
 
 from __future__ import annotations
 
@@ -16,6 +20,7 @@ from bomp_ros.conversions import time_msg, trajectory_samples
 FOOTPRINT_EVERY_S = 0.5
 LINE_WIDTH_M = 0.005
 OBSTACLE_RGBA = (0.85, 0.2, 0.2, 1.0)
+MAP_RGBA = (0.55, 0.3, 0.75, 1.0)
 PATH_RGBA = (0.1, 0.4, 0.9, 1.0)
 FOOTPRINT_RGBA = (0.1, 0.4, 0.9, 0.5)
 GOAL_RGBA = (0.1, 0.7, 0.2, 1.0)
@@ -44,14 +49,30 @@ def _segments(polygons: np.ndarray) -> list[Point]:
     return points
 
 
+def map_marker(pieces: tuple[tuple[int, np.ndarray], ...], frame_id: str, stamp_ns: int) -> Marker | None:
+    """The outlines of a map's convex pieces as one LINE_LIST; None for a map without obstacles.
+
+    Thousands of points for a large map take tens of milliseconds to build, so the node builds
+    this once per map, off the executor thread, and `plan_markers` re-stamps it."""
+    if not pieces:
+        return None
+    m = _marker("map_polygons", 0, Marker.LINE_LIST, MAP_RGBA, frame_id, stamp_ns)
+    m.points = [p for _, polygon in pieces for p in _segments(polygon[None, :, :])]
+    return m
+
+
 def plan_markers(obstacles: tuple[tuple[int, np.ndarray], ...], plan: Trajectory | None, goal: Pose | None,
-                 vehicle: VehicleModel, frame_id: str, stamp_ns: int) -> MarkerArray:
+                 vehicle: VehicleModel, frame_id: str, stamp_ns: int,
+                 map_polygons: Marker | None = None) -> MarkerArray:
     """Everything at once, after a DELETEALL, so stale markers never linger in rviz2."""
     markers = [Marker(action=Marker.DELETEALL)]
     for obstacle_id, polygon in obstacles:
         m = _marker("obstacles", int(obstacle_id) % 2**31, Marker.LINE_STRIP, OBSTACLE_RGBA, frame_id, stamp_ns)
         m.points = _closed_loop(polygon)
         markers.append(m)
+    if map_polygons is not None:
+        map_polygons.header.stamp = time_msg(stamp_ns)
+        markers.append(map_polygons)
     foot = footprint_array(vehicle)
     if plan is not None:
         times, poses = trajectory_samples(plan)

@@ -19,6 +19,7 @@ import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 
 from bomp_core.geometry import PolygonError, convex_polygon, simple_polygon
+from bomp_core.gridmap import GridConversion
 from bomp_core.vehicles import PRESETS, UnicycleModel, VehicleModel, preset
 from bomp_ros.execution import ExecutionConfig
 
@@ -73,6 +74,14 @@ SPECS: tuple[ParamSpec, ...] = (
               0.1, 50.0, read_only=True),
     ParamSpec("stop_publish_s", 1.0, "After stopping (idle, succeeded, failed) zero velocity is published for "
               "this long, then cmd_vel goes quiet so other sources (teleop) can drive.", 0.0, 60.0),
+    ParamSpec("planning_timeout_s", 10.0, "Time budget of one planner call in seconds; 0 = none. When it runs "
+              "out the planner returns its validated stage-1 trajectory (status partial, executed) or fails "
+              "(retried, then the goal fails after max_replans).", 0.0, 600.0),
+    ParamSpec("map_occupied_threshold", 65, "Map cells with occupancy >= this (0..100) are obstacles.", 1, 100),
+    ParamSpec("map_include_unknown", False, "Treat unknown map cells (-1) as obstacles too."),
+    ParamSpec("map_simplify_m", 0.03, "Map outline simplification tolerance in metres; the simplified outline "
+              "is grown by the same amount, so it still covers every occupied cell.", 0.0, 1.0),
+    ParamSpec("map_inflation_m", 0.0, "Extra margin in metres grown around the map's obstacles.", 0.0, 1.0),
 )
 
 SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in SPECS}
@@ -101,12 +110,24 @@ class NodeConfig:
     max_goal_distance_m: float = 10.0
     status_rate_hz: float = 2.0
     stop_publish_s: float = 1.0
+    planning_timeout_s: float = 10.0
+    map_occupied_threshold: int = 65
+    map_include_unknown: bool = False
+    map_simplify_m: float = 0.03
+    map_inflation_m: float = 0.0
     # Built from the fields above by config_from_values; not a parameter.
     vehicle: VehicleModel | None = None
 
     @property
     def control_period_s(self) -> float:
         return 1.0 / self.control_rate_hz
+
+    @property
+    def grid_conversion(self) -> GridConversion:
+        """How `map` messages become convex obstacles (bomp_core.gridmap)."""
+        return GridConversion(occupied_threshold=self.map_occupied_threshold,
+                              include_unknown=self.map_include_unknown, simplify_m=self.map_simplify_m,
+                              inflation_m=self.map_inflation_m)
 
 
 def defaults() -> dict[str, Any]:

@@ -17,13 +17,21 @@ subscribed
                                                      message per obstacle must not be cut short);
                                                      transient local with `obstacles_transient_local`.
                                                      Keyed by polygon.id; an empty polygon removes its id.
+  map         nav_msgs/msg/OccupancyGrid             reliable, transient local, depth 1 (like map_server).
+                                                     Converted to convex pieces (bomp_core.gridmap, map_*
+                                                     parameters) on a worker thread; planned against
+                                                     together with `obstacles`. A new map replaces the
+                                                     previous one's pieces and re-checks the remaining plan;
+                                                     new planning waits while a conversion is on its way.
+                                                     header.frame_id must be frame_id (no tf2: a map in
+                                                     another frame is rejected with a warning).
 published
   cmd_vel     geometry_msgs/msg/TwistStamped (default; header.frame_id = base_frame_id) or
               geometry_msgs/msg/Twist with cmd_vel_stamped:=false; reliable, depth 10.
   plan        nav_msgs/msg/Path, reliable, transient local, depth 1. Pose stamps are the times the
               poses are due; an empty path is published when a plan is dropped (goal failed/preempted).
-  plan_markers  visualization_msgs/msg/MarkerArray, transient local, depth 1: obstacles, path,
-              footprints every 0.5 s along it, goal footprint.
+  plan_markers  visualization_msgs/msg/MarkerArray, transient local, depth 1: obstacles, map polygons
+              (namespace "map_polygons"), path, footprints every 0.5 s along it, goal footprint.
   bomp/status diagnostic_msgs/msg/DiagnosticArray, reliable, depth 10, at status_rate_hz and on every
               change. One DiagnosticStatus: name = node's fully qualified name, hardware_id = robot
               model, level OK / WARN (odometry missing or stale) / ERROR (state failed), message =
@@ -37,6 +45,8 @@ published
                 last_plan_time_s      wall-clock seconds the last planner call took
                 last_plan_stamp_s     node-clock time the last plan was published
                 last_plan_cause       goal | drift | obstacle | goal not reached | retry
+                last_plan_status      success | partial | failed: bomp_core's status of the last
+                                      planner result (success and partial plans are executed)
                 last_replan_latency_s replan trigger (drift or obstacle detected) → new plan published,
                                       node-clock seconds
                 plan_duration_s       t_f of the plan being executed
@@ -44,6 +54,10 @@ published
                 position_error_m, heading_error_rad   last odometry-vs-plan error
                 odom_age_s            age of the latest odometry
                 obstacle_count, rejected_obstacles, robot_model, frame_id
+                map_piece_count       convex pieces of the map in force ('0' without a map)
+                map_conversion_s      wall-clock seconds the last map conversion took
+Obstacles from the map are named "map piece k" in status reasons and log lines, those from the
+`obstacles` topic "obstacle id <polygon.id>".
 
 Behaviour: see `bomp_ros.execution`. All timing uses the node clock, so `use_sim_time:=true` with a
 simulator publishing /clock works unchanged. Frames: everything must be stamped in `frame_id`;
@@ -61,6 +75,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PolygonInstanceStamped, PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry as OdometryMsg
+from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterException
@@ -69,13 +84,16 @@ from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.signals import SignalHandlerOptions
-from visualization_msgs.msg import MarkerArray
+from visualization_msgs.msg import Marker, MarkerArray
 
+from bomp_core.gridmap import OccupancyGrid
 from bomp_core.planner import BompPlanner
-from bomp_ros.conversions import (MAX_GOAL_TILT_RAD, MessageError, diagnostics_message, path_message,
-                                  planar_pose, polygon_points, to_ns, twist_message)
-from bomp_ros.execution import Effects, Odometry, PlanOutcome, State, Supervisor, odometry_sample
-from bomp_ros.markers import plan_markers
+from bomp_ros.conversions import (MAX_GOAL_TILT_RAD, MessageError, diagnostics_message, grid_from_message,
+                                  path_message, planar_pose, polygon_points, to_ns, twist_message)
+from bomp_ros.execution import (Effects, Odometry, PlanOutcome, State, Supervisor, TimeLimitedPlanner,
+                                odometry_sample)
+from bomp_ros.maps import MapLayer, MapResult
+from bomp_ros.markers import map_marker, plan_markers
 from bomp_ros.obstacles import ObstacleStore
 from bomp_ros.params import SPEC_BY_NAME, SPECS, ConfigError, NodeConfig, config_from_values, descriptor, \
     execution_config
@@ -83,6 +101,7 @@ from bomp_ros.worker import PlanWorker
 
 NODE_NAME = "bomp_planner"
 WARN_THROTTLE_S = 5.0
+MAP_HOLD = "the map conversion"
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
@@ -97,7 +116,12 @@ class PlannerNode(Node):
         self._outcomes: queue.SimpleQueue[PlanOutcome] = queue.SimpleQueue()
         # Planner results arrive on the worker thread; the guard condition hands them to the executor.
         self._outcome_ready = self.create_guard_condition(self._drain_outcomes)
-        self._worker = PlanWorker(BompPlanner(), self._on_plan_done, self._supervisor.is_current)
+        planner = TimeLimitedPlanner(BompPlanner(), lambda: self._config.planning_timeout_s)
+        self._worker = PlanWorker(planner, self._on_plan_done, self._supervisor.is_current)
+        self._map_results: queue.SimpleQueue[tuple[MapResult, Marker | None]] = queue.SimpleQueue()
+        self._map_marker: Marker | None = None
+        self._map_ready = self.create_guard_condition(self._drain_maps)
+        self._map = MapLayer(self._on_map_converted)
         self._create_interfaces(self._config)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
@@ -127,6 +151,7 @@ class PlannerNode(Node):
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10)
         self.create_subscription(OdometryMsg, "odom", self._on_odom, qos_profile_sensor_data)
         self.create_subscription(PolygonInstanceStamped, "obstacles", self._on_obstacle, obstacle_qos)
+        self.create_subscription(OccupancyGridMsg, "map", self._on_map, LATCHED)
         self.create_timer(cfg.control_period_s, self._on_control_tick)
         self.create_timer(1.0 / cfg.status_rate_hz, self._publish_status)
 
@@ -172,6 +197,38 @@ class PlannerNode(Node):
             self.get_logger().info(f"obstacle id {update.obstacle_id} {update.kind.value}; {len(self._store)} held")
             self._obstacles_changed()
 
+    def _on_map(self, msg: OccupancyGridMsg) -> None:
+        try:
+            self._check_frame(msg.header.frame_id, "map")
+            grid = grid_from_message(msg)
+        except (MessageError, ValueError) as exc:
+            self.get_logger().warning(f"map rejected: {exc}", throttle_duration_sec=WARN_THROTTLE_S)
+            return
+        self._convert_map(grid, msg.header.frame_id)
+
+    def _convert_map(self, grid: OccupancyGrid, frame_id: str) -> None:
+        self._map.submit(grid, self._config.grid_conversion, frame_id)
+        self._apply(self._supervisor.hold_planning(MAP_HOLD))
+
+    def _on_map_converted(self, result: MapResult) -> None:
+        """Map thread: build the map's marker here too (large maps make it slow), queue both and
+        wake the executor."""
+        self._map_results.put((result, map_marker(result.pieces, result.job.frame_id, self._now_ns())))
+        self._map_ready.trigger()
+
+    def _drain_maps(self) -> None:
+        while not self._map_results.empty():
+            result, marker = self._map_results.get()
+            update = self._map.accept(result)
+            if update is None:
+                continue  # a newer map is being converted
+            self._log(update.severity, update.text)
+            if update.changed:
+                self._map_marker = marker
+                self._obstacles_changed()
+            if not self._map.busy:
+                self._apply(self._supervisor.release_planning(self._now_s(), self._odom))
+
     def _on_control_tick(self) -> None:
         now_s = self._now_s()
         expired = self._store.expire(now_s, self._config.obstacle_timeout_s)
@@ -206,10 +263,13 @@ class PlannerNode(Node):
     def _apply_parameters(self, params: list) -> None:
         if not any(p.name in SPEC_BY_NAME for p in params):
             return
-        self._config = config_from_values(self._current_values())
+        old, self._config = self._config, config_from_values(self._current_values())
         self._supervisor.configure(execution_config(self._config))
         names = ", ".join(f"{p.name}={p.value!r}" for p in params if p.name in SPEC_BY_NAME)
         self.get_logger().info(f"parameters changed ({names}); they apply from the next plan")
+        if self._map.grid is not None and old.grid_conversion != self._config.grid_conversion:
+            self.get_logger().info("map conversion parameters changed: converting the map again")
+            self._convert_map(self._map.grid, self._map.frame_id)
 
     # ------------------------------------------------------------------ outputs
     def _apply(self, fx: Effects) -> None:
@@ -247,13 +307,14 @@ class PlannerNode(Node):
         goal = self._supervisor.goal
         self._marker_pub.publish(plan_markers(self._store.items(), self._supervisor.plan,
                                               goal.pose if goal else None, self._config.vehicle,
-                                              self._config.frame_id, self._now_ns()))
+                                              self._config.frame_id, self._now_ns(), self._map_marker))
 
     def _publish_status(self) -> None:
         now_s = self._now_s()
         values = self._supervisor.status(now_s, self._odom)
         values |= {"obstacle_count": str(len(self._store)), "rejected_obstacles": str(self._store.rejected_count),
-                   "robot_model": self._config.robot_model, "frame_id": self._config.frame_id}
+                   "robot_model": self._config.robot_model, "frame_id": self._config.frame_id,
+                   "map_piece_count": str(len(self._map.pieces)), "map_conversion_s": self._map_conversion_s()}
         self._status_pub.publish(diagnostics_message(self.get_fully_qualified_name(), self._level(now_s), values,
                                                      self._now_ns(), self._config.robot_model))
 
@@ -264,9 +325,15 @@ class PlannerNode(Node):
             return DiagnosticStatus.WARN
         return DiagnosticStatus.OK
 
+    def _map_conversion_s(self) -> str:
+        last = self._map.last
+        return f"{last.conversion_s:.4f}" if last is not None else ""
+
     def _obstacles_changed(self) -> None:
-        self._apply(self._supervisor.set_obstacles(self._store.items(), self._store.version, self._now_s(),
-                                                   self._odom))
+        # Both versions only grow, so their sum changes whenever either set does.
+        obstacles = self._store.items() + self._map.pieces
+        self._apply(self._supervisor.set_obstacles(obstacles, self._store.version + self._map.version,
+                                                   self._now_s(), self._odom))
         self._publish_markers()
 
     # ------------------------------------------------------------------ helpers
@@ -285,6 +352,7 @@ class PlannerNode(Node):
         """Zero velocity and no more planning; call before destroy_node (the context must be valid)."""
         self._apply(self._supervisor.shutdown(self._now_s()))
         self._worker.shutdown()
+        self._map.shutdown()
         self.get_logger().info("stopped: zero velocity sent")
 
 

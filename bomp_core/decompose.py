@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
-from bomp_core.geometry import PolygonError, convex_polygon, signed_area, simple_polygon
+from bomp_core.geometry import PolygonError, convex_polygon, is_convex_ccw, signed_area, simple_polygon
 
 
 def decompose(points_or_polygon, what: str = "polygon", tol: float = 1e-9) -> list[np.ndarray]:
@@ -40,27 +40,56 @@ def _is_convex(poly: shapely.Polygon, tol: float) -> bool:
 
 
 def _merge_convex(pieces: list[np.ndarray], tol: float) -> list[np.ndarray]:
-    """Greedily merge pieces that share an edge while the union stays convex."""
-    polys = [shapely.Polygon(p) for p in pieces]
-    while True:
-        best = None
-        for i in range(len(polys)):
-            for j in range(i + 1, len(polys)):
-                if not _share_edge(polys[i], polys[j], tol):
-                    continue
-                union = polys[i].union(polys[j])
-                if isinstance(union, shapely.Polygon) and _is_convex(union, tol):
-                    if best is None or union.area > best[2].area:
-                        best = (i, j, union)
-        if best is None:
-            return [_ccw(np.asarray(p.exterior.coords)[:-1]) for p in polys]
-        i, j, union = best
-        polys = [p for k, p in enumerate(polys) if k not in (i, j)] + [shapely.Polygon(union.exterior)]
+    """Hertel–Mehlhorn in one pass: remove each diagonal (longest first) when the two pieces it
+    separates merge into a convex polygon. Linear in the number of triangles times piece size."""
+    rings = [[_key(p) for p in _ccw(t)] for t in pieces]
+    coords = {k: np.array(k) for ring in rings for k in ring}
+    owner = list(range(len(rings)))  # union-find over pieces
+    diagonals: dict[tuple, list[int]] = {}
+    for i, ring in enumerate(rings):
+        for a, b in zip(ring, ring[1:] + ring[:1]):
+            diagonals.setdefault(tuple(sorted((a, b))), []).append(i)
+    shared = [(e, ts) for e, ts in diagonals.items() if len(ts) == 2]
+    shared.sort(key=lambda item: -float(np.hypot(*(coords[item[0][0]] - coords[item[0][1]]))))
+    for (a, b), (i, j) in shared:
+        ri, rj = _find(owner, i), _find(owner, j)
+        if ri == rj:
+            continue
+        merged = _join(rings[ri], rings[rj], a, b)
+        if merged is not None and is_convex_ccw(np.array([coords[k] for k in merged]), tol):
+            rings[ri], owner[rj] = merged, ri
+    roots = sorted({_find(owner, i) for i in range(len(rings))})
+    return [np.array([coords[k] for k in rings[r]]) for r in roots]
 
 
-def _share_edge(a: shapely.Polygon, b: shapely.Polygon, tol: float) -> bool:
-    common = a.boundary.intersection(b.boundary)
-    return common.length > tol * max(a.length, b.length)
+def _key(point: np.ndarray) -> tuple[float, float]:
+    return (float(point[0]), float(point[1]))
+
+
+def _find(owner: list[int], i: int) -> int:
+    while owner[i] != i:
+        owner[i] = owner[owner[i]]
+        i = owner[i]
+    return i
+
+
+def _join(ring_a: list, ring_b: list, u, v) -> list | None:
+    """Two CCW rings sharing the edge {u, v} as one ring without it (None if not shared)."""
+    ia, ib = _edge_start(ring_a, u, v), _edge_start(ring_b, u, v)
+    if ia is None or ib is None:
+        return None
+    # ring_a runs ... p → q ..., ring_b runs ... q → p ... (opposite orientation along the edge).
+    a_rot = ring_a[ia + 1:] + ring_a[:ia + 1]  # starts after p ... ends at p: q, ..., p
+    b_rot = ring_b[ib + 1:] + ring_b[:ib + 1]  # p, ..., q
+    return a_rot[:-1] + b_rot[:-1] if a_rot[0] == b_rot[-1] else None
+
+
+def _edge_start(ring: list, u, v) -> int | None:
+    n = len(ring)
+    for k in range(n):
+        if {ring[k], ring[(k + 1) % n]} == {u, v}:
+            return k
+    return None
 
 
 def _ccw(points: np.ndarray) -> np.ndarray:

@@ -180,7 +180,7 @@ class BompPlanner:
         dx, dy = -problem.start.pose.x, -problem.start.pose.y
         local = problem.translated(dx, dy)
         stages: list[StageStats] = []
-        guess = initial_guess.translated(dx, dy) if initial_guess else self._default_guess(local, stages)
+        guess = initial_guess.translated(dx, dy) if initial_guess else self._default_guess(local, stages, deadline)
         direct = initial_guess is not None and self.config.direct_stage2
         outcome = self._solve_relevant(local, guess, stages, deadline, direct)
         local_traj, local_stage1, status, reason, report = outcome
@@ -455,7 +455,9 @@ class BompPlanner:
             call.set_x0(f"mk_lam{j}", lam)
             call.set_x0(f"mk_v{j}", v)
 
-    def _default_guess(self, problem: PlanningProblem, stages: list[StageStats] | None = None) -> Trajectory:
+    def _default_guess(
+        self, problem: PlanningProblem, stages: list[StageStats] | None = None, deadline_s: float = math.inf
+    ) -> Trajectory:
         """τ₀ of Algorithm 1. "search" is a collision-free Hybrid A* path in the right homotopy;
         "constant" is the paper's: the start state held, zero controls; "line" runs the body origin
         along the straight segment to the goal (heading turning the short way) at half the speed
@@ -463,7 +465,11 @@ class BompPlanner:
         kind = self.config.initial_guess
         if kind == "search":
             t = time.perf_counter()
-            found = search_guess(problem, self.config.stage1_nodes, self.config.search)
+            search = self.config.search
+            if math.isfinite(deadline_s):  # the search shares the plan's time budget
+                budget = max(0.0, deadline_s - time.perf_counter())
+                search = replace(search, time_limit_s=min(search.time_limit_s, budget))
+            found = search_guess(problem, self.config.stage1_nodes, search)
             if stages is not None:
                 status = "found" if found else "no path (straight-line guess instead)"
                 its = found[1].expansions if found else 0

@@ -28,7 +28,7 @@ test: venv
 	$(RUN) -m pytest -q tests
 
 demo: venv
-	$(RUN) -m bomp_core.cli.main demo --out out
+	$(RUN) -m bomp_ros.demo --out out
 
 bench: venv
 	$(VENV)/bin/bomp bench --cases paper

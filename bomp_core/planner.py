@@ -28,7 +28,7 @@ from bomp_core.ocp import declare_ocp, finish_ocp, seed_ocp, set_ocp_bounds, tra
 from bomp_core.problem import PlanningProblem
 from bomp_core.trajectory import Trajectory
 from bomp_core.transcription import Pseudospectral
-from bomp_core.search import SearchConfig
+from bomp_core.search import SearchConfig, goal_unreachable
 from bomp_core.validation import ValidationReport, validate
 from bomp_core.warmstart import search_guess
 from bomp_core.vehicles import footprint_array, footprint_center, footprint_radius
@@ -181,6 +181,9 @@ class BompPlanner:
         local = problem.translated(dx, dy)
         stages: list[StageStats] = []
         guess = initial_guess.translated(dx, dy) if initial_guess else self._default_guess(local, stages, deadline)
+        if guess is None:
+            reason = "infeasible: goal unreachable (no passage even for the footprint's inscribed disc)"
+            return PlanResult("failed", reason, problem, stages=tuple(stages), total_s=time.perf_counter() - t0)
         direct = initial_guess is not None and self.config.direct_stage2
         outcome = self._solve_relevant(local, guess, stages, deadline, direct)
         local_traj, local_stage1, status, reason, report = outcome
@@ -457,8 +460,9 @@ class BompPlanner:
 
     def _default_guess(
         self, problem: PlanningProblem, stages: list[StageStats] | None = None, deadline_s: float = math.inf
-    ) -> Trajectory:
-        """τ₀ of Algorithm 1. "search" is a collision-free Hybrid A* path in the right homotopy;
+    ) -> Trajectory | None:
+        """τ₀ of Algorithm 1, None when the search proves the goal unreachable. "search" is a
+        collision-free Hybrid A* path in the right homotopy;
         "constant" is the paper's: the start state held, zero controls; "line" runs the body origin
         along the straight segment to the goal (heading turning the short way) at half the speed
         limit."""
@@ -477,6 +481,8 @@ class BompPlanner:
                                          time.perf_counter() - t, 0.0, 0, 0))
             if found is not None:
                 return found[0]
+            if goal_unreachable(problem, self.config.search):
+                return None
             kind = "line"
         return self._simple_guess(problem, kind)
 

@@ -686,3 +686,11 @@ def _best_path(ctx: _Context, trees: list[_Tree], expansions: int, seconds: floa
     poses[0] = ctx.start  # a shot ends on its target up to rounding; make the start exact
     poses[:, 2] = ctx.start[2] + np.concatenate([[0.0], np.cumsum(wrap_angle(np.diff(poses[:, 2])))])
     return GeometricPath(poses, path.directions, path.curvatures, expansions, seconds)
+
+
+def goal_unreachable(problem: PlanningProblem, config: SearchConfig | None = None) -> bool:
+    """True when the 2-D grid proves that no pose path joins start and goal: not even the
+    footprint's inscribed disc gets through (a conservative proof, cells blocked only when no
+    vehicle centre fits in them)."""
+    ctx = _Context(problem, config or SearchConfig())
+    return _Tree(ctx, ctx.start, ctx.goal, (0.0, 0.0)).unreachable

@@ -59,7 +59,7 @@ def validate(
     traj: Trajectory,
     max_step_m: float = 0.01,
     max_heading_step_rad: float = 0.01,
-    tol: float = 1e-6,
+    tol: float = 1e-5,  # solver round-off allowed on bounds and terminal tolerances
     bound_rel_tol: float = 0.02,
     clearance: bool = True,
 ) -> ValidationReport:
@@ -139,14 +139,16 @@ def _collisions(
 
 
 def _accel_violation(vehicle, traj: Trajectory) -> float:
-    """Excess of the wheels' rim acceleration over the limit, on the node intervals (the controls
-    are linear between nodes, so the slope of each interval is the acceleration there)."""
+    """Excess of the wheels' rim-speed change over r α_max Δt on each node interval, m/s (the
+    controls are linear between nodes, so the interval's slope is the acceleration there). In
+    speed, not acceleration, units so that solver round-off on a short end interval is not
+    magnified by 1/Δt."""
     if vehicle.kind != "unicycle" or not np.isfinite(vehicle.wheel_accel_max_radps2):
         return 0.0
     half = 0.5 * vehicle.wheel_separation_m
     rims = np.vstack([traj.controls[0] + half * traj.controls[1], traj.controls[0] - half * traj.controls[1]])
-    slopes = np.abs(np.diff(rims, axis=1)) / np.diff(traj.node_times)[None, :]
-    return max(0.0, float(np.max(slopes)) - vehicle.wheel_radius_m * vehicle.wheel_accel_max_radps2)
+    allowed = vehicle.wheel_radius_m * vehicle.wheel_accel_max_radps2 * np.diff(traj.node_times)
+    return max(0.0, float(np.max(np.abs(np.diff(rims, axis=1)) - allowed[None, :])))
 
 
 def _bound_violation(vehicle, states: np.ndarray, controls: np.ndarray, rel_tol: float) -> float:

@@ -74,11 +74,12 @@ class ExecutionConfig:
     control_period_s: float = 0.05
     goal_position_tolerance_m: float = 0.05
     goal_heading_tolerance_rad: float = 0.1
-    replan_position_tolerance_m: float = 0.03
+    replan_position_tolerance_m: float = 0.02
     replan_heading_tolerance_rad: float = 0.1
+    replan_time_tolerance_s: float = 0.1
     max_replans: int = 3
     odom_timeout_s: float = 0.5
-    safety_margin: float = 0.15
+    safety_margin: float = 0.3
     beta: float = 0.5
     max_goal_distance_m: float = 10.0
     stop_publish_s: float = 1.0
@@ -350,11 +351,15 @@ class Supervisor:
             self._moving_until_s = min(self._moving_until_s, now_s)
 
     def _check_odometry(self, fx: Effects, now_s: float, odom: Odometry, t_s: float) -> bool:
-        """Compare odometry with the plan at the odometry's own time; True when a replan started."""
-        states, _ = self.plan.at(np.array([t_s]))
-        pos_err, head_err = pose_error(states[:3, 0], odom.pose)
-        self.last_error = (pos_err, head_err)
+        """Compare odometry with the plan at the odometry's own time, allowing the robot to be up
+        to replan_time_tolerance_s behind (command latency is not drift); True when a replan started."""
         cfg = self.config
+        window = np.linspace(max(0.0, t_s - cfg.replan_time_tolerance_s), t_s, 6)
+        states, _ = self.plan.at(window)
+        errors = [pose_error(states[:3, k], odom.pose) for k in range(len(window))]
+        pos_err, head_err = min(errors, key=lambda e: max(e[0] / cfg.replan_position_tolerance_m,
+                                                        e[1] / cfg.replan_heading_tolerance_rad))
+        self.last_error = (pos_err, head_err)
         if pos_err <= cfg.replan_position_tolerance_m and head_err <= cfg.replan_heading_tolerance_rad:
             return False
         detail = (f"odometry {_fmt(odom.pose)} is {pos_err:.3f} m / {head_err:.3f} rad off the plan at "

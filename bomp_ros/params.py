@@ -58,16 +58,18 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("goal_position_tolerance_m", 0.05, "Goal region radius for the planner and for success.", 0.001, 5.0),
     ParamSpec("goal_heading_tolerance_rad", 0.1, "Goal heading tolerance for the planner and for success.",
               0.001, math.pi),
-    ParamSpec("replan_position_tolerance_m", 0.03, "Replan when odometry is farther than this from the "
+    ParamSpec("replan_position_tolerance_m", 0.02, "Replan when odometry is farther than this from the "
               "planned position at the same time.", 0.001, 5.0),
     ParamSpec("replan_heading_tolerance_rad", 0.1, "Replan when the heading differs more than this from "
               "the planned heading at the same time.", 0.001, math.pi),
+    ParamSpec("replan_time_tolerance_s", 0.1, "Open-loop commands arrive with latency: odometry is compared "
+              "with the plan over the last this many seconds and the closest match counts.", 0.0, 2.0),
     ParamSpec("max_replans", 3, "Planning failures in a row after which the goal fails.", 1, 100),
     ParamSpec("odom_timeout_s", 0.5, "Odometry older than this stops the robot and fails the goal.", 0.01, 60.0),
     ParamSpec("obstacle_timeout_s", 0.0, "Drop obstacles not refreshed within this time; 0 keeps them.", 0.0, 3600.0),
     ParamSpec("obstacles_transient_local", False, "Subscribe to obstacles with transient-local durability "
               "(for latched publishers; then volatile publishers do not match).", read_only=True),
-    ParamSpec("safety_margin", 0.15, "Planner MJ safety margin delta (dimensionless, see bomp_core).", 0.0, 0.99),
+    ParamSpec("safety_margin", 0.3, "Planner MJ safety margin delta (dimensionless, see bomp_core).", 0.0, 0.99),
     ParamSpec("beta", 0.5, "Objective weight: beta t_f + (1 - beta) integral of v^2.", 0.0, 1.0),
     ParamSpec("max_goal_distance_m", 10.0, "Goals farther than this from the robot are rejected.", 0.01, 1000.0),
     ParamSpec("status_rate_hz", 2.0, "Rate of bomp/status publication (also published on every change).",
@@ -99,13 +101,16 @@ class NodeConfig:
     cmd_vel_stamped: bool = True
     goal_position_tolerance_m: float = 0.05
     goal_heading_tolerance_rad: float = 0.1
-    replan_position_tolerance_m: float = 0.03
+    replan_position_tolerance_m: float = 0.02
     replan_heading_tolerance_rad: float = 0.1
+    replan_time_tolerance_s: float = 0.1
     max_replans: int = 3
     odom_timeout_s: float = 0.5
     obstacle_timeout_s: float = 0.0
     obstacles_transient_local: bool = False
-    safety_margin: float = 0.15
+    # Clearance (about 4 cm for a TurtleBot3) above the replan tolerance, so odometry that drifted
+    # within tolerance never places the robot inside an obstacle when it replans.
+    safety_margin: float = 0.3
     beta: float = 0.5
     max_goal_distance_m: float = 10.0
     status_rate_hz: float = 2.0
@@ -233,6 +238,7 @@ def execution_config(cfg: NodeConfig) -> ExecutionConfig:
         goal_heading_tolerance_rad=cfg.goal_heading_tolerance_rad,
         replan_position_tolerance_m=cfg.replan_position_tolerance_m,
         replan_heading_tolerance_rad=cfg.replan_heading_tolerance_rad,
+        replan_time_tolerance_s=cfg.replan_time_tolerance_s,
         max_replans=cfg.max_replans,
         odom_timeout_s=cfg.odom_timeout_s,
         safety_margin=cfg.safety_margin,

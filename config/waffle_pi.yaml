@@ -14,13 +14,14 @@
     cmd_vel_stamped: true             # Jazzy turtlebot3_node takes TwistStamped
     goal_position_tolerance_m: 0.05
     goal_heading_tolerance_rad: 0.1
-    replan_position_tolerance_m: 0.03 # a few centimetres of open-loop drift
+    replan_position_tolerance_m: 0.02 # a few centimetres of open-loop drift, below the clearance
     replan_heading_tolerance_rad: 0.1
+    replan_time_tolerance_s: 0.1      # commands arrive late by up to about two control periods
     max_replans: 3
     odom_timeout_s: 0.5               # turtlebot3_node publishes odom at 30 Hz (sim: 50 Hz)
     obstacle_timeout_s: 0.0           # keep obstacles until removed (the sim republishes at 1 Hz)
     obstacles_transient_local: false
-    safety_margin: 0.15               # MJ margin: about 1.5 cm of clearance for a TurtleBot3 footprint
+    safety_margin: 0.3                # MJ margin: about 4 cm of clearance for the burger, more than the replan tolerance
     beta: 0.5
     max_goal_distance_m: 10.0
     status_rate_hz: 2.0

@@ -188,7 +188,10 @@ class Harness:
             self.clock = SimClock(self.context, sim_time_offset_s)
             self.executor.add_node(self.clock)
             params["use_sim_time"] = True
-        overrides = [Parameter(k, value=v) for k, v in ({"cmd_vel_stamped": stamped} | params).items()]
+        # A loaded 2-core machine can stall a test's executor for half a second; the default 0.5 s
+        # odometry timeout would then stop the robot. Tests about stale odometry set their own.
+        defaults = {"cmd_vel_stamped": stamped, "odom_timeout_s": 2.0}
+        overrides = [Parameter(k, value=v) for k, v in (defaults | params).items()]
         self.planner = PlannerNode(context=self.context, parameter_overrides=overrides)
         self.robot = FakeRobot(self.context, start_pose, stamped, sim_time=sim_time)
         self.executor.add_node(self.planner)

@@ -62,7 +62,7 @@ def test_stale_odometry_stops_the_robot_and_fails(harness):
 
 
 def test_unusable_goals_fail_with_a_reason(harness):
-    robot = harness.start(START, max_goal_distance_m=5.0)
+    robot = harness.start(START, max_goal_distance_m=5.0, odom_timeout_s=0.5)
     robot.odom_enabled = False
     harness.spin_for(0.7)
     robot.send_goal(0.5, 0.0, 0.0)

@@ -58,7 +58,8 @@ def test_walled_in_goal_fails_without_a_trajectory(planner):
     )
     result = planner.plan(problem)
     assert not result.ok and result.status == "failed"
-    assert result.trajectory is None and result.reason
+    assert result.trajectory is None and "goal unreachable" in result.reason
+    assert result.total_s < 1.0  # proved by the search grid, not by exhausting the optimizer
 
 
 def test_start_in_obstacle_is_reported(planner):

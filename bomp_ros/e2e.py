@@ -1,0 +1,291 @@
+"""End-to-end episodes: the real sim node and the real planner node in one process, over DDS.
+
+    result = run_episode(EpisodeConfig(domain_id=81, real_time_factor=4.0))
+
+One episode = one private rclpy Context on `domain_id`, the pybullet `SimNode`, the
+`bomp_planner` node on `use_sim_time`, and a `Recorder` node that sends the goal and records what
+both publish. Discovery must stay on this machine: the caller sets
+ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST before calling (rmw reads it at init), and `run_episode`
+refuses to run otherwise. All three nodes spin on one MultiThreadedExecutor in a background
+thread, so the sim keeps stepping while planner callbacks run (the planner plans on its own
+worker thread).
+
+The episode waits for discovery and for the planner to hold every obstacle of the scenario (it
+learns them only from the sim's `obstacles` topic), sends the goal on `goal_pose`, waits until
+bomp/status says succeeded or failed (bounded in sim time and in wall time), lets the robot
+settle, and returns a ROS-free `bomp_ros.episode.EpisodeResult`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import threading
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from nav_msgs.msg import Odometry
+from nav_msgs.msg import Path as PathMsg
+from rclpy.context import Context
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import UInt32
+
+from bomp_core.problem import Pose
+from bomp_core.scenario import load_scenario
+from bomp_ros.conversions import quaternion_from_yaw, status_values, to_ns, yaw_and_tilt
+from bomp_ros.episode import EpisodeConfig, EpisodeResult, PlanEvent, PlanPath, StatusChange
+from bomp_ros.planner_node import PlannerNode
+from sim.sim_node import SimNode
+
+TERMINAL_STATES = ("succeeded", "failed")
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+POLL_S = 0.01
+DISCOVERY_TIMEOUT_S = 20.0
+CALLBACK_DRAIN_S = 0.3
+
+
+class EpisodeError(RuntimeError):
+    """The episode could not be run at all (discovery, environment); not a planner failure."""
+
+
+def odometry_row(msg: Odometry) -> tuple[float, ...]:
+    yaw, _ = yaw_and_tilt(msg.pose.pose.orientation)
+    p, tw = msg.pose.pose.position, msg.twist.twist
+    return (to_ns(msg.header.stamp) * 1e-9, p.x, p.y, yaw, tw.linear.x, tw.angular.z)
+
+
+def path_rows(msg: PathMsg) -> np.ndarray:
+    return np.array([(to_ns(p.header.stamp) * 1e-9, p.pose.position.x, p.pose.position.y,
+                      yaw_and_tilt(p.pose.orientation)[0]) for p in msg.poses]).reshape(-1, 4)
+
+
+class Recorder(Node):
+    """Sends the goal and records everything the sim and the planner publish (sim-time stamps)."""
+
+    def __init__(self, context: Context) -> None:
+        super().__init__("e2e_recorder", context=context,
+                         parameter_overrides=[Parameter("use_sim_time", value=True)])
+        self.truth: list[tuple[float, ...]] = []
+        self.odom: list[tuple[float, ...]] = []
+        self.commands: list[tuple[float, float, float]] = []
+        self.plans: list[PlanPath] = []
+        self.statuses: list[tuple[float, dict[str, str]]] = []
+        self.contacts: list[int] = []
+        self.create_subscription(Odometry, "ground_truth/odom", lambda m: self.truth.append(odometry_row(m)), 100)
+        self.create_subscription(Odometry, "odom", lambda m: self.odom.append(odometry_row(m)), 100)
+        self.create_subscription(TwistStamped, "cmd_vel", self._on_cmd, 100)
+        self.create_subscription(PathMsg, "plan", self._on_plan, LATCHED)
+        self.create_subscription(DiagnosticArray, "bomp/status", self._on_status, 100)
+        self.create_subscription(UInt32, "sim/contacts", lambda m: self.contacts.append(m.data), LATCHED)
+        self.goal_pub = self.create_publisher(PoseStamped, "goal_pose", 10)
+
+    def _on_cmd(self, msg: TwistStamped) -> None:
+        self.commands.append((to_ns(msg.header.stamp) * 1e-9, msg.twist.linear.x, msg.twist.angular.z))
+
+    def _on_plan(self, msg: PathMsg) -> None:
+        if msg.poses:  # an empty path only withdraws the previous plan
+            self.plans.append(PlanPath(path_rows(msg)))
+
+    def _on_status(self, msg: DiagnosticArray) -> None:
+        self.statuses.append((to_ns(msg.header.stamp) * 1e-9, status_values(msg)))
+
+    def status(self) -> dict[str, str]:
+        return self.statuses[-1][1] if self.statuses else {}
+
+    def sim_time_s(self) -> float:
+        return self.truth[-1][0] if self.truth else 0.0
+
+    def send_goal(self, goal: Pose) -> float:
+        msg = PoseStamped()
+        msg.header.frame_id = "odom"
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.pose.position.x, msg.pose.position.y = float(goal.x), float(goal.y)
+        msg.pose.orientation = quaternion_from_yaw(goal.theta)
+        self.goal_pub.publish(msg)
+        return to_ns(msg.header.stamp) * 1e-9
+
+
+def sim_parameters(config: EpisodeConfig) -> list[Parameter]:
+    e = config.odometry_errors
+    values = {"scenario": str(config.scenario_path), "robot_model": config.robot_model,
+              "real_time_factor": float(config.real_time_factor),
+              "odom_wheel_radius_error_m": float(e.wheel_radius_error_m),
+              "odom_wheel_separation_error_m": float(e.wheel_separation_error_m),
+              "odom_encoder_noise_std_rad": float(e.encoder_noise_std_rad),
+              "odom_heading_random_walk_rad_per_sqrt_m": float(e.heading_random_walk_rad_per_sqrt_m),
+              "odom_seed": int(e.seed)}
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+def planner_parameters(config: EpisodeConfig) -> list[Parameter]:
+    values = {"use_sim_time": True, "robot_model": config.robot_model} | dict(config.planner_parameters)
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+class _Spinner:
+    """executor.spin() on a background thread; keeps the exception that ended it, if any."""
+
+    def __init__(self, executor: MultiThreadedExecutor) -> None:
+        self._executor = executor
+        self.error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="e2e_executor", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        try:
+            self._executor.spin()
+        except BaseException as exc:  # noqa: BLE001 - re-raised on the main thread by check()
+            self.error = exc
+
+    def check(self) -> None:
+        if self.error is not None:
+            raise EpisodeError(f"a node callback raised: {self.error!r}") from self.error
+
+    def stop(self) -> None:
+        self._executor.shutdown(timeout_sec=5.0)
+        self._thread.join(timeout=5.0)
+        # Jazzy's Executor.shutdown returns without waiting for callbacks still running in the
+        # MultiThreadedExecutor's pool; destroying a node under one raises in it. Callbacks here
+        # take milliseconds, so a short pause lets them finish first.
+        time.sleep(CALLBACK_DRAIN_S)
+
+
+@dataclass(frozen=True)
+class _Limits:
+    """Deadlines of one wait: wall clock (monotonic) and sim time."""
+
+    wall_deadline: float
+    sim_deadline_s: float = math.inf
+
+
+def _wait(recorder: Recorder, spinner: _Spinner, done: Callable[[], bool], limits: _Limits) -> str:
+    """Poll until done(); returns "" or the name of the limit that ran out."""
+    while not done():
+        spinner.check()
+        if time.monotonic() > limits.wall_deadline:
+            return "wall-time limit"
+        if recorder.sim_time_s() > limits.sim_deadline_s:
+            return "sim-time limit"
+        time.sleep(POLL_S)
+    return ""
+
+
+def _require_localhost() -> None:
+    if os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "LOCALHOST":
+        # The episode would otherwise talk to every ROS machine on the network on its domain.
+        raise EpisodeError("set ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST before run_episode")
+
+
+def run_episode(config: EpisodeConfig) -> EpisodeResult:
+    _require_localhost()
+    context = Context()
+    rclpy.init(context=context, domain_id=config.domain_id)
+    try:
+        return _run_in_context(context, config)
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def _run_in_context(context: Context, config: EpisodeConfig) -> EpisodeResult:
+    sim = SimNode(context=context, parameter_overrides=sim_parameters(config))
+    planner = PlannerNode(context=context, parameter_overrides=planner_parameters(config))
+    recorder = Recorder(context)
+    # Enough threads that a busy sim tick, a planner callback and the recorder never queue behind each other.
+    executor = MultiThreadedExecutor(num_threads=4, context=context)
+    for node in (sim, planner, recorder):
+        executor.add_node(node)
+    spinner = _Spinner(executor)
+    try:
+        return _drive(config, recorder, spinner)
+    finally:
+        planner.stop()
+        spinner.stop()
+        for node in (planner, recorder, sim):
+            node.destroy_node()
+
+
+def _drive(config: EpisodeConfig, recorder: Recorder, spinner: _Spinner) -> EpisodeResult:
+    problem = load_scenario(config.scenario_path)
+    goal = config.goal or problem.goal.pose
+    wall0 = time.monotonic()
+    _wait_ready(recorder, spinner, len(problem.obstacles), wall0)
+    goal_sent_s = recorder.send_goal(goal)
+    wall_deadline = wall0 + config.wall_time_limit_s
+    timed_out = _wait(recorder, spinner, lambda: _terminal(recorder),
+                      _Limits(wall_deadline, goal_sent_s + config.sim_time_limit_s))
+    finished_s = _terminal_stamp(recorder) if not timed_out else recorder.sim_time_s()
+    # The settling time may exceed the wall limit a little: a result without it would be useless.
+    _wait(recorder, spinner, lambda: recorder.sim_time_s() >= finished_s + config.settle_s,
+          _Limits(time.monotonic() + max(10.0, 4 * config.settle_s)))
+    return _result(config, problem.start.pose, goal, recorder, goal_sent_s, finished_s, timed_out,
+                   time.monotonic() - wall0, problem.obstacles)
+
+
+def _wait_ready(recorder: Recorder, spinner: _Spinner, n_obstacles: int, wall0: float) -> None:
+    """Discovery done, the planner holds all obstacles, and the sim's odometry flows."""
+    def ready() -> bool:
+        return (recorder.goal_pub.get_subscription_count() > 0 and len(recorder.truth) > 0
+                and recorder.status().get("obstacle_count") == str(n_obstacles))
+
+    if _wait(recorder, spinner, ready, _Limits(wall0 + DISCOVERY_TIMEOUT_S)):
+        raise EpisodeError(f"not ready after {DISCOVERY_TIMEOUT_S} s: goal subscribers "
+                           f"{recorder.goal_pub.get_subscription_count()}, ground truth samples "
+                           f"{len(recorder.truth)}, planner status {recorder.status()}")
+
+
+def _terminal(recorder: Recorder) -> bool:
+    status = recorder.status()
+    return status.get("goal_count") == "1" and status.get("state") in TERMINAL_STATES
+
+
+def _terminal_stamp(recorder: Recorder) -> float:
+    """Stamp of the first status that reported the end (later ones repeat it at status_rate_hz)."""
+    return next(t for t, s in recorder.statuses if s.get("goal_count") == "1" and s.get("state") in TERMINAL_STATES)
+
+
+def _result(config: EpisodeConfig, start: Pose, goal: Pose, recorder: Recorder, goal_sent_s: float,
+            finished_s: float, timed_out: str, wall_s: float, obstacles: tuple[np.ndarray, ...]) -> EpisodeResult:
+    statuses = list(recorder.statuses)
+    last = statuses[-1][1]
+    return EpisodeResult(
+        config=config, start=start, goal=goal, final_state=last.get("state", ""), reason=last.get("reason", ""),
+        timed_out=timed_out, goal_sent_s=goal_sent_s, finished_s=finished_s, wall_s=wall_s,
+        contacts=recorder.contacts[-1] if recorder.contacts else 0,
+        replan_count=int(last.get("replan_count") or 0),
+        plan_events=_plan_events(statuses), plans=tuple(recorder.plans), status_changes=_changes(statuses),
+        truth=np.array(recorder.truth), odom=np.array(recorder.odom),
+        commands=np.array(recorder.commands).reshape(-1, 3), obstacles=tuple(obstacles),
+    )
+
+
+def _plan_events(statuses: list[tuple[float, dict[str, str]]]) -> tuple[PlanEvent, ...]:
+    events: dict[str, PlanEvent] = {}
+    for _, s in statuses:
+        stamp = s.get("last_plan_stamp_s", "")
+        if stamp and stamp not in events:
+            events[stamp] = PlanEvent(float(stamp), s.get("last_plan_cause", ""), float(s["last_plan_time_s"]))
+    return tuple(events.values())
+
+
+def _changes(statuses: list[tuple[float, dict[str, str]]]) -> tuple[StatusChange, ...]:
+    changes: list[StatusChange] = []
+    for stamp, s in statuses:
+        state, replans = s.get("state", ""), int(s.get("replan_count") or 0)
+        if not changes or (changes[-1].state, changes[-1].replan_count) != (state, replans):
+            changes.append(StatusChange(stamp, state, s.get("reason", ""), replans,
+                                        _number(s, "position_error_m"), _number(s, "heading_error_rad")))
+    return tuple(changes)
+
+
+def _number(status: dict[str, str], key: str) -> float:
+    """A numeric status value; the node sends '' for 'not available'."""
+    text = status.get(key, "")
+    return float(text) if text else math.nan

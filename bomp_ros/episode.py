@@ -1,0 +1,188 @@
+"""What an end-to-end episode is asked to do and what it recorded: ROS-free values only.
+
+`bomp_ros.e2e.run_episode` fills an `EpisodeResult` from the topics of the sim and the planner;
+the demo's figures and the end-to-end tests read it without touching ROS. Times are sim seconds
+(/clock) unless the name says wall. Frames: the sim's odometry starts at the scenario start, so
+`odom` (the planning frame, in which the goal is given) coincides with the ground-truth frame
+`map` at t = 0, and errors against the ground truth are taken directly between goal and truth.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from bomp_core.geometry import wrap_angle
+from bomp_core.problem import Pose
+from bomp_core.scenario import SCENARIO_DIR
+from sim.odometry import OdometryErrors
+
+TB3_EXPERIMENT = SCENARIO_DIR / "tb3_experiment.yaml"
+# The burger scene's gaps are 0.27-0.30 m, narrower than the waffle_pi (0.31 m wide), and the
+# planner finds no path for it there. Scaled by the robots' width ratio (0.31 / 0.18 = 1.72,
+# rounded up) the scene poses the waffle_pi the same threading problem.
+WAFFLE_PI_SCENE_SCALE = 1.75
+# Small but seeded, so a run shows odometry drifting from the truth and still arrives: the
+# odometry believes a 1.5 % larger wheel and a 0.5 % wider axle, and its heading walks
+# 0.003 rad/√m. The planner cannot see this drift, so it ends up in the final ground-truth error
+# (about 1-2 cm and a few hundredths of a radian, on top of the node's own goal tolerance).
+DEMO_ODOMETRY_ERRORS = OdometryErrors(wheel_radius_error_m=0.0005, wheel_separation_error_m=0.0008,
+                                      heading_random_walk_rad_per_sqrt_m=0.003, seed=7)
+# The demo's odometry drifts about 2 cm and 0.03 rad from the truth over the experiment's path,
+# drift the planner cannot see: a 1.5 cm replan tolerance makes it show as replans, and goal
+# tolerances of 3 cm and 0.05 rad keep the truth within the 5 cm / 0.1 rad bar.
+DEMO_PLANNER_PARAMETERS: tuple[tuple[str, object], ...] = (
+    ("goal_position_tolerance_m", 0.03), ("goal_heading_tolerance_rad", 0.05), ("replan_position_tolerance_m", 0.015))
+# The Done-when bar of issue 6, judged on the ground truth.
+GOAL_POSITION_TOLERANCE_M = 0.05
+GOAL_HEADING_TOLERANCE_RAD = 0.1
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    domain_id: int
+    scenario_path: Path = TB3_EXPERIMENT
+    robot_model: str = "burger"
+    goal: Pose | None = None  # None: the scenario's goal
+    real_time_factor: float = 4.0  # sim seconds per wall second; 0 = as fast as possible
+    odometry_errors: OdometryErrors = OdometryErrors()
+    sim_time_limit_s: float = 120.0  # from the goal to succeeded/failed
+    wall_time_limit_s: float = 120.0
+    settle_s: float = 1.5  # sim seconds recorded after the end, so the final pose is at rest
+    # Extra bomp_planner parameters. The node judges arrival by odometry, which drifts from the
+    # ground truth the episode is judged by; a 3 cm goal tolerance leaves room for that drift
+    # inside the 5 cm ground-truth bound.
+    planner_parameters: tuple[tuple[str, object], ...] = (("goal_position_tolerance_m", 0.03),)
+
+
+@dataclass(frozen=True)
+class PlanEvent:
+    """A plan the node accepted: when (sim s), why, and how long the planner call took (wall s)."""
+
+    stamp_s: float
+    cause: str
+    compute_s: float
+
+
+@dataclass(frozen=True)
+class StatusChange:
+    """A new state or replan count on bomp/status, with the odometry-vs-plan error the node saw."""
+
+    stamp_s: float
+    state: str
+    reason: str
+    replan_count: int
+    position_error_m: float = math.nan
+    heading_error_rad: float = math.nan
+
+
+@dataclass(frozen=True, eq=False)
+class PlanPath:
+    """A published plan: rows (t, x, y, θ), t the sim time each pose is due."""
+
+    poses: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class EpisodeResult:
+    config: EpisodeConfig
+    start: Pose
+    goal: Pose
+    final_state: str  # succeeded | failed | the last state seen when a limit was hit
+    reason: str
+    timed_out: str  # "" or which limit ended the episode
+    goal_sent_s: float
+    finished_s: float  # first terminal status (or when the limit hit)
+    wall_s: float
+    contacts: int
+    replan_count: int
+    plan_events: tuple[PlanEvent, ...]
+    plans: tuple[PlanPath, ...]
+    status_changes: tuple[StatusChange, ...]
+    truth: np.ndarray  # rows (t, x, y, θ, v, ω): ground_truth/odom
+    odom: np.ndarray  # rows (t, x, y, θ, v, ω): odom, what the planner sees
+    commands: np.ndarray  # rows (t, v, ω): cmd_vel as the planner sent it
+    obstacles: tuple[np.ndarray, ...]
+
+    @property
+    def final_truth(self) -> np.ndarray:
+        return self.truth[-1]
+
+    @property
+    def position_error_m(self) -> float:
+        x, y = self.final_truth[1:3]
+        return math.hypot(x - self.goal.x, y - self.goal.y)
+
+    @property
+    def heading_error_rad(self) -> float:
+        return abs(float(wrap_angle(self.final_truth[3] - self.goal.theta)))
+
+    @property
+    def final_speed_mps(self) -> float:
+        return abs(float(self.final_truth[4]))
+
+    @property
+    def odometry_drift_m(self) -> float:
+        """How far the odometry believes the robot is from where it really is, at the end."""
+        row = self.odom[int(np.argmin(np.abs(self.odom[:, 0] - self.final_truth[0])))]
+        return float(np.hypot(*(row[1:3] - self.final_truth[1:3])))
+
+    @property
+    def odometry_heading_drift_rad(self) -> float:
+        """The odometry's heading error against the ground truth at the end."""
+        row = self.odom[int(np.argmin(np.abs(self.odom[:, 0] - self.final_truth[0])))]
+        return abs(float(wrap_angle(row[3] - self.final_truth[3])))
+
+    @property
+    def first_plan_compute_s(self) -> float:
+        return self.plan_events[0].compute_s if self.plan_events else math.nan
+
+    @property
+    def travel_time_s(self) -> float:
+        """Sim time from the first moving command to the end (stops to replan included)."""
+        moving = self.commands[(self.commands[:, 1] != 0.0) | (self.commands[:, 2] != 0.0)]
+        return self.finished_s - moving[0, 0] if len(moving) else 0.0
+
+    @property
+    def replan_triggers(self) -> tuple[StatusChange, ...]:
+        """The moments the node decided to replan (drift, obstacle, goal not reached, retry)."""
+        return tuple(c for c in self.status_changes if c.state == "replanning")
+
+    def truth_at(self, stamp_s: float) -> np.ndarray:
+        """The ground-truth row nearest to a sim time."""
+        return self.truth[int(np.argmin(np.abs(self.truth[:, 0] - stamp_s)))]
+
+    def reached(self, position_tolerance_m: float = GOAL_POSITION_TOLERANCE_M,
+                heading_tolerance_rad: float = GOAL_HEADING_TOLERANCE_RAD) -> bool:
+        """Succeeded, within tolerance of the goal by ground truth, and never touched an obstacle."""
+        return (self.final_state == "succeeded" and self.contacts == 0
+                and self.position_error_m <= position_tolerance_m
+                and self.heading_error_rad <= heading_tolerance_rad)
+
+
+def scaled_scenario(source: Path, factor: float, out_path: Path) -> Path:
+    """A copy of an obstacle scenario with every position (start, goal, obstacles) times factor."""
+    data = yaml.safe_load(Path(source).read_text())
+    if data.get("map") is not None:
+        raise ValueError(f"{source}: map-based scenarios cannot be scaled here")
+    for key in ("start", "goal"):
+        data[key]["x"] *= factor
+        data[key]["y"] *= factor
+    data["obstacles"] = [[[x * factor, y * factor] for x, y in polygon] for polygon in data["obstacles"]]
+    data["name"] = f"{data.get('name', Path(source).stem)}_x{factor:g}"
+    out_path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return out_path
+
+
+def experiment_scenario(robot_model: str, out_dir: Path) -> Path:
+    """The TurtleBot3 experiment for this robot: as bundled for the burger, scaled for the waffle_pi."""
+    if robot_model == "burger":
+        return TB3_EXPERIMENT
+    if robot_model == "waffle_pi":
+        out_dir.mkdir(parents=True, exist_ok=True)
+        return scaled_scenario(TB3_EXPERIMENT, WAFFLE_PI_SCENE_SCALE, out_dir / "tb3_experiment_waffle_pi.yaml")
+    raise ValueError(f"robot_model must be burger or waffle_pi, got {robot_model!r}")

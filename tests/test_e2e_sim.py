@@ -1,0 +1,130 @@
+"""End to end: the real `bomp_planner` drives the real pybullet sim, over DDS on localhost.
+
+Each test runs one episode (`bomp_ros.e2e.run_episode`) in this process: sim node, planner node
+on use_sim_time and a recorder, on a private ROS domain from 80-99 with discovery limited to
+localhost. Success is judged on the sim's ground truth, not on the odometry the planner sees.
+The sim runs at REAL_TIME_FACTOR; each episode is bounded in wall and sim time.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+import pytest
+import yaml
+
+from bomp_ros.e2e import run_episode
+from bomp_ros.episode import (DEMO_ODOMETRY_ERRORS, DEMO_PLANNER_PARAMETERS, GOAL_HEADING_TOLERANCE_RAD, GOAL_POSITION_TOLERANCE_M,
+                              EpisodeConfig, EpisodeResult, experiment_scenario)
+
+DOMAIN_IDS = range(80, 100)
+# Faster than real time, but not so fast that the sim's Python work starves the planner of the
+# GIL (planning slows several-fold at 4x on two cores) or that DDS latency, counted in sim time,
+# makes the open-loop start lag the plan by more than the heading tolerance on its own.
+REAL_TIME_FACTOR = 2.0
+WALL_LIMIT_S = 100.0
+REST_SPEED_MPS = 0.005
+REST_YAW_RATE_RADPS = 0.02
+
+
+@pytest.fixture(scope="module")
+def _domain_pool() -> Iterator[int]:
+    # Start from the PID so a concurrent `make demo` (80-99 by PID as well) is unlikely to share a domain.
+    first = os.getpid() % len(DOMAIN_IDS)
+    return iter([DOMAIN_IDS[(first + k) % len(DOMAIN_IDS)] for k in range(len(DOMAIN_IDS))])
+
+
+@pytest.fixture
+def domain(_domain_pool: Iterator[int], monkeypatch: pytest.MonkeyPatch) -> int:
+    domain_id = next(_domain_pool, None)
+    if domain_id is None:
+        pytest.fail(f"more end-to-end tests than ROS domains {DOMAIN_IDS.start}-{DOMAIN_IDS.stop - 1}")
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    return domain_id
+
+
+def summary(r: EpisodeResult) -> str:
+    return (f"{r.config.robot_model}: {r.final_state} {r.timed_out} ({r.reason}); ground truth "
+            f"{r.position_error_m:.3f} m / {r.heading_error_rad:.3f} rad from the goal, {r.contacts} contacts, "
+            f"{r.replan_count} replans, plans {[(e.cause, round(e.compute_s, 2)) for e in r.plan_events]}, "
+            f"odometry off the truth by {r.odometry_drift_m:.3f} m, {r.wall_s:.1f} s wall")
+
+
+def assert_arrived(r: EpisodeResult) -> None:
+    why = summary(r)
+    assert not r.timed_out, why
+    assert r.final_state == "succeeded", why
+    assert r.contacts == 0, why
+    assert r.position_error_m <= GOAL_POSITION_TOLERANCE_M, why
+    assert r.heading_error_rad <= GOAL_HEADING_TOLERANCE_RAD, why
+    assert r.final_speed_mps < REST_SPEED_MPS, why
+    # It really drove there: the goal is not near the start.
+    assert math.hypot(r.goal.x - r.start.x, r.goal.y - r.start.y) > 0.5
+    assert r.reached(), why
+
+
+def episode(domain: int, **overrides) -> EpisodeResult:
+    config = EpisodeConfig(domain_id=domain, real_time_factor=REAL_TIME_FACTOR, wall_time_limit_s=WALL_LIMIT_S,
+                           **overrides)
+    return run_episode(config)
+
+
+def test_burger_reaches_the_experiment_goal(domain: int) -> None:
+    r = episode(domain)
+    assert_arrived(r)
+    # Error-free encoders: the odometry the planner used agrees with the truth to a few millimetres.
+    assert r.odometry_drift_m < 0.01, summary(r)
+    # A plan was published and driven at speed, open loop on cmd_vel.
+    assert r.plans and np.abs(r.commands[:, 1]).max() > 0.1, summary(r)
+
+
+def test_odometry_errors_trigger_a_replan_and_the_robot_still_arrives(domain: int) -> None:
+    r = episode(domain, odometry_errors=DEMO_ODOMETRY_ERRORS, planner_parameters=DEMO_PLANNER_PARAMETERS)
+    assert_arrived(r)
+    assert r.replan_count >= 1, summary(r)
+    # Replans caused by what the errors do: drift off the plan, or arriving off the goal.
+    assert any(e.cause in ("drift", "goal not reached") for e in r.plan_events[1:]), summary(r)
+    # The errors were in effect: the odometry ends up measurably off the ground truth.
+    assert r.odometry_drift_m > 0.005, summary(r)
+
+
+def boxed_goal_scenario(path: Path) -> Path:
+    """The experiment's start; the goal inside a closed 0.5 m box of 5 cm walls, free inside."""
+    x0, y0, x1, y1, wall = 0.6, 0.6, 1.2, 1.2, 0.05
+    walls = [[[x0, y0], [x1, y0], [x1, y0 + wall], [x0, y0 + wall]],
+             [[x0, y1 - wall], [x1, y1 - wall], [x1, y1], [x0, y1]],
+             [[x0, y0 + wall], [x0 + wall, y0 + wall], [x0 + wall, y1 - wall], [x0, y1 - wall]],
+             [[x1 - wall, y0 + wall], [x1, y0 + wall], [x1, y1 - wall], [x1 - wall, y1 - wall]]]
+    scenario = {"name": "boxed_goal", "vehicle": {"model": "unicycle", "preset": "burger"},
+                "start": {"x": 0.15, "y": 0.15, "theta": 0.0}, "goal": {"x": 0.9, "y": 0.9, "theta": 0.0},
+                "obstacles": walls}
+    path.write_text(yaml.safe_dump(scenario))
+    return path
+
+
+def test_goal_behind_walls_fails_with_the_robot_stopped_and_no_contact(domain: int, tmp_path: Path) -> None:
+    # The planner cannot prove the box closed; it fails after max_replans (3) calls that each use
+    # up the time budget. A 3 s budget keeps that at about 10 s of wall time.
+    r = episode(domain, scenario_path=boxed_goal_scenario(tmp_path / "boxed_goal.yaml"),
+                planner_parameters=(("planning_timeout_s", 3.0),))
+    why = summary(r)
+    assert not r.timed_out, why
+    assert r.final_state == "failed", why
+    assert r.contacts == 0, why
+    assert r.final_speed_mps < REST_SPEED_MPS and abs(r.final_truth[5]) < REST_YAW_RATE_RADPS, why
+    # Nothing that did not validate was executed, and the last commands are zero.
+    assert not r.plan_events and not r.plans, why
+    after = r.commands[r.commands[:, 0] >= r.finished_s]
+    assert len(after) > 0 and not after[:, 1:].any(), why
+
+
+def test_waffle_pi_reaches_the_experiment_goal(domain: int, tmp_path: Path) -> None:
+    # The waffle_pi does not fit the burger scene's gaps; experiment_scenario scales the scene for it.
+    r = episode(domain, robot_model="waffle_pi", scenario_path=experiment_scenario("waffle_pi", tmp_path))
+    assert_arrived(r)
+    assert r.odometry_drift_m < 0.01, summary(r)

@@ -1,0 +1,203 @@
+"""Hard scenes: seeded scene families (reproducible, free ends, non-convex walls decomposed),
+gear-change segments in TRAJ.json, far-coordinate equivalence, and a 50-obstacle scene planned
+and validated. (Time-limit behaviour is tested in test_planner.py.)"""
+
+import json
+
+import numpy as np
+import pytest
+import shapely
+
+from bomp_core.cli.main import main as bomp_main
+from bomp_core.collocation import lgl_nodes
+from bomp_core.decompose import obstacle_pieces
+from bomp_core.planner import BompPlanner, endpoint_collision
+from bomp_core.scenario import bundled_scenarios
+from bomp_core.scenes import (
+    FAR_OFFSET_M,
+    far_copy,
+    hard_set,
+    l_corner,
+    l_wall,
+    narrow_passage,
+    parallel_parking,
+    perpendicular_parking,
+    tb3_room,
+    u_bay,
+    u_wall,
+)
+from bomp_core.segments import trajectory_segments
+from bomp_core.trajectory import Trajectory
+from bomp_core.validation import validate
+from bomp_core.vehicles import BURGER, PAPER_CAR
+
+
+@pytest.fixture(scope="module")
+def planner():
+    return BompPlanner()
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    return hard_set(seed=0)
+
+
+def _same(a, b) -> bool:
+    return (
+        a.name == b.name and a.vehicle == b.vehicle and a.start == b.start and a.goal == b.goal
+        and len(a.obstacles) == len(b.obstacles)
+        and all(np.array_equal(x, y) for x, y in zip(a.obstacles, b.obstacles))
+    )
+
+
+def _end_clearance(problem) -> float:
+    gaps = [
+        shapely.Polygon(problem.footprint_at(pose)).distance(shapely.Polygon(o))
+        for pose in (problem.start.pose, problem.goal.pose)
+        for o in problem.obstacles
+    ]
+    return min(gaps)
+
+
+# ---------------------------------------------------------------------------- generators
+def test_hard_set_is_fixed_and_seeded(scenes):
+    again = hard_set(seed=0)
+    assert len(scenes) >= 30
+    assert all(_same(a, b) for a, b in zip(scenes, again))
+    assert len({p.name for p in scenes}) == len(scenes)
+    other = hard_set(seed=1)
+    assert not all(_same(a, b) for a, b in zip(scenes, other))
+    families = ("perp", "para", "passage_paper_car", "passage_burger", "ubay", "lcorner", "tb3room", "_turn", "_far")
+    for family in families:
+        assert any(family in p.name for p in scenes), family
+
+
+def test_hard_set_starts_and_goals_are_free(scenes):
+    for p in scenes:
+        assert endpoint_collision(p) is None, p.name
+        assert _end_clearance(p) >= p.safety_margin, p.name
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_every_family_gives_free_ends_for_other_seeds(seed):
+    problems = [
+        perpendicular_parking(2 + 19 * seed, seed), perpendicular_parking(5, seed, turn_round=True),
+        parallel_parking(2 + 19 * seed, seed), parallel_parking(30, seed, turn_round=True),
+        narrow_passage(seed), narrow_passage(seed, BURGER), u_bay(seed), u_bay(seed, BURGER, turn_round=True),
+        l_corner(seed), tb3_room(10 + 10 * seed, seed),
+    ]
+    for p in problems:
+        assert _end_clearance(p) >= p.safety_margin, p.name
+        assert _same(p, _regenerate(p, seed)), p.name
+
+
+def _regenerate(p, seed):
+    """The same generator call again, picked by name."""
+    n = len(p.obstacles)
+    if p.name.startswith("perp"):
+        return perpendicular_parking(n, seed, turn_round="_turn" in p.name)
+    if p.name.startswith("para"):
+        return parallel_parking(n, seed, turn_round="_turn" in p.name)
+    vehicle = BURGER if "burger" in p.name else PAPER_CAR
+    if p.name.startswith("passage"):
+        return narrow_passage(seed, vehicle)
+    if p.name.startswith("ubay"):
+        return u_bay(seed, vehicle, turn_round="_turn" in p.name)
+    if p.name.startswith("lcorner"):
+        return l_corner(seed)
+    return tb3_room(10 + 10 * seed, seed)
+
+
+@pytest.mark.parametrize("n_cars", [2, 60])
+def test_parking_lots_hold_the_requested_number_of_cars(n_cars):
+    for make in (perpendicular_parking, parallel_parking):
+        p = make(n_cars, 5)
+        assert len(p.obstacles) == n_cars and p.vehicle == PAPER_CAR
+        cars = shapely.union_all([shapely.Polygon(o) for o in p.obstacles])
+        assert cars.area == pytest.approx(n_cars * 4.689 * 1.942, rel=1e-3)  # no two cars overlap
+
+
+def test_non_convex_walls_are_decomposed_into_convex_pieces():
+    for ring in (u_wall(3.0, 5.5, 0.4), l_wall(10.0, 8.0, 0.4)):
+        poly = shapely.Polygon(ring)
+        assert poly.is_valid and poly.convex_hull.area > 1.2 * poly.area  # truly non-convex
+        pieces = obstacle_pieces(ring)
+        assert len(pieces) >= 2
+        union = shapely.union_all([shapely.Polygon(q) for q in pieces])
+        assert union.symmetric_difference(poly).area < 1e-9
+    assert len(u_bay(0).obstacles) >= 3 and len(l_corner(0, n_cars=0).obstacles) >= 2
+
+
+def test_far_copy_shifts_every_coordinate():
+    p = u_bay(3)
+    far = far_copy(p)
+    assert far.start.pose.x == p.start.pose.x + FAR_OFFSET_M and far.goal.pose.y == p.goal.pose.y + FAR_OFFSET_M
+    assert all(np.allclose(b - FAR_OFFSET_M, a, atol=1e-6) for a, b in zip(p.obstacles, far.obstacles))
+
+
+# ---------------------------------------------------------------------------- segments
+def _trajectory(vehicle, v, omega_or_rate, t_final_s):
+    n = len(v)
+    states = np.zeros((len(vehicle.state_names), n))
+    return Trajectory(vehicle.state_names, vehicle.control_names, states, np.vstack([v, omega_or_rate]), t_final_s)
+
+
+def test_segments_follow_the_sign_of_v():
+    t = 0.5 * (lgl_nodes(21) + 1.0)  # τ in [0, 1]
+    v = 1.5 * np.sin(2 * np.pi * t)  # forward, then reverse
+    segs = trajectory_segments(_trajectory(PAPER_CAR, v, np.zeros_like(v), 10.0), PAPER_CAR)
+    assert [s.direction for s in segs] == ["forward", "reverse"]
+    assert segs[0].start_s == 0.0 and segs[-1].end_s == 10.0 and segs[0].end_s == segs[1].start_s
+    assert segs[0].end_s == pytest.approx(5.0, abs=0.1)
+
+
+def test_segments_see_a_unicycle_turn_in_place_and_ignore_standing():
+    t = 0.5 * (lgl_nodes(21) + 1.0)
+    v = np.where(t < 0.4, 0.0, 0.2 * np.sin(np.pi * (t - 0.4) / 0.6))
+    omega = np.where(t < 0.4, 2.0 * np.sin(np.pi * t / 0.4), 0.0)
+    segs = trajectory_segments(_trajectory(BURGER, v, omega, 8.0), BURGER)
+    assert [s.direction for s in segs] == ["turn_in_place", "forward"]
+    standing = trajectory_segments(_trajectory(BURGER, np.zeros(9), np.zeros(9), 3.0), BURGER)
+    assert standing == ()
+
+
+def test_turn_round_case_has_gear_changes_in_traj_json(tmp_path):
+    """S1C3 starts facing away from the goal: TRAJ.json has segments of both directions."""
+    out = tmp_path / "traj.json"
+    assert bomp_main(["plan", str(bundled_scenarios("S1C3")[0]), "-o", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    segs = doc["segments"]
+    assert len(segs) >= 2 and len({s["direction"] for s in segs}) >= 2
+    assert {s["direction"] for s in segs} <= {"forward", "reverse"}
+    assert segs[0]["start_s"] == 0.0 and segs[-1]["end_s"] == pytest.approx(doc["t_final_s"])
+    assert all(a["end_s"] == b["start_s"] and a["direction"] != b["direction"] for a, b in zip(segs, segs[1:]))
+    # each segment's speed has its own sign on the samples inside it (away from the stops)
+    t, v = np.array(doc["samples"]["t"]), np.array(doc["samples"]["v"])
+    for s in segs:
+        inside = (t > s["start_s"] + 0.3) & (t < s["end_s"] - 0.3)
+        sign = 1.0 if s["direction"] == "forward" else -1.0
+        assert np.all(sign * v[inside] > -1e-6), s
+
+
+# ---------------------------------------------------------------------------- planning
+def test_far_coordinates_plan_exactly_as_near_the_origin(planner):
+    near_problem = parallel_parking(6, [0, 9])
+    far_problem = far_copy(near_problem)
+    near, far = planner.plan(near_problem), planner.plan(far_problem)
+    assert near.ok and far.ok, (near.reason, far.reason)
+    assert validate(near_problem, near.trajectory).ok and validate(far_problem, far.trajectory).ok
+    assert far.trajectory.t_final_s == pytest.approx(near.trajectory.t_final_s, rel=1e-6)
+    shifted = far.trajectory.states.copy()
+    shifted[:2] -= FAR_OFFSET_M
+    # positions near 1e9 m are only representable to 1.2e-7 m
+    assert np.allclose(shifted, near.trajectory.states, rtol=0.0, atol=1e-6)
+    assert np.allclose(far.trajectory.controls, near.trajectory.controls, rtol=0.0, atol=1e-6)
+
+
+def test_fifty_car_parking_lot_is_planned_and_validated(planner):
+    problem = parallel_parking(50, 11)
+    assert len(problem.obstacles) == 50
+    result = planner.plan(problem)
+    assert result.ok, result.reason
+    report = validate(problem, result.trajectory, max_step_m=0.005, max_heading_step_rad=0.005)
+    assert report.ok and not report.collisions, report.reasons

@@ -180,7 +180,10 @@ class BompPlanner:
         dx, dy = -problem.start.pose.x, -problem.start.pose.y
         local = problem.translated(dx, dy)
         stages: list[StageStats] = []
-        guess = initial_guess.translated(dx, dy) if initial_guess else self._default_guess(local, stages, deadline)
+        if initial_guess is not None:
+            guess = _anchored(initial_guess.translated(dx, dy), local)
+        else:
+            guess = self._default_guess(local, stages, deadline)
         if guess is None:
             reason = "infeasible: goal unreachable (no passage even for the footprint's inscribed disc)"
             return PlanResult("failed", reason, problem, stages=tuple(stages), total_s=time.perf_counter() - t0)
@@ -510,6 +513,19 @@ class BompPlanner:
     @staticmethod
     def _stats(name: str, eps: float | None, nodes: int, out: NlpOutcome, solve_s: float, build_s: float) -> StageStats:
         return StageStats(name, eps, nodes, out.iterations, out.status, solve_s, build_s, out.nlp.nx, out.nlp.ng)
+
+
+def _anchored(guess: Trajectory, problem: PlanningProblem, fade: float = 0.3) -> Trajectory:
+    """The guess moved to begin exactly at the start: the offset at t = 0 fades out linearly over
+    the first `fade` of the time span. A replan's guess (the rest of the plan) begins where the
+    robot should be, not where odometry says it is; starting the solver consistent with the
+    fixed initial state saves iterations."""
+    states = guess.states.copy()
+    offset = problem.start.pose.as_array() - states[:3, 0]
+    offset[2] = float(wrap_angle(offset[2]))
+    weight = np.clip(1.0 - 0.5 * (guess.tau + 1.0) / fade, 0.0, 1.0)
+    states[:3] += offset[:, None] * weight[None, :]
+    return replace(guess, states=states)
 
 
 def _active_weights(a_pts: np.ndarray, b_pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

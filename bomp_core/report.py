@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from bomp_core.planner import PlanResult
+from bomp_core.segments import trajectory_segments
 
 SAMPLE_DT_S = 0.05
 
@@ -24,6 +25,9 @@ def result_to_dict(result: PlanResult, sample_dt_s: float = SAMPLE_DT_S) -> dict
         # Only validated trajectories ("success", or "partial": an earlier stage that validated).
         "samples": traj.as_table(traj.uniform_times(sample_dt_s)) if traj else None,
         "nodes": traj.nodes_table() if traj else None,
+        # Direction segments (forward / reverse / turn_in_place) tiling [0, t_f]: a controller
+        # stops at each boundary.
+        "segments": [s.as_dict() for s in trajectory_segments(traj, result.problem.vehicle)] if traj else None,
         "stats": {
             "stages": [s.as_dict() for s in result.stages],
             "total_s": result.total_s,

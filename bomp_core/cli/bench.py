@@ -6,6 +6,10 @@ every result is validated with the dense check of `bomp plan`; a cell counts as 
 it validates. Times are wall-clock seconds. NLP construction (once per problem structure, then
 cached) is reported apart as "build"; "T" is planning time without it, what a long-running
 planner pays per plan; I and F split T's solver time into initial and final stages.
+
+`--cases hard` runs the seeded scene families of `bomp_core.scenes.hard_set` instead of scenario
+files, with the warm-start search as BOMP's (and, where the bench can give it, the peers')
+initial guess, and checks the issue's targets against the scenes the search alone solves.
 """
 
 from __future__ import annotations
@@ -16,13 +20,18 @@ import math
 import os
 import platform
 import statistics
+import time
+from collections.abc import Iterator
 from pathlib import Path
 
-from bomp_core.methods import expand_method_names, make_method
-from bomp_core.methods.runner import CONVERGED, MethodConfig
-from bomp_core.planner import DEFAULT_IPOPT, PlannerConfig, PlanResult
+from bomp_core.methods import BompMethod, MjacMethod, SingleStageMethod, expand_method_names, line_guess, make_method
+from bomp_core.methods.runner import CONVERGED, MethodConfig, all_pairs
+from bomp_core.planner import DEFAULT_IPOPT, PlannerConfig, PlanResult, StageStats
 from bomp_core.problem import PlanningProblem
 from bomp_core.scenario import ScenarioError, bundled_scenarios, load_scenario
+from bomp_core.scenes import hard_set
+from bomp_core.segments import trajectory_segments
+from bomp_core.warmstart import search_guess
 
 # Table "computation results comparison" of the paper: BOMP I, F, T (s) and v*.
 PAPER_BOMP = {
@@ -62,6 +71,23 @@ def case_paths(selectors: list[str]) -> list[Path]:
     return paths
 
 
+HARD = "hard"
+
+
+def load_cases(selectors: list[str]) -> Iterator[tuple[PlanningProblem, bool]]:
+    """(problem, is_hard) per case: the hard set's generated problems, or loaded scenario files
+    (those that do not load are reported and skipped)."""
+    for sel in selectors:
+        if sel == HARD:
+            yield from ((p, True) for p in hard_set())
+            continue
+        for path in case_paths([sel]):
+            try:
+                yield load_scenario(path), False
+            except ScenarioError as exc:
+                print(f"skip {path}: {exc}")
+
+
 def paper_total_s(method: str, case: str) -> float | None:
     """The paper's T for a method and case (None: not reported or failed)."""
     if method == "bomp" and case in PAPER_BOMP:
@@ -81,10 +107,48 @@ def make_methods(names: tuple[str, ...], max_solve_s: float | None) -> dict:
     return {n: make_method(n, config, planner) for n in names}
 
 
+class SearchGuessSingleStage(SingleStageMethod):
+    """A single-stage peer (OBCA, circles) started from the same warm-start search as BOMP, in the
+    same local frame, falling back to the straight line where the search finds nothing; the
+    search's time counts in T as it does in BOMP's."""
+
+    def _run(self, local, stages: list[StageStats]):
+        t = time.perf_counter()
+        found = search_guess(local.problem, self.nodes)
+        status = "found" if found else "no path (straight-line guess instead)"
+        stages.append(StageStats("search", None, self.nodes, found[1].expansions if found else 0, status,
+                                 time.perf_counter() - t, 0.0, 0, 0))
+        guess = found[0] if found else line_guess(local.problem, self.nodes)
+        n_obs = len(local.problem.obstacles)
+        return self._final_stage(local, self.formulation, self.nodes, guess, lambda taus: all_pairs(len(taus), n_obs),
+                                 stages, None)
+
+
+def make_warm_methods(names: tuple[str, ...], max_solve_s: float | None) -> dict:
+    """The methods for the hard set: BOMP and MJAC's stage 1 with the planner's default warm start
+    ("search"), OBCA and circles from the same search; AC keeps the straight line (its stages
+    live in bomp_core.methods and take no guess)."""
+    options = DEFAULT_IPOPT + ((("ipopt.max_wall_time", float(max_solve_s)),) if max_solve_s else ())
+    config = MethodConfig(solver_options=DEFAULT_IPOPT, max_solve_s=max_solve_s)
+    planner = PlannerConfig(solver_options=options)
+    methods = {}
+    for n in names:
+        if n == "bomp":
+            methods[n] = BompMethod(planner)
+        elif n == "mjac":
+            methods[n] = MjacMethod(config, planner)
+        elif n == "ac":
+            methods[n] = make_method(n, config, planner)
+        else:
+            peer = make_method(n, config, planner)
+            methods[n] = SearchGuessSingleStage(peer.name, peer.formulation, peer.nodes, config)
+    return methods
+
+
 def result_row(case: str, method: str, result: PlanResult) -> dict:
     """One table cell: the stage times split as the paper's I (initial) and F (final)."""
     initial = [s for s in result.stages if s.name.startswith("stage1")]
-    final = [s for s in result.stages if not s.name.startswith("stage1")]
+    final = [s for s in result.stages if not s.name.startswith(("stage1", "search"))]
     build = sum(s.build_s for s in result.stages)
     largest = max(result.stages, key=lambda s: s.n_variables, default=None)
     return {
@@ -92,7 +156,7 @@ def result_row(case: str, method: str, result: PlanResult) -> dict:
         "solved": bool(final) and final[-1].status in CONVERGED,
         "I_s": sum(s.solve_s for s in initial) if initial else math.nan,
         "F_s": sum(s.solve_s for s in final), "T_s": result.total_s - build, "build_s": build,
-        "iterations": sum(s.iterations for s in result.stages), "rounds": len(final),
+        "iterations": sum(s.iterations for s in result.stages if s.name != "search"), "rounds": len(final),
         "v_star": result.v_star if result.ok else math.nan,
         "n_variables": largest.n_variables if largest else 0, "n_constraints": largest.n_constraints if largest else 0,
         "reason": "" if result.ok else result.reason,
@@ -110,6 +174,29 @@ def run_case(problem: PlanningProblem, methods: dict, repeat: int) -> list[dict]
     return rows
 
 
+def run_hard_case(problem: PlanningProblem, methods: dict, repeat: int) -> list[dict]:
+    """run_case plus, per row, whether the warm-start search alone solves the scene (run in the
+    planner's local frame, start at the origin, as BOMP runs it), the obstacle count and the
+    number of stage-2 refinement rounds and of direction segments of a validated result."""
+    local = problem.translated(-problem.start.pose.x, -problem.start.pose.y)
+    t = time.perf_counter()
+    found = search_guess(local) is not None
+    search_s = time.perf_counter() - t
+    print(f"  {problem.name}: {len(problem.obstacles)} obstacles, search {'solves' if found else 'finds no path'}"
+          f" ({search_s:.2f} s)", flush=True)
+    rows = []
+    for name, method in methods.items():
+        results = [method.plan(problem) for _ in range(max(1, repeat))]
+        runs = sorted(((result_row(problem.name, name, r), r) for r in results), key=lambda rr: rr[0]["T_s"])
+        row, result = runs[(len(runs) - 1) // 2]
+        segments = trajectory_segments(result.trajectory, problem.vehicle) if result.ok else ()
+        row.update(hard=True, n_obstacles=len(problem.obstacles), search=found, search_s=search_s,
+                   refinements=sum("refine" in s.name for s in result.stages), segments=len(segments))
+        rows.append(row)
+        _print_line(row)
+    return rows
+
+
 def run_bench(args: argparse.Namespace) -> int:
     if getattr(args, "scaling", False):
         return run_scaling_cli(args)
@@ -119,30 +206,32 @@ def run_bench(args: argparse.Namespace) -> int:
         print(f"bomp bench: {exc}")
         return 2
     methods = make_methods(names, args.max_solve_s)
+    warm: dict = {}
     _print_machine()
     rows: list[dict] = []
-    for path in case_paths(args.cases):
-        try:
-            problem = load_scenario(path)
-        except ScenarioError as exc:
-            print(f"skip {path}: {exc}")
-            continue
-        rows += run_case(problem, methods, args.repeat)
+    for problem, hard in load_cases(args.cases):
+        if hard:
+            warm = warm or make_warm_methods(names, args.max_solve_s)
+            rows += run_hard_case(problem, warm, args.repeat)
+        else:
+            rows += run_case(problem, methods, args.repeat)
     if not rows:
         print("bomp bench: no cases")
         return 2
     print_table(rows, names)
-    print_summary(rows, names)
+    print_summary(rows, names, paper_targets=not all(r.get("hard") for r in rows))
+    hard_rows = [r for r in rows if r.get("hard")]
+    hard_ok = print_hard_summary(hard_rows, names) if hard_rows else True
     if args.csv:
         with open(args.csv, "w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            writer = csv.DictWriter(fh, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
             writer.writeheader()
             writer.writerows(rows)
     if args.plot:
         plot_totals(rows, names, args.plot)
         print(f"wrote {args.plot}")
-    bomp = [r for r in rows if r["method"] == "bomp"]
-    return 0 if all(r["ok"] for r in bomp) else 1
+    bomp = [r for r in rows if r["method"] == "bomp" and not r.get("hard")]
+    return 0 if all(r["ok"] for r in bomp) and hard_ok else 1
 
 
 # ---------------------------------------------------------------------------- printing
@@ -177,7 +266,7 @@ def _print_line(row: dict) -> None:
     paper = paper_total_s(row["method"], row["case"])
     mark = "yes" if row["ok"] else FAIL
     print(
-        f"  {row['case']:<7}{row['method']:<8}{mark:<4}I{_num(row['I_s'])} F{_num(row['F_s'])} T{_num(row['T_s'])}"
+        f"  {row['case']:<{max(7, len(row['case']) + 1)}}{row['method']:<8}{mark:<4}I{_num(row['I_s'])} F{_num(row['F_s'])} T{_num(row['T_s'])}"
         f" build{_num(row['build_s'], 6)} it{row['iterations']:>5} rnd{row['rounds']:>2} v*{_num(row['v_star'])}"
         f" nx{row['n_variables']:>6} ng{row['n_constraints']:>6} | paper T {_num(paper, 6)}"
         + (f"  {row['reason'][:70]}" if row["reason"] else ""),
@@ -198,14 +287,15 @@ def print_table(rows: list[dict], names: tuple[str, ...]) -> None:
     """The paper's layout: per case, I, F, T and v* for each method; then the paper's own."""
     cases = list(dict.fromkeys(r["case"] for r in rows))
     by = {(r["case"], r["method"]): r for r in rows}
-    head = f"{'case':<6}" + "".join(f" | {n:^27}" for n in names)
-    sub = f"{'':<6}" + " | ".join([""] + [f"{'I':>6} {'F':>6} {'T':>6} {'v*':>6}"] * len(names))
+    w = max([6] + [len(c) + 1 for c in cases])
+    head = f"{'case':<{w}}" + "".join(f" | {n:^27}" for n in names)
+    sub = f"{'':<{w}}" + " | ".join([""] + [f"{'I':>6} {'F':>6} {'T':>6} {'v*':>6}"] * len(names))
     print("\nmeasured (s; ✗ = failed or did not validate; I '-' = single-stage method)")
     print(head)
     print(sub)
     print("-" * len(head))
     for case in cases:
-        print(f"{case:<6}" + "".join(f" | {_cell(by.get((case, n)))}" for n in names))
+        print(f"{case:<{w}}" + "".join(f" | {_cell(by.get((case, n)))}" for n in names))
     paper_cases = [c for c in cases if c in PAPER_BOMP]
     if paper_cases:
         print("\npaper (C++, i7-7700K, MA86; MJAC's I is BOMP's)")
@@ -237,7 +327,7 @@ def summary_stats(rows: list[dict], names: tuple[str, ...]) -> dict[str, dict]:
     return out
 
 
-def print_summary(rows: list[dict], names: tuple[str, ...]) -> None:
+def print_summary(rows: list[dict], names: tuple[str, ...], paper_targets: bool = True) -> None:
     stats = summary_stats(rows, names)
     print("\nsummary (T over validated cases; ratio = median T / BOMP's median T on the cases both validated)")
     print(f"{'method':<9}{'solved':>8}{'valid':>7}{'median T':>10}{'max T':>9}{'× BOMP':>8}{'on':>4} | {'paper median T':>14}")
@@ -249,7 +339,71 @@ def print_summary(rows: list[dict], names: tuple[str, ...]) -> None:
             f"{n:<9}{s['solved']:>4}/{s['cases']:<3}{s['validated']:>3}/{s['cases']:<3}{_num(s['median_s'], 10, 3)}"
             f"{_num(s['max_s'], 9, 3)}{_num(s['ratio_to_bomp'], 8)}{s['n_both']:>4} | {_num(paper_med, 14)}"
         )
-    _print_targets(rows, stats)
+    if paper_targets:
+        _print_targets(rows, stats)
+
+
+# ---------------------------------------------------------------------------- hard set
+HARD_VALID_FRACTION = 0.9
+HARD_MEDIAN_S = 1.0
+HARD_MAX_S = 5.0
+
+
+def hard_stats(rows: list[dict], method: str) -> dict:
+    """A method on the hard scenes that the search solves: validated count and fraction, median
+    and max T (and T + build) over those it validated, and how many needed refinement rounds."""
+    mine = [r for r in rows if r["method"] == method and r["search"]]
+    ok = [r for r in mine if r["ok"]]
+    t = [r["T_s"] for r in ok]
+    tb = [r["T_s"] + r["build_s"] for r in ok]
+    return {
+        "scenes": len(mine), "validated": len(ok), "fraction": len(ok) / len(mine) if mine else math.nan,
+        "median_s": statistics.median(t) if t else math.nan, "max_s": max(t) if t else math.nan,
+        "median_build_s": statistics.median(tb) if tb else math.nan, "max_build_s": max(tb) if tb else math.nan,
+        "refined": sum(r["refinements"] > 0 for r in ok),
+        "refine_rounds": [sum(r["refinements"] == k for r in ok) for k in (1, 2, 3)],
+        "multi": sum(r["segments"] >= 2 for r in ok), "max_segments": max((r["segments"] for r in ok), default=0),
+        "no_search_ok": sum(r["ok"] for r in rows if r["method"] == method and not r["search"]),
+        "no_search": sum(1 for r in rows if r["method"] == method and not r["search"]),
+    }
+
+
+def print_hard_summary(rows: list[dict], names: tuple[str, ...]) -> bool:
+    """Per scene: obstacles, search, and per method validated / T / refinement rounds; then the
+    targets on the scenes the search solves. True when BOMP's validation target is met."""
+    cases = list(dict.fromkeys(r["case"] for r in rows))
+    by = {(r["case"], r["method"]): r for r in rows}
+    print("\nhard set (search = the warm-start search alone finds a path; T s; rf = refinement rounds;"
+          " sg = direction segments)")
+    print(f"{'scene':<26}{'obs':>4}{'search':>7}" + "".join(f" | {n:^22}" for n in names))
+    for c in cases:
+        first = by[(c, names[0])]
+        cells = "".join(f" | {_hard_cell(by.get((c, n)))}" for n in names)
+        print(f"{c:<26}{first['n_obstacles']:>4}{'yes' if first['search'] else 'no':>7}{cells}")
+    met = True
+    for n in names:
+        s = hard_stats(rows, n)
+        line = (f"{n}: validates {s['validated']}/{s['scenes']} ({100 * s['fraction']:.1f} %) of the scenes the search"
+                f" solves; median T {s['median_s']:.2f} s, max T {s['max_s']:.2f} s (with NLP build:"
+                f" {s['median_build_s']:.2f} / {s['max_build_s']:.2f} s); refinement rounds needed on"
+                f" {s['refined']}/{s['validated']} (1/2/3 rounds: {'/'.join(map(str, s['refine_rounds']))});"
+                f" {s['multi']}/{s['validated']} with >= 2 direction segments (max {s['max_segments']});"
+                f" {s['no_search_ok']}/{s['no_search']} validated where the search found nothing")
+        print(line)
+        if n == "bomp":
+            met = s["fraction"] >= HARD_VALID_FRACTION
+            print(f"target: BOMP validates >= {HARD_VALID_FRACTION:.0%} of the search-solved scenes:"
+                  f" {'met' if met else 'MISSED'}; median T <= {HARD_MEDIAN_S:g} s:"
+                  f" {'met' if s['median_s'] <= HARD_MEDIAN_S else 'MISSED'}; max T <= {HARD_MAX_S:g} s:"
+                  f" {'met' if s['max_s'] <= HARD_MAX_S else 'MISSED'}")
+    return met
+
+
+def _hard_cell(row: dict | None) -> str:
+    if row is None:
+        return f"{'':>22}"
+    mark = "yes" if row["ok"] else FAIL
+    return f"{mark:<4}{_num(row['T_s'], 7)} rf{row['refinements']:>2} sg{row['segments']:>2}"
 
 
 def _print_targets(rows: list[dict], stats: dict[str, dict]) -> None:

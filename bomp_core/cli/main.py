@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     q.add_argument("-o", "--output", required=True)
     q.set_defaults(func=_plot)
     b = sub.add_parser("bench", help="BOMP and its peers on the paper's 12 cases, the paper's numbers beside")
-    b.add_argument("--cases", nargs="+", default=["paper"], help="paper, tb3, all, or scenario paths")
+    b.add_argument("--cases", nargs="+", default=["paper"], help="paper, tb3, all, hard (seeded scene families, bomp_core.scenes.hard_set), or scenario paths")
     b.add_argument("--methods", default="bomp,mjac,ac,obca,circles",
                    help="comma-separated: bomp, mjac, ac, obca (= obca15,obca30), obca15, obca30, circles")
     b.add_argument("--repeat", type=int, default=1, help="median of N runs per case and method")

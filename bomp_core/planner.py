@@ -52,6 +52,9 @@ class PlannerConfig:
     epsilons: tuple[float, ...] = (0.1, 0.01, 0.001)
     active_threshold: float = 0.3  # J_a of Algorithm 1, step 9
     stage1_between: int = 0  # extra MAKKT constraint points inside each stage-1 node interval
+    # When the stage-1 result still cuts an obstacle between nodes, stage 1 is solved once more
+    # with this many points inside every node interval.
+    stage1_dense_between: int = 1
     # Candidate APMJ points inside each stage-2 node interval; one entry per refinement round.
     stage2_between: tuple[int, ...] = (1, 3, 7)
     stage2_slots: int = 2  # APMJ constraints per point (the nearest obstacles)
@@ -76,6 +79,9 @@ class PlannerConfig:
     solver_options: tuple[tuple[str, Any], ...] = DEFAULT_IPOPT
     # Stage 1 only seeds stage 2 and picks its active points, so it need not be solved tightly.
     stage1_solver_options: tuple[tuple[str, Any], ...] = (("ipopt.tol", 1e-6), ("ipopt.acceptable_tol", 1e-4))
+    # Stage 2 starts next to its solution and converges in tens of iterations; hundreds mean it
+    # is lost, and the next refinement round (or the fallback) does better than more of the same.
+    stage2_solver_options: tuple[tuple[str, Any], ...] = (("ipopt.max_iter", 500),)
 
 
 @dataclass(frozen=True)
@@ -289,15 +295,32 @@ class BompPlanner:
         return best, best_report, reason
 
     def _stage1(self, ctx: _Context, guess: Trajectory) -> tuple[Trajectory | None, NlpOutcome | None]:
+        """Algorithm 1, steps 1–8; if the result still cuts an obstacle between its nodes, once
+        more with MAKKT constraint points between the nodes too, from that result."""
+        cfg = self.config
+        traj, out, collides = self._stage1_pass(ctx, guess, cfg.stage1_between, "stage1", cfg.epsilons)
+        if traj is not None and collides and cfg.stage1_dense_between > cfg.stage1_between and not ctx.out_of_time():
+            # From a result that is already near the smallest ε: the tail of the sequence suffices.
+            tail = cfg.epsilons[-2:]
+            dense, dense_out, _ = self._stage1_pass(ctx, traj, cfg.stage1_dense_between, "stage1-dense", tail)
+            if dense is not None:
+                return dense, dense_out
+        return traj, out
+
+    def _stage1_pass(
+        self, ctx: _Context, guess: Trajectory, between: int, name: str, epsilons: tuple[float, ...]
+    ) -> tuple[Trajectory | None, NlpOutcome | None, bool]:
+        """The ε loop on one constraint-point layout: (trajectory, last outcome, still colliding)."""
         cfg = self.config
         problem = ctx.problem
-        nlp, build_s = self._stage1_nlp(ctx)
+        nlp, build_s = self._stage1_nlp(ctx, between)
         seed = guess.resampled(cfg.stage1_nodes) if guess.n_nodes != cfg.stage1_nodes else guess
         traj: Trajectory | None = None
         out: NlpOutcome | None = None
-        taus = Pseudospectral(cfg.stage1_nodes).constraint_taus(cfg.stage1_between)
+        collides = True
+        taus = Pseudospectral(cfg.stage1_nodes).constraint_taus(between)
         prev: NlpOutcome | None = None
-        for eps in cfg.epsilons:
+        for eps in epsilons:
             call = nlp.new_call()
             set_ocp_bounds(call, ctx.problem, self.config.t_final_bounds_s)
             MakktJ2.set_bounds(call, eps, self._margins(ctx, taus, eps))
@@ -307,20 +330,21 @@ class BompPlanner:
                 call.x0[:] = prev.x
             t = time.perf_counter()
             out = call.run(ctx.deadline_s)
-            ctx.stages.append(self._stats("stage1", eps, cfg.stage1_nodes, out, time.perf_counter() - t, build_s))
+            ctx.stages.append(self._stats(name, eps, cfg.stage1_nodes, out, time.perf_counter() - t, build_s))
             build_s = 0.0
             if not out.success and out.status not in ("Solved_To_Acceptable_Level",):
                 if traj is not None:
                     break  # keep the previous ε's trajectory
-                return None, out
+                return None, out, True
             prev = out
             traj = trajectory_of(problem.vehicle, out)
             report = validate(problem, traj, clearance=False)
             if report.ok:
                 ctx.fallback = traj
-            if not report.collisions or ctx.out_of_time():
+            collides = bool(report.collisions)
+            if not collides or ctx.out_of_time():
                 break
-        return traj, out
+        return traj, out, collides
 
     def _stage2(self, ctx: _Context, seed: Trajectory, between: int, name: str) -> tuple[Trajectory | None, NlpOutcome]:
         cfg = self.config
@@ -403,11 +427,11 @@ class BompPlanner:
         return ActiveConstraint(tau, j, ev.active_a, ev.active_b, tuple(x), tuple(y), ev.value)
 
     # ------------------------------------------------------------------ NLP assembly
-    def _stage1_nlp(self, ctx: _Context) -> tuple[BuiltNlp, float]:
+    def _stage1_nlp(self, ctx: _Context, between: int) -> tuple[BuiltNlp, float]:
         cfg = self.config
         shape = tuple(len(o) for o in ctx.problem.obstacles)
-        key = ("stage1", ctx.problem.vehicle, ctx.problem.beta, cfg.stage1_nodes, cfg.stage1_between, shape)
-        return self._cached(key, lambda: self._build_stage1(ctx))
+        key = ("stage1", ctx.problem.vehicle, ctx.problem.beta, cfg.stage1_nodes, between, shape)
+        return self._cached(key, lambda: self._build_stage1(ctx, between))
 
     def _stage2_nlp(self, ctx: _Context, between: int) -> tuple[BuiltNlp, float]:
         cfg = self.config
@@ -422,13 +446,13 @@ class BompPlanner:
         self._cache[key] = build()
         return self._cache[key], time.perf_counter() - t
 
-    def _build_stage1(self, ctx: _Context) -> BuiltNlp:
+    def _build_stage1(self, ctx: _Context, between: int) -> BuiltNlp:
         cfg = self.config
         draft = declare_ocp(ctx.problem.vehicle, cfg.stage1_nodes)
         b, ps = draft.builder, draft.transcription
         obstacles = [b.par(f"obs{j}", len(o), 2) for j, o in enumerate(ctx.problem.obstacles)]
         if obstacles:
-            poses = ps.states_at(draft.syms, ps.constraint_taus(cfg.stage1_between), b)[:3, :]
+            poses = ps.states_at(draft.syms, ps.constraint_taus(between), b)[:3, :]
             MakktJ2().declare(b, poses, ctx.footprint_c, ctx.center_b, obstacles)
         options = dict(cfg.solver_options) | dict(cfg.stage1_solver_options)
         return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.bound_between)
@@ -440,7 +464,7 @@ class BompPlanner:
         taus = ps.constraint_taus(between)
         poses = ps.states_at(draft.syms, taus, draft.builder if cfg.stage2_aux_states else None)[:3, :]
         Apmj(cfg.stage2_slots).declare(draft.builder, poses, ctx.center_b)
-        options = dict(cfg.solver_options)
+        options = dict(cfg.solver_options) | dict(cfg.stage2_solver_options)
         return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.bound_between)
 
     def _seed_stage1(self, call: NlpCall, ctx: _Context, seed: Trajectory, taus: np.ndarray) -> None:

@@ -218,7 +218,7 @@ class MjacMethod(CollocationMethod):
         # Its own stage-1 run rather than BOMP's from the same bench row, so that MJAC's time is
         # the wall time of everything it does (MJ seeds, collision checks), as BOMP's is.
         first = self._stage1.plan(local.problem)  # local frame in, local frame out
-        stages.extend(s for s in first.stages if s.name == "stage1")
+        stages.extend(s for s in first.stages if s.name.startswith("stage1"))
         stage1 = first.stage1
         if stage1 is None:
             return _Outcome(None, None, None, f"MJ stage 1: {first.reason}")

@@ -8,7 +8,7 @@ SOURCES := setup.py setup.cfg package.xml $(shell find bomp_core bomp_ros sim co
 # ament_index_python (and rclpy's middleware lookup) find the ROS wheels through the venv prefix.
 RUN := env AMENT_PREFIX_PATH=$(VENV) $(VENV)/bin/python
 
-.PHONY: venv test demo bench clean
+.PHONY: venv test demo demo-map bench clean
 
 venv: $(PKG_STAMP)
 
@@ -29,6 +29,12 @@ test: venv
 
 demo: venv
 	$(RUN) -m bomp_ros.demo --out out
+
+# Plan across the sample SLAM-style map (bomp_core/maps/room.yaml) and draw it.
+demo-map: venv
+	mkdir -p out
+	$(VENV)/bin/bomp plan bomp_core/scenarios/tb3_room.yaml -o out/room.json --verbose
+	$(VENV)/bin/bomp plot out/room.json --scenario bomp_core/scenarios/tb3_room.yaml -o out/room.png
 
 bench: venv
 	$(VENV)/bin/bomp bench --cases paper

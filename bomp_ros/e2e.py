@@ -1,14 +1,13 @@
-"""End-to-end episodes: the real sim node and the real planner node in one process, over DDS.
+"""End-to-end episodes: the real sim node (own process) and the real planner node, over DDS.
 
     result = run_episode(EpisodeConfig(domain_id=81, real_time_factor=4.0))
 
-One episode = one private rclpy Context on `domain_id`, the pybullet `SimNode`, the
-`bomp_planner` node on `use_sim_time`, and a `Recorder` node that sends the goal and records what
-both publish. Discovery must stay on this machine: the caller sets
+One episode = the pybullet sim node in a child process, and here one private rclpy Context on
+`domain_id` with the `bomp_planner` node on `use_sim_time` and a `Recorder` node that sends the
+goal and records what both publish. Discovery must stay on this machine: the caller sets
 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST before calling (rmw reads it at init), and `run_episode`
-refuses to run otherwise. All three nodes spin on one MultiThreadedExecutor in a background
-thread, so the sim keeps stepping while planner callbacks run (the planner plans on its own
-worker thread).
+refuses to run otherwise. Planner and recorder spin on one MultiThreadedExecutor in a background
+thread (the planner plans on its own worker thread).
 
 The episode waits for discovery and for the planner to hold every obstacle of the scenario (it
 learns them only from the sim's `obstacles` topic), sends the goal on `goal_pose`, waits until
@@ -20,6 +19,9 @@ from __future__ import annotations
 
 import math
 import os
+import signal
+import subprocess
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -43,7 +45,6 @@ from bomp_core.scenario import load_scenario
 from bomp_ros.conversions import quaternion_from_yaw, status_values, to_ns, yaw_and_tilt
 from bomp_ros.episode import EpisodeConfig, EpisodeResult, PlanEvent, PlanPath, StatusChange
 from bomp_ros.planner_node import PlannerNode
-from sim.sim_node import SimNode
 
 TERMINAL_STATES = ("succeeded", "failed")
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -195,21 +196,53 @@ def run_episode(config: EpisodeConfig) -> EpisodeResult:
 
 
 def _run_in_context(context: Context, config: EpisodeConfig) -> EpisodeResult:
-    sim = SimNode(context=context, parameter_overrides=sim_parameters(config))
-    planner = PlannerNode(context=context, parameter_overrides=planner_parameters(config))
-    recorder = Recorder(context)
-    # Enough threads that a busy sim tick, a planner callback and the recorder never queue behind each other.
-    executor = MultiThreadedExecutor(num_threads=4, context=context)
-    for node in (sim, planner, recorder):
-        executor.add_node(node)
-    spinner = _Spinner(executor)
+    sim = _start_sim_process(config)
     try:
-        return _drive(config, recorder, spinner)
+        planner = PlannerNode(context=context, parameter_overrides=planner_parameters(config))
+        recorder = Recorder(context)
+        # Enough threads that a planner callback and the recorder never queue behind each other.
+        executor = MultiThreadedExecutor(num_threads=4, context=context)
+        for node in (planner, recorder):
+            executor.add_node(node)
+        spinner = _Spinner(executor)
+        try:
+            return _drive(config, recorder, spinner)
+        finally:
+            planner.stop()
+            spinner.stop()
+            for node in (planner, recorder):
+                node.destroy_node()
     finally:
-        planner.stop()
-        spinner.stop()
-        for node in (planner, recorder, sim):
-            node.destroy_node()
+        _stop_process(sim)
+
+
+def _start_sim_process(config: EpisodeConfig) -> subprocess.Popen:
+    """The sim node in a process of its own, as on a real system: pybullet holds the GIL while it
+    steps, and sharing one interpreter with the planner slowed planning several-fold."""
+    args = [sys.executable, "-m", "sim.sim_node", "--ros-args"]
+    for p in sim_parameters(config):
+        args += ["-p", f"{p.name}:={_ros_arg(p.value)}"]
+    env = dict(os.environ, ROS_DOMAIN_ID=str(config.domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    return subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL)  # its log lines go to our stderr
+
+
+def _ros_arg(value: object) -> str:
+    """A parameter value as `ros2 run ... -p` parses it (floats keep their decimal point)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else ("nan" if math.isnan(value) else repr(value))
+    return str(value)
+
+
+def _stop_process(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
 
 
 def _drive(config: EpisodeConfig, recorder: Recorder, spinner: _Spinner) -> EpisodeResult:

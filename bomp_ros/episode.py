@@ -27,16 +27,16 @@ TB3_EXPERIMENT = SCENARIO_DIR / "tb3_experiment.yaml"
 # rounded up) the scene poses the waffle_pi the same threading problem.
 WAFFLE_PI_SCENE_SCALE = 1.75
 # Small but seeded, so a run shows odometry drifting from the truth and still arrives: the
-# odometry believes a 1.5 % larger wheel and a 0.5 % wider axle, and its heading walks
+# odometry believes a 2 % larger wheel and a 0.5 % wider axle, and its heading walks
 # 0.003 rad/√m. The planner cannot see this drift, so it ends up in the final ground-truth error
 # (about 1-2 cm and a few hundredths of a radian, on top of the node's own goal tolerance).
-DEMO_ODOMETRY_ERRORS = OdometryErrors(wheel_radius_error_m=0.0005, wheel_separation_error_m=0.0008,
+DEMO_ODOMETRY_ERRORS = OdometryErrors(wheel_radius_error_m=0.00066, wheel_separation_error_m=0.0008,
                                       heading_random_walk_rad_per_sqrt_m=0.003, seed=7)
 # The demo's odometry drifts about 2 cm and 0.03 rad from the truth over the experiment's path,
-# drift the planner cannot see: a 1.5 cm replan tolerance makes it show as replans, and goal
+# drift the planner cannot see: a 1 cm replan tolerance makes it show as replans, and goal
 # tolerances of 3 cm and 0.05 rad keep the truth within the 5 cm / 0.1 rad bar.
 DEMO_PLANNER_PARAMETERS: tuple[tuple[str, object], ...] = (
-    ("goal_position_tolerance_m", 0.03), ("goal_heading_tolerance_rad", 0.05), ("replan_position_tolerance_m", 0.015))
+    ("goal_position_tolerance_m", 0.03), ("goal_heading_tolerance_rad", 0.05), ("replan_position_tolerance_m", 0.01))
 # The Done-when bar of issue 6, judged on the ground truth.
 GOAL_POSITION_TOLERANCE_M = 0.05
 GOAL_HEADING_TOLERANCE_RAD = 0.1

@@ -79,7 +79,7 @@ class ExecutionConfig:
     replan_time_tolerance_s: float = 0.1
     max_replans: int = 3
     odom_timeout_s: float = 0.5
-    safety_margin: float = 0.3
+    safety_margin: float = 0.2
     beta: float = 0.5
     max_goal_distance_m: float = 10.0
     stop_publish_s: float = 1.0

@@ -69,7 +69,7 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("obstacle_timeout_s", 0.0, "Drop obstacles not refreshed within this time; 0 keeps them.", 0.0, 3600.0),
     ParamSpec("obstacles_transient_local", False, "Subscribe to obstacles with transient-local durability "
               "(for latched publishers; then volatile publishers do not match).", read_only=True),
-    ParamSpec("safety_margin", 0.3, "Planner MJ safety margin delta (dimensionless, see bomp_core).", 0.0, 0.99),
+    ParamSpec("safety_margin", 0.2, "Planner MJ safety margin delta (dimensionless, see bomp_core).", 0.0, 0.99),
     ParamSpec("beta", 0.5, "Objective weight: beta t_f + (1 - beta) integral of v^2.", 0.0, 1.0),
     ParamSpec("max_goal_distance_m", 10.0, "Goals farther than this from the robot are rejected.", 0.01, 1000.0),
     ParamSpec("status_rate_hz", 2.0, "Rate of bomp/status publication (also published on every change).",
@@ -108,9 +108,9 @@ class NodeConfig:
     odom_timeout_s: float = 0.5
     obstacle_timeout_s: float = 0.0
     obstacles_transient_local: bool = False
-    # Clearance (about 4 cm for a TurtleBot3) above the replan tolerance, so odometry that drifted
-    # within tolerance never places the robot inside an obstacle when it replans.
-    safety_margin: float = 0.3
+    # About 2 cm of clearance for a TurtleBot3, the order of the replan tolerance, so odometry that
+    # drifted within tolerance rarely places the robot inside an obstacle when it replans.
+    safety_margin: float = 0.2
     beta: float = 0.5
     max_goal_distance_m: float = 10.0
     status_rate_hz: float = 2.0

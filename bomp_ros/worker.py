@@ -9,12 +9,16 @@ superseded are skipped.
 
 from __future__ import annotations
 
+import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable
 
 from bomp_core.planner import BompPlanner
 from bomp_ros.execution import PlanOutcome, PlanRequest
+
+
+PLANNING_SWITCH_INTERVAL_S = 1e-4
 
 
 class PlanWorker:
@@ -24,6 +28,11 @@ class PlanWorker:
         self._on_done = on_done  # called on the worker thread
         self._is_current = is_current
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bomp_planning")
+        # CasADi's wrapper releases the GIL around each of the many thousand calls a plan makes.
+        # With the executor's threads also runnable, every re-acquisition waited out the default
+        # 5 ms switch interval, and planning ran 5-10x slower than in a lone process (measured in
+        # the end-to-end runs). A short interval lets the planning thread back in at once.
+        sys.setswitchinterval(min(sys.getswitchinterval(), PLANNING_SWITCH_INTERVAL_S))
 
     def submit(self, request: PlanRequest) -> None:
         self._pool.submit(self._run, request)

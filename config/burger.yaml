@@ -21,7 +21,7 @@
     odom_timeout_s: 0.5               # turtlebot3_node publishes odom at 30 Hz (sim: 50 Hz)
     obstacle_timeout_s: 0.0           # keep obstacles until removed (the sim republishes at 1 Hz)
     obstacles_transient_local: false
-    safety_margin: 0.3                # MJ margin: about 4 cm of clearance for the burger, more than the replan tolerance
+    safety_margin: 0.2                # MJ margin: about 2 cm of clearance for the burger
     beta: 0.5
     max_goal_distance_m: 10.0
     status_rate_hz: 2.0

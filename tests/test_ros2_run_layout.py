@@ -92,8 +92,12 @@ def test_colcon_build_gives_an_executable_ros2_run_finds(tmp_path, ros_domain, m
             executor.spin_once(timeout_sec=0.05)
         assert statuses and statuses[-1]["state"] == "idle" and statuses[-1]["robot_model"] == "waffle_pi"
 
-        settle = time.monotonic() + 0.3
-        while time.monotonic() < settle:
+        # The zero command on shutdown can only arrive over a matched connection: wait for it.
+        settle = time.monotonic() + 10.0
+        while node.count_publishers("cmd_vel") == 0 and time.monotonic() < settle:
+            executor.spin_once(timeout_sec=0.05)
+        assert node.count_publishers("cmd_vel") > 0, "the planner's cmd_vel publisher was never discovered"
+        for _ in range(10):
             executor.spin_once(timeout_sec=0.05)
         n_before = len(commands)
         proc.send_signal(signal.SIGINT)

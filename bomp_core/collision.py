@@ -26,57 +26,106 @@ def obstacle_in_vehicle_frame(pose: ca.SX, obstacle_w: ca.SX, center_b: np.ndarr
 
 
 @dataclass(frozen=True)
+class SlotLayout:
+    """Which obstacle fills each stage-1 slot: obstacle[k, s] for constraint point k and slot s,
+    −1 for an empty slot."""
+
+    obstacle: np.ndarray  # (n_points, slots) int
+
+    @property
+    def slots(self) -> int:
+        return self.obstacle.shape[1]
+
+    def flat(self) -> np.ndarray:
+        """Slot columns in NLP order (point-major)."""
+        return self.obstacle.ravel()
+
+
+@dataclass(frozen=True)
 class MakktJ2:
-    """Stage 1 (Algorithm 1, steps 1–8): for every constraint point and obstacle, the lower-level
-    MJ LP is replaced by its ε-MAKKT conditions (eq. 20d–f):
+    """Stage 1 (Algorithm 1, steps 1–8): for every constraint point and obstacle near it, the
+    lower-level MJ LP is replaced by its ε-MAKKT conditions (eq. 20d–f):
 
         1 + cᵀp ≥ ε + δ,  Q p = b,  p ≥ 0,  λ ≥ 0,  ‖c − λ + Qᵀv‖² ≤ ε,  λᵀp ≤ ε.
 
-    ε and δ enter only through constraint bounds, so one built NLP serves the whole ε sequence.
-    Variables per (point, obstacle pair of n_a + n_b vertices): p, λ ∈ R^(n_a+n_b), v ∈ R³.
+    Like `Apmj`, the NLP has a fixed structure so that one build serves any scene: every
+    constraint point carries `slots` slots, each for one obstacle of up to `max_vertices`
+    vertices given as parameters. A shorter obstacle repeats its last vertex, with the weight p
+    of the repeats fixed at 0 (so the LP is unchanged; its λ stays free, which keeps the
+    stationarity rows of the repeats consistent). An empty slot has its variables fixed and its
+    constraints lifted. ε and δ enter only through bounds, so one built NLP serves the whole ε
+    sequence. Variables per slot: p, λ ∈ R^(n_a+max_vertices), v ∈ R³.
     """
 
-    def declare(
-        self,
-        builder: NlpBuilder,
-        poses: ca.SX,
-        footprint_c: np.ndarray,
-        center_b: np.ndarray,
-        obstacles: list[ca.SX],
-    ) -> None:
-        na, m = len(footprint_c), poses.shape[1]
+    slots: int
+    max_vertices: int
+
+    def declare(self, builder: NlpBuilder, poses: ca.SX, footprint_c: np.ndarray, center_b: np.ndarray) -> None:
+        na, nb = len(footprint_c), self.max_vertices
+        m = poses.shape[1] * self.slots
         a_t = ca.DM(footprint_c.T)
-        for j, obs in enumerate(obstacles):
-            nb = obs.shape[0]
-            p = builder.var(f"mk_p{j}", na + nb, m)
-            lam = builder.var(f"mk_lam{j}", na + nb, m)
-            v = builder.var(f"mk_v{j}", 3, m)
-            c = ca.DM(np.concatenate([np.zeros(na), -np.ones(nb)]))
-            eq, stat, comp, val = [], [], [], []
-            for k in range(m):
-                b_k = obstacle_in_vehicle_frame(poses[:, k], obs, center_b)
-                q = ca.vertcat(ca.horzcat(a_t, -b_k), ca.horzcat(ca.DM.ones(1, na), ca.DM.zeros(1, nb)))
-                eq.append(ca.mtimes(q, p[:, k]) - ca.DM([0.0, 0.0, 1.0]))
-                r = c - lam[:, k] + ca.mtimes(q.T, v[:, k])
-                stat.append(ca.sumsqr(r))
-                comp.append(ca.dot(lam[:, k], p[:, k]))
-                val.append(1.0 + ca.dot(c, p[:, k]))
-            builder.con(f"mk_eq{j}", ca.horzcat(*eq))
-            builder.con(f"mk_stat{j}", ca.horzcat(*stat))
-            builder.con(f"mk_comp{j}", ca.horzcat(*comp))
-            builder.con(f"mk_val{j}", ca.horzcat(*val))
+        obs = builder.par("mk_obs", 2 * nb, m)  # columns: (x_1 … x_nb, y_1 … y_nb), world frame
+        p = builder.var("mk_p", na + nb, m)
+        lam = builder.var("mk_lam", na + nb, m)
+        v = builder.var("mk_v", 3, m)
+        c = ca.DM(np.concatenate([np.zeros(na), -np.ones(nb)]))
+        eq, stat, comp, val = [], [], [], []
+        for k in range(m):
+            b_k = obstacle_in_vehicle_frame(poses[:, k // self.slots], ca.reshape(obs[:, k], nb, 2), center_b)
+            q = ca.vertcat(ca.horzcat(a_t, -b_k), ca.horzcat(ca.DM.ones(1, na), ca.DM.zeros(1, nb)))
+            eq.append(ca.mtimes(q, p[:, k]) - ca.DM([0.0, 0.0, 1.0]))
+            stat.append(ca.sumsqr(c - lam[:, k] + ca.mtimes(q.T, v[:, k])))
+            comp.append(ca.dot(lam[:, k], p[:, k]))
+            val.append(1.0 + ca.dot(c, p[:, k]))
+        builder.con("mk_eq", ca.horzcat(*eq))
+        builder.con("mk_stat", ca.horzcat(*stat))
+        builder.con("mk_comp", ca.horzcat(*comp))
+        builder.con("mk_val", ca.horzcat(*val))
+
+    def fill(self, call: NlpCall, layout: SlotLayout, n_a: int, obstacles: tuple[np.ndarray, ...]) -> None:
+        """Obstacle parameters and the variable bounds that do not depend on ε."""
+        if not layout.slots:
+            return
+        nb = self.max_vertices
+        flat = layout.flat()
+        par = np.zeros((2 * nb, len(flat)))
+        p_ub = np.zeros((n_a + nb, len(flat)))
+        free = np.full((n_a + nb, len(flat)), np.inf)
+        v_lim = np.zeros((3, len(flat)))
+        for k, j in enumerate(flat):
+            if j < 0:
+                continue
+            padded = _padded_vertices(obstacles[j], nb)
+            par[:, k] = padded.T.ravel()
+            p_ub[: n_a + len(obstacles[j]), k] = np.inf
+            v_lim[:, k] = np.inf
+        lam_ub = np.where(flat[None, :] >= 0, free, 0.0)
+        call.set_par("mk_obs", par)
+        call.set_var_bounds("mk_p", 0.0, p_ub)
+        call.set_var_bounds("mk_lam", 0.0, lam_ub)
+        call.set_var_bounds("mk_v", -v_lim, v_lim)
 
     @staticmethod
-    def set_bounds(call: NlpCall, epsilon: float, margins: np.ndarray) -> None:
+    def set_bounds(call: NlpCall, layout: SlotLayout, epsilon: float, margins: np.ndarray) -> None:
         """margins: (n_obstacles, n_points) lower bounds on the MJ value, δ away from the ends."""
+        if not layout.slots:
+            return
         inf = np.inf
-        for j in range(margins.shape[0]):
-            call.set_var_bounds(f"mk_p{j}", 0.0, inf)
-            call.set_var_bounds(f"mk_lam{j}", 0.0, inf)
-            call.set_con_bounds(f"mk_eq{j}", 0.0, 0.0)
-            call.set_con_bounds(f"mk_stat{j}", -inf, epsilon)
-            call.set_con_bounds(f"mk_comp{j}", -inf, epsilon)
-            call.set_con_bounds(f"mk_val{j}", epsilon + margins[j][None, :], inf)
+        flat = layout.flat()
+        used = flat >= 0
+        points = np.repeat(np.arange(layout.obstacle.shape[0]), layout.slots)
+        val_lb = np.full(len(flat), -inf)
+        val_lb[used] = epsilon + margins[flat[used], points[used]]
+        off = np.where(used, 0.0, inf)
+        call.set_con_bounds("mk_eq", -np.repeat(off, 3), np.repeat(off, 3))  # 3 rows per slot
+        call.set_con_bounds("mk_stat", -inf, np.where(used, epsilon, inf)[None, :])
+        call.set_con_bounds("mk_comp", -inf, np.where(used, epsilon, inf)[None, :])
+        call.set_con_bounds("mk_val", val_lb[None, :], inf)
+
+
+def _padded_vertices(obstacle: np.ndarray, n: int) -> np.ndarray:
+    """(n, 2): the obstacle's vertices, the last one repeated up to n."""
+    return np.vstack([obstacle, np.repeat(obstacle[-1:], n - len(obstacle), axis=0)])
 
 
 @dataclass(frozen=True)

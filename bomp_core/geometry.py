@@ -132,3 +132,9 @@ def wrap_angle(a: FloatArray | float) -> FloatArray | float:
 def centroid(ccw: FloatArray) -> FloatArray:
     c = shapely.Polygon(ccw).centroid
     return np.array([c.x, c.y])
+
+
+def polygon_array(polygons: Sequence[FloatArray]) -> np.ndarray:
+    """A numpy object array of shapely polygons, for shapely's vectorized predicates (the
+    polygons may have different vertex counts)."""
+    return np.array([shapely.Polygon(p) for p in polygons], dtype=object)

@@ -19,9 +19,9 @@ from typing import Any
 import numpy as np
 import shapely
 
-from bomp_core.collision import ActiveConstraint, Apmj, MakktJ2
+from bomp_core.collision import ActiveConstraint, Apmj, MakktJ2, SlotLayout
 from bomp_core.collocation import lgl_nodes, lgl_weights
-from bomp_core.geometry import footprints_at, wrap_angle
+from bomp_core.geometry import footprints_at, polygon_array, wrap_angle
 from bomp_core.j2 import mj_eval, mj_kkt_point, to_vehicle_frame
 from bomp_core.nlp import BuiltNlp, NlpCall, NlpOutcome
 from bomp_core.ocp import declare_ocp, finish_ocp, seed_ocp, set_ocp_bounds, trajectory_of
@@ -57,6 +57,9 @@ class PlannerConfig:
     stage1_dense_between: int = 1
     # Candidate APMJ points inside each stage-2 node interval; one entry per refinement round.
     stage2_between: tuple[int, ...] = (1, 3, 7)
+    # Rounds of stage 2 tried after the paper's quick stage 1 (first ε collision-free at its
+    # points) before the thorough stage 1 (ε down to a result free between points too).
+    quick_stage2_rounds: int = 2
     stage2_slots: int = 2  # APMJ constraints per point (the nearest obstacles)
     refine_from_last: bool = True  # refinement rounds start from the last stage-2 result
     # A caller's initial guess (e.g. the rest of the plan being driven, when replanning) goes
@@ -68,6 +71,12 @@ class PlannerConfig:
     # Obstacles farther than this many footprint radii from the guessed path stay out of the NLP
     # until a result touches them.
     obstacle_horizon: float = 3.0
+    # Stage 1 gives each constraint point only the obstacles within `slot_horizon` footprint radii
+    # of the guess's footprints within ±`slot_window` (fraction of t_f) of the point's time, and
+    # recomputes them from a result up to `slot_repairs` times when it comes near another one.
+    slot_horizon: float = 1.0
+    slot_window: float = 0.1
+    slot_repairs: int = 2
     t_final_bounds_s: tuple[float, float] = (0.1, 600.0)
     t_final_guess_s: float | None = None
     # "search": a Hybrid A* path, timed (bomp_core.warmstart), falling back to "line" when the
@@ -78,7 +87,13 @@ class PlannerConfig:
     solver: str = "ipopt"
     solver_options: tuple[tuple[str, Any], ...] = DEFAULT_IPOPT
     # Stage 1 only seeds stage 2 and picks its active points, so it need not be solved tightly.
-    stage1_solver_options: tuple[tuple[str, Any], ...] = (("ipopt.tol", 1e-6), ("ipopt.acceptable_tol", 1e-4))
+    # The adaptive barrier update without the monotone fallback cut stage-1 iterations on crowded
+    # scenes several-fold (a 56-obstacle room: 51 s → 7 s), where the monotone rule stalls with
+    # heavy Hessian regularisation at ε = 0.01.
+    stage1_solver_options: tuple[tuple[str, Any], ...] = (
+        ("ipopt.tol", 1e-6), ("ipopt.acceptable_tol", 1e-4),
+        ("ipopt.mu_strategy", "adaptive"), ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),
+    )
     # Stage 2 starts next to its solution and converges in tens of iterations; hundreds mean it
     # is lost, and the next refinement round (or the fallback) does better than more of the same.
     stage2_solver_options: tuple[tuple[str, Any], ...] = (("ipopt.max_iter", 500),)
@@ -150,6 +165,15 @@ def endpoint_collision(problem: PlanningProblem) -> EndpointCollision | None:
             if foot.intersects(shapely.Polygon(obs)):
                 return EndpointCollision(label, j)
     return None
+
+
+@dataclass(frozen=True)
+class _Stage1Pass:
+    traj: Trajectory | None
+    out: NlpOutcome | None  # the last solver outcome (of the failed solve when traj is None)
+    n_tried: int  # how many of the pass's ε values were tried
+    collides: bool  # the trajectory overlaps an obstacle somewhere between its points
+    layout: SlotLayout  # the obstacles of the NLP that `out` solved
 
 
 @dataclass
@@ -239,7 +263,7 @@ class BompPlanner:
         radius = footprint_radius(problem.vehicle)
         states, _ = guess.at(np.linspace(0.0, guess.t_final_s, 60))
         swept = shapely.union_all(shapely.polygons(footprints_at(footprint_array(problem.vehicle), states[:3].T)))
-        obstacles = np.array([shapely.Polygon(o) for o in problem.obstacles])
+        obstacles = polygon_array(problem.obstacles)
         near = shapely.distance(obstacles, swept) <= self.config.obstacle_horizon * radius
         return set(np.flatnonzero(near).tolist())
 
@@ -259,11 +283,30 @@ class BompPlanner:
             traj, report, _ = self._stage2_rounds(ctx, seed, cfg.stage2_between[:1], "stage2-direct")
             if traj is not None and report.ok:
                 return traj, None, "success", "validated", report
-        stage1, out1 = self._stage1(ctx, guess)
-        if stage1 is None:
+        # Algorithm 1 as the paper states it: stage 1 stops at the first ε whose trajectory is
+        # collision-free at its constraint points; stage 2 and its first refinement rounds follow.
+        first = self._stage1_pass(ctx, guess, cfg.stage1_between, "stage1", cfg.epsilons, stop="points")
+        if first.traj is None:
+            out1 = first.out
             why = "time limit reached" if ctx.out_of_time() else f"stage 1 solver failed ({out1.status if out1 else 'not run'})"
             return None, None, "failed", why, None
-        best, best_report, reason = self._stage2_rounds(ctx, stage1.resampled(cfg.stage2_nodes), cfg.stage2_between)
+        quick = cfg.stage2_between[: cfg.quick_stage2_rounds]
+        best, best_report, reason = self._stage2_rounds(ctx, first.traj.resampled(cfg.stage2_nodes), quick)
+        if best_report is not None and best_report.ok:
+            return best, first.traj, "success", "validated", best_report
+        # Otherwise the thorough path: a stage 1 that still cuts an obstacle between its points
+        # goes on down the ε sequence (and then gets points between its nodes); stage 2 starts
+        # again from it with every refinement round. A stage 1 that was already free between
+        # its points only gets the remaining refinement rounds.
+        stage1 = first.traj
+        if first.collides and not ctx.out_of_time():
+            stage1 = self._stage1_thorough(ctx, first)
+            best, best_report, reason = self._stage2_rounds(
+                ctx, stage1.resampled(cfg.stage2_nodes), cfg.stage2_between, "stage2-thorough")
+        elif len(cfg.stage2_between) > len(quick) and not ctx.out_of_time():
+            seed = best if best is not None and cfg.refine_from_last else stage1.resampled(cfg.stage2_nodes)
+            best, best_report, reason = self._stage2_rounds(
+                ctx, seed, cfg.stage2_between[len(quick):], first_round=len(quick))
         if best_report is not None and best_report.ok:
             return best, stage1, "success", "validated", best_report
         if ctx.fallback is not None:
@@ -272,14 +315,14 @@ class BompPlanner:
         return best, stage1, "failed", reason, best_report
 
     def _stage2_rounds(
-        self, ctx: _Context, seed: Trajectory, rounds: tuple[int, ...], name: str = "stage2"
+        self, ctx: _Context, seed: Trajectory, rounds: tuple[int, ...], name: str = "stage2", first_round: int = 0
     ) -> tuple[Trajectory | None, ValidationReport | None, str]:
         """Stage 2 with mesh refinement: where validation finds contact, solve again with denser
         constraint points. Returns the last trajectory, its report and the reason of a failure."""
         best: Trajectory | None = None
         best_report: ValidationReport | None = None
         reason = "stage 2 not run"
-        for attempt, between in enumerate(rounds):
+        for attempt, between in enumerate(rounds, start=first_round):
             if ctx.out_of_time():
                 return best, best_report, "time limit reached"
             traj, out = self._stage2(ctx, seed, between, name if attempt == 0 else f"{name}-refine{attempt}")
@@ -294,57 +337,124 @@ class BompPlanner:
                 seed = traj  # nearer the optimum than stage 1, and contact only in places
         return best, best_report, reason
 
-    def _stage1(self, ctx: _Context, guess: Trajectory) -> tuple[Trajectory | None, NlpOutcome | None]:
-        """Algorithm 1, steps 1–8; if the result still cuts an obstacle between its nodes, once
-        more with MAKKT constraint points between the nodes too, from that result."""
+    def _stage1_thorough(self, ctx: _Context, first: _Stage1Pass) -> Trajectory:
+        """The rest of the ε sequence from the first pass's last solution, stopping only when the
+        trajectory is collision-free between the constraint points too; if it still cuts an
+        obstacle, once more with MAKKT constraint points between the nodes, from that result."""
         cfg = self.config
-        traj, out, collides = self._stage1_pass(ctx, guess, cfg.stage1_between, "stage1", cfg.epsilons)
-        if traj is not None and collides and cfg.stage1_dense_between > cfg.stage1_between and not ctx.out_of_time():
+        rest = cfg.epsilons[first.n_tried:]
+        current = first
+        if rest:
+            more = self._stage1_pass(ctx, first.traj, cfg.stage1_between, "stage1", rest, stop="dense", resume=first)
+            if more.traj is not None:
+                current = more
+        if current.collides and cfg.stage1_dense_between > cfg.stage1_between and not ctx.out_of_time():
             # From a result that is already near the smallest ε: the tail of the sequence suffices.
             tail = cfg.epsilons[-2:]
-            dense, dense_out, _ = self._stage1_pass(ctx, traj, cfg.stage1_dense_between, "stage1-dense", tail)
-            if dense is not None:
-                return dense, dense_out
-        return traj, out
+            dense = self._stage1_pass(ctx, current.traj, cfg.stage1_dense_between, "stage1-dense", tail, stop="dense")
+            if dense.traj is not None:
+                return dense.traj
+        return current.traj
 
     def _stage1_pass(
-        self, ctx: _Context, guess: Trajectory, between: int, name: str, epsilons: tuple[float, ...]
-    ) -> tuple[Trajectory | None, NlpOutcome | None, bool]:
-        """The ε loop on one constraint-point layout: (trajectory, last outcome, still colliding)."""
+        self, ctx: _Context, guess: Trajectory, between: int, name: str, epsilons: tuple[float, ...],
+        stop: str, resume: _Stage1Pass | None = None,
+    ) -> _Stage1Pass:
+        """The ε loop on one constraint-point layout. stop="points": at the first ε whose result is
+        collision-free at the constraint points (the paper's test); stop="dense": only when it is
+        collision-free between them too. resume: an earlier pass on the same points to go on from.
+
+        Each point carries only the obstacles near the guess around it (`_slot_layout`); when a
+        result comes close to an obstacle its point does not carry, the slots are recomputed from
+        that result and the same ε is solved again."""
         cfg = self.config
         problem = ctx.problem
-        nlp, build_s = self._stage1_nlp(ctx, between)
-        seed = guess.resampled(cfg.stage1_nodes) if guess.n_nodes != cfg.stage1_nodes else guess
-        traj: Trajectory | None = None
-        out: NlpOutcome | None = None
-        collides = True
         taus = Pseudospectral(cfg.stage1_nodes).constraint_taus(between)
-        prev: NlpOutcome | None = None
-        for eps in epsilons:
+        seed = guess.resampled(cfg.stage1_nodes) if guess.n_nodes != cfg.stage1_nodes else guess
+        layout = resume.layout if resume is not None else self._slot_layout(ctx, seed, taus)
+        prev = resume.out if resume is not None else None
+        result = _Stage1Pass(None, None, 0, True, layout)
+        repairs, i = 0, 0
+        while i < len(epsilons):
+            eps = epsilons[i]
+            nlp, build_s = self._stage1_nlp(ctx, between, layout)
             call = nlp.new_call()
             set_ocp_bounds(call, ctx.problem, self.config.t_final_bounds_s)
-            MakktJ2.set_bounds(call, eps, self._margins(ctx, taus, eps))
+            formulation = MakktJ2(layout.slots, _max_vertices(problem))
+            formulation.fill(call, layout, len(ctx.footprint_c), problem.obstacles)
+            formulation.set_bounds(call, layout, eps, self._margins(ctx, taus, eps))
             if prev is None:
-                self._seed_stage1(call, ctx, seed, taus)
+                self._seed_stage1(call, ctx, seed, taus, layout)
             else:
                 call.x0[:] = prev.x
             t = time.perf_counter()
             out = call.run(ctx.deadline_s)
             ctx.stages.append(self._stats(name, eps, cfg.stage1_nodes, out, time.perf_counter() - t, build_s))
-            build_s = 0.0
             if not out.success and out.status not in ("Solved_To_Acceptable_Level",):
-                if traj is not None:
-                    break  # keep the previous ε's trajectory
-                return None, out, True
-            prev = out
+                # keep the previous ε's trajectory, if any
+                return replace(result, out=result.out if result.traj is not None else out, n_tried=i + 1)
             traj = trajectory_of(problem.vehicle, out)
+            wider = self._slot_layout(ctx, traj, taus, layout, close_only=True)
+            if wider is not None and repairs < cfg.slot_repairs and not ctx.out_of_time():
+                layout, seed, prev, repairs = wider, traj, None, repairs + 1
+                continue  # the same ε again, with the slots this result needs
+            prev = out
             report = validate(problem, traj, clearance=False)
             if report.ok:
                 ctx.fallback = traj
             collides = bool(report.collisions)
-            if not collides or ctx.out_of_time():
+            result = _Stage1Pass(traj, out, i + 1, collides, layout)
+            done = not collides if stop == "dense" else not self._collides_at(ctx, traj, taus)
+            if done or ctx.out_of_time():
                 break
-        return traj, out, collides
+            i += 1
+        return result
+
+    def _slot_layout(
+        self, ctx: _Context, traj: Trajectory, taus: np.ndarray, previous: SlotLayout | None = None,
+        close_only: bool = False,
+    ) -> SlotLayout | None:
+        """Per constraint point, the obstacles within `slot_horizon` footprint radii of the
+        footprints that traj sweeps within ±`slot_window` of the point's time (a fraction of t_f:
+        the solver moves points along the path as well as across it), nearest first, plus those
+        of `previous`. close_only: None unless traj comes within half that distance of an
+        obstacle that `previous` does not give its point."""
+        cfg = self.config
+        obstacles = ctx.problem.obstacles
+        if not obstacles:
+            return None if close_only else SlotLayout(np.full((len(taus), 0), -1))
+        frac = np.linspace(0.0, 1.0, 121)
+        states, _ = traj.at(frac * traj.t_final_s)
+        feet = shapely.polygons(footprints_at(footprint_array(ctx.problem.vehicle), states[:3].T))
+        dist = shapely.distance(feet[:, None], polygon_array(obstacles)[None, :])  # (samples, obstacles)
+        window = np.abs(frac[None, :] - 0.5 * (taus[:, None] + 1.0)) <= cfg.slot_window
+        near = np.where(window[:, :, None], dist[None, :, :], np.inf).min(axis=1)  # (points, obstacles)
+        horizon = cfg.slot_horizon * footprint_radius(ctx.problem.vehicle)
+        chosen = near <= horizon
+        had = np.zeros_like(chosen)
+        if previous is not None:
+            for k, row in enumerate(previous.obstacle):
+                had[k, row[row >= 0]] = True
+        if close_only and not np.any((near <= 0.5 * horizon) & ~had):
+            return None
+        chosen |= had
+        slots = int(np.max(chosen.sum(axis=1)))
+        slots += slots % 2  # even slot counts only, so that similar scenes share one built NLP
+        table = np.full((len(taus), slots), -1)
+        for k in range(len(taus)):
+            picked = np.flatnonzero(chosen[k])
+            picked = picked[np.argsort(near[k, picked])]
+            table[k, : len(picked)] = picked
+        return SlotLayout(table)
+
+    def _collides_at(self, ctx: _Context, traj: Trajectory, taus: np.ndarray) -> bool:
+        """Whether the footprint overlaps an obstacle at any of the constraint points."""
+        if not ctx.problem.obstacles:
+            return False
+        states, _ = traj.at(0.5 * traj.t_final_s * (taus + 1.0))
+        feet = shapely.polygons(footprints_at(footprint_array(ctx.problem.vehicle), states[:3].T))
+        obstacles = polygon_array(ctx.problem.obstacles)
+        return bool(shapely.intersects(feet[:, None], obstacles[None, :]).any())
 
     def _stage2(self, ctx: _Context, seed: Trajectory, between: int, name: str) -> tuple[Trajectory | None, NlpOutcome]:
         cfg = self.config
@@ -414,7 +524,7 @@ class BompPlanner:
         cx = poses[0] + c * ctx.center_b[0] - s * ctx.center_b[1]
         cy = poses[1] + s * ctx.center_b[0] + c * ctx.center_b[1]
         centres = shapely.points(np.column_stack([cx, cy]))
-        obstacles = np.array([shapely.Polygon(o) for o in ctx.problem.obstacles])
+        obstacles = polygon_array(ctx.problem.obstacles)
         dist = shapely.distance(centres[:, None], obstacles[None, :])
         return [np.flatnonzero(row <= reach * (1.0 + 1e-9)) for row in dist]
 
@@ -427,11 +537,11 @@ class BompPlanner:
         return ActiveConstraint(tau, j, ev.active_a, ev.active_b, tuple(x), tuple(y), ev.value)
 
     # ------------------------------------------------------------------ NLP assembly
-    def _stage1_nlp(self, ctx: _Context, between: int) -> tuple[BuiltNlp, float]:
+    def _stage1_nlp(self, ctx: _Context, between: int, layout: SlotLayout) -> tuple[BuiltNlp, float]:
         cfg = self.config
-        shape = tuple(len(o) for o in ctx.problem.obstacles)
-        key = ("stage1", ctx.problem.vehicle, ctx.problem.beta, cfg.stage1_nodes, between, shape)
-        return self._cached(key, lambda: self._build_stage1(ctx, between))
+        formulation = MakktJ2(layout.slots, _max_vertices(ctx.problem))
+        key = ("stage1", ctx.problem.vehicle, ctx.problem.beta, cfg.stage1_nodes, between, formulation)
+        return self._cached(key, lambda: self._build_stage1(ctx, between, formulation))
 
     def _stage2_nlp(self, ctx: _Context, between: int) -> tuple[BuiltNlp, float]:
         cfg = self.config
@@ -446,14 +556,13 @@ class BompPlanner:
         self._cache[key] = build()
         return self._cache[key], time.perf_counter() - t
 
-    def _build_stage1(self, ctx: _Context, between: int) -> BuiltNlp:
+    def _build_stage1(self, ctx: _Context, between: int, formulation: MakktJ2) -> BuiltNlp:
         cfg = self.config
         draft = declare_ocp(ctx.problem.vehicle, cfg.stage1_nodes)
         b, ps = draft.builder, draft.transcription
-        obstacles = [b.par(f"obs{j}", len(o), 2) for j, o in enumerate(ctx.problem.obstacles)]
-        if obstacles:
+        if formulation.slots:
             poses = ps.states_at(draft.syms, ps.constraint_taus(between), b)[:3, :]
-            MakktJ2().declare(b, poses, ctx.footprint_c, ctx.center_b, obstacles)
+            formulation.declare(b, poses, ctx.footprint_c, ctx.center_b)
         options = dict(cfg.solver_options) | dict(cfg.stage1_solver_options)
         return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.bound_between)
 
@@ -467,23 +576,32 @@ class BompPlanner:
         options = dict(cfg.solver_options) | dict(cfg.stage2_solver_options)
         return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.bound_between)
 
-    def _seed_stage1(self, call: NlpCall, ctx: _Context, seed: Trajectory, taus: np.ndarray) -> None:
-        """Initial guess: the given trajectory, and for every constraint point the primal and
-        dual solution of the exact (uncapped) MJ LP at the guessed pose."""
+    def _seed_stage1(self, call: NlpCall, ctx: _Context, seed: Trajectory, taus: np.ndarray, layout: SlotLayout) -> None:
+        """Initial guess: the given trajectory, and for every filled slot the primal and dual
+        solution of the exact (uncapped) MJ LP at the guessed pose (repeated vertices: p = 0,
+        λ of the vertex they repeat)."""
         seed_ocp(call, seed, taus)
+        if not layout.slots:
+            return
         states, _ = seed.at(0.5 * seed.t_final_s * (taus + 1.0))
-        na = len(ctx.footprint_c)
-        for j, obs in enumerate(ctx.problem.obstacles):
-            p = np.zeros((na + len(obs), len(taus)))
-            lam = np.zeros_like(p)
-            v = np.zeros((3, len(taus)))
-            for k in range(len(taus)):
-                kkt = mj_kkt_point(ctx.footprint_c, to_vehicle_frame(obs, states[:3, k], ctx.center_b))
-                if kkt is not None:
-                    p[:, k], lam[:, k], v[:, k] = kkt
-            call.set_x0(f"mk_p{j}", p)
-            call.set_x0(f"mk_lam{j}", lam)
-            call.set_x0(f"mk_v{j}", v)
+        na, nb = len(ctx.footprint_c), _max_vertices(ctx.problem)
+        flat = layout.flat()
+        p = np.zeros((na + nb, len(flat)))
+        lam = np.zeros_like(p)
+        v = np.zeros((3, len(flat)))
+        for col, j in enumerate(flat):
+            if j < 0:
+                continue
+            obs = ctx.problem.obstacles[j]
+            kkt = mj_kkt_point(ctx.footprint_c, to_vehicle_frame(obs, states[:3, col // layout.slots], ctx.center_b))
+            if kkt is None:
+                continue
+            n = na + len(obs)
+            p[:n, col], lam[:n, col], v[:, col] = kkt
+            lam[n:, col] = kkt[1][-1]
+        call.set_x0("mk_p", p)
+        call.set_x0("mk_lam", lam)
+        call.set_x0("mk_v", v)
 
     def _default_guess(
         self, problem: PlanningProblem, stages: list[StageStats] | None = None, deadline_s: float = math.inf
@@ -537,6 +655,12 @@ class BompPlanner:
     @staticmethod
     def _stats(name: str, eps: float | None, nodes: int, out: NlpOutcome, solve_s: float, build_s: float) -> StageStats:
         return StageStats(name, eps, nodes, out.iterations, out.status, solve_s, build_s, out.nlp.nx, out.nlp.ng)
+
+
+def _max_vertices(problem: PlanningProblem) -> int:
+    """Vertices per stage-1 slot: the largest obstacle's, at least 4 (boxes), so that most scenes
+    share a built NLP."""
+    return max([4, *(len(o) for o in problem.obstacles)])
 
 
 def _anchored(guess: Trajectory, problem: PlanningProblem, fade: float = 0.3) -> Trajectory:

@@ -460,8 +460,10 @@ class _Context:
         self.blocked = HeuristicGrid.blocked_cells(problem, self.lo, self.hi, self.grid_cell, self.sc.inradius)
 
     def key(self, pose: np.ndarray) -> tuple[int, int, int]:
+        """The state cell, anchored at the start so that translating a scene changes nothing."""
         b = self.config.heading_bins
-        return (int(math.floor(pose[0] / self.sc.cell)), int(math.floor(pose[1] / self.sc.cell)),
+        dx, dy = pose[0] - self.start[0], pose[1] - self.start[1]
+        return (int(math.floor(dx / self.sc.cell)), int(math.floor(dy / self.sc.cell)),
                 int(math.floor((pose[2] % (2 * math.pi)) / (2 * math.pi) * b)) % b)
 
     def shots(self, pose: np.ndarray, target: np.ndarray) -> list[tuple[Piece, ...]]:

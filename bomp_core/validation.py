@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
-from bomp_core.geometry import footprints_at, wrap_angle
+from bomp_core.geometry import footprints_at, polygon_array, wrap_angle
 from bomp_core.problem import PlanningProblem
 from bomp_core.trajectory import Trajectory
 from bomp_core.vehicles import footprint_array, footprint_radius
@@ -123,19 +123,52 @@ def validate(
 def _collisions(
     problem: PlanningProblem, verts: np.ndarray, times: np.ndarray, with_clearance: bool
 ) -> tuple[list[Collision], float]:
+    """Samples in contact, judged over the whole motion to the next sample, and the clearance.
+
+    A body point moves at most m_i (the largest vertex travel, footprint convex) from sample i
+    to i + 1, so at any time in between it lies within a of its place at sample i and within
+    m_i − a of its place at i + 1. If it were inside an obstacle then, the distances d_i and
+    d_(i+1) from the two sampled footprints to that obstacle would sum to at most m_i. Hence
+    d_i + d_(i+1) > m_i proves the interval free; otherwise sample i counts as a contact. The
+    chord stands for the vertex arc with a 10 % allowance (the arcs are ≤ 1 cm long).
+    """
     if not problem.obstacles:
         return [], float("inf")
     feet = shapely.polygons(verts)
-    found: list[Collision] = []
-    clearance = float("inf") if with_clearance else float("nan")
-    for j, obs in enumerate(problem.obstacles):
-        poly = shapely.Polygon(obs)
-        hits = np.nonzero(shapely.intersects(feet, poly))[0]
-        found.extend(Collision(float(times[i]), j) for i in hits)
-        if with_clearance:
-            clearance = min(clearance, float(np.min(shapely.distance(feet, poly))))
-    found.sort(key=lambda c: c.time_s)
+    obstacles = polygon_array(problem.obstacles)
+    travel = 1.1 * np.max(np.linalg.norm(np.diff(verts, axis=0), axis=2), axis=1) if len(verts) > 1 else np.zeros(0)
+    reach = float(np.max(travel)) if len(travel) else 0.0
+    near = shapely.dwithin(feet[:, None], obstacles[None, :], reach)  # only these can fail
+    dist = np.full(near.shape, np.inf)
+    i, j = np.nonzero(near)
+    dist[i, j] = shapely.distance(feet[i], obstacles[j])
+    bad = np.zeros(near.shape, dtype=bool)
+    bad[:-1] = dist[:-1] + dist[1:] <= travel[:, None]
+    bad |= dist <= 0.0
+    found = [Collision(float(times[a]), int(b)) for a, b in zip(*np.nonzero(bad))]
+    found.sort(key=lambda c: (c.time_s, c.obstacle))
+    clearance = _min_clearance(feet, obstacles, verts) if with_clearance else float("nan")
     return found, clearance
+
+
+def _min_clearance(feet: np.ndarray, obstacles: np.ndarray, verts: np.ndarray, stride: int = 10) -> float:
+    """Smallest footprint–obstacle distance over the samples, exact but without all the pairs.
+
+    The distance to an obstacle changes by at most the Hausdorff distance between two
+    footprints, which for convex footprints is at most their largest vertex displacement. So
+    distances at every stride-th sample bound those of the samples around it from below, and
+    only the pairs whose bound is under the best coarse distance are computed exactly.
+    """
+    coarse = np.arange(0, len(feet), stride)
+    d = shapely.distance(feet[coarse][:, None], obstacles[None, :])  # (coarse samples, obstacles)
+    best = float(d.min())
+    nearest = np.minimum(np.rint(np.arange(len(feet)) / stride).astype(int), len(coarse) - 1)
+    moved = np.max(np.linalg.norm(verts - verts[coarse[nearest]], axis=2), axis=1)  # per sample
+    bound = d[nearest] - moved[:, None]
+    i, j = np.nonzero(bound < best)
+    if len(i):
+        best = min(best, float(np.min(shapely.distance(feet[i], obstacles[j]))))
+    return best
 
 
 def _accel_violation(vehicle, traj: Trajectory) -> float:

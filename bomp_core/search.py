@@ -59,7 +59,7 @@ class SearchConfig:
     internal_tolerance_fraction: float = 0.3  # of the goal tolerances, for a primitive's end
     region_pad_m: float | None = None  # around start, goal and obstacles; None: derived
     bidirectional: bool = True  # also grow a tree from the goal (see hybrid_astar)
-    polish_fraction: float = 1.0  # after the first solution, search this fraction longer for a better one
+    polish_fraction: float = 0.25  # after the first solution, search this fraction longer for a better one
     polish_min_expansions: int = 30
     max_expansions: int = 20000
     time_limit_s: float = 3.0

@@ -25,7 +25,7 @@ from bomp_core.methods import (
     triangle_fan_ratio,
 )
 from bomp_core.nlp import NlpBuilder
-from bomp_core.planner import BompPlanner
+from bomp_core.planner import BompPlanner, PlannerConfig
 from bomp_core.scaling import COUNTS, appendix_stage1_variables, corridor_scene, growth_exponent, lane_clearance_m
 from bomp_core.scenario import SCENARIO_DIR, load_scenario
 from bomp_core.validation import validate
@@ -171,13 +171,18 @@ def test_stage1_variables_match_the_appendix():
     node p, λ ∈ R⁸ and v ∈ R³. The planner adds no auxiliary states in stage 1 (stage1_between
     = 0: all constraint points are nodes). The paper's constraint count (10K′ + 9 + 22nK′) is not
     ours: it counts p, λ ≥ 0 (16 per pair and node) and the state/control bounds as constraints,
-    which IPOPT takes here as variable bounds, and ours adds the state bounds between nodes."""
+    which IPOPT takes here as variable bounds, and ours adds the state bounds between nodes.
+    The count is the paper's when every point carries every obstacle (slot filter off); by
+    default a point carries only the obstacles near it, which is never more."""
+    everything = BompPlanner(PlannerConfig(slot_horizon=math.inf, slot_window=1.0))
     planner = BompPlanner()
-    assert planner.config.stage1_between == 0 and planner.config.stage1_nodes == 15
+    assert everything.config.stage1_between == 0 and everything.config.stage1_nodes == 15
     for problem in (load_scenario(SCENARIO_DIR / "S4C1.yaml"), corridor_scene(2)):
         n = len(problem.obstacles)
-        stage1 = next(s for s in planner.plan(problem).stages if s.name == "stage1")
+        stage1 = next(s for s in everything.plan(problem).stages if s.name == "stage1")
         assert stage1.n_variables == appendix_stage1_variables(n)
+        filtered = next(s for s in planner.plan(problem).stages if s.name == "stage1")
+        assert filtered.n_variables <= stage1.n_variables
         k = 15
         between_bounds = planner.config.bound_between * (k - 1)  # the steering angle only
         assert stage1.n_constraints == 4 * k + 2 + between_bounds + 6 * n * k

@@ -242,8 +242,7 @@ class BompPlanner:
         footprint_c = footprint_array(local.vehicle) - center_b
         included = self._relevant_obstacles(local, guess)
         while True:
-            # Sorted by vertex count so that equal structures share one cached NLP.
-            order = sorted(included, key=lambda i: (len(local.obstacles[i]), i))
+            order = sorted(included)
             sub = replace(local, obstacles=tuple(local.obstacles[i] for i in order))
             ctx = _Context(sub, footprint_c, center_b, stages, deadline_s)
             traj, stage1, status, reason, report = self._solve(ctx, guess, direct)

@@ -52,7 +52,7 @@ class SearchConfig:
     reverse_cost_factor: float = 1.0  # the objective does not care which way the wheels turn
     gear_change_cost_m: float | None = None  # None: footprint length / 2 (a stop and restart)
     steer_change_cost_m: float | None = None  # per unit of steer level change; None: step / 10
-    heuristic_weight: float = 1.5  # inflated A*: a first good path fast, not the optimal one
+    heuristic_weight: float = 2.5  # inflated A*: a first good path fast, not the optimal one
     reeds_shepp_heuristic_range_m: float | None = None  # RS lower bound only this near the goal
     shot_candidates: int = 4  # Reeds–Shepp candidates tried per analytic expansion
     shot_every: int = 5  # far from the goal, try a shot only every n-th expansion

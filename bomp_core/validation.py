@@ -24,6 +24,9 @@ from bomp_core.vehicles import footprint_array, footprint_radius
 class Collision:
     time_s: float
     obstacle: int
+    # True: the footprint overlaps the obstacle at this sample; False: it is so close at this
+    # sample and the next that the motion in between is not proved free (see `_collisions`).
+    overlap: bool = True
 
 
 @dataclass(frozen=True)
@@ -144,8 +147,9 @@ def _collisions(
     dist[i, j] = shapely.distance(feet[i], obstacles[j])
     bad = np.zeros(near.shape, dtype=bool)
     bad[:-1] = dist[:-1] + dist[1:] <= travel[:, None]
-    bad |= dist <= 0.0
-    found = [Collision(float(times[a]), int(b)) for a, b in zip(*np.nonzero(bad))]
+    overlap = dist <= 0.0
+    bad |= overlap
+    found = [Collision(float(times[a]), int(b), bool(overlap[a, b])) for a, b in zip(*np.nonzero(bad))]
     found.sort(key=lambda c: (c.time_s, c.obstacle))
     clearance = _min_clearance(feet, obstacles, verts) if with_clearance else float("nan")
     return found, clearance

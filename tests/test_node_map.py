@@ -376,6 +376,6 @@ def test_remaining_plan_check_finds_the_first_overlap_like_validation():
     fx = sup.set_obstacles(obstacles, 1, 0.1, at_rest(0.0, 0.1))
     assert sup.state is State.REPLANNING
     problem = PlanningProblem(BURGER, request.problem.start, request.problem.goal, tuple(p for _, p in obstacles))
-    first = validate(problem, traj).collisions[0]
+    first = next(c for c in validate(problem, traj).collisions if c.overlap)
     assert obstacles[first.obstacle][0] == map_piece_id(1)
     assert any(f"overlaps map piece 1 at t={first.time_s:.2f} s" in text for _, text in fx.logs), fx.logs

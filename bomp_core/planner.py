@@ -73,7 +73,7 @@ class PlannerConfig:
     obstacle_horizon: float = 3.0
     # Stage 1 gives each constraint point only the obstacles within `slot_horizon` footprint radii
     # of the guess's footprints within ±`slot_window` (fraction of t_f) of the point's time, and
-    # recomputes them from a result up to `slot_repairs` times when it comes near another one.
+    # recomputes them from a result (up to `slot_repairs` times per ε) when it comes near another.
     slot_horizon: float = 1.0
     slot_window: float = 0.1
     slot_repairs: int = 2
@@ -408,7 +408,7 @@ class BompPlanner:
             done = not collides if stop == "dense" else not self._collides_at(ctx, traj, taus)
             if done or ctx.out_of_time():
                 break
-            i += 1
+            i, repairs = i + 1, 0
         return result
 
     def _slot_layout(

@@ -79,11 +79,18 @@ def validate(
         reasons.append(f"sampling too coarse: vertex step {step:.4f} m")
 
     collisions, min_clear = _collisions(problem, verts, times, clearance)
-    if collisions:
-        first = collisions[0]
+    overlaps = [c for c in collisions if c.overlap]
+    if overlaps:
+        first = overlaps[0]
         reasons.append(
             f"footprint overlaps obstacle {first.obstacle} at t={first.time_s:.3f} s "
             f"({len(collisions)} colliding samples)"
+        )
+    elif collisions:
+        first = collisions[0]
+        reasons.append(
+            f"footprint not proved clear of obstacle {first.obstacle} after t={first.time_s:.3f} s "
+            f"({len(collisions)} samples too close for their spacing)"
         )
 
     # Bounds hold exactly at the nodes; between them the polynomial interpolant of a bang-bang

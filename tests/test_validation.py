@@ -47,3 +47,30 @@ def test_clean_trajectory_passes():
     problem = PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(1.0, 0, 0), 0.01, 0.01))
     report = validate(problem, traj)
     assert report.ok, report.reasons
+
+
+def test_contact_between_samples_is_found_even_when_no_sample_overlaps():
+    """Samples spaced wider than the footprint leave gaps; a post in a gap touches no sampled
+    footprint, but the interval test (d_i + d_(i+1) > vertex travel) does not prove the motion
+    past it free, so it is reported, as a contact that is not a sampled overlap."""
+    from bomp_core.validation import dense_times
+    from bomp_core.vehicles import footprint_radius
+
+    traj = _straight(n=5, length=100.0, t_f=5.0)
+    times = dense_times(traj, footprint_radius(BURGER), 0.45, 0.01)
+    states, _ = traj.at(times)
+    feet = footprints_at(footprint_array(BURGER), states.T)
+    i = len(times) // 2
+    gap_x = 0.5 * (feet[i][:, 0].max() + feet[i + 1][:, 0].min())
+    assert feet[i + 1][:, 0].min() - feet[i][:, 0].max() > 0.05  # the samples leave a gap
+    post = np.array([[gap_x - 0.01, -0.01], [gap_x + 0.01, -0.01], [gap_x + 0.01, 0.01], [gap_x - 0.01, 0.01]])
+    problem = PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(100.0, 0, 0)), (post,))
+    assert not any(shapely.Polygon(f).intersects(shapely.Polygon(post)) for f in feet)
+    report = validate(problem, traj, max_step_m=0.45)
+    assert report.collisions and not any(c.overlap for c in report.collisions)
+    assert any("not proved clear of obstacle 0" in r for r in report.reasons)
+    # A post beside the path, farther than the footprint can reach, is not reported.
+    aside = post + np.array([0.0, 0.5])
+    report = validate(PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(100.0, 0, 0)), (aside,)), traj,
+                      max_step_m=0.45)
+    assert not report.collisions

@@ -1,12 +1,15 @@
 """The two-stage BOMP algorithm (Algorithm 1) with validation between nodes.
 
 Stage 1 solves the ε-MAKKT problem (eq. 20) on `stage1_nodes` LGL nodes for a decreasing ε
-sequence until the trajectory is collision-free by the exact test. Stage 2 interpolates it to
-`stage2_nodes` nodes, picks the active constraints (exact MJ ≤ J_a) at the nodes and at points
-between them, and solves the APMJ problem (eq. 22) on their active points. The result is
-validated densely; where it still touches an obstacle, stage 2 is solved again with denser
-constraint points (`stage2_between`, one entry per round). Only a validated trajectory is
-reported as a success.
+sequence until the trajectory is collision-free at its nodes (the paper's rule); each node
+carries only the obstacles near the guess around it (fixed-structure slots). Stage 2
+interpolates it to `stage2_nodes` nodes, picks the active constraints (exact MJ ≤ J_a) at the
+nodes and at points between them, and solves the APMJ problem (eq. 22) on their active points.
+The result is validated densely; where it still touches an obstacle, stage 2 is solved again
+with denser constraint points (`stage2_between`, one entry per round). If the quick path does
+not validate, stage 1 goes on down the ε sequence until it is free between its points too (then
+with points between its nodes), and stage 2 starts again from it. Only a validated trajectory
+is reported as a success.
 """
 
 from __future__ import annotations

@@ -2,9 +2,10 @@
 
 Collocation enforces constraints only at points; a footprint can cut an obstacle corner between
 them. Before any trajectory is called a success it is sampled so finely that no footprint vertex
-moves more than `max_step_m` between samples (which bounds both travel and heading steps), and
-every sample is tested against every obstacle with an exact polygon test (shapely/GEOS), together
-with the bounds, the start and the terminal set.
+moves more than `max_step_m` between samples (which bounds both travel and heading steps); the
+motion between every two samples is proved free of every obstacle from their exact footprint
+distances (shapely/GEOS; see `_collisions`), and the bounds, the start and the terminal set are
+checked too.
 """
 
 from __future__ import annotations

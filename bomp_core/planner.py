@@ -99,9 +99,9 @@ class PlannerConfig:
     )
     # Stage 2 starts next to its solution and converges in tens of iterations; hundreds mean it
     # is lost, and the next refinement round (or the fallback) does better than more of the same.
-    stage2_solver_options: tuple[tuple[str, Any], ...] = (
-        ("ipopt.max_iter", 500), ("ipopt.mu_strategy", "adaptive"), ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),
-    )
+    # (Monotone barrier here: the adaptive one, from a short replan guess near the goal, found
+    # local optima with a whole extra turn in place.)
+    stage2_solver_options: tuple[tuple[str, Any], ...] = (("ipopt.max_iter", 500),)
 
 
 @dataclass(frozen=True)

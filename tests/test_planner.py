@@ -1,6 +1,7 @@
 """End-to-end planning: every paper case and the TurtleBot3 scene come back validated."""
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -9,7 +10,7 @@ from bomp_core.cli.main import main as bomp_main
 from bomp_core.geometry import wrap_angle
 from bomp_core.planner import BompPlanner
 from bomp_core.problem import Goal, PlanningProblem, Pose, Start
-from bomp_core.scenario import bundled_scenarios, load_scenario
+from bomp_core.scenario import SCENARIO_DIR, bundled_scenarios, load_scenario
 from bomp_core.validation import validate
 from bomp_core.vehicles import BURGER
 
@@ -137,3 +138,23 @@ def test_cli_time_limit_exit_code(tmp_path, capsys):
     doc = json.loads(out.read_text())
     assert doc["status"] in ("failed", "partial") and "time limit" in doc["reason"]
     assert (doc["samples"] is None) == (doc["status"] == "failed")
+
+
+def test_replan_at_the_end_of_a_plan_turns_the_short_way():
+    """A drift replan just before the goal starts from the last 3 % of the plan with the heading
+    off; the terminal heading is wrap-aware (1 − cos), so a whole extra turn in place would also
+    satisfy it. The replan must not add one."""
+    from dataclasses import replace as _replace
+
+    base = load_scenario(SCENARIO_DIR / "tb3_experiment.yaml")
+    base = _replace(base, goal=Goal(Pose(0.75, 0.75, math.pi / 2), 0.03, 0.05))
+    planner = BompPlanner()
+    traj = planner.plan(base).trajectory
+    t = 0.97 * traj.t_final_s
+    states, _ = traj.at(np.array([t]))
+    for dth in (-0.3, -0.12, 0.12):
+        start = Start(Pose(float(states[0, 0]) + 0.01, float(states[1, 0]), float(states[2, 0]) + dth))
+        result = planner.plan(_replace(base, start=start), initial_guess=traj.remainder(t))
+        assert result.ok, result.reason
+        turned = abs(float(result.trajectory.states[2, -1] - start.pose.theta))
+        assert turned < 1.0 and result.trajectory.t_final_s < 1.0, (dth, turned, result.trajectory.t_final_s)

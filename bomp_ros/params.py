@@ -12,7 +12,7 @@ ROS-free except `descriptor()`, which only builds `rcl_interfaces` messages (no 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
 import yaml
@@ -230,19 +230,6 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
 
 
 def execution_config(cfg: NodeConfig) -> ExecutionConfig:
-    """The part of the node config the execution state machine uses."""
-    return ExecutionConfig(
-        vehicle=cfg.vehicle,
-        control_period_s=cfg.control_period_s,
-        goal_position_tolerance_m=cfg.goal_position_tolerance_m,
-        goal_heading_tolerance_rad=cfg.goal_heading_tolerance_rad,
-        replan_position_tolerance_m=cfg.replan_position_tolerance_m,
-        replan_heading_tolerance_rad=cfg.replan_heading_tolerance_rad,
-        replan_time_tolerance_s=cfg.replan_time_tolerance_s,
-        max_replans=cfg.max_replans,
-        odom_timeout_s=cfg.odom_timeout_s,
-        safety_margin=cfg.safety_margin,
-        beta=cfg.beta,
-        max_goal_distance_m=cfg.max_goal_distance_m,
-        stop_publish_s=cfg.stop_publish_s,
-    )
+    """The part of the node config the execution state machine uses: every ExecutionConfig field,
+    read from the NodeConfig attribute of the same name (so the two cannot drift apart)."""
+    return ExecutionConfig(**{f.name: getattr(cfg, f.name) for f in fields(ExecutionConfig)})

@@ -371,7 +371,7 @@ def main(args: list[str] | None = None) -> int:
         node = PlannerNode()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        pass  # Ctrl-C or context shutdown is a normal stop: `finally` sends zero velocity
     except ConfigError as exc:
         get_logger(NODE_NAME).fatal(f"invalid parameters: {exc}")
         code = 1

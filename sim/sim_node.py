@@ -214,7 +214,7 @@ def main(args: list[str] | None = None) -> None:
         node = SimNode()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        pass  # Ctrl-C or context shutdown is a normal stop; `finally` cleans up
     finally:
         if node is not None:
             node.destroy_node()

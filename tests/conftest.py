@@ -39,13 +39,25 @@ def _domain_pool() -> Iterator[int]:
 
 
 @pytest.fixture
-def ros_domain(_domain_pool: Iterator[int], monkeypatch: pytest.MonkeyPatch) -> int:
-    domain = next(_domain_pool, None)
-    if domain is None:
-        pytest.fail(f"more DDS tests than ROS domains {DOMAIN_IDS.start}-{DOMAIN_IDS.stop - 1}")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    return domain
+def claim_domain(monkeypatch: pytest.MonkeyPatch) -> Callable[[Iterator[int], range], int]:
+    """claim(pool, ids): the next ROS domain of a module's pool, with this test's DDS pointed at
+    it and kept on this machine. Each module that starts DDS has its own range of ids, so that
+    modules (and a concurrent `make demo`) never share a domain."""
+
+    def claim(pool: Iterator[int], ids: range) -> int:
+        domain = next(pool, None)
+        if domain is None:
+            pytest.fail(f"more DDS tests than ROS domains {ids.start}-{ids.stop - 1}")
+        monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+        monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        return domain
+
+    return claim
+
+
+@pytest.fixture
+def ros_domain(_domain_pool: Iterator[int], claim_domain: Callable[[Iterator[int], range], int]) -> int:
+    return claim_domain(_domain_pool, DOMAIN_IDS)
 
 
 def unicycle_step(pose: np.ndarray, v: float, omega: float, dt: float) -> np.ndarray:

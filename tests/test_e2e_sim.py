@@ -39,13 +39,8 @@ def _domain_pool() -> Iterator[int]:
 
 
 @pytest.fixture
-def domain(_domain_pool: Iterator[int], monkeypatch: pytest.MonkeyPatch) -> int:
-    domain_id = next(_domain_pool, None)
-    if domain_id is None:
-        pytest.fail(f"more end-to-end tests than ROS domains {DOMAIN_IDS.start}-{DOMAIN_IDS.stop - 1}")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    return domain_id
+def domain(_domain_pool: Iterator[int], claim_domain) -> int:
+    return claim_domain(_domain_pool, DOMAIN_IDS)
 
 
 def summary(r: EpisodeResult) -> str:

@@ -54,14 +54,9 @@ def _map_domain_pool() -> Iterator[int]:
 
 
 @pytest.fixture
-def ros_domain(_map_domain_pool: Iterator[int], monkeypatch: pytest.MonkeyPatch) -> int:
+def ros_domain(_map_domain_pool: Iterator[int], claim_domain) -> int:
     """Overrides conftest's: this module's DDS tests run on domains 100–119."""
-    domain = next(_map_domain_pool, None)
-    if domain is None:
-        pytest.fail(f"more DDS tests than ROS domains {DOMAIN_IDS.start}-{DOMAIN_IDS.stop - 1}")
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    return domain
+    return claim_domain(_map_domain_pool, DOMAIN_IDS)
 
 
 # ---------------------------------------------------------------- helpers

@@ -162,7 +162,7 @@ def test_runs_are_deterministic() -> None:
     def final_pose() -> Pose:
         with TurtleBotSim(WAFFLE_PI, [], START) as sim:
             for _ in drive_open_loop(sim, 3.0):
-                pass
+                pass  # drive to the end; only the final pose is compared
             return sim.ground_truth().pose
 
     assert final_pose() == final_pose()

@@ -81,8 +81,15 @@ def finish_ocp(
     return draft.builder.build(ps.objective(syms, beta), solver, options if solver == "ipopt" else {})
 
 
-def set_ocp_bounds(call: NlpCall, problem: PlanningProblem, t_final_bounds_s: tuple[float, float]) -> None:
-    """Bounds, start, terminal set and obstacle parameters of one solve."""
+def set_ocp_bounds(
+    call: NlpCall, problem: PlanningProblem, t_final_bounds_s: tuple[float, float], final_heading_rad: float | None = None
+) -> None:
+    """Bounds, start, terminal set and obstacle parameters of one solve.
+
+    The terminal heading constraint 1 − cos(θ_f − θ_goal) ≤ 1 − cos(tol) is met on every branch
+    θ_goal + 2πk, so a solve can end a whole turn away from its seed (a local optimum with an
+    extra turn in place). final_heading_rad, the seed's final heading, picks the branch: θ_f is
+    kept within π of the goal heading nearest to it."""
     vehicle = problem.vehicle
     nlp = call.nlp
     n = nlp.var_blocks["X"].cols
@@ -93,6 +100,10 @@ def set_ocp_bounds(call: NlpCall, problem: PlanningProblem, t_final_bounds_s: tu
     lbx[:3, 0] = ubx[:3, 0] = start.pose.as_array()
     if len(lo_x) > 3 and start.steer_rad is not None:
         lbx[3, 0] = ubx[3, 0] = start.steer_rad
+    if final_heading_rad is not None:
+        theta_goal = problem.goal.pose.theta
+        branch = theta_goal + 2.0 * math.pi * round((final_heading_rad - theta_goal) / (2.0 * math.pi))
+        lbx[2, -1], ubx[2, -1] = branch - math.pi, branch + math.pi
     call.set_var_bounds("X", lbx, ubx)
     lbu, ubu = _tile(lo_u, n), _tile(hi_u, n)
     lbu[0, [0, -1]] = ubu[0, [0, -1]] = 0.0  # v(0) = v(t_f) = 0

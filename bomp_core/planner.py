@@ -99,9 +99,9 @@ class PlannerConfig:
     )
     # Stage 2 starts next to its solution and converges in tens of iterations; hundreds mean it
     # is lost, and the next refinement round (or the fallback) does better than more of the same.
-    # (Monotone barrier here: the adaptive one, from a short replan guess near the goal, found
-    # local optima with a whole extra turn in place.)
-    stage2_solver_options: tuple[tuple[str, Any], ...] = (("ipopt.max_iter", 500),)
+    stage2_solver_options: tuple[tuple[str, Any], ...] = (
+        ("ipopt.max_iter", 500), ("ipopt.mu_strategy", "adaptive"), ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),
+    )
 
 
 @dataclass(frozen=True)
@@ -383,7 +383,7 @@ class BompPlanner:
             eps = epsilons[i]
             nlp, build_s = self._stage1_nlp(ctx, between, layout)
             call = nlp.new_call()
-            set_ocp_bounds(call, ctx.problem, self.config.t_final_bounds_s)
+            set_ocp_bounds(call, ctx.problem, self.config.t_final_bounds_s, float(seed.states[2, -1]))
             formulation = MakktJ2(layout.slots, _max_vertices(problem))
             formulation.fill(call, layout, len(ctx.footprint_c), problem.obstacles)
             formulation.set_bounds(call, layout, eps, self._margins(ctx, taus, eps))
@@ -469,7 +469,7 @@ class BompPlanner:
         active = self._active_constraints(ctx, seed, taus)
         margins = self._margins(ctx, taus, 0.0)
         call = nlp.new_call()
-        set_ocp_bounds(call, ctx.problem, self.config.t_final_bounds_s)
+        set_ocp_bounds(call, ctx.problem, self.config.t_final_bounds_s, float(seed.states[2, -1]))
         formulation.fill(
             call, len(taus), active, ctx.footprint_c, problem.obstacles,
             [[margins[a.obstacle, i] for a in acts] for i, acts in enumerate(active)],

@@ -383,7 +383,7 @@ class BompPlanner:
             eps = epsilons[i]
             nlp, build_s = self._stage1_nlp(ctx, between, layout)
             call = nlp.new_call()
-            set_ocp_bounds(call, ctx.problem, self.config.t_final_bounds_s, float(seed.states[2, -1]))
+            set_ocp_bounds(call, ctx.problem, self.config.t_final_bounds_s)
             formulation = MakktJ2(layout.slots, _max_vertices(problem))
             formulation.fill(call, layout, len(ctx.footprint_c), problem.obstacles)
             formulation.set_bounds(call, layout, eps, self._margins(ctx, taus, eps))
@@ -469,6 +469,8 @@ class BompPlanner:
         active = self._active_constraints(ctx, seed, taus)
         margins = self._margins(ctx, taus, 0.0)
         call = nlp.new_call()
+        # Stage 1 (or the plan being replaced) chose how far to turn; stage 2 refines, so it stays
+        # on that terminal-heading branch (no extra turn in place, see set_ocp_bounds).
         set_ocp_bounds(call, ctx.problem, self.config.t_final_bounds_s, float(seed.states[2, -1]))
         formulation.fill(
             call, len(taus), active, ctx.footprint_c, problem.obstacles,

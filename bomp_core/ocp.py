@@ -130,6 +130,10 @@ def set_ocp_bounds(
     if "Z" in nlp.var_blocks:
         cols = nlp.var_blocks["Z"].cols
         call.set_var_bounds("Z", _tile(lo_x, cols), _tile(hi_x, cols))
+    if "ZF" in nlp.var_blocks:
+        cols = nlp.var_blocks["ZF"].cols
+        call.set_var_bounds("ZF", _tile(lo_x, cols), _tile(hi_x, cols))
+        call.set_con_bounds("free_interp", 0.0, 0.0)
     if "between_state_bounds" in nlp.con_blocks:
         bounded = np.isfinite(lo_x) | np.isfinite(hi_x)
         cols = nlp.con_blocks["between_state_bounds"].size // int(np.sum(bounded))
@@ -145,6 +149,14 @@ def seed_ocp(call: NlpCall, seed: Trajectory, taus: np.ndarray | None = None) ->
         inner = Pseudospectral(seed.n_nodes).inner_taus(taus)
         states, _ = seed.at(0.5 * seed.t_final_s * (inner + 1.0))
         call.set_x0("Z", states)
+
+
+def place_free_points(call: NlpCall, seed: Trajectory, free_taus: np.ndarray) -> None:
+    """Put the NLP's free constraint points (`Pseudospectral.states_at_free`) at free_taus and
+    seed their states from seed."""
+    call.set_par("free_w", Pseudospectral(seed.n_nodes).free_weights(free_taus))
+    states, _ = seed.at(0.5 * seed.t_final_s * (np.asarray(free_taus) + 1.0))
+    call.set_x0("ZF", states)
 
 
 def trajectory_of(vehicle: VehicleModel, out: NlpOutcome) -> Trajectory:

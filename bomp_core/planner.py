@@ -19,6 +19,7 @@ import time
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+import casadi as ca
 import numpy as np
 import shapely
 
@@ -27,7 +28,7 @@ from bomp_core.collocation import lgl_nodes, lgl_weights
 from bomp_core.geometry import footprints_at, polygon_array, wrap_angle
 from bomp_core.j2 import mj_eval, mj_kkt_point, to_vehicle_frame
 from bomp_core.nlp import BuiltNlp, NlpCall, NlpOutcome
-from bomp_core.ocp import declare_ocp, finish_ocp, seed_ocp, set_ocp_bounds, trajectory_of
+from bomp_core.ocp import declare_ocp, finish_ocp, place_free_points, seed_ocp, set_ocp_bounds, trajectory_of
 from bomp_core.problem import PlanningProblem
 from bomp_core.trajectory import Trajectory
 from bomp_core.transcription import Pseudospectral
@@ -58,11 +59,18 @@ class PlannerConfig:
     # When the stage-1 result still cuts an obstacle between nodes, stage 1 is solved once more
     # with this many points inside every node interval.
     stage1_dense_between: int = 1
-    # Candidate APMJ points inside each stage-2 node interval; one entry per refinement round.
-    stage2_between: tuple[int, ...] = (1, 3, 7)
+    # Candidate APMJ points inside each stage-2 node interval, one entry per round: the first
+    # round puts them in every interval; each refinement round raises the node intervals where
+    # validation found contact (and, one level lower, their neighbours) to the next entry, with
+    # up to `refine_pool` points in all (`_refine_taus`). Contact too widespread for that means
+    # the quick path's stage 2 is in the wrong place (the thorough path follows); on the thorough
+    # path it falls back to the next entries up to `global_between_max` in every interval.
+    stage2_between: tuple[int, ...] = (1, 3, 7, 15)
+    refine_pool: int = 48
+    global_between_max: int = 7
     # Rounds of stage 2 tried after the paper's quick stage 1 (first ε collision-free at its
     # points) before the thorough stage 1 (ε down to a result free between points too).
-    quick_stage2_rounds: int = 2
+    quick_stage2_rounds: int = 4
     stage2_slots: int = 2  # APMJ constraints per point (the nearest obstacles)
     refine_from_last: bool = True  # refinement rounds start from the last stage-2 result
     # A caller's initial guess (e.g. the rest of the plan being driven, when replanning) goes
@@ -100,7 +108,7 @@ class PlannerConfig:
     # Stage 2 starts next to its solution and converges in tens of iterations; hundreds mean it
     # is lost, and the next refinement round (or the fallback) does better than more of the same.
     stage2_solver_options: tuple[tuple[str, Any], ...] = (
-        ("ipopt.max_iter", 500), ("ipopt.mu_strategy", "adaptive"), ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),
+        ("ipopt.max_iter", 100), ("ipopt.mu_strategy", "adaptive"), ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),
     )
 
 
@@ -306,11 +314,12 @@ class BompPlanner:
         if first.collides and not ctx.out_of_time():
             stage1 = self._stage1_thorough(ctx, first)
             best, best_report, reason = self._stage2_rounds(
-                ctx, stage1.resampled(cfg.stage2_nodes), cfg.stage2_between, "stage2-thorough")
+                ctx, stage1.resampled(cfg.stage2_nodes), cfg.stage2_between, "stage2-thorough", widen=True)
         elif len(cfg.stage2_between) > len(quick) and not ctx.out_of_time():
             seed = best if best is not None and cfg.refine_from_last else stage1.resampled(cfg.stage2_nodes)
+            last = (best, best_report) if best is not None else None
             best, best_report, reason = self._stage2_rounds(
-                ctx, seed, cfg.stage2_between[len(quick):], first_round=len(quick))
+                ctx, seed, cfg.stage2_between[len(quick):], first_round=len(quick), last=last, widen=True)
         if best_report is not None and best_report.ok:
             return best, stage1, "success", "validated", best_report
         if ctx.fallback is not None:
@@ -319,27 +328,76 @@ class BompPlanner:
         return best, stage1, "failed", reason, best_report
 
     def _stage2_rounds(
-        self, ctx: _Context, seed: Trajectory, rounds: tuple[int, ...], name: str = "stage2", first_round: int = 0
+        self, ctx: _Context, seed: Trajectory, rounds: tuple[int, ...], name: str = "stage2", first_round: int = 0,
+        last: tuple[Trajectory, ValidationReport] | None = None, widen: bool = False,
     ) -> tuple[Trajectory | None, ValidationReport | None, str]:
         """Stage 2 with mesh refinement: where validation finds contact, solve again with denser
-        constraint points. Returns the last trajectory, its report and the reason of a failure."""
-        best: Trajectory | None = None
-        best_report: ValidationReport | None = None
+        constraint points there (`_refine_taus`). last: a result of earlier rounds to refine
+        from; without it the first round has rounds[0] points in every interval. widen: when
+        contact is too widespread for local refinement, refine in every interval instead of
+        giving up. Refinement stops once a round's solve fails or its t_f grows by more than half
+        (a result pushed away from its seed's path, which denser points only make costlier).
+        Returns the last trajectory, its report and the reason of a failure."""
+        best, best_report = last if last is not None else (None, None)
         reason = "stage 2 not run"
-        for attempt, between in enumerate(rounds, start=first_round):
+        if not rounds:
+            return best, best_report, reason
+        base = self.config.stage2_between[0]
+        between, levels = base, {}  # levels: node interval → points inside it
+        for attempt, density in enumerate(rounds, start=first_round):
             if ctx.out_of_time():
                 return best, best_report, "time limit reached"
-            traj, out = self._stage2(ctx, seed, between, name if attempt == 0 else f"{name}-refine{attempt}")
+            free = np.empty(0)
+            if best_report is None:
+                between = density
+            elif not _refine_times(best_report):
+                return best, best_report, reason  # denser points cannot fix the goal or a node
+            elif between == base:
+                free = self._refine_taus(best, best_report, levels, density, attempt, base)
+            if free is None or between != base:  # too many local points: denser everywhere
+                if not widen or density > self.config.global_between_max:
+                    return best, best_report, reason
+                between, free = density, np.empty(0)
+            traj, out = self._stage2(ctx, seed, between, name if attempt == 0 else f"{name}-refine{attempt}", free)
             if traj is None:
                 reason = "time limit reached" if ctx.out_of_time() else f"stage 2 solver failed ({out.status})"
-                continue
+                if best_report is None:
+                    continue
+                return best, best_report, reason
+            lost = best is not None and traj.t_final_s > 1.5 * best.t_final_s
             best, best_report = traj, validate(ctx.problem, traj)
             if best_report.ok:
                 return best, best_report, "validated"
             reason = "validation failed: " + "; ".join(best_report.reasons)
+            if lost:
+                return best, best_report, reason
             if self.config.refine_from_last:
                 seed = traj  # nearer the optimum than stage 1, and contact only in places
         return best, best_report, reason
+
+    def _refine_taus(
+        self, traj: Trajectory, report: ValidationReport, levels: dict[int, int], density: int, attempt: int, base: int
+    ) -> np.ndarray | None:
+        """Local mesh refinement: the node intervals of traj where report found contact (or bounds
+        exceeded: the free points' states are bounded too) get
+        `density` points inside them, their neighbours the previous round's density (levels
+        keeps every interval's count across rounds). Returns the points that the base layout
+        (`base` per interval) lacks, or None when they exceed `refine_pool`."""
+        tau = Pseudospectral(self.config.stage2_nodes).tau
+        previous = self.config.stage2_between[attempt - 1] if attempt > 0 else base
+        times = np.array(_refine_times(report))
+        hit = np.clip(np.searchsorted(tau, 2.0 * times / traj.t_final_s - 1.0, side="right") - 1, 0, len(tau) - 2)
+        for i in set(hit.tolist()):
+            for j, d in ((i - 1, previous), (i + 1, previous), (i, density)):
+                if 0 <= j < len(tau) - 1:
+                    levels[j] = max(levels.get(j, base), d)
+        base_taus = {round(float(t), 12) for t in Pseudospectral(len(tau)).constraint_taus(base)}
+        extra = set()
+        for i, d in levels.items():
+            frac = np.arange(1, d + 1) / (d + 1)
+            extra |= {round(float(t), 12) for t in tau[i] + frac * (tau[i + 1] - tau[i])}
+        extra = np.array(sorted(extra - base_taus))
+        return extra if len(extra) <= self.config.refine_pool else None
 
     def _stage1_thorough(self, ctx: _Context, first: _Stage1Pass) -> Trajectory:
         """The rest of the ε sequence from the first pass's last solution, stopping only when the
@@ -460,13 +518,21 @@ class BompPlanner:
         obstacles = polygon_array(ctx.problem.obstacles)
         return bool(shapely.intersects(feet[:, None], obstacles[None, :]).any())
 
-    def _stage2(self, ctx: _Context, seed: Trajectory, between: int, name: str) -> tuple[Trajectory | None, NlpOutcome]:
+    def _stage2(
+        self, ctx: _Context, seed: Trajectory, between: int, name: str, free_taus: np.ndarray = np.empty(0)
+    ) -> tuple[Trajectory | None, NlpOutcome]:
+        """APMJ on the nodes, `between` points inside every node interval and the points
+        free_taus (on the NLP's pool of `refine_pool` free points; unused ones carry no
+        constraint)."""
         cfg = self.config
         problem = ctx.problem
         formulation = Apmj(cfg.stage2_slots)
-        nlp, build_s = self._stage2_nlp(ctx, between)
-        taus = Pseudospectral(cfg.stage2_nodes).constraint_taus(between)
-        active = self._active_constraints(ctx, seed, taus)
+        pool = cfg.refine_pool if len(free_taus) else 0
+        nlp, build_s = self._stage2_nlp(ctx, between, pool)
+        fixed = Pseudospectral(cfg.stage2_nodes).constraint_taus(between)
+        unused = np.full(pool - len(free_taus), -1.0)
+        taus = np.concatenate([fixed, free_taus, unused])
+        active = self._active_constraints(ctx, seed, taus[: len(taus) - len(unused)]) + [[] for _ in unused]
         margins = self._margins(ctx, taus, 0.0)
         call = nlp.new_call()
         # Stage 1 (or the plan being replaced) chose how far to turn; stage 2 refines, so it stays
@@ -476,7 +542,9 @@ class BompPlanner:
             call, len(taus), active, ctx.footprint_c, problem.obstacles,
             [[margins[a.obstacle, i] for a in acts] for i, acts in enumerate(active)],
         )
-        seed_ocp(call, seed, taus)
+        seed_ocp(call, seed, fixed)
+        if pool:
+            place_free_points(call, seed, taus[len(fixed):])
         t = time.perf_counter()
         out = call.run(ctx.deadline_s)
         ctx.stages.append(self._stats(name, None, cfg.stage2_nodes, out, time.perf_counter() - t, build_s))
@@ -549,10 +617,10 @@ class BompPlanner:
         key = ("stage1", ctx.problem.vehicle, ctx.problem.beta, cfg.stage1_nodes, between, formulation)
         return self._cached(key, lambda: self._build_stage1(ctx, between, formulation))
 
-    def _stage2_nlp(self, ctx: _Context, between: int) -> tuple[BuiltNlp, float]:
+    def _stage2_nlp(self, ctx: _Context, between: int, pool: int) -> tuple[BuiltNlp, float]:
         cfg = self.config
-        key = ("stage2", ctx.problem.vehicle, ctx.problem.beta, cfg.stage2_nodes, between, cfg.stage2_slots)
-        return self._cached(key, lambda: self._build_stage2(ctx, between))
+        key = ("stage2", ctx.problem.vehicle, ctx.problem.beta, cfg.stage2_nodes, between, pool, cfg.stage2_slots)
+        return self._cached(key, lambda: self._build_stage2(ctx, between, pool))
 
     def _cached(self, key: tuple, build) -> tuple[BuiltNlp, float]:
         """The NLP for key and the seconds spent building it now (0 when it was cached)."""
@@ -572,12 +640,14 @@ class BompPlanner:
         options = dict(cfg.solver_options) | dict(cfg.stage1_solver_options)
         return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.bound_between)
 
-    def _build_stage2(self, ctx: _Context, between: int) -> BuiltNlp:
+    def _build_stage2(self, ctx: _Context, between: int, pool: int) -> BuiltNlp:
         cfg = self.config
         draft = declare_ocp(ctx.problem.vehicle, cfg.stage2_nodes)
         ps = draft.transcription
         taus = ps.constraint_taus(between)
         poses = ps.states_at(draft.syms, taus, draft.builder if cfg.stage2_aux_states else None)[:3, :]
+        if pool:
+            poses = ca.horzcat(poses, ps.states_at_free(draft.syms, draft.builder, pool)[:3, :])
         Apmj(cfg.stage2_slots).declare(draft.builder, poses, ctx.center_b)
         options = dict(cfg.solver_options) | dict(cfg.stage2_solver_options)
         return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.bound_between)
@@ -661,6 +731,12 @@ class BompPlanner:
     @staticmethod
     def _stats(name: str, eps: float | None, nodes: int, out: NlpOutcome, solve_s: float, build_s: float) -> StageStats:
         return StageStats(name, eps, nodes, out.iterations, out.status, solve_s, build_s, out.nlp.nx, out.nlp.ng)
+
+
+def _refine_times(report: ValidationReport) -> list[float]:
+    """The times at which a failed validation asks for denser constraint points: contact, and
+    state bounds exceeded between nodes."""
+    return [c.time_s for c in report.collisions] + list(report.bound_violation_times_s)
 
 
 def _max_vertices(problem: PlanningProblem) -> int:

@@ -41,7 +41,12 @@ class SearchConfig:
     # so the clearance shrinks to this fraction of the smaller end gap when needed.
     end_clearance_fraction: float = 0.5
     check_step_m: float = 0.05  # upper bound on vertex motion between checked poses
-    xy_cell_m: float | None = None  # None: footprint length / 10
+    xy_cell_m: float | None = None  # None: footprint length / cells_per_length (below)
+    # A car threads narrow passages only on a fine grid; a differential drive turns in place, so
+    # half the resolution finds its paths with a quarter of the cells (a 31-box room: 6900 → 1500
+    # expansions, the same path length to 2 %).
+    cells_per_length: float = 10.0
+    cells_per_length_unicycle: float = 5.0
     heading_bins: int = 72
     step_m: float | None = None  # primitive length; None: 1.5 × cell diagonal (leaves the cell)
     # The search turns at most this fraction of the steering limit, which leaves the optimizer room
@@ -282,7 +287,8 @@ def _scales(vehicle: VehicleModel, config: SearchConfig, end_gap_m: float) -> _S
     clearance = min(clearance, config.end_clearance_fraction * end_gap_m)
     # 2 × clearance between checks keeps the continuous sweep free (FootprintChecker).
     check_step = min(config.check_step_m, 2.0 * clearance) if clearance > 0 else config.check_step_m
-    cell = config.xy_cell_m or length / 10.0
+    per_length = config.cells_per_length if isinstance(vehicle, BicycleModel) else config.cells_per_length_unicycle
+    cell = config.xy_cell_m or length / per_length
     step = config.step_m or 1.5 * math.sqrt(2.0) * cell
     if isinstance(vehicle, BicycleModel):
         radius = vehicle.wheelbase_m / math.tan(config.steer_fraction * vehicle.steer_max_rad)
@@ -453,7 +459,11 @@ class _Context:
         self.primitives = _primitives(self.vehicle, config, self.sc)
         step = self.sc.check_step
         self.prim_chunks = [_sample_pieces(np.zeros(3), (p,), self.checker, step) for p, _, _ in self.primitives]
-        self.prim_motion = [self.checker.max_vertex_motion(p) for p, _, _ in self.primitives]
+        self.prim_motion = np.array([self.checker.max_vertex_motion(p) for p, _, _ in self.primitives])
+        # All primitives' body-frame samples in one array, so an expansion moves them at once.
+        self.prim_poses = np.vstack([c.poses for c in self.prim_chunks])
+        self.prim_starts = np.cumsum([0, *[len(c.poses) for c in self.prim_chunks]])[:-1]
+        self.prim_of_row = np.repeat(np.arange(len(self.prim_chunks)), [len(c.poses) for c in self.prim_chunks])
         levels = config.steer_levels if self.is_bicycle else (-1.0, 0.0, 1.0)
         self.straight_level = min(range(len(levels)), key=lambda i: abs(levels[i]))
         self.grid_cell = min(self.sc.cell, 0.5 * self.sc.inradius)
@@ -461,10 +471,14 @@ class _Context:
 
     def key(self, pose: np.ndarray) -> tuple[int, int, int]:
         """The state cell, anchored at the start so that translating a scene changes nothing."""
+        return self.keys(pose[None, :])[0]
+
+    def keys(self, poses: np.ndarray) -> list[tuple[int, int, int]]:
+        """`key` of each of (m, 3) poses."""
         b = self.config.heading_bins
-        dx, dy = pose[0] - self.start[0], pose[1] - self.start[1]
-        return (int(math.floor(dx / self.sc.cell)), int(math.floor(dy / self.sc.cell)),
-                int(math.floor((pose[2] % (2 * math.pi)) / (2 * math.pi) * b)) % b)
+        ix = np.floor((poses[:, :2] - self.start[:2]) / self.sc.cell).astype(int)
+        ih = np.floor((poses[:, 2] % (2 * math.pi)) / (2 * math.pi) * b).astype(int) % b
+        return list(zip(ix[:, 0].tolist(), ix[:, 1].tolist(), ih.tolist()))
 
     def shots(self, pose: np.ndarray, target: np.ndarray) -> list[tuple[Piece, ...]]:
         if self.is_bicycle:
@@ -552,24 +566,26 @@ class _Tree:
     def _expand(self, idx: int) -> None:
         """Push the collision-free children of node idx; a child at the target is a solution."""
         ctx, node = self.ctx, self.nodes[idx]
-        children = [_transform(node.pose, chunk) for chunk in ctx.prim_chunks]
-        blocked = self._blocked(node.pose, children)
+        world = _moved(node.pose, ctx.prim_poses)
+        ends = np.append(ctx.prim_starts[1:], len(world)) - 1
+        blocked = self._blocked(node.pose, world)
         todo = []
-        for p, (child, (piece, cost, level)) in enumerate(zip(children, ctx.primitives)):
+        for p, key in enumerate(ctx.keys(world[ends])):
             if blocked[p]:
                 continue
-            key = ctx.key(child.poses[-1])
+            piece, cost, level = ctx.primitives[p]
             g = node.g + cost + self._switch_cost(node, piece.direction, level)
             if key not in self.closed and g < self.best_g.get(key, math.inf):
                 todo.append((p, key, g))
         if not todo:
             return
         # the heuristic (Reeds–Shepp near the target) only for the children that survive
-        h = self.heuristic(np.array([children[p].poses[-1] for p, _, _ in todo]))
+        h = self.heuristic(world[[ends[p] for p, _, _ in todo]])
         for (p, key, g), h_p in zip(todo, h):
             if not np.isfinite(h_p) or g >= self.best_g.get(key, math.inf):
                 continue
-            child, (piece, _, level) = children[p], ctx.primitives[p]
+            (piece, _, level), body = ctx.primitives[p], ctx.prim_chunks[p]
+            child = _Chunk(world[ctx.prim_starts[p] : ends[p] + 1], body.directions, body.curvatures)
             end = child.poses[-1]
             self.best_g[key] = g
             self.nodes.append(_Node(end, g, idx, child, piece.direction, level))
@@ -577,18 +593,19 @@ class _Tree:
                 self.solutions.append((g, len(self.nodes) - 1, None))
             heapq.heappush(self.heap, (g + ctx.config.heuristic_weight * float(h_p), len(self.nodes) - 1))
 
-    def _blocked(self, pose: np.ndarray, children: list[_Chunk]) -> np.ndarray:
-        """Per primitive: leaves the region or hits an obstacle. A primitive whose vertex motion
-        stays below the start pose's free margin cannot hit anything and is not sampled."""
+    def _blocked(self, pose: np.ndarray, world: np.ndarray) -> np.ndarray:
+        """Per primitive (world: all their samples from pose, `_Context.prim_poses` moved):
+        leaves the region or hits an obstacle. A primitive whose vertex motion stays below the
+        start pose's free margin cannot hit anything and is not sampled."""
         ctx = self.ctx
-        margin = ctx.checker.free_margin(pose)
-        blocked = np.array([not np.all((c.poses[:, :2] >= ctx.lo) & (c.poses[:, :2] <= ctx.hi)) for c in children])
-        check = [p for p in range(len(children)) if not blocked[p] and ctx.prim_motion[p] >= margin]
-        if check:
-            hit = ctx.checker.collides(np.vstack([children[p].poses for p in check]))
-            bounds = np.cumsum([0, *[len(children[p].poses) for p in check]])
-            for i, p in enumerate(check):
-                blocked[p] = hit[bounds[i] : bounds[i + 1]].any()
+        outside = ~np.all((world[:, :2] >= ctx.lo) & (world[:, :2] <= ctx.hi), axis=1)
+        blocked = np.logical_or.reduceat(outside, ctx.prim_starts)
+        check = ~blocked & (ctx.prim_motion >= ctx.checker.free_margin(pose))
+        if check.any():
+            rows = check[ctx.prim_of_row]
+            hit = np.zeros(len(world), dtype=bool)
+            hit[rows] = ctx.checker.collides(world[rows])
+            blocked |= np.logical_or.reduceat(hit, ctx.prim_starts)
         return blocked
 
     def _switch_cost(self, node: _Node, direction: int, level: int) -> float:
@@ -610,13 +627,12 @@ class _Tree:
         return out[::-1]
 
 
-def _transform(pose: np.ndarray, chunk: _Chunk) -> _Chunk:
-    """A body-frame chunk (sampled from the origin) moved to start at pose."""
+def _moved(pose: np.ndarray, rel: np.ndarray) -> np.ndarray:
+    """Body-frame poses (sampled from the origin) moved to start at pose."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
-    rel = chunk.poses
-    world = np.stack([pose[0] + c * rel[:, 0] - s * rel[:, 1], pose[1] + s * rel[:, 0] + c * rel[:, 1],
-                      pose[2] + rel[:, 2]], axis=1)
-    return _Chunk(world, chunk.directions, chunk.curvatures)
+    out = rel @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    out += pose
+    return out
 
 
 def _assemble(root: np.ndarray, chunks: list[_Chunk]) -> _Chunk:

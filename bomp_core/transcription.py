@@ -70,6 +70,19 @@ class Pseudospectral:
             cols.append(syms.states[:, node_of[key]] if key in node_of else z[:, inner_of[key]])
         return ca.horzcat(*cols)
 
+    def states_at_free(self, syms: OcpSymbols, builder: NlpBuilder, n_points: int) -> ca.SX:
+        """States at n_points points placed anew at every solve: variables ZF tied to the nodes by
+        ZF = X W, with W_kj = L_k(τ_j) (the Lagrange basis at the points) the parameter "free_w"
+        (N × n_points). One build then serves any placement of the points (`free_weights`)."""
+        zf = builder.var("ZF", syms.states.shape[0], n_points)
+        w = builder.par("free_w", self.n_nodes, n_points)
+        builder.con("free_interp", zf - ca.mtimes(syms.states, w))
+        return zf
+
+    def free_weights(self, tau_eval: np.ndarray) -> np.ndarray:
+        """W of `states_at_free` for points at tau_eval: N × len(tau_eval)."""
+        return interpolation_matrix(self.tau, np.asarray(tau_eval, dtype=float)).T
+
     def inner_taus(self, tau_eval: np.ndarray) -> np.ndarray:
         """The distinct points of tau_eval that are not nodes, ascending (the columns of Z)."""
         nodes = set(np.round(self.tau, 12))

@@ -41,6 +41,8 @@ class ValidationReport:
     max_bound_violation: float
     final_position_error_m: float
     final_heading_error_rad: float
+    # Times (s) of the samples whose bound excess between nodes is beyond tolerance.
+    bound_violation_times_s: tuple[float, ...] = ()
 
 
 def dense_times(traj: Trajectory, radius_m: float, max_step_m: float, max_heading_step_rad: float) -> np.ndarray:
@@ -97,7 +99,8 @@ def validate(
     # Bounds hold exactly at the nodes; between them the polynomial interpolant of a bang-bang
     # input may overshoot a little, which is allowed up to bound_rel_tol of the bound.
     node_violation = max(_bound_violation(vehicle, traj.states, traj.controls, 0.0), _accel_violation(vehicle, traj))
-    violation = _bound_violation(vehicle, states, controls, bound_rel_tol)
+    excess = _bound_excess(vehicle, states, controls, bound_rel_tol)
+    violation = max(float(np.max(excess)), 0.0)
     if node_violation > tol:
         reasons.append(f"bounds exceeded at a node by {node_violation:.3g}")
     if violation > tol:
@@ -126,6 +129,7 @@ def validate(
         min_clearance_m=min_clear,
         collisions=tuple(collisions),
         max_bound_violation=violation,
+        bound_violation_times_s=tuple(float(t) for t in times[excess > tol]),
         final_position_error_m=pos_err,
         final_heading_error_rad=head_err,
     )
@@ -198,18 +202,24 @@ def _accel_violation(vehicle, traj: Trajectory) -> float:
 
 def _bound_violation(vehicle, states: np.ndarray, controls: np.ndarray, rel_tol: float) -> float:
     """Largest excess over the bounds widened by rel_tol of their magnitude (0 when within)."""
+    return max(float(np.max(_bound_excess(vehicle, states, controls, rel_tol))), 0.0)
+
+
+def _bound_excess(vehicle, states: np.ndarray, controls: np.ndarray, rel_tol: float) -> np.ndarray:
+    """Per sample, the largest excess over the bounds widened by rel_tol of their magnitude
+    (negative or −inf when within)."""
     lo_u, hi_u = vehicle.control_bounds()
     lo_x, hi_x = vehicle.state_bounds()
-    worst = 0.0
+    worst = np.full(states.shape[1], -np.inf)
     if vehicle.kind == "unicycle" and np.isfinite(vehicle.wheel_speed_max_radps):
         rim = np.abs(controls[0]) + 0.5 * vehicle.wheel_separation_m * np.abs(controls[1])
-        worst = max(worst, float(np.max(rim)) - vehicle.wheel_rim_speed_max_mps * (1.0 + rel_tol))
+        worst = np.maximum(worst, rim - vehicle.wheel_rim_speed_max_mps * (1.0 + rel_tol))
     for vals, lo, hi in ((controls, lo_u, hi_u), (states, lo_x, hi_x)):
         finite = np.isfinite(lo) & np.isfinite(hi)
         lo = np.where(finite, lo - rel_tol * np.abs(np.where(finite, lo, 0.0)), lo)
         hi = np.where(finite, hi + rel_tol * np.abs(np.where(finite, hi, 0.0)), hi)
         excess = np.maximum(vals - hi[:, None], lo[:, None] - vals)
-        finite = np.isfinite(excess)
-        if np.any(finite):
-            worst = max(worst, float(np.max(excess[finite])))
-    return max(worst, 0.0)
+        excess = np.where(np.isfinite(excess), excess, -np.inf)
+        if len(excess):
+            worst = np.maximum(worst, np.max(excess, axis=0))
+    return worst

@@ -6,7 +6,8 @@ carries only the obstacles near the guess around it (fixed-structure slots). Sta
 interpolates it to `stage2_nodes` nodes, picks the active constraints (exact MJ ≤ J_a) at the
 nodes and at points between them, and solves the APMJ problem (eq. 22) on their active points.
 The result is validated densely; where it still touches an obstacle, stage 2 is solved again
-with denser constraint points (`stage2_between`, one entry per round). If the quick path does
+with denser constraint points in the node intervals that touch (`local_refinement`;
+`stage2_between`, one entry per round). If the quick path does
 not validate, stage 1 goes on down the ε sequence until it is free between its points too (then
 with points between its nodes), and stage 2 starts again from it. Only a validated trajectory
 is reported as a success.
@@ -62,7 +63,7 @@ class PlannerConfig:
     # Candidate APMJ points inside each stage-2 node interval, one entry per round: the first
     # round puts them in every interval; each refinement round raises the node intervals where
     # validation found contact (and, one level lower, their neighbours) to the next entry, with
-    # up to `refine_pool` points in all (`_refine_taus`). Contact too widespread for that means
+    # up to `refine_pool` points in all (`local_refinement`). Contact too widespread for that means
     # the quick path's stage 2 is in the wrong place (the thorough path follows); on the thorough
     # path it falls back to the next entries up to `global_between_max` in every interval.
     stage2_between: tuple[int, ...] = (1, 3, 7, 15)
@@ -97,12 +98,15 @@ class PlannerConfig:
     search: SearchConfig = SearchConfig()
     solver: str = "ipopt"
     solver_options: tuple[tuple[str, Any], ...] = DEFAULT_IPOPT
-    # Stage 1 only seeds stage 2 and picks its active points, so it need not be solved tightly.
+    # Stage 1 only seeds stage 2 and picks its active points, so it need not be solved tightly:
+    # feasible to 1e-4 and a scaled optimality error of 1e-2. Its MAKKT problems are degenerate,
+    # and IPOPT spends most of a tight solve creeping along a flat objective (t_f + ∫v² within
+    # 0.2 % after a quarter of the iterations); the loose tolerance cut stage-1 time by a third.
     # The adaptive barrier update without the monotone fallback cut stage-1 iterations on crowded
     # scenes several-fold (a 56-obstacle room: 51 s → 7 s), where the monotone rule stalls with
     # heavy Hessian regularisation at ε = 0.01.
     stage1_solver_options: tuple[tuple[str, Any], ...] = (
-        ("ipopt.tol", 1e-6), ("ipopt.acceptable_tol", 1e-4),
+        ("ipopt.tol", 1e-2), ("ipopt.constr_viol_tol", 1e-4), ("ipopt.compl_inf_tol", 1e-4),
         ("ipopt.mu_strategy", "adaptive"), ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),
     )
     # Stage 2 starts next to its solution and converges in tens of iterations; hundreds mean it
@@ -332,17 +336,19 @@ class BompPlanner:
         last: tuple[Trajectory, ValidationReport] | None = None, widen: bool = False,
     ) -> tuple[Trajectory | None, ValidationReport | None, str]:
         """Stage 2 with mesh refinement: where validation finds contact, solve again with denser
-        constraint points there (`_refine_taus`). last: a result of earlier rounds to refine
+        constraint points there (`local_refinement`). last: a result of earlier rounds to refine
         from; without it the first round has rounds[0] points in every interval. widen: when
         contact is too widespread for local refinement, refine in every interval instead of
-        giving up. Refinement stops once a round's solve fails or its t_f grows by more than half
-        (a result pushed away from its seed's path, which denser points only make costlier).
+        giving up. Refinement stops once a round's solve fails or its t_f exceeds its seed's by
+        more than half (a result pushed off its seed's path, which denser points only make
+        costlier: a detour, or a lost solve).
         Returns the last trajectory, its report and the reason of a failure."""
         best, best_report = last if last is not None else (None, None)
         reason = "stage 2 not run"
         if not rounds:
             return best, best_report, reason
         base = self.config.stage2_between[0]
+        ps = Pseudospectral(self.config.stage2_nodes)
         between, levels = base, {}  # levels: node interval → points inside it
         for attempt, density in enumerate(rounds, start=first_round):
             if ctx.out_of_time():
@@ -353,7 +359,9 @@ class BompPlanner:
             elif not _refine_times(best_report):
                 return best, best_report, reason  # denser points cannot fix the goal or a node
             elif between == base:
-                free = self._refine_taus(best, best_report, levels, density, attempt, base)
+                previous = self.config.stage2_between[attempt - 1] if attempt > 0 else base
+                times = 2.0 * np.array(_refine_times(best_report)) / best.t_final_s - 1.0
+                free = local_refinement(ps.tau, times, levels, density, previous, base, self.config.refine_pool)
             if free is None or between != base:  # too many local points: denser everywhere
                 if not widen or density > self.config.global_between_max:
                     return best, best_report, reason
@@ -364,7 +372,7 @@ class BompPlanner:
                 if best_report is None:
                     continue
                 return best, best_report, reason
-            lost = best is not None and traj.t_final_s > 1.5 * best.t_final_s
+            lost = traj.t_final_s > 1.5 * seed.t_final_s
             best, best_report = traj, validate(ctx.problem, traj)
             if best_report.ok:
                 return best, best_report, "validated"
@@ -374,30 +382,6 @@ class BompPlanner:
             if self.config.refine_from_last:
                 seed = traj  # nearer the optimum than stage 1, and contact only in places
         return best, best_report, reason
-
-    def _refine_taus(
-        self, traj: Trajectory, report: ValidationReport, levels: dict[int, int], density: int, attempt: int, base: int
-    ) -> np.ndarray | None:
-        """Local mesh refinement: the node intervals of traj where report found contact (or bounds
-        exceeded: the free points' states are bounded too) get
-        `density` points inside them, their neighbours the previous round's density (levels
-        keeps every interval's count across rounds). Returns the points that the base layout
-        (`base` per interval) lacks, or None when they exceed `refine_pool`."""
-        tau = Pseudospectral(self.config.stage2_nodes).tau
-        previous = self.config.stage2_between[attempt - 1] if attempt > 0 else base
-        times = np.array(_refine_times(report))
-        hit = np.clip(np.searchsorted(tau, 2.0 * times / traj.t_final_s - 1.0, side="right") - 1, 0, len(tau) - 2)
-        for i in set(hit.tolist()):
-            for j, d in ((i - 1, previous), (i + 1, previous), (i, density)):
-                if 0 <= j < len(tau) - 1:
-                    levels[j] = max(levels.get(j, base), d)
-        base_taus = {round(float(t), 12) for t in Pseudospectral(len(tau)).constraint_taus(base)}
-        extra = set()
-        for i, d in levels.items():
-            frac = np.arange(1, d + 1) / (d + 1)
-            extra |= {round(float(t), 12) for t in tau[i] + frac * (tau[i + 1] - tau[i])}
-        extra = np.array(sorted(extra - base_taus))
-        return extra if len(extra) <= self.config.refine_pool else None
 
     def _stage1_thorough(self, ctx: _Context, first: _Stage1Pass) -> Trajectory:
         """The rest of the ε sequence from the first pass's last solution, stopping only when the
@@ -731,6 +715,29 @@ class BompPlanner:
     @staticmethod
     def _stats(name: str, eps: float | None, nodes: int, out: NlpOutcome, solve_s: float, build_s: float) -> StageStats:
         return StageStats(name, eps, nodes, out.iterations, out.status, solve_s, build_s, out.nlp.nx, out.nlp.ng)
+
+
+def local_refinement(
+    tau: np.ndarray, hits: np.ndarray, levels: dict[int, int], density: int, previous: int, base: int, pool: int
+) -> np.ndarray | None:
+    """Constraint points for a local refinement round on LGL nodes tau: every node interval that
+    contains one of the times `hits` (in τ) gets `density` equally spaced points inside it, its
+    two neighbours `previous` (the solution moves a little between rounds). levels holds each
+    interval's count across rounds (raised in place; never lowered). Returns the points, sorted,
+    that the base layout (`base` points inside every interval) lacks, or None when they are more
+    than `pool`."""
+    last = len(tau) - 2
+    for i in set(np.clip(np.searchsorted(tau, hits, side="right") - 1, 0, last).tolist()):
+        for j, d in ((i - 1, previous), (i + 1, previous), (i, density)):
+            if 0 <= j <= last:
+                levels[j] = max(levels.get(j, base), d)
+    have = {round(float(t), 12) for t in Pseudospectral(len(tau)).constraint_taus(base)}
+    extra = set()
+    for i, d in levels.items():
+        frac = np.arange(1, d + 1) / (d + 1)
+        extra |= {round(float(t), 12) for t in tau[i] + frac * (tau[i + 1] - tau[i])}
+    points = np.array(sorted(extra - have))
+    return points if len(points) <= pool else None
 
 
 def _refine_times(report: ValidationReport) -> list[float]:

@@ -95,3 +95,30 @@ def test_collocation_solves_ode_spectrally():
 def test_time_mapping_round_trip():
     t = np.linspace(0, 7.5, 11)
     assert np.allclose(tau_to_time(time_to_tau(t, 7.5), 7.5), t)
+
+
+def test_free_points_take_the_interpolant_at_weights_given_per_solve():
+    """ZF = X W with W a parameter: one NLP evaluates the node polynomial wherever W puts the
+    points. With X pinned to a degree-(N−1) polynomial, ZF is that polynomial at the points."""
+    import casadi as ca
+
+    from bomp_core.nlp import NlpBuilder
+    from bomp_core.transcription import OcpSymbols, Pseudospectral
+
+    n = 8
+    ps = Pseudospectral(n)
+    b = NlpBuilder()
+    x = b.var("X", 2, n)
+    zf = ps.states_at_free(OcpSymbols(x, ca.SX(0, n), ca.SX(0, 1)), b, 3)
+    target = b.par("target", 2, n)
+    nlp = b.build(ca.sumsqr(x - target) + 1e-3 * ca.sumsqr(zf), "ipopt", {"ipopt.print_level": 0, "print_time": False})
+    poly = [np.polynomial.Polynomial(c) for c in np.random.default_rng(3).normal(size=(2, n))]
+    for points in (np.array([-0.9, 0.1, 0.7]), np.array([-0.2, -0.15, 0.95])):
+        call = nlp.new_call()
+        call.set_par("target", np.vstack([p(ps.tau) for p in poly]))
+        call.set_par("free_w", ps.free_weights(points))
+        call.set_var_bounds("X", np.vstack([p(ps.tau) for p in poly]), np.vstack([p(ps.tau) for p in poly]))
+        call.set_con_bounds("free_interp", 0.0, 0.0)
+        out = call.run()
+        assert out.success
+        assert np.allclose(out.value("ZF"), np.vstack([p(points) for p in poly]), atol=1e-8)

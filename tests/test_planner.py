@@ -8,7 +8,7 @@ import pytest
 
 from bomp_core.cli.main import main as bomp_main
 from bomp_core.geometry import wrap_angle
-from bomp_core.planner import BompPlanner
+from bomp_core.planner import BompPlanner, PlannerConfig
 from bomp_core.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.scenario import SCENARIO_DIR, bundled_scenarios, load_scenario
 from bomp_core.validation import validate
@@ -122,8 +122,6 @@ def test_time_limit_gives_up_quickly_without_an_unvalidated_trajectory(planner):
 
 
 def test_validated_stage1_is_returned_as_partial_when_stage2_cannot_run():
-    from bomp_core.planner import PlannerConfig
-
     problem = load_scenario(bundled_scenarios("S2C3")[0])
     result = BompPlanner(PlannerConfig(stage2_between=())).plan(problem)
     assert result.status == "partial" and not result.ok
@@ -158,3 +156,41 @@ def test_replan_at_the_end_of_a_plan_turns_the_short_way():
         assert result.ok, result.reason
         turned = abs(float(result.trajectory.states[2, -1] - start.pose.theta))
         assert turned < 1.0 and result.trajectory.t_final_s < 1.0, (dth, turned, result.trajectory.t_final_s)
+
+
+def test_local_refinement_puts_points_only_around_the_contact():
+    from bomp_core.collocation import lgl_nodes
+    from bomp_core.planner import local_refinement
+
+    tau = lgl_nodes(30)
+    hit = 0.5 * (tau[12] + tau[13]) + 0.1 * (tau[13] - tau[12])  # inside interval 12, off its midpoint
+    levels: dict[int, int] = {}
+    first = local_refinement(tau, np.array([hit]), levels, density=3, previous=1, base=1, pool=48)
+    assert levels == {11: 1, 12: 3, 13: 1}
+    assert len(first) == 2 and np.all((first > tau[12]) & (first < tau[13]))  # 3 inside, less the midpoint
+    second = local_refinement(tau, np.array([hit, hit]), levels, density=7, previous=3, base=1, pool=48)
+    assert levels == {11: 3, 12: 7, 13: 3}
+    assert np.all((second > tau[11]) & (second < tau[14])) and len(second) == 2 + 6 + 2
+    assert set(np.round(first, 12)) <= set(np.round(second, 12))  # points are never taken away
+    assert not np.any(np.isclose(second[:, None], tau[None, :]))  # nodes are in the base layout
+    spread = np.array([0.5 * (tau[i] + tau[i + 1]) for i in range(0, 29, 4)])
+    assert local_refinement(tau, spread, {}, density=15, previous=7, base=1, pool=48) is None
+
+
+def test_refinement_rounds_are_local_and_validate_a_turn_round_parking():
+    """The 4-car turn-round perpendicular parking needs refinement rounds; they run on the small
+    free-point NLP (not points in every interval) and the result validates."""
+    from bomp_core.scenes import hard_set
+
+    problem = next(p for p in hard_set() if p.name == "perp04_turn_06")
+    result = BompPlanner().plan(problem)
+    assert result.ok, result.reason
+    assert validate(problem, result.trajectory, max_step_m=0.005, max_heading_step_rad=0.005).ok
+    first = next(s for s in result.stages if s.name == "stage2")
+    refine = [s for s in result.stages if "refine" in s.name]
+    assert refine, [s.name for s in result.stages]
+    # The base round's NLP plus the pool: per free point its states and 4 APMJ weights per slot
+    # (3 points in every interval instead would add 58 points, 696 variables).
+    cfg = PlannerConfig()
+    pool = cfg.refine_pool * (len(problem.vehicle.state_names) + 4 * cfg.stage2_slots)
+    assert all(s.n_variables == first.n_variables + pool for s in refine), [s.n_variables for s in refine]

@@ -74,3 +74,15 @@ def test_contact_between_samples_is_found_even_when_no_sample_overlaps():
     report = validate(PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(100.0, 0, 0)), (aside,)), traj,
                       max_step_m=0.45)
     assert not report.collisions
+
+
+def test_bound_excess_between_nodes_is_located_in_time():
+    """Validation says when the bounds are exceeded, so that refinement can put points there."""
+    fast = _straight(length=3.0, t_f=5.0)  # 0.6 m/s at the inner nodes, 0 at the ends
+    report = validate(PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(3.0, 0, 0))), fast)
+    times = np.array(report.bound_violation_times_s)
+    assert len(times) and np.all((times > 0.0) & (times < 5.0))
+    _, controls = fast.at(times)
+    assert np.all(np.abs(controls[0]) > 1.02 * BURGER.v_max_mps)  # each reported time exceeds the bound
+    assert not validate(PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(1.0, 0, 0))),
+                        _straight(length=1.0, t_f=5.0)).bound_violation_times_s

@@ -109,8 +109,8 @@ class PlannerConfig:
         ("ipopt.tol", 1e-2), ("ipopt.constr_viol_tol", 1e-4), ("ipopt.compl_inf_tol", 1e-4),
         ("ipopt.mu_strategy", "adaptive"), ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),
     )
-    # Stage 2 starts next to its solution and converges in tens of iterations; hundreds mean it
-    # is lost, and the next refinement round (or the fallback) does better than more of the same.
+    # Stage 2 starts next to its solution and converges in 15–65 iterations; a hundred mean it
+    # is lost, and the thorough path (or the fallback) does better than more of the same.
     stage2_solver_options: tuple[tuple[str, Any], ...] = (
         ("ipopt.max_iter", 100), ("ipopt.mu_strategy", "adaptive"), ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),
     )
@@ -347,25 +347,14 @@ class BompPlanner:
         reason = "stage 2 not run"
         if not rounds:
             return best, best_report, reason
-        base = self.config.stage2_between[0]
-        ps = Pseudospectral(self.config.stage2_nodes)
-        between, levels = base, {}  # levels: node interval → points inside it
+        between, levels = None, {}  # levels: node interval → points inside it
         for attempt, density in enumerate(rounds, start=first_round):
             if ctx.out_of_time():
                 return best, best_report, "time limit reached"
-            free = np.empty(0)
-            if best_report is None:
-                between = density
-            elif not _refine_times(best_report):
-                return best, best_report, reason  # denser points cannot fix the goal or a node
-            elif between == base:
-                previous = self.config.stage2_between[attempt - 1] if attempt > 0 else base
-                times = 2.0 * np.array(_refine_times(best_report)) / best.t_final_s - 1.0
-                free = local_refinement(ps.tau, times, levels, density, previous, base, self.config.refine_pool)
-            if free is None or between != base:  # too many local points: denser everywhere
-                if not widen or density > self.config.global_between_max:
-                    return best, best_report, reason
-                between, free = density, np.empty(0)
+            layout = self._round_layout(best, best_report, levels, density, attempt, between, widen)
+            if layout is None:
+                return best, best_report, reason
+            between, free = layout
             traj, out = self._stage2(ctx, seed, between, name if attempt == 0 else f"{name}-refine{attempt}", free)
             if traj is None:
                 reason = "time limit reached" if ctx.out_of_time() else f"stage 2 solver failed ({out.status})"
@@ -382,6 +371,32 @@ class BompPlanner:
             if self.config.refine_from_last:
                 seed = traj  # nearer the optimum than stage 1, and contact only in places
         return best, best_report, reason
+
+    def _round_layout(
+        self, last: Trajectory | None, report: ValidationReport | None, levels: dict[int, int], density: int,
+        attempt: int, between: int | None, widen: bool,
+    ) -> tuple[int, np.ndarray] | None:
+        """Constraint points of a stage-2 round as (points inside every node interval, free
+        points), or None to stop: the first round (no report) has `density` in every interval;
+        a refinement round adds free points where the report asks (`local_refinement`) or, once
+        they do not fit the pool and only with widen, `density` in every interval."""
+        cfg = self.config
+        base = cfg.stage2_between[0]
+        if report is None:
+            return density, np.empty(0)
+        times = _refine_times(report)
+        if not times:
+            return None  # denser points cannot fix the goal or a node
+        if between in (None, base):  # no round in every interval denser than the first yet
+            previous = cfg.stage2_between[attempt - 1] if attempt > 0 else base
+            tau = Pseudospectral(cfg.stage2_nodes).tau
+            hits = 2.0 * np.array(times) / last.t_final_s - 1.0
+            free = local_refinement(tau, hits, levels, density, previous, base, cfg.refine_pool)
+            if free is not None:
+                return base, free
+        if not widen or density > cfg.global_between_max:
+            return None
+        return density, np.empty(0)
 
     def _stage1_thorough(self, ctx: _Context, first: _Stage1Pass) -> Trajectory:
         """The rest of the ε sequence from the first pass's last solution, stopping only when the
@@ -503,7 +518,7 @@ class BompPlanner:
         return bool(shapely.intersects(feet[:, None], obstacles[None, :]).any())
 
     def _stage2(
-        self, ctx: _Context, seed: Trajectory, between: int, name: str, free_taus: np.ndarray = np.empty(0)
+        self, ctx: _Context, seed: Trajectory, between: int, name: str, free_taus: np.ndarray | None = None
     ) -> tuple[Trajectory | None, NlpOutcome]:
         """APMJ on the nodes, `between` points inside every node interval and the points
         free_taus (on the NLP's pool of `refine_pool` free points; unused ones carry no
@@ -511,6 +526,7 @@ class BompPlanner:
         cfg = self.config
         problem = ctx.problem
         formulation = Apmj(cfg.stage2_slots)
+        free_taus = np.empty(0) if free_taus is None else free_taus
         pool = cfg.refine_pool if len(free_taus) else 0
         nlp, build_s = self._stage2_nlp(ctx, between, pool)
         fixed = Pseudospectral(cfg.stage2_nodes).constraint_taus(between)

@@ -7,10 +7,9 @@ interpolates it to `stage2_nodes` nodes, picks the active constraints (exact MJ 
 nodes and at points between them, and solves the APMJ problem (eq. 22) on their active points.
 The result is validated densely; where it still touches an obstacle, stage 2 is solved again
 with denser constraint points in the node intervals that touch (`local_refinement`;
-`stage2_between`, one entry per round). If the quick path does
-not validate, stage 1 goes on down the ε sequence until it is free between its points too (then
-with points between its nodes), and stage 2 starts again from it. Only a validated trajectory
-is reported as a success.
+`stage2_between`, one entry per round). If that quick path does not validate, stage 1 is
+solved again from the initial guess with constraint points between its nodes, and stage 2
+starts again from it. Only a validated trajectory is reported as a success.
 """
 
 from __future__ import annotations
@@ -57,8 +56,8 @@ class PlannerConfig:
     epsilons: tuple[float, ...] = (0.1, 0.01, 0.001)
     active_threshold: float = 0.3  # J_a of Algorithm 1, step 9
     stage1_between: int = 0  # extra MAKKT constraint points inside each stage-1 node interval
-    # When the stage-1 result still cuts an obstacle between nodes, stage 1 is solved once more
-    # with this many points inside every node interval.
+    # When the quick path fails and its stage-1 result cuts an obstacle between nodes, stage 1 is
+    # solved once more from the initial guess with this many points inside every node interval.
     stage1_dense_between: int = 1
     # Candidate APMJ points inside each stage-2 node interval, one entry per round: the first
     # round puts them in every interval; each refinement round raises the node intervals where
@@ -70,7 +69,7 @@ class PlannerConfig:
     refine_pool: int = 48
     global_between_max: int = 7
     # Rounds of stage 2 tried after the paper's quick stage 1 (first ε collision-free at its
-    # points) before the thorough stage 1 (ε down to a result free between points too).
+    # points) before the thorough stage 1 (the same with points between the nodes).
     quick_stage2_rounds: int = 4
     stage2_slots: int = 2  # APMJ constraints per point (the nearest obstacles)
     refine_from_last: bool = True  # refinement rounds start from the last stage-2 result
@@ -188,9 +187,7 @@ def endpoint_collision(problem: PlanningProblem) -> EndpointCollision | None:
 class _Stage1Pass:
     traj: Trajectory | None
     out: NlpOutcome | None  # the last solver outcome (of the failed solve when traj is None)
-    n_tried: int  # how many of the pass's ε values were tried
     collides: bool  # the trajectory overlaps an obstacle somewhere between its points
-    layout: SlotLayout  # the obstacles of the NLP that `out` solved
 
 
 @dataclass
@@ -301,7 +298,7 @@ class BompPlanner:
                 return traj, None, "success", "validated", report
         # Algorithm 1 as the paper states it: stage 1 stops at the first ε whose trajectory is
         # collision-free at its constraint points; stage 2 and its first refinement rounds follow.
-        first = self._stage1_pass(ctx, guess, cfg.stage1_between, "stage1", cfg.epsilons, stop="points")
+        first = self._stage1_pass(ctx, guess, cfg.stage1_between, "stage1", cfg.epsilons)
         if first.traj is None:
             out1 = first.out
             why = "time limit reached" if ctx.out_of_time() else f"stage 1 solver failed ({out1.status if out1 else 'not run'})"
@@ -310,13 +307,13 @@ class BompPlanner:
         best, best_report, reason = self._stage2_rounds(ctx, first.traj.resampled(cfg.stage2_nodes), quick)
         if best_report is not None and best_report.ok:
             return best, first.traj, "success", "validated", best_report
-        # Otherwise the thorough path: a stage 1 that still cuts an obstacle between its points
-        # goes on down the ε sequence (and then gets points between its nodes); stage 2 starts
-        # again from it with every refinement round. A stage 1 that was already free between
-        # its points only gets the remaining refinement rounds.
+        # Otherwise the thorough path: a stage 1 that still cuts an obstacle between its points is
+        # solved again from the initial guess with MAKKT points between its nodes too; stage 2
+        # starts again from it with every refinement round. A stage 1 that was already free
+        # between its points only gets the remaining refinement rounds.
         stage1 = first.traj
         if first.collides and not ctx.out_of_time():
-            stage1 = self._stage1_thorough(ctx, first)
+            stage1 = self._stage1_thorough(ctx, guess, first)
             best, best_report, reason = self._stage2_rounds(
                 ctx, stage1.resampled(cfg.stage2_nodes), cfg.stage2_between, "stage2-thorough", widen=True)
         elif len(cfg.stage2_between) > len(quick) and not ctx.out_of_time():
@@ -398,32 +395,23 @@ class BompPlanner:
             return None
         return density, np.empty(0)
 
-    def _stage1_thorough(self, ctx: _Context, first: _Stage1Pass) -> Trajectory:
-        """The rest of the ε sequence from the first pass's last solution, stopping only when the
-        trajectory is collision-free between the constraint points too; if it still cuts an
-        obstacle, once more with MAKKT constraint points between the nodes, from that result."""
+    def _stage1_thorough(self, ctx: _Context, guess: Trajectory, first: _Stage1Pass) -> Trajectory:
+        """Stage 1 once more from the initial guess, with `stage1_dense_between` MAKKT points inside
+        every node interval, down the ε sequence to the first result free at all its points; the
+        first pass's result when that fails. Not from the first pass's result: it cuts obstacles
+        between nodes, and an ε continuation from it stays in its homotopy (measured: a U bay and
+        an L corner then fail, or take 3–5 s, where this validates in 1–1.6 s)."""
         cfg = self.config
-        rest = cfg.epsilons[first.n_tried:]
-        current = first
-        if rest:
-            more = self._stage1_pass(ctx, first.traj, cfg.stage1_between, "stage1", rest, stop="dense", resume=first)
-            if more.traj is not None:
-                current = more
-        if current.collides and cfg.stage1_dense_between > cfg.stage1_between and not ctx.out_of_time():
-            # From a result that is already near the smallest ε: the tail of the sequence suffices.
-            tail = cfg.epsilons[-2:]
-            dense = self._stage1_pass(ctx, current.traj, cfg.stage1_dense_between, "stage1-dense", tail, stop="dense")
-            if dense.traj is not None:
-                return dense.traj
-        return current.traj
+        if cfg.stage1_dense_between <= cfg.stage1_between:
+            return first.traj
+        dense = self._stage1_pass(ctx, guess, cfg.stage1_dense_between, "stage1-dense", cfg.epsilons)
+        return dense.traj if dense.traj is not None else first.traj
 
     def _stage1_pass(
-        self, ctx: _Context, guess: Trajectory, between: int, name: str, epsilons: tuple[float, ...],
-        stop: str, resume: _Stage1Pass | None = None,
+        self, ctx: _Context, guess: Trajectory, between: int, name: str, epsilons: tuple[float, ...]
     ) -> _Stage1Pass:
-        """The ε loop on one constraint-point layout. stop="points": at the first ε whose result is
-        collision-free at the constraint points (the paper's test); stop="dense": only when it is
-        collision-free between them too. resume: an earlier pass on the same points to go on from.
+        """The ε loop on one constraint-point layout, stopping at the first ε whose result is
+        collision-free at the constraint points (the paper's test).
 
         Each point carries only the obstacles near the guess around it (`_slot_layout`); when a
         result comes close to an obstacle its point does not carry, the slots are recomputed from
@@ -432,9 +420,9 @@ class BompPlanner:
         problem = ctx.problem
         taus = Pseudospectral(cfg.stage1_nodes).constraint_taus(between)
         seed = guess.resampled(cfg.stage1_nodes) if guess.n_nodes != cfg.stage1_nodes else guess
-        layout = resume.layout if resume is not None else self._slot_layout(ctx, seed, taus)
-        prev = resume.out if resume is not None else None
-        result = _Stage1Pass(None, None, 0, True, layout)
+        layout = self._slot_layout(ctx, seed, taus)
+        prev = None
+        result = _Stage1Pass(None, None, True)
         repairs, i = 0, 0
         while i < len(epsilons):
             eps = epsilons[i]
@@ -453,7 +441,7 @@ class BompPlanner:
             ctx.stages.append(self._stats(name, eps, cfg.stage1_nodes, out, time.perf_counter() - t, build_s))
             if not out.success and out.status not in ("Solved_To_Acceptable_Level",):
                 # keep the previous ε's trajectory, if any
-                return replace(result, out=result.out if result.traj is not None else out, n_tried=i + 1)
+                return result if result.traj is not None else replace(result, out=out)
             traj = trajectory_of(problem.vehicle, out)
             wider = self._slot_layout(ctx, traj, taus, layout, close_only=True)
             if wider is not None and repairs < cfg.slot_repairs and not ctx.out_of_time():
@@ -463,10 +451,8 @@ class BompPlanner:
             report = validate(problem, traj, clearance=False)
             if report.ok:
                 ctx.fallback = traj
-            collides = bool(report.collisions)
-            result = _Stage1Pass(traj, out, i + 1, collides, layout)
-            done = not collides if stop == "dense" else not self._collides_at(ctx, traj, taus)
-            if done or ctx.out_of_time():
+            result = _Stage1Pass(traj, out, bool(report.collisions))
+            if not self._collides_at(ctx, traj, taus) or ctx.out_of_time():
                 break
             i, repairs = i + 1, 0
         return result

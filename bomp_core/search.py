@@ -165,10 +165,12 @@ class FootprintChecker:
         cb = self.center_b
         return np.stack([poses[:, 0] + c * cb[0] - s * cb[1], poses[:, 1] + s * cb[0] + c * cb[1]], axis=1)
 
-    def disc_gap(self, poses: np.ndarray) -> np.ndarray:
-        """(m, k) lower bounds on the gap between each pose's bounding disc and each obstacle:
-        positive means certainly disjoint, by at least that much."""
-        sep = np.einsum("md,ked->mke", self.centers(poses), self.plane_n) - self.plane_h[None]
+    def disc_gap(self, poses: np.ndarray, only: np.ndarray | None = None) -> np.ndarray:
+        """(m, k) lower bounds on the gap between each pose's bounding disc and each obstacle (or
+        each obstacle of the index array `only`): positive means certainly disjoint, by at least
+        that much."""
+        n, h = (self.plane_n, self.plane_h) if only is None else (self.plane_n[only], self.plane_h[only])
+        sep = np.einsum("md,ked->mke", self.centers(poses), n) - h[None]
         return sep.max(axis=2) - self.radius
 
     def free_margin(self, pose: np.ndarray) -> float:
@@ -177,14 +179,17 @@ class FootprintChecker:
             return math.inf
         return float(self.disc_gap(pose[None, :]).min())
 
-    def collides(self, poses: np.ndarray) -> np.ndarray:
-        """(m, 3) poses → (m,) bool."""
+    def collides(self, poses: np.ndarray, only: np.ndarray | None = None) -> np.ndarray:
+        """(m, 3) poses → (m,) bool; only: the indices of the obstacles that can be hit at all
+        (None: every obstacle)."""
         hit = np.zeros(len(poses), dtype=bool)
-        if not self.n_obstacles or not len(poses):
+        if not self.n_obstacles or not len(poses) or (only is not None and not len(only)):
             return hit
-        pi, oj = np.nonzero(self.disc_gap(poses) <= 0.0)
+        pi, oj = np.nonzero(self.disc_gap(poses, only) <= 0.0)
         if not len(pi):
             return hit
+        if only is not None:
+            oj = only[oj]
         pp = poses[pi]
         c, s = np.cos(pp[:, 2])[:, None], np.sin(pp[:, 2])[:, None]
         # Work in the body frame, where the footprint is constant: its projections on any axis are
@@ -600,11 +605,17 @@ class _Tree:
         ctx = self.ctx
         outside = ~np.all((world[:, :2] >= ctx.lo) & (world[:, :2] <= ctx.hi), axis=1)
         blocked = np.logical_or.reduceat(outside, ctx.prim_starts)
-        check = ~blocked & (ctx.prim_motion >= ctx.checker.free_margin(pose))
+        if not ctx.checker.n_obstacles:
+            return blocked
+        # No footprint point moves farther than a primitive's vertex motion, so only obstacles
+        # nearer than the largest one can be hit.
+        gaps = ctx.checker.disc_gap(pose[None, :])[0]
+        check = ~blocked & (ctx.prim_motion >= gaps.min())
         if check.any():
             rows = check[ctx.prim_of_row]
+            reach = np.flatnonzero(gaps <= ctx.prim_motion[check].max())
             hit = np.zeros(len(world), dtype=bool)
-            hit[rows] = ctx.checker.collides(world[rows])
+            hit[rows] = ctx.checker.collides(world[rows], reach)
             blocked |= np.logical_or.reduceat(hit, ctx.prim_starts)
         return blocked
 

@@ -336,7 +336,8 @@ class BompPlanner:
         constraint points there (`local_refinement`). last: a result of earlier rounds to refine
         from; without it the first round has rounds[0] points in every interval. widen: when
         contact is too widespread for local refinement, refine in every interval instead of
-        giving up. Refinement stops once a round's solve fails or its t_f exceeds its seed's by
+        giving up (or, after a failed first solve, trying the next round). Refinement stops once a
+        round's solve fails or its t_f exceeds its seed's by
         more than half (a result pushed off its seed's path, which denser points only make
         costlier: a detour, or a lost solve).
         Returns the last trajectory, its report and the reason of a failure."""
@@ -355,8 +356,8 @@ class BompPlanner:
             traj, out = self._stage2(ctx, seed, between, name if attempt == 0 else f"{name}-refine{attempt}", free)
             if traj is None:
                 reason = "time limit reached" if ctx.out_of_time() else f"stage 2 solver failed ({out.status})"
-                if best_report is None:
-                    continue
+                if best_report is None and widen:
+                    continue  # the last resort: denser points everywhere may still converge
                 return best, best_report, reason
             lost = traj.t_final_s > 1.5 * seed.t_final_s
             best, best_report = traj, validate(ctx.problem, traj)

@@ -201,3 +201,14 @@ def test_fifty_car_parking_lot_is_planned_and_validated(planner):
     assert result.ok, result.reason
     report = validate(problem, result.trajectory, max_step_m=0.005, max_heading_step_rad=0.005)
     assert report.ok and not report.collisions, report.reasons
+
+
+def test_l_corner_that_needs_the_thorough_path_is_planned_and_validated(planner):
+    """The quick path's stage 1 cuts the L wall between its nodes and stage 2 cannot leave that
+    homotopy; stage 1 again from the search guess, with points between the nodes, gets round."""
+    problem = next(p for p in hard_set() if p.name == "lcorner_paper_car_25")
+    result = planner.plan(problem)
+    assert result.ok, result.reason
+    assert any(s.name == "stage1-dense" for s in result.stages)
+    report = validate(problem, result.trajectory, max_step_m=0.005, max_heading_step_rad=0.005)
+    assert report.ok and not report.collisions, report.reasons

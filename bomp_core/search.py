@@ -173,12 +173,6 @@ class FootprintChecker:
         sep = np.einsum("md,ked->mke", self.centers(poses), n) - h[None]
         return sep.max(axis=2) - self.radius
 
-    def free_margin(self, pose: np.ndarray) -> float:
-        """How far every footprint point may move from pose while staying certainly free."""
-        if not self.n_obstacles:
-            return math.inf
-        return float(self.disc_gap(pose[None, :]).min())
-
     def collides(self, poses: np.ndarray, only: np.ndarray | None = None) -> np.ndarray:
         """(m, 3) poses → (m,) bool; only: the indices of the obstacles that can be hit at all
         (None: every obstacle)."""
@@ -600,15 +594,15 @@ class _Tree:
 
     def _blocked(self, pose: np.ndarray, world: np.ndarray) -> np.ndarray:
         """Per primitive (world: all their samples from pose, `_Context.prim_poses` moved):
-        leaves the region or hits an obstacle. A primitive whose vertex motion stays below the
-        start pose's free margin cannot hit anything and is not sampled."""
+        leaves the region or hits an obstacle. No footprint point moves farther than the
+        primitive's largest vertex motion, so a primitive whose motion stays below the pose's
+        bounding-disc gap to every obstacle cannot hit anything and is not sampled, and the others
+        are checked only against the obstacles within the largest such motion."""
         ctx = self.ctx
         outside = ~np.all((world[:, :2] >= ctx.lo) & (world[:, :2] <= ctx.hi), axis=1)
         blocked = np.logical_or.reduceat(outside, ctx.prim_starts)
         if not ctx.checker.n_obstacles:
             return blocked
-        # No footprint point moves farther than a primitive's vertex motion, so only obstacles
-        # nearer than the largest one can be hit.
         gaps = ctx.checker.disc_gap(pose[None, :])[0]
         check = ~blocked & (ctx.prim_motion >= gaps.min())
         if check.any():

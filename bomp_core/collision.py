@@ -90,7 +90,6 @@ class MakktJ2:
         flat = layout.flat()
         par = np.zeros((2 * nb, len(flat)))
         p_ub = np.zeros((n_a + nb, len(flat)))
-        free = np.full((n_a + nb, len(flat)), np.inf)
         v_lim = np.zeros((3, len(flat)))
         for k, j in enumerate(flat):
             if j < 0:
@@ -99,10 +98,9 @@ class MakktJ2:
             par[:, k] = padded.T.ravel()
             p_ub[: n_a + len(obstacles[j]), k] = np.inf
             v_lim[:, k] = np.inf
-        lam_ub = np.where(flat[None, :] >= 0, free, 0.0)
         call.set_par("mk_obs", par)
         call.set_var_bounds("mk_p", 0.0, p_ub)
-        call.set_var_bounds("mk_lam", 0.0, lam_ub)
+        call.set_var_bounds("mk_lam", 0.0, np.where(flat >= 0, np.inf, 0.0)[None, :])
         call.set_var_bounds("mk_v", -v_lim, v_lim)
 
     @staticmethod

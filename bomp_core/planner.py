@@ -68,9 +68,6 @@ class PlannerConfig:
     stage2_between: tuple[int, ...] = (1, 3, 7, 15)
     refine_pool: int = 48
     global_between_max: int = 7
-    # Rounds of stage 2 tried after the paper's quick stage 1 (first ε collision-free at its
-    # points) before the thorough stage 1 (the same with points between the nodes).
-    quick_stage2_rounds: int = 4
     stage2_slots: int = 2  # APMJ constraints per point (the nearest obstacles)
     refine_from_last: bool = True  # refinement rounds start from the last stage-2 result
     # A caller's initial guess (e.g. the rest of the plan being driven, when replanning) goes
@@ -303,24 +300,17 @@ class BompPlanner:
             out1 = first.out
             why = "time limit reached" if ctx.out_of_time() else f"stage 1 solver failed ({out1.status if out1 else 'not run'})"
             return None, None, "failed", why, None
-        quick = cfg.stage2_between[: cfg.quick_stage2_rounds]
-        best, best_report, reason = self._stage2_rounds(ctx, first.traj.resampled(cfg.stage2_nodes), quick)
+        best, best_report, reason = self._stage2_rounds(ctx, first.traj.resampled(cfg.stage2_nodes), cfg.stage2_between)
         if best_report is not None and best_report.ok:
             return best, first.traj, "success", "validated", best_report
         # Otherwise the thorough path: a stage 1 that still cuts an obstacle between its points is
-        # solved again from the initial guess with MAKKT points between its nodes too; stage 2
-        # starts again from it with every refinement round. A stage 1 that was already free
-        # between its points only gets the remaining refinement rounds.
+        # solved again from the initial guess with MAKKT points between its nodes too, and stage 2
+        # starts again from it.
         stage1 = first.traj
         if first.collides and not ctx.out_of_time():
             stage1 = self._stage1_thorough(ctx, guess, first)
             best, best_report, reason = self._stage2_rounds(
                 ctx, stage1.resampled(cfg.stage2_nodes), cfg.stage2_between, "stage2-thorough", widen=True)
-        elif len(cfg.stage2_between) > len(quick) and not ctx.out_of_time():
-            seed = best if best is not None and cfg.refine_from_last else stage1.resampled(cfg.stage2_nodes)
-            last = (best, best_report) if best is not None else None
-            best, best_report, reason = self._stage2_rounds(
-                ctx, seed, cfg.stage2_between[len(quick):], first_round=len(quick), last=last, widen=True)
         if best_report is not None and best_report.ok:
             return best, stage1, "success", "validated", best_report
         if ctx.fallback is not None:
@@ -329,24 +319,20 @@ class BompPlanner:
         return best, stage1, "failed", reason, best_report
 
     def _stage2_rounds(
-        self, ctx: _Context, seed: Trajectory, rounds: tuple[int, ...], name: str = "stage2", first_round: int = 0,
-        last: tuple[Trajectory, ValidationReport] | None = None, widen: bool = False,
+        self, ctx: _Context, seed: Trajectory, rounds: tuple[int, ...], name: str = "stage2", widen: bool = False
     ) -> tuple[Trajectory | None, ValidationReport | None, str]:
-        """Stage 2 with mesh refinement: where validation finds contact, solve again with denser
-        constraint points there (`local_refinement`). last: a result of earlier rounds to refine
-        from; without it the first round has rounds[0] points in every interval. widen: when
-        contact is too widespread for local refinement, refine in every interval instead of
-        giving up (or, after a failed first solve, trying the next round). Refinement stops once a
-        round's solve fails or its t_f exceeds its seed's by
-        more than half (a result pushed off its seed's path, which denser points only make
-        costlier: a detour, or a lost solve).
-        Returns the last trajectory, its report and the reason of a failure."""
-        best, best_report = last if last is not None else (None, None)
+        """Stage 2 with mesh refinement: the first round has rounds[0] points in every node
+        interval; where validation then finds contact, the next rounds add denser points there
+        (`local_refinement`). widen: when contact is too widespread for that, refine in every
+        interval instead of giving up (and after a failed first solve, try the next round).
+        Refinement stops once a round's solve fails or its t_f exceeds its seed's by more than half
+        (a result pushed off its seed's path, which denser points only make costlier: a detour, or
+        a lost solve). Returns the last trajectory, its report and the reason of a failure."""
+        best: Trajectory | None = None
+        best_report: ValidationReport | None = None
         reason = "stage 2 not run"
-        if not rounds:
-            return best, best_report, reason
         between, levels = None, {}  # levels: node interval → points inside it
-        for attempt, density in enumerate(rounds, start=first_round):
+        for attempt, density in enumerate(rounds):
             if ctx.out_of_time():
                 return best, best_report, "time limit reached"
             layout = self._round_layout(best, best_report, levels, density, attempt, between, widen)

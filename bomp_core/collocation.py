@@ -10,6 +10,8 @@ Time maps to τ by t = t_f (τ + 1) / 2, so d/dt = (2 / t_f) d/dτ and ∫ dt = 
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from numpy.polynomial import legendre as npleg
 
@@ -17,6 +19,12 @@ FloatArray = np.ndarray
 
 
 def lgl_nodes(n: int) -> FloatArray:
+    """LGL nodes on [−1, 1], ascending (see `_lgl_nodes`)."""
+    return np.array(_lgl_nodes(n))
+
+
+@lru_cache(maxsize=None)
+def _lgl_nodes(n: int) -> tuple[float, ...]:
     """LGL nodes on [−1, 1], ascending: {−1, roots of P'_{n−1}, +1}.
 
     The interior roots come from numpy's Legendre-series root finder and are polished by two
@@ -31,7 +39,7 @@ def lgl_nodes(n: int) -> FloatArray:
     interior = np.sort(np.real(npleg.legroots(dp))) if n > 2 else np.empty(0)
     for _ in range(2):
         interior = interior - npleg.legval(interior, dp) / npleg.legval(interior, ddp)
-    return np.concatenate(([-1.0], interior, [1.0]))
+    return tuple(np.concatenate(([-1.0], interior, [1.0])))
 
 
 def lgl_weights(tau: FloatArray) -> FloatArray:
@@ -97,3 +105,38 @@ def tau_to_time(tau: FloatArray, t_final: float) -> FloatArray:
 def time_to_tau(t: FloatArray, t_final: float) -> FloatArray:
     """τ = 2 t / t_f − 1."""
     return 2.0 * np.asarray(t) / t_final - 1.0
+
+
+def lgr_nodes(n: int) -> FloatArray:
+    """LGR nodes on [−1, 1), ascending (see `_lgr_nodes`)."""
+    return np.array(_lgr_nodes(n))
+
+
+@lru_cache(maxsize=None)
+def _lgr_nodes(n: int) -> tuple[float, ...]:
+    """Legendre–Gauss–Radau nodes on [−1, 1), ascending: −1 and the n − 1 roots of
+    (P_{n−1} + P_n)(τ) / (1 + τ). The segments of an hp mesh collocate at these (GPOPS-II); the
+    right end +1 is a support point of the state polynomial but not a collocation point."""
+    if n < 1:
+        raise ValueError(f"LGR needs at least 1 node, got {n}")
+    coeffs = np.zeros(n + 1)
+    coeffs[n - 1] = coeffs[n] = 1.0  # P_{n-1} + P_n
+    roots = np.sort(np.real(npleg.legroots(coeffs)))
+    roots[0] = -1.0
+    d = npleg.legder(coeffs)
+    for _ in range(2):  # Newton polish of the interior roots
+        roots[1:] = roots[1:] - npleg.legval(roots[1:], coeffs) / npleg.legval(roots[1:], d)
+    return tuple(roots)
+
+
+def lgr_weights(tau: FloatArray) -> FloatArray:
+    """LGR quadrature weights: w_0 = 2 / n², w_i = (1 − τ_i) / (n² P_{n−1}(τ_i)²).
+
+    Σ w_k f(τ_k) = ∫_{−1}^{1} f dτ exactly for polynomials f of degree ≤ 2n − 2.
+    """
+    n = len(tau)
+    coeffs = np.zeros(n)
+    coeffs[-1] = 1.0  # P_{n-1}
+    w = (1.0 - tau) / (n**2 * npleg.legval(tau, coeffs) ** 2)
+    w[0] = 2.0 / n**2
+    return w

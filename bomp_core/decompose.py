@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
-from bomp_core.geometry import PolygonError, convex_polygon, is_convex_ccw, signed_area, simple_polygon
+from bomp_core.geometry import PolygonError, convex_polygon, is_convex_ccw, local_frame, signed_area, simple_polygon
 
 
 def decompose(points_or_polygon, what: str = "polygon", tol: float = 1e-9) -> list[np.ndarray]:
@@ -105,12 +105,17 @@ def obstacle_pieces(points, what: str = "obstacle") -> list[np.ndarray]:
     """
     arr = np.asarray(points, dtype=float) if not isinstance(points, shapely.Polygon) else None
     if arr is not None and arr.ndim == 2 and len(arr) >= 3 and np.all(np.isfinite(arr)):
-        ring = shapely.Polygon(arr)
-        if not ring.is_valid:
-            hull = shapely.MultiPoint(arr).convex_hull
-            on_hull = isinstance(hull, shapely.Polygon) and all(
-                hull.exterior.distance(shapely.Point(p)) < 1e-9 for p in arr
-            )
-            if on_hull:
-                return [convex_polygon(arr, what)]
+        arr, origin = local_frame(arr)  # judged relative to itself (see local_frame)
+        return [p + origin for p in _pieces_local(arr, what)]
     return decompose(points, what)
+
+
+def _pieces_local(arr: np.ndarray, what: str) -> list[np.ndarray]:
+    if not shapely.Polygon(arr).is_valid:
+        hull = shapely.MultiPoint(arr).convex_hull
+        on_hull = isinstance(hull, shapely.Polygon) and all(
+            hull.exterior.distance(shapely.Point(p)) < 1e-9 for p in arr
+        )
+        if on_hull:
+            return [convex_polygon(arr, what)]
+    return decompose(arr, what)

@@ -52,9 +52,21 @@ def is_convex_ccw(points: FloatArray, tol: float = 1e-12) -> bool:
     return bool(np.all(cross >= -tol))
 
 
+def local_frame(points: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(points − o, o) with o the first point: every area, convexity and overlap test runs on
+    coordinates relative to the polygon itself, so a scene 5e9 m from the origin is judged as
+    the same scene at the origin (in world coordinates an area would lose all its digits)."""
+    origin = np.array(points[0], dtype=float)
+    return points - origin, origin
+
+
 def simple_polygon(points: Sequence[Sequence[float]] | FloatArray, what: str = "polygon") -> FloatArray:
     """Validate a simple polygon and return it counter-clockwise without repeated vertices."""
-    arr = dedupe(as_points(points, what))
+    arr, origin = local_frame(as_points(points, what))
+    return _simple_local(dedupe(arr), what) + origin
+
+
+def _simple_local(arr: FloatArray, what: str) -> FloatArray:
     if len(arr) < 3:
         raise PolygonError(f"{what}: needs at least 3 distinct vertices, got {len(arr)}")
     poly = shapely.Polygon(arr)
@@ -71,7 +83,11 @@ def convex_polygon(points: Sequence[Sequence[float]] | FloatArray, what: str = "
     Any order is accepted (the scenario format promises it), so the hull is taken first; a
     simple polygon whose hull differs from it is not convex and is rejected.
     """
-    arr = dedupe(as_points(points, what))
+    arr, origin = local_frame(as_points(points, what))
+    return _convex_local(dedupe(arr), what) + origin
+
+
+def _convex_local(arr: FloatArray, what: str) -> FloatArray:
     if len(arr) < 3:
         raise PolygonError(f"{what}: needs at least 3 distinct vertices, got {len(arr)}")
     hull = shapely.MultiPoint(arr).convex_hull

@@ -17,12 +17,18 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from bomp_core.collocation import interpolation_matrix
+from bomp_core.mesh import Mesh
 from bomp_core.nlp import BuiltNlp, NlpBuilder, NlpCall, NlpOutcome
 from bomp_core.problem import PlanningProblem
 from bomp_core.trajectory import Trajectory
-from bomp_core.transcription import OcpSymbols, Pseudospectral
+from bomp_core.transcription import OcpSymbols, Pseudospectral, set_mesh
 from bomp_core.vehicles import VehicleModel
+
+
+# The NLP aims for this fraction of the goal tolerances: a time-optimal solution ends on the
+# boundary of its terminal set, and the executed motion may end a few millimetres from the
+# collocated one (validation checks the executed end pose against the full tolerances).
+TERMINAL_FRACTION = 0.9
 
 
 @dataclass(frozen=True)
@@ -32,10 +38,11 @@ class OcpDraft:
     syms: OcpSymbols
 
 
-def declare_ocp(vehicle: VehicleModel, n_nodes: int) -> OcpDraft:
-    """Variables, dynamics and the terminal set; collision constraints are added by the caller."""
+def declare_ocp(vehicle: VehicleModel, mesh: Mesh) -> OcpDraft:
+    """Variables, dynamics and the terminal set on a mesh of mesh.structure; collision
+    constraints are added by the caller."""
     b = NlpBuilder()
-    ps = Pseudospectral(n_nodes)
+    ps = Pseudospectral(mesh)
     syms = ps.declare(b, vehicle)
     if vehicle.kind == "unicycle":
         _declare_wheel_limits(b, ps, syms, vehicle)
@@ -49,7 +56,7 @@ def declare_ocp(vehicle: VehicleModel, n_nodes: int) -> OcpDraft:
 def _declare_wheel_limits(b: NlpBuilder, ps: Pseudospectral, syms: OcpSymbols, vehicle: VehicleModel) -> None:
     """Rim speeds w = v ± ω L/2 of both wheels within ±r ω_w,max, and their change between nodes
     within r α_w,max Δt. Controls are linear between nodes, so node values bound them everywhere;
-    Δt = (t_f / 2) Δτ makes the acceleration rows linear in (U, t_f) too."""
+    Δt = t_f Δs (Δs affine in the mesh widths) makes the acceleration rows bilinear in (U, t_f)."""
     v, w = syms.controls[0, :], syms.controls[1, :]
     half = 0.5 * vehicle.wheel_separation_m
     rims = ca.vertcat(v + half * w, v - half * w)
@@ -57,10 +64,10 @@ def _declare_wheel_limits(b: NlpBuilder, ps: Pseudospectral, syms: OcpSymbols, v
         b.con("wheel_speeds", rims)
     if math.isfinite(vehicle.wheel_accel_max_radps2):
         step = rims[:, 1:] - rims[:, :-1]
-        allowance = vehicle.wheel_radius_m * vehicle.wheel_accel_max_radps2 * 0.5 * syms.t_final
-        dtau = ca.DM(np.diff(ps.tau)).T
-        b.con("wheel_accel_up", step - allowance * ca.repmat(dtau, 2, 1))
-        b.con("wheel_accel_down", step + allowance * ca.repmat(dtau, 2, 1))
+        allowance = vehicle.wheel_radius_m * vehicle.wheel_accel_max_radps2 * syms.t_final
+        ds = ps.node_spacing(syms)
+        b.con("wheel_accel_up", step - allowance * ca.repmat(ds, 2, 1))
+        b.con("wheel_accel_down", step + allowance * ca.repmat(ds, 2, 1))
 
 
 def finish_ocp(
@@ -76,15 +83,16 @@ def finish_ocp(
     lo_x, hi_x = vehicle.state_bounds()
     bounded = [i for i in range(len(lo_x)) if np.isfinite(lo_x[i]) or np.isfinite(hi_x[i])]
     if bounded and len(dense):
-        mat = ca.DM(interpolation_matrix(ps.tau, dense).T)
+        mat = ca.sparsify(ca.DM(ps.free_weights(dense)))
         draft.builder.con("between_state_bounds", ca.mtimes(syms.states[bounded, :], mat))
     return draft.builder.build(ps.objective(syms, beta), solver, options if solver == "ipopt" else {})
 
 
 def set_ocp_bounds(
-    call: NlpCall, problem: PlanningProblem, t_final_bounds_s: tuple[float, float], final_heading_rad: float | None = None
+    call: NlpCall, problem: PlanningProblem, mesh: Mesh, t_final_bounds_s: tuple[float, float],
+    final_heading_rad: float | None = None,
 ) -> None:
-    """Bounds, start, terminal set and obstacle parameters of one solve.
+    """Mesh, bounds, start, terminal set and obstacle parameters of one solve.
 
     The terminal heading constraint 1 − cos(θ_f − θ_goal) ≤ 1 − cos(tol) is met on every branch
     θ_goal + 2πk, so a solve can end a whole turn away from its seed (a local optimum with an
@@ -92,6 +100,7 @@ def set_ocp_bounds(
     kept within π of the goal heading nearest to it."""
     vehicle = problem.vehicle
     nlp = call.nlp
+    set_mesh(call, mesh)
     n = nlp.var_blocks["X"].cols
     lo_x, hi_x = vehicle.state_bounds()
     lo_u, hi_u = vehicle.control_bounds()
@@ -118,10 +127,12 @@ def set_ocp_bounds(
         call.set_con_bounds("wheel_accel_up", -np.inf, 0.0)
         call.set_con_bounds("wheel_accel_down", 0.0, np.inf)
     call.set_con_bounds("dynamics", 0.0, 0.0)
+    if "control_hold" in nlp.con_blocks:
+        call.set_con_bounds("control_hold", 0.0, 0.0)
     goal = problem.goal
     call.set_par("goal", goal.pose.as_array()[:, None])
-    call.set_con_bounds("goal_position", -np.inf, goal.position_tolerance_m**2)
-    call.set_con_bounds("goal_heading", -np.inf, 1.0 - math.cos(goal.heading_tolerance_rad))
+    call.set_con_bounds("goal_position", -np.inf, (TERMINAL_FRACTION * goal.position_tolerance_m) ** 2)
+    call.set_con_bounds("goal_heading", -np.inf, 1.0 - math.cos(TERMINAL_FRACTION * goal.heading_tolerance_rad))
     for j, obs in enumerate(problem.obstacles):
         if f"obs{j}" in nlp.par_blocks:
             call.set_par(f"obs{j}", obs)
@@ -146,7 +157,7 @@ def seed_ocp(call: NlpCall, seed: Trajectory, taus: np.ndarray | None = None) ->
     call.set_x0("U", seed.controls)
     call.set_x0("tf", seed.t_final_s)
     if "Z" in call.nlp.var_blocks and taus is not None:
-        inner = Pseudospectral(seed.n_nodes).inner_taus(taus)
+        inner = Pseudospectral(seed.mesh).inner_taus(taus)
         states, _ = seed.at(0.5 * seed.t_final_s * (inner + 1.0))
         call.set_x0("Z", states)
 
@@ -154,14 +165,14 @@ def seed_ocp(call: NlpCall, seed: Trajectory, taus: np.ndarray | None = None) ->
 def place_free_points(call: NlpCall, seed: Trajectory, free_taus: np.ndarray) -> None:
     """Put the NLP's free constraint points (`Pseudospectral.states_at_free`) at free_taus and
     seed their states from seed."""
-    call.set_par("free_w", Pseudospectral(seed.n_nodes).free_weights(free_taus))
+    call.set_par("free_w", Pseudospectral(seed.mesh).free_weights(free_taus))
     states, _ = seed.at(0.5 * seed.t_final_s * (np.asarray(free_taus) + 1.0))
     call.set_x0("ZF", states)
 
 
-def trajectory_of(vehicle: VehicleModel, out: NlpOutcome) -> Trajectory:
+def trajectory_of(vehicle: VehicleModel, out: NlpOutcome, mesh: Mesh) -> Trajectory:
     return Trajectory(
-        vehicle.state_names, vehicle.control_names, out.value("X"), out.value("U"), float(out.value("tf")[0, 0])
+        vehicle.state_names, vehicle.control_names, out.value("X"), out.value("U"), float(out.value("tf")[0, 0]), mesh
     )
 
 

@@ -1,15 +1,18 @@
-"""The two-stage BOMP algorithm (Algorithm 1) with validation between nodes.
+"""The two-stage BOMP algorithm (Algorithm 1), with every result validated as it is driven.
 
 Stage 1 solves the ε-MAKKT problem (eq. 20) on `stage1_nodes` LGL nodes for a decreasing ε
 sequence until the trajectory is collision-free at its nodes (the paper's rule); each node
-carries only the obstacles near the guess around it (fixed-structure slots). Stage 2
-interpolates it to `stage2_nodes` nodes, picks the active constraints (exact MJ ≤ J_a) at the
-nodes and at points between them, and solves the APMJ problem (eq. 22) on their active points.
-The result is validated densely; where it still touches an obstacle, stage 2 is solved again
-with denser constraint points in the node intervals that touch (`local_refinement`;
-`stage2_between`, one entry per round). If that quick path does not validate, stage 1 is
-solved again from the initial guess with constraint points between its nodes, and stage 2
-starts again from it. Only a validated trajectory is reported as a success.
+carries only the obstacles near the guess around it (fixed-structure slots). Stage 2 puts it on
+its mesh (hp Radau segments with a break at every gear change, or the paper's 30 LGL nodes),
+picks the active constraints (exact MJ ≤ J_a) at the nodes and at points between them, and
+solves the APMJ problem (eq. 22) on their active points. The commands of the result are
+integrated (`bomp_core.rollout`) and that motion is validated. Where it strays from the
+collocated one, the mesh is refined by the segment errors (`bomp_core.refinement`); where it
+touches an obstacle, stage 2 is solved again with denser constraint points in the node
+intervals that touch (`local_refinement`; `stage2_between`, one entry per round). If that quick
+path does not validate, stage 1 is solved again from the initial guess with constraint points
+between its nodes, and stage 2 starts again from it. Only a validated motion is reported as a
+success.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
+from enum import Enum
 from typing import Any
 
 import casadi as ca
@@ -24,18 +28,30 @@ import numpy as np
 import shapely
 
 from bomp_core.collision import ActiveConstraint, Apmj, MakktJ2, SlotLayout
-from bomp_core.collocation import lgl_nodes, lgl_weights
+from bomp_core.mesh import Mesh, Scheme
+from bomp_core.refinement import (
+    MeshErrors, gear_changes, grown, initial_mesh, method_order, redistributed, segment_errors, structure_size,
+)
+from bomp_core.rollout import Motion, motion_of
 from bomp_core.geometry import footprints_at, polygon_array, wrap_angle
 from bomp_core.j2 import mj_eval, mj_kkt_point, to_vehicle_frame
 from bomp_core.nlp import BuiltNlp, NlpCall, NlpOutcome
 from bomp_core.ocp import declare_ocp, finish_ocp, place_free_points, seed_ocp, set_ocp_bounds, trajectory_of
-from bomp_core.problem import PlanningProblem
+from bomp_core.problem import PlanningProblem, endpoint_collision
 from bomp_core.trajectory import Trajectory
 from bomp_core.transcription import Pseudospectral
 from bomp_core.search import SearchConfig, goal_unreachable
-from bomp_core.validation import ValidationReport, validate
+from bomp_core.validation import ValidationReport, swept_contacts, validate
 from bomp_core.warmstart import search_guess
 from bomp_core.vehicles import footprint_array, footprint_center, footprint_radius
+
+GUESS_SEGMENTS = 64
+
+
+class MeshChoice(str, Enum):
+    HP = "hp"
+    PAPER = "paper"
+
 
 DEFAULT_IPOPT: tuple[tuple[str, Any], ...] = (
     ("ipopt.print_level", 0),
@@ -52,7 +68,20 @@ DEFAULT_IPOPT: tuple[tuple[str, Any], ...] = (
 @dataclass(frozen=True)
 class PlannerConfig:
     stage1_nodes: int = 15
-    stage2_nodes: int = 30
+    # Stage 2's transcription: HP, Radau segments with the controls linear across each (what a
+    # robot executes), sized to t_f and refined by the integration error (bomp_core.refinement);
+    # PAPER, one LGL segment of `paper_nodes` nodes, for the reproduction of the paper's table.
+    mesh: MeshChoice = MeshChoice.HP
+    paper_nodes: int = 30
+    hp_nodes_per_segment: int = 4  # support points: 3 Radau points and the segment's end
+    hp_segment_s: float = 0.5  # the longest segment the first mesh aims for
+    hp_sizes: tuple[int, ...] = (12, 20, 32, 48)  # segment counts (one built NLP each)
+    # When the executed motion strays more than integration_tolerance_m from the collocated one,
+    # the mesh is refined (up to mesh_rounds times) where the segment error e_k exceeds
+    # segment_tolerance_m (bomp_core.refinement).
+    integration_tolerance_m: float = 0.01
+    segment_tolerance_m: float = 0.0025
+    mesh_rounds: int = 2
     epsilons: tuple[float, ...] = (0.1, 0.01, 0.001)
     active_threshold: float = 0.3  # J_a of Algorithm 1, step 9
     stage1_between: int = 0  # extra MAKKT constraint points inside each stage-1 node interval
@@ -69,11 +98,9 @@ class PlannerConfig:
     refine_pool: int = 48
     global_between_max: int = 7
     stage2_slots: int = 2  # APMJ constraints per point (the nearest obstacles)
-    refine_from_last: bool = True  # refinement rounds start from the last stage-2 result
     # A caller's initial guess (e.g. the rest of the plan being driven, when replanning) goes
     # straight to stage 2; stage 1 runs only if that does not validate.
     direct_stage2: bool = True
-    stage2_aux_states: bool = True
     bound_between: int = 4  # points per node interval where state bounds are imposed too
     end_ramp: float = 0.15  # fraction of t_f over which the margin may ramp up near tight ends
     # Obstacles farther than this many footprint radii from the guessed path stay out of the NLP
@@ -133,12 +160,13 @@ class PlanResult:
     status: str  # "success", "partial" (validated, not the final stage) or "failed"
     reason: str
     problem: PlanningProblem
-    trajectory: Trajectory | None = None
+    trajectory: Motion | None = None  # what is executed: the integration of its commands, validated
     stage1: Trajectory | None = None
     stages: tuple[StageStats, ...] = ()
     total_s: float = 0.0
     validation: ValidationReport | None = None
-    unvalidated: Trajectory | None = None  # the best failed candidate, for diagnosis only
+    unvalidated: Motion | None = None  # the best failed candidate, for diagnosis only
+    collocated: Trajectory | None = None  # the collocation solution whose commands `trajectory` executes
 
     @property
     def ok(self) -> bool:
@@ -155,29 +183,33 @@ class PlanResult:
         return objective_value(self.trajectory, 0.5) * 2.0 if self.trajectory else math.nan
 
 
-def objective_value(traj: Trajectory, beta: float) -> float:
-    w = lgl_weights(traj.tau)
-    integral = 0.5 * traj.t_final_s * float(np.dot(w, traj.controls[0] ** 2))
-    return beta * traj.t_final_s + (1.0 - beta) * integral
+def objective_value(motion: Motion, beta: float) -> float:
+    """β t_f + (1 − β) ∫ v² dt of the executed motion."""
+    return beta * motion.t_final_s + (1.0 - beta) * motion.integral_v2()
 
 
 @dataclass(frozen=True)
-class EndpointCollision:
-    end: str  # "start" or "goal"
-    obstacle: int  # index into problem.obstacles
+class _Candidate:
+    """A collocated solution, the motion its commands produce and that motion's validation."""
 
-    def __str__(self) -> str:
-        return f"{self.end} footprint overlaps obstacle {self.obstacle}"
+    traj: Trajectory
+    motion: Motion
+    report: ValidationReport
+
+    @property
+    def ok(self) -> bool:
+        return self.report.ok
+
+    def translated(self, dx: float, dy: float) -> _Candidate:
+        return _Candidate(self.traj.translated(dx, dy), self.motion.translated(dx, dy), self.report)
 
 
-def endpoint_collision(problem: PlanningProblem) -> EndpointCollision | None:
-    """Which end (start or goal) footprint overlaps which obstacle, or None when both are free."""
-    for label, pose in (("start", problem.start.pose), ("goal", problem.goal.pose)):
-        foot = shapely.Polygon(problem.footprint_at(pose))
-        for j, obs in enumerate(problem.obstacles):
-            if foot.intersects(shapely.Polygon(obs)):
-                return EndpointCollision(label, j)
-    return None
+@dataclass(frozen=True)
+class _Solved:
+    best: _Candidate | None
+    stage1: Trajectory | None
+    status: str
+    reason: str
 
 
 @dataclass(frozen=True)
@@ -194,7 +226,7 @@ class _Context:
     center_b: np.ndarray
     stages: list[StageStats] = field(default_factory=list)
     deadline_s: float = math.inf  # time.perf_counter() value at which to give up
-    fallback: Trajectory | None = None  # a stage-1 result that passed the full validation
+    fallback: _Candidate | None = None  # a stage-1 result whose motion passed the full validation
 
     def out_of_time(self) -> bool:
         return time.perf_counter() > self.deadline_s
@@ -209,10 +241,12 @@ class BompPlanner:
 
     # ------------------------------------------------------------------ public
     def plan(
-        self, problem: PlanningProblem, initial_guess: Trajectory | None = None, time_limit_s: float | None = None
+        self, problem: PlanningProblem, initial_guess: Trajectory | Motion | None = None,
+        time_limit_s: float | None = None,
     ) -> PlanResult:
         """Plan; status "success" (validated optimum), "partial" (the budget ran out or stage 2
-        failed, and `trajectory` is an earlier result that did validate) or "failed"."""
+        failed, and `trajectory` is an earlier result that did validate) or "failed".
+        initial_guess: e.g. the rest of the plan being driven; it goes straight to stage 2."""
         t0 = time.perf_counter()
         deadline = t0 + time_limit_s if time_limit_s is not None else math.inf
         blocked = endpoint_collision(problem)
@@ -222,29 +256,31 @@ class BompPlanner:
         local = problem.translated(dx, dy)
         stages: list[StageStats] = []
         if initial_guess is not None:
-            guess = _anchored(initial_guess.translated(dx, dy), local)
+            guess = initial_guess.translated(dx, dy)
         else:
             guess = self._default_guess(local, stages, deadline)
         if guess is None:
             reason = "infeasible: goal unreachable (no passage even for the footprint's inscribed disc)"
             return PlanResult("failed", reason, problem, stages=tuple(stages), total_s=time.perf_counter() - t0)
         direct = initial_guess is not None and self.config.direct_stage2
-        outcome = self._solve_relevant(local, guess, stages, deadline, direct)
-        local_traj, local_stage1, status, reason, report = outcome
+        solved = self._solve_relevant(local, guess, stages, deadline, direct)
         # Validation is translation-invariant, so the local-frame report stands for the caller's frame.
-        traj = local_traj.translated(-dx, -dy) if local_traj is not None else None
-        stage1 = local_stage1.translated(-dx, -dy) if local_stage1 is not None else None
-        if status in ("success", "partial") and (report is None or not report.ok):
+        best = solved.best.translated(-dx, -dy) if solved.best is not None else None
+        stage1 = solved.stage1.translated(-dx, -dy) if solved.stage1 is not None else None
+        status, reason = solved.status, solved.reason
+        if status in ("success", "partial") and (best is None or not best.ok):
             status, reason = "failed", "validation failed"
         validated = status in ("success", "partial")
         return PlanResult(
-            status, reason, problem, traj if validated else None, stage1,
-            tuple(stages), time.perf_counter() - t0, report, unvalidated=None if validated else traj,
+            status, reason, problem, best.motion if validated else None, stage1, tuple(stages),
+            time.perf_counter() - t0, best.report if best else None,
+            unvalidated=best.motion if best and not validated else None, collocated=best.traj if best else None,
         )
 
     def _solve_relevant(
-        self, local: PlanningProblem, guess: Trajectory, stages: list[StageStats], deadline_s: float, direct: bool
-    ):
+        self, local: PlanningProblem, guess: Trajectory | Motion, stages: list[StageStats], deadline_s: float,
+        direct: bool,
+    ) -> _Solved:
         """Plan against the obstacles near the guess only (the paper's step-9 idea applied to
         whole obstacles); obstacles the result then touches are added and the plan is repeated."""
         center_b = footprint_center(local.vehicle)
@@ -254,16 +290,17 @@ class BompPlanner:
             order = sorted(included)
             sub = replace(local, obstacles=tuple(local.obstacles[i] for i in order))
             ctx = _Context(sub, footprint_c, center_b, stages, deadline_s)
-            traj, stage1, status, reason, report = self._solve(ctx, guess, direct)
-            if traj is None or ctx.out_of_time():
-                return traj, stage1, status, reason, report
-            if order == list(range(len(local.obstacles))):
-                return traj, stage1, status, reason, report  # numbering already the caller's
-            full = validate(local, traj)
+            solved = self._solve(ctx, guess, direct)
+            if solved.best is None or ctx.out_of_time() or order == list(range(len(local.obstacles))):
+                return solved  # numbering already the caller's when every obstacle was included
+            best = solved.best
+            full = validate(local, best.motion, best.traj)
             missing = {c.obstacle for c in full.collisions} - included
             if not missing:
-                reason = reason if full.ok else "validation failed: " + "; ".join(full.reasons)
-                return traj, stage1, status if full.ok else "failed", reason, full
+                checked = _Candidate(best.traj, best.motion, full)
+                if full.ok:
+                    return replace(solved, best=checked)
+                return _Solved(checked, solved.stage1, "failed", "validation failed: " + "; ".join(full.reasons))
             included |= missing
 
     def _relevant_obstacles(self, problem: PlanningProblem, guess: Trajectory) -> set[int]:
@@ -278,83 +315,130 @@ class BompPlanner:
         return set(np.flatnonzero(near).tolist())
 
     # ------------------------------------------------------------------ algorithm
-    def _solve(
-        self, ctx: _Context, guess: Trajectory, direct: bool = False
-    ) -> tuple[Trajectory | None, Trajectory | None, str, str, ValidationReport | None]:
-        """(trajectory, stage-1 trajectory, status, reason, validation report), in the local frame.
+    def _solve(self, ctx: _Context, guess: Trajectory | Motion, direct: bool = False) -> _Solved:
+        """The best candidate, the stage-1 trajectory, status and reason, in the local frame.
 
         direct: the guess is itself a good approximate solution (the rest of a validated plan), so
         it takes stage 1's role: APMJ on its active points first, the full algorithm only if that
         does not validate.
         """
         cfg = self.config
+        guess = _anchored(_as_trajectory(guess), ctx.problem)
         if direct and cfg.stage2_between:
-            seed = guess.resampled(cfg.stage2_nodes)
-            traj, report, _ = self._stage2_rounds(ctx, seed, cfg.stage2_between[:1], "stage2-direct")
-            if traj is not None and report.ok:
-                return traj, None, "success", "validated", report
+            best, _ = self._stage2_rounds(ctx, guess.on_mesh(self._stage2_mesh(guess)), cfg.stage2_between[:1],
+                                          "stage2-direct")
+            if best is not None and best.ok:
+                return _Solved(best, None, "success", "validated")
         # Algorithm 1 as the paper states it: stage 1 stops at the first ε whose trajectory is
         # collision-free at its constraint points; stage 2 and its first refinement rounds follow.
         first = self._stage1_pass(ctx, guess, cfg.stage1_between, "stage1", cfg.epsilons)
         if first.traj is None:
             out1 = first.out
             why = "time limit reached" if ctx.out_of_time() else f"stage 1 solver failed ({out1.status if out1 else 'not run'})"
-            return None, None, "failed", why, None
-        best, best_report, reason = self._stage2_rounds(ctx, first.traj.resampled(cfg.stage2_nodes), cfg.stage2_between)
-        if best_report is not None and best_report.ok:
-            return best, first.traj, "success", "validated", best_report
+            return _Solved(None, None, "failed", why)
+        seed = first.traj.on_mesh(self._stage2_mesh(first.traj))
+        best, reason = self._stage2_rounds(ctx, seed, cfg.stage2_between)
+        if best is not None and best.ok:
+            return _Solved(best, first.traj, "success", "validated")
         # Otherwise the thorough path: a stage 1 that still cuts an obstacle between its points is
         # solved again from the initial guess with MAKKT points between its nodes too, and stage 2
         # starts again from it.
         stage1 = first.traj
         if first.collides and not ctx.out_of_time():
             stage1 = self._stage1_thorough(ctx, guess, first)
-            best, best_report, reason = self._stage2_rounds(
-                ctx, stage1.resampled(cfg.stage2_nodes), cfg.stage2_between, "stage2-thorough", widen=True)
-        if best_report is not None and best_report.ok:
-            return best, stage1, "success", "validated", best_report
+            seed = stage1.on_mesh(self._stage2_mesh(stage1))
+            best, reason = self._stage2_rounds(ctx, seed, cfg.stage2_between, "stage2-thorough", widen=True)
+        if best is not None and best.ok:
+            return _Solved(best, stage1, "success", "validated")
         if ctx.fallback is not None:
-            return ctx.fallback, stage1, "partial", f"{reason}; returning the validated stage-1 trajectory", validate(
-                ctx.problem, ctx.fallback)
-        return best, stage1, "failed", reason, best_report
+            return _Solved(ctx.fallback, stage1, "partial", f"{reason}; returning the validated stage-1 trajectory")
+        return _Solved(best, stage1, "failed", reason)
 
     def _stage2_rounds(
         self, ctx: _Context, seed: Trajectory, rounds: tuple[int, ...], name: str = "stage2", widen: bool = False
-    ) -> tuple[Trajectory | None, ValidationReport | None, str]:
-        """Stage 2 with mesh refinement: the first round has rounds[0] points in every node
-        interval; where validation then finds contact, the next rounds add denser points there
-        (`local_refinement`). widen: when contact is too widespread for that, refine in every
-        interval instead of giving up (and after a failed first solve, try the next round).
-        Refinement stops once a round's solve fails or its t_f exceeds its seed's by more than half
-        (a result pushed off its seed's path, which denser points only make costlier: a detour, or
-        a lost solve). Returns the last trajectory, its report and the reason of a failure."""
-        best: Trajectory | None = None
-        best_report: ValidationReport | None = None
+    ) -> tuple[_Candidate | None, str]:
+        """Stage 2 with refinement of the mesh and of the constraint points.
+
+        After every solve the commands are integrated and validated. Where the motion strays
+        from the collocated one (integration error over `integration_tolerance_m`), the mesh is
+        refined by its segment errors (`_refined_mesh`) and the round repeated on it. Where the
+        motion touches an obstacle, the next round adds denser constraint points there
+        (`local_refinement`; the first round has rounds[0] points in every node interval).
+        widen: when contact is too widespread for that, refine in every interval instead of
+        giving up (and after a failed first solve, try the next round). Refinement stops once a
+        round's solve fails or its t_f exceeds its seed's by more than half (a result pushed off
+        its seed's path, which denser points only make costlier: a detour, or a lost solve).
+        Returns the last candidate and the reason of a failure."""
+        best: _Candidate | None = None
+        report: ValidationReport | None = None  # what the next constraint layout answers to
         reason = "stage 2 not run"
         between, levels = None, {}  # levels: node interval → points inside it
-        for attempt, density in enumerate(rounds):
+        attempt, mesh_round, label = 0, 0, name
+        while attempt < len(rounds):
             if ctx.out_of_time():
-                return best, best_report, "time limit reached"
-            layout = self._round_layout(best, best_report, levels, density, attempt, between, widen)
+                return best, "time limit reached"
+            layout = self._round_layout(best.traj if best else None, report, levels, rounds[attempt], attempt, between, widen)
             if layout is None:
-                return best, best_report, reason
+                return best, reason
             between, free = layout
-            traj, out = self._stage2(ctx, seed, between, name if attempt == 0 else f"{name}-refine{attempt}", free)
+            traj, out = self._stage2(ctx, seed, between, label, free)
             if traj is None:
                 reason = "time limit reached" if ctx.out_of_time() else f"stage 2 solver failed ({out.status})"
-                if best_report is None and widen:
+                if best is None and widen:
+                    attempt, label = attempt + 1, f"{name}-refine{attempt + 1}"
                     continue  # the last resort: denser points everywhere may still converge
-                return best, best_report, reason
+                return best, reason
             lost = traj.t_final_s > 1.5 * seed.t_final_s
-            best, best_report = traj, validate(ctx.problem, traj)
-            if best_report.ok:
-                return best, best_report, "validated"
-            reason = "validation failed: " + "; ".join(best_report.reasons)
+            best = self._check(ctx, traj)
+            finer = self._refined_mesh(ctx, best, mesh_round)
+            if finer is not None:  # the same round on a finer mesh, from this solution
+                seed, mesh_round, label = traj.on_mesh(finer), mesh_round + 1, f"{name}-mesh{mesh_round + 1}"
+                report, between, levels = None, None, {}
+                continue
+            if best.ok:
+                return best, "validated"
+            reason = "validation failed: " + "; ".join(best.report.reasons)
             if lost:
-                return best, best_report, reason
-            if self.config.refine_from_last:
-                seed = traj  # nearer the optimum than stage 1, and contact only in places
-        return best, best_report, reason
+                return best, reason
+            seed, report = traj, best.report  # nearer the optimum than stage 1, and contact only in places
+            attempt, label = attempt + 1, f"{name}-refine{attempt + 1}"
+        return best, reason
+
+    def _refined_mesh(self, ctx: _Context, cand: _Candidate, rounds_done: int) -> Mesh | None:
+        """A finer mesh when the candidate's motion strays from its collocation by more than
+        `integration_tolerance_m`: the breaks redistributed by the segment errors, or the next
+        structure size (`bomp_core.refinement`); None when the mesh is fine, or may not change."""
+        cfg = self.config
+        mesh = cand.traj.mesh
+        if mesh.scheme is not Scheme.LGR or rounds_done >= cfg.mesh_rounds:
+            return None
+        if not cand.report.integration_error_m > cfg.integration_tolerance_m:
+            return None
+        errors = segment_errors(cand.traj, ctx.problem.vehicle, footprint_radius(ctx.problem.vehicle),
+                                cfg.segment_tolerance_m)
+        if errors.ok:
+            errors = MeshErrors(errors.per_segment_m, 0.5 * errors.max_m)  # the sum is what strays
+        order = method_order(mesh)
+        cusps = gear_changes(cand.traj)
+        finer = redistributed(mesh, errors, cusps, order)
+        if finer is None:
+            bigger = grown(mesh, errors, cfg.hp_sizes, order)
+            finer = initial_mesh(bigger, cand.traj) if bigger is not None else None
+        return finer
+
+    def _check(self, ctx: _Context, traj: Trajectory, clearance: bool = True) -> _Candidate:
+        """The motion traj commands, validated."""
+        motion = motion_of(traj, ctx.problem.vehicle)
+        return _Candidate(traj, motion, validate(ctx.problem, motion, traj, clearance=clearance))
+
+    def _stage2_mesh(self, seed: Trajectory) -> Mesh:
+        """Stage 2's first mesh: the paper's single segment, or hp segments of at most
+        `hp_segment_s` (as far as the sizes reach) with a break at every gear change of the seed."""
+        cfg = self.config
+        if cfg.mesh is MeshChoice.PAPER:
+            return Mesh.single(cfg.paper_nodes)
+        size = structure_size(seed.t_final_s, cfg.hp_segment_s, cfg.hp_sizes)
+        return initial_mesh(Mesh.uniform(size, cfg.hp_nodes_per_segment), seed)
 
     def _round_layout(
         self, last: Trajectory | None, report: ValidationReport | None, levels: dict[int, int], density: int,
@@ -373,9 +457,8 @@ class BompPlanner:
             return None  # denser points cannot fix the goal or a node
         if between in (None, base):  # no round in every interval denser than the first yet
             previous = cfg.stage2_between[attempt - 1] if attempt > 0 else base
-            tau = Pseudospectral(cfg.stage2_nodes).tau
             hits = 2.0 * np.array(times) / last.t_final_s - 1.0
-            free = local_refinement(tau, hits, levels, density, previous, base, cfg.refine_pool)
+            free = local_refinement(last.tau, hits, levels, density, previous, base, cfg.refine_pool)
             if free is not None:
                 return base, free
         if not widen or density > cfg.global_between_max:
@@ -405,8 +488,9 @@ class BompPlanner:
         that result and the same ε is solved again."""
         cfg = self.config
         problem = ctx.problem
-        taus = Pseudospectral(cfg.stage1_nodes).constraint_taus(between)
-        seed = guess.resampled(cfg.stage1_nodes) if guess.n_nodes != cfg.stage1_nodes else guess
+        mesh = Mesh.single(cfg.stage1_nodes)
+        taus = Pseudospectral(mesh).constraint_taus(between)
+        seed = guess.on_mesh(mesh)
         layout = self._slot_layout(ctx, seed, taus)
         prev = None
         result = _Stage1Pass(None, None, True)
@@ -415,7 +499,7 @@ class BompPlanner:
             eps = epsilons[i]
             nlp, build_s = self._stage1_nlp(ctx, between, layout)
             call = nlp.new_call()
-            set_ocp_bounds(call, ctx.problem, self.config.t_final_bounds_s)
+            set_ocp_bounds(call, ctx.problem, mesh, self.config.t_final_bounds_s)
             formulation = MakktJ2(layout.slots, _max_vertices(problem))
             formulation.fill(call, layout, len(ctx.footprint_c), problem.obstacles)
             formulation.set_bounds(call, layout, eps, self._margins(ctx, taus, eps))
@@ -429,16 +513,16 @@ class BompPlanner:
             if not out.success and out.status not in ("Solved_To_Acceptable_Level",):
                 # keep the previous ε's trajectory, if any
                 return result if result.traj is not None else replace(result, out=out)
-            traj = trajectory_of(problem.vehicle, out)
+            traj = trajectory_of(problem.vehicle, out, mesh)
             wider = self._slot_layout(ctx, traj, taus, layout, close_only=True)
             if wider is not None and repairs < cfg.slot_repairs and not ctx.out_of_time():
                 layout, seed, prev, repairs = wider, traj, None, repairs + 1
                 continue  # the same ε again, with the slots this result needs
             prev = out
-            report = validate(problem, traj, clearance=False)
-            if report.ok:
-                ctx.fallback = traj
-            result = _Stage1Pass(traj, out, bool(report.collisions))
+            cand = self._check(ctx, traj, clearance=False)
+            if cand.ok:
+                ctx.fallback = cand
+            result = _Stage1Pass(traj, out, bool(swept_contacts(problem, traj)))
             if not self._collides_at(ctx, traj, taus) or ctx.out_of_time():
                 break
             i, repairs = i + 1, 0
@@ -501,8 +585,8 @@ class BompPlanner:
         formulation = Apmj(cfg.stage2_slots)
         free_taus = np.empty(0) if free_taus is None else free_taus
         pool = cfg.refine_pool if len(free_taus) else 0
-        nlp, build_s = self._stage2_nlp(ctx, between, pool)
-        fixed = Pseudospectral(cfg.stage2_nodes).constraint_taus(between)
+        nlp, build_s = self._stage2_nlp(ctx, seed.mesh, between, pool)
+        fixed = Pseudospectral(seed.mesh).constraint_taus(between)
         unused = np.full(pool - len(free_taus), -1.0)
         taus = np.concatenate([fixed, free_taus, unused])
         active = self._active_constraints(ctx, seed, taus[: len(taus) - len(unused)]) + [[] for _ in unused]
@@ -510,7 +594,7 @@ class BompPlanner:
         call = nlp.new_call()
         # Stage 1 (or the plan being replaced) chose how far to turn; stage 2 refines, so it stays
         # on that terminal-heading branch (no extra turn in place, see set_ocp_bounds).
-        set_ocp_bounds(call, ctx.problem, self.config.t_final_bounds_s, float(seed.states[2, -1]))
+        set_ocp_bounds(call, ctx.problem, seed.mesh, self.config.t_final_bounds_s, float(seed.states[2, -1]))
         formulation.fill(
             call, len(taus), active, ctx.footprint_c, problem.obstacles,
             [[margins[a.obstacle, i] for a in acts] for i, acts in enumerate(active)],
@@ -520,10 +604,10 @@ class BompPlanner:
             place_free_points(call, seed, taus[len(fixed):])
         t = time.perf_counter()
         out = call.run(ctx.deadline_s)
-        ctx.stages.append(self._stats(name, None, cfg.stage2_nodes, out, time.perf_counter() - t, build_s))
+        ctx.stages.append(self._stats(name, None, seed.mesh.n_nodes, out, time.perf_counter() - t, build_s))
         if not out.success and out.status != "Solved_To_Acceptable_Level":
             return None, out
-        return trajectory_of(problem.vehicle, out), out
+        return trajectory_of(problem.vehicle, out, seed.mesh), out
 
     def _margins(self, ctx: _Context, taus: np.ndarray, epsilon: float) -> np.ndarray:
         """Lower bounds on MJ − ε per (obstacle, τ): δ, except near a start or goal pose that
@@ -590,10 +674,10 @@ class BompPlanner:
         key = ("stage1", ctx.problem.vehicle, ctx.problem.beta, cfg.stage1_nodes, between, formulation)
         return self._cached(key, lambda: self._build_stage1(ctx, between, formulation))
 
-    def _stage2_nlp(self, ctx: _Context, between: int, pool: int) -> tuple[BuiltNlp, float]:
+    def _stage2_nlp(self, ctx: _Context, mesh: Mesh, between: int, pool: int) -> tuple[BuiltNlp, float]:
         cfg = self.config
-        key = ("stage2", ctx.problem.vehicle, ctx.problem.beta, cfg.stage2_nodes, between, pool, cfg.stage2_slots)
-        return self._cached(key, lambda: self._build_stage2(ctx, between, pool))
+        key = ("stage2", ctx.problem.vehicle, ctx.problem.beta, mesh.structure, between, pool, cfg.stage2_slots)
+        return self._cached(key, lambda: self._build_stage2(ctx, mesh, between, pool))
 
     def _cached(self, key: tuple, build) -> tuple[BuiltNlp, float]:
         """The NLP for key and the seconds spent building it now (0 when it was cached)."""
@@ -605,7 +689,7 @@ class BompPlanner:
 
     def _build_stage1(self, ctx: _Context, between: int, formulation: MakktJ2) -> BuiltNlp:
         cfg = self.config
-        draft = declare_ocp(ctx.problem.vehicle, cfg.stage1_nodes)
+        draft = declare_ocp(ctx.problem.vehicle, Mesh.single(cfg.stage1_nodes))
         b, ps = draft.builder, draft.transcription
         if formulation.slots:
             poses = ps.states_at(draft.syms, ps.constraint_taus(between), b)[:3, :]
@@ -613,12 +697,12 @@ class BompPlanner:
         options = dict(cfg.solver_options) | dict(cfg.stage1_solver_options)
         return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.bound_between)
 
-    def _build_stage2(self, ctx: _Context, between: int, pool: int) -> BuiltNlp:
+    def _build_stage2(self, ctx: _Context, mesh: Mesh, between: int, pool: int) -> BuiltNlp:
         cfg = self.config
-        draft = declare_ocp(ctx.problem.vehicle, cfg.stage2_nodes)
+        draft = declare_ocp(ctx.problem.vehicle, mesh)
         ps = draft.transcription
         taus = ps.constraint_taus(between)
-        poses = ps.states_at(draft.syms, taus, draft.builder if cfg.stage2_aux_states else None)[:3, :]
+        poses = ps.states_at(draft.syms, taus, draft.builder)[:3, :]
         if pool:
             poses = ca.horzcat(poses, ps.states_at_free(draft.syms, draft.builder, pool)[:3, :])
         Apmj(cfg.stage2_slots).declare(draft.builder, poses, ctx.center_b)
@@ -693,7 +777,7 @@ class BompPlanner:
         if len(x) > 3 and problem.start.steer_rad is not None:
             x[3] = problem.start.steer_rad
         if kind == "line":
-            s = 0.5 * (lgl_nodes(n) + 1.0)
+            s = Mesh.single(n).node_s
             x[:2] = start[:2, None] + s[None, :] * (goal[:2] - start[:2])[:, None]
             x[2] = start[2] + s * float(wrap_angle(goal[2] - start[2]))
             u[0, 1:-1] = dist / tf
@@ -720,13 +804,20 @@ def local_refinement(
         for j, d in ((i - 1, previous), (i + 1, previous), (i, density)):
             if 0 <= j <= last:
                 levels[j] = max(levels.get(j, base), d)
-    have = {round(float(t), 12) for t in Pseudospectral(len(tau)).constraint_taus(base)}
+    have = {round(float(t), 12) for t in _between(tau, base)}
     extra = set()
     for i, d in levels.items():
         frac = np.arange(1, d + 1) / (d + 1)
         extra |= {round(float(t), 12) for t in tau[i] + frac * (tau[i + 1] - tau[i])}
     points = np.array(sorted(extra - have))
     return points if len(points) <= pool else None
+
+
+def _between(tau: np.ndarray, between: int) -> np.ndarray:
+    """The points tau plus `between` equally spaced points inside every interval between them."""
+    frac = np.arange(1, between + 1) / (between + 1)
+    inner = (tau[:-1, None] + frac[None, :] * np.diff(tau)[:, None]).ravel()
+    return np.sort(np.concatenate([tau, inner]))
 
 
 def _refine_times(report: ValidationReport) -> list[float]:
@@ -739,6 +830,16 @@ def _max_vertices(problem: PlanningProblem) -> int:
     """Vertices per stage-1 slot: the largest obstacle's, at least 4 (boxes), so that most scenes
     share a built NLP."""
     return max([4, *(len(o) for o in problem.obstacles)])
+
+
+def _as_trajectory(guess: Trajectory | Motion) -> Trajectory:
+    """A caller's guess as a collocated trajectory: a Motion on linear segments between its
+    samples (at most GUESS_SEGMENTS of them), which keeps its gear changes."""
+    if isinstance(guess, Trajectory):
+        return guess
+    knots = guess.times_s[np.linspace(0, len(guess.times_s) - 1, min(GUESS_SEGMENTS, len(guess.times_s) - 1) + 1).astype(int)]
+    mesh = Mesh(tuple(knots / guess.t_final_s), (2,) * (len(knots) - 1), Scheme.LGR)
+    return guess.on_mesh(mesh)
 
 
 def _anchored(guess: Trajectory, problem: PlanningProblem, fade: float = 0.3) -> Trajectory:

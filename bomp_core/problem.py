@@ -6,6 +6,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
+import shapely
 
 from bomp_core.geometry import convex_polygon, footprints_at
 from bomp_core.vehicles import VehicleModel, footprint_array
@@ -77,3 +78,24 @@ class PlanningProblem:
 
     def footprint_at(self, pose: Pose) -> np.ndarray:
         return footprints_at(footprint_array(self.vehicle), pose.as_array()[None, :])[0]
+
+
+@dataclass(frozen=True)
+class EndpointCollision:
+    end: str  # "start" or "goal"
+    obstacle: int  # index into problem.obstacles
+
+    def __str__(self) -> str:
+        return f"{self.end} footprint overlaps obstacle {self.obstacle}"
+
+
+def endpoint_collision(problem: PlanningProblem) -> EndpointCollision | None:
+    """Which end (start or goal) footprint overlaps which obstacle, or None when both are free;
+    judged in the problem's local frame (start at the origin), exact far from the world origin."""
+    local = problem.translated(-problem.start.pose.x, -problem.start.pose.y)
+    for label, pose in (("start", local.start.pose), ("goal", local.goal.pose)):
+        foot = shapely.Polygon(local.footprint_at(pose))
+        for j, obs in enumerate(local.obstacles):
+            if foot.intersects(shapely.Polygon(obs)):
+                return EndpointCollision(label, j)
+    return None

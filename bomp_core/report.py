@@ -7,11 +7,10 @@ from typing import Any
 from bomp_core.planner import PlanResult
 from bomp_core.segments import trajectory_segments
 
-SAMPLE_DT_S = 0.05
 
-
-def result_to_dict(result: PlanResult, sample_dt_s: float = SAMPLE_DT_S) -> dict[str, Any]:
+def result_to_dict(result: PlanResult) -> dict[str, Any]:
     traj = result.trajectory
+    col = result.collocated
     doc: dict[str, Any] = {
         "status": result.status,
         "reason": result.reason,
@@ -23,8 +22,15 @@ def result_to_dict(result: PlanResult, sample_dt_s: float = SAMPLE_DT_S) -> dict
         "beta": result.problem.beta,
         "t_final_s": traj.t_final_s if traj else None,
         # Only validated trajectories ("success", or "partial": an earlier stage that validated).
-        "samples": traj.as_table(traj.uniform_times(sample_dt_s)) if traj else None,
-        "nodes": traj.nodes_table() if traj else None,
+        # The samples are the motion the commands produce: the controls (and the bicycle's
+        # steer) held linearly between samples, integrated from the start; "nodes" are the
+        # collocation solution those commands came from.
+        "control_hold": traj.hold.value if traj else None,
+        "sample_step_s": traj.sample_step_s if traj else None,
+        "samples": traj.as_table() if traj else None,
+        "nodes": col.nodes_table() if traj and col else None,
+        "mesh": {"scheme": col.mesh.scheme.value, "breaks": list(col.mesh.breaks),
+                 "nodes_per_segment": list(col.mesh.nodes_per_segment)} if traj and col else None,
         # Direction segments (forward / reverse / turn_in_place) tiling [0, t_f]: a controller
         # stops at each boundary.
         "segments": [s.as_dict() for s in trajectory_segments(traj, result.problem.vehicle)] if traj else None,
@@ -44,5 +50,7 @@ def result_to_dict(result: PlanResult, sample_dt_s: float = SAMPLE_DT_S) -> dict
             "max_bound_violation": v.max_bound_violation,
             "final_position_error_m": v.final_position_error_m,
             "final_heading_error_rad": v.final_heading_error_rad,
+            "integration_error_m": v.integration_error_m,
+            "integration_error_rad": v.integration_error_rad,
         }
     return doc

@@ -12,8 +12,7 @@ import yaml
 from bomp_core.decompose import obstacle_pieces
 from bomp_core.geometry import PolygonError, convex_polygon
 from bomp_core.gridmap import GridConversion, grid_to_polygons, load_map_yaml
-from bomp_core.planner import endpoint_collision
-from bomp_core.problem import Goal, PlanningProblem, Pose, Start
+from bomp_core.problem import Goal, PlanningProblem, Pose, Start, endpoint_collision
 from bomp_core.vehicles import BicycleModel, UnicycleModel, VehicleModel, preset
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"

@@ -1,73 +1,83 @@
-"""A collocated trajectory: node values on LGL nodes, free final time, polynomial interpolant."""
+"""A collocated trajectory: node values on a collocation mesh, free final time, piecewise
+polynomial interpolant (`bomp_core.mesh`). This is the solver's view of a plan; what is executed
+is its rollout (`bomp_core.rollout.Motion`)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from functools import cached_property
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from bomp_core.collocation import differentiation_matrix, interpolation_matrix, lgl_nodes, time_to_tau
+from bomp_core.mesh import Mesh
 
 
 @dataclass(frozen=True)
 class Trajectory:
-    """States X (n_states × N) and controls U (n_controls × N) at the LGL nodes of [0, t_final_s]."""
+    """States X (n_states × N) and controls U (n_controls × N) at the nodes of `mesh` on
+    [0, t_final_s]; mesh None stands for one LGL segment of N nodes (the paper's scheme)."""
 
     state_names: tuple[str, ...]
     control_names: tuple[str, ...]
     states: np.ndarray
     controls: np.ndarray
     t_final_s: float
+    mesh: Mesh = field(default=None)  # type: ignore[assignment]
+
+    def __post_init__(self) -> None:
+        if self.mesh is None:
+            object.__setattr__(self, "mesh", Mesh.single(self.states.shape[1]))
+        if self.mesh.n_nodes != self.states.shape[1] or self.controls.shape[1] != self.states.shape[1]:
+            raise ValueError(f"{self.states.shape[1]} node values for a mesh of {self.mesh.n_nodes} nodes")
 
     @property
     def n_nodes(self) -> int:
         return self.states.shape[1]
 
-    @cached_property
+    @property
     def tau(self) -> np.ndarray:
-        return lgl_nodes(self.n_nodes)
+        return self.mesh.tau
 
     @property
     def node_times(self) -> np.ndarray:
-        return 0.5 * self.t_final_s * (self.tau + 1.0)
+        return self.t_final_s * self.mesh.node_s
 
     def at(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(states, controls) at times clipped to [0, t_f]: shapes (n, m) each.
 
-        States follow the collocation polynomial. Controls are interpolated linearly between
-        nodes: collocation defines them only at the nodes, and the degree-(N−1) polynomial through
-        a bang-bang input overshoots its bounds between them, while a convex combination of
-        admissible node values is admissible.
+        States follow the collocation polynomials. Controls are interpolated linearly between
+        nodes: collocation defines them only at the nodes, and a polynomial through a bang-bang
+        input overshoots its bounds between them, while a convex combination of admissible node
+        values is admissible.
         """
         t = np.clip(np.atleast_1d(np.asarray(times, dtype=float)), 0.0, self.t_final_s)
-        mat = interpolation_matrix(self.tau, time_to_tau(t, self.t_final_s))
+        mat = self.mesh.interpolation_matrix(t / self.t_final_s)
         nodes = self.node_times
         controls = np.array([np.interp(t, nodes, row) for row in self.controls]).reshape(len(self.controls), len(t))
         return self.states @ mat.T, controls
 
     def state_rates(self, times: np.ndarray) -> np.ndarray:
         """d/dt of the state interpolant at the given times."""
-        d = differentiation_matrix(self.tau) * (2.0 / self.t_final_s)
-        rates = self.states @ d.T
         t = np.clip(np.atleast_1d(np.asarray(times, dtype=float)), 0.0, self.t_final_s)
-        mat = interpolation_matrix(self.tau, time_to_tau(t, self.t_final_s))
-        return rates @ mat.T
+        return self.states @ self.mesh.derivative_matrix(t / self.t_final_s).T / self.t_final_s
+
+    def on_mesh(self, mesh: Mesh) -> Trajectory:
+        """This trajectory's states and controls sampled at the nodes of another mesh."""
+        states, controls = self.at(self.t_final_s * mesh.node_s)
+        return Trajectory(self.state_names, self.control_names, states, controls, self.t_final_s, mesh)
 
     def resampled(self, n_nodes: int) -> Trajectory:
-        """The same polynomial evaluated on n_nodes LGL nodes (exact when n_nodes ≥ N)."""
-        mat = interpolation_matrix(self.tau, lgl_nodes(n_nodes))
-        return Trajectory(self.state_names, self.control_names, self.states @ mat.T, self.controls @ mat.T, self.t_final_s)
+        """On one LGL segment of n_nodes nodes (exact for a single segment when n_nodes ≥ N)."""
+        return self.on_mesh(Mesh.single(n_nodes))
 
     def remainder(self, t_from_s: float, n_nodes: int | None = None) -> Trajectory:
-        """The part after t_from_s as a trajectory of its own (time restarts at 0), on n_nodes
-        LGL nodes: the warm start for a replan from a point along this plan."""
+        """The part after t_from_s as a trajectory of its own (time restarts at 0), on one LGL
+        segment of n_nodes nodes: the warm start for a replan from a point along this plan."""
         n = n_nodes or self.n_nodes
         t0 = float(np.clip(t_from_s, 0.0, self.t_final_s))
         span = max(self.t_final_s - t0, 1e-3)
-        times = t0 + 0.5 * span * (lgl_nodes(n) + 1.0)
-        states, controls = self.at(times)
-        return Trajectory(self.state_names, self.control_names, states, controls, span)
+        mesh = Mesh.single(n)
+        states, controls = self.at(t0 + span * mesh.node_s)
+        return Trajectory(self.state_names, self.control_names, states, controls, span, mesh)
 
     def uniform_times(self, dt_max_s: float) -> np.ndarray:
         n = max(2, int(np.ceil(self.t_final_s / dt_max_s)) + 1)
@@ -97,4 +107,4 @@ class Trajectory:
         states = self.states.copy()
         states[0] += dx
         states[1] += dy
-        return Trajectory(self.state_names, self.control_names, states, self.controls, self.t_final_s)
+        return replace(self, states=states)

@@ -1,17 +1,20 @@
 """Transcriptions of the optimal control problem into an NLP (the method object of the split
-problem ↔ transcription ↔ solver). One is implemented: global LGL pseudospectral collocation."""
+problem ↔ transcription ↔ solver): LGL pseudospectral collocation on a mesh (`bomp_core.mesh`),
+one segment (the paper's global scheme) or several (hp)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
 
 import casadi as ca
 import numpy as np
 
-from bomp_core.collocation import differentiation_matrix, interpolation_matrix, lgl_nodes, lgl_weights
-from bomp_core.nlp import NlpBuilder
+from bomp_core.mesh import Mesh
+from bomp_core.nlp import NlpBuilder, NlpCall
 from bomp_core.vehicles import VehicleModel
+
+# The parameter holding the segment widths h_k of the mesh of a call.
+MESH_WIDTHS = "mesh_h"
 
 
 @dataclass(frozen=True)
@@ -19,36 +22,62 @@ class OcpSymbols:
     states: ca.SX  # n_states × N
     controls: ca.SX  # n_controls × N
     t_final: ca.SX  # 1 × 1
+    widths: ca.SX  # K × 1, the mesh's segment widths (a parameter)
 
 
 @dataclass(frozen=True)
 class Pseudospectral:
-    """Global LGL collocation on n_nodes nodes: X Dᵀ = (t_f / 2) F at every node (eq. 26a)."""
+    """Collocation on every segment k of the mesh: X_k D_kᵀ = (t_f h_k / 2) F(X_k, U_k) at the
+    segment's collocation points (eq. 26a on each segment; neighbours share their end node).
+    Built for `mesh.structure`; the breaks of a call are the parameter `mesh_h` (`set_mesh`)."""
 
-    n_nodes: int
+    mesh: Mesh
 
-    @cached_property
+    @property
     def tau(self) -> np.ndarray:
-        return lgl_nodes(self.n_nodes)
+        return self.mesh.tau
+
+    @property
+    def n_nodes(self) -> int:
+        return self.mesh.n_nodes
 
     def declare(self, builder: NlpBuilder, vehicle: VehicleModel) -> OcpSymbols:
-        n = self.n_nodes
-        x = builder.var("X", len(vehicle.state_names), n)
-        u = builder.var("U", len(vehicle.control_names), n)
+        mesh = self.mesh
+        x = builder.var("X", len(vehicle.state_names), mesh.n_nodes)
+        u = builder.var("U", len(vehicle.control_names), mesh.n_nodes)
         tf = builder.var("tf", 1)
-        rhs = [ca.vertcat(*vehicle.rhs(ca.vertsplit(x[:, k]), ca.vertsplit(u[:, k]), ca)) for k in range(n)]
-        d = differentiation_matrix(self.tau)
-        builder.con("dynamics", ca.mtimes(x, ca.DM(d.T)) - 0.5 * tf * ca.horzcat(*rhs))
-        return OcpSymbols(x, u, tf)
+        h = builder.par(MESH_WIDTHS, mesh.n_segments)
+        rhs = [ca.vertcat(*vehicle.rhs(ca.vertsplit(x[:, k]), ca.vertsplit(u[:, k]), ca)) for k in range(mesh.n_nodes)]
+        rows = []
+        for k in range(mesh.n_segments):
+            cols = mesh.segment_nodes(k)
+            rows_k = mesh.collocated(k)
+            d = ca.DM(mesh.reference_differentiation(k)[rows_k].T)
+            f = ca.horzcat(*[rhs[cols.start + i] for i in rows_k])
+            rows.append(ca.mtimes(x[:, cols], d) - 0.5 * tf * h[k] * f)
+        builder.con("dynamics", ca.horzcat(*rows))
+        hold = [u[:, i] - ca.mtimes(u[:, [a, b]], ca.DM([1.0 - w, w])) for i, a, b, w in mesh.held_controls()]
+        if hold:
+            builder.con("control_hold", ca.horzcat(*hold))
+        return OcpSymbols(x, u, tf, h)
+
+    def node_spacing(self, syms: OcpSymbols) -> ca.SX:
+        """Δs between consecutive nodes (1 × N − 1), affine in the widths."""
+        parts = [syms.widths[k] * ca.DM(0.5 * np.diff(self.mesh.support(k))).T for k in range(self.mesh.n_segments)]
+        return ca.horzcat(*parts)
 
     def objective(self, syms: OcpSymbols, beta: float) -> ca.SX:
-        """β t_f + (1 − β) (t_f / 2) Σ_k w_k v_k² (eq. 26, the LGL quadrature of ∫ v² dt)."""
-        w = ca.DM(lgl_weights(self.tau))
+        """β t_f + (1 − β) t_f Σ_k (h_k / 2) Σ_j w_j v_kj² (eq. 26, the LGL quadrature of ∫ v² dt)."""
         v = syms.controls[0, :]
-        return beta * syms.t_final + (1.0 - beta) * 0.5 * syms.t_final * ca.mtimes(v**2, w)
+        integral = 0
+        for k in range(self.mesh.n_segments):
+            cols = self.mesh.segment_nodes(k)
+            integral += 0.5 * syms.widths[k] * ca.mtimes(v[cols] ** 2, ca.DM(self.mesh.reference_weights(k)))
+        return beta * syms.t_final + (1.0 - beta) * syms.t_final * integral
 
     def states_at(self, syms: OcpSymbols, tau_eval: np.ndarray, builder: NlpBuilder | None = None) -> ca.SX:
-        """States of the interpolant at tau_eval, affine in the node values: n_states × len(tau_eval).
+        """States of the interpolant at tau_eval (points at fixed fractions of their node
+        intervals, e.g. `constraint_taus`), affine in the node values: n_states × len(tau_eval).
 
         With a builder, points that are not nodes get variables of their own tied to the nodes by
         linear equalities ("interp", bounds 0). Nonlinear constraints on them then touch three
@@ -56,14 +85,13 @@ class Pseudospectral:
         """
         tau_eval = np.asarray(tau_eval, dtype=float)
         if builder is None:
-            return ca.mtimes(syms.states, ca.DM(interpolation_matrix(self.tau, tau_eval).T))
+            return ca.mtimes(syms.states, _sparse(self._interpolation(tau_eval).T))
         node_of = {round(float(t), 12): k for k, t in enumerate(self.tau)}
         inner = self.inner_taus(tau_eval)
         inner_of = {round(float(t), 12): c for c, t in enumerate(inner)}
         if len(inner):
             z = builder.var("Z", syms.states.shape[0], len(inner))
-            mat = interpolation_matrix(self.tau, inner)
-            builder.con("interp", z - ca.mtimes(syms.states, ca.DM(mat.T)))
+            builder.con("interp", z - ca.mtimes(syms.states, _sparse(self._interpolation(inner).T)))
         cols = []
         for t in tau_eval:
             key = round(float(t), 12)
@@ -72,16 +100,16 @@ class Pseudospectral:
 
     def states_at_free(self, syms: OcpSymbols, builder: NlpBuilder, n_points: int) -> ca.SX:
         """States at n_points points placed anew at every solve: variables ZF tied to the nodes by
-        ZF = X W, with W_kj = L_k(τ_j) (the Lagrange basis at the points) the parameter "free_w"
+        ZF = X W, with W_kj = L_k(τ_j) (the mesh's basis at the points) the parameter "free_w"
         (N × n_points). One build then serves any placement of the points (`free_weights`)."""
         zf = builder.var("ZF", syms.states.shape[0], n_points)
-        w = builder.par("free_w", self.n_nodes, n_points)
+        w = builder.par("free_w", self.mesh.n_nodes, n_points)
         builder.con("free_interp", zf - ca.mtimes(syms.states, w))
         return zf
 
     def free_weights(self, tau_eval: np.ndarray) -> np.ndarray:
         """W of `states_at_free` for points at tau_eval: N × len(tau_eval)."""
-        return interpolation_matrix(self.tau, np.asarray(tau_eval, dtype=float)).T
+        return self._interpolation(np.asarray(tau_eval, dtype=float)).T
 
     def inner_taus(self, tau_eval: np.ndarray) -> np.ndarray:
         """The distinct points of tau_eval that are not nodes, ascending (the columns of Z)."""
@@ -90,9 +118,22 @@ class Pseudospectral:
 
     def constraint_taus(self, between: int) -> np.ndarray:
         """The nodes plus `between` equally spaced points inside every node interval."""
-        tau = self.tau
-        if between <= 0:
-            return tau
-        frac = np.arange(1, between + 1) / (between + 1)
-        inner = (tau[:-1, None] + frac[None, :] * np.diff(tau)[:, None]).ravel()
-        return np.sort(np.concatenate([tau, inner]))
+        return 2.0 * self.mesh.between_nodes(between) - 1.0
+
+    def _interpolation(self, tau_eval: np.ndarray) -> np.ndarray:
+        return self.mesh.interpolation_matrix(0.5 * (np.asarray(tau_eval, dtype=float) + 1.0))
+
+
+def _sparse(mat: np.ndarray) -> ca.DM:
+    """The matrix with its zeros left out of the sparsity: on an hp mesh a point depends only on
+    its own segment's nodes, and a dense matrix would make every constraint touch every node
+    (dense Jacobian and Hessian patterns: slower to build and to factorize)."""
+    return ca.sparsify(ca.DM(mat))
+
+
+def set_mesh(call: NlpCall, mesh: Mesh) -> None:
+    """The breaks of this call (the built NLP fixes only the structure)."""
+    segments = call.nlp.par_blocks[MESH_WIDTHS].rows
+    if segments != mesh.n_segments:
+        raise ValueError(f"an NLP built for {segments} mesh segments cannot solve on {mesh.n_segments}")
+    call.set_par(MESH_WIDTHS, mesh.widths)

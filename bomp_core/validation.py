@@ -1,11 +1,14 @@
-"""Dense validation of a trajectory between its collocation nodes.
+"""Validation of exactly what is executed: a plan's `Motion` (the integration of its commanded
+signals, `bomp_core.rollout`).
 
-Collocation enforces constraints only at points; a footprint can cut an obstacle corner between
-them. Before any trajectory is called a success it is sampled so finely that no footprint vertex
-moves more than `max_step_m` between samples (which bounds both travel and heading steps); the
-motion between every two samples is proved free of every obstacle from their exact footprint
-distances (shapely/GEOS; see `_collisions`), and the bounds, the start and the terminal set are
-checked too.
+Before any plan is called a success it is sampled so finely that no footprint vertex moves more
+than `max_step_m` between samples (which bounds both travel and heading steps); the motion
+between every two samples is proved free of every obstacle from their exact footprint
+distances (shapely/GEOS; see `_collisions`). Every bound holds at every sample of the commanded
+signals with no allowance but round-off (`BOUND_REL_TOL`): the signals are linear between
+samples, so that bounds them everywhere. The motion must begin at the start, end at rest inside
+the terminal set, and, when the collocated solution it came from is given, the distance between
+the two is reported (`integration_error_m`).
 """
 
 from __future__ import annotations
@@ -17,8 +20,12 @@ import shapely
 
 from bomp_core.geometry import footprints_at, polygon_array, wrap_angle
 from bomp_core.problem import PlanningProblem
+from bomp_core.rollout import Motion, integration_error
 from bomp_core.trajectory import Trajectory
-from bomp_core.vehicles import footprint_array, footprint_radius
+from bomp_core.vehicles import VehicleModel, footprint_array, footprint_radius
+
+BOUND_REL_TOL = 1e-6  # relative round-off allowed on every bound
+TERMINAL_TOL = 1e-6  # absolute round-off on the terminal tolerances (m, rad)
 
 
 @dataclass(frozen=True)
@@ -41,15 +48,19 @@ class ValidationReport:
     max_bound_violation: float
     final_position_error_m: float
     final_heading_error_rad: float
-    # Times (s) of the samples whose bound excess between nodes is beyond tolerance.
+    # Times (s) of the samples whose commanded signals exceed a bound.
     bound_violation_times_s: tuple[float, ...] = ()
+    # Largest distance (m) and heading difference (rad) between the collocated solution and
+    # the motion its commands produce; NaN when no collocated solution was given.
+    integration_error_m: float = float("nan")
+    integration_error_rad: float = float("nan")
 
 
-def dense_times(traj: Trajectory, radius_m: float, max_step_m: float, max_heading_step_rad: float) -> np.ndarray:
+def dense_times(traj: Motion | Trajectory, radius_m: float, max_step_m: float, max_heading_step_rad: float) -> np.ndarray:
     """Uniform times fine enough that vertex travel ≤ max_step_m and heading steps ≤ the bound.
 
-    The rate bound comes from the interpolant's own derivative on a pilot grid, with a 25 %
-    allowance for the polynomial between pilot samples; the result is checked after sampling.
+    The rate bound comes from the state rates on a pilot grid, with a 25 % allowance for the
+    motion between pilot samples; the result is checked after sampling.
     """
     pilot = np.linspace(0.0, traj.t_final_s, 400)
     rates = traj.state_rates(pilot)
@@ -60,67 +71,46 @@ def dense_times(traj: Trajectory, radius_m: float, max_step_m: float, max_headin
     return np.linspace(0.0, traj.t_final_s, max(n, 50))
 
 
+def swept_contacts(problem: PlanningProblem, path: Motion | Trajectory, max_step_m: float = 0.01,
+                   max_heading_step_rad: float = 0.01) -> list[Collision]:
+    """Where the footprint swept along path (sampled as `validate` samples) is not proved clear
+    of the obstacles."""
+    times = dense_times(path, footprint_radius(problem.vehicle), max_step_m, max_heading_step_rad)
+    states, _ = path.at(times)
+    verts = footprints_at(footprint_array(problem.vehicle), states[:3].T)
+    return _collisions(problem, verts, times, False)[0]
+
+
 def validate(
     problem: PlanningProblem,
-    traj: Trajectory,
+    motion: Motion,
+    reference: Trajectory | None = None,
     max_step_m: float = 0.01,
     max_heading_step_rad: float = 0.01,
-    tol: float = 1e-5,  # solver round-off allowed on bounds and terminal tolerances
-    bound_rel_tol: float = 0.02,
     clearance: bool = True,
 ) -> ValidationReport:
-    """Check traj against problem; clearance=False skips the (costlier) distance computation."""
+    """Check the motion against the problem; reference: the collocated solution it came from
+    (for `integration_error_m`); clearance=False skips the (costlier) distance computation."""
     vehicle = problem.vehicle
-    radius = footprint_radius(vehicle)
-    times = dense_times(traj, radius, max_step_m, max_heading_step_rad)
-    states, controls = traj.at(times)
-    poses = states[:3].T
-    verts = footprints_at(footprint_array(vehicle), poses)
+    times = dense_times(motion, footprint_radius(vehicle), max_step_m, max_heading_step_rad)
+    states, _ = motion.at(times)
+    verts = footprints_at(footprint_array(vehicle), states[:3].T)
     step = float(np.max(np.linalg.norm(np.diff(verts, axis=0), axis=2))) if len(times) > 1 else 0.0
     reasons: list[str] = []
     if step > max_step_m * 1.5:
         reasons.append(f"sampling too coarse: vertex step {step:.4f} m")
-
     collisions, min_clear = _collisions(problem, verts, times, clearance)
-    overlaps = [c for c in collisions if c.overlap]
-    if overlaps:
-        first = overlaps[0]
-        reasons.append(
-            f"footprint overlaps obstacle {first.obstacle} at t={first.time_s:.3f} s "
-            f"({len(collisions)} colliding samples)"
-        )
-    elif collisions:
-        first = collisions[0]
-        reasons.append(
-            f"footprint not proved clear of obstacle {first.obstacle} after t={first.time_s:.3f} s "
-            f"({len(collisions)} samples too close for their spacing)"
-        )
-
-    # Bounds hold exactly at the nodes; between them the polynomial interpolant of a bang-bang
-    # input may overshoot a little, which is allowed up to bound_rel_tol of the bound.
-    node_violation = max(_bound_violation(vehicle, traj.states, traj.controls, 0.0), _accel_violation(vehicle, traj))
-    excess = _bound_excess(vehicle, states, controls, bound_rel_tol)
+    reasons += _collision_reasons(collisions)
+    excess = _bound_excess(vehicle, motion)
     violation = max(float(np.max(excess)), 0.0)
-    if node_violation > tol:
-        reasons.append(f"bounds exceeded at a node by {node_violation:.3g}")
-    if violation > tol:
-        reasons.append(f"bounds exceeded between nodes by {violation:.3g} beyond {bound_rel_tol:.0%} of the bound")
-
-    start = problem.start.pose.as_array()
-    start_err = float(np.max(np.abs(np.append(states[:2, 0] - start[:2], wrap_angle(states[2, 0] - start[2])))))
-    if start_err > 1e-5:
-        reasons.append(f"trajectory does not begin at the start pose (error {start_err:.3g})")
-
-    goal = problem.goal
-    final = traj.states[:, -1]
-    pos_err = float(np.hypot(final[0] - goal.pose.x, final[1] - goal.pose.y))
-    head_err = float(abs(wrap_angle(final[2] - goal.pose.theta)))
-    if pos_err > goal.position_tolerance_m + tol:
-        reasons.append(f"final position error {pos_err:.4f} m exceeds {goal.position_tolerance_m} m")
-    if head_err > goal.heading_tolerance_rad + tol:
-        reasons.append(f"final heading error {head_err:.4f} rad exceeds {goal.heading_tolerance_rad} rad")
-    if not np.all(np.isfinite(traj.states)) or not np.all(np.isfinite(traj.controls)):
+    if violation > 0.0:
+        first = motion.times_s[int(np.argmax(excess > 0.0))]
+        reasons.append(f"commanded signals exceed their bounds by {violation:.3g} (first at t={first:.3f} s)")
+    reasons += _end_reasons(problem, motion)
+    pos_err, head_err = _terminal_errors(problem, motion)
+    if not (np.all(np.isfinite(motion.states)) and np.all(np.isfinite(motion.controls))):
         reasons.append("trajectory contains NaN")
+    drift = integration_error(reference, motion) if reference is not None else (float("nan"), float("nan"))
     return ValidationReport(
         ok=not reasons,
         reasons=tuple(reasons),
@@ -129,10 +119,51 @@ def validate(
         min_clearance_m=min_clear,
         collisions=tuple(collisions),
         max_bound_violation=violation,
-        bound_violation_times_s=tuple(float(t) for t in times[excess > tol]),
+        bound_violation_times_s=tuple(float(t) for t in motion.times_s[excess > 0.0]),
         final_position_error_m=pos_err,
         final_heading_error_rad=head_err,
+        integration_error_m=drift[0],
+        integration_error_rad=drift[1],
     )
+
+
+def _collision_reasons(collisions: list[Collision]) -> list[str]:
+    overlaps = [c for c in collisions if c.overlap]
+    if overlaps:
+        first = overlaps[0]
+        return [f"footprint overlaps obstacle {first.obstacle} at t={first.time_s:.3f} s "
+                f"({len(collisions)} colliding samples)"]
+    if collisions:
+        first = collisions[0]
+        return [f"footprint not proved clear of obstacle {first.obstacle} after t={first.time_s:.3f} s "
+                f"({len(collisions)} samples too close for their spacing)"]
+    return []
+
+
+def _terminal_errors(problem: PlanningProblem, motion: Motion) -> tuple[float, float]:
+    goal, final = problem.goal, motion.states[:, -1]
+    return (float(np.hypot(final[0] - goal.pose.x, final[1] - goal.pose.y)),
+            float(abs(wrap_angle(final[2] - goal.pose.theta))))
+
+
+def _end_reasons(problem: PlanningProblem, motion: Motion) -> list[str]:
+    """Start pose, rest at the end and the terminal set, on the integrated motion."""
+    reasons = []
+    start = problem.start.pose.as_array()
+    first = motion.states[:3, 0]
+    start_err = float(np.max(np.abs(np.append(first[:2] - start[:2], wrap_angle(first[2] - start[2])))))
+    if start_err > 1e-6:
+        reasons.append(f"trajectory does not begin at the start pose (error {start_err:.3g})")
+    end_speed = float(np.max(np.abs(motion.commanded[:1 if problem.vehicle.kind == "bicycle" else 2, -1])))
+    if end_speed > 1e-6:
+        reasons.append(f"the commands do not end at rest ({end_speed:.3g})")
+    pos_err, head_err = _terminal_errors(problem, motion)
+    goal = problem.goal
+    if pos_err > goal.position_tolerance_m + TERMINAL_TOL:
+        reasons.append(f"final position error {pos_err:.4f} m exceeds {goal.position_tolerance_m} m")
+    if head_err > goal.heading_tolerance_rad + TERMINAL_TOL:
+        reasons.append(f"final heading error {head_err:.4f} rad exceeds {goal.heading_tolerance_rad} rad")
+    return reasons
 
 
 def _collisions(
@@ -187,39 +218,23 @@ def _min_clearance(feet: np.ndarray, obstacles: np.ndarray, verts: np.ndarray, s
     return best
 
 
-def _accel_violation(vehicle, traj: Trajectory) -> float:
-    """Excess of the wheels' rim-speed change over r α_max Δt on each node interval, m/s (the
-    controls are linear between nodes, so the interval's slope is the acceleration there). In
-    speed, not acceleration, units so that solver round-off on a short end interval is not
-    magnified by 1/Δt."""
-    if vehicle.kind != "unicycle" or not np.isfinite(vehicle.wheel_accel_max_radps2):
-        return 0.0
-    half = 0.5 * vehicle.wheel_separation_m
-    rims = np.vstack([traj.controls[0] + half * traj.controls[1], traj.controls[0] - half * traj.controls[1]])
-    allowed = vehicle.wheel_radius_m * vehicle.wheel_accel_max_radps2 * np.diff(traj.node_times)
-    return max(0.0, float(np.max(np.abs(np.diff(rims, axis=1)) - allowed[None, :])))
-
-
-def _bound_violation(vehicle, states: np.ndarray, controls: np.ndarray, rel_tol: float) -> float:
-    """Largest excess over the bounds widened by rel_tol of their magnitude (0 when within)."""
-    return max(float(np.max(_bound_excess(vehicle, states, controls, rel_tol))), 0.0)
-
-
-def _bound_excess(vehicle, states: np.ndarray, controls: np.ndarray, rel_tol: float) -> np.ndarray:
-    """Per sample, the largest excess over the bounds widened by rel_tol of their magnitude
-    (negative or −inf when within)."""
+def _bound_excess(vehicle: VehicleModel, motion: Motion) -> np.ndarray:
+    """Per sample, the largest excess of a commanded signal over its bound (0 within round-off):
+    v, ω and the wheels' rim speeds, or v, steer and steer_rate, at the samples; the rim-speed
+    change over each sample interval against r α_max Δt."""
+    excess = np.zeros(len(motion.times_s))
     lo_u, hi_u = vehicle.control_bounds()
     lo_x, hi_x = vehicle.state_bounds()
-    worst = np.full(states.shape[1], -np.inf)
+    rows = [(motion.controls[i], hi_u[i]) for i in range(len(hi_u))]
+    rows += [(motion.states[i], hi_x[i]) for i in range(len(hi_x)) if np.isfinite(hi_x[i])]
     if vehicle.kind == "unicycle" and np.isfinite(vehicle.wheel_speed_max_radps):
-        rim = np.abs(controls[0]) + 0.5 * vehicle.wheel_separation_m * np.abs(controls[1])
-        worst = np.maximum(worst, rim - vehicle.wheel_rim_speed_max_mps * (1.0 + rel_tol))
-    for vals, lo, hi in ((controls, lo_u, hi_u), (states, lo_x, hi_x)):
-        finite = np.isfinite(lo) & np.isfinite(hi)
-        lo = np.where(finite, lo - rel_tol * np.abs(np.where(finite, lo, 0.0)), lo)
-        hi = np.where(finite, hi + rel_tol * np.abs(np.where(finite, hi, 0.0)), hi)
-        excess = np.maximum(vals - hi[:, None], lo[:, None] - vals)
-        excess = np.where(np.isfinite(excess), excess, -np.inf)
-        if len(excess):
-            worst = np.maximum(worst, np.max(excess, axis=0))
-    return worst
+        half = 0.5 * vehicle.wheel_separation_m
+        rims = np.vstack([motion.controls[0] + half * motion.controls[1], motion.controls[0] - half * motion.controls[1]])
+        rows += [(np.max(np.abs(rims), axis=0), vehicle.wheel_rim_speed_max_mps)]
+        if np.isfinite(vehicle.wheel_accel_max_radps2) and len(motion.times_s) > 1:
+            allowed = vehicle.wheel_radius_m * vehicle.wheel_accel_max_radps2 * np.diff(motion.times_s)
+            change = np.max(np.abs(np.diff(rims, axis=1)), axis=0) - allowed * (1.0 + BOUND_REL_TOL)
+            excess[:-1] = np.maximum(excess[:-1], change - 1e-9)
+    for values, bound in rows:
+        excess = np.maximum(excess, np.abs(values) - bound * (1.0 + BOUND_REL_TOL))
+    return np.maximum(excess, 0.0)

@@ -19,7 +19,7 @@ from nav_msgs.msg import Path
 
 from bomp_core.gridmap import OccupancyGrid
 from bomp_core.problem import Pose
-from bomp_core.trajectory import Trajectory
+from bomp_core.rollout import Motion
 
 # A goal must be a rotation about z; rviz2 and hand-typed quaternions are well within this.
 MAX_GOAL_TILT_RAD = 0.02
@@ -121,14 +121,14 @@ def twist_message(v: float, omega: float, stamped: bool, stamp_ns: int, frame_id
     return msg
 
 
-def trajectory_samples(traj: Trajectory, dt_s: float = PATH_SAMPLE_S) -> tuple[np.ndarray, np.ndarray]:
+def trajectory_samples(traj: Motion, dt_s: float = PATH_SAMPLE_S) -> tuple[np.ndarray, np.ndarray]:
     """Times and (x, y, θ) poses (3 × m) along a trajectory, fine enough for display."""
     times = traj.uniform_times(dt_s)
     states, _ = traj.at(times)
     return times, states[:3]
 
 
-def path_message(traj: Trajectory | None, frame_id: str, start_ns: int) -> Path:
+def path_message(traj: Motion | None, frame_id: str, start_ns: int) -> Path:
     """The plan as nav_msgs/Path; each pose is stamped with the time it is due. None → empty path."""
     path = Path()
     path.header.frame_id = frame_id

@@ -31,9 +31,9 @@ import numpy as np
 import shapely
 
 from bomp_core.geometry import footprints_at, wrap_angle
-from bomp_core.planner import BompPlanner, EndpointCollision, PlanResult, endpoint_collision
-from bomp_core.problem import Goal, PlanningProblem, Pose, Start
-from bomp_core.trajectory import Trajectory
+from bomp_core.planner import BompPlanner, PlanResult
+from bomp_core.problem import EndpointCollision, Goal, PlanningProblem, Pose, Start, endpoint_collision
+from bomp_core.rollout import Motion
 from bomp_core.validation import dense_times
 from bomp_core.vehicles import VehicleModel, footprint_array, footprint_radius
 from bomp_ros.maps import obstacle_label
@@ -111,7 +111,7 @@ class _Deferred:
     """A planning request waiting for the robot to come to rest."""
 
     cause: str
-    guess: Trajectory | None
+    guess: Motion | None
     steer_rad: float | None
     since_s: float
 
@@ -120,7 +120,7 @@ class _Deferred:
 class PlanRequest:
     seq: int
     problem: PlanningProblem
-    initial_guess: Trajectory | None
+    initial_guess: Motion | None
     cause: str  # goal, drift, obstacle, goal not reached, retry
     requested_s: float
     obstacles_version: int
@@ -154,7 +154,7 @@ class PlanOutcome:
 class Effects:
     command: tuple[float, float] | None = None  # (v m/s, omega rad/s); None: publish nothing
     request: PlanRequest | None = None
-    plan: Trajectory | None = None  # a newly accepted plan to publish
+    plan: Motion | None = None  # a newly accepted plan to publish
     clear_plan: bool = False  # the published plan no longer holds
     logs: list[tuple[str, str]] = field(default_factory=list)  # (severity, text)
     status_changed: bool = False
@@ -170,7 +170,7 @@ class TimeLimitedPlanner:
         self._planner = planner
         self._time_limit_s = time_limit_s
 
-    def plan(self, problem: PlanningProblem, initial_guess: Trajectory | None = None) -> PlanResult:
+    def plan(self, problem: PlanningProblem, initial_guess: Motion | None = None) -> PlanResult:
         limit = self._time_limit_s()
         return self._planner.plan(problem, initial_guess, time_limit_s=limit if limit > 0 else None)
 
@@ -187,7 +187,7 @@ class Supervisor:
         self.state = State.IDLE
         self.reason = "waiting for a goal"
         self.goal: Goal | None = None
-        self.plan: Trajectory | None = None
+        self.plan: Motion | None = None
         self.plan_start_s = math.nan
         self.pending_seq = -1  # read by the planning thread to skip superseded requests
         self.replan_count = 0
@@ -411,7 +411,7 @@ class Supervisor:
 
     # ------------------------------------------------------------------ planning
     def _replan(self, fx: Effects, now_s: float, odom: Odometry | None, cause: str, detail: str,
-                guess: Trajectory | None, t_s: float | None = None) -> Effects:
+                guess: Motion | None, t_s: float | None = None) -> Effects:
         fx.logs.append(("warn", f"replanning ({cause}): {detail}"))
         fx.command = ZERO
         problem = self._odom_problem(now_s, odom)
@@ -422,7 +422,7 @@ class Supervisor:
             steer = float(self.plan.at(np.array([t_s]))[0][3, 0])  # the wheels keep their angle while stopped
         return self._request(fx, now_s, odom, cause, guess, steer)
 
-    def _request(self, fx: Effects, now_s: float, odom: Odometry, cause: str, guess: Trajectory | None,
+    def _request(self, fx: Effects, now_s: float, odom: Odometry, cause: str, guess: Motion | None,
                  steer_rad: float | None = None) -> Effects:
         """Stop, then plan as soon as odometry shows the robot at rest: every plan starts with
         v(0) = 0 from the pose it is given, so that pose must be where the robot stops, not where
@@ -475,7 +475,7 @@ class Supervisor:
         fx.status_changed = True
         return fx
 
-    def _accept(self, fx: Effects, now_s: float, request: PlanRequest, traj: Trajectory,
+    def _accept(self, fx: Effects, now_s: float, request: PlanRequest, traj: Motion,
                 outcome: PlanOutcome) -> Effects:
         # The robot was held at rest while planning, so the plan starts now from where it stands; a
         # robot that coasted meanwhile is caught by the drift check on the next tick.
@@ -507,7 +507,7 @@ class Supervisor:
             return self._fail(fx, now_s, f"stopped: {problem}")
         return self._request(fx, now_s, odom, "retry", None)
 
-    def _collision(self, traj: Trajectory) -> tuple[int, float] | None:
+    def _collision(self, traj: Motion) -> tuple[int, float] | None:
         """(obstacle id, time) of the first overlap of traj with the current obstacles, or None.
 
         The footprint is sampled exactly as bomp_core's validation samples it, and tested exactly

@@ -13,7 +13,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from bomp_core.geometry import footprints_at
 from bomp_core.problem import Pose
-from bomp_core.trajectory import Trajectory
+from bomp_core.rollout import Motion
 from bomp_core.vehicles import VehicleModel, footprint_array
 from bomp_ros.conversions import time_msg, trajectory_samples
 
@@ -61,7 +61,7 @@ def map_marker(pieces: tuple[tuple[int, np.ndarray], ...], frame_id: str, stamp_
     return m
 
 
-def plan_markers(obstacles: tuple[tuple[int, np.ndarray], ...], plan: Trajectory | None, goal: Pose | None,
+def plan_markers(obstacles: tuple[tuple[int, np.ndarray], ...], plan: Motion | None, goal: Pose | None,
                  vehicle: VehicleModel, frame_id: str, stamp_ns: int,
                  map_polygons: Marker | None = None) -> MarkerArray:
     """Everything at once, after a DELETEALL, so stale markers never linger in rviz2."""

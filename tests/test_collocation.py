@@ -105,11 +105,13 @@ def test_free_points_take_the_interpolant_at_weights_given_per_solve():
     from bomp_core.nlp import NlpBuilder
     from bomp_core.transcription import OcpSymbols, Pseudospectral
 
+    from bomp_core.mesh import Mesh
+
     n = 8
-    ps = Pseudospectral(n)
+    ps = Pseudospectral(Mesh.single(n))
     b = NlpBuilder()
     x = b.var("X", 2, n)
-    zf = ps.states_at_free(OcpSymbols(x, ca.SX(0, n), ca.SX(0, 1)), b, 3)
+    zf = ps.states_at_free(OcpSymbols(x, ca.SX(0, n), ca.SX(0, 1), ca.SX(1, 1)), b, 3)
     target = b.par("target", 2, n)
     nlp = b.build(ca.sumsqr(x - target) + 1e-3 * ca.sumsqr(zf), "ipopt", {"ipopt.print_level": 0, "print_time": False})
     poly = [np.polynomial.Polynomial(c) for c in np.random.default_rng(3).normal(size=(2, n))]

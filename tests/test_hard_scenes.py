@@ -11,7 +11,8 @@ import shapely
 from bomp_core.cli.main import main as bomp_main
 from bomp_core.collocation import lgl_nodes
 from bomp_core.decompose import obstacle_pieces
-from bomp_core.planner import BompPlanner, endpoint_collision
+from bomp_core.planner import BompPlanner
+from bomp_core.problem import endpoint_collision
 from bomp_core.scenario import bundled_scenarios
 from bomp_core.scenes import (
     FAR_OFFSET_M,

@@ -124,10 +124,10 @@ def test_obca_dual_certifies_distance_at_separated_pose():
 
 def test_obca_plan_keeps_d_min_at_its_nodes(case_results):
     problem, results = case_results
-    result = results["obca15"]
+    result = results["obca30"]
     assert result.ok, result.reason
     d_min = metric_margin_m(problem)
-    for pose in result.trajectory.states[:3].T:
+    for pose in result.collocated.states[:3].T:
         foot = shapely.Polygon(transform(footprint_array(problem.vehicle), *pose))
         assert min(foot.distance(shapely.Polygon(o)) for o in problem.obstacles) >= d_min - 1e-4
 

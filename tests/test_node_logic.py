@@ -13,30 +13,34 @@ import shapely
 from bomp_core.collocation import lgl_nodes
 from bomp_core.planner import PlanResult
 from bomp_core.problem import Pose
+from bomp_core.rollout import Motion, motion_of
 from bomp_core.trajectory import Trajectory
 from bomp_core.validation import validate
 from bomp_core.vehicles import BURGER
 from bomp_ros.execution import ExecutionConfig, Odometry, PlanOutcome, State, Supervisor, odometry_sample
 from bomp_ros.obstacles import ObstacleStore, UpdateKind
 
+RAMP_S = 0.2
 SQUARE = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)]
 
 
-def line(v_of_t, t_final: float = 2.0, n: int = 15) -> Trajectory:
-    """A straight drive along x with speed profile v_of_t (states integrated exactly on the nodes)."""
+def line(v_of_t, t_final: float = 2.0, n: int = 15) -> Motion:
+    """A straight drive along x with speed profile v_of_t, ramped from and to rest over RAMP_S
+    (the motion its node controls command)."""
     t = 0.5 * t_final * (lgl_nodes(n) + 1.0)
     fine = np.linspace(0.0, t_final, 4001)
     x = np.interp(t, fine, np.concatenate([[0.0], np.cumsum(v_of_t(fine[1:]) * np.diff(fine))]))
     states = np.vstack([x, np.zeros(n), np.zeros(n)])
-    controls = np.vstack([v_of_t(t), np.zeros(n)])
-    return Trajectory(BURGER.state_names, BURGER.control_names, states, controls, t_final)
+    ramp = np.clip(np.minimum(t, t_final - t) / RAMP_S, 0.0, 1.0)  # at rest at both ends, within the wheels' acceleration
+    controls = np.vstack([v_of_t(t) * ramp, np.zeros(n)])
+    return motion_of(Trajectory(BURGER.state_names, BURGER.control_names, states, controls, t_final), BURGER)
 
 
 def at_rest(x: float, now: float, y: float = 0.0) -> Odometry:
     return Odometry(Pose(x, y, 0.0), now, now)
 
 
-def outcome_for(request, traj: Trajectory, ok: bool = True) -> PlanOutcome:
+def outcome_for(request, traj: Motion, ok: bool = True) -> PlanOutcome:
     report = validate(request.problem, traj)
     result = PlanResult("success" if ok else "failed", "validated" if ok else "stage 2 solver failed",
                         request.problem, traj if ok else None, validation=report)
@@ -108,8 +112,10 @@ def test_commands_follow_the_plan_at_the_period_midpoint_and_stop_after_it():
     traj = line(lambda t: 0.1 + 0.0 * t)
     sup, now = executing(traj)
     fx = sup.tick(now, at_rest(0.0, now))
+    assert fx.command == pytest.approx((float(traj.at(np.array([0.025]))[1][0, 0]), 0.0))  # mid-period
+    fx = sup.tick(now + 1.0, Odometry(Pose(float(traj.at(np.array([1.0]))[0][0, 0]), 0.0, 0.0), now + 1.0, now + 1.0))
     assert fx.command == pytest.approx((0.1, 0.0))
-    fx = sup.tick(now + 2.5, Odometry(Pose(0.2, 0.0, 0.0), now + 2.45, now + 2.5))
+    fx = sup.tick(now + 2.5, Odometry(Pose(float(traj.states[0, -1]), 0.0, 0.0), now + 2.45, now + 2.5))
     assert fx.command == (0.0, 0.0) and sup.state is State.SUCCEEDED
 
 

@@ -32,6 +32,7 @@ from bomp_core.gridmap import GridConversion, OccupancyGrid, load_map_yaml, occu
 from bomp_core.planner import BompPlanner, PlanResult
 from bomp_core.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.scenario import SCENARIO_DIR, load_scenario
+from bomp_core.rollout import Motion, motion_of
 from bomp_core.trajectory import Trajectory
 from bomp_core.validation import validate
 from bomp_core.vehicles import BURGER, footprint_array
@@ -78,14 +79,14 @@ def assert_clear_of_cells(poses: np.ndarray, cells: shapely.Geometry) -> None:
     assert len(hits) == 0, f"footprints overlap occupied cells at {len(hits)} dense path poses"
 
 
-def line_plan(distance_m: float, t_final_s: float, n: int = 15) -> Trajectory:
+def line_plan(distance_m: float, t_final_s: float, n: int = 15) -> Motion:
     """Straight along x, v = v_peak sin(pi t / t_f): at rest at both ends, states exact on the nodes."""
     t = 0.5 * t_final_s * (lgl_nodes(n) + 1.0)
     v_peak = 0.5 * math.pi * distance_m / t_final_s
     x = 0.5 * distance_m * (1.0 - np.cos(math.pi * t / t_final_s))
     states = np.vstack([x, np.zeros(n), np.zeros(n)])
     controls = np.vstack([v_peak * np.sin(math.pi * t / t_final_s), np.zeros(n)])
-    return Trajectory(BURGER.state_names, BURGER.control_names, states, controls, t_final_s)
+    return motion_of(Trajectory(BURGER.state_names, BURGER.control_names, states, controls, t_final_s), BURGER)
 
 
 def at_rest(x: float, now_s: float) -> Odometry:

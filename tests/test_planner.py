@@ -4,10 +4,12 @@ import json
 import math
 
 import numpy as np
+from replay import replay_drift_m
 import pytest
 
 from bomp_core.cli.main import main as bomp_main
 from bomp_core.geometry import wrap_angle
+from bomp_core.mesh import Scheme
 from bomp_core.planner import BompPlanner, PlannerConfig
 from bomp_core.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.scenario import SCENARIO_DIR, bundled_scenarios, load_scenario
@@ -44,7 +46,9 @@ def test_case_is_planned_and_validated(planner, case):
     assert traj.controls[0, 0] == pytest.approx(0.0, abs=1e-9) and traj.controls[0, -1] == pytest.approx(0.0, abs=1e-9)
     names = [s.name for s in result.stages]
     assert names[0] == "search" and names[1] == "stage1" and result.stages[1].nodes == 15
-    assert any(s.name == "stage2" and s.nodes == 30 for s in result.stages)
+    assert any(s.name == "stage2" for s in result.stages)
+    assert result.collocated.mesh.scheme is Scheme.LGR
+    assert replay_drift_m(traj, problem.vehicle) < 0.01  # the samples are what their commands drive
 
 
 def test_walled_in_goal_fails_without_a_trajectory(planner):
@@ -122,11 +126,15 @@ def test_time_limit_gives_up_quickly_without_an_unvalidated_trajectory(planner):
 
 
 def test_validated_stage1_is_returned_as_partial_when_stage2_cannot_run():
-    problem = load_scenario(bundled_scenarios("S2C3")[0])
+    """Stage 1's commands, integrated, validate on a plain drive (on the paper's scenes its
+    15-node polynomial strays too far from what its commands drive, and nothing is returned)."""
+    problem = PlanningProblem(BURGER, Start(Pose(0.0, 0.0, 0.0)), Goal(Pose(1.0, 0.0, 0.0), 0.1, 0.17))
     result = BompPlanner(PlannerConfig(stage2_between=())).plan(problem)
     assert result.status == "partial" and not result.ok
-    assert result.trajectory is not None and result.trajectory.n_nodes == 15
+    assert result.trajectory is not None and result.collocated.n_nodes == 15
     assert validate(problem, result.trajectory).ok
+    scene = load_scenario(bundled_scenarios("S2C3")[0])
+    assert BompPlanner(PlannerConfig(stage2_between=())).plan(scene).trajectory is None
 
 
 def test_cli_time_limit_exit_code(tmp_path, capsys):

@@ -1,31 +1,34 @@
-"""The dense check finds what node-only checks miss."""
+"""Validation of the executed motion finds what node-only checks miss, and holds every bound
+at every sample."""
 
 import numpy as np
-
-from bomp_core.collocation import lgl_nodes
-from bomp_core.problem import Goal, PlanningProblem, Pose, Start
-from bomp_core.trajectory import Trajectory
-from bomp_core.validation import validate
-from bomp_core.vehicles import BURGER, footprint_array
-from bomp_core.geometry import footprints_at
 import shapely
 
+from bomp_core.geometry import footprints_at
+from bomp_core.problem import Goal, PlanningProblem, Pose, Start
+from bomp_core.rollout import rollout, sample_times
+from bomp_core.validation import validate
+from bomp_core.vehicles import BURGER, PAPER_CAR, footprint_array
 
-def _straight(n=5, length=1.0, t_f=5.0):
-    s = 0.5 * (lgl_nodes(n) + 1.0)
-    states = np.vstack([s * length, np.zeros(n), np.zeros(n)])
-    controls = np.vstack([np.full(n, length / t_f), np.zeros(n)])
-    controls[0, [0, -1]] = 0.0
-    return Trajectory(("x", "y", "theta"), ("v", "omega"), states, controls, t_f)
+
+def _straight(length=1.0, t_f=6.0):
+    """Straight ahead: v ramps up over the first fifth, cruises, ramps down over the last (the
+    distance covered is `length`)."""
+    times = sample_times(t_f, np.array([0.0, 0.2, 0.8, 1.0]))
+    cruise = length / (0.8 * t_f)
+    v = np.interp(times, [0.0, 0.2 * t_f, 0.8 * t_f, t_f], [0.0, cruise, cruise, 0.0])
+    return rollout(BURGER, times, np.zeros(3), np.vstack([v, np.zeros_like(v)]))
 
 
 def test_obstacle_between_nodes_is_found():
     traj = _straight()
-    # a thin obstacle right between the two middle nodes (x = 0.5 and x = 0.83)
-    gap_x = 0.5 * (traj.states[0, 2] + traj.states[0, 3])
+    # a thin obstacle right between two of the coarse check points (x = 0.5 and x = 0.75)
+    node_x = np.linspace(0.0, 1.0, 5)  # where a coarse node-only check would look
+    gap_x = 0.5 * (node_x[2] + node_x[3])
     obstacle = np.array([[gap_x, 0.0], [gap_x + 0.01, 0.0], [gap_x + 0.01, 0.5], [gap_x, 0.5]])
     problem = PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(1.0, 0, 0)), (obstacle,))
-    feet = footprints_at(footprint_array(BURGER), traj.states.T)
+    poses = np.column_stack([node_x, np.zeros(5), np.zeros(5)])
+    feet = footprints_at(footprint_array(BURGER), poses)
     assert not any(shapely.Polygon(f).intersects(shapely.Polygon(obstacle)) for f in feet)  # nodes clear
     report = validate(problem, traj)
     assert not report.ok and report.collisions
@@ -37,13 +40,13 @@ def test_terminal_and_bound_violations_are_reported():
     problem = PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(1.5, 0, 0), 0.05, 0.1))
     report = validate(problem, traj)
     assert not report.ok and any("final position" in r for r in report.reasons)
-    fast = _straight(length=3.0, t_f=5.0)  # 0.6 m/s > 0.22 m/s
+    fast = _straight(length=3.0, t_f=5.0)  # 0.75 m/s > 0.22 m/s
     report = validate(PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(3.0, 0, 0))), fast)
     assert not report.ok and any("bounds" in r for r in report.reasons)
 
 
 def test_clean_trajectory_passes():
-    traj = _straight(length=1.0, t_f=5.0)
+    traj = _straight(length=1.0, t_f=6.0)
     problem = PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(1.0, 0, 0), 0.01, 0.01))
     report = validate(problem, traj)
     assert report.ok, report.reasons
@@ -56,7 +59,7 @@ def test_contact_between_samples_is_found_even_when_no_sample_overlaps():
     from bomp_core.validation import dense_times
     from bomp_core.vehicles import footprint_radius
 
-    traj = _straight(n=5, length=100.0, t_f=5.0)
+    traj = _straight(length=100.0, t_f=5.0)
     times = dense_times(traj, footprint_radius(BURGER), 0.45, 0.01)
     states, _ = traj.at(times)
     feet = footprints_at(footprint_array(BURGER), states.T)
@@ -76,13 +79,30 @@ def test_contact_between_samples_is_found_even_when_no_sample_overlaps():
     assert not report.collisions
 
 
-def test_bound_excess_between_nodes_is_located_in_time():
+def test_bound_excess_is_located_in_time():
     """Validation says when the bounds are exceeded, so that refinement can put points there."""
-    fast = _straight(length=3.0, t_f=5.0)  # 0.6 m/s at the inner nodes, 0 at the ends
+    fast = _straight(length=3.0, t_f=5.0)  # 0.75 m/s cruising, 0 at the ends
     report = validate(PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(3.0, 0, 0))), fast)
     times = np.array(report.bound_violation_times_s)
     assert len(times) and np.all((times > 0.0) & (times < 5.0))
     _, controls = fast.at(times)
-    assert np.all(np.abs(controls[0]) > 1.02 * BURGER.v_max_mps)  # each reported time exceeds the bound
+    assert np.all(np.abs(controls[0]) > BURGER.v_max_mps)  # each reported time exceeds the bound
     assert not validate(PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(1.0, 0, 0))),
-                        _straight(length=1.0, t_f=5.0)).bound_violation_times_s
+                        _straight(length=1.0, t_f=6.0)).bound_violation_times_s
+
+
+def test_no_overshoot_allowance_on_any_bound():
+    """A steering angle 0.1 % over its limit at a single sample fails: no 2 % allowance any more."""
+    times = sample_times(4.0, np.array([0.0, 1.0]))
+    v = np.interp(times, [0.0, 1.0, 3.0, 4.0], [0.0, 1.0, 1.0, 0.0])
+    steer = np.interp(times, [0.0, 2.0, 4.0], [0.0, PAPER_CAR.steer_max_rad * 1.001, 0.0])
+    motion = rollout(PAPER_CAR, times, np.zeros(3), np.vstack([v, steer]))
+    end = motion.states[:, -1]
+    problem = PlanningProblem(PAPER_CAR, Start(Pose(0, 0, 0)), Goal(Pose(end[0], end[1], end[2]), 0.01, 0.01))
+    report = validate(problem, motion)
+    assert not report.ok and any("exceed their bounds" in r for r in report.reasons)
+    assert report.max_bound_violation > 0.0
+    within = rollout(PAPER_CAR, times, np.zeros(3), np.vstack([v, steer / 1.001]))
+    end = within.states[:, -1]
+    problem = PlanningProblem(PAPER_CAR, Start(Pose(0, 0, 0)), Goal(Pose(end[0], end[1], end[2]), 0.01, 0.01))
+    assert validate(problem, within).ok

@@ -26,7 +26,7 @@ from pathlib import Path
 
 from bomp_core.methods import BompMethod, MjacMethod, SingleStageMethod, expand_method_names, line_guess, make_method
 from bomp_core.methods.runner import CONVERGED, MethodConfig, all_pairs
-from bomp_core.planner import DEFAULT_IPOPT, PlannerConfig, PlanResult, StageStats
+from bomp_core.planner import DEFAULT_IPOPT, MeshChoice, PlannerConfig, PlanResult, StageStats
 from bomp_core.problem import PlanningProblem
 from bomp_core.scenario import ScenarioError, bundled_scenarios, load_scenario
 from bomp_core.scenes import hard_set
@@ -99,11 +99,12 @@ def paper_total_s(method: str, case: str) -> float | None:
     return None
 
 
-def make_methods(names: tuple[str, ...], max_solve_s: float | None) -> dict:
-    """One instance per method (each with its NLP cache), all with the same IPOPT settings."""
+def make_methods(names: tuple[str, ...], max_solve_s: float | None, mesh: MeshChoice = MeshChoice.HP) -> dict:
+    """One instance per method (each with its NLP cache), all with the same IPOPT settings;
+    mesh: BOMP's stage-2 transcription."""
     options = DEFAULT_IPOPT + ((("ipopt.max_wall_time", float(max_solve_s)),) if max_solve_s else ())
-    config = MethodConfig(solver_options=DEFAULT_IPOPT, max_solve_s=max_solve_s)
-    planner = PlannerConfig(solver_options=options)
+    config = MethodConfig(solver_options=DEFAULT_IPOPT, max_solve_s=max_solve_s, final_mesh=mesh)
+    planner = PlannerConfig(solver_options=options, mesh=mesh)
     return {n: make_method(n, config, planner) for n in names}
 
 
@@ -124,13 +125,13 @@ class SearchGuessSingleStage(SingleStageMethod):
                                  stages, None)
 
 
-def make_warm_methods(names: tuple[str, ...], max_solve_s: float | None) -> dict:
+def make_warm_methods(names: tuple[str, ...], max_solve_s: float | None, mesh: MeshChoice = MeshChoice.HP) -> dict:
     """The methods for the hard set: BOMP and MJAC's stage 1 with the planner's default warm start
     ("search"), OBCA and circles from the same search; AC keeps the straight line (its stages
     live in bomp_core.methods and take no guess)."""
     options = DEFAULT_IPOPT + ((("ipopt.max_wall_time", float(max_solve_s)),) if max_solve_s else ())
-    config = MethodConfig(solver_options=DEFAULT_IPOPT, max_solve_s=max_solve_s)
-    planner = PlannerConfig(solver_options=options)
+    config = MethodConfig(solver_options=DEFAULT_IPOPT, max_solve_s=max_solve_s, final_mesh=mesh)
+    planner = PlannerConfig(solver_options=options, mesh=mesh)
     methods = {}
     for n in names:
         if n == "bomp":
@@ -205,13 +206,14 @@ def run_bench(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"bomp bench: {exc}")
         return 2
-    methods = make_methods(names, args.max_solve_s)
+    mesh = MeshChoice(getattr(args, "mesh", "hp"))
+    methods = make_methods(names, args.max_solve_s, mesh)
     warm: dict = {}
     _print_machine()
     rows: list[dict] = []
     for problem, hard in load_cases(args.cases):
         if hard:
-            warm = warm or make_warm_methods(names, args.max_solve_s)
+            warm = warm or make_warm_methods(names, args.max_solve_s, mesh)
             rows += run_hard_case(problem, warm, args.repeat)
         else:
             rows += run_case(problem, methods, args.repeat)

@@ -99,6 +99,9 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--plot", help="write the total-time bar chart (PNG) here")
     b.add_argument("--scaling", action="store_true", help="corridor scenes with 1..64 obstacles instead of cases")
     b.add_argument("--scaling-max", type=int, help="largest obstacle count for every method in --scaling")
+    b.add_argument("--mesh", choices=("hp", "paper"), default="hp",
+                   help="BOMP's stage-2 mesh: hp (Radau segments, refined by the integration error) or paper "
+                        "(one LGL segment of 30 nodes, as in the paper)")
     b.add_argument("--max-solve-s", type=float, default=None,
                    help="IPOPT wall-time cap per NLP, for every method (default: none; --scaling: 120)")
     b.set_defaults(func=_bench)

@@ -25,14 +25,16 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from bomp_core.collocation import lgl_nodes
+from bomp_core.mesh import Mesh
 from bomp_core.geometry import wrap_angle
 from bomp_core.j2 import mj_at_pose
 from bomp_core.methods.formulations import AreaCriterion, Pairs, VehicleGeometry
 from bomp_core.nlp import BuiltNlp
 from bomp_core.ocp import declare_ocp, finish_ocp, seed_ocp, set_ocp_bounds, trajectory_of
-from bomp_core.planner import DEFAULT_IPOPT, BompPlanner, PlannerConfig, PlanResult, StageStats, endpoint_collision
-from bomp_core.problem import PlanningProblem
+from bomp_core.planner import DEFAULT_IPOPT, BompPlanner, MeshChoice, PlannerConfig, PlanResult, StageStats
+from bomp_core.refinement import initial_mesh
+from bomp_core.problem import PlanningProblem, endpoint_collision
+from bomp_core.rollout import Motion, motion_of
 from bomp_core.trajectory import Trajectory
 from bomp_core.transcription import Pseudospectral
 from bomp_core.validation import ValidationReport, validate
@@ -52,6 +54,9 @@ class MethodConfig:
     t_final_bounds_s: tuple[float, float] = (0.1, 600.0)
     solver_options: tuple[tuple[str, Any], ...] = DEFAULT_IPOPT
     max_solve_s: float | None = None  # IPOPT wall-time cap per NLP (None: only max_iter)
+    # The final stage's transcription: HP, Radau segments of 4 nodes with linear controls (what
+    # is executed), as many nodes as the method's count; PAPER, one LGL segment (the paper).
+    final_mesh: MeshChoice = MeshChoice.HP
 
 
 class Method(Protocol):
@@ -73,7 +78,7 @@ def line_guess(problem: PlanningProblem, n_nodes: int, t_final_guess_s: float | 
     x[:3] = start[:, None]
     if len(x) > 3 and problem.start.steer_rad is not None:
         x[3] = problem.start.steer_rad
-    s = 0.5 * (lgl_nodes(n_nodes) + 1.0)
+    s = Mesh.single(n_nodes).node_s
     x[:2] = start[:2, None] + s[None, :] * (goal[:2] - start[:2])[:, None]
     x[2] = start[2] + s * float(wrap_angle(goal[2] - start[2]))
     u[0, 1:-1] = dist / tf
@@ -98,10 +103,11 @@ class _Local:
 
 @dataclass(frozen=True)
 class _Outcome:
-    trajectory: Trajectory | None  # local frame, validated or the best failed candidate
+    trajectory: Motion | None  # local frame: what the commands do, validated or the best failed candidate
     initial: Trajectory | None  # local frame
     report: ValidationReport | None
     reason: str
+    collocated: Trajectory | None = None  # local frame: the solution whose commands `trajectory` drives
 
 
 class CollocationMethod(abc.ABC):
@@ -130,50 +136,62 @@ class CollocationMethod(abc.ABC):
 
     # ------------------------------------------------------------------ stages
     def _solve_stage(
-        self, local: _Local, formulation: Any, nodes: int, between: int, seed: Trajectory,
+        self, local: _Local, formulation: Any, mesh: Mesh, between: int, seed: Trajectory,
         pairs: Pairs, name: str, stages: list[StageStats],
     ) -> Trajectory | None:
         """One NLP solve; its stats go to stages; the trajectory when the solver converged."""
-        taus = Pseudospectral(nodes).constraint_taus(between)
-        nlp, build_s = self._nlp(local, formulation, nodes, between, pairs)
-        seed = seed if seed.n_nodes == nodes else seed.resampled(nodes)
+        nodes = mesh.n_nodes
+        taus = Pseudospectral(mesh).constraint_taus(between)
+        nlp, build_s = self._nlp(local, formulation, mesh, between, pairs)
+        seed = seed if seed.mesh == mesh else seed.on_mesh(mesh)
         call = nlp.new_call()
-        set_ocp_bounds(call, local.problem, self.config.t_final_bounds_s)
+        set_ocp_bounds(call, local.problem, mesh, self.config.t_final_bounds_s)
         seed_ocp(call, seed, taus)
         seed_states, _ = seed.at(0.5 * seed.t_final_s * (taus + 1.0))
         formulation.fill(call, local.problem, local.geom, pairs, seed_states[:3])
         t = time.perf_counter()
         out = call.run()
         stages.append(StageStats(name, None, nodes, out.iterations, out.status, time.perf_counter() - t, build_s, nlp.nx, nlp.ng))
-        return trajectory_of(local.problem.vehicle, out) if out.status in CONVERGED else None
+        return trajectory_of(local.problem.vehicle, out, mesh) if out.status in CONVERGED else None
 
     def _final_stage(
         self, local: _Local, formulation: Any, nodes: int, seed: Trajectory,
         pairs_at: Callable[[np.ndarray], Pairs], stages: list[StageStats], initial: Trajectory | None,
     ) -> _Outcome:
-        """The validated stage: solve, validate, and refine the constraint grid on contact."""
-        best: Trajectory | None = None
+        """The validated stage: solve, validate the motion its commands produce, and refine the
+        constraint grid on contact."""
+        mesh = self._final_mesh(nodes, seed)
+        best: Motion | None = None
         report: ValidationReport | None = None
+        seed_next: Trajectory = seed
         for attempt, between in enumerate(self.config.refine_between):
-            taus = Pseudospectral(nodes).constraint_taus(between)
+            taus = Pseudospectral(mesh).constraint_taus(between)
             name = "stage2" if attempt == 0 else f"stage2-refine{attempt}"
-            traj = self._solve_stage(local, formulation, nodes, between, best or seed, pairs_at(taus), name, stages)
+            traj = self._solve_stage(local, formulation, mesh, between, seed_next, pairs_at(taus), name, stages)
             if traj is None:
                 # A solver failure on a denser grid does not come back on a still denser one.
-                return _Outcome(best, initial, report, f"{name} solver failed ({stages[-1].status})")
-            best, report = traj, validate(local.problem, traj)
+                return _Outcome(best, initial, report, f"{name} solver failed ({stages[-1].status})", seed_next)
+            best = motion_of(traj, local.problem.vehicle)
+            report, seed_next = validate(local.problem, best, traj), traj
             if report.ok:
-                return _Outcome(traj, initial, report, "validated")
-        return _Outcome(best, initial, report, "validation failed: " + "; ".join(report.reasons if report else ()))
+                return _Outcome(best, initial, report, "validated", traj)
+        return _Outcome(best, initial, report, "validation failed: " + "; ".join(report.reasons if report else ()),
+                        seed_next)
 
-    def _nlp(self, local: _Local, formulation: Any, nodes: int, between: int, pairs: Pairs) -> tuple[BuiltNlp, float]:
+    def _final_mesh(self, nodes: int, seed: Trajectory) -> Mesh:
+        """The final stage's mesh for a method of `nodes` nodes (see MethodConfig.final_mesh)."""
+        if self.config.final_mesh is MeshChoice.PAPER:
+            return Mesh.single(nodes)
+        return initial_mesh(Mesh.uniform(max(1, (nodes - 1) // 3), 4), seed)
+
+    def _nlp(self, local: _Local, formulation: Any, mesh: Mesh, between: int, pairs: Pairs) -> tuple[BuiltNlp, float]:
         """The NLP for this structure and the seconds spent building it now (0 when cached)."""
         p = local.problem
-        key = (formulation, p.vehicle, p.beta, nodes, between, local.n_vertices, pairs)
+        key = (formulation, p.vehicle, p.beta, mesh.structure, between, local.n_vertices, pairs)
         if key in self._cache:
             return self._cache[key], 0.0
         t = time.perf_counter()
-        draft = declare_ocp(p.vehicle, nodes)
+        draft = declare_ocp(p.vehicle, mesh)
         ps = draft.transcription
         # Non-node constraint points get auxiliary states (sparser Hessian), as in BOMP's stage 2.
         poses = ps.states_at(draft.syms, ps.constraint_taus(between), draft.builder)[:3, :]
@@ -196,7 +214,7 @@ class AcMethod(CollocationMethod):
         n_obs = len(local.problem.obstacles)
         guess = line_guess(local.problem, cfg.initial_nodes)
         initial = self._solve_stage(
-            local, ac, cfg.initial_nodes, 0, guess, all_pairs(cfg.initial_nodes, n_obs), "stage1", stages
+            local, ac, Mesh.single(cfg.initial_nodes), 0, guess, all_pairs(cfg.initial_nodes, n_obs), "stage1", stages
         )
         if initial is None:
             return _Outcome(None, None, None, f"stage 1 solver failed ({stages[-1].status})")
@@ -272,7 +290,8 @@ def _result(problem: PlanningProblem, outcome: _Outcome, stages: list[StageStats
     ok = outcome.report is not None and outcome.report.ok and outcome.reason == "validated"
     traj = outcome.trajectory.translated(-dx, -dy) if outcome.trajectory is not None else None
     initial = outcome.initial.translated(-dx, -dy) if outcome.initial is not None else None
+    collocated = outcome.collocated.translated(-dx, -dy) if outcome.collocated is not None else None
     return PlanResult(
         "success" if ok else "failed", outcome.reason, problem, traj if ok else None, initial, tuple(stages),
-        total_s, outcome.report, unvalidated=None if ok else traj,
+        total_s, outcome.report, unvalidated=None if ok else traj, collocated=collocated,
     )

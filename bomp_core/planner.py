@@ -264,6 +264,13 @@ class BompPlanner:
             return PlanResult("failed", reason, problem, stages=tuple(stages), total_s=time.perf_counter() - t0)
         direct = initial_guess is not None and self.config.direct_stage2
         solved = self._solve_relevant(local, guess, stages, deadline, direct)
+        if initial_guess is not None and solved.status == "failed" and time.perf_counter() < deadline:
+            # Stage 2 from the caller's guess (the rest of a plan, from a pose it no longer starts
+            # at) did not validate: the whole algorithm from the planner's own guess, as for a new
+            # goal (a collision-free search path from where the robot is, not the old plan's).
+            own = self._default_guess(local, stages, deadline)
+            if own is not None:
+                solved = self._solve_relevant(local, own, stages, deadline, False)
         # Validation is translation-invariant, so the local-frame report stands for the caller's frame.
         best = solved.best.translated(-dx, -dy) if solved.best is not None else None
         stage1 = solved.stage1.translated(-dx, -dy) if solved.stage1 is not None else None
@@ -319,16 +326,16 @@ class BompPlanner:
         """The best candidate, the stage-1 trajectory, status and reason, in the local frame.
 
         direct: the guess is itself a good approximate solution (the rest of a validated plan), so
-        it takes stage 1's role: APMJ on its active points first, the full algorithm only if that
-        does not validate.
+        it takes stage 1's role: APMJ on its active points, and nothing more (see `plan`).
         """
         cfg = self.config
         guess = _anchored(_as_trajectory(guess), ctx.problem)
         if direct and cfg.stage2_between:
-            best, _ = self._stage2_rounds(ctx, guess.on_mesh(self._stage2_mesh(guess)), cfg.stage2_between[:1],
-                                          "stage2-direct")
+            best, reason = self._stage2_rounds(ctx, guess.on_mesh(self._stage2_mesh(guess)), cfg.stage2_between[:1],
+                                               "stage2-direct")
             if best is not None and best.ok:
                 return _Solved(best, None, "success", "validated")
+            return _Solved(best, None, "failed", reason)  # the caller falls back to its own guess
         # Algorithm 1 as the paper states it: stage 1 stops at the first ε whose trajectory is
         # collision-free at its constraint points; stage 2 and its first refinement rounds follow.
         first = self._stage1_pass(ctx, guess, cfg.stage1_between, "stage1", cfg.epsilons)
@@ -414,6 +421,8 @@ class BompPlanner:
             return None
         if not cand.report.integration_error_m > cfg.integration_tolerance_m:
             return None
+        if swept_contacts(ctx.problem, cand.traj):
+            return None  # the solution itself is in contact: constraint points, not the mesh, are wanting
         errors = segment_errors(cand.traj, ctx.problem.vehicle, footprint_radius(ctx.problem.vehicle),
                                 cfg.segment_tolerance_m)
         if errors.ok:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import os
 import platform
@@ -24,11 +25,14 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import yaml
+
 from bomp_core.methods import BompMethod, MjacMethod, SingleStageMethod, expand_method_names, line_guess, make_method
 from bomp_core.methods.runner import CONVERGED, MethodConfig, all_pairs
 from bomp_core.planner import DEFAULT_IPOPT, MeshChoice, PlannerConfig, PlanResult, StageStats
 from bomp_core.problem import PlanningProblem
-from bomp_core.scenario import ScenarioError, bundled_scenarios, load_scenario
+from bomp_core.report import result_to_dict
+from bomp_core.scenario import ScenarioError, bundled_scenarios, load_scenario, scenario_to_dict
 from bomp_core.scenes import hard_set
 from bomp_core.segments import trajectory_segments
 from bomp_core.warmstart import search_guess
@@ -164,18 +168,30 @@ def result_row(case: str, method: str, result: PlanResult) -> dict:
     }
 
 
-def run_case(problem: PlanningProblem, methods: dict, repeat: int) -> list[dict]:
+def run_case(problem: PlanningProblem, methods: dict, repeat: int, plans: Path | None = None) -> list[dict]:
     """Every method on one case; with repeat > 1 the run with the median T per method."""
     rows = []
     for name, method in methods.items():
-        runs = [result_row(problem.name, name, method.plan(problem)) for _ in range(max(1, repeat))]
-        runs.sort(key=lambda r: r["T_s"])
-        rows.append(runs[(len(runs) - 1) // 2])
-        _print_line(rows[-1])
+        results = [method.plan(problem) for _ in range(max(1, repeat))]
+        runs = sorted(((result_row(problem.name, name, r), r) for r in results), key=lambda rr: rr[0]["T_s"])
+        row, result = runs[(len(runs) - 1) // 2]
+        rows.append(row)
+        write_plan(plans, problem, name, result)
+        _print_line(row)
     return rows
 
 
-def run_hard_case(problem: PlanningProblem, methods: dict, repeat: int) -> list[dict]:
+def write_plan(plans: Path | None, problem: PlanningProblem, method: str, result: PlanResult) -> None:
+    """With --plans DIR: the scenario as DIR/CASE.yaml and the plan as DIR/CASE.METHOD.json (the
+    TRAJ.json of `bomp plan`), for a re-check by an independent tool."""
+    if plans is None:
+        return
+    plans.mkdir(parents=True, exist_ok=True)
+    (plans / f"{problem.name}.yaml").write_text(yaml.safe_dump(scenario_to_dict(problem), sort_keys=False))
+    (plans / f"{problem.name}.{method}.json").write_text(json.dumps(result_to_dict(result), indent=1))
+
+
+def run_hard_case(problem: PlanningProblem, methods: dict, repeat: int, plans: Path | None = None) -> list[dict]:
     """run_case plus, per row, whether the warm-start search alone solves the scene (run in the
     planner's local frame, start at the origin, as BOMP runs it), the obstacle count and the
     number of stage-2 refinement rounds and of direction segments of a validated result."""
@@ -190,6 +206,7 @@ def run_hard_case(problem: PlanningProblem, methods: dict, repeat: int) -> list[
         results = [method.plan(problem) for _ in range(max(1, repeat))]
         runs = sorted(((result_row(problem.name, name, r), r) for r in results), key=lambda rr: rr[0]["T_s"])
         row, result = runs[(len(runs) - 1) // 2]
+        write_plan(plans, problem, name, result)
         segments = trajectory_segments(result.trajectory, problem.vehicle) if result.ok else ()
         row.update(hard=True, n_obstacles=len(problem.obstacles), search=found, search_s=search_s,
                    refinements=sum("refine" in s.name for s in result.stages), segments=len(segments))
@@ -207,6 +224,7 @@ def run_bench(args: argparse.Namespace) -> int:
         print(f"bomp bench: {exc}")
         return 2
     mesh = MeshChoice(getattr(args, "mesh", "hp"))
+    plans = Path(args.plans) if getattr(args, "plans", None) else None
     methods = make_methods(names, args.max_solve_s, mesh)
     warm: dict = {}
     _print_machine()
@@ -214,9 +232,9 @@ def run_bench(args: argparse.Namespace) -> int:
     for problem, hard in load_cases(args.cases):
         if hard:
             warm = warm or make_warm_methods(names, args.max_solve_s, mesh)
-            rows += run_hard_case(problem, warm, args.repeat)
+            rows += run_hard_case(problem, warm, args.repeat, plans)
         else:
-            rows += run_case(problem, methods, args.repeat)
+            rows += run_case(problem, methods, args.repeat, plans)
     if not rows:
         print("bomp bench: no cases")
         return 2

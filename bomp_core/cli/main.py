@@ -96,6 +96,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="comma-separated: bomp, mjac, ac, obca (= obca15,obca30), obca15, obca30, circles")
     b.add_argument("--repeat", type=int, default=1, help="median of N runs per case and method")
     b.add_argument("--csv", help="also write the rows as CSV")
+    b.add_argument("--plans", metavar="DIR", help="also write every case as DIR/CASE.yaml and its plans as DIR/CASE.METHOD.json")
     b.add_argument("--plot", help="write the total-time bar chart (PNG) here")
     b.add_argument("--scaling", action="store_true", help="corridor scenes with 1..64 obstacles instead of cases")
     b.add_argument("--scaling-max", type=int, help="largest obstacle count for every method in --scaling")

@@ -187,7 +187,8 @@ def write_plan(plans: Path | None, problem: PlanningProblem, method: str, result
     if plans is None:
         return
     plans.mkdir(parents=True, exist_ok=True)
-    (plans / f"{problem.name}.yaml").write_text(yaml.safe_dump(scenario_to_dict(problem), sort_keys=False))
+    scenario = json.loads(json.dumps(scenario_to_dict(problem), default=float))  # numpy numbers as floats
+    (plans / f"{problem.name}.yaml").write_text(yaml.safe_dump(scenario, sort_keys=False))
     (plans / f"{problem.name}.{method}.json").write_text(json.dumps(result_to_dict(result), indent=1))
 
 

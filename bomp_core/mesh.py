@@ -158,15 +158,7 @@ class Mesh:
         """L (len(s_eval) × n_nodes) with (L f)_i = p(s_i), p the piecewise polynomial through the
         node values f. Rows sum to one, and depend on the breaks only through each point's
         position inside its segment."""
-        s_eval = np.clip(np.atleast_1d(np.asarray(s_eval, dtype=float)), 0.0, 1.0)
-        mat = np.zeros((len(s_eval), self.n_nodes))
-        seg = self.segment_of(s_eval)
-        for k in np.unique(seg):
-            rows = np.flatnonzero(seg == k)
-            local = 2.0 * (s_eval[rows] - self.breaks[k]) / self.widths[k] - 1.0
-            cols = self.segment_nodes(k)
-            mat[np.ix_(rows, np.arange(cols.start, cols.stop))] = interpolation_matrix(self.support(k), local)
-        return mat
+        return self._piecewise(s_eval, lambda k, tau, local: interpolation_matrix(tau, local))
 
     def reference_differentiation(self, k: int) -> np.ndarray:
         """D_k of segment k on its reference interval: d/dτ at its nodes. In time,
@@ -175,6 +167,12 @@ class Mesh:
 
     def derivative_matrix(self, s_eval: np.ndarray) -> np.ndarray:
         """M (len(s_eval) × n_nodes) with (M f)_i = dp/ds at s_i, from the segment holding s_i."""
+        return self._piecewise(s_eval, lambda k, tau, local: interpolation_matrix(tau, local)
+                               @ differentiation_matrix(tau) * (2.0 / self.widths[k]))
+
+    def _piecewise(self, s_eval: np.ndarray, block) -> np.ndarray:
+        """Rows for the points s_eval, each filled by block(k, segment nodes τ, local τ of the
+        points) in the columns of the segment k that holds it."""
         s_eval = np.clip(np.atleast_1d(np.asarray(s_eval, dtype=float)), 0.0, 1.0)
         mat = np.zeros((len(s_eval), self.n_nodes))
         seg = self.segment_of(s_eval)
@@ -182,9 +180,7 @@ class Mesh:
             rows = np.flatnonzero(seg == k)
             local = 2.0 * (s_eval[rows] - self.breaks[k]) / self.widths[k] - 1.0
             cols = self.segment_nodes(k)
-            tau = self.support(k)
-            block = interpolation_matrix(tau, local) @ differentiation_matrix(tau) * (2.0 / self.widths[k])
-            mat[np.ix_(rows, np.arange(cols.start, cols.stop))] = block
+            mat[np.ix_(rows, np.arange(cols.start, cols.stop))] = block(k, self.support(k), local)
         return mat
 
     def quadrature_weights(self) -> np.ndarray:

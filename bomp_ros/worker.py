@@ -9,7 +9,9 @@ superseded are skipped.
 
 from __future__ import annotations
 
+import os
 import sys
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable
@@ -19,6 +21,20 @@ from bomp_ros.execution import PlanOutcome, PlanRequest
 
 
 PLANNING_SWITCH_INTERVAL_S = 1e-4
+# Niceness of the planning thread: on a loaded machine the control loop (odometry in, cmd_vel
+# out) and the robot's drivers must keep their CPU while a plan is computed, or odometry goes
+# stale and the robot stops (seen in the end-to-end runs with the simulator on the same 2 cores).
+PLANNING_NICENESS = 10
+
+
+def _lower_priority() -> None:
+    """Run the calling thread at PLANNING_NICENESS, or lower if it already is (Linux: per-thread
+    niceness by thread id)."""
+    try:
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, max(os.getpriority(os.PRIO_PROCESS, tid), PLANNING_NICENESS))
+    except (AttributeError, OSError):
+        pass  # no per-thread priorities here: planning runs at the node's priority
 
 
 class PlanWorker:
@@ -27,7 +43,7 @@ class PlanWorker:
         self._planner = planner
         self._on_done = on_done  # called on the worker thread
         self._is_current = is_current
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bomp_planning")
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bomp_planning", initializer=_lower_priority)
         # CasADi's wrapper releases the GIL around each of the many thousand calls a plan makes.
         # With the executor's threads also runnable, every re-acquisition waited out the default
         # 5 ms switch interval, and planning ran 5-10x slower than in a lone process (measured in

@@ -183,3 +183,32 @@ def test_obstacle_on_the_remaining_plan_triggers_a_replan():
     fx = sup.set_obstacles(ahead, 2, now + 0.5, Odometry(Pose(0.05, 0.0, 0.0), now + 0.5, now + 0.5, 0.1, 0.0))
     assert sup.state is State.REPLANNING and fx.command == (0.0, 0.0)
     assert any("obstacle id 2" in text for _, text in fx.logs)
+
+
+def test_planning_runs_at_a_lower_priority_than_the_control_loop():
+    """The worker's thread is niced, so odometry and cmd_vel keep their CPU while a plan is
+    computed (measured: without it, end-to-end runs on 2 cores saw odometry go stale)."""
+    import os
+    import queue
+    import threading
+
+    from bomp_ros.worker import PLANNING_NICENESS, PlanWorker
+
+    seen: queue.SimpleQueue = queue.SimpleQueue()
+
+    class Recorder:
+        def plan(self, problem, initial_guess=None):
+            seen.put(os.getpriority(os.PRIO_PROCESS, threading.get_native_id()))
+            return None
+
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER))
+    request = sup.new_goal(Pose(1.0, 0.0, 0.0), 0.0, at_rest(0.0, 0.0)).request
+    done: queue.SimpleQueue = queue.SimpleQueue()
+    worker = PlanWorker(Recorder(), done.put, lambda seq: True)
+    try:
+        worker.submit(request)
+        assert done.get(timeout=10.0).request is request
+    finally:
+        worker.shutdown()
+    base = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+    assert seen.get(timeout=1.0) == max(base, PLANNING_NICENESS)

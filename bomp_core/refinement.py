@@ -119,9 +119,9 @@ def grown(mesh: Mesh, errors: MeshErrors, sizes: tuple[int, ...], order: int) ->
 
 
 def method_order(mesh: Mesh) -> int:
-    """Order of the collocation error in the segment width: Radau with n − 1 points has local
-    error O(h^(2n − 2)); its interpolant between the points O(h^n). The interpolant governs
-    e_k, so n is used."""
+    """Order of the collocation error in the segment width: Radau with n − 1 points is of order
+    2n − 3 at the segment ends, its interpolant between the points O(h^n). The interpolant
+    governs e_k, so n is used."""
     return max(2, min(mesh.nodes_per_segment))
 
 

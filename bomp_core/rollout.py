@@ -96,7 +96,7 @@ class Motion:
         h00, h10 = 2 * a**3 - 3 * a**2 + 1, a**3 - 2 * a**2 + a
         h01, h11 = -2 * a**3 + 3 * a**2, a**3 - a**2
         poses = h00 * pose[:, j] + h10 * h * rate[:, j] + h01 * pose[:, j + 1] + h11 * h * rate[:, j + 1]
-        signals = np.array([np.interp(t, self.times_s, row) for row in self.commanded])
+        signals = self._signals_at(t)
         k = np.clip(np.searchsorted(self.times_s, t, side="right") - 1, 0, len(self.times_s) - 1)
         if self.vehicle.kind == "bicycle":
             return np.vstack([poses, signals[1]]), np.vstack([signals[0], self.controls[1, k]])
@@ -105,8 +105,7 @@ class Motion:
     def state_rates(self, times: np.ndarray) -> np.ndarray:
         """d/dt of the states at times (exact: the kinematics at the commanded signals)."""
         states, controls = self.at(times)
-        rates = np.array(self.vehicle.rhs(states, controls, np))
-        return rates
+        return np.array(self.vehicle.rhs(states, controls, np))
 
     def uniform_times(self, dt_max_s: float) -> np.ndarray:
         n = max(2, int(np.ceil(self.t_final_s / dt_max_s)) + 1)
@@ -118,8 +117,8 @@ class Motion:
         t0 = float(np.clip(t_from_s, 0.0, self.t_final_s))
         later = self.times_s[self.times_s > t0 + 1e-9]
         times = np.concatenate([[t0], later]) if len(later) else np.array([t0, t0 + 1e-3])
-        states, controls = self.at(times)
-        return rollout(self.vehicle, times - t0, states[:3, 0], self._signals_at(times))
+        start, _ = self.at(times[:1])
+        return rollout(self.vehicle, times - t0, start[:3, 0], self._signals_at(times))
 
     def _signals_at(self, times: np.ndarray) -> np.ndarray:
         return np.array([np.interp(times, self.times_s, row) for row in self.commanded])

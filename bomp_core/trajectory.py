@@ -69,32 +69,6 @@ class Trajectory:
         """On one LGL segment of n_nodes nodes (exact for a single segment when n_nodes ≥ N)."""
         return self.on_mesh(Mesh.single(n_nodes))
 
-    def remainder(self, t_from_s: float, n_nodes: int | None = None) -> Trajectory:
-        """The part after t_from_s as a trajectory of its own (time restarts at 0), on one LGL
-        segment of n_nodes nodes: the warm start for a replan from a point along this plan."""
-        n = n_nodes or self.n_nodes
-        t0 = float(np.clip(t_from_s, 0.0, self.t_final_s))
-        span = max(self.t_final_s - t0, 1e-3)
-        mesh = Mesh.single(n)
-        states, controls = self.at(t0 + span * mesh.node_s)
-        return Trajectory(self.state_names, self.control_names, states, controls, span, mesh)
-
-    def uniform_times(self, dt_max_s: float) -> np.ndarray:
-        n = max(2, int(np.ceil(self.t_final_s / dt_max_s)) + 1)
-        return np.linspace(0.0, self.t_final_s, n)
-
-    def column(self, name: str, states: np.ndarray, controls: np.ndarray) -> np.ndarray:
-        if name in self.state_names:
-            return states[self.state_names.index(name)]
-        return controls[self.control_names.index(name)]
-
-    def as_table(self, times: np.ndarray) -> dict[str, list[float]]:
-        states, controls = self.at(times)
-        table = {"t": [float(t) for t in times]}
-        for name in self.state_names + self.control_names:
-            table[name] = [float(v) for v in self.column(name, states, controls)]
-        return table
-
     def nodes_table(self) -> dict[str, list[float]]:
         table = {"t": [float(t) for t in self.node_times]}
         for i, name in enumerate(self.state_names):

@@ -45,6 +45,7 @@ from bomp_core.scenario import load_scenario
 from bomp_ros.conversions import quaternion_from_yaw, status_values, to_ns, yaw_and_tilt
 from bomp_ros.episode import EpisodeConfig, EpisodeResult, PlanEvent, PlanPath, StatusChange
 from bomp_ros.planner_node import PlannerNode
+from bomp_ros.params import NodeConfig
 
 TERMINAL_STATES = ("succeeded", "failed")
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -127,7 +128,13 @@ def sim_parameters(config: EpisodeConfig) -> list[Parameter]:
 
 
 def planner_parameters(config: EpisodeConfig) -> list[Parameter]:
-    values = {"use_sim_time": True, "robot_model": config.robot_model} | dict(config.planner_parameters)
+    """The planner's parameters for an episode. Its clock is the sim's, so the odometry staleness
+    limit (a wall-time figure for a real robot's driver, NodeConfig.odom_timeout_s) is scaled by
+    the real-time factor: at 2× a 0.25 s wall-clock hiccup of a loaded 2-core machine would
+    otherwise count as 0.5 s of lost odometry and stop the robot."""
+    timeout = NodeConfig.odom_timeout_s * max(1.0, config.real_time_factor)
+    values = ({"use_sim_time": True, "robot_model": config.robot_model, "odom_timeout_s": timeout}
+              | dict(config.planner_parameters))
     return [Parameter(k, value=v) for k, v in values.items()]
 
 

@@ -127,14 +127,19 @@ def sim_parameters(config: EpisodeConfig) -> list[Parameter]:
     return [Parameter(k, value=v) for k, v in values.items()]
 
 
+EPISODE_PLANNING_TIMEOUT_S = 30.0
+
+
 def planner_parameters(config: EpisodeConfig) -> list[Parameter]:
     """The planner's parameters for an episode. Its clock is the sim's, so the odometry staleness
     limit (a wall-time figure for a real robot's driver, NodeConfig.odom_timeout_s) is scaled by
     the real-time factor: at 2× a 0.25 s wall-clock hiccup of a loaded 2-core machine would
     otherwise count as 0.5 s of lost odometry and stop the robot."""
     timeout = NodeConfig.odom_timeout_s * max(1.0, config.real_time_factor)
-    values = ({"use_sim_time": True, "robot_model": config.robot_model, "odom_timeout_s": timeout}
-              | dict(config.planner_parameters))
+    # Cold plans (NLP builds) take 7-10 s of wall time next to the sim on 2 cores, at the node's
+    # 10 s default budget; episodes give them room (a test that wants a budget sets its own).
+    values = ({"use_sim_time": True, "robot_model": config.robot_model, "odom_timeout_s": timeout,
+               "planning_timeout_s": EPISODE_PLANNING_TIMEOUT_S} | dict(config.planner_parameters))
     return [Parameter(k, value=v) for k, v in values.items()]
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from bomp_core.planner import PlanResult
+from bomp_core.planner.core import PlanResult
 from bomp_core.segments import trajectory_segments
 
 

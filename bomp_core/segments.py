@@ -17,9 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bomp_core.trajectory import Trajectory
+from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.validation import dense_times
-from bomp_core.vehicles import VehicleModel, footprint_array, footprint_radius
+from bomp_core.model.vehicles import VehicleModel, footprint_array, footprint_radius
 
 FORWARD, REVERSE, TURN_IN_PLACE = "forward", "reverse", "turn_in_place"
 

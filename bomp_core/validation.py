@@ -1,5 +1,5 @@
 """Validation of exactly what is executed: a plan's `Motion` (the integration of its commanded
-signals, `bomp_core.rollout`).
+signals, `bomp_core.ocp.rollout`).
 
 Before any plan is called a success it is sampled so finely that no footprint vertex moves more
 than `max_step_m` between samples (which bounds both travel and heading steps); the motion
@@ -18,11 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
-from bomp_core.geometry import footprints_at, polygon_array, wrap_angle
-from bomp_core.problem import PlanningProblem
-from bomp_core.rollout import Motion, integration_error
-from bomp_core.trajectory import Trajectory
-from bomp_core.vehicles import VehicleModel, footprint_array, footprint_radius
+from bomp_core.geometry.polygons import footprints_at, polygon_array, wrap_angle
+from bomp_core.model.problem import PlanningProblem
+from bomp_core.ocp.rollout import Motion, integration_error
+from bomp_core.ocp.trajectory import Trajectory
+from bomp_core.model.vehicles import VehicleModel, footprint_array, footprint_radius
 
 BOUND_REL_TOL = 1e-6  # relative round-off allowed on every bound
 TERMINAL_TOL = 1e-6  # absolute round-off on the terminal tolerances (m, rad)

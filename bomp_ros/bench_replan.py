@@ -29,7 +29,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from bomp_core.scenario import SCENARIO_DIR, load_scenario
+from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_ros.conversions import quaternion_from_yaw, status_values
 from bomp_ros.planner_node import PlannerNode
 

@@ -17,9 +17,9 @@ from geometry_msgs.msg import PoseStamped, Quaternion, Twist, TwistStamped
 from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
 from nav_msgs.msg import Path
 
-from bomp_core.gridmap import OccupancyGrid
-from bomp_core.problem import Pose
-from bomp_core.rollout import Motion
+from bomp_core.geometry.gridmap import OccupancyGrid
+from bomp_core.model.problem import Pose
+from bomp_core.ocp.rollout import Motion
 
 # A goal must be a rotation about z; rviz2 and hand-typed quaternions are well within this.
 MAX_GOAL_TILT_RAD = 0.02

@@ -28,9 +28,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from bomp_core.cli.plot import draw_scene  # noqa: E402
-from bomp_core.problem import Goal, PlanningProblem  # noqa: E402
-from bomp_core.scenario import load_scenario  # noqa: E402
-from bomp_core.vehicles import preset  # noqa: E402
+from bomp_core.model.problem import Goal, PlanningProblem  # noqa: E402
+from bomp_core.model.scenario import load_scenario  # noqa: E402
+from bomp_core.model.vehicles import preset  # noqa: E402
 from bomp_ros.e2e import run_episode  # noqa: E402
 from bomp_ros.episode import (DEMO_ODOMETRY_ERRORS, DEMO_PLANNER_PARAMETERS, GOAL_HEADING_TOLERANCE_RAD,  # noqa: E402
                               GOAL_POSITION_TOLERANCE_M, EpisodeConfig, EpisodeResult, experiment_scenario)

@@ -40,8 +40,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import UInt32
 
-from bomp_core.problem import Pose
-from bomp_core.scenario import load_scenario
+from bomp_core.model.problem import Pose
+from bomp_core.model.scenario import load_scenario
 from bomp_ros.conversions import quaternion_from_yaw, status_values, to_ns, yaw_and_tilt
 from bomp_ros.episode import EpisodeConfig, EpisodeResult, PlanEvent, PlanPath, StatusChange
 from bomp_ros.planner_node import PlannerNode

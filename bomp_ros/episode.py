@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from bomp_core.geometry import wrap_angle
-from bomp_core.problem import Pose
-from bomp_core.scenario import SCENARIO_DIR
+from bomp_core.geometry.polygons import wrap_angle
+from bomp_core.model.problem import Pose
+from bomp_core.model.scenario import SCENARIO_DIR
 from sim.odometry import OdometryErrors
 
 TB3_EXPERIMENT = SCENARIO_DIR / "tb3_experiment.yaml"

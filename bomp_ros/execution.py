@@ -30,12 +30,12 @@ from typing import Callable
 import numpy as np
 import shapely
 
-from bomp_core.geometry import footprints_at, wrap_angle
-from bomp_core.planner import BompPlanner, PlanResult
-from bomp_core.problem import EndpointCollision, Goal, PlanningProblem, Pose, Start, endpoint_collision
-from bomp_core.rollout import Motion
+from bomp_core.geometry.polygons import footprints_at, wrap_angle
+from bomp_core.planner.core import BompPlanner, PlanResult
+from bomp_core.model.problem import EndpointCollision, Goal, PlanningProblem, Pose, Start, endpoint_collision
+from bomp_core.ocp.rollout import Motion
 from bomp_core.validation import dense_times
-from bomp_core.vehicles import VehicleModel, footprint_array, footprint_radius
+from bomp_core.model.vehicles import VehicleModel, footprint_array, footprint_radius
 from bomp_ros.maps import obstacle_label
 
 ZERO = (0.0, 0.0)

@@ -1,7 +1,7 @@
 """Occupancy-grid maps for the planner node: convex pieces, their ids, and conversion off the executor.
 
 A map (nav_msgs/OccupancyGrid on `map`, adapted by `bomp_ros.conversions.grid_from_message`) becomes
-convex obstacles through `bomp_core.gridmap.grid_to_polygons`. The conversion time grows quickly
+convex obstacles through `bomp_core.geometry.gridmap.grid_to_polygons`. The conversion time grows quickly
 with the map (the 4 m × 4 m sample map takes ~15 ms, the same room tiled 3 × 3 several seconds), so
 `MapConverter` runs it on its own thread and the newest map wins: a map superseded before its
 conversion starts is skipped, and the node drops results of superseded maps.
@@ -27,7 +27,7 @@ from typing import Callable
 
 import numpy as np
 
-from bomp_core.gridmap import GridConversion, OccupancyGrid, grid_to_polygons, occupied_mask
+from bomp_core.geometry.gridmap import GridConversion, OccupancyGrid, grid_to_polygons, occupied_mask
 
 MAP_ID_BASE = -(2**63) - 1  # just below the smallest int64 message id
 

@@ -11,10 +11,10 @@ from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from bomp_core.geometry import footprints_at
-from bomp_core.problem import Pose
-from bomp_core.rollout import Motion
-from bomp_core.vehicles import VehicleModel, footprint_array
+from bomp_core.geometry.polygons import footprints_at
+from bomp_core.model.problem import Pose
+from bomp_core.ocp.rollout import Motion
+from bomp_core.model.vehicles import VehicleModel, footprint_array
 from bomp_ros.conversions import time_msg, trajectory_samples
 
 FOOTPRINT_EVERY_S = 0.5

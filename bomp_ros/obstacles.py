@@ -4,7 +4,7 @@ One message carries one polygon with an id (like Nav2's collision monitor). An e
 removes its id. Malformed polygons (NaN, fewer than 3 points, self-intersecting) are rejected and
 the previous polygon of that id is kept: forgetting a known obstacle because of one bad message
 would be the unsafe choice. The planner needs convex obstacles; a simple non-convex polygon is
-split into convex pieces (bomp_core.decompose), which all carry the message's id.
+split into convex pieces (bomp_core.geometry.decompose), which all carry the message's id.
 
 ROS-free: times are plain seconds of the node clock.
 """
@@ -18,8 +18,8 @@ from typing import Sequence
 import numpy as np
 import shapely
 
-from bomp_core.decompose import decompose
-from bomp_core.geometry import PolygonError, simple_polygon
+from bomp_core.geometry.decompose import decompose
+from bomp_core.geometry.polygons import PolygonError, simple_polygon
 
 
 class UpdateKind(Enum):

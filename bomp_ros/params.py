@@ -18,9 +18,9 @@ from typing import Any, Mapping
 import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 
-from bomp_core.geometry import PolygonError, convex_polygon, simple_polygon
-from bomp_core.gridmap import GridConversion
-from bomp_core.vehicles import PRESETS, UnicycleModel, VehicleModel, preset
+from bomp_core.geometry.polygons import PolygonError, convex_polygon, simple_polygon
+from bomp_core.geometry.gridmap import GridConversion
+from bomp_core.model.vehicles import PRESETS, UnicycleModel, VehicleModel, preset
 from bomp_ros.execution import ExecutionConfig
 
 CUSTOM_UNICYCLE = "unicycle"
@@ -129,7 +129,7 @@ class NodeConfig:
 
     @property
     def grid_conversion(self) -> GridConversion:
-        """How `map` messages become convex obstacles (bomp_core.gridmap)."""
+        """How `map` messages become convex obstacles (bomp_core.geometry.gridmap)."""
         return GridConversion(occupied_threshold=self.map_occupied_threshold,
                               include_unknown=self.map_include_unknown, simplify_m=self.map_simplify_m,
                               inflation_m=self.map_inflation_m)

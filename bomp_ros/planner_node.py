@@ -18,7 +18,7 @@ subscribed
                                                      transient local with `obstacles_transient_local`.
                                                      Keyed by polygon.id; an empty polygon removes its id.
   map         nav_msgs/msg/OccupancyGrid             reliable, transient local, depth 1 (like map_server).
-                                                     Converted to convex pieces (bomp_core.gridmap, map_*
+                                                     Converted to convex pieces (bomp_core.geometry.gridmap, map_*
                                                      parameters) on a worker thread; planned against
                                                      together with `obstacles`. A new map replaces the
                                                      previous one's pieces and re-checks the remaining plan;
@@ -86,8 +86,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profi
 from rclpy.signals import SignalHandlerOptions
 from visualization_msgs.msg import Marker, MarkerArray
 
-from bomp_core.gridmap import OccupancyGrid
-from bomp_core.planner import BompPlanner
+from bomp_core.geometry.gridmap import OccupancyGrid
+from bomp_core.planner.core import BompPlanner
 from bomp_ros.conversions import (MAX_GOAL_TILT_RAD, MessageError, diagnostics_message, grid_from_message,
                                   path_message, planar_pose, polygon_points, to_ns, twist_message)
 from bomp_ros.execution import (Effects, Odometry, PlanOutcome, State, Supervisor, TimeLimitedPlanner,

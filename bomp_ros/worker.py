@@ -16,7 +16,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable
 
-from bomp_core.planner import BompPlanner
+from bomp_core.planner.core import BompPlanner
 from bomp_ros.execution import PlanOutcome, PlanRequest
 
 

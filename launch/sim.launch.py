@@ -18,7 +18,7 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from bomp_core.scenario import SCENARIO_DIR
+from bomp_core.model.scenario import SCENARIO_DIR
 
 PACKAGE = "bomp_ros"
 # Planner parameter files per robot model, in share/bomp_ros/config.

@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from bomp_core.geometry import transform
-from bomp_core.j2 import mj_at_pose
-from bomp_core.vehicles import PAPER_CAR, footprint_array, footprint_center
+from bomp_core.geometry.polygons import transform
+from bomp_core.collision.j2 import mj_at_pose
+from bomp_core.model.vehicles import PAPER_CAR, footprint_array, footprint_center
 
 L_M = 0.929 + 2.8 + 0.96
 W_M = 1.942

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from bomp_core.gridmap import write_pgm
+from bomp_core.geometry.gridmap import write_pgm
 
 RES_M = 0.05
 SIZE_M = 4.0

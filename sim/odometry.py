@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bomp_core.problem import Pose
+from bomp_core.model.problem import Pose
 
 
 @dataclass(frozen=True)

@@ -41,9 +41,9 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import UInt32
 
-from bomp_core.problem import PlanningProblem, Pose
-from bomp_core.scenario import SCENARIO_DIR, load_scenario
-from bomp_core.vehicles import UnicycleModel, preset
+from bomp_core.model.problem import PlanningProblem, Pose
+from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
+from bomp_core.model.vehicles import UnicycleModel, preset
 from sim.odometry import OdometryErrors
 from sim.turtlebot import SimConfig, TurtleBotSim
 

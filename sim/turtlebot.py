@@ -21,8 +21,8 @@ import numpy as np
 import pybullet
 from pybullet_utils.bullet_client import BulletClient
 
-from bomp_core.problem import Pose
-from bomp_core.vehicles import UnicycleModel
+from bomp_core.model.problem import Pose
+from bomp_core.model.vehicles import UnicycleModel
 from sim.odometry import OdometryErrors, OdometryState, WheelOdometry
 from sim.urdf import RobotGeometry, robot_geometry, write_urdf
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import shapely
 
-from bomp_core.vehicles import UnicycleModel
+from bomp_core.model.vehicles import UnicycleModel
 
 # base_link sits this high above the ground in the ROBOTIS URDFs (base_joint z = 0.010).
 BASE_LINK_HEIGHT_M = 0.010

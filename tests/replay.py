@@ -1,4 +1,4 @@
-"""An open-loop replay of a plan's samples, written apart from bomp_core.rollout: what a robot
+"""An open-loop replay of a plan's samples, written apart from bomp_core.ocp.rollout: what a robot
 that executes the sampled commands would drive (RK4, v and the yaw rate linear between samples,
 as the public parking benchmarks replay their controls)."""
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from numpy.polynomial import legendre as npleg
 
-from bomp_core.collocation import (
+from bomp_core.ocp.collocation import (
     differentiation_matrix,
     interpolation_matrix,
     lgl_nodes,
@@ -102,10 +102,10 @@ def test_free_points_take_the_interpolant_at_weights_given_per_solve():
     points. With X pinned to a degree-(N−1) polynomial, ZF is that polynomial at the points."""
     import casadi as ca
 
-    from bomp_core.nlp import NlpBuilder
-    from bomp_core.transcription import OcpSymbols, Pseudospectral
+    from bomp_core.ocp.nlp import NlpBuilder
+    from bomp_core.ocp.transcription import OcpSymbols, Pseudospectral
 
-    from bomp_core.mesh import Mesh
+    from bomp_core.ocp.mesh import Mesh
 
     n = 8
     ps = Pseudospectral(Mesh.single(n))

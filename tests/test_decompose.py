@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import shapely
 
-from bomp_core.decompose import decompose
-from bomp_core.geometry import PolygonError, is_convex_ccw, signed_area
+from bomp_core.geometry.decompose import decompose
+from bomp_core.geometry.polygons import PolygonError, is_convex_ccw, signed_area
 
 L_SHAPE = [(0, 0), (3, 0), (3, 1), (1, 1), (1, 3), (0, 3)]
 U_SHAPE = [(0, 0), (3, 0), (3, 3), (2, 3), (2, 1), (1, 1), (1, 3), (0, 3)]

@@ -1,7 +1,7 @@
 """Executable plans: the motion the commands produce is the motion that was validated.
 
 Every plan here is replayed open loop from its own samples by tests/replay.py (an RK4 written
-apart from bomp_core.rollout) and checked against its bounds at every sample without allowance.
+apart from bomp_core.ocp.rollout) and checked against its bounds at every sample without allowance.
 """
 
 from __future__ import annotations
@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bomp_core.planner import BompPlanner, PlannerConfig
-from bomp_core.problem import Goal, PlanningProblem, Pose, Start
-from bomp_core.scenario import load_scenario
+from bomp_core.planner.core import BompPlanner, PlannerConfig
+from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
+from bomp_core.model.scenario import load_scenario
 from bomp_core.segments import trajectory_segments
-from bomp_core.vehicles import BURGER
+from bomp_core.model.vehicles import BURGER
 from replay import replay_drift_m
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "bomp_core" / "scenarios"

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 import shapely
 
-from bomp_core.geometry import is_convex_ccw, signed_area
-from bomp_core.gridmap import GridConversion, OccupancyGrid, grid_to_polygons, load_map_yaml, occupied_mask, read_pgm
-from bomp_core.planner import BompPlanner
-from bomp_core.scenario import SCENARIO_DIR, bundled_scenarios, load_scenario
-from bomp_core.geometry import footprints_at
+from bomp_core.geometry.polygons import is_convex_ccw, signed_area
+from bomp_core.geometry.gridmap import GridConversion, OccupancyGrid, grid_to_polygons, load_map_yaml, occupied_mask, read_pgm
+from bomp_core.planner.core import BompPlanner
+from bomp_core.model.scenario import SCENARIO_DIR, bundled_scenarios, load_scenario
+from bomp_core.geometry.polygons import footprints_at
 from bomp_core.validation import dense_times
-from bomp_core.vehicles import footprint_array, footprint_radius
+from bomp_core.model.vehicles import footprint_array, footprint_radius
 
 ROOM = SCENARIO_DIR.parent / "maps" / "room.yaml"
 
@@ -67,7 +67,7 @@ def test_sample_map_count_and_time():
 
 
 def test_pgm_orientation_row_zero_is_top(tmp_path):
-    from bomp_core.gridmap import write_pgm
+    from bomp_core.geometry.gridmap import write_pgm
 
     img = np.full((4, 6), 254, dtype=np.uint8)
     img[0, 0] = 0  # top-left pixel occupied

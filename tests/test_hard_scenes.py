@@ -9,12 +9,12 @@ import pytest
 import shapely
 
 from bomp_core.cli.main import main as bomp_main
-from bomp_core.collocation import lgl_nodes
-from bomp_core.decompose import obstacle_pieces
-from bomp_core.planner import BompPlanner
-from bomp_core.problem import endpoint_collision
-from bomp_core.scenario import bundled_scenarios
-from bomp_core.scenes import (
+from bomp_core.ocp.collocation import lgl_nodes
+from bomp_core.geometry.decompose import obstacle_pieces
+from bomp_core.planner.core import BompPlanner
+from bomp_core.model.problem import endpoint_collision
+from bomp_core.model.scenario import bundled_scenarios
+from bomp_core.bench.scenes import (
     FAR_OFFSET_M,
     far_copy,
     hard_set,
@@ -28,9 +28,9 @@ from bomp_core.scenes import (
     u_wall,
 )
 from bomp_core.segments import trajectory_segments
-from bomp_core.trajectory import Trajectory
+from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.validation import validate
-from bomp_core.vehicles import BURGER, PAPER_CAR
+from bomp_core.model.vehicles import BURGER, PAPER_CAR
 
 
 @pytest.fixture(scope="module")

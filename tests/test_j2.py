@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import shapely
 
-from bomp_core.geometry import convex_polygon
-from bomp_core.j2 import mj_eval, mj_lp
+from bomp_core.geometry.polygons import convex_polygon
+from bomp_core.collision.j2 import mj_eval, mj_lp
 
 
 def _random_convex(rng, n_max=8, scale=1.0, center=(0.0, 0.0)):
@@ -73,7 +73,7 @@ def test_uncapped_lp_duals_satisfy_kkt():
     a = _vehicle(rng)
     b = _random_convex(rng, center=(4.0, 1.0))
     sol = mj_lp(a, b, capped=False)
-    from bomp_core.j2 import compact_form
+    from bomp_core.collision.j2 import compact_form
 
     c, q, rhs = compact_form(a, b)
     p = np.concatenate([sol.x, sol.y])
@@ -84,7 +84,7 @@ def test_uncapped_lp_duals_satisfy_kkt():
 
 
 def test_closed_form_kkt_point_matches_lp():
-    from bomp_core.j2 import compact_form, mj_kkt_point
+    from bomp_core.collision.j2 import compact_form, mj_kkt_point
 
     rng = np.random.default_rng(11)
     for _ in range(300):

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from bomp_core.collocation import lgr_nodes, lgr_weights
-from bomp_core.mesh import Mesh, Scheme, breaks_at
+from bomp_core.ocp.collocation import lgr_nodes, lgr_weights
+from bomp_core.ocp.mesh import Mesh, Scheme, breaks_at
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 6])

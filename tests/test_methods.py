@@ -13,8 +13,8 @@ import shapely
 
 from bomp_core.cli.bench import result_row, summary_stats
 from bomp_core.cli.main import main
-from bomp_core.geometry import halfplanes, transform
-from bomp_core.methods import (
+from bomp_core.geometry.polygons import halfplanes, transform
+from bomp_core.bench.methods import (
     METHOD_NAMES,
     disc_cover,
     expand_method_names,
@@ -24,12 +24,12 @@ from bomp_core.methods import (
     obca_terms,
     triangle_fan_ratio,
 )
-from bomp_core.nlp import NlpBuilder
-from bomp_core.planner import BompPlanner, PlannerConfig
-from bomp_core.scaling import COUNTS, appendix_stage1_variables, corridor_scene, growth_exponent, lane_clearance_m
-from bomp_core.scenario import SCENARIO_DIR, load_scenario
+from bomp_core.ocp.nlp import NlpBuilder
+from bomp_core.planner.core import BompPlanner, PlannerConfig
+from bomp_core.bench.scaling import COUNTS, appendix_stage1_variables, corridor_scene, growth_exponent, lane_clearance_m
+from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_core.validation import validate
-from bomp_core.vehicles import PAPER_CAR, footprint_array
+from bomp_core.model.vehicles import PAPER_CAR, footprint_array
 
 CASE = SCENARIO_DIR / "S1C2.yaml"
 RECT = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 2.0], [0.0, 2.0]])

@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 import shapely
 
-from bomp_core.collocation import lgl_nodes
-from bomp_core.planner import PlanResult
-from bomp_core.problem import Pose
-from bomp_core.rollout import Motion, motion_of
-from bomp_core.trajectory import Trajectory
+from bomp_core.ocp.collocation import lgl_nodes
+from bomp_core.planner.core import PlanResult
+from bomp_core.model.problem import Pose
+from bomp_core.ocp.rollout import Motion, motion_of
+from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.validation import validate
-from bomp_core.vehicles import BURGER
+from bomp_core.model.vehicles import BURGER
 from bomp_ros.execution import ExecutionConfig, Odometry, PlanOutcome, State, Supervisor, odometry_sample
 from bomp_ros.obstacles import ObstacleStore, UpdateKind
 

@@ -26,16 +26,16 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import MarkerArray
 
-from bomp_core.collocation import lgl_nodes
-from bomp_core.geometry import footprints_at, is_convex_ccw
-from bomp_core.gridmap import GridConversion, OccupancyGrid, load_map_yaml, occupied_mask
-from bomp_core.planner import BompPlanner, PlanResult
-from bomp_core.problem import Goal, PlanningProblem, Pose, Start
-from bomp_core.scenario import SCENARIO_DIR, load_scenario
-from bomp_core.rollout import Motion, motion_of
-from bomp_core.trajectory import Trajectory
+from bomp_core.ocp.collocation import lgl_nodes
+from bomp_core.geometry.polygons import footprints_at, is_convex_ccw
+from bomp_core.geometry.gridmap import GridConversion, OccupancyGrid, load_map_yaml, occupied_mask
+from bomp_core.planner.core import BompPlanner, PlanResult
+from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
+from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
+from bomp_core.ocp.rollout import Motion, motion_of
+from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.validation import validate
-from bomp_core.vehicles import BURGER, footprint_array
+from bomp_core.model.vehicles import BURGER, footprint_array
 from bomp_ros.conversions import MessageError, grid_from_message, grid_message
 from bomp_ros.execution import ExecutionConfig, Odometry, PlanOutcome, State, Supervisor, TimeLimitedPlanner
 from bomp_ros.maps import MAP_ID_BASE, MapJob, MapLayer, convert_map, is_map_id, map_piece_id, obstacle_label

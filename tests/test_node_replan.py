@@ -7,8 +7,8 @@ import math
 import numpy as np
 import shapely
 
-from bomp_core.geometry import footprints_at
-from bomp_core.vehicles import BURGER, footprint_array
+from bomp_core.geometry.polygons import footprints_at
+from bomp_core.model.vehicles import BURGER, footprint_array
 
 START = (0.0, 0.0, 0.0)
 

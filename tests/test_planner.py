@@ -8,13 +8,13 @@ from replay import replay_drift_m
 import pytest
 
 from bomp_core.cli.main import main as bomp_main
-from bomp_core.geometry import wrap_angle
-from bomp_core.mesh import Scheme
-from bomp_core.planner import BompPlanner, PlannerConfig
-from bomp_core.problem import Goal, PlanningProblem, Pose, Start
-from bomp_core.scenario import SCENARIO_DIR, bundled_scenarios, load_scenario
+from bomp_core.geometry.polygons import wrap_angle
+from bomp_core.ocp.mesh import Scheme
+from bomp_core.planner.core import BompPlanner, PlannerConfig
+from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
+from bomp_core.model.scenario import SCENARIO_DIR, bundled_scenarios, load_scenario
 from bomp_core.validation import validate
-from bomp_core.vehicles import BURGER
+from bomp_core.model.vehicles import BURGER
 
 CASES = [p.stem for p in bundled_scenarios("S")] + ["tb3_experiment"]
 
@@ -167,8 +167,8 @@ def test_replan_at_the_end_of_a_plan_turns_the_short_way():
 
 
 def test_local_refinement_puts_points_only_around_the_contact():
-    from bomp_core.collocation import lgl_nodes
-    from bomp_core.planner import local_refinement
+    from bomp_core.ocp.collocation import lgl_nodes
+    from bomp_core.planner.core import local_refinement
 
     tau = lgl_nodes(30)
     hit = 0.5 * (tau[12] + tau[13]) + 0.1 * (tau[13] - tau[12])  # inside interval 12, off its midpoint
@@ -188,7 +188,7 @@ def test_local_refinement_puts_points_only_around_the_contact():
 def test_refinement_rounds_are_local_and_validate_a_turn_round_parking():
     """The 4-car turn-round perpendicular parking needs refinement rounds; they run on the small
     free-point NLP (not points in every interval) and the result validates."""
-    from bomp_core.scenes import hard_set
+    from bomp_core.bench.scenes import hard_set
 
     problem = next(p for p in hard_set() if p.name == "perp04_turn_06")
     result = BompPlanner().plan(problem)

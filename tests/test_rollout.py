@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from bomp_core.mesh import Mesh, Scheme
-from bomp_core.rollout import commanded_signals, motion_of, rollout, sample_times
-from bomp_core.trajectory import Trajectory
-from bomp_core.vehicles import BURGER, PAPER_CAR
+from bomp_core.ocp.mesh import Mesh, Scheme
+from bomp_core.ocp.rollout import commanded_signals, motion_of, rollout, sample_times
+from bomp_core.ocp.trajectory import Trajectory
+from bomp_core.model.vehicles import BURGER, PAPER_CAR
 
 
 def test_constant_turn_of_a_differential_drive_is_a_circle():

@@ -7,7 +7,7 @@ import pytest
 import shapely
 import yaml
 
-from bomp_core.scenario import ScenarioError, bundled_scenarios, load_scenario, parse_scenario, scenario_to_dict
+from bomp_core.model.scenario import ScenarioError, bundled_scenarios, load_scenario, parse_scenario, scenario_to_dict
 
 BASE = {
     "name": "t",

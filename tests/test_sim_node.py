@@ -24,7 +24,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import UInt32
 
-from bomp_core.scenario import SCENARIO_DIR, load_scenario
+from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from sim.sim_node import SimNode
 
 REPO = Path(__file__).resolve().parents[1]

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import shapely
 
-from bomp_core.problem import Pose
-from bomp_core.scenario import SCENARIO_DIR, load_scenario
-from bomp_core.vehicles import BURGER, WAFFLE_PI, UnicycleModel
+from bomp_core.model.problem import Pose
+from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
+from bomp_core.model.vehicles import BURGER, WAFFLE_PI, UnicycleModel
 from sim.odometry import OdometryErrors, WheelOdometry
 from sim.turtlebot import SimConfig, TurtleBotSim, wheel_speeds
 from sim.urdf import robot_geometry, urdf_text

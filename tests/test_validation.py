@@ -4,11 +4,11 @@ at every sample."""
 import numpy as np
 import shapely
 
-from bomp_core.geometry import footprints_at
-from bomp_core.problem import Goal, PlanningProblem, Pose, Start
-from bomp_core.rollout import rollout, sample_times
+from bomp_core.geometry.polygons import footprints_at
+from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
+from bomp_core.ocp.rollout import rollout, sample_times
 from bomp_core.validation import validate
-from bomp_core.vehicles import BURGER, PAPER_CAR, footprint_array
+from bomp_core.model.vehicles import BURGER, PAPER_CAR, footprint_array
 
 
 def _straight(length=1.0, t_f=6.0):
@@ -57,7 +57,7 @@ def test_contact_between_samples_is_found_even_when_no_sample_overlaps():
     footprint, but the interval test (d_i + d_(i+1) > vertex travel) does not prove the motion
     past it free, so it is reported, as a contact that is not a sampled overlap."""
     from bomp_core.validation import dense_times
-    from bomp_core.vehicles import footprint_radius
+    from bomp_core.model.vehicles import footprint_radius
 
     traj = _straight(length=100.0, t_f=5.0)
     times = dense_times(traj, footprint_radius(BURGER), 0.45, 0.01)

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 import shapely
 
-from bomp_core.geometry import footprints_at, wrap_angle
-from bomp_core.problem import Goal, PlanningProblem, Pose, Start
-from bomp_core.reeds_shepp import end_pose, reeds_shepp_length, reeds_shepp_paths
-from bomp_core.scenario import SCENARIO_DIR, load_scenario
-from bomp_core.search import FootprintChecker, SearchConfig, inflate_convex
-from bomp_core.vehicles import BURGER, PAPER_CAR, BicycleModel, footprint_array
-from bomp_core.warmstart import cruise_speed_mps, search_guess, timed_guess
+from bomp_core.geometry.polygons import footprints_at, wrap_angle
+from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
+from bomp_core.search.reeds_shepp import end_pose, reeds_shepp_length, reeds_shepp_paths
+from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
+from bomp_core.search.hybrid_astar import FootprintChecker, SearchConfig, inflate_convex
+from bomp_core.model.vehicles import BURGER, PAPER_CAR, BicycleModel, footprint_array
+from bomp_core.search.warmstart import cruise_speed_mps, search_guess, timed_guess
 
 PAPER_CASES = [f"S{s}C{c}" for s in range(1, 5) for c in range(1, 4)]
 SCENES = [*PAPER_CASES, "tb3_experiment"]

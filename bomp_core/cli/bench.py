@@ -7,7 +7,7 @@ it validates. Times are wall-clock seconds. NLP construction (once per problem s
 cached) is reported apart as "build"; "T" is planning time without it, what a long-running
 planner pays per plan; I and F split T's solver time into initial and final stages.
 
-`--cases hard` runs the seeded scene families of `bomp_core.scenes.hard_set` instead of scenario
+`--cases hard` runs the seeded scene families of `bomp_core.bench.scenes.hard_set` instead of scenario
 files, with the warm-start search as BOMP's (and, where the bench can give it, the peers')
 initial guess, and checks the issue's targets against the scenes the search alone solves.
 """
@@ -27,15 +27,15 @@ from pathlib import Path
 
 import yaml
 
-from bomp_core.methods import BompMethod, MjacMethod, SingleStageMethod, expand_method_names, line_guess, make_method
-from bomp_core.methods.runner import CONVERGED, MethodConfig, all_pairs
-from bomp_core.planner import DEFAULT_IPOPT, MeshChoice, PlannerConfig, PlanResult, StageStats
-from bomp_core.problem import PlanningProblem
+from bomp_core.bench.methods import BompMethod, MjacMethod, SingleStageMethod, expand_method_names, line_guess, make_method
+from bomp_core.bench.methods.runner import CONVERGED, MethodConfig, all_pairs
+from bomp_core.planner.core import DEFAULT_IPOPT, MeshChoice, PlannerConfig, PlanResult, StageStats
+from bomp_core.model.problem import PlanningProblem
 from bomp_core.report import result_to_dict
-from bomp_core.scenario import ScenarioError, bundled_scenarios, load_scenario, scenario_to_dict
-from bomp_core.scenes import hard_set
+from bomp_core.model.scenario import ScenarioError, bundled_scenarios, load_scenario, scenario_to_dict
+from bomp_core.bench.scenes import hard_set
 from bomp_core.segments import trajectory_segments
-from bomp_core.warmstart import search_guess
+from bomp_core.search.warmstart import search_guess
 
 # Table "computation results comparison" of the paper: BOMP I, F, T (s) and v*.
 PAPER_BOMP = {
@@ -132,7 +132,7 @@ class SearchGuessSingleStage(SingleStageMethod):
 def make_warm_methods(names: tuple[str, ...], max_solve_s: float | None, mesh: MeshChoice = MeshChoice.HP) -> dict:
     """The methods for the hard set: BOMP and MJAC's stage 1 with the planner's default warm start
     ("search"), OBCA and circles from the same search; AC keeps the straight line (its stages
-    live in bomp_core.methods and take no guess)."""
+    live in bomp_core.bench.methods and take no guess)."""
     options = DEFAULT_IPOPT + ((("ipopt.max_wall_time", float(max_solve_s)),) if max_solve_s else ())
     config = MethodConfig(solver_options=DEFAULT_IPOPT, max_solve_s=max_solve_s, final_mesh=mesh)
     planner = PlannerConfig(solver_options=options, mesh=mesh)
@@ -483,7 +483,7 @@ SCALING_MAX = {"bomp": 64, "mjac": 64, "ac": 32, "obca15": 64, "obca30": 32, "ci
 
 
 def run_scaling_cli(args: argparse.Namespace) -> int:
-    from bomp_core.scaling import COUNTS, growth_exponent, run_scaling
+    from bomp_core.bench.scaling import COUNTS, growth_exponent, run_scaling
 
     try:
         names = expand_method_names(args.methods)
@@ -492,7 +492,7 @@ def run_scaling_cli(args: argparse.Namespace) -> int:
         return 2
     limits = {n: args.scaling_max or SCALING_MAX.get(n, max(COUNTS)) for n in names}
     _print_machine()
-    print("scaling: corridor scenes (bomp_core.scaling.corridor_scene), caps per method:",
+    print("scaling: corridor scenes (bomp_core.bench.scaling.corridor_scene), caps per method:",
           ", ".join(f"{n} <= {limits[n]}" for n in names))
     print(f"  {'method':<9}{'n':>4}{'ok':>4}{'T (s)':>9}{'build':>8}{'vars1':>8}{'cons1':>8}{'varsF':>8}{'consF':>8}")
     rows = run_scaling(names, limits, max_solve_s=args.max_solve_s or 120.0, progress=_print_scaling_row)

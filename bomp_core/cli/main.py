@@ -8,9 +8,9 @@ import json
 import sys
 from pathlib import Path
 
-from bomp_core.planner import BompPlanner
+from bomp_core.planner.core import BompPlanner
 from bomp_core.report import result_to_dict
-from bomp_core.scenario import ScenarioError, load_scenario
+from bomp_core.model.scenario import ScenarioError, load_scenario
 
 
 def _plan(args: argparse.Namespace) -> int:
@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     q.add_argument("-o", "--output", required=True)
     q.set_defaults(func=_plot)
     b = sub.add_parser("bench", help="BOMP and its peers on the paper's 12 cases, the paper's numbers beside")
-    b.add_argument("--cases", nargs="+", default=["paper"], help="paper, tb3, all, hard (seeded scene families, bomp_core.scenes.hard_set), or scenario paths")
+    b.add_argument("--cases", nargs="+", default=["paper"], help="paper, tb3, all, hard (seeded scene families, bomp_core.bench.scenes.hard_set), or scenario paths")
     b.add_argument("--methods", default="bomp,mjac,ac,obca,circles",
                    help="comma-separated: bomp, mjac, ac, obca (= obca15,obca30), obca15, obca30, circles")
     b.add_argument("--repeat", type=int, default=1, help="median of N runs per case and method")

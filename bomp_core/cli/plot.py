@@ -12,9 +12,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon as PolygonPatch  # noqa: E402
 
-from bomp_core.geometry import footprints_at  # noqa: E402
-from bomp_core.problem import PlanningProblem  # noqa: E402
-from bomp_core.vehicles import footprint_array  # noqa: E402
+from bomp_core.geometry.polygons import footprints_at  # noqa: E402
+from bomp_core.model.problem import PlanningProblem  # noqa: E402
+from bomp_core.model.vehicles import footprint_array  # noqa: E402
 
 
 def draw_scene(ax: Any, problem: PlanningProblem, samples: dict[str, list[float]], n_footprints: int = 12) -> None:

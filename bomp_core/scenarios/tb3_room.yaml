@@ -1,6 +1,6 @@
 # The sample SLAM-style map (bomp_core/maps/room.yaml, drawn by scripts/make_sample_map.py): a
 # 4 m x 4 m room at 5 cm with a table, an L-shaped sofa, a wardrobe, a shelf and a plant. The map's
-# occupied cells become convex obstacles (bomp_core.gridmap); the burger crosses the room.
+# occupied cells become convex obstacles (bomp_core.geometry.gridmap); the burger crosses the room.
 name: tb3_room
 vehicle: {model: unicycle, preset: burger}
 limits: {v_max_mps: 0.22, omega_max_radps: 2.84}

@@ -9,13 +9,13 @@ from typing import Any
 import numpy as np
 import yaml
 
-from bomp_core.decompose import obstacle_pieces
-from bomp_core.geometry import PolygonError, convex_polygon
-from bomp_core.gridmap import GridConversion, grid_to_polygons, load_map_yaml
-from bomp_core.problem import Goal, PlanningProblem, Pose, Start, endpoint_collision
-from bomp_core.vehicles import BicycleModel, UnicycleModel, VehicleModel, preset
+from bomp_core.geometry.decompose import obstacle_pieces
+from bomp_core.geometry.polygons import PolygonError, convex_polygon
+from bomp_core.geometry.gridmap import GridConversion, grid_to_polygons, load_map_yaml
+from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start, endpoint_collision
+from bomp_core.model.vehicles import BicycleModel, UnicycleModel, VehicleModel, preset
 
-SCENARIO_DIR = Path(__file__).parent / "scenarios"
+SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"  # bomp_core/scenarios
 
 _BICYCLE_LIMITS = ("v_max_mps", "steer_max_rad", "steer_rate_max_radps")
 _UNICYCLE_LIMITS = ("v_max_mps", "omega_max_radps")

@@ -1,6 +1,6 @@
 """A collocated trajectory: node values on a collocation mesh, free final time, piecewise
-polynomial interpolant (`bomp_core.mesh`). This is the solver's view of a plan; what is executed
-is its rollout (`bomp_core.rollout.Motion`)."""
+polynomial interpolant (`bomp_core.ocp.mesh`). This is the solver's view of a plan; what is executed
+is its rollout (`bomp_core.ocp.rollout.Motion`)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from bomp_core.mesh import Mesh
+from bomp_core.ocp.mesh import Mesh
 
 
 @dataclass(frozen=True)

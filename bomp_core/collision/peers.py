@@ -5,7 +5,7 @@ Every formulation constrains a given set of (constraint point, obstacle) pairs, 
 serves the full problem (all pairs) and MJAC's active-constraint subset. Each declares its
 symbols with `declare(builder, poses, geom, n_vertices, pairs)` and fills parameters, bounds and
 seeds per solve with `fill(call, problem, geom, pairs, seed_poses)`, the shape of
-`bomp_core.collision.MakktJ2`.
+`bomp_core.collision.makkt.MakktJ2`.
 """
 
 from __future__ import annotations
@@ -17,11 +17,11 @@ import numpy as np
 import shapely
 from scipy.optimize import nnls
 
-from bomp_core.collision import obstacle_in_vehicle_frame
-from bomp_core.geometry import halfplanes, rotation, signed_area
-from bomp_core.nlp import NlpBuilder, NlpCall
-from bomp_core.problem import PlanningProblem
-from bomp_core.vehicles import VehicleModel, footprint_array, footprint_center
+from bomp_core.collision.makkt import obstacle_in_vehicle_frame
+from bomp_core.geometry.polygons import halfplanes, rotation, signed_area
+from bomp_core.ocp.nlp import NlpBuilder, NlpCall
+from bomp_core.model.problem import PlanningProblem
+from bomp_core.model.vehicles import VehicleModel, footprint_array, footprint_center
 
 Pairs = tuple[tuple[int, int], ...]  # (constraint point index, obstacle index)
 

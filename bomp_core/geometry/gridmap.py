@@ -17,7 +17,7 @@ import shapely
 import yaml
 from shapely import affinity
 
-from bomp_core.decompose import decompose
+from bomp_core.geometry.decompose import decompose
 
 
 @dataclass(frozen=True)

@@ -25,18 +25,18 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from bomp_core.mesh import Mesh
-from bomp_core.geometry import wrap_angle
-from bomp_core.j2 import mj_at_pose
-from bomp_core.methods.formulations import AreaCriterion, Pairs, VehicleGeometry
-from bomp_core.nlp import BuiltNlp
-from bomp_core.ocp import declare_ocp, finish_ocp, seed_ocp, set_ocp_bounds, trajectory_of
-from bomp_core.planner import DEFAULT_IPOPT, BompPlanner, MeshChoice, PlannerConfig, PlanResult, StageStats
-from bomp_core.refinement import initial_mesh
-from bomp_core.problem import PlanningProblem, endpoint_collision
-from bomp_core.rollout import Motion, motion_of
-from bomp_core.trajectory import Trajectory
-from bomp_core.transcription import Pseudospectral
+from bomp_core.ocp.mesh import Mesh
+from bomp_core.geometry.polygons import wrap_angle
+from bomp_core.collision.j2 import mj_at_pose
+from bomp_core.collision.peers import AreaCriterion, Pairs, VehicleGeometry
+from bomp_core.ocp.nlp import BuiltNlp
+from bomp_core.ocp.shared import declare_ocp, finish_ocp, seed_ocp, set_ocp_bounds, trajectory_of
+from bomp_core.planner.core import DEFAULT_IPOPT, BompPlanner, MeshChoice, PlannerConfig, PlanResult, StageStats
+from bomp_core.ocp.refinement import initial_mesh
+from bomp_core.model.problem import PlanningProblem, endpoint_collision
+from bomp_core.ocp.rollout import Motion, motion_of
+from bomp_core.ocp.trajectory import Trajectory
+from bomp_core.ocp.transcription import Pseudospectral
 from bomp_core.validation import ValidationReport, validate
 
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")

@@ -8,8 +8,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely
 
-from bomp_core.geometry import convex_polygon, footprints_at
-from bomp_core.vehicles import VehicleModel, footprint_array
+from bomp_core.geometry.polygons import convex_polygon, footprints_at
+from bomp_core.model.vehicles import VehicleModel, footprint_array
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linprog
 
-from bomp_core.geometry import halfplanes
+from bomp_core.geometry.polygons import halfplanes
 
 FloatArray = np.ndarray
 

@@ -23,9 +23,9 @@ from functools import cached_property
 
 import numpy as np
 
-from bomp_core.mesh import Mesh
-from bomp_core.trajectory import Trajectory
-from bomp_core.vehicles import VehicleModel
+from bomp_core.ocp.mesh import Mesh
+from bomp_core.ocp.trajectory import Trajectory
+from bomp_core.model.vehicles import VehicleModel
 
 SAMPLE_STEP_S = 0.05  # the largest step between samples of a plan
 SUBSTEPS = 8

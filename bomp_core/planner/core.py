@@ -6,8 +6,8 @@ carries only the obstacles near the guess around it (fixed-structure slots). Sta
 its mesh (hp Radau segments with a break at every gear change, or the paper's 30 LGL nodes),
 picks the active constraints (exact MJ ≤ J_a) at the nodes and at points between them, and
 solves the APMJ problem (eq. 22) on their active points. The commands of the result are
-integrated (`bomp_core.rollout`) and that motion is validated. Where it strays from the
-collocated one, the mesh is refined by the segment errors (`bomp_core.refinement`); where it
+integrated (`bomp_core.ocp.rollout`) and that motion is validated. Where it strays from the
+collocated one, the mesh is refined by the segment errors (`bomp_core.ocp.refinement`); where it
 touches an obstacle, stage 2 is solved again with denser constraint points in the node
 intervals that touch (`local_refinement`; `stage2_between`, one entry per round). If that quick
 path does not validate, stage 1 is solved again from the initial guess with constraint points
@@ -27,23 +27,23 @@ import casadi as ca
 import numpy as np
 import shapely
 
-from bomp_core.collision import ActiveConstraint, Apmj, MakktJ2, SlotLayout
-from bomp_core.mesh import Mesh, Scheme
-from bomp_core.refinement import (
+from bomp_core.collision.makkt import ActiveConstraint, Apmj, MakktJ2, SlotLayout
+from bomp_core.ocp.mesh import Mesh, Scheme
+from bomp_core.ocp.refinement import (
     MeshErrors, gear_changes, grown, initial_mesh, method_order, redistributed, segment_errors, structure_size,
 )
-from bomp_core.rollout import Motion, motion_of
-from bomp_core.geometry import footprints_at, polygon_array, wrap_angle
-from bomp_core.j2 import mj_eval, mj_kkt_point, to_vehicle_frame
-from bomp_core.nlp import BuiltNlp, NlpCall, NlpOutcome
-from bomp_core.ocp import declare_ocp, finish_ocp, place_free_points, seed_ocp, set_ocp_bounds, trajectory_of
-from bomp_core.problem import PlanningProblem, endpoint_collision
-from bomp_core.trajectory import Trajectory
-from bomp_core.transcription import Pseudospectral
-from bomp_core.search import SearchConfig, goal_unreachable
+from bomp_core.ocp.rollout import Motion, motion_of
+from bomp_core.geometry.polygons import footprints_at, polygon_array, wrap_angle
+from bomp_core.collision.j2 import mj_eval, mj_kkt_point, to_vehicle_frame
+from bomp_core.ocp.nlp import BuiltNlp, NlpCall, NlpOutcome
+from bomp_core.ocp.shared import declare_ocp, finish_ocp, place_free_points, seed_ocp, set_ocp_bounds, trajectory_of
+from bomp_core.model.problem import PlanningProblem, endpoint_collision
+from bomp_core.ocp.trajectory import Trajectory
+from bomp_core.ocp.transcription import Pseudospectral
+from bomp_core.search.hybrid_astar import SearchConfig, goal_unreachable
 from bomp_core.validation import ValidationReport, swept_contacts, validate
-from bomp_core.warmstart import search_guess
-from bomp_core.vehicles import footprint_array, footprint_center, footprint_radius
+from bomp_core.search.warmstart import search_guess
+from bomp_core.model.vehicles import footprint_array, footprint_center, footprint_radius
 
 GUESS_SEGMENTS = 64
 
@@ -69,7 +69,7 @@ DEFAULT_IPOPT: tuple[tuple[str, Any], ...] = (
 class PlannerConfig:
     stage1_nodes: int = 15
     # Stage 2's transcription: HP, Radau segments with the controls linear across each (what a
-    # robot executes), sized to t_f and refined by the integration error (bomp_core.refinement);
+    # robot executes), sized to t_f and refined by the integration error (bomp_core.ocp.refinement);
     # PAPER, one LGL segment of `paper_nodes` nodes, for the reproduction of the paper's table.
     mesh: MeshChoice = MeshChoice.HP
     paper_nodes: int = 30
@@ -78,7 +78,7 @@ class PlannerConfig:
     hp_sizes: tuple[int, ...] = (12, 20, 32, 48)  # segment counts (one built NLP each)
     # When the executed motion strays more than integration_tolerance_m from the collocated one,
     # the mesh is refined (up to mesh_rounds times) where the segment error e_k exceeds
-    # segment_tolerance_m (bomp_core.refinement).
+    # segment_tolerance_m (bomp_core.ocp.refinement).
     integration_tolerance_m: float = 0.01
     segment_tolerance_m: float = 0.0025
     mesh_rounds: int = 2
@@ -114,7 +114,7 @@ class PlannerConfig:
     slot_repairs: int = 2
     t_final_bounds_s: tuple[float, float] = (0.1, 600.0)
     t_final_guess_s: float | None = None
-    # "search": a Hybrid A* path, timed (bomp_core.warmstart), falling back to "line" when the
+    # "search": a Hybrid A* path, timed (bomp_core.search.warmstart), falling back to "line" when the
     # search finds nothing; "line": start to goal along a straight line; "constant": the paper's
     # τ₀, the start state held for the whole horizon.
     initial_guess: str = "search"
@@ -414,7 +414,7 @@ class BompPlanner:
     def _refined_mesh(self, ctx: _Context, cand: _Candidate, rounds_done: int) -> Mesh | None:
         """A finer mesh when the candidate's motion strays from its collocation by more than
         `integration_tolerance_m`: the breaks redistributed by the segment errors, or the next
-        structure size (`bomp_core.refinement`); None when the mesh is fine, or may not change."""
+        structure size (`bomp_core.ocp.refinement`); None when the mesh is fine, or may not change."""
         cfg = self.config
         mesh = cand.traj.mesh
         if mesh.scheme is not Scheme.LGR or rounds_done >= cfg.mesh_rounds:

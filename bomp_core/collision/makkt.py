@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from bomp_core.nlp import NlpBuilder, NlpCall
+from bomp_core.ocp.nlp import NlpBuilder, NlpCall
 
 
 def obstacle_in_vehicle_frame(pose: ca.SX, obstacle_w: ca.SX, center_b: np.ndarray) -> ca.SX:

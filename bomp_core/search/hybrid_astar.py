@@ -24,10 +24,10 @@ import shapely
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from bomp_core.geometry import halfplanes, wrap_angle
-from bomp_core.problem import PlanningProblem
-from bomp_core.reeds_shepp import reeds_shepp_length, reeds_shepp_paths
-from bomp_core.vehicles import BicycleModel, VehicleModel, footprint_array
+from bomp_core.geometry.polygons import halfplanes, wrap_angle
+from bomp_core.model.problem import PlanningProblem
+from bomp_core.search.reeds_shepp import reeds_shepp_length, reeds_shepp_paths
+from bomp_core.model.vehicles import BicycleModel, VehicleModel, footprint_array
 
 
 @dataclass(frozen=True)

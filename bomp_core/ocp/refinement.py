@@ -21,10 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bomp_core.mesh import Mesh, breaks_at
-from bomp_core.rollout import commanded_signals, rollout, sample_times
-from bomp_core.trajectory import Trajectory
-from bomp_core.vehicles import VehicleModel
+from bomp_core.ocp.mesh import Mesh, breaks_at
+from bomp_core.ocp.rollout import commanded_signals, rollout, sample_times
+from bomp_core.ocp.trajectory import Trajectory
+from bomp_core.model.vehicles import VehicleModel
 
 
 @dataclass(frozen=True)

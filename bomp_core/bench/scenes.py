@@ -5,9 +5,9 @@ Every generator takes a seed (anything `numpy.random.default_rng` accepts) and r
 `PlanningProblem` for the same arguments. Parked cars have the paper car's footprint; every
 obstacle is placed so that the start and goal footprints clear it by at least the safety margin
 (checked, `ValueError` otherwise). Non-convex walls are given as simple polygons and decomposed
-with `bomp_core.decompose.obstacle_pieces`, as the scenario loader does.
+with `bomp_core.geometry.decompose.obstacle_pieces`, as the scenario loader does.
 
-    from bomp_core.scenes import hard_set, perpendicular_parking
+    from bomp_core.bench.scenes import hard_set, perpendicular_parking
     problems = hard_set(seed=0)  # the fixed bench set
     lot = perpendicular_parking(50, seed=3)
 """
@@ -21,10 +21,10 @@ from functools import partial
 import numpy as np
 import shapely
 
-from bomp_core.decompose import obstacle_pieces
-from bomp_core.geometry import transform
-from bomp_core.problem import Goal, PlanningProblem, Pose, Start
-from bomp_core.vehicles import BURGER, PAPER_CAR, VehicleModel, footprint_array
+from bomp_core.geometry.decompose import obstacle_pieces
+from bomp_core.geometry.polygons import transform
+from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
+from bomp_core.model.vehicles import BURGER, PAPER_CAR, VehicleModel, footprint_array
 
 FAR_OFFSET_M = 1.0e9
 

@@ -14,7 +14,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from bomp_core.geometry import centroid, convex_polygon
+from bomp_core.geometry.polygons import centroid, convex_polygon
 
 Footprint = tuple[tuple[float, float], ...]
 

@@ -1,5 +1,5 @@
 """Transcriptions of the optimal control problem into an NLP (the method object of the split
-problem ↔ transcription ↔ solver): LGL pseudospectral collocation on a mesh (`bomp_core.mesh`),
+problem ↔ transcription ↔ solver): LGL pseudospectral collocation on a mesh (`bomp_core.ocp.mesh`),
 one segment (the paper's global scheme) or several (hp)."""
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from bomp_core.mesh import Mesh
-from bomp_core.nlp import NlpBuilder, NlpCall
-from bomp_core.vehicles import VehicleModel
+from bomp_core.ocp.mesh import Mesh
+from bomp_core.ocp.nlp import NlpBuilder, NlpCall
+from bomp_core.model.vehicles import VehicleModel
 
 # The parameter holding the segment widths h_k of the mesh of a call.
 MESH_WIDTHS = "mesh_h"

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
-from bomp_core.geometry import PolygonError, convex_polygon, is_convex_ccw, local_frame, signed_area, simple_polygon
+from bomp_core.geometry.polygons import PolygonError, convex_polygon, is_convex_ccw, local_frame, signed_area, simple_polygon
 
 
 def decompose(points_or_polygon, what: str = "polygon", tol: float = 1e-9) -> list[np.ndarray]:

@@ -17,12 +17,12 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from bomp_core.mesh import Mesh
-from bomp_core.nlp import BuiltNlp, NlpBuilder, NlpCall, NlpOutcome
-from bomp_core.problem import PlanningProblem
-from bomp_core.trajectory import Trajectory
-from bomp_core.transcription import OcpSymbols, Pseudospectral, set_mesh
-from bomp_core.vehicles import VehicleModel
+from bomp_core.ocp.mesh import Mesh
+from bomp_core.ocp.nlp import BuiltNlp, NlpBuilder, NlpCall, NlpOutcome
+from bomp_core.model.problem import PlanningProblem
+from bomp_core.ocp.trajectory import Trajectory
+from bomp_core.ocp.transcription import OcpSymbols, Pseudospectral, set_mesh
+from bomp_core.model.vehicles import VehicleModel
 
 
 # The NLP aims for this fraction of the goal tolerances: a time-optimal solution ends on the

@@ -1,11 +1,11 @@
 """Warm start for stage 1: a collision-checked Hybrid A* path turned into a timed trajectory.
 
-`search_guess(problem)` is the entry point. It runs the search of `bomp_core.search` and times the
+`search_guess(problem)` is the entry point. It runs the search of `bomp_core.search.hybrid_astar` and times the
 path with a trapezoidal speed profile per direction segment (the vehicle stops at every gear
 change, and a unicycle also around each turn in place), then samples states and controls at the
 LGL nodes that stage 1 uses. The segments are returned too, since a controller must stop at each.
 
-Run `python -m bomp_core.warmstart` for a table over the bundled scenarios.
+Run `python -m bomp_core.search.warmstart` for a table over the bundled scenarios.
 """
 
 from __future__ import annotations
@@ -17,11 +17,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bomp_core.collocation import lgl_nodes
-from bomp_core.problem import PlanningProblem
-from bomp_core.search import GeometricPath, SearchConfig, hybrid_astar
-from bomp_core.trajectory import Trajectory
-from bomp_core.vehicles import BicycleModel, VehicleModel
+from bomp_core.ocp.collocation import lgl_nodes
+from bomp_core.model.problem import PlanningProblem
+from bomp_core.search.hybrid_astar import GeometricPath, SearchConfig, hybrid_astar
+from bomp_core.ocp.trajectory import Trajectory
+from bomp_core.model.vehicles import BicycleModel, VehicleModel
 
 __all__ = [
     "SearchConfig",
@@ -244,7 +244,7 @@ def search_guess(problem: PlanningProblem, n_nodes: int = 15, config: SearchConf
 
 
 def _table(prefix: str = "") -> list[str]:
-    from bomp_core.scenario import bundled_scenarios, load_scenario  # scenario imports the planner
+    from bomp_core.model.scenario import bundled_scenarios, load_scenario  # scenario imports the planner
 
     rows = [f"{'scenario':<16}{'time_s':>8}{'expansions':>12}{'length_m':>10}{'gears':>7}{'t_f_s':>8}"]
     times = []

@@ -27,7 +27,7 @@ from functools import cached_property
 
 import numpy as np
 
-from bomp_core.collocation import (
+from bomp_core.ocp.collocation import (
     differentiation_matrix, interpolation_matrix, lgl_nodes, lgl_weights, lgr_nodes, lgr_weights,
 )
 

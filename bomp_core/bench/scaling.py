@@ -15,12 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bomp_core.geometry import transform
-from bomp_core.methods import make_method
-from bomp_core.methods.runner import CONVERGED, MethodConfig
-from bomp_core.planner import PlannerConfig
-from bomp_core.problem import Goal, PlanningProblem, Pose, Start
-from bomp_core.vehicles import PAPER_CAR, footprint_array
+from bomp_core.geometry.polygons import transform
+from bomp_core.bench.methods import make_method
+from bomp_core.bench.methods.runner import CONVERGED, MethodConfig
+from bomp_core.planner.core import PlannerConfig
+from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
+from bomp_core.model.vehicles import PAPER_CAR, footprint_array
 
 COUNTS = (1, 2, 4, 8, 16, 32, 64)
 CAR_LENGTH_M = 4.689

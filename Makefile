@@ -4,11 +4,11 @@ PYTHON ?= python3.11
 VENV := $(CURDIR)/.venv
 STAMP := $(VENV)/.installed
 PKG_STAMP := $(VENV)/.package
-SOURCES := setup.py setup.cfg package.xml $(shell find bomp_core bomp_ros sim config launch -type f \( -name '*.py' -o -name '*.yaml' \) 2>/dev/null)
+SOURCES := setup.py setup.cfg package.xml $(shell find bomp_core bomp_ros sim config launch -type f \( -name '*.py' -o -name '*.yaml' -o -name '*.pgm' \) 2>/dev/null)
 # ament_index_python (and rclpy's middleware lookup) find the ROS wheels through the venv prefix.
 RUN := env AMENT_PREFIX_PATH=$(VENV) $(VENV)/bin/python
 
-.PHONY: venv test demo demo-map bench clean
+.PHONY: venv test test-fast demo demo-map bench clean
 
 venv: $(PKG_STAMP)
 
@@ -24,11 +24,15 @@ $(PKG_STAMP): $(STAMP) $(SOURCES)
 	rm -rf build bomp_ros.egg-info
 	touch $(PKG_STAMP)
 
+# The whole suite (what .ci/run calls); test-fast only the unit tests (markers: tests/conftest.py).
 test: venv
 	$(RUN) -m pytest -q tests
 
+test-fast: venv
+	$(RUN) -m pytest -q -m unit --durations=5 tests
+
 demo: venv
-	$(RUN) -m bomp_ros.demo --out out
+	$(RUN) -m sim.demo --out out
 
 # Plan across the sample SLAM-style map (bomp_core/maps/room.yaml) and draw it.
 demo-map: venv

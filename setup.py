@@ -3,6 +3,17 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "bomp_ros"
+# What the library (bomp_core, and `bomp plan` / `bomp bench` on it) imports.
+LIBRARY = ["numpy", "scipy", "shapely", "casadi", "pyyaml"]
+# What only some entry points import: `bomp plot`, `bomp demo` and `bomp bench --plot` draw
+# (plot); the `sim` node runs pybullet (sim); the `planner` and `sim` nodes need ROS 2 Jazzy,
+# which a ROS machine has from apt and a plain venv from the ros-jazzy-* wheels (requirements.txt).
+EXTRAS = {
+    "plot": ["matplotlib"],
+    "sim": ["pybullet"],
+    "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
+    "test": ["pytest"],
+}
 
 setup(
     name=PACKAGE,
@@ -14,9 +25,11 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+        (f"share/{PACKAGE}/rviz", glob("rviz/*.rviz")),
     ],
-    install_requires=["setuptools", "numpy", "scipy", "shapely", "casadi", "pyyaml"],
-    zip_safe=True,
+    install_requires=LIBRARY,
+    extras_require=EXTRAS,
+    zip_safe=False,  # bomp_core reads its scenarios and maps from files beside its modules
     maintainer="bomp_ros developers",
     maintainer_email="dev@bomp-ros.invalid",
     description="BOMP bilevel optimal motion planning for ROS 2",

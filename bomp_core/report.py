@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from bomp_core.planner.core import PlanResult
+from bomp_core.planner import PlanResult
 from bomp_core.segments import trajectory_segments
 
 
@@ -15,7 +15,7 @@ def result_to_dict(result: PlanResult) -> dict[str, Any]:
         "status": result.status,
         "reason": result.reason,
         "name": result.problem.name,
-        "model": result.problem.vehicle.kind,
+        "model": result.problem.vehicle.kind.value,
         "vehicle": result.problem.vehicle.name,
         "objective": result.objective if traj else None,
         "v_star": result.v_star if traj else None,

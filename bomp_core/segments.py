@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bomp_core.ocp.trajectory import Trajectory
-from bomp_core.validation import dense_times
+from bomp_core.geometry.footprint import sweep_times
 from bomp_core.model.vehicles import VehicleModel, footprint_array, footprint_radius
 
 FORWARD, REVERSE, TURN_IN_PLACE = "forward", "reverse", "turn_in_place"
@@ -56,7 +56,7 @@ def trajectory_segments(
     traj: Trajectory, vehicle: VehicleModel, thresholds: SegmentThresholds = SegmentThresholds()
 ) -> tuple[MotionSegment, ...]:
     """The direction segments of traj, tiling [0, t_f]; () when the vehicle never moves."""
-    times = dense_times(traj, footprint_radius(vehicle), 0.01, 0.01)
+    times = sweep_times(traj, footprint_radius(vehicle), 0.01, 0.01)
     _, controls = traj.at(times)
     labels = _labels(controls, vehicle, thresholds)
     runs = _runs(times, controls, labels)
@@ -67,7 +67,7 @@ def trajectory_segments(
 def _labels(controls: np.ndarray, vehicle: VehicleModel, th: SegmentThresholds) -> list[str | None]:
     v = controls[0]
     moving = np.abs(v) > th.speed_fraction * vehicle.v_max_mps
-    if vehicle.kind == "unicycle":
+    if not vehicle.is_car:
         turning = ~moving & (np.abs(controls[1]) > th.turn_rate_fraction * vehicle.omega_max_radps)
     else:
         turning = np.zeros_like(moving)

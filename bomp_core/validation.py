@@ -4,7 +4,7 @@ signals, `bomp_core.ocp.rollout`).
 Before any plan is called a success it is sampled so finely that no footprint vertex moves more
 than `max_step_m` between samples (which bounds both travel and heading steps); the motion
 between every two samples is proved free of every obstacle from their exact footprint
-distances (shapely/GEOS; see `_collisions`). Every bound holds at every sample of the commanded
+distances (`ObstacleSet.sweep_contacts`). Every bound holds at every sample of the commanded
 signals with no allowance but round-off (`BOUND_REL_TOL`): the signals are linear between
 samples, so that bounds them everywhere. The motion must begin at the start, end at rest inside
 the terminal set, and, when the collocated solution it came from is given, the distance between
@@ -16,13 +16,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import shapely
 
-from bomp_core.geometry.polygons import footprints_at, polygon_array, wrap_angle
+from bomp_core.geometry.footprint import ObstacleSet, Sweep, sweep
+from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.model.problem import PlanningProblem
 from bomp_core.ocp.rollout import Motion, integration_error
 from bomp_core.ocp.trajectory import Trajectory
-from bomp_core.model.vehicles import VehicleModel, footprint_array, footprint_radius
+from bomp_core.model.vehicles import VehicleModel, footprint_array
 
 BOUND_REL_TOL = 1e-6  # relative round-off allowed on every bound
 TERMINAL_TOL = 1e-6  # absolute round-off on the terminal tolerances (m, rad)
@@ -33,7 +33,7 @@ class Collision:
     time_s: float
     obstacle: int
     # True: the footprint overlaps the obstacle at this sample; False: it is so close at this
-    # sample and the next that the motion in between is not proved free (see `_collisions`).
+    # sample and the next that the motion in between is not proved free (see `ObstacleSet.sweep_contacts`).
     overlap: bool = True
 
 
@@ -56,29 +56,12 @@ class ValidationReport:
     integration_error_rad: float = float("nan")
 
 
-def dense_times(traj: Motion | Trajectory, radius_m: float, max_step_m: float, max_heading_step_rad: float) -> np.ndarray:
-    """Uniform times fine enough that vertex travel ≤ max_step_m and heading steps ≤ the bound.
-
-    The rate bound comes from the state rates on a pilot grid, with a 25 % allowance for the
-    motion between pilot samples; the result is checked after sampling.
-    """
-    pilot = np.linspace(0.0, traj.t_final_s, 400)
-    rates = traj.state_rates(pilot)
-    speed = np.hypot(rates[0], rates[1])
-    turn = np.abs(rates[2])
-    need = max(np.max(speed + radius_m * turn) / max_step_m, np.max(turn) / max_heading_step_rad)
-    n = int(np.ceil(1.25 * need * traj.t_final_s)) + 2
-    return np.linspace(0.0, traj.t_final_s, max(n, 50))
-
-
 def swept_contacts(problem: PlanningProblem, path: Motion | Trajectory, max_step_m: float = 0.01,
                    max_heading_step_rad: float = 0.01) -> list[Collision]:
     """Where the footprint swept along path (sampled as `validate` samples) is not proved clear
     of the obstacles."""
-    times = dense_times(path, footprint_radius(problem.vehicle), max_step_m, max_heading_step_rad)
-    states, _ = path.at(times)
-    verts = footprints_at(footprint_array(problem.vehicle), states[:3].T)
-    return _collisions(problem, verts, times, False)[0]
+    swept = sweep(path, footprint_array(problem.vehicle), max_step_m, max_heading_step_rad)
+    return _collisions(problem.obstacle_set(), swept)
 
 
 def validate(
@@ -92,14 +75,14 @@ def validate(
     """Check the motion against the problem; reference: the collocated solution it came from
     (for `integration_error_m`); clearance=False skips the (costlier) distance computation."""
     vehicle = problem.vehicle
-    times = dense_times(motion, footprint_radius(vehicle), max_step_m, max_heading_step_rad)
-    states, _ = motion.at(times)
-    verts = footprints_at(footprint_array(vehicle), states[:3].T)
-    step = float(np.max(np.linalg.norm(np.diff(verts, axis=0), axis=2))) if len(times) > 1 else 0.0
+    swept = sweep(motion, footprint_array(vehicle), max_step_m, max_heading_step_rad)
+    step = swept.max_vertex_step_m
     reasons: list[str] = []
     if step > max_step_m * 1.5:
         reasons.append(f"sampling too coarse: vertex step {step:.4f} m")
-    collisions, min_clear = _collisions(problem, verts, times, clearance)
+    obstacles = problem.obstacle_set()
+    collisions = _collisions(obstacles, swept)
+    min_clear = obstacles.min_clearance(swept) if clearance or not obstacles.n_obstacles else float("nan")
     reasons += _collision_reasons(collisions)
     excess = _bound_excess(vehicle, motion)
     violation = max(float(np.max(excess)), 0.0)
@@ -114,7 +97,7 @@ def validate(
     return ValidationReport(
         ok=not reasons,
         reasons=tuple(reasons),
-        n_samples=len(times),
+        n_samples=len(swept.times_s),
         max_vertex_step_m=step,
         min_clearance_m=min_clear,
         collisions=tuple(collisions),
@@ -154,7 +137,7 @@ def _end_reasons(problem: PlanningProblem, motion: Motion) -> list[str]:
     start_err = float(np.max(np.abs(np.append(first[:2] - start[:2], wrap_angle(first[2] - start[2])))))
     if start_err > 1e-6:
         reasons.append(f"trajectory does not begin at the start pose (error {start_err:.3g})")
-    end_speed = float(np.max(np.abs(motion.commanded[:1 if problem.vehicle.kind == "bicycle" else 2, -1])))
+    end_speed = float(np.max(np.abs(motion.commanded[:1 if problem.vehicle.is_car else 2, -1])))
     if end_speed > 1e-6:
         reasons.append(f"the commands do not end at rest ({end_speed:.3g})")
     pos_err, head_err = _terminal_errors(problem, motion)
@@ -166,56 +149,10 @@ def _end_reasons(problem: PlanningProblem, motion: Motion) -> list[str]:
     return reasons
 
 
-def _collisions(
-    problem: PlanningProblem, verts: np.ndarray, times: np.ndarray, with_clearance: bool
-) -> tuple[list[Collision], float]:
-    """Samples in contact, judged over the whole motion to the next sample, and the clearance.
-
-    A body point moves at most m_i (the largest vertex travel, footprint convex) from sample i
-    to i + 1, so at any time in between it lies within a of its place at sample i and within
-    m_i − a of its place at i + 1. If it were inside an obstacle then, the distances d_i and
-    d_(i+1) from the two sampled footprints to that obstacle would sum to at most m_i. Hence
-    d_i + d_(i+1) > m_i proves the interval free; otherwise sample i counts as a contact. The
-    chord stands for the vertex arc with a 10 % allowance (the arcs are ≤ 1 cm long).
-    """
-    if not problem.obstacles:
-        return [], float("inf")
-    feet = shapely.polygons(verts)
-    obstacles = polygon_array(problem.obstacles)
-    travel = 1.1 * np.max(np.linalg.norm(np.diff(verts, axis=0), axis=2), axis=1) if len(verts) > 1 else np.zeros(0)
-    reach = float(np.max(travel)) if len(travel) else 0.0
-    near = shapely.dwithin(feet[:, None], obstacles[None, :], reach)  # only these can fail
-    dist = np.full(near.shape, np.inf)
-    i, j = np.nonzero(near)
-    dist[i, j] = shapely.distance(feet[i], obstacles[j])
-    bad = np.zeros(near.shape, dtype=bool)
-    bad[:-1] = dist[:-1] + dist[1:] <= travel[:, None]
-    overlap = dist <= 0.0
-    bad |= overlap
-    found = [Collision(float(times[a]), int(b), bool(overlap[a, b])) for a, b in zip(*np.nonzero(bad))]
-    found.sort(key=lambda c: (c.time_s, c.obstacle))
-    clearance = _min_clearance(feet, obstacles, verts) if with_clearance else float("nan")
-    return found, clearance
-
-
-def _min_clearance(feet: np.ndarray, obstacles: np.ndarray, verts: np.ndarray, stride: int = 10) -> float:
-    """Smallest footprint–obstacle distance over the samples, exact but without all the pairs.
-
-    The distance to an obstacle changes by at most the Hausdorff distance between two
-    footprints, which for convex footprints is at most their largest vertex displacement. So
-    distances at every stride-th sample bound those of the samples around it from below, and
-    only the pairs whose bound is under the best coarse distance are computed exactly.
-    """
-    coarse = np.arange(0, len(feet), stride)
-    d = shapely.distance(feet[coarse][:, None], obstacles[None, :])  # (coarse samples, obstacles)
-    best = float(d.min())
-    nearest = np.minimum(np.rint(np.arange(len(feet)) / stride).astype(int), len(coarse) - 1)
-    moved = np.max(np.linalg.norm(verts - verts[coarse[nearest]], axis=2), axis=1)  # per sample
-    bound = d[nearest] - moved[:, None]
-    i, j = np.nonzero(bound < best)
-    if len(i):
-        best = min(best, float(np.min(shapely.distance(feet[i], obstacles[j]))))
-    return best
+def _collisions(obstacles: ObstacleSet, swept: Sweep) -> list[Collision]:
+    """Samples whose motion to the next sample is not proved clear (`ObstacleSet.sweep_contacts`)."""
+    found = obstacles.sweep_contacts(swept)
+    return [Collision(float(swept.times_s[a]), int(b), bool(o)) for a, b, o in zip(*found)]
 
 
 def _bound_excess(vehicle: VehicleModel, motion: Motion) -> np.ndarray:
@@ -227,7 +164,7 @@ def _bound_excess(vehicle: VehicleModel, motion: Motion) -> np.ndarray:
     lo_x, hi_x = vehicle.state_bounds()
     rows = [(motion.controls[i], hi_u[i]) for i in range(len(hi_u))]
     rows += [(motion.states[i], hi_x[i]) for i in range(len(hi_x)) if np.isfinite(hi_x[i])]
-    if vehicle.kind == "unicycle" and np.isfinite(vehicle.wheel_speed_max_radps):
+    if not vehicle.is_car and np.isfinite(vehicle.wheel_speed_max_radps):
         half = 0.5 * vehicle.wheel_separation_m
         rims = np.vstack([motion.controls[0] + half * motion.controls[1], motion.controls[0] - half * motion.controls[1]])
         rows += [(np.max(np.abs(rims), axis=0), vehicle.wheel_rim_speed_max_mps)]

@@ -16,10 +16,12 @@ from geometry_msgs.msg import Pose as PoseMsg
 from geometry_msgs.msg import PoseStamped, Quaternion, Twist, TwistStamped
 from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
 from nav_msgs.msg import Path
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 
 from bomp_core.geometry.gridmap import OccupancyGrid
 from bomp_core.model.problem import Pose
 from bomp_core.ocp.rollout import Motion
+from bomp_ros.params import ParamSpec
 
 # A goal must be a rotation about z; rviz2 and hand-typed quaternions are well within this.
 MAX_GOAL_TILT_RAD = 0.02
@@ -159,3 +161,17 @@ def diagnostics_message(name: str, level: bytes, values: dict[str, str], stamp_n
 def status_values(array: DiagnosticArray) -> dict[str, str]:
     """The key/values of the first status of a bomp/status message (for tools and tests)."""
     return {kv.key: kv.value for kv in array.status[0].values} if array.status else {}
+
+
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """The ROS descriptor of a parameter: type, description, range and read-only flag."""
+    types = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+             float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
+    desc = ParameterDescriptor(name=spec.name, type=types[type(spec.default)], description=spec.description,
+                               read_only=spec.read_only)
+    if isinstance(spec.default, float):
+        desc.floating_point_range = [FloatingPointRange(from_value=float(spec.min_value),
+                                                        to_value=float(spec.max_value), step=0.0)]
+    elif isinstance(spec.default, int) and not isinstance(spec.default, bool):
+        desc.integer_range = [IntegerRange(from_value=int(spec.min_value), to_value=int(spec.max_value), step=1)]
+    return desc

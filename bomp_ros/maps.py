@@ -28,6 +28,7 @@ from typing import Callable
 import numpy as np
 
 from bomp_core.geometry.gridmap import GridConversion, OccupancyGrid, grid_to_polygons, occupied_mask
+from bomp_ros.status import Severity
 
 MAP_ID_BASE = -(2**63) - 1  # just below the smallest int64 message id
 
@@ -119,7 +120,7 @@ class MapConverter:
 @dataclass(frozen=True)
 class MapUpdate:
     changed: bool  # the map's pieces were replaced
-    severity: str  # "info" or "warn", for the log line
+    severity: Severity  # of the log line
     text: str
 
 
@@ -152,11 +153,11 @@ class MapLayer:
         self.last = result
         if not result.ok:
             kept = f"the previous map's {len(self.pieces)} pieces stay in force" if self.version else "no map in force"
-            return MapUpdate(False, "warn", f"map dropped: {result.error}; {kept}")
+            return MapUpdate(False, Severity.WARN, f"map dropped: {result.error}; {kept}")
         self.pieces = result.pieces
         self.version += 1
         grid = result.job.grid
-        return MapUpdate(True, "info", (
+        return MapUpdate(True, Severity.INFO, (
             f"map {grid.data.shape[1]} x {grid.data.shape[0]} cells at {grid.resolution_m} m in "
             f"'{result.job.frame_id}': {result.occupied_cells} obstacle cells -> {len(result.pieces)} convex "
             f"pieces in {result.conversion_s * 1e3:.1f} ms"))

@@ -1,30 +1,31 @@
-"""Parameters of the planner node: one table of specs, a typed frozen config, and validation.
+"""Parameters of the planner node: one typed frozen config whose fields are the parameter table.
 
-The table is the single source of truth: the node declares every entry with a ROS
-`ParameterDescriptor` built from it (type, range, description, read-only), and `config_from_values`
-checks the same ranges plus the cross-field rules a descriptor cannot express (a footprint that
-parses and is convex, a known robot model, positive limits for an explicit footprint). The node
-runs it on start and on every parameter change, so both paths reject the same things.
+Every `NodeConfig` field declared with `_param` is a ROS parameter: its default, description, range
+and read-only flag are written once, there. `SPECS` is read from those fields; the node declares
+each with a ROS `ParameterDescriptor` built from it (`bomp_ros.conversions.descriptor`), and
+`config_from_values` checks the same ranges plus the cross-field rules a descriptor cannot express
+(a footprint that parses and is convex, a known robot model, positive limits for an explicit
+footprint). The node runs it on start and on every parameter change, so both paths reject the same
+things. `ExecutionConfig` is the part the supervisor uses, with the same defaults.
 
-ROS-free except `descriptor()`, which only builds `rcl_interfaces` messages (no middleware needed).
+ROS-free.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
 import yaml
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 
-from bomp_core.geometry.polygons import PolygonError, convex_polygon, simple_polygon
 from bomp_core.geometry.gridmap import GridConversion
+from bomp_core.geometry.polygons import PolygonError, convex_polygon, simple_polygon
 from bomp_core.model.vehicles import PRESETS, UnicycleModel, VehicleModel, preset
-from bomp_ros.execution import ExecutionConfig
 
 CUSTOM_UNICYCLE = "unicycle"
 ROBOT_MODELS = tuple(sorted(PRESETS)) + (CUSTOM_UNICYCLE,)
+_SPEC = "bomp_ros.param"  # the metadata key of a field that is a parameter
 
 
 class ConfigError(ValueError):
@@ -41,85 +42,79 @@ class ParamSpec:
     read_only: bool = False
 
 
-SPECS: tuple[ParamSpec, ...] = (
-    ParamSpec("frame_id", "odom", "Planning frame: goals, odometry and obstacles must be stamped in it "
-              "(REP 105; tf2 is not used, other frames are rejected).", read_only=True),
-    ParamSpec("base_frame_id", "base_footprint", "Robot body frame, written into TwistStamped cmd_vel "
-              "headers and expected as odometry child_frame_id (warned once if different).", read_only=True),
-    ParamSpec("robot_model", "burger", f"Vehicle preset or '{CUSTOM_UNICYCLE}' for an explicit footprint; "
-              f"one of: {', '.join(ROBOT_MODELS)}."),
-    ParamSpec("footprint", "", "Body-frame footprint polygon (REP 103, metres) as a Nav2-style string "
-              "'[[x, y], [x, y], ...]', convex; empty keeps the preset's."),
-    ParamSpec("v_max_mps", 0.0, "Speed limit |v| in m/s; 0 uses the preset's.", 0.0, 20.0),
-    ParamSpec("omega_max_radps", 0.0, "Yaw-rate limit |omega| in rad/s (unicycle); 0 uses the preset's.", 0.0, 20.0),
-    ParamSpec("control_rate_hz", 20.0, "Rate of cmd_vel publication and drift checks.", 1.0, 200.0, read_only=True),
-    ParamSpec("cmd_vel_stamped", True, "Publish geometry_msgs/TwistStamped (TurtleBot3 on Jazzy); "
-              "false publishes plain Twist.", read_only=True),
-    ParamSpec("goal_position_tolerance_m", 0.05, "Goal region radius for the planner and for success.", 0.001, 5.0),
-    ParamSpec("goal_heading_tolerance_rad", 0.1, "Goal heading tolerance for the planner and for success.",
-              0.001, math.pi),
-    ParamSpec("replan_position_tolerance_m", 0.02, "Replan when odometry is farther than this from the "
-              "planned position at the same time.", 0.001, 5.0),
-    ParamSpec("replan_heading_tolerance_rad", 0.1, "Replan when the heading differs more than this from "
-              "the planned heading at the same time.", 0.001, math.pi),
-    ParamSpec("replan_time_tolerance_s", 0.1, "Open-loop commands arrive with latency: odometry is compared "
-              "with the plan over the last this many seconds and the closest match counts.", 0.0, 2.0),
-    ParamSpec("max_replans", 3, "Planning failures in a row after which the goal fails.", 1, 100),
-    ParamSpec("odom_timeout_s", 0.5, "Odometry older than this stops the robot and fails the goal.", 0.01, 60.0),
-    ParamSpec("obstacle_timeout_s", 0.0, "Drop obstacles not refreshed within this time; 0 keeps them.", 0.0, 3600.0),
-    ParamSpec("obstacles_transient_local", False, "Subscribe to obstacles with transient-local durability "
-              "(for latched publishers; then volatile publishers do not match).", read_only=True),
-    ParamSpec("safety_margin", 0.2, "Planner MJ safety margin delta (dimensionless, see bomp_core).", 0.0, 0.99),
-    ParamSpec("beta", 0.5, "Objective weight: beta t_f + (1 - beta) integral of v^2.", 0.0, 1.0),
-    ParamSpec("max_goal_distance_m", 10.0, "Goals farther than this from the robot are rejected.", 0.01, 1000.0),
-    ParamSpec("status_rate_hz", 2.0, "Rate of bomp/status publication (also published on every change).",
-              0.1, 50.0, read_only=True),
-    ParamSpec("stop_publish_s", 1.0, "After stopping (idle, succeeded, failed) zero velocity is published for "
-              "this long, then cmd_vel goes quiet so other sources (teleop) can drive.", 0.0, 60.0),
-    ParamSpec("planning_timeout_s", 10.0, "Time budget of one planner call in seconds; 0 = none. When it runs "
-              "out the planner returns its validated stage-1 trajectory (status partial, executed) or fails "
-              "(retried, then the goal fails after max_replans).", 0.0, 600.0),
-    ParamSpec("map_occupied_threshold", 65, "Map cells with occupancy >= this (0..100) are obstacles.", 1, 100),
-    ParamSpec("map_include_unknown", False, "Treat unknown map cells (-1) as obstacles too."),
-    ParamSpec("map_simplify_m", 0.03, "Map outline simplification tolerance in metres; the simplified outline "
-              "is grown by the same amount, so it still covers every occupied cell.", 0.0, 1.0),
-    ParamSpec("map_inflation_m", 0.0, "Extra margin in metres grown around the map's obstacles.", 0.0, 1.0),
-)
+@dataclass(frozen=True)
+class _Info:
+    description: str
+    min_value: float | None
+    max_value: float | None
+    read_only: bool
 
-SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in SPECS}
+
+def _param(default: bool | int | float | str, description: str, min_value: float | None = None,
+           max_value: float | None = None, read_only: bool = False) -> Any:
+    """A NodeConfig field that is a ROS parameter; its default's type is the parameter's type."""
+    return field(default=default, metadata={_SPEC: _Info(description, min_value, max_value, read_only)})
 
 
 @dataclass(frozen=True)
 class NodeConfig:
-    frame_id: str = "odom"
-    base_frame_id: str = "base_footprint"
-    robot_model: str = "burger"
-    footprint: str = ""
-    v_max_mps: float = 0.0
-    omega_max_radps: float = 0.0
-    control_rate_hz: float = 20.0
-    cmd_vel_stamped: bool = True
-    goal_position_tolerance_m: float = 0.05
-    goal_heading_tolerance_rad: float = 0.1
-    replan_position_tolerance_m: float = 0.02
-    replan_heading_tolerance_rad: float = 0.1
-    replan_time_tolerance_s: float = 0.1
-    max_replans: int = 3
-    odom_timeout_s: float = 0.5
-    obstacle_timeout_s: float = 0.0
-    obstacles_transient_local: bool = False
+    frame_id: str = _param("odom", "Planning frame: goals, odometry and obstacles must be stamped in it "
+                           "(REP 105; tf2 is not used, other frames are rejected).", read_only=True)
+    base_frame_id: str = _param("base_footprint", "Robot body frame, written into TwistStamped cmd_vel "
+                                "headers and expected as odometry child_frame_id (warned once if different).",
+                                read_only=True)
+    robot_model: str = _param("burger", f"Vehicle preset or '{CUSTOM_UNICYCLE}' for an explicit footprint; "
+                              f"one of: {', '.join(ROBOT_MODELS)}.")
+    footprint: str = _param("", "Body-frame footprint polygon (REP 103, metres) as a Nav2-style string "
+                            "'[[x, y], [x, y], ...]', convex; empty keeps the preset's.")
+    v_max_mps: float = _param(0.0, "Speed limit |v| in m/s; 0 uses the preset's.", 0.0, 20.0)
+    omega_max_radps: float = _param(0.0, "Yaw-rate limit |omega| in rad/s (unicycle); 0 uses the preset's.",
+                                    0.0, 20.0)
+    control_rate_hz: float = _param(20.0, "Rate of cmd_vel publication and drift checks.", 1.0, 200.0,
+                                    read_only=True)
+    cmd_vel_stamped: bool = _param(True, "Publish geometry_msgs/TwistStamped (TurtleBot3 on Jazzy); "
+                                   "false publishes plain Twist.", read_only=True)
+    goal_position_tolerance_m: float = _param(0.05, "Goal region radius for the planner and for success.",
+                                              0.001, 5.0)
+    goal_heading_tolerance_rad: float = _param(0.1, "Goal heading tolerance for the planner and for success.",
+                                               0.001, math.pi)
+    replan_position_tolerance_m: float = _param(0.02, "Replan when odometry is farther than this from the "
+                                                "planned position at the same time.", 0.001, 5.0)
+    replan_heading_tolerance_rad: float = _param(0.1, "Replan when the heading differs more than this from "
+                                                 "the planned heading at the same time.", 0.001, math.pi)
+    replan_time_tolerance_s: float = _param(0.1, "Open-loop commands arrive with latency: odometry is compared "
+                                            "with the plan over the last this many seconds and the closest "
+                                            "match counts.", 0.0, 2.0)
+    max_replans: int = _param(3, "Planning failures in a row after which the goal fails.", 1, 100)
+    odom_timeout_s: float = _param(0.5, "Odometry older than this stops the robot and fails the goal.", 0.01, 60.0)
+    obstacle_timeout_s: float = _param(0.0, "Drop obstacles not refreshed within this time; 0 keeps them.",
+                                       0.0, 3600.0)
+    obstacles_transient_local: bool = _param(False, "Subscribe to obstacles with transient-local durability "
+                                             "(for latched publishers; then volatile publishers do not match).",
+                                             read_only=True)
     # About 2 cm of clearance for a TurtleBot3, the order of the replan tolerance, so odometry that
     # drifted within tolerance rarely places the robot inside an obstacle when it replans.
-    safety_margin: float = 0.2
-    beta: float = 0.5
-    max_goal_distance_m: float = 10.0
-    status_rate_hz: float = 2.0
-    stop_publish_s: float = 1.0
-    planning_timeout_s: float = 10.0
-    map_occupied_threshold: int = 65
-    map_include_unknown: bool = False
-    map_simplify_m: float = 0.03
-    map_inflation_m: float = 0.0
+    safety_margin: float = _param(0.2, "Planner MJ safety margin delta (dimensionless, see bomp_core).", 0.0, 0.99)
+    beta: float = _param(0.5, "Objective weight: beta t_f + (1 - beta) integral of v^2.", 0.0, 1.0)
+    max_goal_distance_m: float = _param(10.0, "Goals farther than this from the robot are rejected.", 0.01, 1000.0)
+    status_rate_hz: float = _param(2.0, "Rate of bomp/status publication (also published on every change).",
+                                   0.1, 50.0, read_only=True)
+    stop_publish_s: float = _param(1.0, "After stopping (idle, succeeded, failed) zero velocity is published "
+                                   "for this long, then cmd_vel goes quiet so other sources (teleop) can drive.",
+                                   0.0, 60.0)
+    planning_timeout_s: float = _param(10.0, "Time budget of one planner call in seconds; 0 = none. When it "
+                                       "runs out the planner returns its validated stage-1 trajectory (status "
+                                       "partial, executed) or fails (retried, then the goal fails after "
+                                       "max_replans).", 0.0, 600.0)
+    prebuild_nlps: bool = _param(True, "Build the planner's NLPs for the robot at start, on the planning thread "
+                                 "(seconds), so that goals are planned without building them; a goal sent "
+                                 "meanwhile waits for it.", read_only=True)
+    map_occupied_threshold: int = _param(65, "Map cells with occupancy >= this (0..100) are obstacles.", 1, 100)
+    map_include_unknown: bool = _param(False, "Treat unknown map cells (-1) as obstacles too.")
+    map_simplify_m: float = _param(0.03, "Map outline simplification tolerance in metres; the simplified "
+                                   "outline is grown by the same amount, so it still covers every occupied "
+                                   "cell.", 0.0, 1.0)
+    map_inflation_m: float = _param(0.0, "Extra margin in metres grown around the map's obstacles.", 0.0, 1.0)
     # Built from the fields above by config_from_values; not a parameter.
     vehicle: VehicleModel | None = None
 
@@ -133,6 +128,40 @@ class NodeConfig:
         return GridConversion(occupied_threshold=self.map_occupied_threshold,
                               include_unknown=self.map_include_unknown, simplify_m=self.map_simplify_m,
                               inflation_m=self.map_inflation_m)
+
+
+SPECS: tuple[ParamSpec, ...] = tuple(
+    ParamSpec(f.name, f.default, info.description, info.min_value, info.max_value, info.read_only)
+    for f in fields(NodeConfig) if (info := f.metadata.get(_SPEC)) is not None)
+
+SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in SPECS}
+_DEFAULT = NodeConfig()
+
+
+@dataclass(frozen=True)
+class ExecutionConfig:
+    """What the supervisor uses of the node config (`execution_config`); unset fields take the
+    node's defaults."""
+
+    vehicle: VehicleModel
+    control_period_s: float = _DEFAULT.control_period_s
+    goal_position_tolerance_m: float = _DEFAULT.goal_position_tolerance_m
+    goal_heading_tolerance_rad: float = _DEFAULT.goal_heading_tolerance_rad
+    replan_position_tolerance_m: float = _DEFAULT.replan_position_tolerance_m
+    replan_heading_tolerance_rad: float = _DEFAULT.replan_heading_tolerance_rad
+    replan_time_tolerance_s: float = _DEFAULT.replan_time_tolerance_s
+    max_replans: int = _DEFAULT.max_replans
+    odom_timeout_s: float = _DEFAULT.odom_timeout_s
+    safety_margin: float = _DEFAULT.safety_margin
+    beta: float = _DEFAULT.beta
+    max_goal_distance_m: float = _DEFAULT.max_goal_distance_m
+    stop_publish_s: float = _DEFAULT.stop_publish_s
+
+
+def execution_config(cfg: NodeConfig) -> ExecutionConfig:
+    """Every ExecutionConfig field, read from the NodeConfig attribute of the same name (so the
+    two cannot drift apart)."""
+    return ExecutionConfig(**{f.name: getattr(cfg, f.name) for f in fields(ExecutionConfig)})
 
 
 def defaults() -> dict[str, Any]:
@@ -204,7 +233,7 @@ def build_vehicle(model: str, footprint: str, v_max_mps: float, omega_max_radps:
         if v_max_mps > 0:
             overrides["v_max_mps"] = v_max_mps
         if omega_max_radps > 0:
-            if vehicle.kind != "unicycle":
+            if vehicle.is_car:
                 raise ConfigError(f"omega_max_radps: {model} is a {vehicle.kind}; its yaw rate follows from "
                                   "speed and steering, leave omega_max_radps at 0")
             overrides["omega_max_radps"] = omega_max_radps
@@ -213,23 +242,3 @@ def build_vehicle(model: str, footprint: str, v_max_mps: float, omega_max_radps:
         raise
     except ValueError as exc:
         raise ConfigError(f"robot_model {model!r}: {exc}") from None
-
-
-def descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    """The ROS descriptor of a spec: type, description, range and read-only flag."""
-    types = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
-             float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}
-    desc = ParameterDescriptor(name=spec.name, type=types[type(spec.default)], description=spec.description,
-                               read_only=spec.read_only)
-    if isinstance(spec.default, float):
-        desc.floating_point_range = [FloatingPointRange(from_value=float(spec.min_value),
-                                                        to_value=float(spec.max_value), step=0.0)]
-    elif isinstance(spec.default, int) and not isinstance(spec.default, bool):
-        desc.integer_range = [IntegerRange(from_value=int(spec.min_value), to_value=int(spec.max_value), step=1)]
-    return desc
-
-
-def execution_config(cfg: NodeConfig) -> ExecutionConfig:
-    """The part of the node config the execution state machine uses: every ExecutionConfig field,
-    read from the NodeConfig attribute of the same name (so the two cannot drift apart)."""
-    return ExecutionConfig(**{f.name: getattr(cfg, f.name) for f in fields(ExecutionConfig)})

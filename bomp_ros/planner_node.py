@@ -2,8 +2,9 @@
 
     ros2 run bomp_ros planner --ros-args --params-file config/burger.yaml
 
-The node only adapts messages and parameters: `bomp_ros.execution.Supervisor` decides what to do,
-`bomp_core` plans (on a worker thread, `bomp_ros.worker`), `bomp_ros.obstacles` keeps the obstacles.
+The node only adapts messages and parameters: `bomp_ros.supervisor.Supervisor` decides what to do
+(`bomp_ros.follower` drives the plan), `bomp_core` plans (on a worker thread, `bomp_ros.worker`),
+`bomp_ros.obstacles` and `bomp_ros.maps` keep the obstacles.
 
 Topics (all relative, so namespaces and remapping work)
 -------------------------------------------------------
@@ -59,11 +60,11 @@ published
 Obstacles from the map are named "map piece k" in status reasons and log lines, those from the
 `obstacles` topic "obstacle id <polygon.id>".
 
-Behaviour: see `bomp_ros.execution`. All timing uses the node clock, so `use_sim_time:=true` with a
+Behaviour: see `bomp_ros.supervisor`. All timing uses the node clock, so `use_sim_time:=true` with a
 simulator publishing /clock works unchanged. Frames: everything must be stamped in `frame_id`;
 tf2 is not available in this environment (no tf2_ros wheel), so other frames are rejected with a
-warning rather than transformed. Parameters: `bomp_ros.params.SPECS` (declared with descriptors;
-`ros2 param describe bomp_planner <name>` shows type, range and description).
+warning rather than transformed. Parameters: the fields of `bomp_ros.params.NodeConfig` (declared
+with descriptors; `ros2 param describe bomp_planner <name>` shows type, range and description).
 """
 
 from __future__ import annotations
@@ -87,17 +88,18 @@ from rclpy.signals import SignalHandlerOptions
 from visualization_msgs.msg import Marker, MarkerArray
 
 from bomp_core.geometry.gridmap import OccupancyGrid
-from bomp_core.planner.core import BompPlanner
-from bomp_ros.conversions import (MAX_GOAL_TILT_RAD, MessageError, diagnostics_message, grid_from_message,
-                                  path_message, planar_pose, polygon_points, to_ns, twist_message)
-from bomp_ros.execution import (Effects, Odometry, PlanOutcome, State, Supervisor, TimeLimitedPlanner,
-                                odometry_sample)
+from bomp_core.planner import BompPlanner
+from bomp_ros.conversions import (MAX_GOAL_TILT_RAD, MessageError, descriptor, diagnostics_message,
+                                  grid_from_message, path_message, planar_pose, polygon_points, to_ns, twist_message)
 from bomp_ros.maps import MapLayer, MapResult
 from bomp_ros.markers import map_marker, plan_markers
 from bomp_ros.obstacles import ObstacleStore
-from bomp_ros.params import SPEC_BY_NAME, SPECS, ConfigError, NodeConfig, config_from_values, descriptor, \
-    execution_config
-from bomp_ros.worker import PlanWorker
+from bomp_ros.odometry import Odometry, odometry_sample
+from bomp_ros.params import SPEC_BY_NAME, SPECS, ConfigError, NodeConfig, config_from_values, execution_config
+from bomp_ros.planning import PlanOutcome
+from bomp_ros.status import Severity, State
+from bomp_ros.supervisor import Effects, Supervisor
+from bomp_ros.worker import PlanWorker, TimeLimitedPlanner
 
 NODE_NAME = "bomp_planner"
 WARN_THROTTLE_S = 5.0
@@ -118,6 +120,8 @@ class PlannerNode(Node):
         self._outcome_ready = self.create_guard_condition(self._drain_outcomes)
         planner = TimeLimitedPlanner(BompPlanner(), lambda: self._config.planning_timeout_s)
         self._worker = PlanWorker(planner, self._on_plan_done, self._supervisor.is_current)
+        if self._config.prebuild_nlps:
+            self._worker.prebuild(self._config.vehicle, self._config.beta, self._on_prebuilt)
         self._map_results: queue.SimpleQueue[tuple[MapResult, Marker | None]] = queue.SimpleQueue()
         self._map_marker: Marker | None = None
         self._map_ready = self.create_guard_condition(self._drain_maps)
@@ -238,6 +242,13 @@ class PlannerNode(Node):
             self._obstacles_changed()
         self._apply(self._supervisor.tick(now_s, self._odom))
 
+    def _on_prebuilt(self, seconds: float, error: str) -> None:
+        """Worker thread: report the NLP prebuild (rclpy's logging is thread-safe)."""
+        if error:
+            self.get_logger().warn(f"building the planner's NLPs failed ({error}); they are built per plan instead")
+        else:
+            self.get_logger().info(f"planner NLPs built in {seconds:.1f} s: goals are planned without building them")
+
     def _on_plan_done(self, outcome: PlanOutcome) -> None:
         """Worker thread: queue the outcome and wake the executor."""
         self._outcomes.put(outcome)
@@ -284,11 +295,11 @@ class PlannerNode(Node):
         if fx.status_changed:
             self._publish_status()
 
-    def _log(self, severity: str, text: str) -> None:
+    def _log(self, severity: Severity, text: str) -> None:
         # One call site per severity: rclpy's logger refuses a severity change at the same line.
-        if severity == "error":
+        if severity is Severity.ERROR:
             self.get_logger().error(text)
-        elif severity == "warn":
+        elif severity is Severity.WARN:
             self.get_logger().warning(text)
         else:
             self.get_logger().info(text)

@@ -16,8 +16,11 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable
 
-from bomp_core.planner.core import BompPlanner
-from bomp_ros.execution import PlanOutcome, PlanRequest
+from bomp_core.model.problem import PlanningProblem
+from bomp_core.model.vehicles import VehicleModel
+from bomp_core.ocp.rollout import Motion
+from bomp_core.planner import BompPlanner, PlanResult
+from bomp_ros.planning import PlanOutcome, PlanRequest
 
 
 PLANNING_SWITCH_INTERVAL_S = 1e-4
@@ -25,6 +28,24 @@ PLANNING_SWITCH_INTERVAL_S = 1e-4
 # out) and the robot's drivers must keep their CPU while a plan is computed, or odometry goes
 # stale and the robot stops (seen in the end-to-end runs with the simulator on the same 2 cores).
 PLANNING_NICENESS = 10
+
+
+class TimeLimitedPlanner:
+    """A BompPlanner whose calls get the current time budget (`time_limit_s()`, 0 = none).
+
+    PlanWorker calls `plan(problem, initial_guess)`; the budget is read when the call starts, so
+    a parameter change applies from the next planner call."""
+
+    def __init__(self, planner: BompPlanner, time_limit_s: Callable[[], float]) -> None:
+        self._planner = planner
+        self._time_limit_s = time_limit_s
+
+    def plan(self, problem: PlanningProblem, initial_guess: Motion | None = None) -> PlanResult:
+        limit = self._time_limit_s()
+        return self._planner.plan(problem, initial_guess, time_limit_s=limit if limit > 0 else None)
+
+    def prebuild(self, vehicle: VehicleModel, beta: float) -> float:
+        return self._planner.prebuild(vehicle, beta)
 
 
 def _lower_priority() -> None:
@@ -38,7 +59,7 @@ def _lower_priority() -> None:
 
 
 class PlanWorker:
-    def __init__(self, planner: BompPlanner, on_done: Callable[[PlanOutcome], None],
+    def __init__(self, planner: BompPlanner | TimeLimitedPlanner, on_done: Callable[[PlanOutcome], None],
                  is_current: Callable[[int], bool]) -> None:
         self._planner = planner
         self._on_done = on_done  # called on the worker thread
@@ -52,6 +73,20 @@ class PlanWorker:
 
     def submit(self, request: PlanRequest) -> None:
         self._pool.submit(self._run, request)
+
+    def prebuild(self, vehicle: VehicleModel, beta: float, on_done: Callable[[float, str], None]) -> None:
+        """Build the planner's NLPs for vehicle ahead of the first request, which queues behind
+        it; on_done(seconds, error) is called on the worker thread (error "" on success)."""
+        self._pool.submit(self._prebuild, vehicle, beta, on_done)
+
+    def _prebuild(self, vehicle: VehicleModel, beta: float, on_done: Callable[[float, str], None]) -> None:
+        t0 = time.perf_counter()
+        try:
+            self._planner.prebuild(vehicle, beta)
+            error = ""
+        except Exception as exc:  # noqa: BLE001 - planning still works without prebuilt NLPs
+            error = f"{type(exc).__name__}: {exc}"
+        on_done(time.perf_counter() - t0, error)
 
     def _run(self, request: PlanRequest) -> None:
         if not self._is_current(request.seq):

@@ -26,7 +26,8 @@
     max_goal_distance_m: 10.0
     status_rate_hz: 2.0
     stop_publish_s: 1.0
-    planning_timeout_s: 10.0          # planner budget per call (cold plans take seconds); partial plans are executed; 0 = none
+    planning_timeout_s: 10.0          # planner budget per call; partial plans are executed; 0 = none
+    prebuild_nlps: true               # build the NLPs at start (seconds, on the planning thread): goals are planned warm
     map_occupied_threshold: 65        # map cells >= this are obstacles (map_server's occupied_thresh 0.65)
     map_include_unknown: false        # true: unexplored (-1) cells are obstacles too
     map_simplify_m: 0.03              # outline simplification, grown back so every occupied cell stays covered

@@ -43,7 +43,7 @@ from std_msgs.msg import UInt32
 
 from bomp_core.model.problem import PlanningProblem, Pose
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
-from bomp_core.model.vehicles import UnicycleModel, preset
+from bomp_core.model.vehicles import preset
 from sim.odometry import OdometryErrors
 from sim.turtlebot import SimConfig, TurtleBotSim
 
@@ -105,7 +105,7 @@ class SimNode(Node):
 
     def _build_sim(self, problem: PlanningProblem) -> TurtleBotSim:
         model = preset(self._param("robot_model"))
-        if not isinstance(model, UnicycleModel):
+        if model.is_car:
             raise ValueError(f"robot_model must be burger or waffle_pi, got {model.name!r}")
         config = SimConfig(
             physics_rate_hz=self._param("physics_rate_hz"), cmd_timeout_s=self._param("cmd_vel_timeout_s")

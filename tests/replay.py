@@ -36,7 +36,7 @@ def replay(times: np.ndarray, v: np.ndarray, yaw_rate: np.ndarray, start: np.nda
 def replay_drift_m(motion, vehicle) -> float:
     """Largest distance between the plan's sampled positions and the replay of its samples."""
     v = motion.controls[0]
-    if vehicle.kind == "bicycle":
+    if vehicle.is_car:
         rate = v * np.tan(motion.states[3]) / vehicle.wheelbase_m
     else:
         rate = motion.controls[1]

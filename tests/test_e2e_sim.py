@@ -1,6 +1,6 @@
 """End to end: the real `bomp_planner` drives the real pybullet sim, over DDS on localhost.
 
-Each test runs one episode (`bomp_ros.e2e.run_episode`) in this process: sim node, planner node
+Each test runs one episode (`sim.episode_runner.run_episode`) in this process: sim node, planner node
 on use_sim_time and a recorder, on a private ROS domain from 80-99 with discovery limited to
 localhost. Success is judged on the sim's ground truth, not on the odometry the planner sees.
 The sim runs at REAL_TIME_FACTOR; each episode is bounded in wall and sim time.
@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 import yaml
 
-from bomp_ros.e2e import run_episode
-from bomp_ros.episode import (DEMO_ODOMETRY_ERRORS, DEMO_PLANNER_PARAMETERS, GOAL_HEADING_TOLERANCE_RAD, GOAL_POSITION_TOLERANCE_M,
-                              EpisodeConfig, EpisodeResult, experiment_scenario)
+from sim.episode import (DEMO_ODOMETRY_ERRORS, DEMO_PLANNER_PARAMETERS, GOAL_HEADING_TOLERANCE_RAD, GOAL_POSITION_TOLERANCE_M,
+                         EpisodeConfig, EpisodeResult, experiment_scenario)
+from sim.episode_runner import run_episode
 
 DOMAIN_IDS = range(80, 100)
 # Faster than real time, but not so fast that the sim's Python work starves the planner of the

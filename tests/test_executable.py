@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bomp_core.planner.core import BompPlanner, PlannerConfig
+from bomp_core.planner import BompPlanner, PlannerConfig
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.model.scenario import load_scenario
 from bomp_core.segments import trajectory_segments
@@ -31,7 +31,7 @@ def planner() -> BompPlanner:
 def _within_bounds(motion, vehicle) -> None:
     lo, hi = vehicle.control_bounds()
     assert np.all(np.abs(motion.controls[0]) <= hi[0])
-    if vehicle.kind == "bicycle":
+    if vehicle.is_car:
         assert np.all(np.abs(motion.states[3]) <= vehicle.steer_max_rad)
         assert np.all(np.abs(motion.controls[1]) <= vehicle.steer_rate_max_radps * (1 + 1e-9))
     else:

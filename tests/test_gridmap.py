@@ -8,10 +8,10 @@ import shapely
 
 from bomp_core.geometry.polygons import is_convex_ccw, signed_area
 from bomp_core.geometry.gridmap import GridConversion, OccupancyGrid, grid_to_polygons, load_map_yaml, occupied_mask, read_pgm
-from bomp_core.planner.core import BompPlanner
+from bomp_core.planner import BompPlanner
 from bomp_core.model.scenario import SCENARIO_DIR, bundled_scenarios, load_scenario
 from bomp_core.geometry.polygons import footprints_at
-from bomp_core.validation import dense_times
+from bomp_core.geometry.footprint import sweep_times
 from bomp_core.model.vehicles import footprint_array, footprint_radius
 
 ROOM = SCENARIO_DIR.parent / "maps" / "room.yaml"
@@ -88,7 +88,7 @@ def test_plan_on_sample_map_is_free_of_raw_cells():
     cells = shapely.union_all(grid.cells_world(occupied_mask(grid, GridConversion(include_unknown=True))))
     traj = result.trajectory
     # Against every raw occupied cell, not the polygons: footprints at ≤ 1 cm vertex steps.
-    times = dense_times(traj, footprint_radius(problem.vehicle), 0.01, 0.01)
+    times = sweep_times(traj, footprint_radius(problem.vehicle), 0.01, 0.01)
     states, _ = traj.at(times)
     feet = shapely.polygons(footprints_at(footprint_array(problem.vehicle), states[:3].T))
     assert not np.any(shapely.intersects(feet, cells))

@@ -11,7 +11,7 @@ import shapely
 from bomp_core.cli.main import main as bomp_main
 from bomp_core.ocp.collocation import lgl_nodes
 from bomp_core.geometry.decompose import obstacle_pieces
-from bomp_core.planner.core import BompPlanner
+from bomp_core.planner import BompPlanner
 from bomp_core.model.problem import endpoint_collision
 from bomp_core.model.scenario import bundled_scenarios
 from bomp_core.bench.scenes import (

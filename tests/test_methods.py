@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 import shapely
 
-from bomp_core.cli.bench import result_row, summary_stats
+from bomp_core.bench.suite import result_row
+from bomp_core.bench.table import summary_stats
 from bomp_core.cli.main import main
 from bomp_core.geometry.polygons import halfplanes, transform
 from bomp_core.bench.methods import (
@@ -25,7 +26,7 @@ from bomp_core.bench.methods import (
     triangle_fan_ratio,
 )
 from bomp_core.ocp.nlp import NlpBuilder
-from bomp_core.planner.core import BompPlanner, PlannerConfig
+from bomp_core.planner import BompPlanner, PlannerConfig
 from bomp_core.bench.scaling import COUNTS, appendix_stage1_variables, corridor_scene, growth_exponent, lane_clearance_m
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_core.validation import validate

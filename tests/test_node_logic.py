@@ -11,13 +11,17 @@ import pytest
 import shapely
 
 from bomp_core.ocp.collocation import lgl_nodes
-from bomp_core.planner.core import PlanResult
+from bomp_core.planner import PlanResult
 from bomp_core.model.problem import Pose
 from bomp_core.ocp.rollout import Motion, motion_of
 from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.validation import validate
 from bomp_core.model.vehicles import BURGER
-from bomp_ros.execution import ExecutionConfig, Odometry, PlanOutcome, State, Supervisor, odometry_sample
+from bomp_ros.odometry import Odometry, odometry_sample
+from bomp_ros.params import ExecutionConfig
+from bomp_ros.planning import PlanOutcome
+from bomp_ros.status import State
+from bomp_ros.supervisor import Supervisor
 from bomp_ros.obstacles import ObstacleStore, UpdateKind
 
 RAMP_S = 0.2
@@ -212,3 +216,26 @@ def test_planning_runs_at_a_lower_priority_than_the_control_loop():
         worker.shutdown()
     base = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
     assert seen.get(timeout=1.0) == max(base, PLANNING_NICENESS)
+
+
+def test_the_worker_prebuilds_the_nlps_before_the_first_request():
+    """With the NLPs built at start, a goal sent meanwhile waits for them and is then planned
+    without building any."""
+    import queue
+
+    from bomp_core.planner import BompPlanner
+    from bomp_ros.worker import PlanWorker
+
+    events: queue.SimpleQueue = queue.SimpleQueue()
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER))
+    request = sup.new_goal(Pose(0.5, 0.2, 0.0), 0.0, at_rest(0.0, 0.0)).request
+    worker = PlanWorker(BompPlanner(), lambda outcome: events.put(("plan", outcome)), lambda seq: True)
+    try:
+        worker.prebuild(BURGER, request.problem.beta, lambda s, error: events.put(("built", error)))
+        worker.submit(request)
+        assert events.get(timeout=120.0) == ("built", "")
+        kind, outcome = events.get(timeout=120.0)
+    finally:
+        worker.shutdown()
+    assert kind == "plan" and outcome.ok, outcome.reason
+    assert [s.name for s in outcome.result.stages if s.build_s > 0] == []

@@ -29,7 +29,7 @@ from visualization_msgs.msg import MarkerArray
 from bomp_core.ocp.collocation import lgl_nodes
 from bomp_core.geometry.polygons import footprints_at, is_convex_ccw
 from bomp_core.geometry.gridmap import GridConversion, OccupancyGrid, load_map_yaml, occupied_mask
-from bomp_core.planner.core import BompPlanner, PlanResult
+from bomp_core.planner import BompPlanner, PlanResult
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_core.ocp.rollout import Motion, motion_of
@@ -37,7 +37,12 @@ from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.validation import validate
 from bomp_core.model.vehicles import BURGER, footprint_array
 from bomp_ros.conversions import MessageError, grid_from_message, grid_message
-from bomp_ros.execution import ExecutionConfig, Odometry, PlanOutcome, State, Supervisor, TimeLimitedPlanner
+from bomp_ros.odometry import Odometry
+from bomp_ros.params import ExecutionConfig
+from bomp_ros.planning import PlanOutcome
+from bomp_ros.status import State
+from bomp_ros.supervisor import Supervisor
+from bomp_ros.worker import TimeLimitedPlanner
 from bomp_ros.maps import MAP_ID_BASE, MapJob, MapLayer, convert_map, is_map_id, map_piece_id, obstacle_label
 
 DOMAIN_IDS = range(100, 120)

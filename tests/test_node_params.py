@@ -9,15 +9,10 @@ import yaml
 from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter
 
-from bomp_ros.params import SPECS, ConfigError, NodeConfig, config_from_values
+from bomp_ros.params import SPECS, ConfigError, config_from_values
 from bomp_ros.planner_node import PlannerNode
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "config"
-
-
-def test_spec_defaults_are_the_config_defaults():
-    for spec in SPECS:
-        assert getattr(NodeConfig(), spec.name) == spec.default, spec.name
 
 
 @pytest.mark.parametrize("name", ["burger", "waffle_pi"])

@@ -10,7 +10,7 @@ import pytest
 from bomp_core.cli.main import main as bomp_main
 from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.ocp.mesh import Scheme
-from bomp_core.planner.core import BompPlanner, PlannerConfig
+from bomp_core.planner import BompPlanner, PlannerConfig
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.model.scenario import SCENARIO_DIR, bundled_scenarios, load_scenario
 from bomp_core.validation import validate
@@ -168,7 +168,7 @@ def test_replan_at_the_end_of_a_plan_turns_the_short_way():
 
 def test_local_refinement_puts_points_only_around_the_contact():
     from bomp_core.ocp.collocation import lgl_nodes
-    from bomp_core.planner.core import local_refinement
+    from bomp_core.planner.stage2 import local_refinement
 
     tau = lgl_nodes(30)
     hit = 0.5 * (tau[12] + tau[13]) + 0.1 * (tau[13] - tau[12])  # inside interval 12, off its midpoint
@@ -202,3 +202,19 @@ def test_refinement_rounds_are_local_and_validate_a_turn_round_parking():
     cfg = PlannerConfig()
     pool = cfg.refine_pool * (len(problem.vehicle.state_names) + 4 * cfg.stage2_slots)
     assert all(s.n_variables == first.n_variables + pool for s in refine), [s.n_variables for s in refine]
+
+
+def test_prebuilt_nlps_serve_the_first_plan_without_a_build():
+    problem = load_scenario(SCENARIO_DIR / "tb3_experiment.yaml")
+    planner = BompPlanner()
+    planner.prebuild(problem.vehicle, problem.beta)
+    built = len(planner.cache)
+    result = planner.plan(problem)
+    assert result.ok
+    assert [s.name for s in result.stages if s.build_s > 0] == []
+    assert len(planner.cache) == built
+
+
+def test_a_misspelt_initial_guess_is_named():
+    with pytest.raises(ValueError, match="initial_guess must be one of 'search', 'line', 'constant'"):
+        PlannerConfig(initial_guess="serach")

@@ -12,6 +12,7 @@ import shapely
 from bomp_core.model.problem import Pose
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_core.model.vehicles import BURGER, WAFFLE_PI, UnicycleModel
+from sim.kinematics import unicycle_step
 from sim.odometry import OdometryErrors, WheelOdometry
 from sim.turtlebot import SimConfig, TurtleBotSim, wheel_speeds
 from sim.urdf import robot_geometry, urdf_text
@@ -19,16 +20,6 @@ from sim.urdf import robot_geometry, urdf_text
 ROBOTS = [BURGER, WAFFLE_PI]
 START = Pose(0.1, 0.2, 0.3)
 ODOM_EVERY = 4  # physics steps per odometry read: 50 Hz at the default 200 Hz
-
-
-def unicycle_step(pose: np.ndarray, v: float, omega: float, dt: float) -> np.ndarray:
-    """Exact unicycle motion over dt at constant (v, ω)."""
-    x, y, th = pose
-    if abs(omega) < 1e-12:
-        return np.array([x + v * dt * math.cos(th), y + v * dt * math.sin(th), th])
-    th1 = th + omega * dt
-    r = v / omega
-    return np.array([x + r * (math.sin(th1) - math.sin(th)), y - r * (math.cos(th1) - math.cos(th)), th1])
 
 
 def planner_like_command(t: float) -> tuple[float, float]:

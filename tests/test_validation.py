@@ -56,11 +56,11 @@ def test_contact_between_samples_is_found_even_when_no_sample_overlaps():
     """Samples spaced wider than the footprint leave gaps; a post in a gap touches no sampled
     footprint, but the interval test (d_i + d_(i+1) > vertex travel) does not prove the motion
     past it free, so it is reported, as a contact that is not a sampled overlap."""
-    from bomp_core.validation import dense_times
+    from bomp_core.geometry.footprint import sweep_times
     from bomp_core.model.vehicles import footprint_radius
 
     traj = _straight(length=100.0, t_f=5.0)
-    times = dense_times(traj, footprint_radius(BURGER), 0.45, 0.01)
+    times = sweep_times(traj, footprint_radius(BURGER), 0.45, 0.01)
     states, _ = traj.at(times)
     feet = footprints_at(footprint_array(BURGER), states.T)
     i = len(times) // 2

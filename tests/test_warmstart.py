@@ -13,8 +13,9 @@ from bomp_core.geometry.polygons import footprints_at, wrap_angle
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.search.reeds_shepp import end_pose, reeds_shepp_length, reeds_shepp_paths
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
-from bomp_core.search.hybrid_astar import FootprintChecker, SearchConfig, inflate_convex
-from bomp_core.model.vehicles import BURGER, PAPER_CAR, BicycleModel, footprint_array
+from bomp_core.geometry.footprint import ObstacleSet, inflate_convex
+from bomp_core.search.config import SearchConfig
+from bomp_core.model.vehicles import BURGER, PAPER_CAR, footprint_array
 from bomp_core.search.warmstart import cruise_speed_mps, search_guess, timed_guess
 
 PAPER_CASES = [f"S{s}C{c}" for s in range(1, 5) for c in range(1, 4)]
@@ -85,14 +86,14 @@ def test_reeds_shepp_is_a_metric_invariant_under_rigid_motion():
 @pytest.mark.parametrize("name", ["S3C1", "tb3_experiment"])
 def test_checker_agrees_with_shapely(name):
     problem = _load(name)
-    checker = FootprintChecker(problem, 0.0)
+    checker = ObstacleSet(footprint_array(problem.vehicle), problem.obstacles)
     rng = np.random.default_rng(11)
     corners = np.vstack(problem.obstacles)
     lo, hi = corners.min(axis=0) - 2 * checker.radius, corners.max(axis=0) + 2 * checker.radius
     poses = np.column_stack([rng.uniform(lo[0], hi[0], 3000), rng.uniform(lo[1], hi[1], 3000), rng.uniform(-4, 4, 3000)])
     reference = _shapely_hits(footprints_at(footprint_array(problem.vehicle), poses), problem)
     assert 0 < reference.sum() < len(poses)
-    assert np.array_equal(checker.collides(poses), reference)
+    assert np.array_equal(checker.overlaps(poses), reference)
 
 
 def test_inflated_footprint_is_offset_by_the_clearance():
@@ -150,7 +151,7 @@ def _assert_drivable(res, vehicle):
     mid = res.poses[:-1, 2][move] + 0.5 * d_th[move]
     chord = d_xy[move] / ds[move, None] * dirs[move, None]
     assert np.allclose(chord, np.column_stack([np.cos(mid), np.sin(mid)]), atol=1e-6)
-    if isinstance(vehicle, BicycleModel):
+    if vehicle.is_car:
         assert not turn.any()
         assert np.all(np.abs(kappa) <= math.tan(vehicle.steer_max_rad) / vehicle.wheelbase_m + 1e-9)
 
@@ -225,7 +226,7 @@ def test_timed_guess_respects_limits_and_ends(name, guesses):
     assert np.allclose(traj.states[:3, -1], res.poses[-1])
     lo, hi = vehicle.control_bounds()
     assert np.all(traj.controls >= lo[:, None] - 1e-12) and np.all(traj.controls <= hi[:, None] + 1e-12)
-    if isinstance(vehicle, BicycleModel):
+    if vehicle.is_car:
         assert np.all(np.abs(traj.states[3]) <= vehicle.steer_max_rad)
     # segments tile [0, t_f] and alternate direction
     seg = res.segments

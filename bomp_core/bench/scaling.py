@@ -9,20 +9,27 @@ cover, whose discs stay out of the lane too) and the straight line to the goal i
 
 from __future__ import annotations
 
+import csv
 import math
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from bomp_core.geometry.polygons import transform
 from bomp_core.bench.methods import make_method
-from bomp_core.bench.methods.runner import CONVERGED, MethodConfig
-from bomp_core.planner.core import PlannerConfig
+from bomp_core.bench.methods.runner import MethodConfig
+from bomp_core.bench.table import FAIL, num, print_machine
+from bomp_core.planner import PlannerConfig, StageKind
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.model.vehicles import PAPER_CAR, footprint_array
 
 COUNTS = (1, 2, 4, 8, 16, 32, 64)
+# Largest obstacle count per method in the default `--scaling` run, so that the whole run stays
+# within about ten minutes on a 2-core machine; --scaling-max N overrides them all.
+SCALING_MAX = {"bomp": 64, "mjac": 64, "ac": 32, "obca15": 64, "obca30": 32, "circles": 64}
+SCALING_FIT_MIN = 4
 CAR_LENGTH_M = 4.689
 CAR_WIDTH_M = 1.942
 
@@ -98,10 +105,10 @@ def run_scaling(
             t0 = time.perf_counter()
             result = make_method(name, config, planner).plan(problem)
             build = sum(s.build_s for s in result.stages)
-            first = next((s for s in result.stages if s.name == "stage1"), None)
-            final = [s for s in result.stages if not s.name.startswith("stage1")]
+            first = next((s for s in result.stages if s.kind is StageKind.STAGE1), None)
+            final = [s for s in result.stages if s.kind is not StageKind.STAGE1]
             rows.append(ScalingRow(
-                name, n, result.ok, bool(final) and final[-1].status in CONVERGED, (time.perf_counter() - t0) - build,
+                name, n, result.ok, bool(final) and final[-1].converged, (time.perf_counter() - t0) - build,
                 build, first.n_variables if first else 0, first.n_constraints if first else 0,
                 final[-1].n_variables if final else 0, final[-1].n_constraints if final else 0,
             ))
@@ -124,3 +131,56 @@ def growth_exponent(counts: list[float], values: list[float], min_count: float =
 def appendix_stage1_variables(n_pairs: int, k_prime: int = 15) -> int:
     """The paper's appendix count for stage 1 with n rectangle pairs: 6K′ + 1 + 19nK′."""
     return 6 * k_prime + 1 + 19 * n_pairs * k_prime
+
+
+@dataclass(frozen=True)
+class ScalingOptions:
+    methods: tuple[str, ...]  # expanded bench names
+    max_count: int | None = None  # largest obstacle count for every method (None: SCALING_MAX)
+    max_solve_s: float = 120.0  # IPOPT wall-time cap per NLP
+    csv_path: Path | None = None
+
+
+def run_scaling_report(options: ScalingOptions) -> int:
+    """`bomp bench --scaling`: a progress line per run, then each method's growth exponents."""
+    names = options.methods
+    limits = {n: options.max_count or SCALING_MAX.get(n, max(COUNTS)) for n in names}
+    print_machine()
+    print("scaling: corridor scenes (bomp_core.bench.scaling.corridor_scene), caps per method:",
+          ", ".join(f"{n} <= {limits[n]}" for n in names))
+    print(f"  {'method':<9}{'n':>4}{'ok':>4}{'T (s)':>9}{'build':>8}{'vars1':>8}{'cons1':>8}{'varsF':>8}{'consF':>8}")
+    rows = run_scaling(names, limits, max_solve_s=options.max_solve_s, progress=_print_scaling_row)
+    print(f"\ngrowth exponents: log-log least squares over n >= {SCALING_FIT_MIN} (time: validated runs only);"
+          " 1 = initial-stage NLP, F = final-stage NLP")
+    print(f"  {'method':<9}{'valid':>7}{'time':>8}{'vars1':>8}{'cons1':>8}{'varsF':>8}{'consF':>8}")
+    for n in names:
+        print(_growth_line(n, [r for r in rows if r.method == n]))
+    if options.csv_path:
+        with open(options.csv_path, "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0].__dict__))
+            writer.writeheader()
+            writer.writerows(r.__dict__ for r in rows)
+    return 0
+
+
+def _growth_line(method: str, mine: list[ScalingRow]) -> str:
+    ok = [r for r in mine if r.ok]
+    counts = [r.n_obstacles for r in mine]
+
+    def fit(xs, ys):
+        return num(growth_exponent(xs, ys, SCALING_FIT_MIN), 8)
+
+    return (
+        f"  {method:<9}{len(ok):>3}/{len(mine):<3}{fit([r.n_obstacles for r in ok], [r.total_s for r in ok])}"
+        + "".join(fit(counts, [getattr(r, f) for r in mine])
+                  for f in ("stage1_variables", "stage1_constraints", "final_variables", "final_constraints"))
+    )
+
+
+def _print_scaling_row(r: ScalingRow) -> None:
+    mark = "yes" if r.ok else FAIL
+    print(
+        f"  {r.method:<9}{r.n_obstacles:>4}{mark:>4}{r.total_s:>9.2f}{r.build_s:>8.2f}{r.stage1_variables:>8}"
+        f"{r.stage1_constraints:>8}{r.final_variables:>8}{r.final_constraints:>8}",
+        flush=True,
+    )

@@ -81,11 +81,10 @@ def _finish(vehicle: VehicleModel, start: Pose, goal: Goal, obstacles: list[np.n
             margin: float = 0.05) -> PlanningProblem:
     """The problem, after checking that both end footprints clear every obstacle by `margin`."""
     problem = PlanningProblem(vehicle, Start(start), goal, tuple(obstacles), margin, name=name)
-    for label, pose in (("start", start), ("goal", goal.pose)):
-        foot = shapely.Polygon(problem.footprint_at(pose))
-        gaps = [foot.distance(shapely.Polygon(o)) for o in problem.obstacles]
-        if gaps and min(gaps) < margin:
-            raise ValueError(f"{name}: {label} footprint within {min(gaps):.3f} m of an obstacle")
+    gaps = problem.obstacle_set().distances(np.vstack([start.as_array(), goal.pose.as_array()]))
+    for label, end_gaps in zip(("start", "goal"), gaps):
+        if len(end_gaps) and end_gaps.min() < margin:
+            raise ValueError(f"{name}: {label} footprint within {end_gaps.min():.3f} m of an obstacle")
     return problem
 
 

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from bomp_core.cli.plot import plot_trajectory
-from bomp_core.planner.core import BompPlanner
+from bomp_core.planner import BompPlanner
 from bomp_core.report import result_to_dict
 from bomp_core.model.scenario import bundled_scenarios, load_scenario
 

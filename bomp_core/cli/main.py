@@ -8,7 +8,8 @@ import json
 import sys
 from pathlib import Path
 
-from bomp_core.planner.core import BompPlanner
+from bomp_core.cli.bench import add_bench_parser
+from bomp_core.planner import BompPlanner, PlanStatus
 from bomp_core.report import result_to_dict
 from bomp_core.model.scenario import ScenarioError, load_scenario
 
@@ -44,11 +45,11 @@ def _plan(args: argparse.Namespace) -> int:
         )
         return 0
     print(f"bomp plan: {problem.name}: {result.status}: {result.reason}", file=sys.stderr)
-    return 3 if result.status == "partial" else 1
+    return 3 if result.status is PlanStatus.PARTIAL else 1
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from bomp_core.cli.plot import plot_trajectory
+    from bomp_core.cli.plot import plot_trajectory  # matplotlib (the `plot` extra) only for the commands that draw
 
     doc = json.loads(Path(args.trajectory).read_text())
     if not doc.get("samples"):
@@ -64,14 +65,8 @@ def _plot(args: argparse.Namespace) -> int:
     return 0
 
 
-def _bench(args: argparse.Namespace) -> int:
-    from bomp_core.cli.bench import run_bench
-
-    return run_bench(args)
-
-
 def _demo(args: argparse.Namespace) -> int:
-    from bomp_core.cli.demo import run_demo
+    from bomp_core.cli.demo import run_demo  # draws: matplotlib, the `plot` extra
 
     return run_demo(args)
 
@@ -90,22 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     q.add_argument("--scenario", required=True)
     q.add_argument("-o", "--output", required=True)
     q.set_defaults(func=_plot)
-    b = sub.add_parser("bench", help="BOMP and its peers on the paper's 12 cases, the paper's numbers beside")
-    b.add_argument("--cases", nargs="+", default=["paper"], help="paper, tb3, all, hard (seeded scene families, bomp_core.bench.scenes.hard_set), or scenario paths")
-    b.add_argument("--methods", default="bomp,mjac,ac,obca,circles",
-                   help="comma-separated: bomp, mjac, ac, obca (= obca15,obca30), obca15, obca30, circles")
-    b.add_argument("--repeat", type=int, default=1, help="median of N runs per case and method")
-    b.add_argument("--csv", help="also write the rows as CSV")
-    b.add_argument("--plans", metavar="DIR", help="also write every case as DIR/CASE.yaml and its plans as DIR/CASE.METHOD.json")
-    b.add_argument("--plot", help="write the total-time bar chart (PNG) here")
-    b.add_argument("--scaling", action="store_true", help="corridor scenes with 1..64 obstacles instead of cases")
-    b.add_argument("--scaling-max", type=int, help="largest obstacle count for every method in --scaling")
-    b.add_argument("--mesh", choices=("hp", "paper"), default="hp",
-                   help="BOMP's stage-2 mesh: hp (Radau segments, refined by the integration error) or paper "
-                        "(one LGL segment of 30 nodes, as in the paper)")
-    b.add_argument("--max-solve-s", type=float, default=None,
-                   help="IPOPT wall-time cap per NLP, for every method (default: none; --scaling: 120)")
-    b.set_defaults(func=_bench)
+    add_bench_parser(sub)
     d = sub.add_parser("demo", help="plan the TurtleBot3 scene and a parking case, write figures")
     d.add_argument("--out", default="out")
     d.set_defaults(func=_demo)

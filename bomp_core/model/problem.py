@@ -6,8 +6,8 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
-import shapely
 
+from bomp_core.geometry.footprint import ObstacleSet
 from bomp_core.geometry.polygons import convex_polygon, footprints_at
 from bomp_core.model.vehicles import VehicleModel, footprint_array
 
@@ -79,6 +79,10 @@ class PlanningProblem:
     def footprint_at(self, pose: Pose) -> np.ndarray:
         return footprints_at(footprint_array(self.vehicle), pose.as_array()[None, :])[0]
 
+    def obstacle_set(self) -> ObstacleSet:
+        """The obstacles prepared for footprint tests of this vehicle (`bomp_core.geometry.footprint`)."""
+        return ObstacleSet(footprint_array(self.vehicle), self.obstacles)
+
 
 @dataclass(frozen=True)
 class EndpointCollision:
@@ -93,9 +97,8 @@ def endpoint_collision(problem: PlanningProblem) -> EndpointCollision | None:
     """Which end (start or goal) footprint overlaps which obstacle, or None when both are free;
     judged in the problem's local frame (start at the origin), exact far from the world origin."""
     local = problem.translated(-problem.start.pose.x, -problem.start.pose.y)
-    for label, pose in (("start", local.start.pose), ("goal", local.goal.pose)):
-        foot = shapely.Polygon(local.footprint_at(pose))
-        for j, obs in enumerate(local.obstacles):
-            if foot.intersects(shapely.Polygon(obs)):
-                return EndpointCollision(label, j)
-    return None
+    first = local.obstacle_set().first_overlap(np.vstack([local.start.pose.as_array(), local.goal.pose.as_array()]))
+    if first is None:
+        return None
+    end, obstacle = first
+    return EndpointCollision(("start", "goal")[end], obstacle)

@@ -168,8 +168,8 @@ def _vehicle(spec: Any, limits: Any) -> VehicleModel:
 def scenario_to_dict(problem: PlanningProblem) -> dict[str, Any]:
     """The inverse of parse_scenario, for writing generated scenes."""
     v = problem.vehicle
-    vehicle: dict[str, Any] = {"model": v.kind, "name": v.name, "footprint": [list(p) for p in v.footprint]}
-    if v.kind == "bicycle":
+    vehicle: dict[str, Any] = {"model": v.kind.value, "name": v.name, "footprint": [list(p) for p in v.footprint]}
+    if v.is_car:
         vehicle["wheelbase_m"] = v.wheelbase_m
         limits = {k: getattr(v, k) for k in _BICYCLE_LIMITS}
     else:

@@ -10,13 +10,21 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any, Literal
+from enum import StrEnum
+from typing import Any
 
 import numpy as np
 
 from bomp_core.geometry.polygons import centroid, convex_polygon
 
 Footprint = tuple[tuple[float, float], ...]
+
+
+class VehicleKind(StrEnum):
+    """Which kinematics a model has; also its `model:` name in scenario files and TRAJ.json."""
+
+    BICYCLE = "bicycle"
+    UNICYCLE = "unicycle"
 
 
 def _rectangle(x_min: float, x_max: float, half_width: float) -> Footprint:
@@ -42,7 +50,7 @@ class BicycleModel:
     steer_rate_max_radps: float
     name: str = "bicycle"
 
-    kind: Literal["bicycle"] = "bicycle"
+    kind: VehicleKind = VehicleKind.BICYCLE
     state_names: tuple[str, ...] = ("x", "y", "theta", "steer")
     control_names: tuple[str, ...] = ("v", "steer_rate")
 
@@ -54,6 +62,11 @@ class BicycleModel:
                 raise ValueError(f"{field} must be a positive finite number, got {value}")
         if self.steer_max_rad >= np.pi / 2:
             raise ValueError(f"steer_max_rad must be below π/2, got {self.steer_max_rad}")
+
+    @property
+    def is_car(self) -> bool:
+        """Steered (bicycle) kinematics: a steering-angle state, no turn in place."""
+        return True
 
     def rhs(self, state: Any, control: Any, lib: Any) -> list[Any]:
         """State derivative; lib is numpy or casadi (both provide cos, sin, tan)."""
@@ -92,7 +105,7 @@ class UnicycleModel:
     wheel_accel_max_radps2: float = math.inf
     name: str = "unicycle"
 
-    kind: Literal["unicycle"] = "unicycle"
+    kind: VehicleKind = VehicleKind.UNICYCLE
     state_names: tuple[str, ...] = ("x", "y", "theta")
     control_names: tuple[str, ...] = ("v", "omega")
 
@@ -105,6 +118,10 @@ class UnicycleModel:
         for field in ("wheel_speed_max_radps", "wheel_accel_max_radps2"):
             if not getattr(self, field) > 0:
                 raise ValueError(f"{field} must be positive, got {getattr(self, field)}")
+
+    @property
+    def is_car(self) -> bool:
+        return False
 
     @property
     def wheel_rim_speed_max_mps(self) -> float:

@@ -9,11 +9,17 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from collections.abc import Callable, Hashable
+from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
 import numpy as np
+
+
+# IPOPT return statuses with a usable solution (IPOPT itself does not count the acceptable level
+# as success).
+CONVERGED_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
 class _Deadline(ca.Callback):
@@ -205,6 +211,30 @@ class NlpOutcome:
     nlp: BuiltNlp
     g: np.ndarray
 
+    @property
+    def converged(self) -> bool:
+        """A usable solution (`CONVERGED_STATUSES`)."""
+        return self.success or self.status in CONVERGED_STATUSES
+
     def value(self, name: str) -> np.ndarray:
         block = self.nlp.var_blocks[name]
         return self.x[block.slice()].reshape((block.rows, block.cols), order="F")
+
+
+@dataclass
+class NlpCache:
+    """Built NLPs by problem structure: a CasADi build (symbolic graph, IPOPT's sparsity analysis)
+    costs a second, a call on a built one only its solve. Not thread-safe."""
+
+    _built: dict[Hashable, BuiltNlp] = field(default_factory=dict)
+
+    def get(self, key: Hashable, build: Callable[[], BuiltNlp]) -> tuple[BuiltNlp, float]:
+        """The NLP for key and the seconds spent building it now (0 when it was cached)."""
+        if key in self._built:
+            return self._built[key], 0.0
+        t = time.perf_counter()
+        self._built[key] = build()
+        return self._built[key], time.perf_counter() - t
+
+    def __len__(self) -> int:
+        return len(self._built)

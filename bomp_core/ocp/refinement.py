@@ -54,7 +54,7 @@ def segment_errors(traj: Trajectory, vehicle: VehicleModel, radius_m: float, tol
         local_t = times[inside]
         start, _ = traj.at(np.array([a]))
         local_signals = signals[:, inside]
-        if vehicle.kind == "bicycle":  # the segment starts from the collocated steering angle
+        if vehicle.is_car:  # the segment starts from the collocated steering angle
             local_signals = local_signals.copy()
             local_signals[1] += start[3, 0] - local_signals[1, 0]
         motion = rollout(vehicle, local_t - a, start[:3, 0], local_signals)

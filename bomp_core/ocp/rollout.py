@@ -82,7 +82,7 @@ class Motion:
     @cached_property
     def commanded(self) -> np.ndarray:
         """The two signals held linearly between samples: (v, ω) or (v, steer)."""
-        if self.vehicle.kind == "bicycle":
+        if self.vehicle.is_car:
             return np.vstack([self.controls[0], self.states[3]])
         return self.controls[:2]
 
@@ -98,7 +98,7 @@ class Motion:
         poses = h00 * pose[:, j] + h10 * h * rate[:, j] + h01 * pose[:, j + 1] + h11 * h * rate[:, j + 1]
         signals = self._signals_at(t)
         k = np.clip(np.searchsorted(self.times_s, t, side="right") - 1, 0, len(self.times_s) - 1)
-        if self.vehicle.kind == "bicycle":
+        if self.vehicle.is_car:
             return np.vstack([poses, signals[1]]), np.vstack([signals[0], self.controls[1, k]])
         return poses, signals
 
@@ -155,7 +155,7 @@ class Motion:
 
 def heading_rate(vehicle: VehicleModel, signals: np.ndarray) -> np.ndarray:
     """θ̇ from the commanded signals: ω, or v tan(steer) / l."""
-    if vehicle.kind == "bicycle":
+    if vehicle.is_car:
         return signals[0] * np.tan(signals[1]) / vehicle.wheelbase_m
     return signals[1]
 
@@ -182,7 +182,7 @@ def rollout(
     rates = np.vstack([v[grid] * np.cos(theta[grid]), v[grid] * np.sin(theta[grid]), rate[grid]])
     at_samples = np.arange(0, len(fine), 2 * substeps)
     states = np.vstack([x[at_samples], y[at_samples], theta[at_samples]])
-    if vehicle.kind == "bicycle":
+    if vehicle.is_car:
         states = np.vstack([states, signals[1]])
         slope = np.diff(signals[1]) / dt
         controls = np.vstack([signals[0], np.append(slope, slope[-1] if len(slope) else 0.0)])
@@ -224,7 +224,7 @@ def commanded_signals(traj: Trajectory, vehicle: VehicleModel, times_s: np.ndarr
     _, controls = traj.at(times_s)
     lo, hi = vehicle.control_bounds()
     v = np.clip(controls[0], lo[0], hi[0])
-    if vehicle.kind == "bicycle":
+    if vehicle.is_car:
         merged = np.union1d(traj.node_times, times_s)
         rate = np.clip(np.interp(merged, traj.node_times, traj.controls[1]), lo[1], hi[1])
         steer = traj.states[3, 0] + np.concatenate([[0.0], np.cumsum(0.5 * np.diff(merged) * (rate[1:] + rate[:-1]))])

@@ -44,7 +44,7 @@ def declare_ocp(vehicle: VehicleModel, mesh: Mesh) -> OcpDraft:
     b = NlpBuilder()
     ps = Pseudospectral(mesh)
     syms = ps.declare(b, vehicle)
-    if vehicle.kind == "unicycle":
+    if not vehicle.is_car:
         _declare_wheel_limits(b, ps, syms, vehicle)
     goal = b.par("goal", 3)
     xf = syms.states[:, -1]
@@ -107,7 +107,7 @@ def set_ocp_bounds(
     lbx, ubx = _tile(lo_x, n), _tile(hi_x, n)
     start = problem.start
     lbx[:3, 0] = ubx[:3, 0] = start.pose.as_array()
-    if len(lo_x) > 3 and start.steer_rad is not None:
+    if vehicle.is_car and start.steer_rad is not None:
         lbx[3, 0] = ubx[3, 0] = start.steer_rad
     if final_heading_rad is not None:
         theta_goal = problem.goal.pose.theta
@@ -116,7 +116,7 @@ def set_ocp_bounds(
     call.set_var_bounds("X", lbx, ubx)
     lbu, ubu = _tile(lo_u, n), _tile(hi_u, n)
     lbu[0, [0, -1]] = ubu[0, [0, -1]] = 0.0  # v(0) = v(t_f) = 0
-    if vehicle.kind == "unicycle":
+    if not vehicle.is_car:
         lbu[1, [0, -1]] = ubu[1, [0, -1]] = 0.0  # a differential drive at rest does not turn either
     call.set_var_bounds("U", lbu, ubu)
     call.set_var_bounds("tf", *t_final_bounds_s)

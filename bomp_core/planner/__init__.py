@@ -1,0 +1,14 @@
+"""The BOMP planner: `BompPlanner(PlannerConfig(...)).plan(problem)` → `PlanResult`.
+
+config (what is asked), result (what is answered), guesses (τ₀), stage1 and stage2 (the two
+stages of Algorithm 1), context (what the stages of one plan share), core (the orchestration).
+"""
+
+from bomp_core.planner.config import DEFAULT_IPOPT, InitialGuess, MeshChoice, PlannerConfig
+from bomp_core.planner.core import BompPlanner
+from bomp_core.planner.result import PlanResult, PlanStatus, StageKind, StageStats
+
+__all__ = [
+    "DEFAULT_IPOPT", "BompPlanner", "InitialGuess", "MeshChoice", "PlannerConfig", "PlanResult", "PlanStatus",
+    "StageKind", "StageStats",
+]

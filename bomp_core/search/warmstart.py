@@ -4,14 +4,11 @@
 path with a trapezoidal speed profile per direction segment (the vehicle stops at every gear
 change, and a unicycle also around each turn in place), then samples states and controls at the
 LGL nodes that stage 1 uses. The segments are returned too, since a controller must stop at each.
-
-Run `python -m bomp_core.search.warmstart` for a table over the bundled scenarios.
 """
 
 from __future__ import annotations
 
 import math
-import sys
 import time
 from dataclasses import dataclass
 
@@ -19,12 +16,14 @@ import numpy as np
 
 from bomp_core.ocp.collocation import lgl_nodes
 from bomp_core.model.problem import PlanningProblem
-from bomp_core.search.hybrid_astar import GeometricPath, SearchConfig, hybrid_astar
 from bomp_core.ocp.trajectory import Trajectory
-from bomp_core.model.vehicles import BicycleModel, VehicleModel
+from bomp_core.model.vehicles import VehicleModel
+from bomp_core.search.config import SearchConfig
+from bomp_core.search.hybrid_astar import hybrid_astar
+from bomp_core.search.motion import motion_model
+from bomp_core.search.pieces import GeometricPath
 
 __all__ = [
-    "SearchConfig",
     "SearchResult",
     "Segment",
     "TimingConfig",
@@ -148,7 +147,7 @@ def _split(path: GeometricPath | SearchResult) -> list[tuple[int, int, int]]:
 def _pieces(path: GeometricPath | SearchResult, vehicle: VehicleModel, beta: float,
             timing: TimingConfig) -> list[_Piece]:
     v = timing.cruise_speed_mps or cruise_speed_mps(vehicle, beta, timing.cruise_cap_fraction)
-    omega = timing.turn_rate_fraction * getattr(vehicle, "omega_max_radps", 0.0)
+    omega = timing.turn_rate_fraction * motion_model(vehicle).turn_rate_max_radps
     out = []
     for direction, first, last in _split(path):
         seg = path.poses[first : last + 1]
@@ -213,17 +212,7 @@ def _assemble(vehicle: VehicleModel, poses: np.ndarray, speed: np.ndarray, curva
               direction: np.ndarray, t: np.ndarray, t_final: float, start_steer_rad: float | None) -> Trajectory:
     speed[[0, -1]] = 0.0  # at rest at both ends exactly, not up to the rounding of Σ durations
     v = np.clip(direction * speed, -vehicle.v_max_mps, vehicle.v_max_mps)
-    if isinstance(vehicle, BicycleModel):
-        steer = np.clip(np.arctan(curvature * vehicle.wheelbase_m), -vehicle.steer_max_rad, vehicle.steer_max_rad)
-        if start_steer_rad is not None:
-            steer[0] = start_steer_rad
-        rate = np.clip(np.gradient(steer, t), -vehicle.steer_rate_max_radps, vehicle.steer_rate_max_radps)
-        states = np.vstack([poses.T, steer[None, :]])
-        controls = np.vstack([v, rate])
-    else:
-        omega = np.where(direction == 0, np.sign(curvature) * speed, curvature * v)
-        omega = np.clip(omega, -vehicle.omega_max_radps, vehicle.omega_max_radps)
-        states, controls = poses.T.copy(), np.vstack([v, omega])
+    states, controls = motion_model(vehicle).guess(poses, v, speed, curvature, direction, t, start_steer_rad)
     return Trajectory(vehicle.state_names, vehicle.control_names, states, controls, t_final)
 
 
@@ -241,27 +230,3 @@ def search_guess(problem: PlanningProblem, n_nodes: int = 15, config: SearchConf
                           path.expansions, time.perf_counter() - t0)
     traj = timed_guess(path, problem.vehicle, n_nodes, problem.beta, timing, problem.start.steer_rad)
     return traj, result
-
-
-def _table(prefix: str = "") -> list[str]:
-    from bomp_core.model.scenario import bundled_scenarios, load_scenario  # scenario imports the planner
-
-    rows = [f"{'scenario':<16}{'time_s':>8}{'expansions':>12}{'length_m':>10}{'gears':>7}{'t_f_s':>8}"]
-    times = []
-    for path in bundled_scenarios(prefix):
-        problem = load_scenario(path)
-        out = search_guess(problem)
-        if out is None:
-            rows.append(f"{path.stem:<16}{'no path':>8}")
-            continue
-        traj, res = out
-        times.append(res.seconds)
-        rows.append(f"{path.stem:<16}{res.seconds:8.3f}{res.expansions:12d}{res.length_m:10.2f}"
-                    f"{res.gear_changes:7d}{traj.t_final_s:8.2f}")
-    if times:
-        rows.append(f"median {np.median(times):.3f} s, max {np.max(times):.3f} s over {len(times)} scenarios")
-    return rows
-
-
-if __name__ == "__main__":
-    print("\n".join(_table(sys.argv[1] if len(sys.argv) > 1 else "")))

@@ -1,7 +1,7 @@
 """BOMP's peers on the same OCP, for `bomp bench`: AC, MJAC, OBCA (15 and 30 nodes), circles.
 
     method = make_method("obca15")
-    result = method.plan(problem)  # a bomp_core.planner.core.PlanResult, validated like BOMP's
+    result = method.plan(problem)  # a bomp_core.planner.PlanResult, validated like BOMP's
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from bomp_core.bench.methods.runner import (
     SingleStageMethod,
     line_guess,
 )
-from bomp_core.planner.core import PlannerConfig
+from bomp_core.planner import PlannerConfig
 
 METHOD_NAMES = ("bomp", "mjac", "ac", "obca15", "obca30", "circles")
 _ALIASES = {"obca": ("obca15", "obca30")}

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import abc
 import dataclasses
-import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -26,21 +25,21 @@ from typing import Any, Protocol
 import numpy as np
 
 from bomp_core.ocp.mesh import Mesh
-from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.collision.j2 import mj_at_pose
 from bomp_core.collision.peers import AreaCriterion, Pairs, VehicleGeometry
-from bomp_core.ocp.nlp import BuiltNlp
+from bomp_core.ocp.nlp import BuiltNlp, NlpCache
 from bomp_core.ocp.shared import declare_ocp, finish_ocp, seed_ocp, set_ocp_bounds, trajectory_of
-from bomp_core.planner.core import DEFAULT_IPOPT, BompPlanner, MeshChoice, PlannerConfig, PlanResult, StageStats
+from bomp_core.planner import (
+    DEFAULT_IPOPT, BompPlanner, InitialGuess, MeshChoice, PlannerConfig, PlanResult, PlanStatus, StageKind,
+    StageStats,
+)
+from bomp_core.planner.guesses import simple_guess
 from bomp_core.ocp.refinement import initial_mesh
 from bomp_core.model.problem import PlanningProblem, endpoint_collision
 from bomp_core.ocp.rollout import Motion, motion_of
 from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.ocp.transcription import Pseudospectral
 from bomp_core.validation import ValidationReport, validate
-
-CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-
 
 @dataclass(frozen=True)
 class MethodConfig:
@@ -65,24 +64,10 @@ class Method(Protocol):
     def plan(self, problem: PlanningProblem) -> PlanResult: ...
 
 
-def line_guess(problem: PlanningProblem, n_nodes: int, t_final_guess_s: float | None = None) -> Trajectory:
-    """The planner's default τ₀ ("line", BompPlanner._default_guess), copied so every method
-    starts from the same trajectory: the body origin along the straight segment to the goal,
-    heading turning the short way, at half the speed limit."""
-    vehicle = problem.vehicle
-    start, goal = problem.start.pose.as_array(), problem.goal.pose.as_array()
-    dist = math.hypot(*(goal[:2] - start[:2]))
-    tf = t_final_guess_s or max(2.0, 2.0 * dist / vehicle.v_max_mps)
-    x = np.zeros((len(vehicle.state_names), n_nodes))
-    u = np.zeros((len(vehicle.control_names), n_nodes))
-    x[:3] = start[:, None]
-    if len(x) > 3 and problem.start.steer_rad is not None:
-        x[3] = problem.start.steer_rad
-    s = Mesh.single(n_nodes).node_s
-    x[:2] = start[:2, None] + s[None, :] * (goal[:2] - start[:2])[:, None]
-    x[2] = start[2] + s * float(wrap_angle(goal[2] - start[2]))
-    u[0, 1:-1] = dist / tf
-    return Trajectory(vehicle.state_names, vehicle.control_names, x, u, tf)
+def line_guess(problem: PlanningProblem, n_nodes: int) -> Trajectory:
+    """The planner's straight-line τ₀ (`InitialGuess.LINE`), so that every method starts from the
+    same trajectory."""
+    return simple_guess(problem, InitialGuess.LINE, n_nodes)
 
 
 def all_pairs(n_points: int, n_obstacles: int) -> Pairs:
@@ -117,13 +102,13 @@ class CollocationMethod(abc.ABC):
 
     def __init__(self, config: MethodConfig | None = None) -> None:
         self.config = config or MethodConfig()
-        self._cache: dict[tuple, BuiltNlp] = {}
+        self._cache = NlpCache()
 
     def plan(self, problem: PlanningProblem) -> PlanResult:
         t0 = time.perf_counter()
         blocked = endpoint_collision(problem)
         if blocked:
-            return PlanResult("failed", f"infeasible: {blocked}", problem)
+            return PlanResult(PlanStatus.FAILED, f"infeasible: {blocked}", problem, infeasible=True)
         dx, dy = -problem.start.pose.x, -problem.start.pose.y
         local = _Local(problem.translated(dx, dy), VehicleGeometry.of(problem.vehicle))
         stages: list[StageStats] = []
@@ -137,7 +122,7 @@ class CollocationMethod(abc.ABC):
     # ------------------------------------------------------------------ stages
     def _solve_stage(
         self, local: _Local, formulation: Any, mesh: Mesh, between: int, seed: Trajectory,
-        pairs: Pairs, name: str, stages: list[StageStats],
+        pairs: Pairs, name: str, stages: list[StageStats], kind: StageKind = StageKind.STAGE2,
     ) -> Trajectory | None:
         """One NLP solve; its stats go to stages; the trajectory when the solver converged."""
         nodes = mesh.n_nodes
@@ -151,8 +136,9 @@ class CollocationMethod(abc.ABC):
         formulation.fill(call, local.problem, local.geom, pairs, seed_states[:3])
         t = time.perf_counter()
         out = call.run()
-        stages.append(StageStats(name, None, nodes, out.iterations, out.status, time.perf_counter() - t, build_s, nlp.nx, nlp.ng))
-        return trajectory_of(local.problem.vehicle, out, mesh) if out.status in CONVERGED else None
+        stages.append(StageStats(name, None, nodes, out.iterations, out.status, time.perf_counter() - t, build_s,
+                                 nlp.nx, nlp.ng, kind))
+        return trajectory_of(local.problem.vehicle, out, mesh) if out.converged else None
 
     def _final_stage(
         self, local: _Local, formulation: Any, nodes: int, seed: Trajectory,
@@ -188,9 +174,10 @@ class CollocationMethod(abc.ABC):
         """The NLP for this structure and the seconds spent building it now (0 when cached)."""
         p = local.problem
         key = (formulation, p.vehicle, p.beta, mesh.structure, between, local.n_vertices, pairs)
-        if key in self._cache:
-            return self._cache[key], 0.0
-        t = time.perf_counter()
+        return self._cache.get(key, lambda: self._build(local, formulation, mesh, between, pairs))
+
+    def _build(self, local: _Local, formulation: Any, mesh: Mesh, between: int, pairs: Pairs) -> BuiltNlp:
+        p = local.problem
         draft = declare_ocp(p.vehicle, mesh)
         ps = draft.transcription
         # Non-node constraint points get auxiliary states (sparser Hessian), as in BOMP's stage 2.
@@ -200,8 +187,7 @@ class CollocationMethod(abc.ABC):
         options = dict(cfg.solver_options)
         if cfg.max_solve_s:
             options["ipopt.max_wall_time"] = float(cfg.max_solve_s)
-        self._cache[key] = finish_ocp(draft, p.vehicle, p.beta, "ipopt", options, cfg.bound_between)
-        return self._cache[key], time.perf_counter() - t
+        return finish_ocp(draft, p.vehicle, p.beta, "ipopt", options, cfg.bound_between)
 
 
 class AcMethod(CollocationMethod):
@@ -214,7 +200,8 @@ class AcMethod(CollocationMethod):
         n_obs = len(local.problem.obstacles)
         guess = line_guess(local.problem, cfg.initial_nodes)
         initial = self._solve_stage(
-            local, ac, Mesh.single(cfg.initial_nodes), 0, guess, all_pairs(cfg.initial_nodes, n_obs), "stage1", stages
+            local, ac, Mesh.single(cfg.initial_nodes), 0, guess, all_pairs(cfg.initial_nodes, n_obs), "stage1", stages,
+            StageKind.STAGE1,
         )
         if initial is None:
             return _Outcome(None, None, None, f"stage 1 solver failed ({stages[-1].status})")
@@ -236,7 +223,7 @@ class MjacMethod(CollocationMethod):
         # Its own stage-1 run rather than BOMP's from the same bench row, so that MJAC's time is
         # the wall time of everything it does (MJ seeds, collision checks), as BOMP's is.
         first = self._stage1.plan(local.problem)  # local frame in, local frame out
-        stages.extend(s for s in first.stages if s.name.startswith("stage1"))
+        stages.extend(s for s in first.stages if s.kind is StageKind.STAGE1)
         stage1 = first.stage1
         if stage1 is None:
             return _Outcome(None, None, None, f"MJ stage 1: {first.reason}")

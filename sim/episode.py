@@ -1,6 +1,6 @@
 """What an end-to-end episode is asked to do and what it recorded: ROS-free values only.
 
-`bomp_ros.e2e.run_episode` fills an `EpisodeResult` from the topics of the sim and the planner;
+`sim.episode_runner.run_episode` fills an `EpisodeResult` from the topics of the sim and the planner;
 the demo's figures and the end-to-end tests read it without touching ROS. Times are sim seconds
 (/clock) unless the name says wall. Frames: the sim's odometry starts at the scenario start, so
 `odom` (the planning frame, in which the goal is given) coincides with the ground-truth frame
@@ -19,6 +19,7 @@ import yaml
 from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.model.problem import Pose
 from bomp_core.model.scenario import SCENARIO_DIR
+from bomp_ros.status import State
 from sim.odometry import OdometryErrors
 
 TB3_EXPERIMENT = SCENARIO_DIR / "tb3_experiment.yaml"
@@ -150,7 +151,7 @@ class EpisodeResult:
     @property
     def replan_triggers(self) -> tuple[StatusChange, ...]:
         """The moments the node decided to replan (drift, obstacle, goal not reached, retry)."""
-        return tuple(c for c in self.status_changes if c.state == "replanning")
+        return tuple(c for c in self.status_changes if c.state == State.REPLANNING)
 
     def truth_at(self, stamp_s: float) -> np.ndarray:
         """The ground-truth row nearest to a sim time."""
@@ -159,7 +160,7 @@ class EpisodeResult:
     def reached(self, position_tolerance_m: float = GOAL_POSITION_TOLERANCE_M,
                 heading_tolerance_rad: float = GOAL_HEADING_TOLERANCE_RAD) -> bool:
         """Succeeded, within tolerance of the goal by ground truth, and never touched an obstacle."""
-        return (self.final_state == "succeeded" and self.contacts == 0
+        return (self.final_state == State.SUCCEEDED and self.contacts == 0
                 and self.position_error_m <= position_tolerance_m
                 and self.heading_error_rad <= heading_tolerance_rad)
 

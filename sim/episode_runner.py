@@ -12,7 +12,7 @@ thread (the planner plans on its own worker thread).
 The episode waits for discovery and for the planner to hold every obstacle of the scenario (it
 learns them only from the sim's `obstacles` topic), sends the goal on `goal_pose`, waits until
 bomp/status says succeeded or failed (bounded in sim time and in wall time), lets the robot
-settle, and returns a ROS-free `bomp_ros.episode.EpisodeResult`.
+settle, and returns a ROS-free `sim.episode.EpisodeResult`.
 """
 
 from __future__ import annotations
@@ -43,11 +43,11 @@ from std_msgs.msg import UInt32
 from bomp_core.model.problem import Pose
 from bomp_core.model.scenario import load_scenario
 from bomp_ros.conversions import quaternion_from_yaw, status_values, to_ns, yaw_and_tilt
-from bomp_ros.episode import EpisodeConfig, EpisodeResult, PlanEvent, PlanPath, StatusChange
-from bomp_ros.planner_node import PlannerNode
 from bomp_ros.params import NodeConfig
+from bomp_ros.planner_node import PlannerNode
+from bomp_ros.status import TERMINAL
+from sim.episode import EpisodeConfig, EpisodeResult, PlanEvent, PlanPath, StatusChange
 
-TERMINAL_STATES = ("succeeded", "failed")
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 POLL_S = 0.01
 DISCOVERY_TIMEOUT_S = 20.0
@@ -288,12 +288,12 @@ def _wait_ready(recorder: Recorder, spinner: _Spinner, n_obstacles: int, wall0: 
 
 def _terminal(recorder: Recorder) -> bool:
     status = recorder.status()
-    return status.get("goal_count") == "1" and status.get("state") in TERMINAL_STATES
+    return status.get("goal_count") == "1" and status.get("state") in TERMINAL
 
 
 def _terminal_stamp(recorder: Recorder) -> float:
     """Stamp of the first status that reported the end (later ones repeat it at status_rate_hz)."""
-    return next(t for t, s in recorder.statuses if s.get("goal_count") == "1" and s.get("state") in TERMINAL_STATES)
+    return next(t for t, s in recorder.statuses if s.get("goal_count") == "1" and s.get("state") in TERMINAL)
 
 
 def _result(config: EpisodeConfig, start: Pose, goal: Pose, recorder: Recorder, goal_sent_s: float,

@@ -1,9 +1,9 @@
 """`make demo`: the sim and the planner headless on the TurtleBot3 experiment, a report, two figures.
 
-    python -m bomp_ros.demo --out out [--robot burger|waffle_pi] [--no-odom-errors] [--real-time-factor 2.0]
+    python -m sim.demo --out out [--robot burger|waffle_pi] [--no-odom-errors] [--real-time-factor 2.0]
 
 One process, its own ROS domain (80-99, from the PID) on localhost only: the pybullet sim and the
-`bomp_planner` node run one episode (`bomp_ros.e2e.run_episode`): obstacles from the sim, the
+`bomp_planner` node run one episode (`sim.episode_runner.run_episode`): obstacles from the sim, the
 experiment's goal on `goal_pose`, open-loop commands, drift, replans, until the planner reports
 succeeded or failed. Odometry errors are on by default (small, seeded), so the odometry drifts
 from the ground truth and the run shows replanning. The report judges the ground truth. Writes
@@ -31,9 +31,10 @@ from bomp_core.cli.plot import draw_scene  # noqa: E402
 from bomp_core.model.problem import Goal, PlanningProblem  # noqa: E402
 from bomp_core.model.scenario import load_scenario  # noqa: E402
 from bomp_core.model.vehicles import preset  # noqa: E402
-from bomp_ros.e2e import run_episode  # noqa: E402
-from bomp_ros.episode import (DEMO_ODOMETRY_ERRORS, DEMO_PLANNER_PARAMETERS, GOAL_HEADING_TOLERANCE_RAD,  # noqa: E402
-                              GOAL_POSITION_TOLERANCE_M, EpisodeConfig, EpisodeResult, experiment_scenario)
+from bomp_ros.status import State  # noqa: E402
+from sim.episode import (DEMO_ODOMETRY_ERRORS, DEMO_PLANNER_PARAMETERS, GOAL_HEADING_TOLERANCE_RAD,  # noqa: E402
+                         GOAL_POSITION_TOLERANCE_M, EpisodeConfig, EpisodeResult, experiment_scenario)
+from sim.episode_runner import run_episode  # noqa: E402
 from sim.odometry import OdometryErrors  # noqa: E402
 
 DOMAIN_IDS = range(80, 100)
@@ -214,7 +215,7 @@ def _planned_states(ax: plt.Axes, result: EpisodeResult, col: int, t0: float) ->
 def _shade_planning(ax: plt.Axes, result: EpisodeResult, t0: float) -> None:
     changes = result.status_changes
     for change, nxt in zip(changes, changes[1:]):
-        if change.state in ("planning", "replanning"):
+        if change.state in (State.PLANNING, State.REPLANNING):
             ax.axvspan(change.stamp_s - t0, nxt.stamp_s - t0, color="0.85", zorder=0)
     for change in result.replan_triggers:
         ax.axvline(change.stamp_s - t0, color="#c62828", lw=0.8, alpha=0.7)

@@ -1,0 +1,189 @@
+"""One `bomp bench` run: the paper's comparison table, measured here for BOMP and its peers side
+by side, with the paper's own numbers beside.
+
+Every method runs on every case in one process, on the same OCP, guess and IPOPT settings, and
+every result is validated with the dense check of `bomp plan`; a cell counts as solved only when
+it validates. Times are wall-clock seconds. NLP construction (once per problem structure, then
+cached) is reported apart as "build"; "T" is planning time without it, what a long-running
+planner pays per plan; I and F split T's solver time into initial and final stages.
+
+The case selector "hard" runs the seeded scene families of `bomp_core.bench.scenes.hard_set`
+instead of scenario files, with the warm-start search as BOMP's (and, where the bench can give
+it, the peers') initial guess, and checks the issue's targets against the scenes the search alone
+solves.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from bomp_core.bench.lineup import make_methods, make_warm_methods
+from bomp_core.bench.methods import Method
+from bomp_core.bench.scenes import hard_set
+from bomp_core.bench.table import print_hard_summary, print_line, print_machine, print_summary, print_table
+from bomp_core.model.problem import PlanningProblem
+from bomp_core.model.scenario import ScenarioError, bundled_scenarios, load_scenario, scenario_to_dict
+from bomp_core.planner import MeshChoice, PlanResult, StageKind
+from bomp_core.report import result_to_dict
+from bomp_core.search.warmstart import search_guess
+from bomp_core.segments import trajectory_segments
+
+HARD = "hard"
+
+
+@dataclass(frozen=True)
+class BenchOptions:
+    cases: tuple[str, ...]  # "paper", "tb3", "all", HARD, or scenario paths
+    methods: tuple[str, ...]  # expanded bench names (bomp_core.bench.methods.expand_method_names)
+    repeat: int = 1  # the run with the median T of this many, per case and method
+    max_solve_s: float | None = None  # IPOPT wall-time cap per NLP
+    mesh: MeshChoice = MeshChoice.HP  # BOMP's stage-2 transcription
+    plans_dir: Path | None = None  # also write every case and its plans here
+    csv_path: Path | None = None
+    plot_path: Path | None = None
+
+
+def case_paths(selectors: list[str]) -> list[Path]:
+    paths: list[Path] = []
+    for sel in selectors:
+        if sel == "paper":
+            paths += bundled_scenarios("S")
+        elif sel == "tb3":
+            paths += bundled_scenarios("tb3")
+        elif sel == "all":
+            paths += bundled_scenarios()
+        else:
+            paths.append(Path(sel))
+    return paths
+
+
+def load_cases(selectors: tuple[str, ...]) -> Iterator[tuple[PlanningProblem, bool]]:
+    """(problem, is_hard) per case: the hard set's generated problems, or loaded scenario files
+    (those that do not load are reported and skipped)."""
+    for sel in selectors:
+        if sel == HARD:
+            yield from ((p, True) for p in hard_set())
+            continue
+        for path in case_paths([sel]):
+            try:
+                yield load_scenario(path), False
+            except ScenarioError as exc:
+                print(f"skip {path}: {exc}")
+
+
+def result_row(case: str, method: str, result: PlanResult) -> dict:
+    """One table cell: the stage times split as the paper's I (initial) and F (final)."""
+    initial = [s for s in result.stages if s.kind is StageKind.STAGE1]
+    final = [s for s in result.stages if s.kind is StageKind.STAGE2]
+    build = sum(s.build_s for s in result.stages)
+    largest = max(result.stages, key=lambda s: s.n_variables, default=None)
+    return {
+        "case": case, "method": method, "ok": result.ok,
+        "solved": bool(final) and final[-1].converged,
+        "I_s": sum(s.solve_s for s in initial) if initial else math.nan,
+        "F_s": sum(s.solve_s for s in final), "T_s": result.total_s - build, "build_s": build,
+        "iterations": sum(s.iterations for s in result.stages if s.name != "search"), "rounds": len(final),
+        "v_star": result.v_star if result.ok else math.nan,
+        "n_variables": largest.n_variables if largest else 0, "n_constraints": largest.n_constraints if largest else 0,
+        "reason": "" if result.ok else result.reason,
+    }
+
+
+def _median_run(problem: PlanningProblem, name: str, method: Method, repeat: int) -> tuple[dict, PlanResult]:
+    """The row and result of the run with the median T of `repeat` runs."""
+    results = [method.plan(problem) for _ in range(max(1, repeat))]
+    runs = sorted(((result_row(problem.name, name, r), r) for r in results), key=lambda rr: rr[0]["T_s"])
+    return runs[(len(runs) - 1) // 2]
+
+
+def run_case(problem: PlanningProblem, methods: dict[str, Method], repeat: int, plans: Path | None = None) -> list[dict]:
+    """Every method on one case; with repeat > 1 the run with the median T per method."""
+    rows = []
+    for name, method in methods.items():
+        row, result = _median_run(problem, name, method, repeat)
+        rows.append(row)
+        write_plan(plans, problem, name, result)
+        print_line(row)
+    return rows
+
+
+def run_hard_case(problem: PlanningProblem, methods: dict[str, Method], repeat: int,
+                  plans: Path | None = None) -> list[dict]:
+    """run_case plus, per row, whether the warm-start search alone solves the scene (run in the
+    planner's local frame, start at the origin, as BOMP runs it), the obstacle count and the
+    number of stage-2 refinement rounds and of direction segments of a validated result."""
+    local = problem.translated(-problem.start.pose.x, -problem.start.pose.y)
+    t = time.perf_counter()
+    found = search_guess(local) is not None
+    search_s = time.perf_counter() - t
+    print(f"  {problem.name}: {len(problem.obstacles)} obstacles, search {'solves' if found else 'finds no path'}"
+          f" ({search_s:.2f} s)", flush=True)
+    rows = []
+    for name, method in methods.items():
+        row, result = _median_run(problem, name, method, repeat)
+        write_plan(plans, problem, name, result)
+        segments = trajectory_segments(result.trajectory, problem.vehicle) if result.ok else ()
+        row.update(hard=True, n_obstacles=len(problem.obstacles), search=found, search_s=search_s,
+                   refinements=sum("refine" in s.name for s in result.stages), segments=len(segments))
+        rows.append(row)
+        print_line(row)
+    return rows
+
+
+def write_plan(plans: Path | None, problem: PlanningProblem, method: str, result: PlanResult) -> None:
+    """With a plans directory DIR: the scenario as DIR/CASE.yaml and the plan as
+    DIR/CASE.METHOD.json (the TRAJ.json of `bomp plan`), for a re-check by an independent tool."""
+    if plans is None:
+        return
+    plans.mkdir(parents=True, exist_ok=True)
+    scenario = json.loads(json.dumps(scenario_to_dict(problem), default=float))  # numpy numbers as floats
+    (plans / f"{problem.name}.yaml").write_text(yaml.safe_dump(scenario, sort_keys=False))
+    (plans / f"{problem.name}.{method}.json").write_text(json.dumps(result_to_dict(result), indent=1))
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    """Every row, with the union of their keys as columns in first-seen order."""
+    with open(path, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def run_suite(options: BenchOptions) -> int:
+    """Run, print, write; 0 when BOMP validates every scenario case and meets the hard set's
+    validation target, 1 otherwise, 2 without cases."""
+    names = options.methods
+    methods = make_methods(names, options.max_solve_s, options.mesh)
+    warm: dict[str, Method] = {}
+    print_machine()
+    rows: list[dict] = []
+    for problem, hard in load_cases(options.cases):
+        if hard:
+            warm = warm or make_warm_methods(names, options.max_solve_s, options.mesh)
+            rows += run_hard_case(problem, warm, options.repeat, options.plans_dir)
+        else:
+            rows += run_case(problem, methods, options.repeat, options.plans_dir)
+    if not rows:
+        print("bomp bench: no cases")
+        return 2
+    print_table(rows, names)
+    print_summary(rows, names, paper_targets=not all(r.get("hard") for r in rows))
+    hard_rows = [r for r in rows if r.get("hard")]
+    hard_ok = print_hard_summary(hard_rows, names) if hard_rows else True
+    if options.csv_path:
+        write_csv(options.csv_path, rows)
+    if options.plot_path:
+        from bomp_core.bench.plots import plot_totals  # matplotlib only when a chart is asked for
+
+        plot_totals(rows, names, options.plot_path)
+        print(f"wrote {options.plot_path}")
+    bomp = [r for r in rows if r["method"] == "bomp" and not r.get("hard")]
+    return 0 if all(r["ok"] for r in bomp) and hard_ok else 1

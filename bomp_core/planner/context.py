@@ -1,0 +1,102 @@
+"""What the stages of one plan share: the problem in its local frame, the time budget, the stage
+record, and the typed outcomes passed between stages."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bomp_core.collision.j2 import mj_eval, to_vehicle_frame
+from bomp_core.model.problem import PlanningProblem
+from bomp_core.model.vehicles import footprint_array, footprint_center
+from bomp_core.ocp.nlp import NlpOutcome
+from bomp_core.ocp.rollout import Motion, motion_of
+from bomp_core.ocp.trajectory import Trajectory
+from bomp_core.planner.result import PlanStatus, StageKind, StageStats
+from bomp_core.validation import ValidationReport, validate
+
+# The margin near a tight start or goal ramps up from this fraction of that end's own MJ value.
+END_MARGIN_FRACTION = 0.9
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A collocated solution, the motion its commands produce and that motion's validation."""
+
+    traj: Trajectory
+    motion: Motion
+    report: ValidationReport
+
+    @property
+    def ok(self) -> bool:
+        return self.report.ok
+
+    def translated(self, dx: float, dy: float) -> Candidate:
+        return Candidate(self.traj.translated(dx, dy), self.motion.translated(dx, dy), self.report)
+
+
+@dataclass(frozen=True)
+class Solved:
+    """The outcome of Algorithm 1 on one obstacle subset, in the local frame."""
+
+    best: Candidate | None
+    stage1: Trajectory | None
+    status: PlanStatus
+    reason: str
+
+
+@dataclass
+class Context:
+    problem: PlanningProblem  # in the local frame: start position at the origin
+    stages: list[StageStats] = field(default_factory=list)
+    deadline_s: float = math.inf  # time.perf_counter() value at which to give up
+    fallback: Candidate | None = None  # a stage-1 result whose motion passed the full validation
+
+    def __post_init__(self) -> None:
+        # The J2 frame: the footprint about its centroid (strictly inside it, as MJ needs).
+        self.center_b = footprint_center(self.problem.vehicle)
+        self.footprint_c = footprint_array(self.problem.vehicle) - self.center_b
+        self.obstacles = self.problem.obstacle_set()
+
+    def out_of_time(self) -> bool:
+        return time.perf_counter() > self.deadline_s
+
+    def check(self, traj: Trajectory, clearance: bool = True) -> Candidate:
+        """The motion traj commands, validated."""
+        motion = motion_of(traj, self.problem.vehicle)
+        return Candidate(traj, motion, validate(self.problem, motion, traj, clearance=clearance))
+
+    def record(self, name: str, kind: StageKind, eps: float | None, nodes: int, out: NlpOutcome,
+               solve_s: float, build_s: float) -> None:
+        self.stages.append(StageStats(name, eps, nodes, out.iterations, out.status, solve_s, build_s,
+                                      out.nlp.nx, out.nlp.ng, kind))
+
+    def margins(self, taus: np.ndarray, epsilon: float, end_ramp: float) -> np.ndarray:
+        """Lower bounds on MJ − ε per (obstacle, τ): δ, except near a start or goal pose that
+        itself clears an obstacle by less than ε + δ. There the bound ramps linearly from 90 % of
+        that end's own value to ε + δ over the first (last) `end_ramp` of the time span, so a
+        robot that starts close to a wall may still leave it."""
+        problem = self.problem
+        delta = problem.safety_margin
+        s = 0.5 * (np.asarray(taus) + 1.0)
+        out = np.full((len(problem.obstacles), len(s)), delta)
+        ends = ((problem.start.pose.as_array(), s), (problem.goal.pose.as_array(), 1.0 - s))
+        for j, obs in enumerate(problem.obstacles):
+            for pose, dist in ends:
+                j_end = mj_eval(self.footprint_c, to_vehicle_frame(obs, pose, self.center_b)).value
+                target = epsilon + delta
+                if j_end >= target:
+                    continue
+                w = np.clip(dist / end_ramp, 0.0, 1.0)
+                low = END_MARGIN_FRACTION * j_end
+                out[j] = np.minimum(out[j], low + w * (target - low) - epsilon)
+        return out
+
+
+def max_vertices(problem: PlanningProblem) -> int:
+    """Vertices per obstacle slot: the largest obstacle's, at least 4 (boxes), so that most scenes
+    share a built NLP."""
+    return max([4, *(len(o) for o in problem.obstacles)])

@@ -1,0 +1,95 @@
+"""What the planner answers: a status, the validated motion, and the record of its stages."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import StrEnum
+from typing import Any
+
+from bomp_core.model.problem import PlanningProblem
+from bomp_core.ocp.nlp import CONVERGED_STATUSES
+from bomp_core.ocp.rollout import Motion
+from bomp_core.ocp.trajectory import Trajectory
+from bomp_core.validation import ValidationReport
+
+
+class PlanStatus(StrEnum):
+    """SUCCESS: the validated optimum. PARTIAL: validated, but not the final stage (the budget ran
+    out, or stage 2 failed and an earlier stage's motion validated). FAILED: nothing validated."""
+
+    SUCCESS = "success"
+    PARTIAL = "partial"
+    FAILED = "failed"
+
+    @property
+    def executable(self) -> bool:
+        return self is not PlanStatus.FAILED
+
+
+class StageKind(StrEnum):
+    """Which part of the algorithm a `StageStats` entry records (its `name` says which round)."""
+
+    SEARCH = "search"
+    STAGE1 = "stage1"
+    STAGE2 = "stage2"
+
+
+@dataclass(frozen=True)
+class StageStats:
+    name: str
+    epsilon: float | None
+    nodes: int
+    iterations: int
+    status: str  # the solver's own return status, or the search's outcome
+    solve_s: float
+    build_s: float
+    n_variables: int
+    n_constraints: int
+    kind: StageKind = StageKind.STAGE2
+
+    @property
+    def converged(self) -> bool:
+        return self.status in CONVERGED_STATUSES
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    status: PlanStatus
+    reason: str
+    problem: PlanningProblem
+    trajectory: Motion | None = None  # what is executed: the integration of its commands, validated
+    stage1: Trajectory | None = None
+    stages: tuple[StageStats, ...] = ()
+    total_s: float = 0.0
+    validation: ValidationReport | None = None
+    unvalidated: Motion | None = None  # the best failed candidate, for diagnosis only
+    collocated: Trajectory | None = None  # the collocation solution whose commands `trajectory` executes
+    # FAILED because no plan exists (an end pose in an obstacle, a goal without a passage), not
+    # because the solver or the budget fell short: trying again cannot help.
+    infeasible: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "status", PlanStatus(self.status))
+
+    @property
+    def ok(self) -> bool:
+        return self.status is PlanStatus.SUCCESS
+
+    @property
+    def objective(self) -> float:
+        """β t_f + (1 − β) ∫ v² dt of the returned trajectory."""
+        return objective_value(self.trajectory, self.problem.beta) if self.trajectory else math.nan
+
+    @property
+    def v_star(self) -> float:
+        """The paper's reported value t_f + ∫ v² dt."""
+        return objective_value(self.trajectory, 0.5) * 2.0 if self.trajectory else math.nan
+
+
+def objective_value(motion: Motion, beta: float) -> float:
+    """β t_f + (1 − β) ∫ v² dt of the executed motion."""
+    return beta * motion.t_final_s + (1.0 - beta) * motion.integral_v2()

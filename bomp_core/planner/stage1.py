@@ -1,0 +1,198 @@
+"""Stage 1 of Algorithm 1: the ε-MAKKT problem (eq. 20) on one LGL segment, down a decreasing ε
+sequence until the trajectory is collision-free at its constraint points (the paper's rule).
+
+Each constraint point carries only the obstacles near the guess around it (fixed-structure slots,
+`slot_layout`), so that one built NLP serves many scenes.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from bomp_core.collision.j2 import mj_kkt_point, to_vehicle_frame
+from bomp_core.collision.makkt import MakktJ2, SlotLayout
+from bomp_core.model.vehicles import footprint_radius
+from bomp_core.ocp.mesh import Mesh
+from bomp_core.ocp.nlp import BuiltNlp, NlpCache, NlpCall, NlpOutcome
+from bomp_core.ocp.shared import declare_ocp, finish_ocp, seed_ocp, set_ocp_bounds, trajectory_of
+from bomp_core.ocp.trajectory import Trajectory
+from bomp_core.ocp.transcription import Pseudospectral
+from bomp_core.planner.config import PlannerConfig
+from bomp_core.planner.context import Context, max_vertices
+from bomp_core.planner.result import StageKind
+from bomp_core.validation import swept_contacts
+
+SLOT_SAMPLES = 121  # footprints along the trajectory from which the slots are chosen
+
+
+@dataclass(frozen=True)
+class Stage1Pass:
+    traj: Trajectory | None
+    out: NlpOutcome | None  # the last solver outcome (of the failed solve when traj is None)
+    collides: bool  # the trajectory overlaps an obstacle somewhere between its points
+
+
+class Stage1:
+    def __init__(self, config: PlannerConfig, cache: NlpCache) -> None:
+        self.config = config
+        self._cache = cache
+
+    def thorough(self, ctx: Context, guess: Trajectory, first: Stage1Pass) -> Trajectory:
+        """Stage 1 once more from the initial guess, with `stage1_dense_between` MAKKT points inside
+        every node interval, down the ε sequence to the first result free at all its points; the
+        first pass's result when that fails. Not from the first pass's result: it cuts obstacles
+        between nodes, and an ε continuation from it stays in its homotopy."""
+        cfg = self.config
+        if cfg.stage1_dense_between <= cfg.stage1_between:
+            return first.traj
+        dense = self.run(ctx, guess, cfg.stage1_dense_between, "stage1-dense")
+        return dense.traj if dense.traj is not None else first.traj
+
+    def run(self, ctx: Context, guess: Trajectory, between: int, name: str) -> Stage1Pass:
+        """The ε loop on one constraint-point layout, stopping at the first ε whose result is
+        collision-free at the constraint points (the paper's test).
+
+        When a result comes close to an obstacle its point does not carry, the slots are
+        recomputed from that result and the same ε is solved again."""
+        cfg = self.config
+        mesh = Mesh.single(cfg.stage1_nodes)
+        taus = Pseudospectral(mesh).constraint_taus(between)
+        seed = guess.on_mesh(mesh)
+        layout = self.slot_layout(ctx, seed, taus)
+        prev = None
+        result = Stage1Pass(None, None, True)
+        repairs, i = 0, 0
+        while i < len(cfg.epsilons):
+            eps = cfg.epsilons[i]
+            out = self._solve(ctx, mesh, taus, between, layout, eps, prev, seed, name)
+            if not out.converged:
+                # keep the previous ε's trajectory, if any
+                return result if result.traj is not None else replace(result, out=out)
+            traj = trajectory_of(ctx.problem.vehicle, out, mesh)
+            wider = self.slot_layout(ctx, traj, taus, layout, close_only=True)
+            if wider is not None and repairs < cfg.slot_repairs and not ctx.out_of_time():
+                layout, seed, prev, repairs = wider, traj, None, repairs + 1
+                continue  # the same ε again, with the slots this result needs
+            prev = out
+            cand = ctx.check(traj, clearance=False)
+            if cand.ok:
+                ctx.fallback = cand
+            result = Stage1Pass(traj, out, bool(swept_contacts(ctx.problem, traj)))
+            if not self._collides_at(ctx, traj, taus) or ctx.out_of_time():
+                break
+            i, repairs = i + 1, 0
+        return result
+
+    def _solve(self, ctx: Context, mesh: Mesh, taus: np.ndarray, between: int, layout: SlotLayout, eps: float,
+               prev: NlpOutcome | None, seed: Trajectory, name: str) -> NlpOutcome:
+        """One ε: from the previous ε's solution, or from seed when there is none."""
+        problem = ctx.problem
+        formulation = MakktJ2(layout.slots, max_vertices(problem))
+        nlp, build_s = self._nlp(ctx, between, formulation)
+        call = nlp.new_call()
+        set_ocp_bounds(call, problem, mesh, self.config.t_final_bounds_s)
+        formulation.fill(call, layout, len(ctx.footprint_c), problem.obstacles)
+        formulation.set_bounds(call, layout, eps, ctx.margins(taus, eps, self.config.end_ramp))
+        if prev is None:
+            self._seed(call, ctx, seed, taus, layout)
+        else:
+            call.x0[:] = prev.x
+        t = time.perf_counter()
+        out = call.run(ctx.deadline_s)
+        ctx.record(name, StageKind.STAGE1, eps, self.config.stage1_nodes, out, time.perf_counter() - t, build_s)
+        return out
+
+    def slot_layout(
+        self, ctx: Context, traj: Trajectory, taus: np.ndarray, previous: SlotLayout | None = None,
+        close_only: bool = False,
+    ) -> SlotLayout | None:
+        """Per constraint point, the obstacles within `slot_horizon` footprint radii of the
+        footprints that traj sweeps within ±`slot_window` of the point's time (a fraction of t_f:
+        the solver moves points along the path as well as across it), nearest first, plus those
+        of `previous`. close_only: None unless traj comes within half that distance of an
+        obstacle that `previous` does not give its point."""
+        cfg = self.config
+        obstacles = ctx.problem.obstacles
+        if not obstacles:
+            return None if close_only else SlotLayout(np.full((len(taus), 0), -1))
+        frac = np.linspace(0.0, 1.0, SLOT_SAMPLES)
+        states, _ = traj.at(frac * traj.t_final_s)
+        dist = ctx.obstacles.distances(states[:3].T)  # (samples, obstacles)
+        window = np.abs(frac[None, :] - 0.5 * (taus[:, None] + 1.0)) <= cfg.slot_window
+        near = np.where(window[:, :, None], dist[None, :, :], np.inf).min(axis=1)  # (points, obstacles)
+        horizon = cfg.slot_horizon * footprint_radius(ctx.problem.vehicle)
+        chosen = near <= horizon
+        had = np.zeros_like(chosen)
+        if previous is not None:
+            for k, row in enumerate(previous.obstacle):
+                had[k, row[row >= 0]] = True
+        if close_only and not np.any((near <= 0.5 * horizon) & ~had):
+            return None
+        chosen |= had
+        slots = int(np.max(chosen.sum(axis=1)))
+        slots += slots % 2  # even slot counts only, so that similar scenes share one built NLP
+        table = np.full((len(taus), slots), -1)
+        for k in range(len(taus)):
+            picked = np.flatnonzero(chosen[k])
+            picked = picked[np.argsort(near[k, picked])]
+            table[k, : len(picked)] = picked
+        return SlotLayout(table)
+
+    @staticmethod
+    def _collides_at(ctx: Context, traj: Trajectory, taus: np.ndarray) -> bool:
+        """Whether the footprint overlaps an obstacle at any of the constraint points."""
+        if not ctx.problem.obstacles:
+            return False
+        states, _ = traj.at(0.5 * traj.t_final_s * (taus + 1.0))
+        return ctx.obstacles.first_overlap(states[:3].T) is not None
+
+    def prebuild(self, ctx: Context, slot_counts: tuple[int, ...], vertices: int) -> None:
+        """Build the first pass's NLPs for these slot counts, obstacles of up to `vertices`."""
+        for slots in slot_counts:
+            self._nlp(ctx, self.config.stage1_between, MakktJ2(slots, max(4, vertices)))
+
+    def _nlp(self, ctx: Context, between: int, formulation: MakktJ2) -> tuple[BuiltNlp, float]:
+        cfg = self.config
+        key = ("stage1", ctx.problem.vehicle, ctx.problem.beta, cfg.stage1_nodes, between, formulation)
+        return self._cache.get(key, lambda: self._build(ctx, between, formulation))
+
+    def _build(self, ctx: Context, between: int, formulation: MakktJ2) -> BuiltNlp:
+        cfg = self.config
+        draft = declare_ocp(ctx.problem.vehicle, Mesh.single(cfg.stage1_nodes))
+        b, ps = draft.builder, draft.transcription
+        if formulation.slots:
+            poses = ps.states_at(draft.syms, ps.constraint_taus(between), b)[:3, :]
+            formulation.declare(b, poses, ctx.footprint_c, ctx.center_b)
+        options = dict(cfg.solver_options) | dict(cfg.stage1_solver_options)
+        return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.bound_between)
+
+    @staticmethod
+    def _seed(call: NlpCall, ctx: Context, seed: Trajectory, taus: np.ndarray, layout: SlotLayout) -> None:
+        """Initial guess: the given trajectory, and for every filled slot the primal and dual
+        solution of the exact (uncapped) MJ LP at the guessed pose (repeated vertices: p = 0,
+        λ of the vertex they repeat)."""
+        seed_ocp(call, seed, taus)
+        if not layout.slots:
+            return
+        states, _ = seed.at(0.5 * seed.t_final_s * (taus + 1.0))
+        na, nb = len(ctx.footprint_c), max_vertices(ctx.problem)
+        flat = layout.flat()
+        p = np.zeros((na + nb, len(flat)))
+        lam = np.zeros_like(p)
+        v = np.zeros((3, len(flat)))
+        for col, j in enumerate(flat):
+            if j < 0:
+                continue
+            obs = ctx.problem.obstacles[j]
+            kkt = mj_kkt_point(ctx.footprint_c, to_vehicle_frame(obs, states[:3, col // layout.slots], ctx.center_b))
+            if kkt is None:
+                continue
+            n = na + len(obs)
+            p[:n, col], lam[:n, col], v[:, col] = kkt
+            lam[n:, col] = kkt[1][-1]
+        call.set_x0("mk_p", p)
+        call.set_x0("mk_lam", lam)
+        call.set_x0("mk_v", v)

@@ -1,0 +1,285 @@
+"""Stage 2 of Algorithm 1: the APMJ problem (eq. 22) on its mesh, at the active points of the
+constraints that stage 1's trajectory (or the plan being replaced) makes active.
+
+After every solve the commands are integrated and validated. Where the motion strays from the
+collocated one, the mesh is refined by its segment errors (`bomp_core.ocp.refinement`); where it
+touches an obstacle, the next round has denser constraint points in the node intervals that
+touch (`local_refinement`; `stage2_between`, one entry per round).
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from bomp_core.collision.j2 import mj_eval, to_vehicle_frame
+from bomp_core.collision.makkt import ActiveConstraint, Apmj
+from bomp_core.model.vehicles import footprint_radius
+from bomp_core.ocp.mesh import Mesh, Scheme
+from bomp_core.ocp.nlp import BuiltNlp, NlpCache, NlpOutcome
+from bomp_core.ocp.refinement import (
+    MeshErrors, gear_changes, grown, initial_mesh, method_order, redistributed, segment_errors, structure_size,
+)
+from bomp_core.ocp.shared import declare_ocp, finish_ocp, place_free_points, seed_ocp, set_ocp_bounds, trajectory_of
+from bomp_core.ocp.trajectory import Trajectory
+from bomp_core.ocp.transcription import Pseudospectral
+from bomp_core.planner.config import MeshChoice, PlannerConfig
+from bomp_core.planner.context import Candidate, Context
+from bomp_core.planner.result import StageKind
+from bomp_core.validation import ValidationReport, swept_contacts
+
+# A refinement round whose t_f exceeds its seed's by more than this factor was pushed off the
+# seed's path (a detour, or a lost solve), which denser points only make costlier.
+LOST_T_FINAL_FACTOR = 1.5
+
+
+class Stage2:
+    def __init__(self, config: PlannerConfig, cache: NlpCache) -> None:
+        self.config = config
+        self._cache = cache
+
+    def first_mesh(self, seed: Trajectory) -> Mesh:
+        """Stage 2's first mesh: the paper's single segment, or hp segments of at most
+        `hp_segment_s` (as far as the sizes reach) with a break at every gear change of the seed."""
+        cfg = self.config
+        if cfg.mesh is MeshChoice.PAPER:
+            return Mesh.single(cfg.paper_nodes)
+        size = structure_size(seed.t_final_s, cfg.hp_segment_s, cfg.hp_sizes)
+        return initial_mesh(Mesh.uniform(size, cfg.hp_nodes_per_segment), seed)
+
+    def rounds(
+        self, ctx: Context, seed: Trajectory, rounds: tuple[int, ...], name: str = "stage2", widen: bool = False
+    ) -> tuple[Candidate | None, str]:
+        """Stage 2 with refinement of the mesh and of the constraint points; the last candidate
+        and the reason of a failure.
+
+        Where the motion strays from the collocated one (integration error over
+        `integration_tolerance_m`), the mesh is refined and the round repeated on it. Where the
+        motion touches an obstacle, the next round adds denser constraint points there (the first
+        round has rounds[0] points in every node interval). widen: when contact is too widespread
+        for that, refine in every interval instead of giving up (and after a failed first solve,
+        try the next round). Refinement stops once a round's solve fails or its result is lost
+        (`LOST_T_FINAL_FACTOR`)."""
+        best: Candidate | None = None
+        report: ValidationReport | None = None  # what the next constraint layout answers to
+        reason = "stage 2 not run"
+        between, levels = None, {}  # levels: node interval → points inside it
+        attempt, mesh_round, label = 0, 0, name
+        while attempt < len(rounds):
+            if ctx.out_of_time():
+                return best, "time limit reached"
+            layout = self._round_layout(best.traj if best else None, report, levels, rounds[attempt], attempt, between, widen)
+            if layout is None:
+                return best, reason
+            between, free = layout
+            traj, out = self.solve(ctx, seed, between, label, free)
+            if traj is None:
+                reason = "time limit reached" if ctx.out_of_time() else f"stage 2 solver failed ({out.status})"
+                if best is None and widen:
+                    attempt, label = attempt + 1, f"{name}-refine{attempt + 1}"
+                    continue  # the last resort: denser points everywhere may still converge
+                return best, reason
+            lost = traj.t_final_s > LOST_T_FINAL_FACTOR * seed.t_final_s
+            best = ctx.check(traj)
+            finer = self._refined_mesh(ctx, best, mesh_round)
+            if finer is not None:  # the same round on a finer mesh, from this solution
+                seed, mesh_round, label = traj.on_mesh(finer), mesh_round + 1, f"{name}-mesh{mesh_round + 1}"
+                report, between, levels = None, None, {}
+                continue
+            if best.ok:
+                return best, "validated"
+            reason = "validation failed: " + "; ".join(best.report.reasons)
+            if lost:
+                return best, reason
+            seed, report = traj, best.report  # nearer the optimum than stage 1, and contact only in places
+            attempt, label = attempt + 1, f"{name}-refine{attempt + 1}"
+        return best, reason
+
+    def _refined_mesh(self, ctx: Context, cand: Candidate, rounds_done: int) -> Mesh | None:
+        """A finer mesh when the candidate's motion strays from its collocation by more than
+        `integration_tolerance_m`: the breaks redistributed by the segment errors, or the next
+        structure size; None when the mesh is fine, or may not change."""
+        cfg = self.config
+        mesh = cand.traj.mesh
+        if mesh.scheme is not Scheme.LGR or rounds_done >= cfg.mesh_rounds:
+            return None
+        if not cand.report.integration_error_m > cfg.integration_tolerance_m:
+            return None
+        if swept_contacts(ctx.problem, cand.traj):
+            return None  # the solution itself is in contact: constraint points, not the mesh, are wanting
+        errors = segment_errors(cand.traj, ctx.problem.vehicle, footprint_radius(ctx.problem.vehicle),
+                                cfg.segment_tolerance_m)
+        if errors.ok:
+            errors = MeshErrors(errors.per_segment_m, 0.5 * errors.max_m)  # the sum is what strays
+        order = method_order(mesh)
+        finer = redistributed(mesh, errors, gear_changes(cand.traj), order)
+        if finer is None:
+            bigger = grown(mesh, errors, cfg.hp_sizes, order)
+            finer = initial_mesh(bigger, cand.traj) if bigger is not None else None
+        return finer
+
+    def _round_layout(
+        self, last: Trajectory | None, report: ValidationReport | None, levels: dict[int, int], density: int,
+        attempt: int, between: int | None, widen: bool,
+    ) -> tuple[int, np.ndarray] | None:
+        """Constraint points of a round as (points inside every node interval, free points), or
+        None to stop: the first round (no report) has `density` in every interval; a refinement
+        round adds free points where the report asks (`local_refinement`) or, once they do not
+        fit the pool and only with widen, `density` in every interval."""
+        cfg = self.config
+        base = cfg.stage2_between[0]
+        if report is None:
+            return density, np.empty(0)
+        # contact, and state bounds exceeded between nodes
+        times = [c.time_s for c in report.collisions] + list(report.bound_violation_times_s)
+        if not times:
+            return None  # denser points cannot fix the goal or a node
+        if between in (None, base):  # no round in every interval denser than the first yet
+            previous = cfg.stage2_between[attempt - 1] if attempt > 0 else base
+            hits = 2.0 * np.array(times) / last.t_final_s - 1.0
+            free = local_refinement(last.tau, hits, levels, density, previous, base, cfg.refine_pool)
+            if free is not None:
+                return base, free
+        if not widen or density > cfg.global_between_max:
+            return None
+        return density, np.empty(0)
+
+    def solve(
+        self, ctx: Context, seed: Trajectory, between: int, name: str, free_taus: np.ndarray | None = None
+    ) -> tuple[Trajectory | None, NlpOutcome]:
+        """APMJ on the nodes, `between` points inside every node interval and the points
+        free_taus (on the NLP's pool of `refine_pool` free points; unused ones carry no
+        constraint)."""
+        cfg = self.config
+        problem = ctx.problem
+        free_taus = np.empty(0) if free_taus is None else free_taus
+        pool = cfg.refine_pool if len(free_taus) else 0
+        nlp, build_s = self._nlp(ctx, seed.mesh, between, pool)
+        fixed = Pseudospectral(seed.mesh).constraint_taus(between)
+        unused = np.full(pool - len(free_taus), -1.0)
+        taus = np.concatenate([fixed, free_taus, unused])
+        active = self._active_constraints(ctx, seed, taus[: len(taus) - len(unused)]) + [[] for _ in unused]
+        margins = ctx.margins(taus, 0.0, cfg.end_ramp)
+        call = nlp.new_call()
+        # Stage 1 (or the plan being replaced) chose how far to turn; stage 2 refines, so it stays
+        # on that terminal-heading branch (no extra turn in place, see set_ocp_bounds).
+        set_ocp_bounds(call, problem, seed.mesh, cfg.t_final_bounds_s, float(seed.states[2, -1]))
+        Apmj(cfg.stage2_slots).fill(
+            call, len(taus), active, ctx.footprint_c, problem.obstacles,
+            [[margins[a.obstacle, i] for a in acts] for i, acts in enumerate(active)],
+        )
+        seed_ocp(call, seed, fixed)
+        if pool:
+            place_free_points(call, seed, taus[len(fixed):])
+        t = time.perf_counter()
+        out = call.run(ctx.deadline_s)
+        ctx.record(name, StageKind.STAGE2, None, seed.mesh.n_nodes, out, time.perf_counter() - t, build_s)
+        if not out.converged:
+            return None, out
+        return trajectory_of(problem.vehicle, out, seed.mesh), out
+
+    # ------------------------------------------------------------------ active sets
+    def _active_constraints(self, ctx: Context, traj: Trajectory, taus: np.ndarray) -> list[list[ActiveConstraint]]:
+        """Steps 9–10: per constraint point, the obstacles with exact MJ ≤ J_a, nearest first,
+        with their active points (eq. 16)."""
+        states, _ = traj.at(0.5 * traj.t_final_s * (taus + 1.0))
+        candidates = self._within_reach(ctx, states[:3])
+        found = []
+        for k, tau in enumerate(taus):
+            acts = [self._active_at(ctx, states[:3, k], j, float(tau)) for j in candidates[k]]
+            found.append(sorted((a for a in acts if a is not None), key=lambda a: a.value))
+        return found
+
+    def _within_reach(self, ctx: Context, poses: np.ndarray) -> list[np.ndarray]:
+        """Per pose, the obstacles that can have MJ ≤ J_a at all: MJ ≤ J_a needs σ* ≥ 1 − J_a, so
+        some obstacle point within r_max / (1 − J_a) of the footprint centre (r_max the largest
+        centre-to-vertex distance). A cheap vectorized distance test spares most exact MJ
+        evaluations."""
+        if not ctx.problem.obstacles:
+            return [np.empty(0, dtype=int)] * poses.shape[1]
+        reach = np.max(np.linalg.norm(ctx.footprint_c, axis=1)) / max(1.0 - self.config.active_threshold, 1e-6)
+        c, s = np.cos(poses[2]), np.sin(poses[2])
+        cx = poses[0] + c * ctx.center_b[0] - s * ctx.center_b[1]
+        cy = poses[1] + s * ctx.center_b[0] + c * ctx.center_b[1]
+        dist = ctx.obstacles.point_distances(np.column_stack([cx, cy]))
+        return [np.flatnonzero(row <= reach * (1.0 + 1e-9)) for row in dist]
+
+    def _active_at(self, ctx: Context, pose: np.ndarray, j: int, tau: float) -> ActiveConstraint | None:
+        b_pts = to_vehicle_frame(ctx.problem.obstacles[j], pose, ctx.center_b)
+        ev = mj_eval(ctx.footprint_c, b_pts)
+        if not ev.active_a or ev.value > self.config.active_threshold:
+            return None
+        x, y = _active_weights(ctx.footprint_c[list(ev.active_a)], b_pts[list(ev.active_b)])
+        return ActiveConstraint(tau, j, ev.active_a, ev.active_b, tuple(x), tuple(y), ev.value)
+
+    # ------------------------------------------------------------------ NLP
+    def prebuild(self, ctx: Context) -> None:
+        """Build the first round's NLP for every mesh size (its structure depends on nothing else)."""
+        cfg = self.config
+        if cfg.mesh is MeshChoice.PAPER:
+            meshes = [Mesh.single(cfg.paper_nodes)]
+        else:
+            meshes = [Mesh.uniform(size, cfg.hp_nodes_per_segment) for size in cfg.hp_sizes]
+        for mesh in meshes:
+            if cfg.stage2_between:
+                self._nlp(ctx, mesh, cfg.stage2_between[0], 0)
+
+    def _nlp(self, ctx: Context, mesh: Mesh, between: int, pool: int) -> tuple[BuiltNlp, float]:
+        cfg = self.config
+        key = ("stage2", ctx.problem.vehicle, ctx.problem.beta, mesh.structure, between, pool, cfg.stage2_slots)
+        return self._cache.get(key, lambda: self._build(ctx, mesh, between, pool))
+
+    def _build(self, ctx: Context, mesh: Mesh, between: int, pool: int) -> BuiltNlp:
+        cfg = self.config
+        draft = declare_ocp(ctx.problem.vehicle, mesh)
+        ps = draft.transcription
+        poses = ps.states_at(draft.syms, ps.constraint_taus(between), draft.builder)[:3, :]
+        if pool:
+            poses = ca.horzcat(poses, ps.states_at_free(draft.syms, draft.builder, pool)[:3, :])
+        Apmj(cfg.stage2_slots).declare(draft.builder, poses, ctx.center_b)
+        options = dict(cfg.solver_options) | dict(cfg.stage2_solver_options)
+        return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.bound_between)
+
+
+def local_refinement(
+    tau: np.ndarray, hits: np.ndarray, levels: dict[int, int], density: int, previous: int, base: int, pool: int
+) -> np.ndarray | None:
+    """Constraint points for a local refinement round on nodes tau: every node interval that
+    contains one of the times `hits` (in τ) gets `density` equally spaced points inside it, its
+    two neighbours `previous` (the solution moves a little between rounds). levels holds each
+    interval's count across rounds (raised in place; never lowered). Returns the points, sorted,
+    that the base layout (`base` points inside every interval) lacks, or None when they are more
+    than `pool`."""
+    last = len(tau) - 2
+    for i in set(np.clip(np.searchsorted(tau, hits, side="right") - 1, 0, last).tolist()):
+        for j, d in ((i - 1, previous), (i + 1, previous), (i, density)):
+            if 0 <= j <= last:
+                levels[j] = max(levels.get(j, base), d)
+    have = {round(float(t), 12) for t in _between(tau, base)}
+    extra = set()
+    for i, d in levels.items():
+        frac = np.arange(1, d + 1) / (d + 1)
+        extra |= {round(float(t), 12) for t in tau[i] + frac * (tau[i + 1] - tau[i])}
+    points = np.array(sorted(extra - have))
+    return points if len(points) <= pool else None
+
+
+def _between(tau: np.ndarray, between: int) -> np.ndarray:
+    """The points tau plus `between` equally spaced points inside every interval between them."""
+    frac = np.arange(1, between + 1) / (between + 1)
+    inner = (tau[:-1, None] + frac[None, :] * np.diff(tau)[:, None]).ravel()
+    return np.sort(np.concatenate([tau, inner]))
+
+
+def _active_weights(a_pts: np.ndarray, b_pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A nonnegative (x, y) with A_a x ≈ B_a y and Σ x = 1: the APMJ seed."""
+    na, nb = len(a_pts), len(b_pts)
+    q = np.zeros((3, na + nb))
+    q[:2, :na] = a_pts.T
+    q[:2, na:] = -b_pts.T
+    q[2, :na] = 1.0
+    sol, *_ = np.linalg.lstsq(q, np.array([0.0, 0.0, 1.0]), rcond=None)
+    sol = np.maximum(sol, 0.0)
+    return sol[:na], sol[na:]

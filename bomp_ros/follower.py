@@ -1,0 +1,74 @@
+"""Open-loop following of one plan: its clock, the command for each control period, and how far
+odometry is off it."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from bomp_core.ocp.rollout import Motion
+from bomp_ros.odometry import Odometry, pose_error
+from bomp_ros.params import ExecutionConfig
+
+# Poses of the plan compared with one odometry sample, over the last replan_time_tolerance_s.
+TRACKING_WINDOW_SAMPLES = 6
+
+
+class Follower:
+    def __init__(self, plan: Motion) -> None:
+        self.plan = plan
+        self.start_s = math.nan  # set by the first control tick
+        self._last_v = 0.0
+
+    def start(self, now_s: float) -> None:
+        """The plan's clock starts with its first command, not when it arrived: the robot is at
+        rest until then, and a plan that starts turning at 2.8 rad/s cannot afford the lag."""
+        if math.isnan(self.start_s):
+            self.start_s = now_s
+
+    def elapsed(self, now_s: float) -> float:
+        """Time into the plan, 0 before its first command."""
+        if math.isnan(self.start_s):
+            return 0.0
+        return min(max(now_s - self.start_s, 0.0), self.plan.t_final_s)
+
+    def tracking_error(self, odom: Odometry, t_s: float, cfg: ExecutionConfig) -> tuple[float, float]:
+        """Position and heading error of odometry against the plan at the odometry's own time,
+        allowing the robot to be up to replan_time_tolerance_s behind (command latency is not
+        drift): the closest of the poses in that window, relative to the replan tolerances."""
+        window = np.linspace(max(0.0, t_s - cfg.replan_time_tolerance_s), t_s, TRACKING_WINDOW_SAMPLES)
+        states, _ = self.plan.at(window)
+        errors = [pose_error(states[:3, k], odom.pose) for k in range(len(window))]
+        return min(errors, key=lambda e: max(e[0] / cfg.replan_position_tolerance_m,
+                                             e[1] / cfg.replan_heading_tolerance_rad))
+
+    def steer_at(self, t_s: float) -> float:
+        """The planned steering angle (bicycle) at t_s."""
+        return float(self.plan.at(np.array([t_s]))[0][3, 0])
+
+    def command(self, elapsed_s: float, cfg: ExecutionConfig) -> tuple[float, float]:
+        """The planned (v, ω) for the control period starting now, clamped to the limits.
+
+        The robot holds each command for one period, so the plan is sampled at the middle of the
+        period (midpoint rule: second-order accurate, where sampling at its start lags the plan).
+        The last period is only partly inside the plan; its command is scaled by that part, so the
+        robot does not keep turning past t_f (the planner fixes v(t_f) = 0, not ω(t_f)).
+        """
+        plan = self.plan
+        period = cfg.control_period_s
+        inside = min(period, plan.t_final_s - elapsed_s)
+        states, controls = plan.at(np.array([elapsed_s + 0.5 * inside]))
+        controls = controls * (inside / period)
+        vehicle = cfg.vehicle
+        v = float(np.clip(controls[0, 0], -vehicle.v_max_mps, vehicle.v_max_mps))
+        if self._last_v * v < 0.0:
+            # A change of direction passes through a full stop: one period at zero, then on.
+            v = 0.0
+            self._last_v = 0.0
+        elif v != 0.0:
+            self._last_v = v
+        if vehicle.is_car:
+            # cmd_vel carries the yaw rate; a car-like base turns it back into a steering angle.
+            return v, v * math.tan(float(states[3, 0])) / vehicle.wheelbase_m
+        return v, float(np.clip(controls[1, 0], -vehicle.omega_max_radps, vehicle.omega_max_radps))

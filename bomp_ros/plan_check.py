@@ -1,0 +1,55 @@
+"""The obstacles a plan is checked against, and the check: where a plan first meets one of them.
+
+Obstacles are (id, convex polygon) pairs; ids name them in logs (`bomp_ros.maps.obstacle_label`:
+message ids, or "map piece k" for pieces of the occupancy map).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bomp_core.geometry.footprint import ObstacleSet, sweep
+from bomp_core.model.vehicles import VehicleModel, footprint_array
+from bomp_core.ocp.rollout import Motion
+from bomp_ros.maps import obstacle_label
+
+# Footprint sampling of the remaining-plan collision check: bomp_core.validation.validate's defaults.
+VALIDATION_STEP_M = 0.01
+VALIDATION_STEP_RAD = 0.01
+
+
+@dataclass(frozen=True, eq=False)
+class ObstaclesInForce:
+    """One obstacle set in force; `version` changes whenever the set does."""
+
+    items: tuple[tuple[int, np.ndarray], ...] = ()
+    version: int = 0
+    # The set prepared for footprint tests, per vehicle (built on first use: a map brings many pieces).
+    _prepared: dict[VehicleModel, ObstacleSet] = field(init=False, repr=False, default_factory=dict)
+
+    @property
+    def polygons(self) -> tuple[np.ndarray, ...]:
+        """In order: bomp_core numbers obstacles by their position here."""
+        return tuple(p for _, p in self.items)
+
+    def label(self, index: int) -> str:
+        """The user's name of the obstacle bomp_core calls `index`."""
+        return obstacle_label(self.items[index][0])
+
+    def first_collision(self, traj: Motion, vehicle: VehicleModel) -> tuple[int, float] | None:
+        """(obstacle id, time) of the first overlap of traj with the current obstacles, or None.
+
+        The footprint is sampled exactly as bomp_core's validation samples it, and tested with the
+        footprint test every check of the project uses (`bomp_core.geometry.footprint`)."""
+        if not self.items:
+            return None
+        if vehicle not in self._prepared:
+            self._prepared[vehicle] = ObstacleSet(footprint_array(vehicle), self.polygons)
+        swept = sweep(traj, footprint_array(vehicle), VALIDATION_STEP_M, VALIDATION_STEP_RAD)
+        hit = self._prepared[vehicle].first_overlap(swept.poses)
+        if hit is None:
+            return None
+        sample, piece = hit  # the earliest sample, then the lowest obstacle index
+        return self.items[piece][0], float(swept.times_s[sample])

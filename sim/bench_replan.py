@@ -1,0 +1,131 @@
+"""Replanning latency of the planner node on the TurtleBot3 scene: drift detected → new plan published.
+
+    AMENT_PREFIX_PATH=.venv .venv/bin/python -m sim.bench_replan --replans 20
+
+Runs the real `bomp_planner` node in-process over DDS (localhost only, its own ROS domain) with a
+`sim.kinematic_robot.KinematicRobot` whose wheels are slow by `--speed-error` (odometry reports the
+truth, so it drifts from the open-loop plan and the node replans whenever the error passes its
+tolerance). Goals are repeated from the scene's start until enough replans were seen. The latency is the node's own measurement
+(`last_replan_latency_s` of bomp/status: from the control tick that saw the drift to the publication
+of the new plan, node clock), split into the planner call (`last_plan_time_s`) and the rest (waiting
+for the robot to report rest, queueing). Not a test: it prints a table and exits 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+
+from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
+from bomp_ros.planner_node import PlannerNode
+from bomp_ros.planning import PlanCause
+from bomp_ros.status import TERMINAL
+from sim.kinematic_robot import KinematicRobot
+
+
+@dataclass(frozen=True)
+class Replan:
+    cause: str
+    latency_s: float
+    planner_s: float
+
+
+def replans_of(statuses: list[dict[str, str]]) -> list[Replan]:
+    """The drift and obstacle replans in a bomp/status history: one per newly published plan."""
+    replans, last_stamp = [], ""
+    for status in statuses:
+        stamp = status.get("last_plan_stamp_s", "")
+        if stamp and stamp != last_stamp:
+            last_stamp = stamp
+            if status["last_plan_cause"] in (PlanCause.DRIFT, PlanCause.OBSTACLE):
+                replans.append(Replan(status["last_plan_cause"], float(status["last_replan_latency_s"]),
+                                      float(status["last_plan_time_s"])))
+    return replans
+
+
+def spin_until(executor: SingleThreadedExecutor, predicate, timeout_s: float) -> bool:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        executor.spin_once(timeout_sec=0.005)
+    return True
+
+
+def run(replans: int, speed_error: float, domain_id: int, max_goals: int) -> tuple[list[Replan], list[str]]:
+    scene = load_scenario(SCENARIO_DIR / "tb3_experiment.yaml")
+    start, goal = scene.start.pose, scene.goal.pose
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    planner = PlannerNode(context=context)
+    robot = KinematicRobot(context, (start.x, start.y, start.theta), speed_error=speed_error, name="bench_robot")
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(planner)
+    executor.add_node(robot)
+    outcomes: list[str] = []
+    try:
+        spin_until(executor, lambda: robot.goal_pub.get_subscription_count() > 0 and robot.statuses, 10.0)
+        for i, obstacle in enumerate(scene.obstacles):
+            robot.send_obstacle(i + 1, obstacle)
+        spin_until(executor, lambda: robot.status().get("obstacle_count") == str(len(scene.obstacles)), 5.0)
+        while len(replans_of(robot.statuses)) < replans and len(outcomes) < max_goals:
+            robot.pose = np.array([start.x, start.y, start.theta])  # back to the start, at rest
+            spin_until(executor, lambda: False, 0.3)
+            robot.send_goal(goal.x, goal.y, goal.theta)
+            count = str(len(outcomes) + 1)
+            spin_until(executor, lambda: robot.status().get("goal_count") == count
+                       and robot.status().get("state") in TERMINAL, 90.0)
+            outcomes.append(f"{robot.status().get('state')}: {robot.status().get('reason')}")
+    finally:
+        planner.stop()
+        executor.shutdown()
+        planner.destroy_node()
+        robot.destroy_node()
+        rclpy.shutdown(context=context)
+    return replans_of(robot.statuses), outcomes
+
+
+def table(replans: list[Replan]) -> str:
+    rows = [("replan latency (drift seen → plan published)", [r.latency_s for r in replans]),
+            ("  of which planner call", [r.planner_s for r in replans]),
+            ("  of which waiting for rest + queueing", [r.latency_s - r.planner_s for r in replans])]
+    lines = [f"{'quantity (ms)':<46} {'n':>4} {'median':>8} {'p90':>8} {'max':>8}"]
+    for name, values in rows:
+        ms = np.array(values) * 1e3
+        lines.append(f"{name:<46} {len(ms):>4} {statistics.median(ms):>8.0f} {np.percentile(ms, 90):>8.0f} "
+                     f"{ms.max():>8.0f}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--replans", type=int, default=20, help="replans to collect (at least)")
+    parser.add_argument("--speed-error", type=float, default=0.15, help="wheel speed shortfall (fraction)")
+    parser.add_argument("--domain-id", type=int, default=78, help="ROS domain for this run (localhost only)")
+    parser.add_argument("--max-goals", type=int, default=30, help="give up after this many goals")
+    args = parser.parse_args(argv)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # read by rmw at init: keep the bench private
+    replans, outcomes = run(args.replans, args.speed_error, args.domain_id, args.max_goals)
+    print(f"\nTurtleBot3 scene (tb3_experiment, burger), wheel speed error {args.speed_error:.0%}, "
+          f"{len(outcomes)} goals:")
+    for i, outcome in enumerate(outcomes, 1):
+        print(f"  goal {i}: {outcome}")
+    if not replans:
+        print("no replans observed")
+        return 1
+    print(table(replans))
+    target = statistics.median(r.latency_s for r in replans) <= 0.2
+    print(f"target median ≤ 200 ms: {'met' if target else 'NOT met'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,111 @@
+"""A kinematic unicycle robot node for tests and benchmarks: no physics, exact motion on cmd_vel.
+
+It integrates the planner's cmd_vel exactly (`sim.kinematics.unicycle_step`), publishes the result
+as odometry, and records what the planner sends (commands, plans, bomp/status), so the loop is
+closed as on a robot, only without drift unless the caller injects it (`inject`) or the wheels are
+slow (`speed_error`: the true speed, reported by the odometry too, is (1 − speed_error) × the command).
+The pybullet TurtleBot3 (`sim.turtlebot`) is the robot with physics.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Point32, PolygonInstanceStamped, PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from bomp_ros.conversions import quaternion_from_yaw, status_values
+from sim.kinematics import unicycle_step
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class KinematicRobot(Node):
+    """Drives like a unicycle on cmd_vel; publishes odom; records what the planner sends."""
+
+    def __init__(self, context: Context, start: tuple[float, float, float], stamped: bool = True,
+                 odom_rate_hz: float = 50.0, frame_id: str = "odom", sim_time: bool = False,
+                 speed_error: float = 0.0, name: str = "kinematic_robot") -> None:
+        super().__init__(name, context=context, parameter_overrides=[Parameter("use_sim_time", value=sim_time)])
+        self.pose = np.array(start, dtype=float)
+        self.start = self.pose.copy()
+        self.frame_id = frame_id
+        self.odom_enabled = True
+        self.commands: list[tuple[float, float, float]] = []  # (arrival s, v, ω) as commanded
+        self.cmd_msgs: list[Twist | TwistStamped] = []
+        self.plans: list[Path] = []
+        self.statuses: list[dict[str, str]] = []
+        self._speed_scale = 1.0 - speed_error
+        self._cmd = (0.0, 0.0)
+        self._t = self._now()
+        self.create_subscription(TwistStamped if stamped else Twist, "cmd_vel", self._on_cmd, 10)
+        self.create_subscription(Path, "plan", self.plans.append, LATCHED)
+        self.create_subscription(DiagnosticArray, "bomp/status", lambda m: self.statuses.append(status_values(m)), 50)
+        self.odom_pub = self.create_publisher(Odometry, "odom", 10)
+        self.goal_pub = self.create_publisher(PoseStamped, "goal_pose", 10)
+        self.obstacle_pub = self.create_publisher(PolygonInstanceStamped, "obstacles", 100)
+        self.create_timer(1.0 / odom_rate_hz, self._publish_odom)
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    @property
+    def _twist(self) -> tuple[float, float]:
+        """The true (v, ω): the command, with the wheels' speed error."""
+        return self._cmd[0] * self._speed_scale, self._cmd[1]
+
+    def _advance(self) -> float:
+        now = self._now()
+        self.pose = unicycle_step(self.pose, *self._twist, now - self._t)
+        self._t = now
+        return now
+
+    def _on_cmd(self, msg: Twist | TwistStamped) -> None:
+        now = self._advance()
+        self.cmd_msgs.append(msg)
+        twist = msg.twist if isinstance(msg, TwistStamped) else msg
+        self._cmd = (twist.linear.x, twist.angular.z)
+        self.commands.append((now, *self._cmd))
+
+    def _publish_odom(self) -> None:
+        self._advance()
+        if not self.odom_enabled:
+            return
+        msg = Odometry()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = self.frame_id
+        msg.child_frame_id = "base_footprint"
+        msg.pose.pose.position.x, msg.pose.pose.position.y = float(self.pose[0]), float(self.pose[1])
+        msg.pose.pose.orientation = quaternion_from_yaw(float(self.pose[2]))
+        msg.twist.twist.linear.x, msg.twist.twist.angular.z = self._twist
+        self.odom_pub.publish(msg)
+
+    def inject(self, dx: float, dy: float, dtheta: float) -> None:
+        """Teleport the robot: odometry drift the planner did not command."""
+        self._advance()
+        self.pose = self.pose + np.array([dx, dy, dtheta])
+
+    def send_goal(self, x: float, y: float, theta: float, frame_id: str = "odom") -> None:
+        msg = PoseStamped()
+        msg.header.frame_id = frame_id
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.pose.position.x, msg.pose.position.y = float(x), float(y)
+        msg.pose.orientation = quaternion_from_yaw(theta)
+        self.goal_pub.publish(msg)
+
+    def send_obstacle(self, obstacle_id: int, points: Sequence[Sequence[float]], frame_id: str = "odom") -> None:
+        msg = PolygonInstanceStamped()
+        msg.header.frame_id = frame_id
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.polygon.id = int(obstacle_id)
+        msg.polygon.polygon.points = [Point32(x=float(x), y=float(y), z=0.0) for x, y in points]
+        self.obstacle_pub.publish(msg)
+
+    def status(self) -> dict[str, str]:
+        return self.statuses[-1] if self.statuses else {}

@@ -1,0 +1,114 @@
+"""The in-process ROS harness of the planner-node tests: the real `bomp_planner` node and a
+`sim.kinematic_robot.KinematicRobot` (a perfect unicycle on cmd_vel that publishes odometry, so
+the loop is closed exactly as on a robot, only without drift unless a test injects it) on one
+private rclpy Context and executor. conftest's `harness` fixture hands one to each test, on the
+test's own ROS domain.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import numpy as np
+import rclpy
+from nav_msgs.msg import Path
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+
+from bomp_ros.conversions import to_ns, yaw_and_tilt
+from bomp_ros.planner_node import PlannerNode
+from sim.kinematic_robot import KinematicRobot
+from sim.kinematics import integrate_commands
+
+
+class SimClock(Node):
+    """Publishes /clock at 200 Hz: wall time since start plus `offset_s`, like a simulator."""
+
+    def __init__(self, context: Context, offset_s: float) -> None:
+        super().__init__("sim_clock", context=context)
+        self._t0 = time.monotonic() - offset_s
+        self._pub = self.create_publisher(Clock, "/clock", 10)
+        self.create_timer(0.005, self._tick)
+
+    def _tick(self) -> None:
+        ns = int((time.monotonic() - self._t0) * 1e9)
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
+        self._pub.publish(msg)
+
+
+def path_poses(path: Path) -> np.ndarray:
+    """(m, 3) array of (x, y, yaw) of a nav_msgs/Path."""
+    return np.array([[p.pose.position.x, p.pose.position.y, yaw_and_tilt(p.pose.orientation)[0]]
+                     for p in path.poses]).reshape(-1, 3)
+
+
+def path_times(path: Path) -> np.ndarray:
+    return np.array([to_ns(p.header.stamp) for p in path.poses]) * 1e-9
+
+
+class Harness:
+    def __init__(self, domain: int) -> None:
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.planner: PlannerNode | None = None
+        self.robot: KinematicRobot | None = None
+        self.clock: SimClock | None = None
+
+    def start(self, start_pose: tuple[float, float, float], stamped: bool = True,
+              sim_time_offset_s: float | None = None, **params) -> KinematicRobot:
+        """Planner and robot; with sim_time_offset_s both run on a /clock that starts there."""
+        sim_time = sim_time_offset_s is not None
+        if sim_time:
+            self.clock = SimClock(self.context, sim_time_offset_s)
+            self.executor.add_node(self.clock)
+            params["use_sim_time"] = True
+        # A loaded 2-core machine can stall a test's executor for half a second; the default 0.5 s
+        # odometry timeout would then stop the robot. Tests about stale odometry set their own.
+        # No NLP prebuild: these tests plan small scenes, and a build per test would only add CPU load.
+        defaults = {"cmd_vel_stamped": stamped, "odom_timeout_s": 2.0, "prebuild_nlps": False}
+        overrides = [Parameter(k, value=v) for k, v in (defaults | params).items()]
+        self.planner = PlannerNode(context=self.context, parameter_overrides=overrides)
+        self.robot = KinematicRobot(self.context, start_pose, stamped, sim_time=sim_time)
+        self.executor.add_node(self.planner)
+        self.executor.add_node(self.robot)
+        self.spin_until(lambda: self.robot.goal_pub.get_subscription_count() > 0
+                        and self.robot.obstacle_pub.get_subscription_count() > 0
+                        and self.robot.statuses, 10.0, "discovery")
+        return self.robot
+
+    def spin_until(self, predicate: Callable[[], object], timeout_s: float, what: str = "condition") -> None:
+        deadline = time.monotonic() + timeout_s
+        while not predicate():
+            if time.monotonic() > deadline:
+                status = self.robot.status() if self.robot else {}
+                raise AssertionError(f"timed out after {timeout_s} s waiting for {what}; last status {status}")
+            self.executor.spin_once(timeout_sec=0.005)
+
+    def spin_for(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.005)
+
+    def wait_state(self, state: str, timeout_s: float) -> dict[str, str]:
+        self.spin_until(lambda: self.robot.status().get("state") == state, timeout_s, f"state {state}")
+        return self.robot.status()
+
+    # Helpers for the tests, on the fixture's object so that test modules need not import this one.
+    integrate_commands = staticmethod(integrate_commands)
+    path_poses = staticmethod(path_poses)
+    path_times = staticmethod(path_times)
+
+    def close(self) -> None:
+        if self.planner is not None:
+            self.planner.stop()
+        self.executor.shutdown()
+        for node in (self.planner, self.robot, self.clock):
+            if node is not None:
+                node.destroy_node()
+        rclpy.shutdown(context=self.context)

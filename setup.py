@@ -7,10 +7,12 @@ PACKAGE = "bomp_ros"
 LIBRARY = ["numpy", "scipy", "shapely", "casadi", "pyyaml"]
 # What only some entry points import: `bomp plot`, `bomp demo` and `bomp bench --plot` draw
 # (plot); the `sim` node runs pybullet (sim); the `planner` and `sim` nodes need ROS 2 Jazzy,
-# which a ROS machine has from apt and a plain venv from the ros-jazzy-* wheels (requirements.txt).
+# which a ROS machine has from apt and a plain venv from the ros-jazzy-* wheels (requirements.txt);
+# `bomp bench --methods ompl-...` runs OMPL's planners (bench).
 EXTRAS = {
     "plot": ["matplotlib"],
-    "sim": ["pybullet"],
+    "bench": ["ompl"],
+    "sim": ["pybullet", "rosbags"],
     "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
     "test": ["pytest"],
 }

@@ -137,6 +137,9 @@ def _end_reasons(problem: PlanningProblem, motion: Motion) -> list[str]:
     start_err = float(np.max(np.abs(np.append(first[:2] - start[:2], wrap_angle(first[2] - start[2])))))
     if start_err > 1e-6:
         reasons.append(f"trajectory does not begin at the start pose (error {start_err:.3g})")
+    begin = _start_command_error(problem, motion)
+    if begin > 1e-6:
+        reasons.append(f"the commands do not begin with the start's (error {begin:.3g})")
     end_speed = float(np.max(np.abs(motion.commanded[:1 if problem.vehicle.is_car else 2, -1])))
     if end_speed > 1e-6:
         reasons.append(f"the commands do not end at rest ({end_speed:.3g})")
@@ -147,6 +150,17 @@ def _end_reasons(problem: PlanningProblem, motion: Motion) -> list[str]:
     if head_err > goal.heading_tolerance_rad + TERMINAL_TOL:
         reasons.append(f"final heading error {head_err:.4f} rad exceeds {goal.heading_tolerance_rad} rad")
     return reasons
+
+
+def _start_command_error(problem: PlanningProblem, motion: Motion) -> float:
+    """How far the first commands are from those in force at the start (v and ω, or v and the
+    steering angle when it is given)."""
+    start = problem.start
+    first = motion.commanded[:, 0]
+    if problem.vehicle.is_car:
+        steer = abs(float(motion.states[3, 0]) - start.steer_rad) if start.steer_rad is not None else 0.0
+        return max(abs(float(first[0]) - start.v_mps), steer)
+    return max(abs(float(first[0]) - start.v_mps), abs(float(first[1]) - start.omega_radps))
 
 
 def _collisions(obstacles: ObstacleSet, swept: Sweep) -> list[Collision]:

@@ -16,9 +16,11 @@ TRACKING_WINDOW_SAMPLES = 6
 
 
 class Follower:
-    def __init__(self, plan: Motion) -> None:
+    def __init__(self, plan: Motion, start_s: float = math.nan) -> None:
         self.plan = plan
-        self.start_s = math.nan  # set by the first control tick
+        # Set by the first control tick, or given: a plan that takes over in motion starts at
+        # its handover time.
+        self.start_s = start_s
         self._last_v = 0.0
 
     def start(self, now_s: float) -> None:

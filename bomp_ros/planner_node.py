@@ -11,33 +11,31 @@ Topics (all relative, so namespaces and remapping work)
 subscribed
   goal_pose   geometry_msgs/msg/PoseStamped          reliable, volatile, depth 10 (rviz2 "2D Goal Pose").
                                                      A new goal preempts the current one.
-  odom        nav_msgs/msg/Odometry                  sensor-data QoS (best effort, depth 5): only the
-                                                     latest pose matters, and a best-effort reader matches
-                                                     reliable and best-effort writers alike.
+  odom        nav_msgs/msg/Odometry                  sensor-data QoS (best effort, depth 5): the latest
+                                                     pose matters; matches reliable and best-effort writers.
   obstacles   geometry_msgs/msg/PolygonInstanceStamped  reliable, volatile, depth 100 (a burst of one
                                                      message per obstacle must not be cut short);
                                                      transient local with `obstacles_transient_local`.
                                                      Keyed by polygon.id; an empty polygon removes its id.
   map         nav_msgs/msg/OccupancyGrid             reliable, transient local, depth 1 (like map_server).
-                                                     Converted to convex pieces (bomp_core.geometry.gridmap, map_*
-                                                     parameters) on a worker thread; planned against
-                                                     together with `obstacles`. A new map replaces the
-                                                     previous one's pieces and re-checks the remaining plan;
-                                                     new planning waits while a conversion is on its way.
-                                                     header.frame_id must be frame_id (no tf2: a map in
-                                                     another frame is rejected with a warning).
+                                                     Convex pieces (bomp_core.geometry.gridmap, map_*
+                                                     parameters), converted off the executor, replace the
+                                                     previous map's; planning waits for a conversion.
+                                                     header.frame_id must be frame_id (no tf2).
 published
   cmd_vel     geometry_msgs/msg/TwistStamped (default; header.frame_id = base_frame_id) or
               geometry_msgs/msg/Twist with cmd_vel_stamped:=false; reliable, depth 10.
   plan        nav_msgs/msg/Path, reliable, transient local, depth 1. Pose stamps are the times the
               poses are due; an empty path is published when a plan is dropped (goal failed/preempted).
   plan_markers  visualization_msgs/msg/MarkerArray, transient local, depth 1: obstacles, map polygons
-              (namespace "map_polygons"), path, footprints every 0.5 s along it, goal footprint.
+              ("map_polygons"), path, footprints every 0.5 s along it, goal footprint (rviz/bomp.rviz).
   bomp/status diagnostic_msgs/msg/DiagnosticArray, reliable, depth 10, at status_rate_hz and on every
               change. One DiagnosticStatus: name = node's fully qualified name, hardware_id = robot
               model, level OK / WARN (odometry missing or stale) / ERROR (state failed), message =
               state. Key/values (numbers as decimal strings, '' when not available):
-                state                 idle | planning | executing | replanning | succeeded | failed
+                state                 idle | planning | executing | replanning (a new plan in flight,
+                                      the robot driving on or at rest) | stopping (to plan from
+                                      rest) | succeeded | failed
                 reason                why the node is in that state (failure reason, ...)
                 goal                  "(x, y, theta)" of the current goal in frame_id
                 goal_count            goals received so far
@@ -48,8 +46,7 @@ published
                 last_plan_cause       goal | drift | obstacle | goal not reached | retry
                 last_plan_status      success | partial | failed: bomp_core's status of the last
                                       planner result (success and partial plans are executed)
-                last_replan_latency_s replan trigger (drift or obstacle detected) → new plan published,
-                                      node-clock seconds
+                last_replan_latency_s node-clock seconds from a replan's trigger to its plan driving
                 plan_duration_s       t_f of the plan being executed
                 plan_elapsed_s        time into that plan
                 position_error_m, heading_error_rad   last odometry-vs-plan error
@@ -57,13 +54,13 @@ published
                 obstacle_count, rejected_obstacles, robot_model, frame_id
                 map_piece_count       convex pieces of the map in force ('0' without a map)
                 map_conversion_s      wall-clock seconds the last map conversion took
+                planner_nlps          building (at start, between goals) | built | off (prebuild_nlps)
 Obstacles from the map are named "map piece k" in status reasons and log lines, those from the
 `obstacles` topic "obstacle id <polygon.id>".
 
 Behaviour: see `bomp_ros.supervisor`. All timing uses the node clock, so `use_sim_time:=true` with a
 simulator publishing /clock works unchanged. Frames: everything must be stamped in `frame_id`;
-tf2 is not available in this environment (no tf2_ros wheel), so other frames are rejected with a
-warning rather than transformed. Parameters: the fields of `bomp_ros.params.NodeConfig` (declared
+without tf2 here (no tf2_ros wheel) other frames are rejected with a warning. Parameters: the fields of `bomp_ros.params.NodeConfig` (declared
 with descriptors; `ros2 param describe bomp_planner <name>` shows type, range and description).
 """
 
@@ -97,7 +94,7 @@ from bomp_ros.obstacles import ObstacleStore
 from bomp_ros.odometry import Odometry, odometry_sample
 from bomp_ros.params import SPEC_BY_NAME, SPECS, ConfigError, NodeConfig, config_from_values, execution_config
 from bomp_ros.planning import PlanOutcome
-from bomp_ros.status import Severity, State
+from bomp_ros.status import ACTIVE, Severity, State
 from bomp_ros.supervisor import Effects, Supervisor
 from bomp_ros.worker import PlanWorker, TimeLimitedPlanner
 
@@ -120,8 +117,10 @@ class PlannerNode(Node):
         self._outcome_ready = self.create_guard_condition(self._drain_outcomes)
         planner = TimeLimitedPlanner(BompPlanner(), lambda: self._config.planning_timeout_s)
         self._worker = PlanWorker(planner, self._on_plan_done, self._supervisor.is_current)
+        self._nlps = "building" if self._config.prebuild_nlps else "off"
         if self._config.prebuild_nlps:
-            self._worker.prebuild(self._config.vehicle, self._config.beta, self._on_prebuilt)
+            self._worker.prebuild(self._config.vehicle, self._config.beta, self._on_prebuilt,
+                                  lambda: self._supervisor.state not in ACTIVE)
         self._map_results: queue.SimpleQueue[tuple[MapResult, Marker | None]] = queue.SimpleQueue()
         self._map_marker: Marker | None = None
         self._map_ready = self.create_guard_condition(self._drain_maps)
@@ -244,10 +243,10 @@ class PlannerNode(Node):
 
     def _on_prebuilt(self, seconds: float, error: str) -> None:
         """Worker thread: report the NLP prebuild (rclpy's logging is thread-safe)."""
-        if error:
-            self.get_logger().warn(f"building the planner's NLPs failed ({error}); they are built per plan instead")
-        else:
-            self.get_logger().info(f"planner NLPs built in {seconds:.1f} s: goals are planned without building them")
+        self._nlps = "off" if error else "built"  # reported with the next status
+        self._log(Severity.WARN if error else Severity.INFO,
+                  f"building the planner's NLPs failed ({error}); they are built per plan instead" if error
+                  else f"planner NLPs built in {seconds:.1f} s: goals are planned warm")
 
     def _on_plan_done(self, outcome: PlanOutcome) -> None:
         """Worker thread: queue the outcome and wake the executor."""
@@ -294,6 +293,8 @@ class PlannerNode(Node):
             self._publish_command(*fx.command)
         if fx.status_changed:
             self._publish_status()
+            if self._supervisor.state not in ACTIVE:
+                self._worker.resume_prebuild()  # idle again: the NLP builds left go on
 
     def _log(self, severity: Severity, text: str) -> None:
         # One call site per severity: rclpy's logger refuses a severity change at the same line.
@@ -325,7 +326,8 @@ class PlannerNode(Node):
         values = self._supervisor.status(now_s, self._odom)
         values |= {"obstacle_count": str(len(self._store)), "rejected_obstacles": str(self._store.rejected_count),
                    "robot_model": self._config.robot_model, "frame_id": self._config.frame_id,
-                   "map_piece_count": str(len(self._map.pieces)), "map_conversion_s": self._map_conversion_s()}
+                   "map_piece_count": str(len(self._map.pieces)), "map_conversion_s": self._map_conversion_s(),
+                   "planner_nlps": self._nlps}
         self._status_pub.publish(diagnostics_message(self.get_fully_qualified_name(), self._level(now_s), values,
                                                      self._now_ns(), self._config.robot_model))
 

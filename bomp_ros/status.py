@@ -16,12 +16,13 @@ class State(StrEnum):
     IDLE = "idle"
     PLANNING = "planning"
     EXECUTING = "executing"
-    REPLANNING = "replanning"
+    REPLANNING = "replanning"  # a plan in flight, the robot still driving the old one or at rest
+    STOPPING = "stopping"  # stopped to plan from rest, waiting for odometry to show it
     SUCCEEDED = "succeeded"
     FAILED = "failed"
 
 
-ACTIVE = (State.PLANNING, State.EXECUTING, State.REPLANNING)
+ACTIVE = (State.PLANNING, State.EXECUTING, State.REPLANNING, State.STOPPING)
 TERMINAL = (State.SUCCEEDED, State.FAILED)
 
 

@@ -6,72 +6,44 @@ in seconds of the node clock, and every reaction is returned as `Effects` (a vel
 planning request, a plan to publish, log lines), which the node turns into messages. So the
 whole behaviour is unit-testable without DDS.
 
-States: idle → planning → executing ⇄ replanning → succeeded | failed; a new goal preempts from any
-state. While planning or replanning the command is zero; after stopping for good (idle, succeeded,
-failed) zero is sent for `stop_publish_s`, then nothing.
+States: idle → planning → executing ⇄ replanning (⇄ stopping) → succeeded | failed; a new goal
+preempts from any state. A replan (drift, an obstacle on the rest of the plan, a new goal, a failed
+plan) is made in motion where it can be (`bomp_ros.handover`): the running plan keeps driving while
+the planner works from the state predicted at the handover time, and the new plan takes over then.
+The robot stops to plan from rest (state stopping, then replanning at rest) only when stopping is
+the safe answer: the rest of the plan meets an obstacle too soon, the plan has run out, the new
+plan came too late for an obstacle, or planning keeps failing. While planning for a first goal or
+at rest the command is zero; after stopping for good (idle, succeeded, failed) zero is sent for
+`stop_publish_s`, then nothing.
 
 Planner results: "success" and "partial" are executed (`bomp_ros.planning`); "failed" is retried,
-up to `max_replans` in a row. Requests wait for the robot to rest (`bomp_ros.planning.Requests`);
-while an obstacle update is known to be on its way (a map being converted), `hold_planning` keeps
-them waiting too. The plan is driven by a `bomp_ros.follower.Follower` and checked against
-obstacle updates by `bomp_ros.plan_check`.
+up to `max_replans` in a row. Requests from rest wait for the robot to rest
+(`bomp_ros.planning.Requests`); while an obstacle update is known to be on its way (a map being
+converted), `hold_planning` keeps them waiting too. The plan is driven by a
+`bomp_ros.follower.Follower` and checked against obstacle updates by `bomp_ros.plan_check`; where
+a plan starts from is `bomp_ros.replanning`'s part.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from bomp_core.model.problem import EndpointCollision, Goal, PlanningProblem, Pose, Start, endpoint_collision
+from bomp_core.model.problem import Goal, Pose
 from bomp_core.ocp.rollout import Motion
-from bomp_core.planner import PlanStatus
-from bomp_ros.follower import Follower
+from bomp_ros.handover import STOP_MARGIN_S
 from bomp_ros.maps import obstacle_label
 from bomp_ros.odometry import Odometry, pose_error
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.plan_check import ObstaclesInForce
-from bomp_ros.planning import Deferred, PlanCause, PlanOutcome, PlanRequest, Requests
+from bomp_ros.planning import PlanCause, PlanOutcome
+from bomp_ros.replanning import ZERO, Effects, Replanning
 from bomp_ros.status import ACTIVE, Severity, State, format_number, format_pose
 
-ZERO = (0.0, 0.0)
-# The planner is asked for this fraction of the goal tolerances. A time-optimal plan ends on the
-# boundary of its terminal set, so planning to the full tolerance would leave any tracking error
-# outside it; and a "goal not reached" replan from outside the success tolerance then always has
-# a real distance to cover.
-PLAN_TOLERANCE_FRACTION = 0.5
 
-
-@dataclass
-class Effects:
-    command: tuple[float, float] | None = None  # (v m/s, omega rad/s); None: publish nothing
-    request: PlanRequest | None = None
-    plan: Motion | None = None  # a newly accepted plan to publish
-    clear_plan: bool = False  # the published plan no longer holds
-    logs: list[tuple[Severity, str]] = field(default_factory=list)
-    status_changed: bool = False
-
-
-class Supervisor:
-    def __init__(self, config: ExecutionConfig) -> None:
-        self.config = config
-        self.state = State.IDLE
-        self.reason = "waiting for a goal"
-        self.goal: Goal | None = None
-        self.replan_count = 0
-        self.failures_in_row = 0
-        self.goal_count = 0
-        self.last_plan_compute_s = math.nan
-        self.last_plan_stamp_s = math.nan
-        self.last_plan_cause = ""
-        self.last_plan_status = ""
-        self.last_replan_latency_s = math.nan
-        self.last_error = (math.nan, math.nan)
-        self._follower: Follower | None = None
-        self._requests = Requests()
-        self._obstacles = ObstaclesInForce()
-        self._stopped_s: float | None = None
+class Supervisor(Replanning):
+    """The node's decisions: goals, obstacles, odometry and control ticks in, `Effects` out."""
 
     @property
     def plan(self) -> Motion | None:
@@ -88,8 +60,9 @@ class Supervisor:
         return self._requests.is_current(seq)
 
     def new_goal(self, pose: Pose, now_s: float, odom: Odometry | None) -> Effects:
+        """A new goal preempts the current one; a robot driving a plan hands over to the new one
+        in motion where it can."""
         fx = Effects(status_changed=True)
-        self._drop_plan(fx)
         cfg = self.config
         self.goal = Goal(pose, cfg.goal_position_tolerance_m, cfg.goal_heading_tolerance_rad)
         self.goal_count += 1
@@ -103,6 +76,12 @@ class Supervisor:
             return self._fail(fx, now_s, f"goal rejected: {distance:.2f} m away, beyond max_goal_distance_m "
                                          f"{cfg.max_goal_distance_m}")
         fx.logs.append((Severity.INFO, f"goal {format_pose(pose)}, robot at {format_pose(odom.pose)}: planning"))
+        if self._driving:
+            self._stop_replan_in_flight()
+        handover = self._handover_for(now_s, odom)
+        if handover is not None and self._request_in_motion(fx, now_s, PlanCause.GOAL, None, handover):
+            return fx
+        self._drop_plan(fx)
         return self._request(fx, now_s, odom, PlanCause.GOAL, None)
 
     def reject_goal(self, now_s: float, reason: str) -> Effects:
@@ -119,14 +98,25 @@ class Supervisor:
         """New obstacle set; replan when the rest of the current plan would now collide."""
         self._obstacles = ObstaclesInForce(obstacles, version)
         fx = Effects(status_changed=True)
-        if self.state is not State.EXECUTING:
+        if not self._driving:
             return fx  # a plan in flight is re-checked against this set when it arrives
+        detail = "the plan about to take over meets the new obstacles"
+        waiting_plan_hit = self._next is not None and self._obstacles.first_collision(self._next.plan,
+                                                                                      self.config.vehicle)
+        if waiting_plan_hit:
+            self._stop_replan_in_flight()
         elapsed = self._follower.elapsed(now_s)
         hit = self._obstacles.first_collision(self.plan.remainder(elapsed), self.config.vehicle)
-        if hit is None:
+        contact_s = elapsed + hit[1] if hit is not None else math.inf
+        if hit is not None:
+            detail = f"the remaining plan now overlaps {obstacle_label(hit[0])} at t={contact_s:.2f} s"
+        if self._handover is not None:
+            if self._handover.plan_time_s + STOP_MARGIN_S <= contact_s:
+                return fx  # the replan in flight takes over in time; it is checked against this set
+            self._stop_replan_in_flight()
+        elif hit is None and not waiting_plan_hit:
             return fx
-        detail = f"the remaining plan now overlaps {obstacle_label(hit[0])} at t={elapsed + hit[1]:.2f} s"
-        return self._replan(fx, now_s, odom, PlanCause.OBSTACLE, detail, None)
+        return self._replan(fx, now_s, odom, PlanCause.OBSTACLE, detail, None, contact_s=contact_s)
 
     def hold_planning(self, reason: str) -> Effects:
         """An obstacle update is on its way (a map being converted): new planning requests wait
@@ -153,11 +143,11 @@ class Supervisor:
             problem = self._odom_problem(now_s, odom)
             if problem:
                 return self._fail(fx, now_s, f"stopped: {problem}")
-        if self.state in (State.PLANNING, State.REPLANNING):
+        if self._driving:
+            self._execute(fx, now_s, odom)
+        elif self.state in ACTIVE:
             fx.command = ZERO
             self._maybe_start(fx, now_s, odom)
-        elif self.state is State.EXECUTING:
-            self._execute(fx, now_s, odom)
         elif now_s - self._stopped_s <= self.config.stop_publish_s:
             fx.command = ZERO
         return fx
@@ -175,15 +165,22 @@ class Supervisor:
         self.last_plan_cause = request.cause.value
         self.last_plan_status = outcome.status
         fx.status_changed = True
+        handover, self._handover = self._handover, None
+        if handover is not None:
+            self.state = State.EXECUTING  # the old plan drives on; whatever follows may go in motion too
+        self._latency.record(_latency_without_builds(now_s - request.requested_s, outcome))
         if not outcome.ok:
             return self._plan_failed(fx, now_s, odom, outcome)
+        if handover is not None and now_s >= handover.at_s:
+            return self._late(fx, now_s, odom, request.cause, handover)
         traj = outcome.result.trajectory
         if request.obstacles_version != self._obstacles.version:
             hit = self._obstacles.first_collision(traj, self.config.vehicle)
             if hit is not None:
                 detail = f"obstacles changed while planning; the new plan overlaps {obstacle_label(hit[0])}"
-                fx.logs.append((Severity.WARN, f"replanning (obstacle): {detail}"))
-                return self._request(fx, now_s, odom, PlanCause.OBSTACLE, None)
+                return self._replan(fx, now_s, odom, PlanCause.OBSTACLE, detail, None)
+        if handover is not None:
+            return self._accept_in_motion(fx, now_s, request, traj, outcome, handover)
         return self._accept(fx, now_s, request, traj, outcome)
 
     def shutdown(self, now_s: float) -> Effects:
@@ -196,12 +193,21 @@ class Supervisor:
 
     # ------------------------------------------------------------------ execution
     def _execute(self, fx: Effects, now_s: float, odom: Odometry) -> None:
+        if self._next is not None and now_s >= self._next.start_s:
+            self._take_over(fx, now_s)
+        elif self._handover is not None and now_s >= self._handover.at_s:
+            self._late(fx, now_s, odom, self.last_requested_cause, self._handover)
+            if not self._driving:
+                return
         follower = self._follower
         plan = follower.plan
         follower.start(now_s)
         t_odom = odom.stamp_s - follower.start_s
         if t_odom >= 0.0:
-            if self._check_odometry(fx, now_s, odom, min(t_odom, plan.t_final_s)):
+            in_flight = self.state is State.REPLANNING  # a replan is on its way: no second one for drift
+            if not in_flight and self._check_odometry(fx, now_s, odom, min(t_odom, plan.t_final_s)):
+                if self._driving:
+                    fx.command = follower.command(now_s - follower.start_s, self.config)
                 return
             if t_odom >= plan.t_final_s:
                 self._finish(fx, now_s, odom)
@@ -242,132 +248,6 @@ class Supervisor:
         detail = f"plan finished {pos_err:.3f} m / {head_err:.3f} rad from the goal, outside its tolerance"
         self._replan(fx, now_s, odom, PlanCause.GOAL_NOT_REACHED, detail, None)
 
-    # ------------------------------------------------------------------ planning
-    def _replan(self, fx: Effects, now_s: float, odom: Odometry | None, cause: PlanCause, detail: str,
-                guess: Motion | None, t_s: float | None = None) -> Effects:
-        fx.logs.append((Severity.WARN, f"replanning ({cause}): {detail}"))
-        fx.command = ZERO
-        problem = self._odom_problem(now_s, odom)
-        if problem:
-            return self._fail(fx, now_s, f"stopped: {problem}")
-        steer = None
-        if self.config.vehicle.is_car and self._follower is not None and t_s is not None:
-            steer = self._follower.steer_at(t_s)  # the wheels keep their angle while stopped
-        return self._request(fx, now_s, odom, cause, guess, steer)
-
-    def _request(self, fx: Effects, now_s: float, odom: Odometry, cause: PlanCause, guess: Motion | None,
-                 steer_rad: float | None = None) -> Effects:
-        """Stop, then plan as soon as odometry shows the robot at rest: every plan starts with
-        v(0) = 0 from the pose it is given, so that pose must be where the robot stops, not where
-        it was when the stop was sent."""
-        self._requests.defer(Deferred(cause, guess, steer_rad, now_s))
-        if cause is not PlanCause.GOAL:
-            self.replan_count += 1
-        self.state = State.REPLANNING if self.plan is not None or cause is not PlanCause.GOAL else State.PLANNING
-        self.reason = self._stopping_reason(cause)
-        fx.command = ZERO
-        fx.status_changed = True
-        return self._maybe_start(fx, now_s, odom)
-
-    def _maybe_start(self, fx: Effects, now_s: float, odom: Odometry | None) -> Effects:
-        deferred, warning = self._requests.due(now_s, odom)
-        if warning:
-            fx.logs.append((Severity.WARN, warning))
-        if deferred is None:
-            return fx
-        return self._start_planning(fx, now_s, odom, deferred)
-
-    def _start_planning(self, fx: Effects, now_s: float, odom: Odometry, deferred: Deferred) -> Effects:
-        cfg = self.config
-        cause = deferred.cause
-        try:
-            problem = PlanningProblem(
-                cfg.vehicle, Start(odom.pose, deferred.steer_rad), self._planning_goal(),
-                self._obstacles.polygons, cfg.safety_margin, cfg.beta,
-                name=f"goal{self.goal_count}-{cause.value.replace(' ', '_')}",
-            )
-        except ValueError as exc:
-            return self._fail(fx, now_s, f"cannot build the planning problem: {exc}")
-        blocked = endpoint_collision(problem)
-        if blocked:
-            return self._fail(fx, now_s, f"infeasible: {self._name_obstacle(blocked)}")
-        request = self._requests.issue(problem, deferred, self._obstacles.version)
-        self.reason = f"planning ({cause})"
-        fx.request = request
-        fx.status_changed = True
-        return fx
-
-    def _accept(self, fx: Effects, now_s: float, request: PlanRequest, traj: Motion,
-                outcome: PlanOutcome) -> Effects:
-        # The robot was held at rest while planning, so the plan starts now from where it stands; a
-        # robot that coasted meanwhile is caught by the drift check on the next tick.
-        self._follower = Follower(traj)
-        self.last_plan_stamp_s = now_s
-        self.failures_in_row = 0
-        self.state = State.EXECUTING
-        self.reason = f"executing plan ({request.cause})"
-        if request.cause is not PlanCause.GOAL:
-            self.last_replan_latency_s = now_s - request.requested_s
-        fx.plan = traj
-        fx.logs.append((Severity.INFO, f"plan accepted ({request.cause}): duration {traj.t_final_s:.2f} s, "
-                                       f"computed in {outcome.compute_s:.3f} s, "
-                                       f"{now_s - request.requested_s:.3f} s after the request"))
-        if outcome.status is PlanStatus.PARTIAL:
-            fx.logs.append((Severity.WARN, f"the plan is partial (validated, not fully optimised): {outcome.reason}"))
-        return fx
-
-    def _plan_failed(self, fx: Effects, now_s: float, odom: Odometry | None, outcome: PlanOutcome) -> Effects:
-        self.failures_in_row += 1
-        reason = outcome.reason
-        if outcome.infeasible or self.failures_in_row >= self.config.max_replans:
-            return self._fail(fx, now_s, f"planning failed ({self.failures_in_row} in a row): {reason}")
-        fx.logs.append((Severity.WARN, f"planning failed ({self.failures_in_row} of {self.config.max_replans} "
-                                       f"allowed in a row): {reason}; retrying from a fresh initial guess"))
-        problem = self._odom_problem(now_s, odom)
-        if problem:
-            return self._fail(fx, now_s, f"stopped: {problem}")
-        return self._request(fx, now_s, odom, PlanCause.RETRY, None)
-
-    # ------------------------------------------------------------------ helpers
-    def _stopping_reason(self, cause: PlanCause) -> str:
-        hold = self._requests.hold
-        return f"stopping to plan ({cause})" + (f"; waiting for {hold}" if hold else "")
-
-    def _planning_goal(self) -> Goal:
-        goal = self.goal
-        return Goal(goal.pose, PLAN_TOLERANCE_FRACTION * goal.position_tolerance_m,
-                    PLAN_TOLERANCE_FRACTION * goal.heading_tolerance_rad)
-
-    def _odom_problem(self, now_s: float, odom: Odometry | None) -> str:
-        if odom is None:
-            return "no odometry received yet"
-        age = now_s - odom.received_s
-        if age > self.config.odom_timeout_s:
-            return f"odometry stale: last message {age:.2f} s ago (odom_timeout_s {self.config.odom_timeout_s})"
-        return ""
-
-    def _fail(self, fx: Effects, now_s: float, reason: str) -> Effects:
-        self._requests.cancel()
-        self._drop_plan(fx)
-        self.state = State.FAILED
-        self.reason = reason
-        self._stopped_s = now_s
-        fx.command = ZERO
-        fx.request = None
-        fx.status_changed = True
-        fx.logs.append((Severity.ERROR, f"goal failed: {reason}"))
-        return fx
-
-    def _drop_plan(self, fx: Effects) -> None:
-        self._requests.cancel()
-        if self._follower is not None:
-            fx.clear_plan = True
-        self._follower = None
-
-    def _name_obstacle(self, blocked: EndpointCollision) -> str:
-        """bomp_core numbers obstacles by position; the user knows them by message id."""
-        return f"{blocked.end} footprint overlaps {self._obstacles.label(blocked.obstacle)}"
-
     def status(self, now_s: float, odom: Odometry | None) -> dict[str, str]:
         """The key/values of bomp/status (documented in planner_node)."""
         goal = self.goal
@@ -390,3 +270,13 @@ class Supervisor:
             "heading_error_rad": format_number(self.last_error[1]),
             "odom_age_s": format_number(now_s - odom.received_s if odom is not None else math.nan),
         }
+
+
+def _latency_without_builds(latency_s: float, outcome: PlanOutcome) -> float:
+    """A plan's latency on the node clock without the share its NLP builds took (wall clock): a
+    later replan on the same structures will not build them again."""
+    result = outcome.result
+    if result is None or outcome.compute_s <= 0.0:
+        return latency_s
+    built_s = sum(stage.build_s for stage in result.stages)
+    return latency_s * max(0.0, 1.0 - built_s / outcome.compute_s)

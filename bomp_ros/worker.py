@@ -13,6 +13,7 @@ import os
 import sys
 import threading
 import time
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from typing import Callable
 
@@ -44,8 +45,8 @@ class TimeLimitedPlanner:
         limit = self._time_limit_s()
         return self._planner.plan(problem, initial_guess, time_limit_s=limit if limit > 0 else None)
 
-    def prebuild(self, vehicle: VehicleModel, beta: float) -> float:
-        return self._planner.prebuild(vehicle, beta)
+    def prebuild_steps(self, vehicle: VehicleModel, beta: float) -> list[Callable[[], object]]:
+        return self._planner.prebuild_steps(vehicle, beta)
 
 
 def _lower_priority() -> None:
@@ -65,6 +66,13 @@ class PlanWorker:
         self._on_done = on_done  # called on the worker thread
         self._is_current = is_current
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bomp_planning", initializer=_lower_priority)
+        self._lock = threading.Lock()
+        self._waiting = 0  # requests submitted and not yet started
+        self._steps: deque[Callable[[], object]] = deque()  # NLP builds still to do (`prebuild`)
+        self._prebuilt: Callable[[float, str], None] = lambda seconds, error: None
+        self._may_build: Callable[[], bool] = lambda: True
+        self._build_s = 0.0
+        self._reported = False
         # CasADi's wrapper releases the GIL around each of the many thousand calls a plan makes.
         # With the executor's threads also runnable, every re-acquisition waited out the default
         # 5 ms switch interval, and planning ran 5-10x slower than in a lone process (measured in
@@ -72,23 +80,43 @@ class PlanWorker:
         sys.setswitchinterval(min(sys.getswitchinterval(), PLANNING_SWITCH_INTERVAL_S))
 
     def submit(self, request: PlanRequest) -> None:
+        with self._lock:
+            self._waiting += 1
         self._pool.submit(self._run, request)
 
-    def prebuild(self, vehicle: VehicleModel, beta: float, on_done: Callable[[float, str], None]) -> None:
-        """Build the planner's NLPs for vehicle ahead of the first request, which queues behind
-        it; on_done(seconds, error) is called on the worker thread (error "" on success)."""
-        self._pool.submit(self._prebuild, vehicle, beta, on_done)
+    def prebuild(self, vehicle: VehicleModel, beta: float, on_done: Callable[[float, str], None],
+                 may_build: Callable[[], bool]) -> None:
+        """Build the planner's NLPs for vehicle one at a time, only while may_build() (the node:
+        no goal active) and no request waits: a goal goes first and builds what it needs itself,
+        and no build delays a replan while the robot drives. on_done(seconds of building, error)
+        is called on the worker thread once all are built (error "" on success)."""
+        self._steps = deque(self._planner.prebuild_steps(vehicle, beta))
+        self._prebuilt = on_done
+        self._may_build = may_build
+        self.resume_prebuild()
 
-    def _prebuild(self, vehicle: VehicleModel, beta: float, on_done: Callable[[float, str], None]) -> None:
+    def resume_prebuild(self) -> None:
+        """Go on building, if builds remain (the node calls this when it becomes idle)."""
+        if self._steps:
+            self._pool.submit(self._prebuild)
+
+    def _prebuild(self) -> None:
         t0 = time.perf_counter()
         try:
-            self._planner.prebuild(vehicle, beta)
-            error = ""
+            while self._steps and not self._waiting and self._may_build():
+                self._steps.popleft()()
         except Exception as exc:  # noqa: BLE001 - planning still works without prebuilt NLPs
-            error = f"{type(exc).__name__}: {exc}"
-        on_done(time.perf_counter() - t0, error)
+            self._steps.clear()
+            self._prebuilt(self._build_s + time.perf_counter() - t0, f"{type(exc).__name__}: {exc}")
+            return
+        self._build_s += time.perf_counter() - t0
+        if not self._steps and not self._reported:
+            self._reported = True
+            self._prebuilt(self._build_s, "")
 
     def _run(self, request: PlanRequest) -> None:
+        with self._lock:
+            self._waiting -= 1
         if not self._is_current(request.seq):
             return
         t0 = time.perf_counter()
@@ -99,6 +127,7 @@ class PlanWorker:
             outcome = PlanOutcome(request, None, f"planner raised {type(exc).__name__}: {exc}",
                                   time.perf_counter() - t0)
         self._on_done(outcome)
+        self.resume_prebuild()
 
     def shutdown(self) -> None:
         """Skip queued requests; a solve in progress finishes in the background."""

@@ -1,6 +1,6 @@
 """`make demo`: the sim and the planner headless on the TurtleBot3 experiment, a report, two figures.
 
-    python -m sim.demo --out out [--robot burger|waffle_pi] [--no-odom-errors] [--real-time-factor 2.0]
+    python -m sim.demo --out out [--robot burger|waffle_pi] [--no-odom-errors] [--real-time-factor 2.0] [--no-bag]
 
 One process, its own ROS domain (80-99, from the PID) on localhost only: the pybullet sim and the
 `bomp_planner` node run one episode (`sim.episode_runner.run_episode`): obstacles from the sim, the
@@ -8,7 +8,10 @@ experiment's goal on `goal_pose`, open-loop commands, drift, replans, until the 
 succeeded or failed. Odometry errors are on by default (small, seeded), so the odometry drifts
 from the ground truth and the run shows replanning. The report judges the ground truth. Writes
 `<out>/demo.png` (scene: obstacles, plans, driven ground-truth path with footprints, odometry,
-replan points) and `<out>/demo_states.png` (states and controls over time, planned vs driven).
+replan points), `<out>/demo_states.png` (states and controls over time, planned vs driven) and
+`<out>/demo_bag/` (the episode as a ROS 2 bag, rosbag2 with MCAP storage: odom, ground truth,
+cmd_vel, plan, plan_markers, obstacles, bomp/status, goal_pose, sim/contacts; `sim.recorder`),
+which `ros2 bag info`/`ros2 bag play` and Foxglove open.
 Exit status 0 only when the robot reached the goal (5 cm, 0.1 rad of ground truth) without contact.
 
 The figures are drawn from the ROS-free `EpisodeResult`; nothing below `write_figures` uses ROS.
@@ -19,6 +22,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import shutil
 from pathlib import Path
 
 import matplotlib
@@ -31,17 +35,18 @@ from bomp_core.cli.plot import draw_scene  # noqa: E402
 from bomp_core.model.problem import Goal, PlanningProblem  # noqa: E402
 from bomp_core.model.scenario import load_scenario  # noqa: E402
 from bomp_core.model.vehicles import preset  # noqa: E402
-from bomp_ros.status import State  # noqa: E402
 from sim.episode import (DEMO_ODOMETRY_ERRORS, DEMO_PLANNER_PARAMETERS, GOAL_HEADING_TOLERANCE_RAD,  # noqa: E402
                          GOAL_POSITION_TOLERANCE_M, EpisodeConfig, EpisodeResult, experiment_scenario)
 from sim.episode_runner import run_episode  # noqa: E402
 from sim.odometry import OdometryErrors  # noqa: E402
+from sim.recorder import BagTopicCount, bag_contents  # noqa: E402
 
 DOMAIN_IDS = range(80, 100)
 SIM_TIME_LIMIT_S = 180.0
 WALL_TIME_LIMIT_S = 240.0
 # Weight of turning against driving when spacing footprints: about the footprint's radius.
 FOOTPRINT_TURN_M = 0.1
+BAG_DIR = "demo_bag"
 PLAN_COLOURS = ("#2e7d32", "#ef6c00", "#6a1b9a", "#00838f", "#ad1457", "#5d4037", "#283593", "#9e9d24")
 
 
@@ -55,6 +60,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     # latency counted in sim time alone makes the first turn lag the plan past the heading tolerance.
     parser.add_argument("--real-time-factor", type=float, default=2.0,
                         help="sim seconds per wall second; 0 = as fast as possible (default 2)")
+    parser.add_argument("--bag", action=argparse.BooleanOptionalAction, default=True,
+                        help=f"record the episode as a ROS 2 bag in <out>/{BAG_DIR} (replaced); default on")
     parser.add_argument("--domain-id", type=int, default=DOMAIN_IDS.start + os.getpid() % len(DOMAIN_IDS),
                         help="ROS domain for this run (default: 80-99 from the PID)")
     return parser.parse_args(argv)
@@ -66,7 +73,17 @@ def episode_config(args: argparse.Namespace) -> EpisodeConfig:
         real_time_factor=float(args.real_time_factor),
         odometry_errors=DEMO_ODOMETRY_ERRORS if args.odom_errors else OdometryErrors(),
         sim_time_limit_s=SIM_TIME_LIMIT_S, wall_time_limit_s=WALL_TIME_LIMIT_S,
-        planner_parameters=DEMO_PLANNER_PARAMETERS if args.odom_errors else EpisodeConfig.planner_parameters)
+        planner_parameters=DEMO_PLANNER_PARAMETERS if args.odom_errors else EpisodeConfig.planner_parameters,
+        bag_path=args.out / BAG_DIR if args.bag else None)
+
+
+def remove_previous_bag(path: Path) -> None:
+    """A bag writer never overwrites: the previous run's bag goes, like its figures; anything
+    there that is not a bag is left alone and refused."""
+    if path.exists():
+        if not (path / "metadata.yaml").is_file():
+            raise SystemExit(f"{path} exists and is not a ROS 2 bag: not replacing it")
+        shutil.rmtree(path)
 
 
 # ---------------------------------------------------------------------------------- report
@@ -78,7 +95,14 @@ def describe_errors(errors: OdometryErrors) -> str:
             f"heading walk {errors.heading_random_walk_rad_per_sqrt_m:g} rad/sqrt(m), seed {errors.seed}")
 
 
-def report(result: EpisodeResult, figures: list[Path]) -> str:
+def describe_bag(path: Path | None, topics: tuple[BagTopicCount, ...]) -> str:
+    if path is None:
+        return "not recorded (--no-bag)"
+    counts = ", ".join(f"{t.topic.lstrip('/')} {t.count}" for t in topics)
+    return f"{path} (rosbag2, MCAP): {sum(t.count for t in topics)} messages on {len(topics)} topics: {counts}"
+
+
+def report(result: EpisodeResult, figures: list[Path], bag: tuple[BagTopicCount, ...] = ()) -> str:
     cfg = result.config
     replans = result.plan_events[1:]
     replan_text = ", ".join(f"{e.cause} {e.compute_s:.2f} s" for e in replans) or "none"
@@ -90,8 +114,9 @@ def report(result: EpisodeResult, figures: list[Path]) -> str:
         f"({result.start.x:.3f}, {result.start.y:.3f}, {result.start.theta:.3f})",
         f"  outcome           {result.final_state}{' (' + result.timed_out + ')' if result.timed_out else ''}: "
         f"{result.reason}",
-        f"  plan time         {result.first_plan_compute_s:.2f} s (first plan, wall clock, incl. NLP build)",
+        f"  plan time         {result.first_plan_compute_s:.2f} s (first plan, wall clock)",
         f"  replans           {result.replan_count} requested, {len(replans)} plans accepted: {replan_text}",
+        f"  stops to replan   {len(result.stops)} (the other replans took over in motion)",
         f"  travel time       {result.travel_time_s:.2f} s sim (first command to {result.final_state}, "
         "stops to replan included)",
         f"  final error       {result.position_error_m * 100:.1f} cm, {result.heading_error_rad:.3f} rad against "
@@ -102,6 +127,7 @@ def report(result: EpisodeResult, figures: list[Path]) -> str:
         f"  contacts          {result.contacts}",
         f"  wall time         {result.wall_s:.1f} s for {result.final_truth[0]:.1f} s of sim time",
         f"  figures           {', '.join(str(f) for f in figures)}",
+        f"  bag               {describe_bag(cfg.bag_path, bag)}",
         f"{'PASS' if result.reached() else 'FAIL'}: "
         f"{'reached the goal without contact' if result.reached() else 'did not reach the goal without contact'}",
     ]
@@ -169,8 +195,10 @@ def _title(result: EpisodeResult) -> str:
 def in_effect(result: EpisodeResult, index: int) -> np.ndarray:
     """The rows of a plan up to the next replan trigger: the part the robot was asked to drive."""
     poses = result.plans[index].poses
-    later = [c.stamp_s for c in result.replan_triggers if c.stamp_s > poses[0, 0]]
-    return poses[poses[:, 0] <= later[0]] if later else poses
+    # Until the next plan takes over (in motion), or until the robot stopped to replan.
+    later = [c.stamp_s for c in result.stops if c.stamp_s > poses[0, 0]]
+    later += [p.poses[0, 0] for p in result.plans[index + 1:index + 2]]
+    return poses[poses[:, 0] <= min(later)] if later else poses
 
 
 def draw_states_figure(result: EpisodeResult, path: Path) -> None:
@@ -215,7 +243,7 @@ def _planned_states(ax: plt.Axes, result: EpisodeResult, col: int, t0: float) ->
 def _shade_planning(ax: plt.Axes, result: EpisodeResult, t0: float) -> None:
     changes = result.status_changes
     for change, nxt in zip(changes, changes[1:]):
-        if change.state in (State.PLANNING, State.REPLANNING):
+        if result.at_rest_for_planning(change):
             ax.axvspan(change.stamp_s - t0, nxt.stamp_s - t0, color="0.85", zorder=0)
     for change in result.replan_triggers:
         ax.axvline(change.stamp_s - t0, color="#c62828", lw=0.8, alpha=0.7)
@@ -233,9 +261,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     # rmw reads this at init: the demo's DDS traffic stays on this machine.
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    result = run_episode(episode_config(args))
+    config = episode_config(args)
+    if config.bag_path is not None:
+        remove_previous_bag(config.bag_path)
+    result = run_episode(config)
     figures = write_figures(result, args.out)
-    print(report(result, figures))
+    bag = bag_contents(result.config.bag_path) if result.config.bag_path is not None else ()
+    print(report(result, figures, bag))
     return 0 if result.reached() else 1
 
 

@@ -58,6 +58,8 @@ class EpisodeConfig:
     # ground truth the episode is judged by; a 3 cm goal tolerance leaves room for that drift
     # inside the 5 cm ground-truth bound.
     planner_parameters: tuple[tuple[str, object], ...] = (("goal_position_tolerance_m", 0.03),)
+    # Record the episode's topics as a ROS 2 bag in this new directory (sim.recorder); None: no bag.
+    bag_path: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -150,8 +152,24 @@ class EpisodeResult:
 
     @property
     def replan_triggers(self) -> tuple[StatusChange, ...]:
-        """The moments the node decided to replan (drift, obstacle, goal not reached, retry)."""
-        return tuple(c for c in self.status_changes if c.state == State.REPLANNING)
+        """The moments the node decided to replan (drift, obstacle, goal not reached, retry): it
+        left executing for replanning (in motion) or stopping."""
+        changes = self.status_changes
+        return tuple(c for prev, c in zip(changes, changes[1:])
+                     if prev.state == State.EXECUTING and c.state in (State.REPLANNING, State.STOPPING))
+
+    @property
+    def stops(self) -> tuple[StatusChange, ...]:
+        """The replans for which the robot stopped (state stopping)."""
+        changes = self.status_changes
+        return tuple(c for prev, c in zip(changes, changes[1:])
+                     if c.state == State.STOPPING and prev.state != State.STOPPING)
+
+    def at_rest_for_planning(self, change: StatusChange) -> bool:
+        """Whether the robot is held at rest in this state: planning a first plan, stopping, or
+        replanning after a stop (not while driving on)."""
+        return change.state in (State.PLANNING, State.STOPPING) or (
+            change.state == State.REPLANNING and "at rest" in change.reason)
 
     def truth_at(self, stamp_s: float) -> np.ndarray:
         """The ground-truth row nearest to a sim time."""

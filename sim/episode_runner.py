@@ -12,7 +12,8 @@ thread (the planner plans on its own worker thread).
 The episode waits for discovery and for the planner to hold every obstacle of the scenario (it
 learns them only from the sim's `obstacles` topic), sends the goal on `goal_pose`, waits until
 bomp/status says succeeded or failed (bounded in sim time and in wall time), lets the robot
-settle, and returns a ROS-free `sim.episode.EpisodeResult`.
+settle, and returns a ROS-free `sim.episode.EpisodeResult`. With `EpisodeConfig.bag_path` the
+recorder also writes every topic of the episode into a ROS 2 bag there (`sim.recorder`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -47,10 +49,11 @@ from bomp_ros.params import NodeConfig
 from bomp_ros.planner_node import PlannerNode
 from bomp_ros.status import TERMINAL
 from sim.episode import EpisodeConfig, EpisodeResult, PlanEvent, PlanPath, StatusChange
+from sim.recorder import BagRecorder
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 POLL_S = 0.01
-DISCOVERY_TIMEOUT_S = 20.0
+DISCOVERY_TIMEOUT_S = 180.0  # NLP builds at the planner's start included (a loaded 2-core machine)
 CALLBACK_DRAIN_S = 0.3
 
 
@@ -70,9 +73,10 @@ def path_rows(msg: PathMsg) -> np.ndarray:
 
 
 class Recorder(Node):
-    """Sends the goal and records everything the sim and the planner publish (sim-time stamps)."""
+    """Sends the goal and records everything the sim and the planner publish (sim-time stamps);
+    with a bag path, into a ROS 2 bag too (what it subscribes anyway is handed to the bag)."""
 
-    def __init__(self, context: Context) -> None:
+    def __init__(self, context: Context, bag_path: Path | None = None) -> None:
         super().__init__("e2e_recorder", context=context,
                          parameter_overrides=[Parameter("use_sim_time", value=True)])
         self.truth: list[tuple[float, ...]] = []
@@ -81,13 +85,27 @@ class Recorder(Node):
         self.plans: list[PlanPath] = []
         self.statuses: list[tuple[float, dict[str, str]]] = []
         self.contacts: list[int] = []
-        self.create_subscription(Odometry, "ground_truth/odom", lambda m: self.truth.append(odometry_row(m)), 100)
-        self.create_subscription(Odometry, "odom", lambda m: self.odom.append(odometry_row(m)), 100)
-        self.create_subscription(TwistStamped, "cmd_vel", self._on_cmd, 100)
-        self.create_subscription(PathMsg, "plan", self._on_plan, LATCHED)
-        self.create_subscription(DiagnosticArray, "bomp/status", self._on_status, 100)
-        self.create_subscription(UInt32, "sim/contacts", lambda m: self.contacts.append(m.data), LATCHED)
+        self.bag = BagRecorder(self, bag_path) if bag_path is not None else None
+        self._heard: set[str] = set()  # topics subscribed here, which the bag gets from here
+        self._subscribe(Odometry, "ground_truth/odom", lambda m: self.truth.append(odometry_row(m)), 100)
+        self._subscribe(Odometry, "odom", lambda m: self.odom.append(odometry_row(m)), 100)
+        self._subscribe(TwistStamped, "cmd_vel", self._on_cmd, 100)
+        self._subscribe(PathMsg, "plan", self._on_plan, LATCHED)
+        self._subscribe(DiagnosticArray, "bomp/status", self._on_status, 100)
+        self._subscribe(UInt32, "sim/contacts", lambda m: self.contacts.append(m.data), LATCHED)
+        if self.bag is not None:
+            self.bag.subscribe(skip=self._heard)
         self.goal_pub = self.create_publisher(PoseStamped, "goal_pose", 10)
+
+    def _subscribe(self, msg_type: type, topic: str, handle: Callable[[object], None], qos: QoSProfile | int) -> None:
+        bag = self.bag
+
+        def handle_and_record(msg: object) -> None:
+            handle(msg)
+            bag.write(topic, msg)
+
+        self.create_subscription(msg_type, topic, handle if bag is None else handle_and_record, qos)
+        self._heard.add(topic)
 
     def _on_cmd(self, msg: TwistStamped) -> None:
         self.commands.append((to_ns(msg.header.stamp) * 1e-9, msg.twist.linear.x, msg.twist.angular.z))
@@ -211,7 +229,7 @@ def _run_in_context(context: Context, config: EpisodeConfig) -> EpisodeResult:
     sim = _start_sim_process(config)
     try:
         planner = PlannerNode(context=context, parameter_overrides=planner_parameters(config))
-        recorder = Recorder(context)
+        recorder = Recorder(context, config.bag_path)
         # Enough threads that a planner callback and the recorder never queue behind each other.
         executor = MultiThreadedExecutor(num_threads=4, context=context)
         for node in (planner, recorder):
@@ -222,6 +240,8 @@ def _run_in_context(context: Context, config: EpisodeConfig) -> EpisodeResult:
         finally:
             planner.stop()
             spinner.stop()
+            if recorder.bag is not None:
+                recorder.bag.close()  # after the executor, so the planner's final zero command is in it
             for node in (planner, recorder):
                 node.destroy_node()
     finally:
@@ -275,10 +295,13 @@ def _drive(config: EpisodeConfig, recorder: Recorder, spinner: _Spinner) -> Epis
 
 
 def _wait_ready(recorder: Recorder, spinner: _Spinner, n_obstacles: int, wall0: float) -> None:
-    """Discovery done, the planner holds all obstacles, and the sim's odometry flows."""
+    """Discovery done, the planner holds all obstacles and has built its NLPs, and the sim's
+    odometry flows: a user who starts the nodes and then sends a goal."""
     def ready() -> bool:
+        status = recorder.status()
         return (recorder.goal_pub.get_subscription_count() > 0 and len(recorder.truth) > 0
-                and recorder.status().get("obstacle_count") == str(n_obstacles))
+                and status.get("obstacle_count") == str(n_obstacles)
+                and status.get("planner_nlps") in ("built", "off"))
 
     if _wait(recorder, spinner, ready, _Limits(wall0 + DISCOVERY_TIMEOUT_S)):
         raise EpisodeError(f"not ready after {DISCOVERY_TIMEOUT_S} s: goal subscribers "

@@ -33,14 +33,16 @@ MARKS: dict[str, tuple[str, ...]] = {
     "test_node_replan": (ROS,),
     "test_node_safety": (ROS,),
     "test_sim_node": (ROS,),
+    "test_bag": (ROS,),
     "test_install": (SLOW,),
     "test_planner": (SLOW,),
     "test_executable": (SLOW,),
     "test_hard_scenes": (SLOW,),
     "test_methods": (SLOW,),
+    "test_ompl": (SLOW,),
     "test_gridmap::test_plan_on_sample_map_is_free_of_raw_cells": (SLOW,),
     "test_j2::test_lp_agrees_with_closed_form_and_shapely_on_random_pairs": (SLOW,),
-    "test_node_logic::test_the_worker_prebuilds_the_nlps_before_the_first_request": (SLOW,),
+    "test_node_logic::test_the_worker_prebuilds_the_nlps_between_requests": (SLOW,),
 }
 
 

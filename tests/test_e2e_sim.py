@@ -63,6 +63,10 @@ def assert_arrived(r: EpisodeResult) -> None:
     assert r.reached(), why
 
 
+# Episodes that plan once: building every NLP the planner may need would only add minutes.
+NO_PREBUILD = (("prebuild_nlps", False),)
+
+
 def episode(domain: int, **overrides) -> EpisodeResult:
     config = EpisodeConfig(domain_id=domain, real_time_factor=REAL_TIME_FACTOR, wall_time_limit_s=WALL_LIMIT_S,
                            **overrides)
@@ -70,7 +74,7 @@ def episode(domain: int, **overrides) -> EpisodeResult:
 
 
 def test_burger_reaches_the_experiment_goal(domain: int) -> None:
-    r = episode(domain)
+    r = episode(domain, planner_parameters=NO_PREBUILD)
     assert_arrived(r)
     # Error-free encoders: the odometry the planner used agrees with the truth to a few millimetres.
     assert r.odometry_drift_m < 0.01, summary(r)
@@ -106,7 +110,7 @@ def test_goal_behind_walls_fails_with_the_robot_stopped_and_no_contact(domain: i
     # The planner cannot prove the box closed; it fails after max_replans (3) calls that each use
     # up the time budget. A 3 s budget keeps that at about 10 s of wall time.
     r = episode(domain, scenario_path=boxed_goal_scenario(tmp_path / "boxed_goal.yaml"),
-                planner_parameters=(("planning_timeout_s", 3.0),))
+                planner_parameters=(("planning_timeout_s", 3.0),) + NO_PREBUILD)
     why = summary(r)
     assert not r.timed_out, why
     assert r.final_state == "failed", why
@@ -120,6 +124,7 @@ def test_goal_behind_walls_fails_with_the_robot_stopped_and_no_contact(domain: i
 
 def test_waffle_pi_reaches_the_experiment_goal(domain: int, tmp_path: Path) -> None:
     # The waffle_pi does not fit the burger scene's gaps; experiment_scenario scales the scene for it.
-    r = episode(domain, robot_model="waffle_pi", scenario_path=experiment_scenario("waffle_pi", tmp_path))
+    r = episode(domain, robot_model="waffle_pi", scenario_path=experiment_scenario("waffle_pi", tmp_path),
+                planner_parameters=NO_PREBUILD)
     assert_arrived(r)
     assert r.odometry_drift_m < 0.01, summary(r)

@@ -4,6 +4,7 @@ No DDS here: the supervisor is driven with hand-made trajectories and planner ou
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -12,7 +13,7 @@ import shapely
 
 from bomp_core.ocp.collocation import lgl_nodes
 from bomp_core.planner import PlanResult
-from bomp_core.model.problem import Pose
+from bomp_core.model.problem import Goal, Pose
 from bomp_core.ocp.rollout import Motion, motion_of
 from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.validation import validate
@@ -134,21 +135,102 @@ def test_commands_are_clamped_and_direction_changes_stop_once():
     assert commands[flip] == 0.0 and commands[flip + 1] < 0.0
 
 
-def test_drift_stops_waits_for_rest_and_replans_from_the_drifted_pose():
+def test_drift_near_the_end_of_the_plan_stops_waits_for_rest_and_replans_from_the_drifted_pose():
     traj = line(lambda t: 0.1 + 0.0 * t)
     sup, now = executing(traj)
     sup.tick(now, at_rest(0.0, now))
-    drifted = Odometry(Pose(0.1, 0.05, 0.0), now + 1.0, now + 1.0, 0.1, 0.0)
-    fx = sup.tick(now + 1.0, drifted)
-    assert fx.command == (0.0, 0.0) and sup.state is State.REPLANNING and fx.request is None
+    t = now + 1.8  # 0.2 s of the 2 s plan left: less than a handover needs
+    drifted = Odometry(Pose(0.17, 0.05, 0.0), t, t, 0.1, 0.0)
+    fx = sup.tick(t, drifted)
+    assert fx.command == (0.0, 0.0) and sup.state is State.STOPPING and fx.request is None
     assert "drift" in fx.logs[0][1]
-    still_moving = Odometry(Pose(0.101, 0.05, 0.0), now + 1.01, now + 1.01, 0.1, 0.0)
-    assert sup.odometry(now + 1.01, still_moving).request is None
-    fx = sup.odometry(now + 1.03, Odometry(Pose(0.102, 0.05, 0.0), now + 1.03, now + 1.03))
+    still_moving = Odometry(Pose(0.171, 0.05, 0.0), t + 0.01, t + 0.01, 0.1, 0.0)
+    assert sup.odometry(t + 0.01, still_moving).request is None
+    fx = sup.odometry(t + 0.03, Odometry(Pose(0.172, 0.05, 0.0), t + 0.03, t + 0.03))
     assert fx.request is not None and fx.request.cause == "drift"
-    assert fx.request.problem.start.pose == Pose(0.102, 0.05, 0.0)
-    assert fx.request.initial_guess is not None and fx.request.requested_s == now + 1.0
-    assert sup.replan_count == 1
+    assert fx.request.problem.start.pose == Pose(0.172, 0.05, 0.0)
+    assert fx.request.problem.start.v_mps == 0.0
+    assert fx.request.initial_guess is not None and fx.request.requested_s == t
+    assert sup.replan_count == 1 and sup.state is State.REPLANNING
+
+
+def in_motion_plan(request, t_final: float = 4.0) -> Motion:
+    """A plan from a request's (moving) start: straight on at the start's speed, ramping to rest."""
+    start = request.problem.start
+    v0 = start.v_mps
+    fade = lambda t: v0 * np.clip((t_final - t) / 1.0, 0.0, 1.0)  # noqa: E731
+    n = 31
+    t = 0.5 * t_final * (lgl_nodes(n) + 1.0)
+    fine = np.linspace(0.0, t_final, 4001)
+    x = np.interp(t, fine, np.concatenate([[0.0], np.cumsum(fade(fine[1:]) * np.diff(fine))]))
+    states = np.vstack([start.pose.x + x, np.full(n, start.pose.y), np.zeros(n)])
+    controls = np.vstack([fade(t), np.zeros(n)])
+    return motion_of(Trajectory(BURGER.state_names, BURGER.control_names, states, controls, t_final), BURGER)
+
+
+def accepted(request, traj: Motion) -> PlanOutcome:
+    problem = dataclasses.replace(request.problem, goal=Goal(Pose(*traj.states[:3, -1]), 0.05, 0.1))
+    return PlanOutcome(request, PlanResult("success", "validated", request.problem, traj,
+                                           validation=validate(problem, traj)), compute_s=0.1)
+
+
+def test_drift_replans_in_motion_and_the_new_plan_takes_over_at_its_handover_time():
+    traj = line(lambda t: 0.1 + 0.0 * t, t_final=6.0, n=31)
+    sup, now = executing(traj)
+    commands = [sup.tick(now, at_rest(0.0, now)).command]
+    t = 1.0
+    planned, _ = traj.at(np.array([t]))
+    pose = Pose(float(planned[0, 0]), 0.05, 0.0)
+    drifted = Odometry(pose, now + t, now + t, 0.1, 0.0)
+    fx = sup.tick(now + t, drifted)
+    assert sup.state is State.REPLANNING and fx.request is not None and "in motion" in fx.logs[0][1]
+    commands.append(fx.command)
+    start = fx.request.problem.start
+    # The new plan starts from the drifted pose moved on by the plan, with the plan's commands.
+    lead = start.v_mps and sup._handover.plan_time_s - t
+    ahead, controls = traj.at(np.array([t + lead]))
+    assert start.pose.y == pytest.approx(0.05) and start.pose.x == pytest.approx(float(ahead[0, 0]), abs=1e-9)
+    assert start.v_mps == pytest.approx(float(controls[0, 0])) and start.v_mps > 0.05
+    assert fx.request.initial_guess is not None
+    new_plan = in_motion_plan(fx.request)
+    sup.plan_finished(accepted(fx.request, new_plan), now + t + 0.2, drifted)
+    assert sup.state is State.REPLANNING
+    takeover = sup._next.start_s
+    k = 1
+    while now + t + 0.05 * k < takeover:
+        tick_s = now + t + 0.05 * k
+        out = sup.tick(tick_s, Odometry(pose, drifted.stamp_s, tick_s, 0.1, 0.0))
+        assert out.plan is None and out.command[0] > 0.05  # the old plan drives on
+        k += 1
+    tick_s = now + t + 0.05 * k
+    fx = sup.tick(tick_s, Odometry(pose, drifted.stamp_s, tick_s, 0.1, 0.0))
+    assert fx.plan is new_plan and sup.state is State.EXECUTING and fx.command[0] > 0.05
+    assert sup.replan_count == 1 and min(c[0] for c in commands) > 0.0
+
+
+def test_a_late_replan_is_asked_for_again_in_motion_with_a_longer_lead():
+    traj = line(lambda t: 0.1 + 0.0 * t, t_final=8.0, n=31)
+    sup, now = executing(traj)
+    sup.tick(now, at_rest(0.0, now))
+    drifted = Odometry(Pose(0.1, 0.05, 0.0), now + 1.0, now + 1.0, 0.1, 0.0)
+    first = sup.tick(now + 1.0, drifted).request
+    lead = sup._handover.at_s - (now + 1.0)
+    late_s = now + 1.0 + lead + 0.3
+    fx = sup.plan_finished(accepted(first, in_motion_plan(first)), late_s, drifted)
+    assert fx.request is not None and fx.request.cause == "drift" and sup.state is State.REPLANNING
+    assert sup._handover.at_s - late_s > lead  # the lead now covers the latency just seen
+    assert sup.tick(late_s, Odometry(drifted.pose, late_s, late_s, 0.1, 0.0)).command[0] > 0.05
+
+
+def test_preempting_goal_while_moving_hands_over_without_a_stop():
+    traj = line(lambda t: 0.1 + 0.0 * t, t_final=6.0, n=31)
+    sup, now = executing(traj)
+    sup.tick(now, at_rest(0.0, now))
+    odom = Odometry(Pose(0.08, 0.0, 0.0), now + 1.0, now + 1.0, 0.1, 0.0)
+    fx = sup.new_goal(Pose(0.3, 0.3, 1.0), now + 1.0, odom)
+    assert sup.state is State.REPLANNING and fx.request is not None and fx.request.cause == "goal"
+    assert fx.request.initial_guess is None and fx.request.problem.start.v_mps > 0.05
+    assert not fx.clear_plan and sup.tick(now + 1.05, odom).command[0] > 0.05
 
 
 def test_failures_in_a_row_end_in_failed_and_stale_outcomes_are_ignored():
@@ -185,8 +267,19 @@ def test_obstacle_on_the_remaining_plan_triggers_a_replan():
     assert sup.set_obstacles(behind, 1, now + 0.5, at_rest(0.05, now + 0.5)).command is None
     ahead = behind + ((2, np.array([(0.18, -0.1), (0.3, -0.1), (0.3, 0.1), (0.18, 0.1)])),)
     fx = sup.set_obstacles(ahead, 2, now + 0.5, Odometry(Pose(0.05, 0.0, 0.0), now + 0.5, now + 0.5, 0.1, 0.0))
-    assert sup.state is State.REPLANNING and fx.command == (0.0, 0.0)
+    # Contact within a second: too close for a replan in motion, so the robot stops to plan.
+    assert sup.state is State.STOPPING and fx.command == (0.0, 0.0)
     assert any("obstacle id 2" in text for _, text in fx.logs)
+
+
+def test_an_obstacle_far_ahead_on_the_plan_is_replanned_around_in_motion():
+    sup, now = executing(line(lambda t: 0.1 + 0.0 * t, t_final=8.0, n=31))
+    sup.tick(now, at_rest(0.0, now))
+    ahead = ((2, np.array([(0.45, -0.1), (0.5, -0.1), (0.5, 0.1), (0.45, 0.1)])),)
+    odom = Odometry(Pose(0.05, 0.0, 0.0), now + 0.5, now + 0.5, 0.1, 0.0)
+    fx = sup.set_obstacles(ahead, 2, now + 0.5, odom)
+    assert sup.state is State.REPLANNING and fx.request is not None and fx.request.cause == "obstacle"
+    assert fx.command is None and sup.tick(now + 0.55, odom).command[0] > 0.05
 
 
 def test_planning_runs_at_a_lower_priority_than_the_control_loop():
@@ -218,9 +311,9 @@ def test_planning_runs_at_a_lower_priority_than_the_control_loop():
     assert seen.get(timeout=1.0) == max(base, PLANNING_NICENESS)
 
 
-def test_the_worker_prebuilds_the_nlps_before_the_first_request():
-    """With the NLPs built at start, a goal sent meanwhile waits for them and is then planned
-    without building any."""
+def test_the_worker_prebuilds_the_nlps_between_requests():
+    """A goal sent while the NLPs are being built goes first; once they are built, plans of other
+    structures build nothing."""
     import queue
 
     from bomp_core.planner import BompPlanner
@@ -228,14 +321,19 @@ def test_the_worker_prebuilds_the_nlps_before_the_first_request():
 
     events: queue.SimpleQueue = queue.SimpleQueue()
     sup = Supervisor(ExecutionConfig(vehicle=BURGER))
-    request = sup.new_goal(Pose(0.5, 0.2, 0.0), 0.0, at_rest(0.0, 0.0)).request
+    near = sup.new_goal(Pose(0.5, 0.2, 0.0), 0.0, at_rest(0.0, 0.0)).request
     worker = PlanWorker(BompPlanner(), lambda outcome: events.put(("plan", outcome)), lambda seq: True)
     try:
-        worker.prebuild(BURGER, request.problem.beta, lambda s, error: events.put(("built", error)))
-        worker.submit(request)
-        assert events.get(timeout=120.0) == ("built", "")
+        worker.prebuild(BURGER, near.problem.beta, lambda s, error: events.put(("built", error)), lambda: True)
+        worker.submit(near)
+        first = events.get(timeout=120.0)
+        assert first[0] == "plan" and first[1].ok, first
+        assert events.get(timeout=300.0) == ("built", "")
+        far = sup.new_goal(Pose(1.5, 0.3, 0.0), 1.0, at_rest(0.0, 1.0)).request  # a longer plan: a bigger mesh
+        worker.submit(far)
         kind, outcome = events.get(timeout=120.0)
     finally:
         worker.shutdown()
     assert kind == "plan" and outcome.ok, outcome.reason
+    assert outcome.result.collocated.mesh.n_segments != first[1].result.collocated.mesh.n_segments
     assert [s.name for s in outcome.result.stages if s.build_s > 0] == []

@@ -375,7 +375,7 @@ def test_remaining_plan_check_finds_the_first_overlap_like_validation():
     wall = np.array([(0.8, -0.3), (0.9, -0.3), (0.9, 0.3), (0.8, 0.3)])
     obstacles = ((-7, wall), (map_piece_id(0), far), (map_piece_id(1), post))
     fx = sup.set_obstacles(obstacles, 1, 0.1, at_rest(0.0, 0.1))
-    assert sup.state is State.REPLANNING
+    assert sup.state is State.STOPPING  # the goal itself now overlaps the wall: no plan to hand over to
     problem = PlanningProblem(BURGER, request.problem.start, request.problem.goal, tuple(p for _, p in obstacles))
     first = next(c for c in validate(problem, traj).collisions if c.overlap)
     assert obstacles[first.obstacle][0] == map_piece_id(1)

@@ -21,58 +21,62 @@ def executing_for(harness, robot, seconds: float) -> None:
     harness.spin_until(ready, 20.0, f"{seconds} s into the plan")
 
 
-def test_drift_beyond_tolerance_replans_from_the_drifted_pose(harness):
-    robot = harness.start(START)
+def test_drift_beyond_tolerance_replans_in_motion_from_the_drifted_pose(harness):
+    robot = harness.start(START, prebuild_nlps=True)  # replans in motion must not wait for NLP builds
     robot.send_goal(0.9, 0.2, 0.0)
     executing_for(harness, robot, 1.0)
     n_plans = len(robot.plans)
     robot.inject(0.0, 0.06, 0.0)  # 6 cm sideways: twice the replan tolerance
-    drifted_at = robot.pose.copy()
+    drifted_at = len(robot.commands)
     harness.spin_until(lambda: robot.status().get("state") == "replanning", 2.0, "the drift to be noticed")
-    stopped_at = len(robot.commands)
-    harness.spin_until(lambda: len(robot.plans) > n_plans and robot.status().get("state") == "executing",
-                       10.0, "a new plan")
-    replanned_from = robot.pose.copy()
+    harness.spin_until(lambda: len(robot.plans) > n_plans, 10.0, "a new plan")
+    taken_over_at = robot.pose.copy()
+    harness.spin_until(lambda: robot.status().get("state") == "executing", 2.0, "the status of the new plan")
 
     status = robot.status()
     assert status["last_plan_cause"] == "drift" and int(status["replan_count"]) >= 1
-    assert float(status["last_replan_latency_s"]) > 0.0
-    # While replanning the robot is held at rest ...
-    assert all(c[1:] == (0.0, 0.0) for c in robot.commands[stopped_at:])
-    assert np.linalg.norm(replanned_from[:2] - drifted_at[:2]) < 0.02
-    # ... and the new plan starts where the robot stands, not where the old plan said it was.
+    # The robot drives on while the new plan is computed: no stop between the drift and the takeover ...
+    assert all(abs(c[1]) > 0.0 for c in robot.commands[drifted_at:])
+    # ... and the new plan starts where the robot is when it takes over, off the old path.
     new_start = harness.path_poses(robot.plans[-1])[0]
-    assert np.allclose(new_start, replanned_from, atol=1e-3)
+    assert np.linalg.norm(new_start[:2] - taken_over_at[:2]) < 0.02
+    assert new_start[1] > 0.04
     harness.wait_state("succeeded", 20.0)
     assert math.hypot(robot.pose[0] - 0.9, robot.pose[1] - 0.2) <= 0.05
 
 
 def test_obstacle_across_the_path_replans_around_it(harness):
-    robot = harness.start(START)
+    robot = harness.start(START, prebuild_nlps=True)  # replans in motion must not wait for NLP builds
     robot.send_goal(1.2, 0.0, 0.0)
     executing_for(harness, robot, 0.8)
     # A post right on the straight path. (A wider wall centred on the path defeats bomp_core's
     # straight-line initial guess from most start points today; that is bomp_core's issue 4.)
     wall = [(0.62, -0.05), (0.68, -0.05), (0.68, 0.05), (0.62, 0.05)]
+    n_plans = len(robot.plans)
     robot.send_obstacle(42, wall)
-    harness.spin_until(lambda: robot.status().get("last_plan_cause") == "obstacle"
-                       and robot.status().get("state") == "executing", 15.0, "a plan around the obstacle")
+    harness.spin_until(lambda: len(robot.plans) > n_plans, 15.0, "a plan around the obstacle")
+    taken_over_at = robot.pose.copy()
+    harness.spin_until(lambda: robot.status().get("state") == "executing", 2.0, "the status of the new plan")
+    assert robot.status().get("last_plan_cause") == "obstacle"
     new_plan = harness.path_poses(robot.plans[-1])
     feet = shapely.polygons(footprints_at(footprint_array(BURGER), new_plan))
     assert not np.any(shapely.intersects(feet, shapely.Polygon(wall)))
-    assert np.allclose(new_plan[0], robot.pose, atol=0.01)
+    assert np.allclose(new_plan[0], taken_over_at, atol=0.02)
     harness.wait_state("succeeded", 30.0)
     assert math.hypot(robot.pose[0] - 1.2, robot.pose[1]) <= 0.05
 
 
 def test_a_new_goal_preempts_the_current_one(harness):
-    robot = harness.start(START)
+    robot = harness.start(START, prebuild_nlps=True)  # replans in motion must not wait for NLP builds
     robot.send_goal(0.9, 0.0, 0.0)
     executing_for(harness, robot, 0.6)
+    n_plans, preempted_at = len(robot.plans), len(robot.commands)
     robot.send_goal(0.4, 0.2, 0.0)
-    harness.spin_until(lambda: robot.status().get("goal_count") == "2"
+    harness.spin_until(lambda: robot.status().get("goal_count") == "2" and len(robot.plans) > n_plans
                        and robot.status().get("state") == "executing", 15.0, "the second goal's plan")
     assert robot.status()["last_plan_cause"] == "goal" and robot.status()["replan_count"] == "0"
-    assert np.allclose(harness.path_poses(robot.plans[-1])[0], robot.pose, atol=0.01)
+    # Handed over in motion: no stop between the new goal and the new plan.
+    assert all(abs(c[1]) > 0.0 for c in robot.commands[preempted_at:])
+    assert np.allclose(harness.path_poses(robot.plans[-1])[0], robot.pose, atol=0.02)
     harness.wait_state("succeeded", 20.0)
     assert math.hypot(robot.pose[0] - 0.4, robot.pose[1] - 0.2) <= 0.05

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -24,10 +25,21 @@ class Pose:
 
 @dataclass(frozen=True)
 class Start:
-    """Initial pose of the body origin; steer_rad=None leaves the initial steering angle free (paper)."""
+    """Initial pose of the body origin; steer_rad=None leaves the initial steering angle free (paper).
+
+    v_mps and omega_radps are the commands in force at the start: zero for a robot at rest, the
+    running plan's for a replan that takes over in motion. A plan's first commands are these;
+    omega_radps is the differential drive's (a car's yaw rate follows from v and the steer angle).
+    """
 
     pose: Pose
     steer_rad: float | None = None
+    v_mps: float = 0.0
+    omega_radps: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.v_mps) and math.isfinite(self.omega_radps)):
+            raise ValueError(f"start commands must be finite, got v {self.v_mps}, omega {self.omega_radps}")
 
 
 @dataclass(frozen=True)
@@ -68,7 +80,7 @@ class PlanningProblem:
     def translated(self, dx: float, dy: float) -> PlanningProblem:
         """The same problem with every coordinate shifted by (dx, dy)."""
         shift = np.array([dx, dy])
-        start = Start(Pose(self.start.pose.x + dx, self.start.pose.y + dy, self.start.pose.theta), self.start.steer_rad)
+        start = dataclasses.replace(self.start, pose=Pose(self.start.pose.x + dx, self.start.pose.y + dy, self.start.pose.theta))
         goal = dataclasses.replace(
             self.goal, pose=Pose(self.goal.pose.x + dx, self.goal.pose.y + dy, self.goal.pose.theta)
         )

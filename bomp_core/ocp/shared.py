@@ -115,9 +115,12 @@ def set_ocp_bounds(
         lbx[2, -1], ubx[2, -1] = branch - math.pi, branch + math.pi
     call.set_var_bounds("X", lbx, ubx)
     lbu, ubu = _tile(lo_u, n), _tile(hi_u, n)
-    lbu[0, [0, -1]] = ubu[0, [0, -1]] = 0.0  # v(0) = v(t_f) = 0
+    # The first commands are the ones in force at the start (zero at rest); the plan ends at rest.
+    lbu[0, 0] = ubu[0, 0] = start.v_mps
+    lbu[0, -1] = ubu[0, -1] = 0.0
     if not vehicle.is_car:
-        lbu[1, [0, -1]] = ubu[1, [0, -1]] = 0.0  # a differential drive at rest does not turn either
+        lbu[1, 0] = ubu[1, 0] = start.omega_radps
+        lbu[1, -1] = ubu[1, -1] = 0.0  # a differential drive at rest does not turn either
     call.set_var_bounds("U", lbu, ubu)
     call.set_var_bounds("tf", *t_final_bounds_s)
     if "wheel_speeds" in nlp.con_blocks:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
@@ -53,16 +54,23 @@ class BompPlanner:
         self._stage1 = Stage1(self.config, self.cache)
         self._stage2 = Stage2(self.config, self.cache)
 
-    def prebuild(self, vehicle: VehicleModel, beta: float = 0.5, slot_counts: tuple[int, ...] = PREBUILT_SLOTS,
-                 vertices: int = 4) -> float:
-        """Build ahead the NLPs a plan for this vehicle is most likely to need (stage 1 with these
-        slot counts for obstacles of up to `vertices` vertices, stage 2's first round on every
-        mesh size), so that a first plan does not pay for them. Returns the seconds spent."""
-        t = time.perf_counter()
+    def prebuild_steps(self, vehicle: VehicleModel, beta: float = 0.5,
+                       slot_counts: tuple[int, ...] = PREBUILT_SLOTS, vertices: int = 4) -> list[Callable[[], object]]:
+        """The builds of the NLPs a plan for this vehicle is most likely to need, most likely
+        first, one callable each: stage 2's first round on every mesh size, stage 1 with these
+        slot counts for obstacles of up to `vertices` vertices. A caller may run them between
+        plans (the node does); a plan that needs one not yet built builds it itself."""
         at_origin = Start(Pose(0.0, 0.0, 0.0))
         ctx = Context(PlanningProblem(vehicle, at_origin, Goal(Pose(1.0, 0.0, 0.0)), beta=beta))
-        self._stage1.prebuild(ctx, slot_counts, vertices)
-        self._stage2.prebuild(ctx)
+        stage1 = self._stage1.prebuild_steps(ctx, slot_counts, vertices)
+        stage2 = self._stage2.prebuild_steps(ctx)
+        return stage1[:2] + stage2[:2] + stage1[2:] + stage2[2:]
+
+    def prebuild(self, vehicle: VehicleModel, beta: float = 0.5) -> float:
+        """Run every `prebuild_steps` build now; the seconds spent."""
+        t = time.perf_counter()
+        for step in self.prebuild_steps(vehicle, beta):
+            step()
         return time.perf_counter() - t
 
     def plan(

@@ -8,7 +8,9 @@ Each constraint point carries only the obstacles near the guess around it (fixed
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
+from functools import partial
 
 import numpy as np
 
@@ -149,10 +151,10 @@ class Stage1:
         states, _ = traj.at(0.5 * traj.t_final_s * (taus + 1.0))
         return ctx.obstacles.first_overlap(states[:3].T) is not None
 
-    def prebuild(self, ctx: Context, slot_counts: tuple[int, ...], vertices: int) -> None:
-        """Build the first pass's NLPs for these slot counts, obstacles of up to `vertices`."""
-        for slots in slot_counts:
-            self._nlp(ctx, self.config.stage1_between, MakktJ2(slots, max(4, vertices)))
+    def prebuild_steps(self, ctx: Context, slot_counts: tuple[int, ...], vertices: int) -> list[Callable[[], object]]:
+        """One build each: the first pass's NLP for these slot counts, obstacles of up to `vertices`."""
+        between = self.config.stage1_between
+        return [partial(self._nlp, ctx, between, MakktJ2(slots, max(4, vertices))) for slots in slot_counts]
 
     def _nlp(self, ctx: Context, between: int, formulation: MakktJ2) -> tuple[BuiltNlp, float]:
         cfg = self.config

@@ -10,6 +10,8 @@ touch (`local_refinement`; `stage2_between`, one entry per round).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from functools import partial
 
 import casadi as ca
 import numpy as np
@@ -215,16 +217,17 @@ class Stage2:
         return ActiveConstraint(tau, j, ev.active_a, ev.active_b, tuple(x), tuple(y), ev.value)
 
     # ------------------------------------------------------------------ NLP
-    def prebuild(self, ctx: Context) -> None:
-        """Build the first round's NLP for every mesh size (its structure depends on nothing else)."""
+    def prebuild_steps(self, ctx: Context) -> list[Callable[[], object]]:
+        """One build each: the first round's NLP for every mesh size, smallest first (a round's
+        structure depends on nothing else)."""
         cfg = self.config
+        if not cfg.stage2_between:
+            return []
         if cfg.mesh is MeshChoice.PAPER:
             meshes = [Mesh.single(cfg.paper_nodes)]
         else:
-            meshes = [Mesh.uniform(size, cfg.hp_nodes_per_segment) for size in cfg.hp_sizes]
-        for mesh in meshes:
-            if cfg.stage2_between:
-                self._nlp(ctx, mesh, cfg.stage2_between[0], 0)
+            meshes = [Mesh.uniform(size, cfg.hp_nodes_per_segment) for size in sorted(cfg.hp_sizes)]
+        return [partial(self._nlp, ctx, mesh, cfg.stage2_between[0], 0) for mesh in meshes]
 
     def _nlp(self, ctx: Context, mesh: Mesh, between: int, pool: int) -> tuple[BuiltNlp, float]:
         cfg = self.config

@@ -1,0 +1,296 @@
+"""How the supervisor plans: requests from rest (stop, wait for rest, plan) and in motion (the
+running plan drives on while the planner works from the state predicted at a handover time,
+`bomp_ros.handover`), their outcomes, and the goal's failure. `bomp_ros.supervisor` holds the
+inputs and the execution; this is the part that decides where a plan starts from.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from bomp_core.model.problem import EndpointCollision, Goal, PlanningProblem, Start, endpoint_collision
+from bomp_core.ocp.rollout import Motion
+from bomp_core.planner import PlanStatus
+from bomp_ros.follower import Follower
+from bomp_ros.handover import STOP_MARGIN_S, Handover, LatencyEstimate, predicted_start
+from bomp_ros.odometry import Odometry
+from bomp_ros.params import ExecutionConfig
+from bomp_ros.plan_check import ObstaclesInForce
+from bomp_ros.planning import Deferred, PlanCause, PlanOutcome, PlanRequest, Requests
+from bomp_ros.status import Severity, State, format_pose
+
+ZERO = (0.0, 0.0)
+# The planner is asked for this fraction of the goal tolerances. A time-optimal plan ends on the
+# boundary of its terminal set, so planning to the full tolerance would leave any tracking error
+# outside it; and a "goal not reached" replan from outside the success tolerance then always has
+# a real distance to cover.
+PLAN_TOLERANCE_FRACTION = 0.5
+
+
+@dataclass
+class Effects:
+    command: tuple[float, float] | None = None  # (v m/s, omega rad/s); None: publish nothing
+    request: PlanRequest | None = None
+    plan: Motion | None = None  # a newly accepted plan to publish
+    clear_plan: bool = False  # the published plan no longer holds
+    logs: list[tuple[Severity, str]] = field(default_factory=list)
+    status_changed: bool = False
+
+
+
+class Replanning:
+    """Planning requests and their outcomes, for `bomp_ros.supervisor.Supervisor`."""
+
+    def __init__(self, config: ExecutionConfig) -> None:
+        self.config = config
+        self.state = State.IDLE
+        self.reason = "waiting for a goal"
+        self.goal: Goal | None = None
+        self.replan_count = 0
+        self.failures_in_row = 0
+        self.goal_count = 0
+        self.last_plan_compute_s = math.nan
+        self.last_plan_stamp_s = math.nan
+        self.last_plan_cause = ""
+        self.last_plan_status = ""
+        self.last_replan_latency_s = math.nan
+        self.last_requested_cause = PlanCause.GOAL
+        self.last_error = (math.nan, math.nan)
+        self._follower: Follower | None = None
+        self._requests = Requests()
+        self._obstacles = ObstaclesInForce()
+        self._stopped_s: float | None = None
+        self._latency = LatencyEstimate()
+        self._handover: Handover | None = None  # of the replan in flight while the robot drives on
+        self._next: Follower | None = None  # a replan accepted in motion, waiting for its handover
+
+    def _stop_replan_in_flight(self) -> None:
+        """Forget the replan in flight (or waiting for its handover); the old plan drives on."""
+        self._requests.cancel()
+        self._handover = self._next = None
+        self.state = State.EXECUTING
+
+    @property
+    def _driving(self) -> bool:
+        """A plan is being driven: executing, or replanning in motion."""
+        return self.state is State.EXECUTING or (
+            self.state is State.REPLANNING and (self._handover is not None or self._next is not None))
+
+    def _replan(self, fx: Effects, now_s: float, odom: Odometry | None, cause: PlanCause, detail: str,
+                guess: Motion | None, t_s: float | None = None, contact_s: float = math.inf) -> Effects:
+        """Replan in motion where a handover can come in time (before contact_s, plan time of the
+        first contact of the rest of the plan, by STOP_MARGIN_S), else stop and plan from rest.
+        guess: the rest of the plan (from t_s) for a replan from rest; in motion the rest of the
+        plan from the handover is the guess whenever one is given."""
+        handover = self._handover_for(now_s, odom, contact_s)
+        if handover is not None:
+            motion_guess = self.plan.remainder(handover.plan_time_s) if guess is not None else None
+            if self._request_in_motion(fx, now_s, cause, motion_guess, handover):
+                fx.logs.append((Severity.WARN, f"replanning ({cause}) in motion: {detail}"))
+                return fx
+        fx.logs.append((Severity.WARN, f"replanning ({cause}): {detail}"))
+        fx.command = ZERO
+        problem = self._odom_problem(now_s, odom)
+        if problem:
+            return self._fail(fx, now_s, f"stopped: {problem}")
+        steer = None
+        if self.config.vehicle.is_car and self._follower is not None and t_s is not None:
+            steer = self._follower.steer_at(t_s)  # the wheels keep their angle while stopped
+        return self._request(fx, now_s, odom, cause, guess, steer)
+
+    def _request(self, fx: Effects, now_s: float, odom: Odometry, cause: PlanCause, guess: Motion | None,
+                 steer_rad: float | None = None) -> Effects:
+        """Stop, then plan as soon as odometry shows the robot at rest: every plan starts with
+        v(0) = 0 from the pose it is given, so that pose must be where the robot stops, not where
+        it was when the stop was sent."""
+        self._requests.defer(Deferred(cause, guess, steer_rad, now_s))
+        self._handover = self._next = None
+        if cause is not PlanCause.GOAL:
+            self.replan_count += 1
+        self.state = State.STOPPING if self.plan is not None or cause is not PlanCause.GOAL else State.PLANNING
+        self.reason = self._stopping_reason(cause)
+        fx.command = ZERO
+        fx.status_changed = True
+        return self._maybe_start(fx, now_s, odom)
+
+    def _maybe_start(self, fx: Effects, now_s: float, odom: Odometry | None) -> Effects:
+        deferred, warning = self._requests.due(now_s, odom)
+        if warning:
+            fx.logs.append((Severity.WARN, warning))
+        if deferred is None:
+            return fx
+        return self._start_planning(fx, now_s, odom, deferred)
+
+    def _problem(self, start: Start, cause: PlanCause) -> PlanningProblem:
+        cfg = self.config
+        return PlanningProblem(cfg.vehicle, start, self._planning_goal(), self._obstacles.polygons,
+                               cfg.safety_margin, cfg.beta, name=f"goal{self.goal_count}-{cause.value.replace(' ', '_')}")
+
+    def _start_planning(self, fx: Effects, now_s: float, odom: Odometry, deferred: Deferred) -> Effects:
+        cause = deferred.cause
+        try:
+            problem = self._problem(Start(odom.pose, deferred.steer_rad), cause)
+        except ValueError as exc:
+            return self._fail(fx, now_s, f"cannot build the planning problem: {exc}")
+        blocked = endpoint_collision(problem)
+        if blocked:
+            return self._fail(fx, now_s, f"infeasible: {self._name_obstacle(blocked)}")
+        request = self._requests.issue(problem, deferred, self._obstacles.version)
+        self.last_requested_cause = cause
+        if self.state is State.STOPPING:
+            self.state = State.REPLANNING
+        self.reason = f"planning ({cause})" + (" at rest" if self.state is State.REPLANNING else "")
+        fx.request = request
+        fx.status_changed = True
+        return fx
+
+    def _handover_for(self, now_s: float, odom: Odometry | None, contact_s: float = math.inf) -> Handover | None:
+        """The handover of a replan started now while the robot drives on, or None when it cannot
+        come in time: before the plan ends, and STOP_MARGIN_S before contact_s (plan time)."""
+        follower = self._follower
+        if (not self._driving or odom is None or follower is None or math.isnan(follower.start_s)
+                or self._requests.hold):
+            return None
+        plan = follower.plan
+        t_h = follower.elapsed(now_s) + self._latency.lead_s()
+        if t_h > plan.t_final_s - self.config.control_period_s or t_h + STOP_MARGIN_S > contact_s:
+            return None
+        t_odom = min(max(odom.stamp_s - follower.start_s, 0.0), plan.t_final_s)
+        start = predicted_start(plan, odom, t_odom, t_h, self.config.vehicle)
+        return Handover(t_h, follower.start_s + t_h, start, now_s)
+
+    def _request_in_motion(self, fx: Effects, now_s: float, cause: PlanCause, guess: Motion | None,
+                           handover: Handover) -> bool:
+        """Ask for a plan from the handover's predicted state; False when that state cannot be
+        planned from (the caller stops instead)."""
+        try:
+            problem = self._problem(handover.start, cause)
+        except ValueError:
+            return False
+        if endpoint_collision(problem):
+            return False
+        request = self._requests.issue(problem, Deferred(cause, guess, handover.start.steer_rad, now_s),
+                                       self._obstacles.version)
+        self._handover, self._next = handover, None
+        self.last_requested_cause = cause
+        if cause is not PlanCause.GOAL:
+            self.replan_count += 1
+        self.state = State.REPLANNING
+        self.reason = (f"replanning ({cause}) while moving: the new plan takes over at t={handover.plan_time_s:.2f} s "
+                       f"of the current one, in {handover.at_s - now_s:.2f} s")
+        fx.request = request
+        fx.status_changed = True
+        return True
+
+    def _accept_in_motion(self, fx: Effects, now_s: float, request: PlanRequest, traj: Motion,
+                          outcome: PlanOutcome, handover: Handover) -> Effects:
+        self._next = Follower(traj, start_s=handover.at_s)
+        self._handover = handover
+        self.state = State.REPLANNING
+        self.reason = f"new plan ({request.cause}) takes over in {handover.at_s - now_s:.2f} s"
+        fx.logs.append((Severity.INFO, f"plan ready ({request.cause}): duration {traj.t_final_s:.2f} s, computed "
+                                       f"in {outcome.compute_s:.3f} s, takes over in motion in "
+                                       f"{handover.at_s - now_s:.3f} s"))
+        return fx
+
+    def _take_over(self, fx: Effects, now_s: float) -> None:
+        handover = self._handover
+        self._follower, self._next, self._handover = self._next, None, None
+        self.last_plan_stamp_s = now_s
+        self.failures_in_row = 0
+        self.state = State.EXECUTING
+        cause = self.last_requested_cause
+        self.reason = f"executing plan ({cause}), taken over in motion"
+        if cause is not PlanCause.GOAL:
+            self.last_replan_latency_s = now_s - handover.requested_s
+        fx.plan = self._follower.plan
+        fx.status_changed = True
+        fx.logs.append((Severity.INFO, f"the new plan ({cause}) took over in motion at "
+                                       f"{format_pose(handover.start.pose)}"))
+
+    def _late(self, fx: Effects, now_s: float, odom: Odometry | None, cause: PlanCause, handover: Handover) -> Effects:
+        """The replan was not ready at its handover time: its start is behind the robot. Try again
+        in motion with a longer lead, or stop when contact is near or tries run out."""
+        self._stop_replan_in_flight()
+        self._latency.record(now_s - handover.requested_s)  # at least this long
+        self.failures_in_row += 1
+        detail = f"the new plan was not ready at its handover time ({self.failures_in_row} in a row)"
+        if cause is PlanCause.OBSTACLE or self.failures_in_row >= self.config.max_replans:
+            fx.logs.append((Severity.WARN, f"replanning ({cause}): {detail}"))
+            return self._request(fx, now_s, odom, cause, None)
+        keep_path = cause in (PlanCause.DRIFT, PlanCause.OBSTACLE)
+        return self._replan(fx, now_s, odom, cause, detail, self.plan if keep_path else None)
+
+    def _accept(self, fx: Effects, now_s: float, request: PlanRequest, traj: Motion,
+                outcome: PlanOutcome) -> Effects:
+        # The robot was held at rest while planning, so the plan starts now from where it stands; a
+        # robot that coasted meanwhile is caught by the drift check on the next tick.
+        self._follower = Follower(traj)
+        self.last_plan_stamp_s = now_s
+        self.failures_in_row = 0
+        self.state = State.EXECUTING
+        self.reason = f"executing plan ({request.cause})"
+        if request.cause is not PlanCause.GOAL:
+            self.last_replan_latency_s = now_s - request.requested_s
+        fx.plan = traj
+        fx.logs.append((Severity.INFO, f"plan accepted ({request.cause}): duration {traj.t_final_s:.2f} s, "
+                                       f"computed in {outcome.compute_s:.3f} s, "
+                                       f"{now_s - request.requested_s:.3f} s after the request"))
+        if outcome.status is PlanStatus.PARTIAL:
+            fx.logs.append((Severity.WARN, f"the plan is partial (validated, not fully optimised): {outcome.reason}"))
+        return fx
+
+    def _plan_failed(self, fx: Effects, now_s: float, odom: Odometry | None, outcome: PlanOutcome) -> Effects:
+        self.failures_in_row += 1
+        reason = outcome.reason
+        if outcome.infeasible or self.failures_in_row >= self.config.max_replans:
+            return self._fail(fx, now_s, f"planning failed ({self.failures_in_row} in a row): {reason}")
+        fx.logs.append((Severity.WARN, f"planning failed ({self.failures_in_row} of {self.config.max_replans} "
+                                       f"allowed in a row): {reason}; retrying from a fresh initial guess"))
+        problem = self._odom_problem(now_s, odom)
+        if problem:
+            return self._fail(fx, now_s, f"stopped: {problem}")
+        if self._driving:
+            return self._replan(fx, now_s, odom, PlanCause.RETRY, "retrying from a fresh initial guess", None)
+        return self._request(fx, now_s, odom, PlanCause.RETRY, None)
+
+    def _stopping_reason(self, cause: PlanCause) -> str:
+        hold = self._requests.hold
+        return f"stopping to plan ({cause})" + (f"; waiting for {hold}" if hold else "")
+
+    def _planning_goal(self) -> Goal:
+        goal = self.goal
+        return Goal(goal.pose, PLAN_TOLERANCE_FRACTION * goal.position_tolerance_m,
+                    PLAN_TOLERANCE_FRACTION * goal.heading_tolerance_rad)
+
+    def _odom_problem(self, now_s: float, odom: Odometry | None) -> str:
+        if odom is None:
+            return "no odometry received yet"
+        age = now_s - odom.received_s
+        if age > self.config.odom_timeout_s:
+            return f"odometry stale: last message {age:.2f} s ago (odom_timeout_s {self.config.odom_timeout_s})"
+        return ""
+
+    def _fail(self, fx: Effects, now_s: float, reason: str) -> Effects:
+        self._requests.cancel()
+        self._drop_plan(fx)
+        self.state = State.FAILED
+        self.reason = reason
+        self._stopped_s = now_s
+        fx.command = ZERO
+        fx.request = None
+        fx.status_changed = True
+        fx.logs.append((Severity.ERROR, f"goal failed: {reason}"))
+        return fx
+
+    def _drop_plan(self, fx: Effects) -> None:
+        self._requests.cancel()
+        if self._follower is not None:
+            fx.clear_plan = True
+        self._follower = None
+
+    def _name_obstacle(self, blocked: EndpointCollision) -> str:
+        """bomp_core numbers obstacles by position; the user knows them by message id."""
+        return f"{blocked.end} footprint overlaps {self._obstacles.label(blocked.obstacle)}"
+

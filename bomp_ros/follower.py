@@ -21,6 +21,7 @@ class Follower:
         # Set by the first control tick, or given: a plan that takes over in motion starts at
         # its handover time.
         self.start_s = start_s
+        self.end_checked = False  # whether the supervisor has checked where this plan will end
         self._last_v = 0.0
 
     def start(self, now_s: float) -> None:

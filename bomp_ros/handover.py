@@ -24,8 +24,8 @@ from bomp_ros.odometry import Odometry
 
 # Before any replan has been timed: warm replans take 0.1–0.5 s (docs/benchmarks.md).
 DEFAULT_LEAD_S = 1.0
-LEAD_FACTOR = 1.5  # margin over the slowest recent latency
-MIN_LEAD_S = 0.3
+LEAD_FACTOR = 2.0  # margin over the slowest recent latency (solve times vary by scene)
+MIN_LEAD_S = 0.5
 MAX_LEAD_S = 4.0
 LATENCY_HISTORY = 5
 # A plan that must stop before an obstacle keeps this much time between the handover and the
@@ -37,12 +37,15 @@ STOP_MARGIN_S = 0.5
 @dataclass(frozen=True)
 class Handover:
     """When and from which state a replan takes over: `plan_time_s` into the running plan, at
-    `at_s` on the node clock; asked for at `requested_s`."""
+    `at_s` on the node clock; asked for at `requested_s`. at_rest: at the running plan's end,
+    where it comes to rest (too near the end for a handover in motion), so a plan that comes later
+    still starts where the robot is."""
 
     plan_time_s: float
     at_s: float
     start: Start
     requested_s: float
+    at_rest: bool = False
 
 
 class LatencyEstimate:

@@ -153,12 +153,15 @@ class Replanning:
                 or self._requests.hold):
             return None
         plan = follower.plan
+        end_s = plan.t_final_s
         t_h = follower.elapsed(now_s) + self._latency.lead_s()
-        if t_h > plan.t_final_s - self.config.control_period_s or t_h + STOP_MARGIN_S > contact_s:
+        if t_h > end_s - self.config.control_period_s:
+            t_h = end_s  # too near the end to take over in motion: where the plan comes to rest
+        if t_h + STOP_MARGIN_S > contact_s:
             return None
-        t_odom = min(max(odom.stamp_s - follower.start_s, 0.0), plan.t_final_s)
+        t_odom = min(max(odom.stamp_s - follower.start_s, 0.0), end_s)
         start = predicted_start(plan, odom, t_odom, t_h, self.config.vehicle)
-        return Handover(t_h, follower.start_s + t_h, start, now_s)
+        return Handover(t_h, follower.start_s + t_h, start, now_s, at_rest=t_h >= end_s)
 
     def _request_in_motion(self, fx: Effects, now_s: float, cause: PlanCause, guess: Motion | None,
                            handover: Handover) -> bool:
@@ -177,7 +180,8 @@ class Replanning:
         if cause is not PlanCause.GOAL:
             self.replan_count += 1
         self.state = State.REPLANNING
-        self.reason = (f"replanning ({cause}) while moving: the new plan takes over at t={handover.plan_time_s:.2f} s "
+        where = "where the current plan comes to rest" if handover.at_rest else "while moving"
+        self.reason = (f"replanning ({cause}) {where}: the new plan takes over at t={handover.plan_time_s:.2f} s "
                        f"of the current one, in {handover.at_s - now_s:.2f} s")
         fx.request = request
         fx.status_changed = True
@@ -286,6 +290,7 @@ class Replanning:
 
     def _drop_plan(self, fx: Effects) -> None:
         self._requests.cancel()
+        self._handover = self._next = None
         if self._follower is not None:
             fx.clear_plan = True
         self._follower = None

@@ -27,12 +27,13 @@ a plan starts from is `bomp_ros.replanning`'s part.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
 from bomp_core.model.problem import Goal, Pose
 from bomp_core.ocp.rollout import Motion
-from bomp_ros.handover import STOP_MARGIN_S
+from bomp_ros.handover import STOP_MARGIN_S, predicted_start
 from bomp_ros.maps import obstacle_label
 from bomp_ros.odometry import Odometry, pose_error
 from bomp_ros.params import ExecutionConfig
@@ -40,6 +41,11 @@ from bomp_ros.plan_check import ObstaclesInForce
 from bomp_ros.planning import PlanCause, PlanOutcome
 from bomp_ros.replanning import ZERO, Effects, Replanning
 from bomp_ros.status import ACTIVE, Severity, State, format_number, format_pose
+
+
+# A plan predicted to end beyond this fraction of the goal tolerances is replanned before its end:
+# the rest of the way adds the robot's own error.
+END_CHECK_FRACTION = 0.75
 
 
 class Supervisor(Replanning):
@@ -172,7 +178,9 @@ class Supervisor(Replanning):
         if not outcome.ok:
             return self._plan_failed(fx, now_s, odom, outcome)
         if handover is not None and now_s >= handover.at_s:
-            return self._late(fx, now_s, odom, request.cause, handover)
+            if not handover.at_rest:
+                return self._late(fx, now_s, odom, request.cause, handover)
+            handover = replace(handover, at_s=now_s)  # the robot waits at rest where it was predicted
         traj = outcome.result.trajectory
         if request.obstacles_version != self._obstacles.version:
             hit = self._obstacles.first_collision(traj, self.config.vehicle)
@@ -193,25 +201,26 @@ class Supervisor(Replanning):
 
     # ------------------------------------------------------------------ execution
     def _execute(self, fx: Effects, now_s: float, odom: Odometry) -> None:
+        follower = self._follower
+        follower.start(now_s)
         if self._next is not None and now_s >= self._next.start_s:
             self._take_over(fx, now_s)
-        elif self._handover is not None and now_s >= self._handover.at_s:
+        elif odom.stamp_s - follower.start_s >= follower.plan.t_final_s:
+            self._finish(fx, now_s, odom)  # reached, or a replan from where the plan came to rest
+            return
+        elif self._handover is not None and not self._handover.at_rest and now_s >= self._handover.at_s:
             self._late(fx, now_s, odom, self.last_requested_cause, self._handover)
             if not self._driving:
                 return
         follower = self._follower
         plan = follower.plan
-        follower.start(now_s)
         t_odom = odom.stamp_s - follower.start_s
-        if t_odom >= 0.0:
-            in_flight = self.state is State.REPLANNING  # a replan is on its way: no second one for drift
-            if not in_flight and self._check_odometry(fx, now_s, odom, min(t_odom, plan.t_final_s)):
-                if self._driving:
-                    fx.command = follower.command(now_s - follower.start_s, self.config)
-                return
-            if t_odom >= plan.t_final_s:
-                self._finish(fx, now_s, odom)
-                return
+        in_flight = self.state is State.REPLANNING  # a replan is on its way: no second one for drift
+        if t_odom >= 0.0 and not in_flight and (self._check_odometry(fx, now_s, odom, min(t_odom, plan.t_final_s))
+                                                or self._check_end(fx, now_s, odom, t_odom)):
+            if self._driving:
+                fx.command = follower.command(now_s - follower.start_s, self.config)
+            return
         elapsed = now_s - follower.start_s
         if elapsed < plan.t_final_s:
             self._requests.moving()
@@ -234,10 +243,31 @@ class Supervisor(Replanning):
         self._replan(fx, now_s, odom, PlanCause.DRIFT, detail, self.plan.remainder(t_s), t_s)
         return True
 
+    def _check_end(self, fx: Effects, now_s: float, odom: Odometry, t_s: float) -> bool:
+        """Once the plan's end is two replan latencies away: where odometry says the robot will come
+        to rest, if it keeps to the plan; outside END_CHECK_FRACTION of the goal tolerances, the
+        next plan is asked for now, to take over there (and not after a stop at the end). True when
+        a replan started."""
+        follower, goal = self._follower, self.goal
+        # Two leads ahead of the end, so that the next plan can still take over in motion.
+        if follower.end_checked or follower.plan.t_final_s - t_s > 2.0 * self._latency.lead_s() + self.config.control_period_s:
+            return False
+        follower.end_checked = True
+        end = predicted_start(follower.plan, odom, t_s, follower.plan.t_final_s, self.config.vehicle).pose
+        pos_err, head_err = pose_error(goal.pose.as_array(), end)
+        if (pos_err <= END_CHECK_FRACTION * goal.position_tolerance_m
+                and head_err <= END_CHECK_FRACTION * goal.heading_tolerance_rad):
+            return False
+        detail = f"the plan will end {pos_err:.3f} m / {head_err:.3f} rad from the goal, near its tolerance"
+        self._replan(fx, now_s, odom, PlanCause.GOAL_NOT_REACHED, detail, None)
+        return True
+
     def _finish(self, fx: Effects, now_s: float, odom: Odometry) -> None:
         goal = self.goal
         pos_err, head_err = pose_error(goal.pose.as_array(), odom.pose)
         if pos_err <= goal.position_tolerance_m and head_err <= goal.heading_tolerance_rad:
+            self._requests.cancel()  # a replan still in flight is not wanted any more
+            self._handover = self._next = None
             self.state = State.SUCCEEDED
             self.reason = f"goal reached: {pos_err:.3f} m / {head_err:.3f} rad from the goal"
             self._stopped_s = now_s
@@ -245,13 +275,17 @@ class Supervisor(Replanning):
             fx.status_changed = True
             fx.logs.append((Severity.INFO, self.reason))
             return
+        if self._handover is not None and self._handover.at_rest:
+            fx.command = ZERO  # the plan from where this one came to rest is on its way
+            return
         detail = f"plan finished {pos_err:.3f} m / {head_err:.3f} rad from the goal, outside its tolerance"
-        self._replan(fx, now_s, odom, PlanCause.GOAL_NOT_REACHED, detail, None)
+        fx.logs.append((Severity.WARN, f"replanning ({PlanCause.GOAL_NOT_REACHED}): {detail}"))
+        self._request(fx, now_s, odom, PlanCause.GOAL_NOT_REACHED, None)
 
     def status(self, now_s: float, odom: Odometry | None) -> dict[str, str]:
         """The key/values of bomp/status (documented in planner_node)."""
         goal = self.goal
-        elapsed = self._follower.elapsed(now_s) if self.state is State.EXECUTING else math.nan
+        elapsed = self._follower.elapsed(now_s) if self._driving else math.nan
         return {
             "state": self.state.value,
             "reason": self.reason,

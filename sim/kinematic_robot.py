@@ -41,16 +41,21 @@ class KinematicRobot(Node):
         self.cmd_msgs: list[Twist | TwistStamped] = []
         self.plans: list[Path] = []
         self.statuses: list[dict[str, str]] = []
+        self.status_times: list[float] = []  # arrival s of each status
         self._speed_scale = 1.0 - speed_error
         self._cmd = (0.0, 0.0)
         self._t = self._now()
         self.create_subscription(TwistStamped if stamped else Twist, "cmd_vel", self._on_cmd, 10)
         self.create_subscription(Path, "plan", self.plans.append, LATCHED)
-        self.create_subscription(DiagnosticArray, "bomp/status", lambda m: self.statuses.append(status_values(m)), 50)
+        self.create_subscription(DiagnosticArray, "bomp/status", self._on_status, 50)
         self.odom_pub = self.create_publisher(Odometry, "odom", 10)
         self.goal_pub = self.create_publisher(PoseStamped, "goal_pose", 10)
         self.obstacle_pub = self.create_publisher(PolygonInstanceStamped, "obstacles", 100)
         self.create_timer(1.0 / odom_rate_hz, self._publish_odom)
+
+    def _on_status(self, msg: DiagnosticArray) -> None:
+        self.statuses.append(status_values(msg))
+        self.status_times.append(self._now())
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9

@@ -61,8 +61,9 @@ class Harness:
         self.clock: SimClock | None = None
 
     def start(self, start_pose: tuple[float, float, float], stamped: bool = True,
-              sim_time_offset_s: float | None = None, **params) -> KinematicRobot:
-        """Planner and robot; with sim_time_offset_s both run on a /clock that starts there."""
+              sim_time_offset_s: float | None = None, speed_error: float = 0.0, **params) -> KinematicRobot:
+        """Planner and robot (driving speed_error slow); with sim_time_offset_s both run on a
+        /clock that starts there."""
         sim_time = sim_time_offset_s is not None
         if sim_time:
             self.clock = SimClock(self.context, sim_time_offset_s)
@@ -70,16 +71,19 @@ class Harness:
             params["use_sim_time"] = True
         # A loaded 2-core machine can stall a test's executor for half a second; the default 0.5 s
         # odometry timeout would then stop the robot. Tests about stale odometry set their own.
-        # No NLP prebuild: these tests plan small scenes, and a build per test would only add CPU load.
+        # No NLP prebuild unless asked for (then start waits for it, as a user would before a goal):
+        # most tests plan small scenes, and a build per test would only add CPU load.
         defaults = {"cmd_vel_stamped": stamped, "odom_timeout_s": 2.0, "prebuild_nlps": False}
         overrides = [Parameter(k, value=v) for k, v in (defaults | params).items()]
         self.planner = PlannerNode(context=self.context, parameter_overrides=overrides)
-        self.robot = KinematicRobot(self.context, start_pose, stamped, sim_time=sim_time)
+        self.robot = KinematicRobot(self.context, start_pose, stamped, sim_time=sim_time, speed_error=speed_error)
         self.executor.add_node(self.planner)
         self.executor.add_node(self.robot)
         self.spin_until(lambda: self.robot.goal_pub.get_subscription_count() > 0
                         and self.robot.obstacle_pub.get_subscription_count() > 0
                         and self.robot.statuses, 10.0, "discovery")
+        if params.get("prebuild_nlps"):
+            self.spin_until(lambda: self.robot.status().get("planner_nlps") == "built", 240.0, "the NLP builds")
         return self.robot
 
     def spin_until(self, predicate: Callable[[], object], timeout_s: float, what: str = "condition") -> None:

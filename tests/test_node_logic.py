@@ -135,23 +135,40 @@ def test_commands_are_clamped_and_direction_changes_stop_once():
     assert commands[flip] == 0.0 and commands[flip + 1] < 0.0
 
 
-def test_drift_near_the_end_of_the_plan_stops_waits_for_rest_and_replans_from_the_drifted_pose():
+def test_drift_near_the_end_of_the_plan_replans_from_where_the_plan_comes_to_rest():
     traj = line(lambda t: 0.1 + 0.0 * t)
     sup, now = executing(traj)
     sup.tick(now, at_rest(0.0, now))
-    t = now + 1.8  # 0.2 s of the 2 s plan left: less than a handover needs
-    drifted = Odometry(Pose(0.17, 0.05, 0.0), t, t, 0.1, 0.0)
+    t = now + 1.8  # 0.2 s of the 2 s plan left: too little for a handover in motion
+    planned, _ = traj.at(np.array([1.8, 2.0]))
+    drifted = Odometry(Pose(float(planned[0, 0]), 0.07, 0.0), t, t, 0.1, 0.0)
     fx = sup.tick(t, drifted)
+    assert sup.state is State.REPLANNING and fx.request is not None and fx.command[0] > 0.0
+    start = fx.request.problem.start
+    assert start.v_mps == 0.0 and start.omega_radps == 0.0
+    assert start.pose.x == pytest.approx(float(planned[0, 1])) and start.pose.y == pytest.approx(0.07)
+    end = now + traj.t_final_s + 0.2
+    rest = Odometry(Pose(float(planned[0, 1]), 0.07, 0.0), end, end)
+    assert sup.tick(end, rest).command == (0.0, 0.0) and sup.state is State.REPLANNING  # waits at rest
+    new_plan = in_motion_plan(fx.request)
+    sup.plan_finished(accepted(fx.request, new_plan), end + 0.1, rest)
+    took = sup.tick(end + 0.15, Odometry(rest.pose, end + 0.15, end + 0.15))
+    assert took.plan is new_plan and sup.state is State.EXECUTING and sup.replan_count == 1
+
+
+def test_a_plan_that_ends_off_the_goal_stops_and_replans_from_rest():
+    traj = line(lambda t: 0.1 + 0.0 * t)
+    sup, now = executing(traj)
+    sup.tick(now, at_rest(0.0, now))
+    end = now + traj.t_final_s + 0.1
+    short = Odometry(Pose(float(traj.states[0, -1]) - 0.07, 0.0, 0.0), end, end, 0.02, 0.0)
+    fx = sup.tick(end, short)
     assert fx.command == (0.0, 0.0) and sup.state is State.STOPPING and fx.request is None
-    assert "drift" in fx.logs[0][1]
-    still_moving = Odometry(Pose(0.171, 0.05, 0.0), t + 0.01, t + 0.01, 0.1, 0.0)
-    assert sup.odometry(t + 0.01, still_moving).request is None
-    fx = sup.odometry(t + 0.03, Odometry(Pose(0.172, 0.05, 0.0), t + 0.03, t + 0.03))
-    assert fx.request is not None and fx.request.cause == "drift"
-    assert fx.request.problem.start.pose == Pose(0.172, 0.05, 0.0)
-    assert fx.request.problem.start.v_mps == 0.0
-    assert fx.request.initial_guess is not None and fx.request.requested_s == t
-    assert sup.replan_count == 1 and sup.state is State.REPLANNING
+    assert "goal not reached" in fx.logs[0][1]
+    fx = sup.odometry(end + 0.05, Odometry(short.pose, end + 0.05, end + 0.05))
+    assert fx.request is not None and fx.request.cause == "goal not reached"
+    assert fx.request.problem.start.pose == short.pose and fx.request.problem.start.v_mps == 0.0
+    assert sup.state is State.REPLANNING
 
 
 def in_motion_plan(request, t_final: float = 4.0) -> Motion:
@@ -337,3 +354,18 @@ def test_the_worker_prebuilds_the_nlps_between_requests():
     assert kind == "plan" and outcome.ok, outcome.reason
     assert outcome.result.collocated.mesh.n_segments != first[1].result.collocated.mesh.n_segments
     assert [s.name for s in outcome.result.stages if s.build_s > 0] == []
+
+
+def test_a_replan_in_flight_when_the_goal_is_reached_is_dropped():
+    traj = line(lambda t: 0.1 + 0.0 * t, t_final=6.0, n=31)
+    sup, now = executing(traj)
+    sup.tick(now, at_rest(0.0, now))
+    drifted = Odometry(Pose(0.1, 0.02, 0.0), now + 1.0, now + 1.0, 0.1, 0.0)
+    request = sup.tick(now + 1.0, drifted).request
+    assert request is not None and sup.state is State.REPLANNING
+    end = float(traj.states[0, -1])
+    done = now + traj.t_final_s + 0.1
+    sup.tick(done, Odometry(Pose(end, 0.0, 0.0), done, done))
+    assert sup.state is State.SUCCEEDED
+    late = sup.plan_finished(accepted(request, in_motion_plan(request)), done + 0.1, at_rest(end, done + 0.1))
+    assert late.plan is None and late.request is None and sup.state is State.SUCCEEDED

@@ -22,7 +22,7 @@ def executing_for(harness, robot, seconds: float) -> None:
 
 
 def test_drift_beyond_tolerance_replans_in_motion_from_the_drifted_pose(harness):
-    robot = harness.start(START, prebuild_nlps=True)  # replans in motion must not wait for NLP builds
+    robot = harness.start(START)
     robot.send_goal(0.9, 0.2, 0.0)
     executing_for(harness, robot, 1.0)
     n_plans = len(robot.plans)
@@ -46,7 +46,7 @@ def test_drift_beyond_tolerance_replans_in_motion_from_the_drifted_pose(harness)
 
 
 def test_obstacle_across_the_path_replans_around_it(harness):
-    robot = harness.start(START, prebuild_nlps=True)  # replans in motion must not wait for NLP builds
+    robot = harness.start(START, prebuild_nlps=True)  # a replan in motion must not wait for NLP builds
     robot.send_goal(1.2, 0.0, 0.0)
     executing_for(harness, robot, 0.8)
     # A post right on the straight path. (A wider wall centred on the path defeats bomp_core's
@@ -67,7 +67,7 @@ def test_obstacle_across_the_path_replans_around_it(harness):
 
 
 def test_a_new_goal_preempts_the_current_one(harness):
-    robot = harness.start(START, prebuild_nlps=True)  # replans in motion must not wait for NLP builds
+    robot = harness.start(START)
     robot.send_goal(0.9, 0.0, 0.0)
     executing_for(harness, robot, 0.6)
     n_plans, preempted_at = len(robot.plans), len(robot.commands)
@@ -80,3 +80,19 @@ def test_a_new_goal_preempts_the_current_one(harness):
     assert np.allclose(harness.path_poses(robot.plans[-1])[0], robot.pose, atol=0.02)
     harness.wait_state("succeeded", 20.0)
     assert math.hypot(robot.pose[0] - 0.4, robot.pose[1] - 0.2) <= 0.05
+
+
+def test_a_robot_that_drives_slow_is_replanned_in_motion_without_a_stop(harness):
+    robot = harness.start(START, speed_error=0.08, prebuild_nlps=True)
+    robot.send_goal(0.9, 0.2, 0.0)
+    harness.wait_state("succeeded", 60.0)
+    assert int(robot.status()["replan_count"]) >= 1
+    # Statuses after the first replanned plan took over (its stamp is set at the takeover).
+    first_stamp = next(st["last_plan_stamp_s"] for st in robot.statuses if st.get("last_plan_stamp_s"))
+    over = [t for t, st in zip(robot.status_times, robot.statuses)
+            if st.get("last_plan_stamp_s") not in ("", None, first_stamp)]
+    assert over, [st.get("reason") for st in robot.statuses]
+    moving = next(c[0] for c in robot.commands if c[1] != 0.0 or c[2] != 0.0)
+    # From the first moving command through the first takeover, cmd_vel never drops to zero.
+    assert all(c[1] != 0.0 or c[2] != 0.0 for c in robot.commands if moving <= c[0] <= over[0])
+    assert math.hypot(robot.pose[0] - 0.9, robot.pose[1] - 0.2) <= 0.05

@@ -1,0 +1,135 @@
+"""The planner node as a user meets it: N goals on a TurtleBot3 scene with a robot that does not
+drive exactly as commanded.
+
+    AMENT_PREFIX_PATH=.venv .venv/bin/python -m sim.bench_node --goals 10
+
+Runs the real `bomp_planner` node in-process over DDS (localhost only, its own ROS domain) with a
+`sim.kinematic_robot.KinematicRobot` whose wheels are slow by `--speed-error` (its odometry is the
+truth, so the robot drifts from the open-loop plan and the node replans). The node starts with its
+defaults (NLPs built at start); goals alternate between the scene's start and goal poses, each
+sent once the previous one ended. Per goal: goal → first moving command (wall clock, the node's
+own clock here), replans, stops (state `stopping`), and drive time (first moving command →
+succeeded) ÷ the first plan's duration. The very first goal is sent as soon as the node reports
+its NLPs built. Not a test: it prints a table and exits 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import statistics
+from dataclasses import dataclass
+
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+
+from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
+from bomp_ros.planner_node import PlannerNode
+from bomp_ros.status import TERMINAL, State
+from sim.bench_replan import spin_until
+from sim.kinematic_robot import KinematicRobot
+
+GOAL_TIMEOUT_S = 120.0
+READY_TIMEOUT_S = 300.0
+
+
+@dataclass(frozen=True)
+class GoalRun:
+    outcome: str
+    first_command_s: float  # goal sent → first moving command
+    replans: int
+    stops: int
+    drive_ratio: float  # drive time ÷ the first plan's duration
+
+
+def _goal_run(robot: KinematicRobot, sent_s: float, n_commands: int, n_statuses: int) -> GoalRun:
+    moving = [c for c in robot.commands[n_commands:] if c[1] != 0.0 or c[2] != 0.0]
+    statuses = robot.statuses[n_statuses:]
+    last = statuses[-1] if statuses else {}
+    stops = sum(1 for a, b in zip(statuses, statuses[1:])
+                if b.get("state") == State.STOPPING and a.get("state") != State.STOPPING)
+    durations = [float(s["plan_duration_s"]) for s in statuses if s.get("state") == State.EXECUTING
+                 and s.get("plan_duration_s")]
+    end_s = next((s_t for s_t, s in zip(robot.status_times[n_statuses:], statuses) if s.get("state") in TERMINAL),
+                 math.nan)
+    first_s = moving[0][0] - sent_s if moving else float("nan")
+    drive = (end_s - moving[0][0]) / durations[0] if moving and durations else float("nan")
+    return GoalRun(f"{last.get('state')}: {last.get('reason')}", first_s, int(last.get("replan_count", "0")),
+                   stops, drive)
+
+
+def run(scene_name: str, goals: int, speed_error: float, domain_id: int) -> list[GoalRun]:
+    scene = load_scenario(SCENARIO_DIR / f"{scene_name}.yaml")
+    ends = (scene.goal.pose, scene.start.pose)
+    start = scene.start.pose
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    planner = PlannerNode(context=context)
+    robot = KinematicRobot(context, (start.x, start.y, start.theta), speed_error=speed_error, name="bench_robot")
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(planner)
+    executor.add_node(robot)
+    runs: list[GoalRun] = []
+    try:
+        spin_until(executor, lambda: robot.goal_pub.get_subscription_count() > 0 and robot.statuses, 10.0)
+        for i, obstacle in enumerate(scene.obstacles):
+            robot.send_obstacle(i + 1, obstacle)
+        spin_until(executor, lambda: robot.status().get("obstacle_count") == str(len(scene.obstacles))
+                   and robot.status().get("planner_nlps") in ("built", "off"), READY_TIMEOUT_S)
+        for k in range(goals):
+            goal = ends[k % 2]
+            n_commands, n_statuses = len(robot.commands), len(robot.statuses)
+            sent_s = robot.get_clock().now().nanoseconds * 1e-9
+            robot.send_goal(goal.x, goal.y, goal.theta)
+            count = str(k + 1)
+            spin_until(executor, lambda: robot.status().get("goal_count") == count
+                       and robot.status().get("state") in TERMINAL, GOAL_TIMEOUT_S)
+            runs.append(_goal_run(robot, sent_s, n_commands, n_statuses))
+            spin_until(executor, lambda: False, 0.5)
+    finally:
+        planner.stop()
+        executor.shutdown()
+        planner.destroy_node()
+        robot.destroy_node()
+        rclpy.shutdown(context=context)
+    return runs
+
+
+def table(runs: list[GoalRun]) -> str:
+    def stats(values: list[float]) -> str:
+        v = np.array([x for x in values if np.isfinite(x)])
+        if not len(v):
+            return f"{0:>4} {'':>8} {'':>8} {'':>8}"
+        return f"{len(v):>4} {statistics.median(v):>8.3f} {np.percentile(v, 90):>8.3f} {v.max():>8.3f}"
+
+    lines = [f"{'quantity':<44} {'n':>4} {'median':>8} {'p90':>8} {'max':>8}",
+             f"{'goal → first command, very first goal (s)':<44} {stats([runs[0].first_command_s])}",
+             f"{'goal → first command, later goals (s)':<44} {stats([r.first_command_s for r in runs[1:]])}",
+             f"{'drive time ÷ first plan duration':<44} {stats([r.drive_ratio for r in runs])}",
+             f"replans {sum(r.replans for r in runs)}, stops {sum(r.stops for r in runs)}, "
+             f"succeeded {sum(r.outcome.startswith('succeeded') for r in runs)} of {len(runs)}"]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scene", default="tb3_experiment", help="bundled TurtleBot3 scenario")
+    parser.add_argument("--goals", type=int, default=10)
+    parser.add_argument("--speed-error", type=float, default=0.08, help="wheel speed shortfall (fraction)")
+    parser.add_argument("--domain-id", type=int, default=77, help="ROS domain for this run (localhost only)")
+    args = parser.parse_args(argv)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # read by rmw at init: keep the bench private
+    runs = run(args.scene, args.goals, args.speed_error, args.domain_id)
+    print(f"\n{args.scene} (burger), wheel speed error {args.speed_error:.0%}, {len(runs)} goals:")
+    for i, r in enumerate(runs, 1):
+        print(f"  goal {i}: {r.outcome} | first command {r.first_command_s:.3f} s, replans {r.replans}, "
+              f"stops {r.stops}, drive/plan {r.drive_ratio:.3f}")
+    print(table(runs))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -37,7 +37,7 @@ DISTRIBUTION = {"yaml": "pyyaml", "pybullet_utils": "pybullet"}
 ROS_MODULES = frozenset({"rclpy", "rcl_interfaces", "builtin_interfaces", "ament_index_python", "launch", "launch_ros"})
 # Which of setup.py's extras each part of the project may import besides install_requires.
 EXTRAS_OF = (
-    (APPLICATIONS, ("plot",)),
+    (APPLICATIONS, ("plot", "bench")),
     (("bomp_core",), ()),
     (("bomp_ros",), ("ros",)),
     (("sim",), ("ros", "sim", "plot")),

@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import time
 
-from bomp_core.bench.methods import BompMethod, Method, MjacMethod, SingleStageMethod, line_guess, make_method
+from bomp_core.bench.methods import (
+    BompMethod, Method, MjacMethod, SingleStageMethod, expand_method_names, line_guess, make_method,
+)
 from bomp_core.bench.methods.runner import MethodConfig, all_pairs
 from bomp_core.planner import DEFAULT_IPOPT, MeshChoice, PlannerConfig, StageKind, StageStats
 from bomp_core.search.warmstart import search_guess
@@ -60,3 +62,16 @@ def make_warm_methods(names: tuple[str, ...], max_solve_s: float | None,
             peer = make_method(n, config, planner)
             methods[n] = SearchGuessSingleStage(peer.name, peer.formulation, peer.nodes, config)
     return methods
+
+
+def split_method_names(spec: str, peer_names: tuple[str, ...]) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """"bomp,obca15,search,ompl-bitstar" → (("bomp", "obca15"), ("search", "ompl-bitstar")): the
+    collocation methods (expanded as `expand_method_names` does) and the third-party peers;
+    unknown names raise ValueError."""
+    items = [n.strip().lower() for n in spec.split(",") if n.strip()]
+    peers = tuple(dict.fromkeys(n for n in items if n in peer_names))
+    rest = ",".join(n for n in items if n not in peer_names)
+    try:
+        return (expand_method_names(rest) if rest else ()), peers
+    except ValueError as exc:
+        raise ValueError(f"{exc}, {', '.join(peer_names)}") from exc

@@ -1,4 +1,5 @@
-"""The paper's total-time bar chart for `bomp bench --plot` (matplotlib: the `plot` extra)."""
+"""The charts of `bomp bench --plot` (matplotlib: the `plot` extra): the paper's total-time bars, and
+the third-party peers' t_f against planning time."""
 
 from __future__ import annotations
 
@@ -31,6 +32,30 @@ def plot_totals(rows: list[dict], names: tuple[str, ...], path: Path) -> None:
     ax.set_ylabel("total time T (s)")
     ax.set_title("planning time per case (× = failed or not validated)")
     ax.legend(ncol=len(names), fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_peers(rows: list[dict], path: Path) -> None:
+    """t_f against planning time T per method (validated runs; one marker per scene family)."""
+    labels = list(dict.fromkeys(r["method"] for r in rows))
+    markers = {"paper": "o", "tb3": "s", "hard": "^"}
+    fig, ax = plt.subplots(figsize=(7.5, 5.0))
+    for i, label in enumerate(labels):
+        named = False  # one legend entry per method, on its first family with a validated run
+        for family, marker in markers.items():
+            ok = [r for r in rows if r["method"] == label and r["ok"] and r.get("family") == family]
+            if ok:
+                ax.scatter([r["T_s"] for r in ok], [r["t_final_s"] for r in ok], s=14, marker=marker,
+                           color=f"C{i % 10}", alpha=0.7, label=None if named else label)
+                named = True
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("planning time T (s)")
+    ax.set_ylabel("trajectory duration t_f (s)")
+    ax.set_title("validated runs: t_f against T (o paper, s tb3, ^ hard)")
+    ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -27,6 +27,7 @@ import yaml
 
 from bomp_core.bench.lineup import make_methods, make_warm_methods
 from bomp_core.bench.methods import Method
+from bomp_core.bench.peers import PeerRun, family_of, make_peers, print_peer_table, print_peer_targets, quality
 from bomp_core.bench.scenes import hard_set
 from bomp_core.bench.table import print_hard_summary, print_line, print_machine, print_summary, print_table
 from bomp_core.model.problem import PlanningProblem
@@ -49,6 +50,9 @@ class BenchOptions:
     plans_dir: Path | None = None  # also write every case and its plans here
     csv_path: Path | None = None
     plot_path: Path | None = None
+    peers: tuple[str, ...] = ()  # the search alone and OMPL planners (bomp_core.bench.peers.PEER_NAMES)
+    ompl_budgets_s: tuple[float, ...] = (1.0,)  # one run per budget and seed for every OMPL planner
+    ompl_seeds: tuple[int, ...] = (1, 2, 3)
 
 
 def case_paths(selectors: list[str]) -> list[Path]:
@@ -109,8 +113,24 @@ def run_case(problem: PlanningProblem, methods: dict[str, Method], repeat: int, 
     rows = []
     for name, method in methods.items():
         row, result = _median_run(problem, name, method, repeat)
+        row.update(family=family_of(problem.name, False), **quality(result), seed="", budget_s=math.nan)
         rows.append(row)
         write_plan(plans, problem, name, result)
+        print_line(row)
+    return rows
+
+
+def run_peers(problem: PlanningProblem, hard: bool, peers: list[PeerRun], plans: Path | None = None,
+              hard_fields: dict | None = None) -> list[dict]:
+    """Every peer run (method, budget, seed) on one case, once each."""
+    rows = []
+    for run in peers:
+        result = run.method.plan(problem)
+        row = result_row(problem.name, run.label, result)
+        row.update(family=family_of(problem.name, hard), **quality(result), seed="" if run.seed is None else run.seed,
+                   budget_s=math.nan if run.budget_s is None else run.budget_s, **(hard_fields or {}))
+        rows.append(row)
+        write_plan(plans, problem, run.label if run.seed is None else f"{run.label}.seed{run.seed}", result)
         print_line(row)
     return rows
 
@@ -132,7 +152,8 @@ def run_hard_case(problem: PlanningProblem, methods: dict[str, Method], repeat: 
         write_plan(plans, problem, name, result)
         segments = trajectory_segments(result.trajectory, problem.vehicle) if result.ok else ()
         row.update(hard=True, n_obstacles=len(problem.obstacles), search=found, search_s=search_s,
-                   refinements=sum("refine" in s.name for s in result.stages), segments=len(segments))
+                   refinements=sum("refine" in s.name for s in result.stages), segments=len(segments),
+                   family=family_of(problem.name, True), **quality(result), seed="", budget_s=math.nan)
         rows.append(row)
         print_line(row)
     return rows
@@ -162,6 +183,7 @@ def run_suite(options: BenchOptions) -> int:
     validation target, 1 otherwise, 2 without cases."""
     names = options.methods
     methods = make_methods(names, options.max_solve_s, options.mesh)
+    peers = make_peers(options.peers, options.ompl_budgets_s, options.ompl_seeds)
     warm: dict[str, Method] = {}
     print_machine()
     rows: list[dict] = []
@@ -169,21 +191,41 @@ def run_suite(options: BenchOptions) -> int:
         if hard:
             warm = warm or make_warm_methods(names, options.max_solve_s, options.mesh)
             rows += run_hard_case(problem, warm, options.repeat, options.plans_dir)
+            fields = {"hard": True, "n_obstacles": len(problem.obstacles)}
         else:
             rows += run_case(problem, methods, options.repeat, options.plans_dir)
+            fields = {}
+        rows += run_peers(problem, hard, peers, options.plans_dir, fields)
     if not rows:
         print("bomp bench: no cases")
         return 2
-    print_table(rows, names)
-    print_summary(rows, names, paper_targets=not all(r.get("hard") for r in rows))
-    hard_rows = [r for r in rows if r.get("hard")]
-    hard_ok = print_hard_summary(hard_rows, names) if hard_rows else True
+    own = [r for r in rows if r["method"] in names]
+    hard_ok = _print_own(own, names)
+    if peers:
+        print_peer_table(rows)
+        print_peer_targets(rows)
     if options.csv_path:
         write_csv(options.csv_path, rows)
     if options.plot_path:
-        from bomp_core.bench.plots import plot_totals  # matplotlib only when a chart is asked for
+        from bomp_core.bench.plots import plot_peers, plot_totals  # matplotlib only when a chart is asked for
 
-        plot_totals(rows, names, options.plot_path)
-        print(f"wrote {options.plot_path}")
-    bomp = [r for r in rows if r["method"] == "bomp" and not r.get("hard")]
+        if own:
+            plot_totals(own, names, options.plot_path)
+            print(f"wrote {options.plot_path}")
+        if peers:
+            path = options.plot_path.with_name(options.plot_path.stem + "_peers" + options.plot_path.suffix)
+            plot_peers(rows, path)
+            print(f"wrote {path}")
+    bomp = [r for r in own if r["method"] == "bomp" and not r.get("hard")]
     return 0 if all(r["ok"] for r in bomp) and hard_ok else 1
+
+
+def _print_own(rows: list[dict], names: tuple[str, ...]) -> bool:
+    """The paper's table, the summary and the hard set's summary of the collocation methods; True
+    when the hard set's validation target is met (or there is no hard set)."""
+    if not rows:
+        return True
+    print_table(rows, names)
+    print_summary(rows, names, paper_targets=not all(r.get("hard") for r in rows))
+    hard_rows = [r for r in rows if r.get("hard")]
+    return print_hard_summary(hard_rows, names) if hard_rows else True

@@ -50,7 +50,7 @@ def print_line(row: dict) -> None:
     paper = paper_total_s(row["method"], row["case"])
     mark = "yes" if row["ok"] else FAIL
     print(
-        f"  {row['case']:<{max(7, len(row['case']) + 1)}}{row['method']:<8}{mark:<4}I{num(row['I_s'])} F{num(row['F_s'])} T{num(row['T_s'])}"
+        f"  {row['case']:<{max(7, len(row['case']) + 1)}}{row['method']:<{max(8, len(row['method']) + 1)}}{mark:<4}I{num(row['I_s'])} F{num(row['F_s'])} T{num(row['T_s'])}"
         f" build{num(row['build_s'], 6)} it{row['iterations']:>5} rnd{row['rounds']:>2} v*{num(row['v_star'])}"
         f" nx{row['n_variables']:>6} ng{row['n_constraints']:>6} | paper T {num(paper, 6)}"
         + (f"  {row['reason'][:70]}" if row["reason"] else ""),

@@ -6,7 +6,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from bomp_core.bench.methods import expand_method_names
+from bomp_core.bench.lineup import split_method_names
+from bomp_core.bench.peers import PEER_NAMES
 from bomp_core.bench.scaling import ScalingOptions, run_scaling_report
 from bomp_core.bench.suite import BenchOptions, run_suite
 from bomp_core.planner import MeshChoice
@@ -14,9 +15,14 @@ from bomp_core.planner import MeshChoice
 
 def add_bench_parser(sub: argparse._SubParsersAction) -> None:
     b = sub.add_parser("bench", help="BOMP and its peers on the paper's 12 cases, the paper's numbers beside")
-    b.add_argument("--cases", nargs="+", default=["paper"], help="paper, tb3, all, hard (seeded scene families, bomp_core.bench.scenes.hard_set), or scenario paths")
+    b.add_argument("--cases", nargs="+", default=["paper"], help="paper, tb3, all, hard (seeded scene families, bomp_core.bench.scenes.hard_set), or scenario paths; "
+                        "space- or comma-separated")
     b.add_argument("--methods", default="bomp,mjac,ac,obca,circles",
-                   help="comma-separated: bomp, mjac, ac, obca (= obca15,obca30), obca15, obca30, circles")
+                   help="comma-separated: bomp, mjac, ac, obca (= obca15,obca30), obca15, obca30, circles; "
+                        "third-party peers: search (the Hybrid A* warm start alone), ompl-bitstar, ompl-rrtconnect, "
+                        "ompl-aorrtc, ompl-rrtstar (the `bench` extra)")
+    b.add_argument("--ompl-budget-s", default="1", help="comma-separated planning budgets (s) per OMPL run")
+    b.add_argument("--ompl-seeds", default="1,2,3", help="comma-separated seeds; one OMPL run per budget and seed")
     b.add_argument("--repeat", type=int, default=1, help="median of N runs per case and method")
     b.add_argument("--csv", help="also write the rows as CSV")
     b.add_argument("--plans", metavar="DIR", help="also write every case as DIR/CASE.yaml and its plans as DIR/CASE.METHOD.json")
@@ -37,7 +43,9 @@ def _path(value: str | None) -> Path | None:
 
 def run_bench(args: argparse.Namespace) -> int:
     try:
-        names = expand_method_names(args.methods)
+        names, peers = split_method_names(args.methods, PEER_NAMES)
+        budgets = tuple(float(b) for b in args.ompl_budget_s.split(",") if b.strip())
+        seeds = tuple(int(s) for s in args.ompl_seeds.split(",") if s.strip())
     except ValueError as exc:
         print(f"bomp bench: {exc}")
         return 2
@@ -45,5 +53,6 @@ def run_bench(args: argparse.Namespace) -> int:
         return run_scaling_report(ScalingOptions(
             names, args.scaling_max, args.max_solve_s or ScalingOptions.max_solve_s, _path(args.csv)))
     return run_suite(BenchOptions(
-        tuple(args.cases), names, args.repeat, args.max_solve_s, MeshChoice(args.mesh),
-        _path(args.plans), _path(args.csv), _path(args.plot)))
+        tuple(c for arg in args.cases for c in arg.split(",") if c), names, args.repeat, args.max_solve_s,
+        MeshChoice(args.mesh),
+        _path(args.plans), _path(args.csv), _path(args.plot), peers, budgets, seeds))

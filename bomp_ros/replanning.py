@@ -101,7 +101,7 @@ class Replanning:
 
     def _request(self, fx: Effects, now_s: float, odom: Odometry, cause: PlanCause, guess: Motion | None,
                  steer_rad: float | None = None) -> Effects:
-        """Stop, then plan as soon as odometry shows the robot at rest: every plan starts with
+        """Stop, then plan as soon as odometry shows the robot at rest: a plan from rest starts with
         v(0) = 0 from the pose it is given, so that pose must be where the robot stops, not where
         it was when the stop was sent."""
         self._requests.defer(Deferred(cause, guess, steer_rad, now_s))

@@ -130,5 +130,7 @@ class PlanWorker:
         self.resume_prebuild()
 
     def shutdown(self) -> None:
-        """Skip queued requests; a solve in progress finishes in the background."""
+        """Skip queued requests and the builds not started; a solve or build in progress finishes
+        in the background (the process waits for it at exit)."""
+        self._steps.clear()
         self._pool.shutdown(wait=False, cancel_futures=True)

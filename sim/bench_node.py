@@ -22,14 +22,10 @@ import statistics
 from dataclasses import dataclass
 
 import numpy as np
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
-from bomp_ros.planner_node import PlannerNode
 from bomp_ros.status import TERMINAL, State
-from sim.bench_replan import spin_until
+from sim.bench_replan import scene_session, spin_until
 from sim.kinematic_robot import KinematicRobot
 
 GOAL_TIMEOUT_S = 120.0
@@ -64,21 +60,9 @@ def _goal_run(robot: KinematicRobot, sent_s: float, n_commands: int, n_statuses:
 def run(scene_name: str, goals: int, speed_error: float, domain_id: int) -> list[GoalRun]:
     scene = load_scenario(SCENARIO_DIR / f"{scene_name}.yaml")
     ends = (scene.goal.pose, scene.start.pose)
-    start = scene.start.pose
-    context = Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    planner = PlannerNode(context=context)
-    robot = KinematicRobot(context, (start.x, start.y, start.theta), speed_error=speed_error, name="bench_robot")
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(planner)
-    executor.add_node(robot)
     runs: list[GoalRun] = []
-    try:
-        spin_until(executor, lambda: robot.goal_pub.get_subscription_count() > 0 and robot.statuses, 10.0)
-        for i, obstacle in enumerate(scene.obstacles):
-            robot.send_obstacle(i + 1, obstacle)
-        spin_until(executor, lambda: robot.status().get("obstacle_count") == str(len(scene.obstacles))
-                   and robot.status().get("planner_nlps") in ("built", "off"), READY_TIMEOUT_S)
+    with scene_session(scene, speed_error, domain_id) as (executor, robot):
+        spin_until(executor, lambda: robot.status().get("planner_nlps") in ("built", "off"), READY_TIMEOUT_S)
         for k in range(goals):
             goal = ends[k % 2]
             n_commands, n_statuses = len(robot.commands), len(robot.statuses)
@@ -89,12 +73,6 @@ def run(scene_name: str, goals: int, speed_error: float, domain_id: int) -> list
                        and robot.status().get("state") in TERMINAL, GOAL_TIMEOUT_S)
             runs.append(_goal_run(robot, sent_s, n_commands, n_statuses))
             spin_until(executor, lambda: False, 0.5)
-    finally:
-        planner.stop()
-        executor.shutdown()
-        planner.destroy_node()
-        robot.destroy_node()
-        rclpy.shutdown(context=context)
     return runs
 
 

@@ -17,6 +17,8 @@ import argparse
 import os
 import statistics
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +26,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
+from bomp_core.model.problem import PlanningProblem
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_ros.planner_node import PlannerNode
 from bomp_ros.planning import PlanCause
@@ -60,9 +63,12 @@ def spin_until(executor: SingleThreadedExecutor, predicate, timeout_s: float) ->
     return True
 
 
-def run(replans: int, speed_error: float, domain_id: int, max_goals: int) -> tuple[list[Replan], list[str]]:
-    scene = load_scenario(SCENARIO_DIR / "tb3_experiment.yaml")
-    start, goal = scene.start.pose, scene.goal.pose
+@contextmanager
+def scene_session(scene: PlanningProblem, speed_error: float, domain_id: int, ready_timeout_s: float = 5.0
+                  ) -> Iterator[tuple[SingleThreadedExecutor, KinematicRobot]]:
+    """The planner node (its defaults) and a kinematic robot at the scene's start, in-process on
+    their own ROS domain, with the scene's obstacles sent and held; torn down on exit."""
+    start = scene.start.pose
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
     planner = PlannerNode(context=context)
@@ -70,12 +76,26 @@ def run(replans: int, speed_error: float, domain_id: int, max_goals: int) -> tup
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(planner)
     executor.add_node(robot)
-    outcomes: list[str] = []
     try:
         spin_until(executor, lambda: robot.goal_pub.get_subscription_count() > 0 and robot.statuses, 10.0)
         for i, obstacle in enumerate(scene.obstacles):
             robot.send_obstacle(i + 1, obstacle)
-        spin_until(executor, lambda: robot.status().get("obstacle_count") == str(len(scene.obstacles)), 5.0)
+        spin_until(executor, lambda: robot.status().get("obstacle_count") == str(len(scene.obstacles)),
+                   ready_timeout_s)
+        yield executor, robot
+    finally:
+        planner.stop()
+        executor.shutdown()
+        planner.destroy_node()
+        robot.destroy_node()
+        rclpy.shutdown(context=context)
+
+
+def run(replans: int, speed_error: float, domain_id: int, max_goals: int) -> tuple[list[Replan], list[str]]:
+    scene = load_scenario(SCENARIO_DIR / "tb3_experiment.yaml")
+    start, goal = scene.start.pose, scene.goal.pose
+    outcomes: list[str] = []
+    with scene_session(scene, speed_error, domain_id) as (executor, robot):
         while len(replans_of(robot.statuses)) < replans and len(outcomes) < max_goals:
             robot.pose = np.array([start.x, start.y, start.theta])  # back to the start, at rest
             spin_until(executor, lambda: False, 0.3)
@@ -84,12 +104,6 @@ def run(replans: int, speed_error: float, domain_id: int, max_goals: int) -> tup
             spin_until(executor, lambda: robot.status().get("goal_count") == count
                        and robot.status().get("state") in TERMINAL, 90.0)
             outcomes.append(f"{robot.status().get('state')}: {robot.status().get('reason')}")
-    finally:
-        planner.stop()
-        executor.shutdown()
-        planner.destroy_node()
-        robot.destroy_node()
-        rclpy.shutdown(context=context)
     return replans_of(robot.statuses), outcomes
 
 

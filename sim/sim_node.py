@@ -28,6 +28,7 @@ sequence of stamps is fixed whatever the machine's load; only its wall-clock pac
 from __future__ import annotations
 
 import math
+import signal
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -38,6 +39,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import UInt32
 
@@ -207,8 +209,15 @@ def odometry_msg(stamp: Time, frame_id: str, pose: Pose, v_mps: float, omega_rad
     return msg
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
+    # rclpy's own signal handler shuts the context down under a running timer, whose publish then
+    # fails; SIGINT and SIGTERM arrive as KeyboardInterrupt instead, between callbacks.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGTERM, _interrupt)
     node = None
     try:
         node = SimNode()

@@ -86,8 +86,9 @@ def test_odometry_errors_trigger_a_replan_and_the_robot_still_arrives(domain: in
     r = episode(domain, odometry_errors=DEMO_ODOMETRY_ERRORS, planner_parameters=DEMO_PLANNER_PARAMETERS)
     assert_arrived(r)
     assert r.replan_count >= 1, summary(r)
-    # Replans caused by what the errors do: drift off the plan, or arriving off the goal.
-    assert any(e.cause in ("drift", "goal not reached") for e in r.plan_events[1:]), summary(r)
+    # Replans caused by what the errors do: drift off the plan, or arriving off the goal. (A replan
+    # in flight when the goal is reached is dropped, so count the node's decisions, not its plans.)
+    assert any("(drift)" in c.reason or "(goal not reached)" in c.reason for c in r.replan_triggers), summary(r)
     # The errors were in effect: the odometry ends up measurably off the ground truth.
     assert r.odometry_drift_m > 0.005, summary(r)
 

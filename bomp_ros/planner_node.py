@@ -363,8 +363,8 @@ class PlannerNode(Node):
 
     def stop(self) -> None:
         """Zero velocity and no more planning; call before destroy_node (the context must be valid)."""
+        self._worker.shutdown()  # first: the idle status below must not resume NLP builds
         self._apply(self._supervisor.shutdown(self._now_s()))
-        self._worker.shutdown()
         self._map.shutdown()
         self.get_logger().info("stopped: zero velocity sent")
 

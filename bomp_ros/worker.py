@@ -73,6 +73,7 @@ class PlanWorker:
         self._may_build: Callable[[], bool] = lambda: True
         self._build_s = 0.0
         self._reported = False
+        self._closed = False
         # CasADi's wrapper releases the GIL around each of the many thousand calls a plan makes.
         # With the executor's threads also runnable, every re-acquisition waited out the default
         # 5 ms switch interval, and planning ran 5-10x slower than in a lone process (measured in
@@ -97,20 +98,20 @@ class PlanWorker:
 
     def resume_prebuild(self) -> None:
         """Go on building, if builds remain (the node calls this when it becomes idle)."""
-        if self._steps:
+        if self._steps and not self._closed:
             self._pool.submit(self._prebuild)
 
     def _prebuild(self) -> None:
         t0 = time.perf_counter()
         try:
-            while self._steps and not self._waiting and self._may_build():
+            while self._steps and not self._waiting and not self._closed and self._may_build():
                 self._steps.popleft()()
         except Exception as exc:  # noqa: BLE001 - planning still works without prebuilt NLPs
             self._steps.clear()
             self._prebuilt(self._build_s + time.perf_counter() - t0, f"{type(exc).__name__}: {exc}")
             return
         self._build_s += time.perf_counter() - t0
-        if not self._steps and not self._reported:
+        if not self._steps and not self._reported and not self._closed:
             self._reported = True
             self._prebuilt(self._build_s, "")
 
@@ -132,5 +133,6 @@ class PlanWorker:
     def shutdown(self) -> None:
         """Skip queued requests and the builds not started; a solve or build in progress finishes
         in the background (the process waits for it at exit)."""
+        self._closed = True
         self._steps.clear()
         self._pool.shutdown(wait=False, cancel_futures=True)

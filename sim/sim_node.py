@@ -28,7 +28,6 @@ sequence of stamps is fixed whatever the machine's load; only its wall-clock pac
 from __future__ import annotations
 
 import math
-import signal
 
 import rclpy
 from builtin_interfaces.msg import Time
@@ -39,7 +38,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile
-from rclpy.signals import SignalHandlerOptions
+from rclpy.impl.implementation_singleton import rclpy_implementation
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import UInt32
 
@@ -209,21 +208,21 @@ def odometry_msg(stamp: Time, frame_id: str, pose: Pose, v_mps: float, omega_rad
     return msg
 
 
-def _interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
+RCLError = rclpy_implementation.RCLError
 
 
 def main(args: list[str] | None = None) -> None:
-    # rclpy's own signal handler shuts the context down under a running timer, whose publish then
-    # fails; SIGINT and SIGTERM arrive as KeyboardInterrupt instead, between callbacks.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGTERM, _interrupt)
+    rclpy.init(args=args)
     node = None
     try:
         node = SimNode()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass  # Ctrl-C or context shutdown is a normal stop; `finally` cleans up
+    except RCLError:
+        if rclpy.ok():
+            raise
+        # rclpy's SIGINT handler shut the context down under a timer that was publishing: a normal stop
     finally:
         if node is not None:
             node.destroy_node()

@@ -374,9 +374,9 @@ def _interrupt(signum: int, frame: object) -> None:
 
 
 def main(args: list[str] | None = None) -> int:
-    # rclpy's own signal handler would shut the context down before we could send the final
-    # zero velocity, so SIGINT arrives as KeyboardInterrupt instead.
+    # Not rclpy's signal handler (it shuts the context down before the final zero): KeyboardInterrupt.
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # also when started with SIGINT ignored (`cmd &`)
     signal.signal(signal.SIGTERM, _interrupt)
     node = None
     code = 0

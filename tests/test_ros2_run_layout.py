@@ -73,11 +73,7 @@ def test_colcon_build_gives_an_executable_ros2_run_finds(tmp_path, ros_domain, m
         proc = subprocess.Popen([str(exe), "--ros-args", "--params-file", str(params),
                                  "-p", "replan_position_tolerance_m:=0.04", "-p", "robot_model:=waffle_pi",
                                  # No idle zero stream, so the last zero seen is the shutdown's.
-                                 "-p", "stop_publish_s:=0.0",
-                                 # The layout and the clean stop are under test, not the NLP builds
-                                 # (with them, SIGINT went unanswered in full-suite runs only; see
-                                 # docs/benchmarks.md, fifth session).
-                                 "-p", "prebuild_nlps:=false"],
+                                 "-p", "stop_publish_s:=0.0"],
                                 cwd=tmp_path, env=run_env, stdout=out, stderr=subprocess.STDOUT)
     context = Context()
     rclpy.init(context=context, domain_id=ros_domain)

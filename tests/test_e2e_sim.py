@@ -89,8 +89,11 @@ def test_odometry_errors_trigger_a_replan_and_the_robot_still_arrives(domain: in
     # Replans caused by what the errors do: drift off the plan, or arriving off the goal. (A replan
     # in flight when the goal is reached is dropped, so count the node's decisions, not its plans.)
     assert any("(drift)" in c.reason or "(goal not reached)" in c.reason for c in r.replan_triggers), summary(r)
-    # The errors were in effect: the odometry ends up measurably off the ground truth.
-    assert r.odometry_drift_m > 0.005, summary(r)
+    # The errors were in effect: on the way the odometry wandered measurably off the ground truth
+    # (at the end the errors of different legs may happen to cancel).
+    idx = np.searchsorted(r.truth[:, 0], r.odom[:, 0]).clip(0, len(r.truth) - 1)
+    wander_m = float(np.max(np.hypot(*(r.odom[:, 1:3] - r.truth[idx, 1:3]).T)))
+    assert wander_m > 0.005, summary(r)
 
 
 def boxed_goal_scenario(path: Path) -> Path:

@@ -87,7 +87,7 @@ def test_colcon_build_gives_an_executable_ros2_run_finds(tmp_path, ros_domain, m
         node.create_subscription(TwistStamped, "cmd_vel", commands.append, 10)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
-        deadline = time.monotonic() + 30.0  # generous: a loaded machine
+        deadline = time.monotonic() + 10.0
         while not statuses and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
         assert statuses and statuses[-1]["state"] == "idle" and statuses[-1]["robot_model"] == "waffle_pi"
@@ -101,7 +101,7 @@ def test_colcon_build_gives_an_executable_ros2_run_finds(tmp_path, ros_domain, m
             executor.spin_once(timeout_sec=0.05)
         n_before = len(commands)
         proc.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + 30.0  # generous: a loaded machine, and a NLP build in progress finishes first
+        deadline = time.monotonic() + 10.0
         while proc.poll() is None and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
         executor.spin_once(timeout_sec=0.2)

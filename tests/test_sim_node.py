@@ -207,11 +207,11 @@ def test_node_as_a_subprocess_with_plain_twist_and_waffle_pi(ros_context: Callab
         probe.node.destroy_node()
         proc.send_signal(signal.SIGINT)
         try:
-            output, _ = proc.communicate(timeout=30)  # generous: a loaded machine
+            output, _ = proc.communicate(timeout=10)
         except subprocess.TimeoutExpired:
             proc.kill()  # never leave it running on the test's ROS domain
             output, _ = proc.communicate()
-            pytest.fail(f"the sim node did not stop within 30 s of SIGINT:\n{output}")
+            pytest.fail(f"the sim node did not stop within 10 s of SIGINT:\n{output}")
     assert end.x - start.x == pytest.approx(0.2, abs=0.02), output
     assert "waffle_pi" in output
     assert proc.returncode == 0, output

@@ -27,7 +27,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start, endpoint_collision
+from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.model.vehicles import VehicleModel, footprint_radius
 from bomp_core.ocp.nlp import NlpCache
 from bomp_core.ocp.rollout import Motion
@@ -35,7 +35,7 @@ from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.planner.config import PlannerConfig
 from bomp_core.planner.context import Candidate, Context, Solved
 from bomp_core.planner.guesses import anchored, as_trajectory, default_guess
-from bomp_core.planner.result import PlanResult, PlanStatus, StageStats
+from bomp_core.planner.result import PlanResult, PlanStatus, StageStats, blocked_result
 from bomp_core.planner.stage1 import Stage1
 from bomp_core.planner.stage2 import Stage2
 from bomp_core.validation import validate
@@ -82,9 +82,9 @@ class BompPlanner:
         initial_guess: e.g. the rest of the plan being driven; it goes straight to stage 2."""
         t0 = time.perf_counter()
         deadline = t0 + time_limit_s if time_limit_s is not None else math.inf
-        blocked = endpoint_collision(problem)
-        if blocked:
-            return PlanResult(PlanStatus.FAILED, f"infeasible: {blocked}", problem, infeasible=True)
+        blocked = blocked_result(problem)
+        if blocked is not None:
+            return blocked
         dx, dy = -problem.start.pose.x, -problem.start.pose.y
         local = problem.translated(dx, dy)
         stages: list[StageStats] = []

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any
 
-from bomp_core.model.problem import PlanningProblem
+from bomp_core.model.problem import PlanningProblem, endpoint_collision
 from bomp_core.ocp.nlp import CONVERGED_STATUSES
 from bomp_core.ocp.rollout import Motion
 from bomp_core.ocp.trajectory import Trajectory
@@ -93,3 +93,10 @@ class PlanResult:
 def objective_value(motion: Motion, beta: float) -> float:
     """β t_f + (1 − β) ∫ v² dt of the executed motion."""
     return beta * motion.t_final_s + (1.0 - beta) * motion.integral_v2()
+
+
+def blocked_result(problem: PlanningProblem) -> PlanResult | None:
+    """The FAILED result of a problem whose start or goal footprint overlaps an obstacle (no plan
+    exists), None when both ends are free. Every method checks this first."""
+    blocked = endpoint_collision(problem)
+    return PlanResult(PlanStatus.FAILED, f"infeasible: {blocked}", problem, infeasible=True) if blocked else None

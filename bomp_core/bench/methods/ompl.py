@@ -44,7 +44,8 @@ import numpy as np
 from bomp_core.bench.methods.driven import drive_and_validate
 from bomp_core.geometry.footprint import ObstacleSet, inflate_convex
 from bomp_core.geometry.polygons import wrap_angle
-from bomp_core.model.problem import PlanningProblem, endpoint_collision
+from bomp_core.model.problem import PlanningProblem
+from bomp_core.planner.result import blocked_result
 from bomp_core.model.vehicles import VehicleModel, footprint_array
 from bomp_core.planner import PlanResult, PlanStatus, StageKind, StageStats
 from bomp_core.search.config import SearchConfig
@@ -303,9 +304,9 @@ class OmplMethod:
 
     def plan(self, problem: PlanningProblem) -> PlanResult:
         t0 = time.perf_counter()
-        blocked = endpoint_collision(problem)
-        if blocked:
-            return PlanResult(PlanStatus.FAILED, f"infeasible: {blocked}", problem, infeasible=True)
+        blocked = blocked_result(problem)
+        if blocked is not None:
+            return blocked
         try:
             found = solve_fresh(problem, self.planner, self.budget, self.seed)
         except RuntimeError as exc:

@@ -30,12 +30,13 @@ from bomp_core.collision.peers import AreaCriterion, Pairs, VehicleGeometry
 from bomp_core.ocp.nlp import BuiltNlp, NlpCache
 from bomp_core.ocp.shared import declare_ocp, finish_ocp, seed_ocp, set_ocp_bounds, trajectory_of
 from bomp_core.planner import (
-    DEFAULT_IPOPT, BompPlanner, InitialGuess, MeshChoice, PlannerConfig, PlanResult, PlanStatus, StageKind,
+    DEFAULT_IPOPT, BompPlanner, InitialGuess, MeshChoice, PlannerConfig, PlanResult, StageKind,
     StageStats,
 )
 from bomp_core.planner.guesses import simple_guess
 from bomp_core.ocp.refinement import initial_mesh
-from bomp_core.model.problem import PlanningProblem, endpoint_collision
+from bomp_core.model.problem import PlanningProblem
+from bomp_core.planner.result import blocked_result
 from bomp_core.ocp.rollout import Motion, motion_of
 from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.ocp.transcription import Pseudospectral
@@ -106,9 +107,9 @@ class CollocationMethod(abc.ABC):
 
     def plan(self, problem: PlanningProblem) -> PlanResult:
         t0 = time.perf_counter()
-        blocked = endpoint_collision(problem)
-        if blocked:
-            return PlanResult(PlanStatus.FAILED, f"infeasible: {blocked}", problem, infeasible=True)
+        blocked = blocked_result(problem)
+        if blocked is not None:
+            return blocked
         dx, dy = -problem.start.pose.x, -problem.start.pose.y
         local = _Local(problem.translated(dx, dy), VehicleGeometry.of(problem.vehicle))
         stages: list[StageStats] = []

@@ -8,7 +8,8 @@ from __future__ import annotations
 import time
 
 from bomp_core.bench.methods.driven import drive_and_validate
-from bomp_core.model.problem import PlanningProblem, endpoint_collision
+from bomp_core.model.problem import PlanningProblem
+from bomp_core.planner.result import blocked_result
 from bomp_core.planner import PlanResult, PlanStatus, StageKind, StageStats
 from bomp_core.search.drive import path_pieces
 from bomp_core.search.pieces import GeometricPath
@@ -22,9 +23,9 @@ class SearchMethod:
 
     def plan(self, problem: PlanningProblem) -> PlanResult:
         t0 = time.perf_counter()
-        blocked = endpoint_collision(problem)
-        if blocked:
-            return PlanResult(PlanStatus.FAILED, f"infeasible: {blocked}", problem, infeasible=True)
+        blocked = blocked_result(problem)
+        if blocked is not None:
+            return blocked
         dx, dy = -problem.start.pose.x, -problem.start.pose.y
         local = problem.translated(dx, dy)
         found = search_guess(local)

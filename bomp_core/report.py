@@ -34,6 +34,11 @@ def result_to_dict(result: PlanResult) -> dict[str, Any]:
         # Direction segments (forward / reverse / turn_in_place) tiling [0, t_f]: a controller
         # stops at each boundary.
         "segments": [s.as_dict() for s in trajectory_segments(traj, result.problem.vehicle)] if traj else None,
+        # A start that overlapped obstacles: the samples begin with the escape out of them, up to
+        # t_end_s (the nodes are those of the plan from there, their times from that instant).
+        "escape": {"t_end_s": result.escape.motion.t_final_s, "obstacles": list(result.escape.obstacles),
+                   "depth_m": result.escape.depth_m, "description": result.escape.description}
+        if traj and result.escape else None,
         "stats": {
             "stages": [s.as_dict() for s in result.stages],
             "total_s": result.total_s,
@@ -52,5 +57,6 @@ def result_to_dict(result: PlanResult) -> dict[str, Any]:
             "final_heading_error_rad": v.final_heading_error_rad,
             "integration_error_m": v.integration_error_m,
             "integration_error_rad": v.integration_error_rad,
+            "departed_obstacles": list(v.departed),
         }
     return doc

@@ -8,7 +8,8 @@ distances (`ObstacleSet.sweep_contacts`). Every bound holds at every sample of t
 signals with no allowance but round-off (`BOUND_REL_TOL`): the signals are linear between
 samples, so that bounds them everywhere. The motion must begin at the start, end at rest inside
 the terminal set, and, when the collocated solution it came from is given, the distance between
-the two is reported (`integration_error_m`).
+the two is reported (`integration_error_m`). A motion that starts overlapping obstacles may touch
+them only while it departs from them (`bomp_core.geometry.departure`): an escape.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bomp_core.geometry.departure import Departure, departure_reasons, departures, excused
 from bomp_core.geometry.footprint import ObstacleSet, Sweep, sweep
 from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.model.problem import PlanningProblem
@@ -54,6 +56,9 @@ class ValidationReport:
     # the motion its commands produce; NaN when no collocated solution was given.
     integration_error_m: float = float("nan")
     integration_error_rad: float = float("nan")
+    # The obstacles the start overlaps, which the motion departs from (an escape), and how deep.
+    departed: tuple[int, ...] = ()
+    start_depth_m: float = 0.0
 
 
 def swept_contacts(problem: PlanningProblem, path: Motion | Trajectory, max_step_m: float = 0.01,
@@ -61,7 +66,7 @@ def swept_contacts(problem: PlanningProblem, path: Motion | Trajectory, max_step
     """Where the footprint swept along path (sampled as `validate` samples) is not proved clear
     of the obstacles."""
     swept = sweep(path, footprint_array(problem.vehicle), max_step_m, max_heading_step_rad)
-    return _collisions(problem.obstacle_set(), swept)
+    return _collisions(problem.obstacle_set(), swept)[0]
 
 
 def validate(
@@ -81,9 +86,9 @@ def validate(
     if step > max_step_m * 1.5:
         reasons.append(f"sampling too coarse: vertex step {step:.4f} m")
     obstacles = problem.obstacle_set()
-    collisions = _collisions(obstacles, swept)
+    collisions, left = _collisions(obstacles, swept)
     min_clear = obstacles.min_clearance(swept) if clearance or not obstacles.n_obstacles else float("nan")
-    reasons += _collision_reasons(collisions)
+    reasons += _collision_reasons(collisions) + departure_reasons(left)
     excess = _bound_excess(vehicle, motion)
     violation = max(float(np.max(excess)), 0.0)
     if violation > 0.0:
@@ -107,6 +112,8 @@ def validate(
         final_heading_error_rad=head_err,
         integration_error_m=drift[0],
         integration_error_rad=drift[1],
+        departed=tuple(d.obstacle for d in left),
+        start_depth_m=max((d.depth_m for d in left), default=0.0),
     )
 
 
@@ -163,10 +170,13 @@ def _start_command_error(problem: PlanningProblem, motion: Motion) -> float:
     return max(abs(float(first[0]) - start.v_mps), abs(float(first[1]) - start.omega_radps))
 
 
-def _collisions(obstacles: ObstacleSet, swept: Sweep) -> list[Collision]:
-    """Samples whose motion to the next sample is not proved clear (`ObstacleSet.sweep_contacts`)."""
-    found = obstacles.sweep_contacts(swept)
-    return [Collision(float(swept.times_s[a]), int(b), bool(o)) for a, b, o in zip(*found)]
+def _collisions(obstacles: ObstacleSet, swept: Sweep) -> tuple[list[Collision], tuple[Departure, ...]]:
+    """Samples whose motion to the next sample is not proved clear (`ObstacleSet.sweep_contacts`),
+    but for those of a departure from an obstacle the start overlaps; and those departures."""
+    a, b, o = obstacles.sweep_contacts(swept)
+    left = departures(obstacles, swept.poses, a, b) if len(a) else ()
+    keep = ~excused(left, a, b)
+    return [Collision(float(swept.times_s[i]), int(j), bool(k)) for i, j, k in zip(a[keep], b[keep], o[keep])], left
 
 
 def _bound_excess(vehicle: VehicleModel, motion: Motion) -> np.ndarray:

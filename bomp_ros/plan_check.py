@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from bomp_core.geometry.departure import departures, excused
 from bomp_core.geometry.footprint import ObstacleSet, sweep
 from bomp_core.model.vehicles import VehicleModel, footprint_array
 from bomp_core.ocp.rollout import Motion
@@ -39,7 +40,9 @@ class ObstaclesInForce:
         return obstacle_label(self.items[index][0])
 
     def first_collision(self, traj: Motion, vehicle: VehicleModel) -> tuple[int, float] | None:
-        """(obstacle id, time) of the first overlap of traj with the current obstacles, or None.
+        """(obstacle id, time) of the first overlap of traj with the current obstacles, or None;
+        overlaps of a departure from an obstacle traj starts in (`bomp_core.geometry.departure`)
+        do not count.
 
         The footprint is sampled exactly as bomp_core's validation samples it, and tested with the
         footprint test every check of the project uses (`bomp_core.geometry.footprint`)."""
@@ -48,8 +51,12 @@ class ObstaclesInForce:
         if vehicle not in self._prepared:
             self._prepared[vehicle] = ObstacleSet(footprint_array(vehicle), self.polygons)
         swept = sweep(traj, footprint_array(vehicle), VALIDATION_STEP_M, VALIDATION_STEP_RAD)
-        hit = self._prepared[vehicle].first_overlap(swept.poses)
-        if hit is None:
+        prepared = self._prepared[vehicle]
+        samples, pieces = prepared.overlap_pairs(swept.poses)  # by sample, then obstacle index
+        if len(samples):
+            # An escape (a plan that starts in contact) may touch what it leaves, as validation allows.
+            hits = ~excused(departures(prepared, swept.poses, samples, pieces), samples, pieces)
+            samples, pieces = samples[hits], pieces[hits]
+        if not len(samples):
             return None
-        sample, piece = hit  # the earliest sample, then the lowest obstacle index
-        return self.items[piece][0], float(swept.times_s[sample])
+        return self.items[int(pieces[0])][0], float(swept.times_s[samples[0]])

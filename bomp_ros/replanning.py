@@ -134,7 +134,10 @@ class Replanning:
         except ValueError as exc:
             return self._fail(fx, now_s, f"cannot build the planning problem: {exc}")
         blocked = endpoint_collision(problem)
-        if blocked:
+        if blocked and blocked.end == "start":
+            fx.logs.append((Severity.WARN, f"{self._name_obstacle(blocked)}: planning an escape that only moves away "
+                                           "from it, then on to the goal"))
+        elif blocked:
             return self._fail(fx, now_s, f"infeasible: {self._name_obstacle(blocked)}")
         request = self._requests.issue(problem, deferred, self._obstacles.version)
         self.last_requested_cause = cause
@@ -235,6 +238,12 @@ class Replanning:
         self.failures_in_row = 0
         self.state = State.EXECUTING
         self.reason = f"executing plan ({request.cause})"
+        escape = outcome.result.escape
+        if escape is not None:
+            touched = ", ".join(self._obstacles.label(j) for j in escape.obstacles)
+            self.reason += (f", first escaping from {touched} ({1000 * escape.depth_m:.1f} mm deep) by "
+                            f"{escape.description}")
+            fx.logs.append((Severity.WARN, f"the start overlaps {touched}: {self.reason}"))
         if request.cause is not PlanCause.GOAL:
             self.last_replan_latency_s = now_s - request.requested_s
         fx.plan = traj

@@ -4,6 +4,12 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+import shapely
+
+from bomp_core.geometry.polygons import footprints_at
+from bomp_core.model.vehicles import BURGER, footprint_array
+
 START = (0.0, 0.0, 0.0)
 
 
@@ -85,3 +91,27 @@ def test_unusable_goals_fail_with_a_reason(harness):
     harness.spin_until(lambda: robot.status().get("goal_count") == "4", 5.0, "the fourth goal")
     assert "odometry stale" in robot.status()["reason"]
     assert all_zero(robot.commands)
+
+
+def test_a_robot_started_5mm_inside_an_obstacle_escapes_and_reaches_its_goal(harness):
+    nose = float(footprint_array(BURGER)[:, 0].max())
+    wall = shapely.Polygon([(nose - 0.005, -0.3), (nose + 0.3, -0.3), (nose + 0.3, 0.3), (nose - 0.005, 0.3)])
+    robot = harness.start(START)
+    robot.send_obstacle(5, list(wall.exterior.coords)[:4])
+    harness.spin_until(lambda: robot.status().get("obstacle_count") == "1", 5.0, "the obstacle")
+    robot.send_goal(-0.5, 0.4, math.pi / 2)
+    depths, reasons = [], set()  # the true footprint's overlap with the wall while the robot moves
+
+    def record() -> bool:
+        depths.append(shapely.Polygon(footprints_at(footprint_array(BURGER), robot.pose[None])[0])
+                      .intersection(wall).area)
+        reasons.add(robot.status().get("reason", ""))
+        return robot.status().get("state") in ("succeeded", "failed")
+
+    harness.spin_until(record, 30.0, "the end of the goal")
+    status = robot.status()
+    assert status["state"] == "succeeded", status
+    assert any("first escaping from obstacle id 5 (5.0 mm deep) by reversing" in r for r in reasons), reasons
+    assert math.hypot(robot.pose[0] + 0.5, robot.pose[1] - 0.4) <= 0.05
+    # It only ever moved out of the wall, and once out it stayed out.
+    assert depths[0] > 0.0 and np.all(np.diff(depths) <= 1e-12) and depths[-1] == 0.0

@@ -72,8 +72,10 @@ def test_start_in_obstacle_is_reported(planner):
         BURGER, Start(Pose(0.0, 0.0, 0.0)), Goal(Pose(1.0, 0.0, 0.0)),
         (np.array([[-0.05, -0.05], [0.05, -0.05], [0.05, 0.05], [-0.05, 0.05]]),),
     )
-    result = planner.plan(problem)
-    assert result.status == "failed" and "start footprint overlaps obstacle 0" in result.reason
+    result = planner.plan(problem)  # a post under the robot: it drives off it first
+    assert result.ok and result.escape is not None and result.escape.obstacles == (0,)
+    refused = BompPlanner(PlannerConfig(escape=False)).plan(problem)
+    assert refused.status == "failed" and "start footprint overlaps obstacle 0" in refused.reason
 
 
 def test_far_from_origin_scene_plans_the_same(planner):

@@ -6,7 +6,7 @@ footprint (body frame) placed at many poses (x, y, θ):
 - `overlaps` / `overlap_pairs` / `first_overlap`: exact separating-axis tests, vectorized over
   poses and obstacles; touching counts as an overlap (as GEOS `intersects` does);
 - `distances`, `min_clearance`, `point_distances`: exact footprint (or point) to obstacle gaps
-  (GEOS);
+  (GEOS); `signed_distances`: the gap, or minus the penetration depth on overlap;
 - `sweep_contacts`: where a densely sampled motion (`Sweep`) is not proved clear.
 
 `sweep(path, footprint)` samples any timed path (`TimedPath`: a collocated `Trajectory` or an
@@ -255,6 +255,27 @@ class ObstacleSet:
         sep_f = ((op.min(axis=1) > self.body_max[None]) | (op.max(axis=1) < self.body_min[None])).any(axis=1)
         keep = todo[~sep_f]
         return pi[keep], oj[keep]
+
+    def signed_distances(self, poses: np.ndarray, obstacle: int) -> np.ndarray:
+        """(m,) signed gap from the footprint at each pose to one obstacle: the distance when
+        apart, minus the penetration depth when they overlap. For two convex polygons the depth
+        is the smallest overlap of their projections on the edge normals of either (the length
+        of the shortest translation that separates them)."""
+        feet = self.place(poses)
+        gap = shapely.distance(shapely.polygons(feet), self.shapes[obstacle])
+        inside = np.flatnonzero(gap <= 0.0)
+        if len(inside):
+            obstacle_v = np.asarray(self.obstacles[obstacle], dtype=float)
+            c, s = np.cos(poses[inside, 2])[:, None], np.sin(poses[inside, 2])[:, None]
+            nb = self.body_normals
+            body = np.stack([c * nb[:, 0] - s * nb[:, 1], s * nb[:, 0] + c * nb[:, 1]], axis=2)  # (q, na, 2)
+            axes = np.concatenate([body, np.broadcast_to(_edge_normals(obstacle_v), (len(inside), len(obstacle_v), 2))],
+                                  axis=1)
+            pf = np.einsum("qad,qvd->qav", axes, feet[inside])
+            po = np.einsum("qad,vd->qav", axes, obstacle_v)
+            overlap = np.minimum(pf.max(axis=2), po.max(axis=2)) - np.maximum(pf.min(axis=2), po.min(axis=2))
+            gap[inside] = -overlap.min(axis=1)
+        return gap
 
     # ------------------------------------------------------------------ exact gaps (GEOS)
     def distances(self, poses: np.ndarray, within_m: float = math.inf) -> np.ndarray:

@@ -191,6 +191,14 @@ def rollout(
     return Motion(vehicle, times_s, states, controls, FineGrid(fine[grid], pose, rates))
 
 
+def joined(first: Motion, second: Motion) -> Motion:
+    """One motion: first, then second from where first ends (its commands as they were, times
+    shifted), integrated again as one from first's start."""
+    times = np.concatenate([first.times_s, first.t_final_s + second.times_s[1:]])
+    signals = np.hstack([first.commanded, second.commanded[:, 1:]])
+    return rollout(first.vehicle, times, first.states[:3, 0], signals)
+
+
 def _cumulative_simpson(t: np.ndarray, f: np.ndarray, f0: float) -> np.ndarray:
     """F(t_i) = f0 + ∫_{t_0}^{t_i} f dt at every point of a grid whose odd points are the
     midpoints of the even ones: Simpson's rule on every even interval, and for an odd point the

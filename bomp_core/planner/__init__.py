@@ -1,7 +1,8 @@
 """The BOMP planner: `BompPlanner(PlannerConfig(...)).plan(problem)` → `PlanResult`.
 
 config (what is asked), result (what is answered), guesses (τ₀), stage1 and stage2 (the two
-stages of Algorithm 1), context (what the stages of one plan share), core (the orchestration).
+stages of Algorithm 1), context (what the stages of one plan share), escape (out of contact first),
+core (the orchestration).
 """
 
 from bomp_core.planner.config import DEFAULT_IPOPT, InitialGuess, MeshChoice, PlannerConfig

@@ -86,6 +86,10 @@ class PlannerConfig:
     slot_horizon: float = 1.0
     slot_window: float = 0.1
     slot_repairs: int = 2
+    # A start that overlaps obstacles (at rest) is first driven out of them, to a pose clear by
+    # this fraction of √(footprint area) (bomp_core.planner.escape); escape=False refuses it.
+    escape: bool = True
+    escape_clearance_fraction: float = 0.06
     t_final_bounds_s: tuple[float, float] = (0.1, 600.0)
     t_final_guess_s: float | None = None
     initial_guess: InitialGuess = InitialGuess.SEARCH

@@ -34,6 +34,7 @@ from bomp_core.ocp.rollout import Motion
 from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.planner.config import PlannerConfig
 from bomp_core.planner.context import Candidate, Context, Solved
+from bomp_core.planner.escape import needs_escape, plan_escaping
 from bomp_core.planner.guesses import anchored, as_trajectory, default_guess
 from bomp_core.planner.result import PlanResult, PlanStatus, StageStats, blocked_result
 from bomp_core.planner.stage1 import Stage1
@@ -84,7 +85,10 @@ class BompPlanner:
         deadline = t0 + time_limit_s if time_limit_s is not None else math.inf
         blocked = blocked_result(problem)
         if blocked is not None:
-            return blocked
+            if not (self.config.escape and needs_escape(problem)):
+                return blocked
+            left = None if time_limit_s is None else max(0.0, deadline - time.perf_counter())
+            return plan_escaping(problem, self.config.escape_clearance_fraction, lambda p: self.plan(p, None, left))
         dx, dy = -problem.start.pose.x, -problem.start.pose.y
         local = problem.translated(dx, dy)
         stages: list[StageStats] = []

@@ -57,6 +57,20 @@ class StageStats:
 
 
 @dataclass(frozen=True)
+class Escape:
+    """The motion out of contact: from the start, at rest, to a pose clear of every obstacle."""
+
+    motion: Motion
+    obstacles: tuple[int, ...]  # those the start overlaps (the problem's numbering)
+    depth_m: float  # the deepest overlap at the start
+    description: str
+
+    def summary(self) -> str:
+        return (f"escaped from obstacle(s) {', '.join(map(str, self.obstacles))} ({1000 * self.depth_m:.1f} mm deep) "
+                f"by {self.description} in {self.motion.t_final_s:.2f} s")
+
+
+@dataclass(frozen=True)
 class PlanResult:
     status: PlanStatus
     reason: str
@@ -71,6 +85,9 @@ class PlanResult:
     # FAILED because no plan exists (an end pose in an obstacle, a goal without a passage), not
     # because the solver or the budget fell short: trying again cannot help.
     infeasible: bool = False
+    # Set when the start overlapped obstacles: `trajectory` begins with this escape
+    # (bomp_core.planner.escape); `collocated` and `stage1` are the plan from its end.
+    escape: Escape | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "status", PlanStatus(self.status))

@@ -5,7 +5,8 @@ The handover time is the expected planning latency ahead (`LatencyEstimate`, fro
 of recent replans, request to outcome on the node clock). The predicted state is odometry's pose
 moved on by the running plan's own motion up to that time, with the plan's commands there, so
 the new plan begins with exactly the commands in force when it takes over (`Start.v_mps`,
-`Start.omega_radps`, the steering angle for a car).
+`Start.omega_radps`, the steering angle for a car). A robot that drives slower or faster than
+commanded is predicted as it drives (`SpeedRatio`).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.model.problem import Pose, Start
 from bomp_core.model.vehicles import VehicleModel
-from bomp_core.ocp.rollout import Motion
+from bomp_core.ocp.rollout import Motion, heading_rate, rollout
 from bomp_ros.odometry import Odometry
 
 # Before any replan has been timed: warm replans take 0.1–0.5 s (docs/benchmarks.md).
@@ -32,6 +33,11 @@ LATENCY_HISTORY = 5
 # first contact of its rest: enough to brake from full speed within the wheels' acceleration
 # limit (a TurtleBot3: 0.26 m/s at 2.5 m/s² is 0.1 s) plus a few control periods.
 STOP_MARGIN_S = 0.5
+# The speed ratio is told from this much planned travel (m) and turn (rad), and kept within bounds.
+RATIO_MIN_TRAVEL_M = 0.1
+RATIO_MIN_TURN_RAD = 0.5
+RATIO_BOUNDS = (0.5, 1.5)
+RATIO_MAX_GAP_S = 0.25  # odometry samples further apart than this say nothing about the speed between
 
 
 @dataclass(frozen=True)
@@ -64,22 +70,54 @@ class LatencyEstimate:
         return float(np.clip(LEAD_FACTOR * max(self._recent), MIN_LEAD_S, MAX_LEAD_S))
 
 
+class SpeedRatio:
+    """How the robot moves for what it is commanded: the speed and yaw rate odometry reports over
+    the plan's at the same instants, integrated over everything driven (pose jumps, i.e. drift,
+    do not count). A robot whose wheels run 8 % slow shows 0.92; the predictions of where it will
+    be (a handover's start, a plan's end) use it, so that a slow robot is not replanned from where
+    it will not be. 1 until enough has been driven to tell (RATIO_MIN_TRAVEL_M, RATIO_MIN_TURN_RAD),
+    or when odometry reports no twist at all."""
+
+    def __init__(self) -> None:
+        self._odom = np.zeros(2)  # ∫|v| dt, ∫|ω| dt
+        self._plan = np.zeros(2)
+        self._last: tuple[Motion, float] | None = None
+
+    def update(self, plan: Motion, t_odom_s: float, odom: Odometry) -> None:
+        last = self._last
+        if last is not None and last[0] is plan and 0.0 < t_odom_s - last[1] <= RATIO_MAX_GAP_S:
+            dt = min(t_odom_s, plan.t_final_s) - min(last[1], plan.t_final_s)
+            commanded = [np.interp(t_odom_s, plan.times_s, row) for row in plan.commanded]
+            yaw_rate = float(heading_rate(plan.vehicle, np.array(commanded)[:, None])[0])
+            self._plan += dt * np.abs([commanded[0], yaw_rate])
+            self._odom += dt * np.abs([odom.v_mps, odom.omega_radps])
+        self._last = (plan, t_odom_s)
+
+    def ratios(self) -> tuple[float, float]:
+        """(speed, yaw rate) ratios, within RATIO_BOUNDS."""
+        enough = (self._plan >= (RATIO_MIN_TRAVEL_M, RATIO_MIN_TURN_RAD)) & (self._odom > 0.0)
+        raw = np.where(enough, self._odom / np.where(enough, self._plan, 1.0), 1.0)
+        lo, hi = RATIO_BOUNDS
+        return float(np.clip(raw[0], lo, hi)), float(np.clip(raw[1], lo, hi))
+
+
 def predicted_start(plan: Motion, odom: Odometry, t_odom_s: float, t_handover_s: float,
-                    vehicle: VehicleModel) -> Start:
+                    vehicle: VehicleModel, ratios: tuple[float, float] = (1.0, 1.0)) -> Start:
     """The robot's state at plan time t_handover_s if it keeps executing plan from where odometry
-    (stamped at plan time t_odom_s) puts it: odometry's pose composed with the plan's own motion
-    from t_odom_s to t_handover_s (expressed in the planned body frame at t_odom_s), and the
-    plan's commands at t_handover_s."""
-    states, controls = plan.at(np.array([t_odom_s, t_handover_s]))
-    then, later = states[:3, 0], states[:3, 1]
-    c, s = math.cos(then[2]), math.sin(then[2])
-    dx, dy = later[0] - then[0], later[1] - then[1]
-    local = (c * dx + s * dy, -s * dx + c * dy)  # the plan's displacement in its body frame at t_odom_s
-    theta = odom.pose.theta
-    ct, st = math.cos(theta), math.sin(theta)
-    pose = Pose(odom.pose.x + ct * local[0] - st * local[1], odom.pose.y + st * local[0] + ct * local[1],
-                float(wrap_angle(theta + later[2] - then[2])))
-    v = float(controls[0, 1])
+    (stamped at plan time t_odom_s) puts it: the plan's commands from t_odom_s to t_handover_s
+    integrated from odometry's pose, as the robot drives them (speed and yaw rate scaled by its
+    `SpeedRatio`; a car's steering is geometry and not scaled), and the plan's commands at
+    t_handover_s."""
+    rest = plan.remainder(t_odom_s)
+    span = max(t_handover_s - t_odom_s, 0.0)
+    times = np.append(rest.times_s[rest.times_s < span - 1e-9], span) if span > 0.0 else np.array([0.0, 1e-9])
+    signals = np.array([np.interp(times, rest.times_s, row) for row in rest.commanded])
+    scale = np.array([ratios[0], 1.0 if vehicle.is_car else ratios[1]])
+    moved = rollout(vehicle, times, np.array(odom.pose.as_array(), dtype=float), signals * scale[:, None])
+    end = moved.states[:3, -1]
+    pose = Pose(float(end[0]), float(end[1]), float(wrap_angle(end[2])))
+    states, controls = plan.at(np.array([t_handover_s]))
+    v = float(controls[0, 0])
     if vehicle.is_car:
-        return Start(pose, float(states[3, 1]), v)
-    return Start(pose, None, v, float(controls[1, 1]))
+        return Start(pose, float(states[3, 0]), v)
+    return Start(pose, None, v, float(controls[1, 0]))

@@ -13,7 +13,7 @@ from bomp_core.model.problem import EndpointCollision, Goal, PlanningProblem, St
 from bomp_core.ocp.rollout import Motion
 from bomp_core.planner import PlanStatus
 from bomp_ros.follower import Follower
-from bomp_ros.handover import STOP_MARGIN_S, Handover, LatencyEstimate, predicted_start
+from bomp_ros.handover import STOP_MARGIN_S, Handover, LatencyEstimate, SpeedRatio, predicted_start
 from bomp_ros.odometry import Odometry
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.plan_check import ObstaclesInForce
@@ -62,6 +62,7 @@ class Replanning:
         self._obstacles = ObstaclesInForce()
         self._stopped_s: float | None = None
         self._latency = LatencyEstimate()
+        self._speed = SpeedRatio()
         self._handover: Handover | None = None  # of the replan in flight while the robot drives on
         self._next: Follower | None = None  # a replan accepted in motion, waiting for its handover
 
@@ -163,7 +164,7 @@ class Replanning:
         if t_h + STOP_MARGIN_S > contact_s:
             return None
         t_odom = min(max(odom.stamp_s - follower.start_s, 0.0), end_s)
-        start = predicted_start(plan, odom, t_odom, t_h, self.config.vehicle)
+        start = predicted_start(plan, odom, t_odom, t_h, self.config.vehicle, self._speed.ratios())
         return Handover(t_h, follower.start_s + t_h, start, now_s, at_rest=t_h >= end_s)
 
     def _request_in_motion(self, fx: Effects, now_s: float, cause: PlanCause, guess: Motion | None,

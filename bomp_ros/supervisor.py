@@ -215,6 +215,8 @@ class Supervisor(Replanning):
         follower = self._follower
         plan = follower.plan
         t_odom = odom.stamp_s - follower.start_s
+        if t_odom >= 0.0:
+            self._speed.update(plan, t_odom, odom)
         in_flight = self.state is State.REPLANNING  # a replan is on its way: no second one for drift
         if t_odom >= 0.0 and not in_flight and (self._check_odometry(fx, now_s, odom, min(t_odom, plan.t_final_s))
                                                 or self._check_end(fx, now_s, odom, t_odom)):
@@ -253,7 +255,8 @@ class Supervisor(Replanning):
         if follower.end_checked or follower.plan.t_final_s - t_s > 2.0 * self._latency.lead_s() + self.config.control_period_s:
             return False
         follower.end_checked = True
-        end = predicted_start(follower.plan, odom, t_s, follower.plan.t_final_s, self.config.vehicle).pose
+        end = predicted_start(follower.plan, odom, t_s, follower.plan.t_final_s, self.config.vehicle,
+                              self._speed.ratios()).pose
         pos_err, head_err = pose_error(goal.pose.as_array(), end)
         if (pos_err <= END_CHECK_FRACTION * goal.position_tolerance_m
                 and head_err <= END_CHECK_FRACTION * goal.heading_tolerance_rad):

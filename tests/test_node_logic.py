@@ -369,3 +369,28 @@ def test_a_replan_in_flight_when_the_goal_is_reached_is_dropped():
     assert sup.state is State.SUCCEEDED
     late = sup.plan_finished(accepted(request, in_motion_plan(request)), done + 0.1, at_rest(end, done + 0.1))
     assert late.plan is None and late.request is None and sup.state is State.SUCCEEDED
+
+
+def test_a_slow_robot_is_predicted_where_it_will_be():
+    from bomp_core.search.drive import drive
+    from bomp_core.search.pieces import Piece
+    from bomp_ros.handover import SpeedRatio, predicted_start
+
+    plan = drive(BURGER, np.zeros(3), [Piece(0.0, 0.6)])  # 0.6 m straight ahead, rest to rest
+    speed = SpeedRatio()
+    assert speed.ratios() == (1.0, 1.0)  # nothing driven yet
+    for t in np.arange(0.0, 1.6, 0.02):  # odometry of a robot driving at 92 % of the commanded speed
+        v = float(np.interp(t, plan.times_s, plan.commanded[0]))
+        speed.update(plan, float(t), Odometry(Pose(0.0, 0.0, 0.0), float(t), float(t), 0.92 * v, 0.0))
+    travel, turn = speed.ratios()
+    assert travel == pytest.approx(0.92, abs=1e-3) and turn == 1.0
+    odom = Odometry(Pose(0.5, 0.1, 0.2), 0.0, 0.0)
+    exact = predicted_start(plan, odom, 1.0, plan.t_final_s, BURGER)
+    slow = predicted_start(plan, odom, 1.0, plan.t_final_s, BURGER, (travel, turn))
+    planned = plan.at(np.array([1.0, plan.t_final_s]))[0][0]
+    rest_m = planned[1] - planned[0]
+    # The plan's remaining travel, carried on odometry's heading: all of it, or 92 % of it.
+    assert math.hypot(exact.pose.x - 0.5, exact.pose.y - 0.1) == pytest.approx(rest_m, abs=1e-6)
+    assert math.hypot(slow.pose.x - 0.5, slow.pose.y - 0.1) == pytest.approx(travel * rest_m, abs=1e-6)
+    assert math.atan2(slow.pose.y - 0.1, slow.pose.x - 0.5) == pytest.approx(0.2, abs=1e-9)
+    assert slow.v_mps == exact.v_mps == pytest.approx(0.0, abs=1e-9)

@@ -92,7 +92,9 @@ def test_a_robot_that_drives_slow_is_replanned_in_motion_without_a_stop(harness)
     over = [t for t, st in zip(robot.status_times, robot.statuses)
             if st.get("last_plan_stamp_s") not in ("", None, first_stamp)]
     assert over, [st.get("reason") for st in robot.statuses]
-    moving = next(c[0] for c in robot.commands if c[1] != 0.0 or c[2] != 0.0)
-    # From the first moving command through the first takeover, cmd_vel never drops to zero.
-    assert all(c[1] != 0.0 or c[2] != 0.0 for c in robot.commands if moving <= c[0] <= over[0])
+    moving = [c[0] for c in robot.commands if c[1] != 0.0 or c[2] != 0.0]
+    # From the first moving command to arrival (the last one), cmd_vel never drops to zero.
+    stops = [c for c in robot.commands if moving[0] <= c[0] <= moving[-1] and c[1] == 0.0 and c[2] == 0.0]
+    assert not stops, [(st.get("state"), st.get("reason")) for st in robot.statuses]
     assert math.hypot(robot.pose[0] - 0.9, robot.pose[1] - 0.2) <= 0.05
+

@@ -26,19 +26,18 @@ import numpy as np
 
 from bomp_core.bench.suite import load_cases
 from bomp_core.model.problem import PlanningProblem
-from bomp_core.model.vehicles import footprint_radius
 from bomp_core.ocp.mesh import Mesh
 from bomp_core.ocp.nlp import BuiltNlp, NlpCache, NlpCall, NlpOutcome
 from bomp_core.ocp.shared import trajectory_of
 from bomp_core.ocp.staged import StagedNlp, StructureError, fatrop_options
 from bomp_core.planner.config import PlannerConfig
 from bomp_core.planner.context import Context
+from bomp_core.planner.core import relevant_obstacles
 from bomp_core.planner.guesses import anchored, as_trajectory, default_guess
 from bomp_core.planner.result import StageKind
 from bomp_core.planner.stage1 import Stage1
 from bomp_core.planner.stage2 import Stage2
 
-GUESS_SAMPLES = 60  # as the planner's choice of the obstacles near the guess
 
 
 class Solver(StrEnum):
@@ -84,13 +83,9 @@ class Captured:
 
 
 def _near_obstacles(problem: PlanningProblem, guess, cfg: PlannerConfig) -> PlanningProblem:
-    """The planner's obstacle subset: those within `obstacle_horizon` footprint radii of the guess."""
-    if not problem.obstacles:
-        return problem
-    horizon = cfg.obstacle_horizon * footprint_radius(problem.vehicle)
-    states, _ = guess.at(np.linspace(0.0, guess.t_final_s, GUESS_SAMPLES))
-    near = problem.obstacle_set().distances(states[:3].T).min(axis=0) <= horizon
-    return replace(problem, obstacles=tuple(o for o, keep in zip(problem.obstacles, near) if keep))
+    """The planner's obstacle subset for this guess (`relevant_obstacles`)."""
+    keep = sorted(relevant_obstacles(problem, guess, cfg))
+    return replace(problem, obstacles=tuple(problem.obstacles[i] for i in keep))
 
 
 def capture(problem: PlanningProblem, cfg: PlannerConfig) -> tuple[list[Captured], Context | None]:

@@ -46,6 +46,17 @@ GUESS_SAMPLES = 60
 PREBUILT_SLOTS = (0, 2, 4)  # footprints along a guess from which the relevant obstacles are chosen
 
 
+def relevant_obstacles(problem: PlanningProblem, guess: Trajectory | Motion, config: PlannerConfig) -> set[int]:
+    """Obstacles within `obstacle_horizon` footprint radii of the guessed footprints: the ones a
+    plan from this guess starts with."""
+    if not problem.obstacles:
+        return set()
+    horizon = config.obstacle_horizon * footprint_radius(problem.vehicle)
+    states, _ = guess.at(np.linspace(0.0, guess.t_final_s, GUESS_SAMPLES))
+    near = problem.obstacle_set().distances(states[:3].T).min(axis=0) <= horizon
+    return set(np.flatnonzero(near).tolist())
+
+
 class BompPlanner:
     """Plans with Algorithm 1. Holds the built NLPs, keyed by problem structure."""
 
@@ -135,7 +146,7 @@ class BompPlanner:
     ) -> Solved:
         """Plan against the obstacles near the guess only (the paper's step-9 idea applied to
         whole obstacles); obstacles the result then touches are added and the plan is repeated."""
-        included = self._relevant_obstacles(local, guess)
+        included = relevant_obstacles(local, guess, self.config)
         while True:
             order = sorted(included)
             sub = replace(local, obstacles=tuple(local.obstacles[i] for i in order))
@@ -153,14 +164,6 @@ class BompPlanner:
                 return Solved(checked, solved.stage1, PlanStatus.FAILED, "validation failed: " + "; ".join(full.reasons))
             included |= missing
 
-    def _relevant_obstacles(self, problem: PlanningProblem, guess: Trajectory | Motion) -> set[int]:
-        """Obstacles within `obstacle_horizon` footprint radii of the guessed footprints."""
-        if not problem.obstacles:
-            return set()
-        horizon = self.config.obstacle_horizon * footprint_radius(problem.vehicle)
-        states, _ = guess.at(np.linspace(0.0, guess.t_final_s, GUESS_SAMPLES))
-        near = problem.obstacle_set().distances(states[:3].T).min(axis=0) <= horizon
-        return set(np.flatnonzero(near).tolist())
 
     def _solve(self, ctx: Context, guess: Trajectory | Motion, direct: bool = False) -> Solved:
         """The best candidate, the stage-1 trajectory, status and reason, in the local frame.

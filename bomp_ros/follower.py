@@ -11,8 +11,8 @@ from bomp_core.ocp.rollout import Motion
 from bomp_ros.odometry import Odometry, pose_error
 from bomp_ros.params import ExecutionConfig
 
-# Poses of the plan compared with one odometry sample, over the last replan_time_tolerance_s.
-TRACKING_WINDOW_SAMPLES = 6
+# Poses of the plan compared with one odometry sample, within replan_time_tolerance_s of its time.
+TRACKING_WINDOW_SAMPLES = 11
 
 
 class Follower:
@@ -38,9 +38,11 @@ class Follower:
 
     def tracking_error(self, odom: Odometry, t_s: float, cfg: ExecutionConfig) -> tuple[float, float]:
         """Position and heading error of odometry against the plan at the odometry's own time,
-        allowing the robot to be up to replan_time_tolerance_s behind (command latency is not
-        drift): the closest of the poses in that window, relative to the replan tolerances."""
-        window = np.linspace(max(0.0, t_s - cfg.replan_time_tolerance_s), t_s, TRACKING_WINDOW_SAMPLES)
+        allowing the robot to be up to replan_time_tolerance_s behind or ahead (command latency,
+        and control ticks that come late or early on a loaded machine, are not drift): the closest
+        of the poses in that window, relative to the replan tolerances."""
+        window = np.linspace(max(0.0, t_s - cfg.replan_time_tolerance_s),
+                             min(self.plan.t_final_s, t_s + cfg.replan_time_tolerance_s), TRACKING_WINDOW_SAMPLES)
         states, _ = self.plan.at(window)
         errors = [pose_error(states[:3, k], odom.pose) for k in range(len(window))]
         return min(errors, key=lambda e: max(e[0] / cfg.replan_position_tolerance_m,

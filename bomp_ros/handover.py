@@ -34,10 +34,12 @@ LATENCY_HISTORY = 5
 # limit (a TurtleBot3: 0.26 m/s at 2.5 m/s² is 0.1 s) plus a few control periods.
 STOP_MARGIN_S = 0.5
 # The speed ratio is told from this much planned travel (m) and turn (rad), and kept within bounds.
-RATIO_MIN_TRAVEL_M = 0.1
-RATIO_MIN_TURN_RAD = 0.5
+RATIO_MIN_TRAVEL_M = 0.3
+RATIO_MIN_TURN_RAD = 3.0
 RATIO_BOUNDS = (0.5, 1.5)
 RATIO_MAX_GAP_S = 0.25  # odometry samples further apart than this say nothing about the speed between
+RATIO_SETTLE_S = 0.3  # the commands must have been steady this long (a TurtleBot3 settles in ~0.1 s)
+RATIO_STEADY_FRACTION = 0.02  # steady: within this fraction of their value, which is above it × the limit
 
 
 @dataclass(frozen=True)
@@ -72,29 +74,54 @@ class LatencyEstimate:
 
 class SpeedRatio:
     """How the robot moves for what it is commanded: the speed and yaw rate odometry reports over
-    the plan's at the same instants, integrated over everything driven (pose jumps, i.e. drift,
-    do not count). A robot whose wheels run 8 % slow shows 0.92; the predictions of where it will
-    be (a handover's start, a plan's end) use it, so that a slow robot is not replanned from where
-    it will not be. 1 until enough has been driven to tell (RATIO_MIN_TRAVEL_M, RATIO_MIN_TURN_RAD),
-    or when odometry reports no twist at all."""
+    the plan's at the same instants, integrated over everything driven where the commands have
+    been steady for a while (pose jumps, i.e. drift, and response lag do not count). A robot whose
+    wheels run 8 % slow shows 0.92. The check of where a plan will end uses it, so that a slow
+    robot is replanned in motion before it falls short of the goal; a handover's start does not
+    (the plan's own motion is the better guess there: in the simulated TurtleBot3 the estimate put
+    new plans' starts off the robot and led to contacts). 1 until enough has been driven to tell
+    (RATIO_MIN_TRAVEL_M, RATIO_MIN_TURN_RAD), or when odometry reports no twist at all."""
 
     def __init__(self) -> None:
         self._odom = np.zeros(2)  # ∫|v| dt, ∫|ω| dt
         self._plan = np.zeros(2)
-        self._last: tuple[Motion, float] | None = None
+        self._driven: Motion | None = None  # the plan the samples below belong to
+        self._samples: list[tuple[float, float, float]] = []  # (plan time, odometry's |v|, |ω|)
 
     def update(self, plan: Motion, t_odom_s: float, odom: Odometry) -> None:
-        last = self._last
-        if last is not None and last[0] is plan and 0.0 < t_odom_s - last[1] <= RATIO_MAX_GAP_S:
-            dt = min(t_odom_s, plan.t_final_s) - min(last[1], plan.t_final_s)
-            commanded = [np.interp(t_odom_s, plan.times_s, row) for row in plan.commanded]
-            yaw_rate = float(heading_rate(plan.vehicle, np.array(commanded)[:, None])[0])
-            self._plan += dt * np.abs([commanded[0], yaw_rate])
-            self._odom += dt * np.abs([odom.v_mps, odom.omega_radps])
-        self._last = (plan, t_odom_s)
+        """Record one odometry sample on the plan being driven (cheap: it runs every control
+        tick; the sums are formed when `ratios` is asked for)."""
+        if plan is not self._driven:
+            self._flush()
+            self._samples = []
+            self._driven = plan
+        if not self._samples or t_odom_s > self._samples[-1][0]:
+            self._samples.append((t_odom_s, abs(odom.v_mps), abs(odom.omega_radps)))
+
+    def _flush(self) -> None:
+        plan, samples = self._driven, np.array(self._samples).reshape(-1, 3)
+        self._samples = self._samples[-1:]  # the next sums start from the last sample
+        if plan is None or len(samples) < 2:
+            return
+        t = samples[:, 0]
+        dt = np.diff(np.minimum(t, plan.t_final_s))
+        dt[np.diff(t) > RATIO_MAX_GAP_S] = 0.0  # samples far apart say nothing about the speed between
+        # Only where the commands have been steady for RATIO_SETTLE_S: a robot's response lags its
+        # commands, and while they change the lag, not a scale, sets the difference.
+        times = np.maximum(t[1:, None] - RATIO_SETTLE_S * np.linspace(1.0, 0.0, 4)[None, :], 0.0)  # (n, 4)
+        signals = np.array([np.interp(times, plan.times_s, row) for row in plan.commanded])  # (2, n, 4)
+        rates = np.abs(np.stack([signals[0], heading_rate(plan.vehicle, signals.reshape(2, -1)).reshape(times.shape)]))
+        vehicle = plan.vehicle
+        limits = np.array([vehicle.v_max_mps, math.inf if vehicle.is_car else vehicle.omega_max_radps])[:, None]
+        now = rates[:, :, -1]  # (2, n)
+        steady = (np.ptp(rates, axis=2) <= RATIO_STEADY_FRACTION * now) & (t[None, 1:] >= RATIO_SETTLE_S)
+        steady &= now >= RATIO_STEADY_FRACTION * limits  # a car's yaw rate is not scaled
+        self._plan += np.sum(np.where(steady, dt * now, 0.0), axis=1)
+        self._odom += np.sum(np.where(steady, dt * samples[1:, 1:].T, 0.0), axis=1)
 
     def ratios(self) -> tuple[float, float]:
         """(speed, yaw rate) ratios, within RATIO_BOUNDS."""
+        self._flush()
         enough = (self._plan >= (RATIO_MIN_TRAVEL_M, RATIO_MIN_TURN_RAD)) & (self._odom > 0.0)
         raw = np.where(enough, self._odom / np.where(enough, self._plan, 1.0), 1.0)
         lo, hi = RATIO_BOUNDS

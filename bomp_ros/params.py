@@ -78,6 +78,8 @@ class NodeConfig:
                                               0.001, 5.0)
     goal_heading_tolerance_rad: float = _param(0.1, "Goal heading tolerance for the planner and for success.",
                                                0.001, math.pi)
+    # docs/drift.md measures what these should be; the values it derives (0.015 m / 0.05 rad) made
+    # the simulated burger slip in end-to-end runs, so they are not the defaults yet.
     replan_position_tolerance_m: float = _param(0.02, "Replan when odometry is farther than this from the "
                                                 "planned position at the same time.", 0.001, 5.0)
     replan_heading_tolerance_rad: float = _param(0.1, "Replan when the heading differs more than this from "
@@ -106,6 +108,12 @@ class NodeConfig:
                                        "runs out the planner returns its validated stage-1 trajectory (status "
                                        "partial, executed) or fails (retried, then the goal fails after "
                                        "max_replans).", 0.0, 600.0)
+    # Off by default: the search's path is driven rest to rest on every piece at the wheels'
+    # acceleration limit, which a simulated TurtleBot3 tracks less well than an optimised plan
+    # (more drift replans; docs/benchmarks.md).
+    quick_start: bool = _param(False, "From rest, drive the search's path (validated, not optimised) as soon as "
+                               "it is found, and let the optimised plan, computed meanwhile from its rest, "
+                               "take over in motion; false waits for the optimised plan.")
     prebuild_nlps: bool = _param(True, "Build the planner's NLPs for the robot at start, on the planning thread "
                                  "(seconds), so that goals are planned without building them; a goal sent "
                                  "meanwhile waits for it.", read_only=True)
@@ -156,6 +164,7 @@ class ExecutionConfig:
     beta: float = _DEFAULT.beta
     max_goal_distance_m: float = _DEFAULT.max_goal_distance_m
     stop_publish_s: float = _DEFAULT.stop_publish_s
+    quick_start: bool = _DEFAULT.quick_start
 
 
 def execution_config(cfg: NodeConfig) -> ExecutionConfig:

@@ -30,6 +30,13 @@ class PlanCause(StrEnum):
     OBSTACLE = "obstacle"
     GOAL_NOT_REACHED = "goal not reached"
     RETRY = "retry"
+    OPTIMISE = "optimise"  # the optimum of a quick plan being driven (`BompPlanner.plan_quick`)
+
+    @property
+    def is_replan(self) -> bool:
+        """A plan for the same goal because the running one no longer serves (what replan_count
+        counts): not the goal's first plan, nor the optimum of its quick plan."""
+        return self not in (PlanCause.GOAL, PlanCause.OPTIMISE)
 
 
 @dataclass(frozen=True)
@@ -40,6 +47,7 @@ class PlanRequest:
     cause: PlanCause
     requested_s: float
     obstacles_version: int
+    quick: bool = False  # BompPlanner.plan_quick: the search's path, to drive at once
 
 
 @dataclass(frozen=True)
@@ -123,9 +131,11 @@ class Requests:
         self.deferred = None
         return deferred, warning
 
-    def issue(self, problem: PlanningProblem, deferred: Deferred, obstacles_version: int) -> PlanRequest:
+    def issue(self, problem: PlanningProblem, deferred: Deferred, obstacles_version: int,
+              quick: bool = False) -> PlanRequest:
         self._seq += 1
-        request = PlanRequest(self._seq, problem, deferred.guess, deferred.cause, deferred.since_s, obstacles_version)
+        request = PlanRequest(self._seq, problem, deferred.guess, deferred.cause, deferred.since_s, obstacles_version,
+                              quick)
         self._pending = request
         self.pending_seq = request.seq
         return request

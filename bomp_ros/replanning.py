@@ -65,6 +65,7 @@ class Replanning:
         self._speed = SpeedRatio()
         self._handover: Handover | None = None  # of the replan in flight while the robot drives on
         self._next: Follower | None = None  # a replan accepted in motion, waiting for its handover
+        self._optimise_due = False  # a quick plan was accepted: its optimum is asked for on its first tick
 
     def _stop_replan_in_flight(self) -> None:
         """Forget the replan in flight (or waiting for its handover); the old plan drives on."""
@@ -88,8 +89,12 @@ class Replanning:
         if handover is not None:
             motion_guess = self.plan.remainder(handover.plan_time_s) if guess is not None else None
             if self._request_in_motion(fx, now_s, cause, motion_guess, handover):
-                fx.logs.append((Severity.WARN, f"replanning ({cause}) in motion: {detail}"))
+                severity = Severity.INFO if cause is PlanCause.OPTIMISE else Severity.WARN
+                fx.logs.append((severity, f"replanning ({cause}) in motion: {detail}"))
                 return fx
+        if cause is PlanCause.OPTIMISE:  # the plan being driven is validated: it goes on to the goal
+            fx.logs.append((Severity.INFO, f"not optimising the search's path ({detail}): too near its end"))
+            return fx
         fx.logs.append((Severity.WARN, f"replanning ({cause}): {detail}"))
         fx.command = ZERO
         problem = self._odom_problem(now_s, odom)
@@ -107,7 +112,7 @@ class Replanning:
         it was when the stop was sent."""
         self._requests.defer(Deferred(cause, guess, steer_rad, now_s))
         self._handover = self._next = None
-        if cause is not PlanCause.GOAL:
+        if cause.is_replan:
             self.replan_count += 1
         self.state = State.STOPPING if self.plan is not None or cause is not PlanCause.GOAL else State.PLANNING
         self.reason = self._stopping_reason(cause)
@@ -140,7 +145,9 @@ class Replanning:
                                            "from it, then on to the goal"))
         elif blocked:
             return self._fail(fx, now_s, f"infeasible: {self._name_obstacle(blocked)}")
-        request = self._requests.issue(problem, deferred, self._obstacles.version)
+        # From rest the search's path can be driven at once, its optimum following in motion.
+        quick = self.config.quick_start and not blocked
+        request = self._requests.issue(problem, deferred, self._obstacles.version, quick)
         self.last_requested_cause = cause
         if self.state is State.STOPPING:
             self.state = State.REPLANNING
@@ -164,7 +171,7 @@ class Replanning:
         if t_h + STOP_MARGIN_S > contact_s:
             return None
         t_odom = min(max(odom.stamp_s - follower.start_s, 0.0), end_s)
-        start = predicted_start(plan, odom, t_odom, t_h, self.config.vehicle, self._speed.ratios())
+        start = predicted_start(plan, odom, t_odom, t_h, self.config.vehicle)
         return Handover(t_h, follower.start_s + t_h, start, now_s, at_rest=t_h >= end_s)
 
     def _request_in_motion(self, fx: Effects, now_s: float, cause: PlanCause, guess: Motion | None,
@@ -181,7 +188,7 @@ class Replanning:
                                        self._obstacles.version)
         self._handover, self._next = handover, None
         self.last_requested_cause = cause
-        if cause is not PlanCause.GOAL:
+        if cause.is_replan:
             self.replan_count += 1
         self.state = State.REPLANNING
         where = "where the current plan comes to rest" if handover.at_rest else "while moving"
@@ -210,7 +217,7 @@ class Replanning:
         self.state = State.EXECUTING
         cause = self.last_requested_cause
         self.reason = f"executing plan ({cause}), taken over in motion"
-        if cause is not PlanCause.GOAL:
+        if cause.is_replan:
             self.last_replan_latency_s = now_s - handover.requested_s
         fx.plan = self._follower.plan
         fx.status_changed = True
@@ -222,6 +229,8 @@ class Replanning:
         in motion with a longer lead, or stop when contact is near or tries run out."""
         self._stop_replan_in_flight()
         self._latency.record(now_s - handover.requested_s)  # at least this long
+        if cause is PlanCause.OPTIMISE:  # no failure: the validated quick plan drives on meanwhile
+            return self._replan(fx, now_s, odom, cause, "the optimum was not ready at its handover time", self.plan)
         self.failures_in_row += 1
         detail = f"the new plan was not ready at its handover time ({self.failures_in_row} in a row)"
         if cause is PlanCause.OBSTACLE or self.failures_in_row >= self.config.max_replans:
@@ -240,24 +249,31 @@ class Replanning:
         self.state = State.EXECUTING
         self.reason = f"executing plan ({request.cause})"
         escape = outcome.result.escape
+        self._optimise_due = request.quick and outcome.status is PlanStatus.PARTIAL and escape is None
+        if self._optimise_due:
+            self.reason = f"executing the search's path ({request.cause}) while its optimum is computed"
         if escape is not None:
             touched = ", ".join(self._obstacles.label(j) for j in escape.obstacles)
             self.reason += (f", first escaping from {touched} ({1000 * escape.depth_m:.1f} mm deep) by "
                             f"{escape.description}")
             fx.logs.append((Severity.WARN, f"the start overlaps {touched}: {self.reason}"))
-        if request.cause is not PlanCause.GOAL:
+        if request.cause.is_replan:
             self.last_replan_latency_s = now_s - request.requested_s
         fx.plan = traj
         fx.logs.append((Severity.INFO, f"plan accepted ({request.cause}): duration {traj.t_final_s:.2f} s, "
                                        f"computed in {outcome.compute_s:.3f} s, "
                                        f"{now_s - request.requested_s:.3f} s after the request"))
-        if outcome.status is PlanStatus.PARTIAL:
+        if outcome.status is PlanStatus.PARTIAL and not self._optimise_due:
             fx.logs.append((Severity.WARN, f"the plan is partial (validated, not fully optimised): {outcome.reason}"))
         return fx
 
     def _plan_failed(self, fx: Effects, now_s: float, odom: Odometry | None, outcome: PlanOutcome) -> Effects:
-        self.failures_in_row += 1
         reason = outcome.reason
+        if outcome.request.cause is PlanCause.OPTIMISE:
+            self._stop_replan_in_flight()
+            fx.logs.append((Severity.WARN, f"no optimum for the search's path ({reason}); driving it on to the goal"))
+            return fx
+        self.failures_in_row += 1
         if outcome.infeasible or self.failures_in_row >= self.config.max_replans:
             return self._fail(fx, now_s, f"planning failed ({self.failures_in_row} in a row): {reason}")
         fx.logs.append((Severity.WARN, f"planning failed ({self.failures_in_row} of {self.config.max_replans} "
@@ -299,6 +315,7 @@ class Replanning:
         return fx
 
     def _drop_plan(self, fx: Effects) -> None:
+        self._optimise_due = False
         self._requests.cancel()
         self._handover = self._next = None
         if self._follower is not None:

@@ -117,8 +117,11 @@ class Supervisor(Replanning):
         if hit is not None:
             detail = f"the remaining plan now overlaps {obstacle_label(hit[0])} at t={contact_s:.2f} s"
         if self._handover is not None:
-            if self._handover.plan_time_s + STOP_MARGIN_S <= contact_s:
+            optimising = self.last_requested_cause is PlanCause.OPTIMISE and hit is not None
+            if self._handover.plan_time_s + STOP_MARGIN_S <= contact_s and not optimising:
                 return fx  # the replan in flight takes over in time; it is checked against this set
+            # (An optimum in flight may come late, and the quick plan it optimises drives on into
+            # the obstacle meanwhile: an obstacle replan, whose lateness stops the robot, instead.)
             self._stop_replan_in_flight()
         elif hit is None and not waiting_plan_hit:
             return fx
@@ -174,7 +177,8 @@ class Supervisor(Replanning):
         handover, self._handover = self._handover, None
         if handover is not None:
             self.state = State.EXECUTING  # the old plan drives on; whatever follows may go in motion too
-        self._latency.record(_latency_without_builds(now_s - request.requested_s, outcome))
+        if not request.quick:  # a quick plan's latency is the search's, not a replan's
+            self._latency.record(_latency_without_builds(now_s - request.requested_s, outcome))
         if not outcome.ok:
             return self._plan_failed(fx, now_s, odom, outcome)
         if handover is not None and now_s >= handover.at_s:
@@ -203,6 +207,9 @@ class Supervisor(Replanning):
     def _execute(self, fx: Effects, now_s: float, odom: Odometry) -> None:
         follower = self._follower
         follower.start(now_s)
+        if self._optimise_due:  # the quick plan's clock runs now: its optimum can be handed over to
+            self._optimise_due = False
+            self._replan(fx, now_s, odom, PlanCause.OPTIMISE, "optimising the search's path", follower.plan)
         if self._next is not None and now_s >= self._next.start_s:
             self._take_over(fx, now_s)
         elif odom.stamp_s - follower.start_s >= follower.plan.t_final_s:
@@ -217,7 +224,9 @@ class Supervisor(Replanning):
         t_odom = odom.stamp_s - follower.start_s
         if t_odom >= 0.0:
             self._speed.update(plan, t_odom, odom)
-        in_flight = self.state is State.REPLANNING  # a replan is on its way: no second one for drift
+        # A replan is on its way: no second one for drift, unless it only optimises a plan that was
+        # followed well so far (then drift calls for a replan from where the robot really is).
+        in_flight = self.state is State.REPLANNING and self.last_requested_cause is not PlanCause.OPTIMISE
         if t_odom >= 0.0 and not in_flight and (self._check_odometry(fx, now_s, odom, min(t_odom, plan.t_final_s))
                                                 or self._check_end(fx, now_s, odom, t_odom)):
             if self._driving:

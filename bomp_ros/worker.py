@@ -34,7 +34,7 @@ PLANNING_NICENESS = 10
 class TimeLimitedPlanner:
     """A BompPlanner whose calls get the current time budget (`time_limit_s()`, 0 = none).
 
-    PlanWorker calls `plan(problem, initial_guess)`; the budget is read when the call starts, so
+    PlanWorker calls `plan(problem, initial_guess)` or `plan_quick(problem)`; the budget is read when the call starts, so
     a parameter change applies from the next planner call."""
 
     def __init__(self, planner: BompPlanner, time_limit_s: Callable[[], float]) -> None:
@@ -44,6 +44,10 @@ class TimeLimitedPlanner:
     def plan(self, problem: PlanningProblem, initial_guess: Motion | None = None) -> PlanResult:
         limit = self._time_limit_s()
         return self._planner.plan(problem, initial_guess, time_limit_s=limit if limit > 0 else None)
+
+    def plan_quick(self, problem: PlanningProblem) -> PlanResult:
+        limit = self._time_limit_s()
+        return self._planner.plan_quick(problem, time_limit_s=limit if limit > 0 else None)
 
     def prebuild_steps(self, vehicle: VehicleModel, beta: float) -> list[Callable[[], object]]:
         return self._planner.prebuild_steps(vehicle, beta)
@@ -122,7 +126,8 @@ class PlanWorker:
             return
         t0 = time.perf_counter()
         try:
-            result = self._planner.plan(request.problem, request.initial_guess)
+            result = (self._planner.plan_quick(request.problem) if request.quick
+                      else self._planner.plan(request.problem, request.initial_guess))
             outcome = PlanOutcome(request, result, compute_s=time.perf_counter() - t0)
         except Exception as exc:  # noqa: BLE001 - any planner fault must become a failed plan, not a dead thread
             outcome = PlanOutcome(request, None, f"planner raised {type(exc).__name__}: {exc}",

@@ -14,19 +14,20 @@
     cmd_vel_stamped: true             # Jazzy turtlebot3_node takes TwistStamped
     goal_position_tolerance_m: 0.05
     goal_heading_tolerance_rad: 0.1
-    replan_position_tolerance_m: 0.02 # a few centimetres of open-loop drift, below the clearance
+    replan_position_tolerance_m: 0.02 # docs/drift.md derives 0.015 m / 0.05 rad; not adopted yet (see there)
     replan_heading_tolerance_rad: 0.1
     replan_time_tolerance_s: 0.1      # commands arrive late by up to about two control periods
     max_replans: 3
     odom_timeout_s: 0.5               # turtlebot3_node publishes odom at 30 Hz (sim: 50 Hz)
     obstacle_timeout_s: 0.0           # keep obstacles until removed (the sim republishes at 1 Hz)
     obstacles_transient_local: false
-    safety_margin: 0.2                # MJ margin: about 2 cm of clearance for the burger
+    safety_margin: 0.2                # MJ margin: about 2 cm of clearance for the burger (docs/drift.md)
     beta: 0.5
     max_goal_distance_m: 10.0
     status_rate_hz: 2.0
     stop_publish_s: 1.0
     planning_timeout_s: 10.0          # planner budget per call; partial plans are executed; 0 = none
+    quick_start: false                # true: from rest, drive the search's validated path at once; its optimum takes over in motion
     prebuild_nlps: true               # build the NLPs at start (seconds, on the planning thread): goals are planned warm
     map_occupied_threshold: 65        # map cells >= this are obstacles (map_server's occupied_thresh 0.65)
     map_include_unknown: false        # true: unexplored (-1) cells are obstacles too

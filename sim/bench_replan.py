@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import rclpy
+from rclpy.parameter import Parameter
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
@@ -64,14 +65,16 @@ def spin_until(executor: SingleThreadedExecutor, predicate, timeout_s: float) ->
 
 
 @contextmanager
-def scene_session(scene: PlanningProblem, speed_error: float, domain_id: int, ready_timeout_s: float = 5.0
+def scene_session(scene: PlanningProblem, speed_error: float, domain_id: int, ready_timeout_s: float = 5.0,
+                  parameters: tuple[tuple[str, object], ...] = ()
                   ) -> Iterator[tuple[SingleThreadedExecutor, KinematicRobot]]:
-    """The planner node (its defaults) and a kinematic robot at the scene's start, in-process on
-    their own ROS domain, with the scene's obstacles sent and held; torn down on exit."""
+    """The planner node (its defaults, but for `parameters`) and a kinematic robot at the scene's
+    start, in-process on their own ROS domain, with the scene's obstacles sent and held; torn down
+    on exit."""
     start = scene.start.pose
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
-    planner = PlannerNode(context=context)
+    planner = PlannerNode(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in parameters])
     robot = KinematicRobot(context, (start.x, start.y, start.theta), speed_error=speed_error, name="bench_robot")
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(planner)

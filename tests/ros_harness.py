@@ -99,6 +99,15 @@ class Harness:
         while time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=0.005)
 
+    def driving_for(self, seconds: float, timeout_s: float = 30.0) -> None:
+        """Wait until the node has driven its current plan for `seconds` of plan time (executing
+        it, or replanning in motion, e.g. while a quick plan's optimum is computed)."""
+        def ready() -> bool:
+            status = self.robot.status()
+            elapsed = status.get("plan_elapsed_s", "")
+            return status.get("state") in ("executing", "replanning") and bool(elapsed) and float(elapsed) >= seconds
+        self.spin_until(ready, timeout_s, f"{seconds} s into the plan")
+
     def wait_state(self, state: str, timeout_s: float) -> dict[str, str]:
         self.spin_until(lambda: self.robot.status().get("state") == state, timeout_s, f"state {state}")
         return self.robot.status()

@@ -76,3 +76,25 @@ def test_runs_on_sim_time(harness):
     assert 1000.0 <= float(status["last_plan_stamp_s"]) < 1100.0
     assert all(1000 <= m.header.stamp.sec < 1100 for m in robot.cmd_msgs)
     assert math.hypot(robot.pose[0] - 0.3, robot.pose[1] - 0.1) <= 0.05
+
+
+def test_with_quick_start_the_robot_moves_on_the_search_path_and_the_optimum_takes_over(harness):
+    robot = harness.start((0.0, 0.0, 0.0), quick_start=True, prebuild_nlps=True)
+    robot.send_goal(1.0, 0.3, 0.0)
+    plans = set()  # (cause, status) of the plans driven
+
+    def record() -> bool:
+        status = robot.status()
+        plans.add((status.get("last_plan_cause"), status.get("last_plan_status")))
+        return status.get("state") in ("succeeded", "failed")
+
+    harness.spin_until(record, 40.0, "the end of the goal")
+    status = robot.status()
+    assert status["state"] == "succeeded", status
+    # First the search's path (validated, not optimised), then its optimum (which replan_count
+    # does not count: tests/test_node_logic.py).
+    assert {("goal", "partial"), ("optimise", "success")} <= plans, plans
+    # The optimum took over in motion: no stop between the first motion and arrival.
+    moving = [t for t, v, w in robot.commands if v != 0.0 or w != 0.0]
+    assert not [c for c in robot.commands if moving[0] <= c[0] <= moving[-1] and c[1] == 0.0 and c[2] == 0.0]
+    assert math.hypot(robot.pose[0] - 1.0, robot.pose[1] - 0.3) <= 0.05

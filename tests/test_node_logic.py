@@ -376,10 +376,10 @@ def test_a_slow_robot_is_predicted_where_it_will_be():
     from bomp_core.search.pieces import Piece
     from bomp_ros.handover import SpeedRatio, predicted_start
 
-    plan = drive(BURGER, np.zeros(3), [Piece(0.0, 0.6)])  # 0.6 m straight ahead, rest to rest
+    plan = drive(BURGER, np.zeros(3), [Piece(0.0, 0.9)])  # 0.9 m straight ahead, rest to rest
     speed = SpeedRatio()
     assert speed.ratios() == (1.0, 1.0)  # nothing driven yet
-    for t in np.arange(0.0, 1.6, 0.02):  # odometry of a robot driving at 92 % of the commanded speed
+    for t in np.arange(0.0, plan.t_final_s, 0.02):  # odometry of a robot driving at 92 % of the commanded speed
         v = float(np.interp(t, plan.times_s, plan.commanded[0]))
         speed.update(plan, float(t), Odometry(Pose(0.0, 0.0, 0.0), float(t), float(t), 0.92 * v, 0.0))
     travel, turn = speed.ratios()
@@ -394,3 +394,56 @@ def test_a_slow_robot_is_predicted_where_it_will_be():
     assert math.hypot(slow.pose.x - 0.5, slow.pose.y - 0.1) == pytest.approx(travel * rest_m, abs=1e-6)
     assert math.atan2(slow.pose.y - 0.1, slow.pose.x - 0.5) == pytest.approx(0.2, abs=1e-9)
     assert slow.v_mps == exact.v_mps == pytest.approx(0.0, abs=1e-9)
+
+
+def quick_outcome(request, traj: Motion) -> PlanOutcome:
+    """What BompPlanner.plan_quick answers: the search's path, validated, status partial."""
+    return PlanOutcome(request, PlanResult("partial", "the search's path, driven exactly (not optimised)",
+                                           request.problem, traj, validation=validate(request.problem, traj)),
+                       compute_s=0.05)
+
+
+def test_a_goal_from_rest_drives_the_quick_plan_at_once_and_its_optimum_takes_over_in_motion():
+    quick = line(lambda t: 0.1 + 0.0 * t, t_final=6.0, n=31)
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=True))
+    fx = sup.new_goal(Pose(float(quick.states[0, -1]), 0.0, 0.0), 0.0, at_rest(0.0, 0.0))
+    assert fx.request.quick and fx.request.cause == "goal"
+    fx = sup.plan_finished(quick_outcome(fx.request, quick), 0.05, at_rest(0.0, 0.05))
+    assert fx.plan is quick and sup.state is State.EXECUTING and "search's path" in sup.reason
+    # The first control tick starts the plan's clock, drives, and asks for the optimum in motion.
+    fx = sup.tick(0.1, at_rest(0.0, 0.1))
+    optimise = fx.request
+    assert optimise is not None and optimise.cause == "optimise" and not optimise.quick
+    assert fx.command[0] > 0.0 and sup.state is State.REPLANNING
+    assert optimise.initial_guess is not None  # the rest of the quick plan seeds it
+    optimum = in_motion_plan(optimise, t_final=3.0)
+    sup.plan_finished(accepted(optimise, optimum), 0.3, at_rest(0.0, 0.3))
+    took = None
+    for now in np.arange(0.35, 1.2, 0.05):  # the quick plan drives until the optimum takes over
+        planned = quick.at(np.array([now - 0.1]))[0]
+        fx = sup.tick(float(now), Odometry(Pose(float(planned[0, 0]), 0.0, 0.0), float(now), float(now), 0.1, 0.0))
+        assert fx.command[0] > 0.0
+        if fx.plan is not None:
+            took = fx.plan
+            break
+    assert took is optimum and sup.state is State.EXECUTING
+    assert sup.replan_count == 0  # the optimum of the quick plan is no replan
+
+
+def test_when_the_optimum_fails_the_quick_plan_drives_on_to_the_goal():
+    quick = line(lambda t: 0.1 + 0.0 * t, t_final=6.0, n=31)
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=True))
+    fx = sup.new_goal(Pose(float(quick.states[0, -1]), 0.0, 0.0), 0.0, at_rest(0.0, 0.0))
+    sup.plan_finished(quick_outcome(fx.request, quick), 0.05, at_rest(0.0, 0.05))
+    optimise = sup.tick(0.1, at_rest(0.0, 0.1)).request
+    fx = sup.plan_finished(outcome_for(optimise, quick, ok=False), 0.5, at_rest(0.0, 0.5))
+    assert sup.state is State.EXECUTING and sup.failures_in_row == 0 and fx.request is None
+    assert any("driving it on to the goal" in line for _, line in fx.logs)
+    planned = quick.at(np.array([0.6]))[0]
+    fx = sup.tick(0.7, Odometry(Pose(float(planned[0, 0]), 0.0, 0.0), 0.7, 0.7, 0.1, 0.0))
+    assert fx.command[0] > 0.0 and fx.request is None and sup.plan is quick
+
+
+def test_without_quick_start_the_goal_waits_for_the_optimum():
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER))  # the default
+    assert not sup.new_goal(Pose(1.0, 0.0, 0.0), 0.0, at_rest(0.0, 0.0)).request.quick

@@ -251,13 +251,6 @@ def start_on_map(harness, grid: OccupancyGrid, **params):
     return robot, tools
 
 
-def executing_for(harness, robot, seconds: float) -> None:
-    def ready():
-        elapsed = robot.status().get("plan_elapsed_s", "")
-        return robot.status().get("state") == "executing" and elapsed and float(elapsed) >= seconds
-    harness.spin_until(ready, 30.0, f"{seconds} s into the plan")
-
-
 def test_node_plans_on_a_published_map(harness):
     grid = load_map_yaml(ROOM)
     robot, tools = start_on_map(harness, grid)
@@ -317,7 +310,7 @@ def test_a_map_update_on_the_remaining_path_causes_a_replan(harness):
     robot, tools = start_on_map(harness, grid)
     goal = SCENE.goal.pose
     robot.send_goal(goal.x, goal.y, goal.theta)
-    executing_for(harness, robot, 1.0)
+    harness.driving_for(1.0)
     n_plans = len(robot.plans)
     block = _block_on_remaining_path(harness, robot, goal)
     updated = OccupancyGrid(grid.data.copy(), grid.resolution_m)

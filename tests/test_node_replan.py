@@ -13,18 +13,10 @@ from bomp_core.model.vehicles import BURGER, footprint_array
 START = (0.0, 0.0, 0.0)
 
 
-def executing_for(harness, robot, seconds: float) -> None:
-    """Wait until the node has been executing its plan for `seconds` of plan time."""
-    def ready():
-        elapsed = robot.status().get("plan_elapsed_s", "")
-        return robot.status().get("state") == "executing" and elapsed and float(elapsed) >= seconds
-    harness.spin_until(ready, 20.0, f"{seconds} s into the plan")
-
-
 def test_drift_beyond_tolerance_replans_in_motion_from_the_drifted_pose(harness):
     robot = harness.start(START)
     robot.send_goal(0.9, 0.2, 0.0)
-    executing_for(harness, robot, 1.0)
+    harness.driving_for(1.0)
     n_plans = len(robot.plans)
     robot.inject(0.0, 0.06, 0.0)  # 6 cm sideways: twice the replan tolerance
     drifted_at = len(robot.commands)
@@ -48,7 +40,7 @@ def test_drift_beyond_tolerance_replans_in_motion_from_the_drifted_pose(harness)
 def test_obstacle_across_the_path_replans_around_it(harness):
     robot = harness.start(START, prebuild_nlps=True)  # a replan in motion must not wait for NLP builds
     robot.send_goal(1.2, 0.0, 0.0)
-    executing_for(harness, robot, 0.8)
+    harness.driving_for(0.8)
     # A post right on the straight path. (A wider wall centred on the path defeats bomp_core's
     # straight-line initial guess from most start points today; that is bomp_core's issue 4.)
     wall = [(0.62, -0.05), (0.68, -0.05), (0.68, 0.05), (0.62, 0.05)]
@@ -69,7 +61,7 @@ def test_obstacle_across_the_path_replans_around_it(harness):
 def test_a_new_goal_preempts_the_current_one(harness):
     robot = harness.start(START)
     robot.send_goal(0.9, 0.0, 0.0)
-    executing_for(harness, robot, 0.6)
+    harness.driving_for(0.6)
     n_plans, preempted_at = len(robot.plans), len(robot.commands)
     robot.send_goal(0.4, 0.2, 0.0)
     harness.spin_until(lambda: robot.status().get("goal_count") == "2" and len(robot.plans) > n_plans

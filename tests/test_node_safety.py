@@ -52,7 +52,7 @@ def test_malformed_polygons_are_dropped_and_the_node_keeps_working(harness):
 def test_stale_odometry_stops_the_robot_and_fails(harness):
     robot = harness.start(START, odom_timeout_s=0.3)
     robot.send_goal(0.9, 0.0, 0.0)
-    harness.spin_until(lambda: robot.status().get("state") == "executing"
+    harness.spin_until(lambda: robot.status().get("state") in ("executing", "replanning")
                        and float(robot.status().get("plan_elapsed_s") or 0.0) > 0.5, 20.0, "motion")
     assert not all_zero(robot.commands)
     robot.odom_enabled = False

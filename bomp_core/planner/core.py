@@ -35,6 +35,7 @@ from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.planner.config import PlannerConfig
 from bomp_core.planner.context import Candidate, Context, Solved
 from bomp_core.planner.escape import needs_escape, plan_escaping
+from bomp_core.planner.quick import margin_clearance_m, search_plan
 from bomp_core.planner.guesses import anchored, as_trajectory, default_guess
 from bomp_core.planner.result import PlanResult, PlanStatus, StageStats, blocked_result
 from bomp_core.planner.stage1 import Stage1
@@ -121,6 +122,20 @@ class BompPlanner:
             if own is not None:
                 solved = self._solve_relevant(local, own, stages, deadline, False)
         return self._result(problem, solved, (dx, dy), stages, t0)
+
+    def plan_quick(self, problem: PlanningProblem, time_limit_s: float | None = None) -> PlanResult:
+        """A plan to drive at once: the search's path driven exactly and validated
+        (`bomp_core.planner.quick`), status PARTIAL (validated, not optimised); the optimum can
+        follow from its rest as the initial guess. Where there is no such path (the search fails,
+        the start needs an escape) the whole algorithm answers instead."""
+        if blocked_result(problem) is None:
+            search = replace(self.config.search, clearance_m=margin_clearance_m(problem))
+            if time_limit_s is not None:
+                search = replace(search, time_limit_s=min(search.time_limit_s, time_limit_s))
+            quick = search_plan(problem, replace(self.config, search=search))
+            if quick.status is PlanStatus.SUCCESS:
+                return replace(quick, status=PlanStatus.PARTIAL, reason="the search's path, driven exactly (not optimised)")
+        return self.plan(problem, None, time_limit_s)
 
     @staticmethod
     def _result(problem: PlanningProblem, solved: Solved, shift: tuple[float, float], stages: list[StageStats],

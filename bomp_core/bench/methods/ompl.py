@@ -41,7 +41,7 @@ from enum import StrEnum
 
 import numpy as np
 
-from bomp_core.bench.methods.driven import drive_and_validate
+from bomp_core.planner.quick import drive_and_validate
 from bomp_core.geometry.footprint import ObstacleSet, inflate_convex
 from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.model.problem import PlanningProblem

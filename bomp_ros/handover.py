@@ -37,6 +37,9 @@ STOP_MARGIN_S = 0.5
 RATIO_MIN_TRAVEL_M = 0.3
 RATIO_MIN_TURN_RAD = 3.0
 RATIO_BOUNDS = (0.5, 1.5)
+# Ratios this close to 1 are taken as 1: the odometry's own calibration (a wheel radius 2 % off
+# scales its twist by as much) and the sim's response are of that order; a slow robot is not.
+RATIO_DEADBAND = 0.05
 RATIO_MAX_GAP_S = 0.25  # odometry samples further apart than this say nothing about the speed between
 RATIO_SETTLE_S = 0.3  # the commands must have been steady this long (a TurtleBot3 settles in ~0.1 s)
 RATIO_STEADY_FRACTION = 0.02  # steady: within this fraction of their value, which is above it × the limit
@@ -124,6 +127,7 @@ class SpeedRatio:
         self._flush()
         enough = (self._plan >= (RATIO_MIN_TRAVEL_M, RATIO_MIN_TURN_RAD)) & (self._odom > 0.0)
         raw = np.where(enough, self._odom / np.where(enough, self._plan, 1.0), 1.0)
+        raw = np.where(np.abs(raw - 1.0) > RATIO_DEADBAND, raw, 1.0)
         lo, hi = RATIO_BOUNDS
         return float(np.clip(raw[0], lo, hi)), float(np.clip(raw[1], lo, hi))
 

@@ -1,6 +1,6 @@
 """`make demo`: the sim and the planner headless on the TurtleBot3 experiment, a report, two figures.
 
-    python -m sim.demo --out out [--robot burger|waffle_pi] [--no-odom-errors] [--real-time-factor 2.0] [--no-bag]
+    python -m sim.demo --out out [--robot burger|waffle_pi] [--no-odom-errors] [--real-time-factor 1.0] [--no-bag]
 
 One process, its own ROS domain (80-99, from the PID) on localhost only: the pybullet sim and the
 `bomp_planner` node run one episode (`sim.episode_runner.run_episode`): obstacles from the sim, the
@@ -56,10 +56,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--robot", choices=("burger", "waffle_pi"), default="burger")
     parser.add_argument("--odom-errors", action=argparse.BooleanOptionalAction, default=True,
                         help="small seeded odometry errors (radius, separation, heading walk); default on")
-    # 2x: at 4x on two cores the sim's Python work slows planning several-fold (GIL), and DDS
-    # latency counted in sim time alone makes the first turn lag the plan past the heading tolerance.
-    parser.add_argument("--real-time-factor", type=float, default=2.0,
-                        help="sim seconds per wall second; 0 = as fast as possible (default 2)")
+    # Real time: faster, the sim's Python work in the same process delays the node's control ticks
+    # (GIL) enough for the open-loop commands to drift into obstacles now and then.
+    parser.add_argument("--real-time-factor", type=float, default=1.0,
+                        help="sim seconds per wall second; 0 = as fast as possible (default 1)")
     parser.add_argument("--bag", action=argparse.BooleanOptionalAction, default=True,
                         help=f"record the episode as a ROS 2 bag in <out>/{BAG_DIR} (replaced); default on")
     parser.add_argument("--domain-id", type=int, default=DOMAIN_IDS.start + os.getpid() % len(DOMAIN_IDS),

@@ -22,10 +22,11 @@ from sim.episode import (DEMO_ODOMETRY_ERRORS, DEMO_PLANNER_PARAMETERS, GOAL_HEA
 from sim.episode_runner import run_episode
 
 DOMAIN_IDS = range(80, 100)
-# Faster than real time, but not so fast that the sim's Python work starves the planner of the
-# GIL (planning slows several-fold at 4x on two cores) or that DDS latency, counted in sim time,
-# makes the open-loop start lag the plan by more than the heading tolerance on its own.
-REAL_TIME_FACTOR = 2.0
+# Real time: the sim, the node and the planner share one process and two cores, and faster than
+# real time the sim's Python work delays the node's control ticks (GIL) so much that the
+# open-loop commands drift into obstacles (contacts in about a third of the runs at 2x;
+# docs/benchmarks.md, sixth session).
+REAL_TIME_FACTOR = 1.0
 WALL_LIMIT_S = 100.0
 REST_SPEED_MPS = 0.005
 REST_YAW_RATE_RADPS = 0.02

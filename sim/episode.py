@@ -35,9 +35,13 @@ DEMO_ODOMETRY_ERRORS = OdometryErrors(wheel_radius_error_m=0.00066, wheel_separa
                                       heading_random_walk_rad_per_sqrt_m=0.003, seed=7)
 # The demo's odometry drifts about 2 cm and 0.03 rad from the truth over the experiment's path,
 # drift the planner cannot see: a 1 cm replan tolerance makes it show as replans, and goal
-# tolerances of 3 cm and 0.05 rad keep the truth within the 5 cm / 0.1 rad bar.
+# tolerances of 3 cm and 0.05 rad keep the truth within the 5 cm / 0.1 rad bar. A safety margin
+# of 0.3 (about 4 cm of clearance instead of 2) leaves room for open-loop drift the node does not
+# command: with sim, node, planner and bag recorder in one process, late control ticks turned the
+# robot 0.1 rad off its first plan and into a box in two fresh-clone runs at 0.2.
 DEMO_PLANNER_PARAMETERS: tuple[tuple[str, object], ...] = (
-    ("goal_position_tolerance_m", 0.03), ("goal_heading_tolerance_rad", 0.05), ("replan_position_tolerance_m", 0.01))
+    ("goal_position_tolerance_m", 0.03), ("goal_heading_tolerance_rad", 0.05), ("replan_position_tolerance_m", 0.01),
+    ("safety_margin", 0.3))
 # The Done-when bar of issue 6, judged on the ground truth.
 GOAL_POSITION_TOLERANCE_M = 0.05
 GOAL_HEADING_TOLERANCE_RAD = 0.1

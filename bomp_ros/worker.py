@@ -34,8 +34,8 @@ PLANNING_NICENESS = 10
 class TimeLimitedPlanner:
     """A BompPlanner whose calls get the current time budget (`time_limit_s()`, 0 = none).
 
-    PlanWorker calls `plan(problem, initial_guess)` or `plan_quick(problem)`; the budget is read when the call starts, so
-    a parameter change applies from the next planner call."""
+    PlanWorker calls `plan(problem, initial_guess)` or `plan_quick(problem)`; the budget is read
+    when the call starts, so a parameter change applies from the next planner call."""
 
     def __init__(self, planner: BompPlanner, time_limit_s: Callable[[], float]) -> None:
         self._planner = planner

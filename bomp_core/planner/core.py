@@ -134,7 +134,8 @@ class BompPlanner:
                 search = replace(search, time_limit_s=min(search.time_limit_s, time_limit_s))
             quick = search_plan(problem, replace(self.config, search=search))
             if quick.status is PlanStatus.SUCCESS:
-                return replace(quick, status=PlanStatus.PARTIAL, reason="the search's path, driven exactly (not optimised)")
+                return replace(quick, status=PlanStatus.PARTIAL,
+                               reason="the search's path, driven exactly (not optimised)")
         return self.plan(problem, None, time_limit_s)
 
     @staticmethod

@@ -38,6 +38,13 @@ class PlanCause(StrEnum):
         counts): not the goal's first plan, nor the optimum of its quick plan."""
         return self not in (PlanCause.GOAL, PlanCause.OPTIMISE)
 
+    @property
+    def optional(self) -> bool:
+        """The running plan stays valid without it: if it fails, comes late or finds no time,
+        the running plan drives on (no retry count, no stop); drift or an obstacle on the running
+        plan supersede it."""
+        return self is PlanCause.OPTIMISE
+
 
 @dataclass(frozen=True)
 class PlanRequest:

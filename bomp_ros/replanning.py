@@ -89,11 +89,11 @@ class Replanning:
         if handover is not None:
             motion_guess = self.plan.remainder(handover.plan_time_s) if guess is not None else None
             if self._request_in_motion(fx, now_s, cause, motion_guess, handover):
-                severity = Severity.INFO if cause is PlanCause.OPTIMISE else Severity.WARN
+                severity = Severity.INFO if cause.optional else Severity.WARN
                 fx.logs.append((severity, f"replanning ({cause}) in motion: {detail}"))
                 return fx
-        if cause is PlanCause.OPTIMISE:  # the plan being driven is validated: it goes on to the goal
-            fx.logs.append((Severity.INFO, f"not optimising the search's path ({detail}): too near its end"))
+        if cause.optional:  # the plan being driven is validated: it goes on to the goal
+            fx.logs.append((Severity.INFO, f"no replan ({cause}, {detail}): no handover in time"))
             return fx
         fx.logs.append((Severity.WARN, f"replanning ({cause}): {detail}"))
         fx.command = ZERO
@@ -229,7 +229,7 @@ class Replanning:
         in motion with a longer lead, or stop when contact is near or tries run out."""
         self._stop_replan_in_flight()
         self._latency.record(now_s - handover.requested_s)  # at least this long
-        if cause is PlanCause.OPTIMISE:  # no failure: the validated quick plan drives on meanwhile
+        if cause.optional:  # no failure: the running plan drives on meanwhile
             return self._replan(fx, now_s, odom, cause, "the optimum was not ready at its handover time", self.plan)
         self.failures_in_row += 1
         detail = f"the new plan was not ready at its handover time ({self.failures_in_row} in a row)"
@@ -269,9 +269,9 @@ class Replanning:
 
     def _plan_failed(self, fx: Effects, now_s: float, odom: Odometry | None, outcome: PlanOutcome) -> Effects:
         reason = outcome.reason
-        if outcome.request.cause is PlanCause.OPTIMISE:
+        if outcome.request.cause.optional:
             self._stop_replan_in_flight()
-            fx.logs.append((Severity.WARN, f"no optimum for the search's path ({reason}); driving it on to the goal"))
+            fx.logs.append((Severity.WARN, f"no {outcome.request.cause} plan ({reason}); driving it on to the goal"))
             return fx
         self.failures_in_row += 1
         if outcome.infeasible or self.failures_in_row >= self.config.max_replans:

@@ -117,11 +117,11 @@ class Supervisor(Replanning):
         if hit is not None:
             detail = f"the remaining plan now overlaps {obstacle_label(hit[0])} at t={contact_s:.2f} s"
         if self._handover is not None:
-            optimising = self.last_requested_cause is PlanCause.OPTIMISE and hit is not None
-            if self._handover.plan_time_s + STOP_MARGIN_S <= contact_s and not optimising:
+            optional = self.last_requested_cause.optional and hit is not None
+            if self._handover.plan_time_s + STOP_MARGIN_S <= contact_s and not optional:
                 return fx  # the replan in flight takes over in time; it is checked against this set
-            # (An optimum in flight may come late, and the quick plan it optimises drives on into
-            # the obstacle meanwhile: an obstacle replan, whose lateness stops the robot, instead.)
+            # (An optional replan may come late while the running plan drives on into the
+            # obstacle: an obstacle replan, whose lateness stops the robot, instead.)
             self._stop_replan_in_flight()
         elif hit is None and not waiting_plan_hit:
             return fx
@@ -224,9 +224,9 @@ class Supervisor(Replanning):
         t_odom = odom.stamp_s - follower.start_s
         if t_odom >= 0.0:
             self._speed.update(plan, t_odom, odom)
-        # A replan is on its way: no second one for drift, unless it only optimises a plan that was
-        # followed well so far (then drift calls for a replan from where the robot really is).
-        in_flight = self.state is State.REPLANNING and self.last_requested_cause is not PlanCause.OPTIMISE
+        # A replan is on its way: no second one for drift, unless it is optional (the running plan
+        # was followed well so far; drift then calls for a replan from where the robot really is).
+        in_flight = self.state is State.REPLANNING and not self.last_requested_cause.optional
         if t_odom >= 0.0 and not in_flight and (self._check_odometry(fx, now_s, odom, min(t_odom, plan.t_final_s))
                                                 or self._check_end(fx, now_s, odom, t_odom)):
             if self._driving:

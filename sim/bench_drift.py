@@ -28,7 +28,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from bomp_core.geometry.footprint import ObstacleSet
+from bomp_core.geometry.footprint import ObstacleSet, sweep
+from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.model.problem import Goal, PlanningProblem, Start
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_core.model.vehicles import UnicycleModel, footprint_array, footprint_radius
@@ -182,9 +183,9 @@ def scene_problem(robot: str, scene: str, cfg: NodeConfig, work_dir: Path) -> Pl
                            scenario.obstacles, cfg.safety_margin, cfg.beta, name=f"{scene}_{robot}")
 
 
-def plan_clearance_m(plan: Motion, obstacles: ObstacleSet, step_s: float = 0.01) -> float:
-    states, _ = plan.at(plan.uniform_times(step_s))
-    return float(obstacles.distances(states[:3].T).min()) if obstacles.n_obstacles else math.inf
+def plan_clearance_m(plan: Motion, obstacles: ObstacleSet) -> float:
+    """The planned footprint's smallest gap, as validation measures it."""
+    return obstacles.min_clearance(sweep(plan, obstacles.footprint))
 
 
 def drive(problem: PlanningProblem, plan: Motion, cfg: ExecutionConfig, errors: OdometryErrors,
@@ -240,7 +241,7 @@ def _read(sim: TurtleBotSim) -> Odometry:
 def _pose_errors(planned: np.ndarray, actual: np.ndarray) -> np.ndarray:
     """pose_error, vectorised: (..., 2) position m and absolute wrapped heading rad."""
     position = np.hypot(actual[..., 0] - planned[..., 0], actual[..., 1] - planned[..., 1])
-    heading = np.abs(np.angle(np.exp(1j * (actual[..., 2] - planned[..., 2]))))
+    heading = np.abs(wrap_angle(actual[..., 2] - planned[..., 2]))
     return np.stack(np.broadcast_arrays(position, heading), axis=-1)
 
 

@@ -20,13 +20,14 @@ from dataclasses import replace
 
 import numpy as np
 
+from bomp_core.geometry.polygons import signed_area
 from bomp_core.model.problem import EndpointCollision, Goal, PlanningProblem, Pose, Start, endpoint_collision
 from bomp_core.model.vehicles import footprint_array
 from bomp_core.ocp.rollout import Motion, joined
 from bomp_core.planner.result import Escape, PlanResult, PlanStatus
 from bomp_core.search.drive import UndrivablePath, drive
 from bomp_core.search.pieces import Piece, sample_piece
-from bomp_core.validation import validate
+from bomp_core.validation import ValidationReport, validate
 
 # End poses tried per candidate piece, evenly along it: the escape is cut at the first that clears.
 CANDIDATE_ENDS = 64
@@ -73,37 +74,34 @@ def _cut(problem: PlanningProblem, piece: Piece, clearance_m: float) -> Piece | 
     return Piece(piece.curvature_per_m, f * piece.length_m, f * piece.turn_rad)
 
 
-def _escape_along(problem: PlanningProblem, piece: Piece) -> Motion | None:
-    """The piece driven from the start, if that motion departs validly and ends at rest."""
+def _escape_along(problem: PlanningProblem, piece: Piece) -> tuple[Motion, ValidationReport] | None:
+    """The piece driven from the start and its validation, if that motion departs validly and
+    ends at rest."""
     try:
         motion = drive(problem.vehicle, problem.start.pose.as_array(), [piece], problem.beta,
                        start_steer_rad=problem.start.steer_rad)
     except UndrivablePath:
         return None
     end = Pose(*(float(v) for v in motion.states[:3, -1]))
-    own = replace(problem, goal=Goal(end, _END_TOL, _END_TOL))
-    return motion if validate(own, motion, clearance=False).ok else None
+    report = validate(replace(problem, goal=Goal(end, _END_TOL, _END_TOL)), motion, clearance=False)
+    return (motion, report) if report.ok else None
 
 
 def find_escape(problem: PlanningProblem, clearance_fraction: float) -> Escape | None:
     """The quickest valid escape from the obstacles the start overlaps, or None (in the problem's
     frame; call it in the local frame far from the origin)."""
-    footprint = footprint_array(problem.vehicle)
-    x, y = footprint[:, 0], footprint[:, 1]
-    area = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
-    clearance_m = clearance_fraction * math.sqrt(area)
-    best: tuple[Motion, str] | None = None
-    for description, longest in _candidates(problem, reach_m=math.sqrt(area)):
-        piece = _cut(problem, longest, clearance_m)
-        motion = _escape_along(problem, piece) if piece is not None else None
-        if motion is not None and (best is None or motion.t_final_s < best[0].t_final_s):
+    size_m = math.sqrt(abs(signed_area(footprint_array(problem.vehicle))))
+    best: tuple[Motion, ValidationReport, str] | None = None
+    for description, longest in _candidates(problem, reach_m=size_m):
+        piece = _cut(problem, longest, clearance_fraction * size_m)
+        found = _escape_along(problem, piece) if piece is not None else None
+        if found is not None and (best is None or found[0].t_final_s < best[0].t_final_s):
             amount = f"{abs(piece.turn_rad):.2f} rad" if piece.turn_rad else f"{100 * abs(piece.length_m):.1f} cm"
-            best = (motion, f"{description} {amount}")
+            best = (*found, f"{description} {amount}")
     if best is None:
         return None
-    report = validate(replace(problem, goal=Goal(Pose(*best[0].states[:3, -1]), _END_TOL, _END_TOL)), best[0],
-                      clearance=False)
-    return Escape(best[0], report.departed, report.start_depth_m, best[1])
+    motion, report, description = best
+    return Escape(motion, report.departed, report.start_depth_m, description)
 
 
 def plan_escaping(problem: PlanningProblem, clearance_fraction: float,

@@ -36,17 +36,19 @@ class Follower:
             return 0.0
         return min(max(now_s - self.start_s, 0.0), self.plan.t_final_s)
 
-    def tracking_error(self, odom: Odometry, t_s: float, cfg: ExecutionConfig) -> tuple[float, float]:
-        """Position and heading error of odometry against the plan at the odometry's own time,
-        allowing the robot to be up to replan_time_tolerance_s behind or ahead (command latency,
-        and control ticks that come late or early on a loaded machine, are not drift): the closest
-        of the poses in that window, relative to the replan tolerances."""
+    def tracking(self, odom: Odometry, t_s: float, cfg: ExecutionConfig) -> tuple[float, float, float]:
+        """(plan time, position error, heading error) of the plan's pose closest to odometry
+        (stamped at plan time t_s), relative to the replan tolerances, among those up to
+        replan_time_tolerance_s behind or ahead: command latency, a robot's response lag, and
+        control ticks that come late or early on a loaded machine are not drift. The plan time is
+        where the robot effectively is on the plan; what it will still drive starts there."""
         window = np.linspace(max(0.0, t_s - cfg.replan_time_tolerance_s),
                              min(self.plan.t_final_s, t_s + cfg.replan_time_tolerance_s), TRACKING_WINDOW_SAMPLES)
         states, _ = self.plan.at(window)
         errors = [pose_error(states[:3, k], odom.pose) for k in range(len(window))]
-        return min(errors, key=lambda e: max(e[0] / cfg.replan_position_tolerance_m,
-                                             e[1] / cfg.replan_heading_tolerance_rad))
+        best = min(range(len(window)), key=lambda k: max(errors[k][0] / cfg.replan_position_tolerance_m,
+                                                          errors[k][1] / cfg.replan_heading_tolerance_rad))
+        return float(window[best]), *errors[best]
 
     def steer_at(self, t_s: float) -> float:
         """The planned steering angle (bicycle) at t_s."""

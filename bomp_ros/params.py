@@ -117,6 +117,10 @@ class NodeConfig:
     prebuild_nlps: bool = _param(True, "Build the planner's NLPs for the robot at start, on the planning thread "
                                  "(seconds), so that goals are planned without building them; a goal sent "
                                  "meanwhile waits for it.", read_only=True)
+    nlp_cache_dir: str = _param("", "Directory of the on-disk cache of built NLPs, so that a restart loads "
+                                "them instead of building them (about 3x faster); \"\" = $BOMP_NLP_CACHE_DIR, "
+                                "else ~/.cache/bomp/nlp (shared with the bomp CLI); \"none\" = no disk cache.",
+                                read_only=True)
     map_occupied_threshold: int = _param(65, "Map cells with occupancy >= this (0..100) are obstacles.", 1, 100)
     map_include_unknown: bool = _param(False, "Treat unknown map cells (-1) as obstacles too.")
     map_simplify_m: float = _param(0.03, "Map outline simplification tolerance in metres; the simplified "

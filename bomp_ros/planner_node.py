@@ -58,10 +58,8 @@ published
 Obstacles from the map are named "map piece k" in status reasons and log lines, those from the
 `obstacles` topic "obstacle id <polygon.id>".
 
-Behaviour: see `bomp_ros.supervisor`. All timing uses the node clock, so `use_sim_time:=true` with a
-simulator publishing /clock works unchanged. Frames: everything must be stamped in `frame_id`;
-without tf2 here (no tf2_ros wheel) other frames are rejected with a warning. Parameters: the fields of `bomp_ros.params.NodeConfig` (declared
-with descriptors; `ros2 param describe bomp_planner <name>` shows type, range and description).
+Behaviour: `bomp_ros.supervisor`. Timing uses the node clock (`use_sim_time:=true` works). Frames:
+all stamped in `frame_id` (no tf2 here; others are rejected). Parameters: `bomp_ros.params.NodeConfig`.
 """
 
 from __future__ import annotations
@@ -96,7 +94,7 @@ from bomp_ros.params import SPEC_BY_NAME, SPECS, ConfigError, NodeConfig, config
 from bomp_ros.planning import PlanOutcome
 from bomp_ros.status import ACTIVE, Severity, State
 from bomp_ros.supervisor import Effects, Supervisor
-from bomp_ros.worker import PlanWorker, TimeLimitedPlanner
+from bomp_ros.worker import PlanWorker, TimeLimitedPlanner, cache_summary, nlp_store
 
 NODE_NAME = "bomp_planner"
 WARN_THROTTLE_S = 5.0
@@ -115,8 +113,10 @@ class PlannerNode(Node):
         self._outcomes: queue.SimpleQueue[PlanOutcome] = queue.SimpleQueue()
         # Planner results arrive on the worker thread; the guard condition hands them to the executor.
         self._outcome_ready = self.create_guard_condition(self._drain_outcomes)
-        planner = TimeLimitedPlanner(BompPlanner(), lambda: self._config.planning_timeout_s)
-        self._worker = PlanWorker(planner, self._on_plan_done, self._supervisor.is_current)
+        bomp = BompPlanner(store=nlp_store(self._config.nlp_cache_dir))
+        self._nlp_cache = bomp.cache  # its counters, read for the prebuild's log line
+        self._worker = PlanWorker(TimeLimitedPlanner(bomp, lambda: self._config.planning_timeout_s),
+                                  self._on_plan_done, self._supervisor.is_current)
         self._nlps = "building" if self._config.prebuild_nlps else "off"
         if self._config.prebuild_nlps:
             self._worker.prebuild(self._config.vehicle, self._config.beta, self._on_prebuilt,
@@ -246,7 +246,7 @@ class PlannerNode(Node):
         self._nlps = "off" if error else "built"  # reported with the next status
         self._log(Severity.WARN if error else Severity.INFO,
                   f"building the planner's NLPs failed ({error}); they are built per plan instead" if error
-                  else f"planner NLPs built in {seconds:.1f} s: goals are planned warm")
+                  else f"planner NLPs ready in {seconds:.1f} s ({cache_summary(self._nlp_cache)}): goals are planned warm")
 
     def _on_plan_done(self, outcome: PlanOutcome) -> None:
         """Worker thread: queue the outcome and wake the executor."""

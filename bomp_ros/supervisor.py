@@ -227,11 +227,13 @@ class Supervisor(Replanning):
         # A replan is on its way: no second one for drift, unless it is optional (the running plan
         # was followed well so far; drift then calls for a replan from where the robot really is).
         in_flight = self.state is State.REPLANNING and not self.last_requested_cause.optional
-        if t_odom >= 0.0 and not in_flight and (self._check_odometry(fx, now_s, odom, min(t_odom, plan.t_final_s))
-                                                or self._check_end(fx, now_s, odom, t_odom)):
-            if self._driving:
-                fx.command = follower.command(now_s - follower.start_s, self.config)
-            return
+        if t_odom >= 0.0 and not in_flight:
+            t_on_plan, *error = follower.tracking(odom, min(t_odom, plan.t_final_s), self.config)
+            if (self._check_odometry(fx, now_s, odom, t_on_plan, error)
+                    or self._check_end(fx, now_s, odom, t_odom, t_on_plan)):
+                if self._driving:
+                    fx.command = follower.command(now_s - follower.start_s, self.config)
+                return
         elapsed = now_s - follower.start_s
         if elapsed < plan.t_final_s:
             self._requests.moving()
@@ -240,11 +242,11 @@ class Supervisor(Replanning):
             fx.command = ZERO
             self._requests.stopped(now_s)
 
-    def _check_odometry(self, fx: Effects, now_s: float, odom: Odometry, t_s: float) -> bool:
-        """Replan when odometry is off the plan at t_s beyond the replan tolerances; True when a
-        replan started."""
+    def _check_odometry(self, fx: Effects, now_s: float, odom: Odometry, t_s: float, error: list[float]) -> bool:
+        """Replan when odometry is off the plan (closest at plan time t_s, `Follower.tracking`) by
+        `error` beyond the replan tolerances; True when a replan started."""
         cfg = self.config
-        pos_err, head_err = self._follower.tracking_error(odom, t_s, cfg)
+        pos_err, head_err = error
         self.last_error = (pos_err, head_err)
         if pos_err <= cfg.replan_position_tolerance_m and head_err <= cfg.replan_heading_tolerance_rad:
             return False
@@ -254,18 +256,24 @@ class Supervisor(Replanning):
         self._replan(fx, now_s, odom, PlanCause.DRIFT, detail, self.plan.remainder(t_s), t_s)
         return True
 
-    def _check_end(self, fx: Effects, now_s: float, odom: Odometry, t_s: float) -> bool:
+    def _check_end(self, fx: Effects, now_s: float, odom: Odometry, t_odom_s: float, t_on_plan_s: float) -> bool:
         """Once the plan's end is two replan latencies away: where odometry says the robot will come
         to rest, if it keeps to the plan; outside END_CHECK_FRACTION of the goal tolerances, the
         next plan is asked for now, to take over there (and not after a stop at the end). True when
-        a replan started."""
+        a replan started.
+
+        A robot that drives at the commanded speed (`SpeedRatio` 1) but lags its commands still
+        drives those it is behind on: its rest is the plan's from where it is on it (t_on_plan_s,
+        `Follower.tracking`). A slow robot has driven them, slowly: its rest is the plan's from the
+        odometry's time, at its speed ratio."""
         follower, goal = self._follower, self.goal
         # Two leads ahead of the end, so that the next plan can still take over in motion.
-        if follower.end_checked or follower.plan.t_final_s - t_s > 2.0 * self._latency.lead_s() + self.config.control_period_s:
+        if follower.end_checked or follower.plan.t_final_s - t_odom_s > 2.0 * self._latency.lead_s() + self.config.control_period_s:
             return False
         follower.end_checked = True
-        end = predicted_start(follower.plan, odom, t_s, follower.plan.t_final_s, self.config.vehicle,
-                              self._speed.ratios()).pose
+        ratios = self._speed.ratios()
+        t_from = t_on_plan_s if ratios == (1.0, 1.0) else min(t_odom_s, follower.plan.t_final_s)
+        end = predicted_start(follower.plan, odom, t_from, follower.plan.t_final_s, self.config.vehicle, ratios).pose
         pos_err, head_err = pose_error(goal.pose.as_array(), end)
         if (pos_err <= END_CHECK_FRACTION * goal.position_tolerance_m
                 and head_err <= END_CHECK_FRACTION * goal.heading_tolerance_rad):

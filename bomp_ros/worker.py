@@ -15,10 +15,13 @@ import threading
 import time
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 from typing import Callable
 
 from bomp_core.model.problem import PlanningProblem
 from bomp_core.model.vehicles import VehicleModel
+from bomp_core.ocp.nlp import NlpCache
+from bomp_core.ocp.nlp_store import NlpStore, default_directory
 from bomp_core.ocp.rollout import Motion
 from bomp_core.planner import BompPlanner, PlanResult
 from bomp_ros.planning import PlanOutcome, PlanRequest
@@ -29,6 +32,22 @@ PLANNING_SWITCH_INTERVAL_S = 1e-4
 # out) and the robot's drivers must keep their CPU while a plan is computed, or odometry goes
 # stale and the robot stops (seen in the end-to-end runs with the simulator on the same 2 cores).
 PLANNING_NICENESS = 10
+
+
+NO_NLP_CACHE = "none"
+
+
+def nlp_store(directory: str) -> NlpStore | None:
+    """The planner's on-disk NLP cache for the nlp_cache_dir parameter: "" the bomp CLI's
+    directory, NO_NLP_CACHE none."""
+    if directory == NO_NLP_CACHE:
+        return None
+    return NlpStore(Path(directory).expanduser() if directory else default_directory())
+
+
+def cache_summary(cache: NlpCache) -> str:
+    where = f"from {cache.store.directory}" if cache.store is not None else "(no disk cache)"
+    return f"{cache.loaded} loaded {where}, {cache.built} built"
 
 
 class TimeLimitedPlanner:

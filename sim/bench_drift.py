@@ -104,7 +104,7 @@ class DriftRun:
 
     def errors(self, before_s: float, after_s: float = 0.0, truth: bool = False) -> np.ndarray:
         """Odometry (or the true pose) against the plan's poses from before_s before to after_s
-        after its stamp; the node's (Follower.tracking_error) is before_s = after_s =
+        after its stamp; the node's (Follower.tracking) is before_s = after_s =
         replan_time_tolerance_s."""
         samples = max(TRACKING_WINDOW_SAMPLES, math.ceil((before_s + after_s) / WINDOW_STEP_S - 1e-9) + 1)
         t = self.times_s
@@ -135,7 +135,7 @@ class DriftRun:
     def triggers(self, position_tolerance_m: float, heading_tolerance_rad: float,
                  errors: np.ndarray | None = None) -> np.ndarray:
         """(checks,) bool: where the node with these tolerances replans: every pose of its window
-        off by more than a tolerance (Follower.tracking_error)."""
+        off by more than a tolerance (Follower.tracking)."""
         errors = self.window_errors if errors is None else errors
         ratio = np.maximum(errors[:, :, 0] / position_tolerance_m, errors[:, :, 1] / heading_tolerance_rad)
         return ratio.min(axis=1) > 1.0

@@ -21,6 +21,8 @@ from typing import Callable, Iterator
 
 import pytest
 
+from bomp_core.ocp.nlp_store import ENV_DIR
+
 DEFAULT_DOMAIN_IDS = range(60, 80)
 UNIT, ROS, E2E, SLOW = "unit", "ros", "e2e", "slow"
 # Test module (or module::test function) -> its markers; UNIT for everything not named here.
@@ -57,6 +59,16 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         for name in marks_of(item):
             item.add_marker(name)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _nlp_cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """Every planner of the session (in-process nodes, `bomp` subprocesses, the installed package's)
+    shares one on-disk NLP cache of its own, never the user's ~/.cache: a structure is built once
+    per session and loaded by every later process."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv(ENV_DIR, str(tmp_path_factory.mktemp("nlp_cache")))
+        yield
 
 
 @pytest.fixture(scope="session")

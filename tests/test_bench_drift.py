@@ -50,7 +50,7 @@ def test_an_accurately_driven_plan_deviates_a_little_and_stays_clear(setup, nomi
 
 @pytest.mark.parametrize("tolerances", [(None, None), (0.004, 0.02)], ids=["shipped", "tight"])
 def test_the_recorded_deviation_is_the_nodes_comparison(setup, nominal, tolerances):
-    """Follower.tracking_error on every recorded odometry sample replans exactly where the bench
+    """Follower.tracking on every recorded odometry sample replans exactly where the bench
     says the node would (the tight tolerances make both answers occur)."""
     node, _, plan = setup
     cfg = execution_config(node)
@@ -60,7 +60,7 @@ def test_the_recorded_deviation_is_the_nodes_comparison(setup, nominal, toleranc
     follower = Follower(plan, start_s=0.0)
     node_says = []
     for t_s, (x, y, theta) in zip(nominal.times_s, nominal.odom):
-        pos_err, head_err = follower.tracking_error(Odometry(Pose(x, y, theta), t_s, t_s), t_s, cfg)
+        _, pos_err, head_err = follower.tracking(Odometry(Pose(x, y, theta), t_s, t_s), t_s, cfg)
         node_says.append(pos_err > position_m or head_err > heading_rad)
     bench_says = nominal.triggers(position_m, heading_rad)
     assert list(bench_says) == node_says

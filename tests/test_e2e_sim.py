@@ -79,6 +79,8 @@ def test_burger_reaches_the_experiment_goal(domain: int) -> None:
     assert_arrived(r)
     # Error-free encoders: the odometry the planner used agrees with the truth to a few millimetres.
     assert r.odometry_drift_m < 0.01, summary(r)
+    # With exact odometry the plan's own commands drive the robot along it: no replan (issue 12).
+    assert r.replan_count == 0, summary(r)
     # A plan was published and driven at speed, open loop on cmd_vel.
     assert r.plans and np.abs(r.commands[:, 1]).max() > 0.1, summary(r)
 

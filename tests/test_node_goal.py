@@ -57,7 +57,9 @@ def test_goal_is_reached_open_loop(harness, stamped):
     v = np.array([c[1] for c in robot.commands])
     w = np.array([c[2] for c in robot.commands])
     assert np.all(np.abs(v) <= BURGER.v_max_mps + 1e-9) and np.all(np.abs(w) <= BURGER.omega_max_radps + 1e-9)
-    assert int(status["replan_count"]) <= 5, status
+    # An ideal robot (it drives exactly what cmd_vel says) gets no replan: the plan's own
+    # commands drive it along the plan, within the drift tolerance, into the goal region.
+    assert int(status["replan_count"]) == 0, [st.get("reason") for st in robot.statuses if "replan" in st.get("reason", "")]
 
     expected = TwistStamped if stamped else Twist
     assert all(type(m) is expected for m in robot.cmd_msgs)

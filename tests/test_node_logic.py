@@ -156,6 +156,21 @@ def test_drift_near_the_end_of_the_plan_replans_from_where_the_plan_comes_to_res
     assert took.plan is new_plan and sup.state is State.EXECUTING and sup.replan_count == 1
 
 
+def test_a_robot_that_lags_its_commands_is_not_replanned_by_the_end_check():
+    """A robot that drives every command, 90 ms late (a real base's response), comes to rest
+    where the plan does: the end check predicts its rest from where it is on the plan, and the
+    18 mm it is behind the plan's clock is not read as falling short of the goal."""
+    traj = line(lambda t: 0.2 + 0.0 * t, t_final=3.0, n=31)
+    sup, now = executing(traj, goal_position_tolerance_m=0.02)  # the end check's bar: 15 mm
+    lag_s = 0.09
+    for k in range(40):  # past the end check (the default lead puts it ~1 s into the 3 s plan)
+        t = now + 0.05 * k
+        planned, controls = traj.at(np.array([max(0.05 * k - lag_s, 0.0)]))
+        fx = sup.tick(t, Odometry(Pose(float(planned[0, 0]), 0.0, 0.0), t, t, float(controls[0, 0]), 0.0))
+        assert fx.request is None and sup.state is State.EXECUTING, (k, fx.logs)
+    assert sup._follower.end_checked
+
+
 def test_a_plan_that_ends_off_the_goal_stops_and_replans_from_rest():
     traj = line(lambda t: 0.1 + 0.0 * t)
     sup, now = executing(traj)

@@ -6,10 +6,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from bomp_core.bench.lineup import split_method_names
-from bomp_core.bench.peers import PEER_NAMES
-from bomp_core.bench.scaling import ScalingOptions, run_scaling_report
-from bomp_core.bench.suite import BenchOptions, run_suite
 from bomp_core.planner import MeshChoice
 
 
@@ -42,6 +38,12 @@ def _path(value: str | None) -> Path | None:
 
 
 def run_bench(args: argparse.Namespace) -> int:
+    # The bench's modules (and its peers' scipy.optimize) load for this command only, not for every `bomp plan`.
+    from bomp_core.bench.lineup import split_method_names
+    from bomp_core.bench.peers import PEER_NAMES
+    from bomp_core.bench.scaling import ScalingOptions, run_scaling_report
+    from bomp_core.bench.suite import BenchOptions, run_suite
+
     try:
         names, peers = split_method_names(args.methods, PEER_NAMES)
         budgets = tuple(float(b) for b in args.ompl_budget_s.split(",") if b.strip())

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from bomp_core.cli.plot import plot_trajectory
+from bomp_core.ocp.nlp_store import NlpStore, default_directory
 from bomp_core.planner import BompPlanner
 from bomp_core.report import result_to_dict
 from bomp_core.model.scenario import bundled_scenarios, load_scenario
@@ -17,7 +18,7 @@ DEMO_CASES = ("tb3_experiment", "S2C3")
 def run_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    planner = BompPlanner()
+    planner = BompPlanner(store=None if args.no_nlp_cache else NlpStore(default_directory()))
     failures = 0
     for case in DEMO_CASES:
         problem = load_scenario(bundled_scenarios(case)[0])

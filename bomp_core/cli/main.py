@@ -9,9 +9,21 @@ import sys
 from pathlib import Path
 
 from bomp_core.cli.bench import add_bench_parser
+from bomp_core.ocp.nlp_store import ENV_DIR, NlpStore, default_directory
 from bomp_core.planner import BompPlanner, PlanStatus
 from bomp_core.report import result_to_dict
 from bomp_core.model.scenario import ScenarioError, load_scenario
+
+
+def nlp_store(args: argparse.Namespace) -> NlpStore | None:
+    """The on-disk NLP cache of a command (`--no-nlp-cache`: none)."""
+    return None if args.no_nlp_cache else NlpStore(default_directory())
+
+
+def _add_cache_flag(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--no-nlp-cache", action="store_true",
+                        help=f"build every NLP in this process (default: load the ones an earlier run built from "
+                             f"${ENV_DIR}, else $XDG_CACHE_HOME/bomp/nlp, and save the ones it builds there)")
 
 
 def _plan(args: argparse.Namespace) -> int:
@@ -20,11 +32,17 @@ def _plan(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         print(f"bomp plan: invalid scenario: {exc}", file=sys.stderr)
         return 2
-    result = BompPlanner().plan(problem, time_limit_s=args.time_limit)
+    store = nlp_store(args)
+    planner = BompPlanner(store=store)
+    result = planner.plan(problem, time_limit_s=args.time_limit)
     doc = result_to_dict(result)
     if args.output:
         Path(args.output).write_text(json.dumps(doc, indent=1))
     if args.verbose:
+        cache = planner.cache
+        where = f"from {store.directory}" if store is not None else "(no on-disk cache)"
+        print(f"  NLPs: {cache.loaded} loaded in {cache.loaded_s:.2f} s, {cache.built} built in {cache.built_s:.2f} s "
+              f"{where}")
         for s in result.stages:
             eps = "" if s.epsilon is None else f" eps={s.epsilon:g}"
             print(
@@ -79,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("-o", "--output", help="write TRAJ.json here")
     p.add_argument("-v", "--verbose", action="store_true", help="print the stage timings")
     p.add_argument("--time-limit", type=float, metavar="S", help="wall-clock budget in seconds")
+    _add_cache_flag(p)
     p.set_defaults(func=_plan)
     q = sub.add_parser("plot", help="draw a TRAJ.json over its scenario")
     q.add_argument("trajectory")
@@ -88,6 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     add_bench_parser(sub)
     d = sub.add_parser("demo", help="plan the TurtleBot3 scene and a parking case, write figures")
     d.add_argument("--out", default="out")
+    _add_cache_flag(d)
     d.set_defaults(func=_demo)
     args = parser.parse_args(argv)
     return args.func(args)

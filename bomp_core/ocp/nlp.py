@@ -7,6 +7,7 @@ are done once.
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Callable, Hashable
@@ -15,6 +16,8 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
+from bomp_core.ocp.nlp_store import NlpStore
 
 
 # IPOPT return statuses with a usable solution (IPOPT itself does not count the acceptable level
@@ -107,10 +110,8 @@ class NlpBuilder:
             "g": ca.vertcat(*self._g) if self._g else ca.SX(0, 1),
         }
         deadline = _Deadline(self._nx, self._ng, self._np)
-        if solver == "ipopt":
-            options = dict(options, iteration_callback=deadline)
         return BuiltNlp(
-            solver=ca.nlpsol("bomp", solver, nlp, options),
+            solver=ca.nlpsol("bomp", solver, nlp, _with_deadline(solver, options, deadline)),
             deadline=deadline,
             var_blocks=dict(self.var_blocks),
             par_blocks=dict(self.par_blocks),
@@ -118,7 +119,13 @@ class NlpBuilder:
             nx=self._nx,
             np_=self._np,
             ng=self._ng,
+            solver_name=solver,
+            options=dict(options),
         )
+
+
+def _with_deadline(solver: str, options: dict[str, Any], deadline: _Deadline) -> dict[str, Any]:
+    return dict(options, iteration_callback=deadline) if solver == "ipopt" else dict(options)
 
 
 @dataclass
@@ -131,6 +138,8 @@ class BuiltNlp:
     nx: int
     np_: int
     ng: int
+    solver_name: str = "ipopt"
+    options: dict[str, Any] = field(default_factory=dict)  # as given to nlpsol, without the deadline
 
     def new_call(self) -> NlpCall:
         inf = np.inf
@@ -221,20 +230,88 @@ class NlpOutcome:
         return self.x[block.slice()].reshape((block.rows, block.cols), order="F")
 
 
+# The solver's derivative functions saved beside its NLP (x, p) -> (f, g): given to nlpsol, they
+# spare it the automatic differentiation, which is most of a build's CasADi time.
+_DERIVATIVES = (("grad_f", "nlp_grad_f"), ("jac_g", "nlp_jac_g"), ("hess_lag", "nlp_hess_l"))
+
+
+def _blocks_json(blocks: dict[str, Block]) -> dict[str, list[int]]:
+    return {name: [b.start, b.rows, b.cols] for name, b in blocks.items()}
+
+
+def _blocks_of(doc: dict[str, list[int]]) -> dict[str, Block]:
+    return {name: Block(int(a), int(b), int(c)) for name, (a, b, c) in doc.items()}
+
+
+def save_nlp(store: NlpStore, key_text: str, nlp: BuiltNlp) -> bool:
+    """Put a built NLP in the store (False when its options or the directory do not allow it)."""
+    try:
+        functions = (nlp.solver.oracle(),) + tuple(nlp.solver.get_function(name) for _, name in _DERIVATIVES)
+        header = {
+            "solver": nlp.solver_name, "options": json.loads(json.dumps(nlp.options)),
+            "var_blocks": _blocks_json(nlp.var_blocks), "par_blocks": _blocks_json(nlp.par_blocks),
+            "con_blocks": _blocks_json(nlp.con_blocks), "nx": nlp.nx, "np": nlp.np_, "ng": nlp.ng,
+        }
+        return store.save(key_text, header, functions)
+    except (RuntimeError, TypeError, ValueError):  # e.g. an option JSON cannot hold
+        return False
+
+
+def load_nlp(store: NlpStore, key_text: str) -> BuiltNlp | None:
+    """The stored NLP for key_text as a ready solver, or None (missing, unreadable, or refused by nlpsol)."""
+    entry = store.load(key_text)
+    if entry is None or len(entry.functions) != 1 + len(_DERIVATIVES):
+        return None
+    h = entry.header
+    try:
+        oracle, derivatives = entry.functions[0], entry.functions[1:]
+        nx, np_, ng = int(h["nx"]), int(h["np"]), int(h["ng"])
+        deadline = _Deadline(nx, ng, np_)
+        given = {option: fn for (option, _), fn in zip(_DERIVATIVES, derivatives)}
+        options = dict(h["options"])
+        solver = ca.nlpsol("bomp", h["solver"], oracle, _with_deadline(h["solver"], options, deadline) | given)
+        return BuiltNlp(solver, deadline, _blocks_of(h["var_blocks"]), _blocks_of(h["par_blocks"]),
+                        _blocks_of(h["con_blocks"]), nx, np_, ng, h["solver"], options)
+    except (RuntimeError, KeyError, TypeError, ValueError):
+        return None
+
+
 @dataclass
 class NlpCache:
     """Built NLPs by problem structure: a CasADi build (symbolic graph, IPOPT's sparsity analysis)
-    costs a second, a call on a built one only its solve. Not thread-safe."""
+    costs a second, a call on a built one only its solve. Not thread-safe.
 
+    With a store, an NLP not yet in memory is loaded from disk when an earlier process built it,
+    and saved there when built. Its entry is named by `context` (what the owner's builds depend on
+    besides the key: its configuration) and the key, by their reprs: every key component must
+    have a repr that is stable across processes and says everything the build depends on."""
+
+    store: NlpStore | None = None
+    context: str = ""
     _built: dict[Hashable, BuiltNlp] = field(default_factory=dict)
+    loaded: int = 0  # NLPs this cache took from its store, and the seconds that took
+    loaded_s: float = 0.0
+    built: int = 0  # NLPs this cache built, and the seconds that took (with saving them)
+    built_s: float = 0.0
 
     def get(self, key: Hashable, build: Callable[[], BuiltNlp]) -> tuple[BuiltNlp, float]:
-        """The NLP for key and the seconds spent building it now (0 when it was cached)."""
+        """The NLP for key and the seconds spent building or loading it now (0 when it was in memory)."""
         if key in self._built:
             return self._built[key], 0.0
         t = time.perf_counter()
-        self._built[key] = build()
-        return self._built[key], time.perf_counter() - t
+        key_text = f"{self.context!r}|{key!r}"
+        nlp = load_nlp(self.store, key_text) if self.store is not None else None
+        if nlp is not None:
+            self.loaded += 1
+            self.loaded_s += time.perf_counter() - t
+        else:
+            nlp = build()
+            if self.store is not None:
+                save_nlp(self.store, key_text, nlp)
+            self.built += 1
+            self.built_s += time.perf_counter() - t
+        self._built[key] = nlp
+        return nlp, time.perf_counter() - t
 
     def __len__(self) -> int:
         return len(self._built)

@@ -30,6 +30,7 @@ import numpy as np
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.model.vehicles import VehicleModel, footprint_radius
 from bomp_core.ocp.nlp import NlpCache
+from bomp_core.ocp.nlp_store import NlpStore
 from bomp_core.ocp.rollout import Motion
 from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.planner.config import PlannerConfig
@@ -40,6 +41,7 @@ from bomp_core.planner.guesses import anchored, as_trajectory, default_guess
 from bomp_core.planner.result import PlanResult, PlanStatus, StageStats, blocked_result
 from bomp_core.planner.stage1 import Stage1
 from bomp_core.planner.stage2 import Stage2
+from bomp_core.search.config import SearchConfig
 from bomp_core.validation import validate
 
 GUESS_SAMPLES = 60
@@ -58,12 +60,19 @@ def relevant_obstacles(problem: PlanningProblem, guess: Trajectory | Motion, con
     return set(np.flatnonzero(near).tolist())
 
 
-class BompPlanner:
-    """Plans with Algorithm 1. Holds the built NLPs, keyed by problem structure."""
+def nlp_context(config: PlannerConfig) -> str:
+    """What the planner's NLP builds depend on besides their keys, for the names of stored
+    entries: the configuration, without the search's (the warm start builds no NLP)."""
+    return repr(replace(config, search=SearchConfig()))
 
-    def __init__(self, config: PlannerConfig | None = None) -> None:
+
+class BompPlanner:
+    """Plans with Algorithm 1. Holds the built NLPs, keyed by problem structure; with a store
+    (`NlpStore`), also on disk, where the next process loads them instead of building."""
+
+    def __init__(self, config: PlannerConfig | None = None, store: NlpStore | None = None) -> None:
         self.config = config or PlannerConfig()
-        self.cache = NlpCache()
+        self.cache = NlpCache(store, nlp_context(self.config))
         self._stage1 = Stage1(self.config, self.cache)
         self._stage2 = Stage2(self.config, self.cache)
 

@@ -28,6 +28,7 @@ from bomp_core.ocp.mesh import Mesh
 from bomp_core.collision.j2 import mj_at_pose
 from bomp_core.collision.peers import AreaCriterion, Pairs, VehicleGeometry
 from bomp_core.ocp.nlp import BuiltNlp, NlpCache
+from bomp_core.ocp.nlp_store import NlpStore
 from bomp_core.ocp.shared import declare_ocp, finish_ocp, seed_ocp, set_ocp_bounds, trajectory_of
 from bomp_core.planner import (
     DEFAULT_IPOPT, BompPlanner, InitialGuess, MeshChoice, PlannerConfig, PlanResult, StageKind,
@@ -101,9 +102,9 @@ class CollocationMethod(abc.ABC):
 
     name = "collocation"
 
-    def __init__(self, config: MethodConfig | None = None) -> None:
+    def __init__(self, config: MethodConfig | None = None, store: NlpStore | None = None) -> None:
         self.config = config or MethodConfig()
-        self._cache = NlpCache()
+        self._cache = NlpCache(store, repr(self.config))  # with a store, also on disk (see NlpCache)
 
     def plan(self, problem: PlanningProblem) -> PlanResult:
         t0 = time.perf_counter()
@@ -215,10 +216,12 @@ class MjacMethod(CollocationMethod):
 
     name = "mjac"
 
-    def __init__(self, config: MethodConfig | None = None, planner_config: PlannerConfig | None = None) -> None:
-        super().__init__(config)
+    def __init__(self, config: MethodConfig | None = None, planner_config: PlannerConfig | None = None,
+                 store: NlpStore | None = None) -> None:
+        super().__init__(config, store)
         # No stage-2 rounds: the planner stops after stage 1 and reports its trajectory.
-        self._stage1 = BompPlanner(dataclasses.replace(planner_config or PlannerConfig(initial_guess="line"), stage2_between=()))
+        self._stage1 = BompPlanner(dataclasses.replace(planner_config or PlannerConfig(initial_guess="line"), stage2_between=()),
+                                   store)
 
     def _run(self, local: _Local, stages: list[StageStats]) -> _Outcome:
         # Its own stage-1 run rather than BOMP's from the same bench row, so that MJAC's time is
@@ -249,8 +252,9 @@ class MjacMethod(CollocationMethod):
 class SingleStageMethod(CollocationMethod):
     """One formulation in one validated stage at `nodes` nodes from the shared guess."""
 
-    def __init__(self, name: str, formulation: Any, nodes: int, config: MethodConfig | None = None) -> None:
-        super().__init__(config)
+    def __init__(self, name: str, formulation: Any, nodes: int, config: MethodConfig | None = None,
+                 store: NlpStore | None = None) -> None:
+        super().__init__(config, store)
         self.name = name
         self.formulation = formulation
         self.nodes = nodes
@@ -266,8 +270,8 @@ class BompMethod:
 
     name = "bomp"
 
-    def __init__(self, config: PlannerConfig | None = None) -> None:
-        self.planner = BompPlanner(config or PlannerConfig(initial_guess="line"))
+    def __init__(self, config: PlannerConfig | None = None, store: NlpStore | None = None) -> None:
+        self.planner = BompPlanner(config or PlannerConfig(initial_guess="line"), store)
 
     def plan(self, problem: PlanningProblem) -> PlanResult:
         return self.planner.plan(problem)

@@ -1,0 +1,202 @@
+"""The on-disk NLP store: a loaded NLP solves as the built one did, entries of another key or
+code version are not loaded, a damaged entry is rebuilt, concurrent writers leave a whole entry,
+and `bomp plan` keeps its entries where BOMP_NLP_CACHE_DIR says."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from bomp_core.cli.main import main as bomp_main
+from bomp_core.ocp.nlp import BuiltNlp, NlpBuilder, NlpCache, NlpOutcome, load_nlp
+from bomp_core.ocp.nlp_store import ENV_DIR, SUFFIX, NlpStore, default_directory, source_digest
+from bomp_core.planner.config import DEFAULT_IPOPT
+
+ROOT = Path(__file__).resolve().parents[1]
+KEY = ("toy", 3, ("a", 1.5))
+
+
+def toy_nlp() -> BuiltNlp:
+    """A small nonconvex NLP with a parameter, a constraint group and several iterations."""
+    b = NlpBuilder()
+    x = b.var("x", 3)
+    p = b.par("p", 2)
+    b.con("ring", x[0] ** 2 + x[1] ** 2 - p[0])
+    objective = (x[0] - p[1]) ** 2 + 10.0 * (x[1] - x[0] ** 2) ** 2 + ca.sin(3.0 * x[2]) + 0.1 * x[2] ** 2
+    return b.build(objective, "ipopt", dict(DEFAULT_IPOPT))
+
+
+def solve(nlp: BuiltNlp, deadline_s: float = np.inf) -> NlpOutcome:
+    call = nlp.new_call()
+    call.set_x0("x", [0.5, 0.5, 1.0])
+    call.set_par("p", [2.0, 1.2])
+    call.set_con_bounds("ring", -np.inf, 0.0)
+    call.set_var_bounds("x", -3.0, 3.0)
+    return call.run(deadline_s)
+
+
+def no_build() -> BuiltNlp:
+    raise AssertionError("built, although the store holds the entry")
+
+
+def entries(directory: Path) -> list[Path]:
+    return sorted(directory.glob(f"*{SUFFIX}"))
+
+
+def test_a_loaded_nlp_solves_exactly_as_the_built_one(tmp_path):
+    store = NlpStore(tmp_path)
+    first = NlpCache(store, "context")
+    built, _ = first.get(KEY, toy_nlp)
+    assert (first.built, first.loaded) == (1, 0) and len(entries(tmp_path)) == 1
+    second = NlpCache(store, "context")
+    loaded, _ = second.get(KEY, no_build)
+    assert (second.built, second.loaded) == (0, 1)
+    assert second.get(KEY, no_build)[1] == 0.0  # in memory now
+    assert (loaded.var_blocks, loaded.par_blocks, loaded.con_blocks) == (built.var_blocks, built.par_blocks, built.con_blocks)
+    assert (loaded.nx, loaded.np_, loaded.ng, loaded.options) == (built.nx, built.np_, built.ng, built.options)
+    a, b = solve(built), solve(loaded)
+    assert a.converged and a.iterations > 3
+    assert (b.status, b.iterations) == (a.status, a.iterations)
+    assert np.allclose(b.x, a.x, rtol=0.0, atol=1e-9) and np.allclose(b.lam_g, a.lam_g, rtol=0.0, atol=1e-9)
+    # The loaded solver carries its own deadline callback.
+    assert solve(loaded, deadline_s=0.0).status == "User_Requested_Stop"
+    assert solve(loaded).status == a.status
+
+
+def test_another_key_context_or_code_version_is_not_loaded(tmp_path):
+    store = NlpStore(tmp_path, code_digest="v1")
+    NlpCache(store, "context").get(KEY, toy_nlp)
+    for cache, key in ((NlpCache(store, "context"), KEY + (0,)), (NlpCache(store, "other context"), KEY),
+                       (NlpCache(NlpStore(tmp_path, code_digest="v2"), "context"), KEY)):
+        cache.get(key, toy_nlp)
+        assert (cache.built, cache.loaded) == (1, 0)
+    assert len(entries(tmp_path)) == 4
+
+
+def test_the_code_digest_follows_the_nlp_building_source(tmp_path):
+    (tmp_path / "ocp").mkdir()
+    (tmp_path / "cli").mkdir()
+    module = tmp_path / "ocp" / "x.py"
+    module.write_text("A = 1\n")
+    before = source_digest(tmp_path)
+    (tmp_path / "cli" / "y.py").write_text("B = 2\n")  # not a package that builds NLPs
+    assert source_digest(tmp_path) == before
+    module.write_text("A = 2\n")
+    assert source_digest(tmp_path) != before
+    assert NlpStore(tmp_path, "a").path_for("k") != NlpStore(tmp_path, "b").path_for("k")
+
+
+@pytest.mark.parametrize("damage", ["truncate", "flip", "header", "not-an-object", "empty"])
+def test_a_damaged_entry_is_rebuilt_and_replaced(tmp_path, damage):
+    store = NlpStore(tmp_path)
+    NlpCache(store, "context").get(KEY, toy_nlp)
+    (path,) = entries(tmp_path)
+    data = bytearray(path.read_bytes())
+    if damage == "truncate":
+        data = data[: len(data) // 2]
+    elif damage == "flip":
+        data[-100] = ord("a") if data[-100] != ord("a") else ord("b")
+    elif damage == "header":
+        data[:10] = b"\x00garbage\xff!"
+    elif damage == "not-an-object":
+        data = bytearray(b"[1, 2]\n") + data[data.index(b"\n") + 1:]
+    else:
+        data = bytearray()
+    path.write_bytes(bytes(data))
+    rebuilt = NlpCache(store, "context")
+    assert solve(rebuilt.get(KEY, toy_nlp)[0]).converged
+    assert (rebuilt.built, rebuilt.loaded) == (1, 0)
+    again = NlpCache(store, "context")
+    again.get(KEY, no_build)
+    assert again.loaded == 1
+
+
+def test_an_unwritable_directory_only_means_no_cache(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    cache = NlpCache(NlpStore(blocker / "nlp"), "context")
+    assert solve(cache.get(KEY, toy_nlp)[0]).converged and cache.built == 1
+
+
+# Each writer builds the toy NLP itself (the same graph as toy_nlp) and saves it over and over.
+WRITER = """
+import casadi as ca
+from pathlib import Path
+from bomp_core.ocp.nlp import NlpBuilder, save_nlp
+from bomp_core.ocp.nlp_store import NlpStore
+b = NlpBuilder()
+x, p = b.var("x", 3), b.par("p", 2)
+b.con("ring", x[0] ** 2 + x[1] ** 2 - p[0])
+nlp = b.build((x[0] - p[1]) ** 2 + 10.0 * (x[1] - x[0] ** 2) ** 2 + ca.sin(3.0 * x[2]) + 0.1 * x[2] ** 2,
+              "ipopt", {options!r})
+store = NlpStore(Path({directory!r}))
+for _ in range(6):
+    assert save_nlp(store, "the key", nlp)
+"""
+
+
+def test_concurrent_writers_leave_a_whole_entry(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    script = WRITER.format(directory=str(tmp_path), options=dict(DEFAULT_IPOPT))
+    writers = [subprocess.Popen([sys.executable, "-c", script], env=env) for _ in range(2)]
+    store = NlpStore(tmp_path)
+    while any(w.poll() is None for w in writers):
+        nlp = load_nlp(store, "the key")  # a whole entry or none, never a torn one
+        assert nlp is None or solve(nlp).converged
+        time.sleep(0.01)
+    assert [w.wait() for w in writers] == [0, 0]
+    assert [p.suffix for p in tmp_path.iterdir()] == [SUFFIX]  # no temporary file left
+    nlp = load_nlp(store, "the key")
+    assert nlp is not None and solve(nlp).iterations == solve(toy_nlp()).iterations
+
+
+def test_the_default_directory_follows_the_environment(monkeypatch, tmp_path):
+    monkeypatch.setenv(ENV_DIR, str(tmp_path / "given"))
+    assert default_directory() == tmp_path / "given"
+    monkeypatch.delenv(ENV_DIR)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert default_directory() == tmp_path / "xdg" / "bomp" / "nlp"
+
+
+SCENE = """
+name: box
+vehicle: {model: unicycle, preset: burger}
+start: {x: 0.0, y: 0.0, theta: 0.0}
+goal: {x: 0.6, y: 0.0, theta: 0.0}
+obstacles:
+  - [[0.25, 0.12], [0.4, 0.12], [0.4, 0.3], [0.25, 0.3]]
+"""
+
+
+def test_bomp_plan_keeps_its_nlps_in_the_given_directory_and_plans_the_same(monkeypatch, tmp_path, capsys):
+    cache_dir = tmp_path / "nlp"
+    monkeypatch.setenv(ENV_DIR, str(cache_dir))
+    scenario = tmp_path / "box.yaml"  # small NLPs: a short drive past one box
+    scenario.write_text(SCENE)
+    scenario = str(scenario)
+    docs = []
+    for run in ("cold", "warm"):
+        out = tmp_path / f"{run}.json"
+        assert bomp_main(["plan", scenario, "-o", str(out), "--verbose"]) == 0
+        docs.append(json.loads(out.read_text()))
+        said = capsys.readouterr().out
+        if run == "cold":
+            assert " 0 loaded" in said and entries(cache_dir)
+            stored = entries(cache_dir)
+        else:
+            assert " 0 built" in said and entries(cache_dir) == stored
+    cold, warm = docs
+    assert [s["iterations"] for s in warm["stats"]["stages"]] == [s["iterations"] for s in cold["stats"]["stages"]]
+    for key in ("t", "x", "y", "theta", "v", "omega"):
+        assert np.allclose(warm["samples"][key], cold["samples"][key], rtol=0.0, atol=1e-9), key
+    monkeypatch.setenv(ENV_DIR, str(tmp_path / "unused"))
+    assert bomp_main(["plan", scenario, "-o", str(tmp_path / "none.json"), "--no-nlp-cache"]) == 0
+    assert not (tmp_path / "unused").exists()

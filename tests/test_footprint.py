@@ -185,3 +185,22 @@ def test_sweep_contacts_and_clearance_match_brute_force():
     assert free.min_clearance(swept) == pytest.approx(float(free.distances(swept.poses).min()), abs=0.0)
     assert not len(free.sweep_contacts(swept).samples)
     assert math.isinf(ObstacleSet(footprint_array(BURGER), ()).min_clearance(swept))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_sweep_contacts_of_coarse_sweeps_match_all_pair_distances(seed):
+    """Far-apart samples make the reach large, so that most pairs pass the cheap bound and the
+    GEOS distances decide."""
+    footprint, obstacles, poses = _random_case(seed, n_poses=400)
+    poses = poses[np.argsort(poses[:, 0])]
+    swept = fp_module.Sweep(np.arange(len(poses), dtype=float), poses, footprints_at(footprint, poses))
+    tested = ObstacleSet(footprint, obstacles)
+    dist = tested.distances(poses)
+    travel = 1.1 * swept.vertex_steps_m
+    bad = dist <= 0.0
+    bad[:-1] |= dist[:-1] + dist[1:] <= travel[:, None]
+    contacts = tested.sweep_contacts(swept)
+    assert 0 < len(contacts.samples) < bad.size
+    assert np.array_equal(contacts.samples, np.nonzero(bad)[0]) and np.array_equal(contacts.obstacles, np.nonzero(bad)[1])
+    assert np.array_equal(contacts.overlap, (dist <= 0.0)[bad])
+    assert tested.min_clearance(swept) == pytest.approx(float(dist.min()), abs=0.0)

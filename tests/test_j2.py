@@ -5,7 +5,7 @@ import pytest
 import shapely
 
 from bomp_core.geometry.polygons import convex_polygon
-from bomp_core.collision.j2 import mj_eval, mj_lp
+from bomp_core.collision.j2 import mj_eval, mj_eval_many, mj_lp, to_vehicle_frame, to_vehicle_frames
 
 
 def _random_convex(rng, n_max=8, scale=1.0, center=(0.0, 0.0)):
@@ -101,3 +101,17 @@ def test_closed_form_kkt_point_matches_lp():
         assert 1.0 + c @ p == pytest.approx(lp.value, abs=1e-8)
         assert np.allclose(c - lam + q.T @ v, 0.0, atol=1e-7)
         assert abs(lam @ p) < 1e-8
+
+
+def test_batched_evaluation_equals_one_at_a_time():
+    rng = np.random.default_rng(11)
+    a = _vehicle(rng)
+    for nb in (3, 4, 6):
+        angles = np.sort(rng.uniform(0.0, 2.0 * np.pi, (300, nb)), axis=1)
+        radii = rng.uniform(0.2, 1.5, (300, 1))
+        b = np.stack([radii * np.cos(angles), radii * np.sin(angles)], axis=2) + rng.normal(size=(300, 1, 2)) * 2.0
+        assert mj_eval_many(a, b) == [mj_eval(a, poly) for poly in b]
+    obstacle, center = _random_convex(rng), np.array([0.3, -0.1])
+    poses = np.column_stack([rng.normal(size=(50, 2)) * 3.0, rng.uniform(-4.0, 4.0, 50)])
+    frames = to_vehicle_frames(obstacle, poses, center)
+    assert np.allclose(frames, [to_vehicle_frame(obstacle, pose, center) for pose in poses], atol=1e-12)

@@ -11,6 +11,7 @@ import shapely
 
 from bomp_core.geometry.polygons import footprints_at, wrap_angle
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
+from bomp_core.search.pieces import Piece, sample_pieces, sample_pieces_every
 from bomp_core.search.reeds_shepp import end_pose, reeds_shepp_length, reeds_shepp_paths
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_core.geometry.footprint import ObstacleSet, inflate_convex
@@ -49,6 +50,26 @@ def test_every_reeds_shepp_candidate_ends_at_the_goal():
             assert _pose_error(end_pose(start, path), goal) < 1e-7, path
             words.add(path.kinds)
     assert len(words) == 18  # LSL, LSR, LRL, LRLR, LRSL, LSRL, LRSR, RSRL, LRSLR and mirror images
+
+
+def test_reeds_shepp_length_is_the_shortest_candidate():
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        start, goal = tuple(rng.uniform(-6, 6, 3)), tuple(rng.uniform(-6, 6, 3))
+        radius = float(rng.uniform(0.5, 3.5))
+        assert reeds_shepp_length(start, goal, radius) == pytest.approx(reeds_shepp_paths(start, goal, radius)[0].length_m,
+                                                                        rel=1e-12)
+
+
+def test_coarse_samples_of_pieces_are_the_full_sampling_thinned():
+    rng = np.random.default_rng(6)
+    footprint = footprint_array(PAPER_CAR)
+    for _ in range(300):
+        pieces = tuple(Piece(float(rng.choice([0.0, rng.uniform(-0.3, 0.3)])), float(rng.uniform(-6, 6)),
+                             float(rng.choice([0.0, 0.0, rng.uniform(-3, 3)]))) for _ in range(rng.integers(1, 6)))
+        pose, step, every = rng.uniform(-10, 10, 3), float(rng.uniform(0.01, 0.5)), int(rng.integers(1, 12))
+        full = sample_pieces(pose, pieces, footprint, step).poses
+        assert np.array_equal(sample_pieces_every(pose, pieces, footprint, step, every), full[::every])
 
 
 @pytest.mark.parametrize("r", [1.0, 3.2])

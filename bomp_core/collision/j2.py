@@ -18,7 +18,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linprog
 
 from bomp_core.geometry.polygons import halfplanes
 
@@ -56,6 +55,8 @@ def compact_form(a_pts: FloatArray, b_pts: FloatArray) -> tuple[FloatArray, Floa
 def mj_lp(a_pts: FloatArray, b_pts: FloatArray, capped: bool = True) -> MjLpSolution | None:
     """Solve the MJ LP with HiGHS. capped=False drops Σ y ≤ 1 (the constraint the MAKKT stage
     omits as inactive); it returns None when that LP is unbounded (B contains the origin)."""
+    from scipy.optimize import linprog  # here, not at import: scipy.optimize costs ~0.6 s and only this LP needs it
+
     c, q, b = compact_form(a_pts, b_pts)
     n1, n2 = len(a_pts), len(b_pts)
     a_ub = np.concatenate([np.zeros(n1), np.ones(n2)])[None, :] if capped else None
@@ -75,47 +76,61 @@ def mj_lp(a_pts: FloatArray, b_pts: FloatArray, capped: bool = True) -> MjLpSolu
 
 def mj_eval(a_pts: FloatArray, b_pts: FloatArray) -> MjEval:
     """Closed-form MJ value and active points; a_pts must contain the origin in its interior."""
+    return mj_eval_many(a_pts, np.asarray(b_pts, dtype=float)[None])[0]
+
+
+def mj_eval_many(a_pts: FloatArray, b_pts: FloatArray) -> list[MjEval]:
+    """`mj_eval` of one footprint a_pts against m polygons of nb vertices each, b_pts (m, nb, 2),
+    in one batched evaluation (the planner asks for hundreds of pose–obstacle pairs at once)."""
     normals, offsets = halfplanes(a_pts)
-    nb = len(b_pts)
-    # Candidates 1: the vertices of B.
-    cand = [b_pts]
-    kind_b = [np.stack([np.arange(nb), np.full(nb, -1)], axis=1)]
-    # Candidates 2: edge j of B crossing the ray through vertex i of A, solved by Cramer's rule
-    # from b_j + s e_j = t a_i with 0 ≤ s ≤ 1, t ≥ 0.
-    e = np.roll(b_pts, -1, axis=0) - b_pts
-    ai = a_pts[:, None, :]
-    det = e[None, :, 0] * (-ai[..., 1]) - e[None, :, 1] * (-ai[..., 0])
-    rhs = -b_pts[None, :, :]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = (rhs[..., 0] * (-ai[..., 1]) - rhs[..., 1] * (-ai[..., 0])) / det
-        t = (e[None, :, 0] * rhs[..., 1] - e[None, :, 1] * rhs[..., 0]) / det
-    ok = np.isfinite(s) & (s > 1e-12) & (s < 1.0 - 1e-12) & (t > 0)
-    ii, jj = np.nonzero(ok)
-    if len(ii):
-        cand.append(b_pts[jj] + s[ii, jj, None] * e[jj])
-        kind_b.append(np.stack([jj, ii], axis=1))
-    points = np.concatenate(cand)
-    kinds = np.concatenate(kind_b)
-    gauge_k = (points @ normals.T) / offsets[None, :]
-    gauge = np.max(gauge_k, axis=1)
-    best = int(np.argmin(gauge))
-    g_min = float(gauge[best])
-    if _contains_origin(b_pts):
-        return MjEval(0.0, np.inf, (), ())
-    scale = 1.0 / g_min if g_min > 0 else np.inf
-    value = float(np.clip(1.0 - scale, 0.0, 1.0))
-    j, i = int(kinds[best, 0]), int(kinds[best, 1])
+    m, nb = b_pts.shape[:2]
     na = len(a_pts)
-    if i < 0:
-        k = int(np.argmax(gauge_k[best]))
-        return MjEval(value, scale, (k, (k + 1) % na), (j,))
-    return MjEval(value, scale, (i,), (j, (j + 1) % nb))
+    # Candidates 1: the vertices of B. Candidates 2: edge j of B crossing the ray through vertex
+    # i of A, solved by Cramer's rule from b_j + s e_j = t a_i with 0 ≤ s ≤ 1, t ≥ 0; the pairs
+    # without a crossing get an infinite gauge, so the first minimizer is the same candidate as
+    # in a list of the crossings alone (vertices first, then by i, then by j).
+    e = np.roll(b_pts, -1, axis=1) - b_pts
+    ex, ey = e[:, None, :, 0], e[:, None, :, 1]  # (m, 1, nb)
+    ax, ay = a_pts[None, :, None, 0], a_pts[None, :, None, 1]  # (1, na, 1)
+    rx, ry = -b_pts[:, None, :, 0], -b_pts[:, None, :, 1]
+    det = ex * (-ay) - ey * (-ax)  # (m, na, nb)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (rx * (-ay) - ry * (-ax)) / det
+        t = (ex * ry - ey * rx) / det
+        ok = np.isfinite(s) & (s > 1e-12) & (s < 1.0 - 1e-12) & (t > 0)
+        cross = b_pts[:, None, :, :] + s[..., None] * e[:, None, :, :]  # (m, na, nb, 2)
+        points = np.concatenate([b_pts, cross.reshape(m, na * nb, 2)], axis=1)
+        gauge_k = (points[..., 0, None] * normals[:, 0] + points[..., 1, None] * normals[:, 1]) / offsets
+    gauge = np.max(gauge_k, axis=2)
+    gauge[:, nb:][~ok.reshape(m, na * nb)] = np.inf
+    best = np.argmin(gauge, axis=1)
+    rows = np.arange(m)
+    g_min = gauge[rows, best]
+    k_best = np.argmax(gauge_k[rows, best], axis=1)
+    inside = _contains_origin(b_pts)
+    out = []
+    for q in range(m):
+        if inside[q]:
+            out.append(MjEval(0.0, np.inf, (), ()))
+            continue
+        g = float(g_min[q])
+        scale = 1.0 / g if g > 0 else np.inf
+        value = float(np.clip(1.0 - scale, 0.0, 1.0))
+        b = int(best[q])
+        if b < nb:
+            k = int(k_best[q])
+            out.append(MjEval(value, scale, (k, (k + 1) % na), (b,)))
+        else:
+            i, j = divmod(b - nb, nb)
+            out.append(MjEval(value, scale, (i,), (j, (j + 1) % nb)))
+    return out
 
 
-def _contains_origin(ccw: FloatArray) -> bool:
-    e = np.roll(ccw, -1, axis=0) - ccw
-    cross = e[:, 0] * (-ccw[:, 1]) - e[:, 1] * (-ccw[:, 0])
-    return bool(np.all(cross >= 0.0))
+def _contains_origin(ccw: FloatArray) -> np.ndarray:
+    """(m,) for (m, n, 2) polygons: whether each contains the origin (boundary included)."""
+    e = np.roll(ccw, -1, axis=-2) - ccw
+    cross = e[..., 0] * (-ccw[..., 1]) - e[..., 1] * (-ccw[..., 0])
+    return np.all(cross >= 0.0, axis=-1)
 
 
 def to_vehicle_frame(points_w: FloatArray, pose: FloatArray, center_b: FloatArray) -> FloatArray:
@@ -124,6 +139,15 @@ def to_vehicle_frame(points_w: FloatArray, pose: FloatArray, center_b: FloatArra
     rot = np.array([[c, -s], [s, c]])
     origin = pose[:2] + rot @ center_b
     return (points_w - origin) @ rot
+
+
+def to_vehicle_frames(points_w: FloatArray, poses: FloatArray, center_b: FloatArray) -> FloatArray:
+    """`to_vehicle_frame` of one polygon (n, 2) at m poses (m, 3): (m, n, 2)."""
+    c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
+    ox = poses[:, 0, None] + c * center_b[0] - s * center_b[1]
+    oy = poses[:, 1, None] + s * center_b[0] + c * center_b[1]
+    rx, ry = points_w[None, :, 0] - ox, points_w[None, :, 1] - oy
+    return np.stack([rx * c + ry * s, -rx * s + ry * c], axis=2)
 
 
 def mj_at_pose(a_centered: FloatArray, obstacle_w: FloatArray, pose: FloatArray, center_b: FloatArray) -> MjEval:

@@ -186,7 +186,8 @@ class ObstacleSet:
         each obstacle of the index array `only`): positive means certainly disjoint, by at least
         that much."""
         n, h = (self.plane_n, self.plane_h) if only is None else (self.plane_n[only], self.plane_h[only])
-        sep = np.einsum("md,ked->mke", self.centers(poses), n) - h[None]
+        c = self.centers(poses)
+        sep = c[:, 0, None, None] * n[None, :, :, 0] + c[:, 1, None, None] * n[None, :, :, 1] - h[None]
         return sep.max(axis=2) - self.radius
 
     # ------------------------------------------------------------------ exact overlap (SAT)
@@ -236,22 +237,26 @@ class ObstacleSet:
             return pi, oj
         pp = poses[pi]
         c, s = np.cos(pp[:, 2])[:, None], np.sin(pp[:, 2])[:, None]
+        fx, fy = self.footprint[:, 0], self.footprint[:, 1]
         # Work in the body frame, where the footprint is constant: its projections on any axis are
-        # a product with the fixed vertex matrix, and obstacle intervals on their own normals are
+        # a product with the fixed vertices, and obstacle intervals on their own normals are
         # constants shifted by the pose.
         on = self.obstacle_normals[oj]  # (p, E, 2) world
-        on_b = np.stack([c * on[..., 0] + s * on[..., 1], -s * on[..., 0] + c * on[..., 1]], axis=2)
-        fp = on_b @ self.footprint.T  # (p, E, na): footprint on obstacle normals, minus n·t
-        shift = on[..., 0] * pp[:, 0, None] + on[..., 1] * pp[:, 1, None]
+        onx, ony = on[..., 0], on[..., 1]
+        bx, by = c * onx + s * ony, c * ony - s * onx  # the normals in the body frame
+        fp = bx[..., None] * fx + by[..., None] * fy  # (p, E, na): footprint on obstacle normals, minus n·t
+        shift = onx * pp[:, 0, None] + ony * pp[:, 1, None]
         lo, hi = fp.min(axis=2) + shift, fp.max(axis=2) + shift
         sep_o = ((lo > self.plane_max[oj]) | (hi < self.plane_min[oj])).any(axis=1)
-        todo = np.nonzero(~sep_o)[0]
+        todo = np.flatnonzero(~sep_o)
         if not len(todo):
             return pi[todo], oj[todo]
-        ob = self.padded[oj[todo]] - pp[todo, None, :2]  # (q, nb, 2) relative, world axes
+        ob = self.padded[oj[todo]]  # (q, nb, 2) world
+        rx, ry = ob[..., 0] - pp[todo, 0, None], ob[..., 1] - pp[todo, 1, None]
         ct, st = c[todo], s[todo]
-        ob_b = np.stack([ct * ob[..., 0] + st * ob[..., 1], -st * ob[..., 0] + ct * ob[..., 1]], axis=2)
-        op = ob_b @ self.body_normals.T  # (q, nb, na): obstacle on footprint normals
+        ox, oy = ct * rx + st * ry, ct * ry - st * rx  # (q, nb) body frame
+        nb = self.body_normals
+        op = ox[..., None] * nb[:, 0] + oy[..., None] * nb[:, 1]  # (q, nb, na): obstacle on footprint normals
         sep_f = ((op.min(axis=1) > self.body_max[None]) | (op.max(axis=1) < self.body_min[None])).any(axis=1)
         keep = todo[~sep_f]
         return pi[keep], oj[keep]
@@ -314,13 +319,40 @@ class ObstacleSet:
             return Contacts(empty, empty, np.zeros(0, dtype=bool))
         travel = 1.1 * path.vertex_steps_m
         reach = float(np.max(travel)) if len(travel) else 0.0
-        dist = self._distances(shapely.polygons(path.vertices), reach)  # only the near pairs can fail
+        dist = self._near_distances(path, reach)  # only the near pairs can fail
         bad = np.zeros(dist.shape, dtype=bool)
         bad[:-1] = dist[:-1] + dist[1:] <= travel[:, None]
         overlap = dist <= 0.0
         bad |= overlap
         a, b = np.nonzero(bad)  # row-major: by sample, then obstacle
         return Contacts(a, b, overlap[a, b])
+
+    def _near_distances(self, path: Sweep, within_m: float) -> np.ndarray:
+        """(m, k) exact distances of the sampled footprints to the obstacles, inf for the pairs
+        farther apart than within_m. For a half-plane n·p ≤ h of an obstacle, every footprint
+        point q has n·q ≥ min over its vertices, so the distance is at least that minimum minus
+        h; the largest such bound rules out most pairs without building their GEOS polygons (a
+        sweep has thousands of samples)."""
+        verts = path.vertices
+        dist = np.full((len(verts), self.n_obstacles), np.inf)
+        k, e = self.plane_h.shape
+        block = max(64, (1 << 20) // (k * e * verts.shape[1]))  # samples per pass: bounded memory
+        nx, ny = self.plane_n[..., 0].ravel(), self.plane_n[..., 1].ravel()
+        for start in range(0, len(verts), block):
+            part = verts[start : start + block]
+            proj = part[:, 0, 0, None] * nx + part[:, 0, 1, None] * ny  # (m, k e), vertex by vertex
+            for v in range(1, part.shape[1]):
+                np.minimum(proj, part[:, v, 0, None] * nx + part[:, v, 1, None] * ny, out=proj)
+            gap = (proj.reshape(len(part), k, e) - self.plane_h[None]).max(axis=2)
+            slack = 1e-9 * (1.0 + np.abs(part[:, 0]).max(axis=1))  # round-off of the bound far from the origin
+            i, j = np.nonzero(gap <= within_m + slack[:, None])
+            if not len(i):
+                continue
+            rows, slot = np.unique(i, return_inverse=True)
+            feet = shapely.polygons(part[rows])[slot]
+            near = shapely.dwithin(feet, self.shapes[j], within_m)
+            dist[start + i[near], j[near]] = shapely.distance(feet[near], self.shapes[j[near]])
+        return dist
 
     def min_clearance(self, path: Sweep, stride: int = 10) -> float:
         """Smallest footprint–obstacle distance over the samples, exact but without all the pairs.
@@ -332,14 +364,16 @@ class ObstacleSet:
         """
         if not self.obstacles:
             return math.inf
-        feet, verts = shapely.polygons(path.vertices), path.vertices
-        coarse = np.arange(0, len(feet), stride)
-        d = shapely.distance(feet[coarse][:, None], self.shapes[None, :])  # (coarse samples, obstacles)
+        verts = path.vertices
+        coarse = np.arange(0, len(verts), stride)
+        d = shapely.distance(shapely.polygons(verts[coarse])[:, None], self.shapes[None, :])  # (coarse, obstacles)
         best = float(d.min())
-        nearest = np.minimum(np.rint(np.arange(len(feet)) / stride).astype(int), len(coarse) - 1)
+        nearest = np.minimum(np.rint(np.arange(len(verts)) / stride).astype(int), len(coarse) - 1)
         moved = np.max(np.linalg.norm(verts - verts[coarse[nearest]], axis=2), axis=1)  # per sample
         bound = d[nearest] - moved[:, None]
         i, j = np.nonzero(bound < best)
-        if len(i):
-            best = min(best, float(np.min(shapely.distance(feet[i], self.shapes[j]))))
+        if len(i):  # GEOS polygons only for the samples that still matter
+            rows, slot = np.unique(i, return_inverse=True)
+            feet = shapely.polygons(verts[rows])
+            best = min(best, float(np.min(shapely.distance(feet[slot], self.shapes[j]))))
         return best

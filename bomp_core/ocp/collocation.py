@@ -88,7 +88,7 @@ def interpolation_matrix(tau: FloatArray, tau_eval: FloatArray) -> FloatArray:
     tau_eval = np.atleast_1d(np.asarray(tau_eval, dtype=float))
     b = barycentric_weights(tau)
     diff = tau_eval[:, None] - tau[None, :]
-    exact = np.isclose(diff, 0.0, atol=1e-14, rtol=0.0)
+    exact = np.abs(diff) <= 1e-14  # np.isclose(diff, 0, atol=1e-14, rtol=0), without its overhead
     diff[exact] = 1.0
     terms = b[None, :] / diff
     mat = terms / np.sum(terms, axis=1, keepdims=True)

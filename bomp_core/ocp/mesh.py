@@ -158,7 +158,7 @@ class Mesh:
         """L (len(s_eval) × n_nodes) with (L f)_i = p(s_i), p the piecewise polynomial through the
         node values f. Rows sum to one, and depend on the breaks only through each point's
         position inside its segment."""
-        return self._piecewise(s_eval, lambda k, tau, local: interpolation_matrix(tau, local))
+        return self._piecewise(s_eval, derivative=False)
 
     def reference_differentiation(self, k: int) -> np.ndarray:
         """D_k of segment k on its reference interval: d/dτ at its nodes. In time,
@@ -167,20 +167,30 @@ class Mesh:
 
     def derivative_matrix(self, s_eval: np.ndarray) -> np.ndarray:
         """M (len(s_eval) × n_nodes) with (M f)_i = dp/ds at s_i, from the segment holding s_i."""
-        return self._piecewise(s_eval, lambda k, tau, local: interpolation_matrix(tau, local)
-                               @ differentiation_matrix(tau) * (2.0 / self.widths[k]))
+        return self._piecewise(s_eval, derivative=True)
 
-    def _piecewise(self, s_eval: np.ndarray, block) -> np.ndarray:
-        """Rows for the points s_eval, each filled by block(k, segment nodes τ, local τ of the
-        points) in the columns of the segment k that holds it."""
+    @cached_property
+    def _break_array(self) -> np.ndarray:
+        return np.asarray(self.breaks)
+
+    def _piecewise(self, s_eval: np.ndarray, derivative: bool) -> np.ndarray:
+        """Rows for the points s_eval, each the interpolation (or d/ds) row of the segment that
+        holds it, in that segment's columns. Segments with equal node counts share their
+        reference nodes, so each node count is one batched evaluation (a sweep asks for
+        thousands of rows on dozens of segments)."""
         s_eval = np.clip(np.atleast_1d(np.asarray(s_eval, dtype=float)), 0.0, 1.0)
         mat = np.zeros((len(s_eval), self.n_nodes))
         seg = self.segment_of(s_eval)
-        for k in np.unique(seg):
-            rows = np.flatnonzero(seg == k)
-            local = 2.0 * (s_eval[rows] - self.breaks[k]) / self.widths[k] - 1.0
-            cols = self.segment_nodes(k)
-            mat[np.ix_(rows, np.arange(cols.start, cols.stop))] = block(k, self.support(k), local)
+        counts = np.asarray(self.nodes_per_segment)[seg]
+        for n in np.unique(counts):
+            rows = np.flatnonzero(counts == n)
+            k = seg[rows]
+            local = 2.0 * (s_eval[rows] - self._break_array[k]) / self.widths[k] - 1.0
+            tau = self.support(int(k[0]))
+            block = interpolation_matrix(tau, local)
+            if derivative:
+                block = block @ differentiation_matrix(tau) * (2.0 / self.widths[k])[:, None]
+            mat[rows[:, None], self.first_node[k][:, None] + np.arange(n)[None, :]] = block
         return mat
 
     def quadrature_weights(self) -> np.ndarray:

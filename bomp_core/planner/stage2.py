@@ -16,7 +16,7 @@ from functools import partial
 import casadi as ca
 import numpy as np
 
-from bomp_core.collision.j2 import mj_eval, to_vehicle_frame
+from bomp_core.collision.j2 import mj_eval_many, to_vehicle_frames
 from bomp_core.collision.makkt import ActiveConstraint, Apmj
 from bomp_core.model.vehicles import footprint_radius
 from bomp_core.ocp.mesh import Mesh, Scheme
@@ -185,14 +185,21 @@ class Stage2:
     # ------------------------------------------------------------------ active sets
     def _active_constraints(self, ctx: Context, traj: Trajectory, taus: np.ndarray) -> list[list[ActiveConstraint]]:
         """Steps 9–10: per constraint point, the obstacles with exact MJ ≤ J_a, nearest first,
-        with their active points (eq. 16)."""
+        with their active points (eq. 16). MJ is evaluated per obstacle, at all the points that
+        may reach it at once."""
         states, _ = traj.at(0.5 * traj.t_final_s * (taus + 1.0))
+        poses = states[:3].T
         candidates = self._within_reach(ctx, states[:3])
-        found = []
-        for k, tau in enumerate(taus):
-            acts = [self._active_at(ctx, states[:3, k], j, float(tau)) for j in candidates[k]]
-            found.append(sorted((a for a in acts if a is not None), key=lambda a: a.value))
-        return found
+        found: list[list[ActiveConstraint]] = [[] for _ in taus]
+        for j in sorted({int(j) for row in candidates for j in row}):
+            points = np.array([k for k, row in enumerate(candidates) if j in row])
+            b_pts = to_vehicle_frames(ctx.problem.obstacles[j], poses[points], ctx.center_b)
+            for k, b_k, ev in zip(points.tolist(), b_pts, mj_eval_many(ctx.footprint_c, b_pts)):
+                if ev.active_a and ev.value <= self.config.active_threshold:
+                    x, y = _active_weights(ctx.footprint_c[list(ev.active_a)], b_k[list(ev.active_b)])
+                    found[k].append(ActiveConstraint(float(taus[k]), j, ev.active_a, ev.active_b, tuple(x), tuple(y),
+                                                     ev.value))
+        return [sorted(acts, key=lambda a: a.value) for acts in found]
 
     def _within_reach(self, ctx: Context, poses: np.ndarray) -> list[np.ndarray]:
         """Per pose, the obstacles that can have MJ ≤ J_a at all: MJ ≤ J_a needs σ* ≥ 1 − J_a, so
@@ -207,14 +214,6 @@ class Stage2:
         cy = poses[1] + s * ctx.center_b[0] + c * ctx.center_b[1]
         dist = ctx.obstacles.point_distances(np.column_stack([cx, cy]))
         return [np.flatnonzero(row <= reach * (1.0 + 1e-9)) for row in dist]
-
-    def _active_at(self, ctx: Context, pose: np.ndarray, j: int, tau: float) -> ActiveConstraint | None:
-        b_pts = to_vehicle_frame(ctx.problem.obstacles[j], pose, ctx.center_b)
-        ev = mj_eval(ctx.footprint_c, b_pts)
-        if not ev.active_a or ev.value > self.config.active_threshold:
-            return None
-        x, y = _active_weights(ctx.footprint_c[list(ev.active_a)], b_pts[list(ev.active_b)])
-        return ActiveConstraint(tau, j, ev.active_a, ev.active_b, tuple(x), tuple(y), ev.value)
 
     # ------------------------------------------------------------------ NLP
     def prebuild_steps(self, ctx: Context) -> list[Callable[[], object]]:

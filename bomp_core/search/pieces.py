@@ -11,6 +11,9 @@ import numpy as np
 
 from bomp_core.geometry.footprint import ObstacleSet
 
+# Every this many poses of a motion are checked first (`is_free`).
+COARSE_EVERY = 8
+
 
 class Piece(NamedTuple):
     """One motion: a translation of signed length_m at curvature_per_m, or a turn in place."""
@@ -64,7 +67,12 @@ def max_vertex_motion(footprint: np.ndarray, piece: Piece) -> float:
 
 def sample_piece(pose: np.ndarray, piece: Piece, n: int) -> np.ndarray:
     """(n, 3) poses at fractions 1/n … 1 of the piece from pose (the start pose excluded)."""
-    f = np.arange(1, n + 1) / n
+    return _piece_at(pose, piece, np.arange(1, n + 1) / n)
+
+
+def _piece_at(pose: np.ndarray, piece: Piece, f: np.ndarray) -> np.ndarray:
+    """(len(f), 3) poses at fractions f of the piece from pose."""
+    n = len(f)
     x, y, th = pose
     if piece.turn_rad:
         return np.stack([np.full(n, x), np.full(n, y), th + f * piece.turn_rad], axis=1)
@@ -76,11 +84,15 @@ def sample_piece(pose: np.ndarray, piece: Piece, n: int) -> np.ndarray:
     return np.stack([x + (np.sin(th1) - math.sin(th)) / k, y - (np.cos(th1) - math.cos(th)) / k, th1], axis=1)
 
 
+def _counts(pieces: tuple[Piece, ...], footprint: np.ndarray, step_m: float) -> list[int]:
+    """Samples per piece: enough that no footprint vertex moves more than step_m between them."""
+    return [max(1, math.ceil(max_vertex_motion(footprint, piece) / step_m)) for piece in pieces]
+
+
 def sample_pieces(pose: np.ndarray, pieces: tuple[Piece, ...], footprint: np.ndarray, step_m: float) -> Chunk:
     """The pieces driven from pose, sampled so that no footprint vertex moves more than step_m."""
     parts, dirs, curv = [], [], []
-    for piece in pieces:
-        n = max(1, math.ceil(max_vertex_motion(footprint, piece) / step_m))
+    for piece, n in zip(pieces, _counts(pieces, footprint, step_m)):
         samples = sample_piece(pose, piece, n)
         parts.append(samples)
         dirs.append(np.full(n, piece.direction))
@@ -89,13 +101,32 @@ def sample_pieces(pose: np.ndarray, pieces: tuple[Piece, ...], footprint: np.nda
     return Chunk(np.vstack(parts), np.concatenate(dirs), np.concatenate(curv))
 
 
-def is_free(chunk: Chunk, obstacles: ObstacleSet, batch: int = 256, coarse: int = 8) -> bool:
+def sample_pieces_every(pose: np.ndarray, pieces: tuple[Piece, ...], footprint: np.ndarray, step_m: float,
+                        every: int) -> np.ndarray:
+    """`sample_pieces(...).poses[::every]`, the same numbers, without sampling the other poses:
+    a blocked shot is rejected on these alone."""
+    parts, offset = [], 0
+    for piece, n in zip(pieces, _counts(pieces, footprint, step_m)):
+        local = np.arange((-offset) % every, n, every)
+        at = _piece_at(pose, piece, np.append((local + 1) / n, 1.0))  # and the last sample, n / n
+        parts.append(at[:-1])
+        pose = at[-1]
+        offset += n
+    return np.vstack(parts)
+
+
+def is_free(chunk: Chunk, obstacles: ObstacleSet, batch: int = 256, coarse: int = COARSE_EVERY) -> bool:
     """Collision-free check of every pose; every coarse-th pose first, since a blocked shot is
     usually blocked over many consecutive poses and so is rejected at a fraction of the cost."""
     if obstacles.overlaps(chunk.poses[::coarse]).any():
         return False
-    for i in range(0, len(chunk.poses), batch):
-        if obstacles.overlaps(chunk.poses[i : i + batch]).any():
+    return batches_free(chunk.poses, obstacles, batch)
+
+
+def batches_free(poses: np.ndarray, obstacles: ObstacleSet, batch: int = 256) -> bool:
+    """Collision-free check of every pose, batch by batch, stopping at the first hit."""
+    for i in range(0, len(poses), batch):
+        if obstacles.overlaps(poses[i : i + batch]).any():
             return False
     return True
 

@@ -234,10 +234,25 @@ def reeds_shepp_length(
 ) -> float:
     """Length (metres) of the shortest Reeds–Shepp path; a lower bound for any obstacle-free path."""
     x, y, phi = _relative(start, goal, radius_m)
+    return _shortest(x, y, phi) * radius_m
+
+
+def _shortest(x: float, y: float, phi: float) -> float:
+    """min over `_candidates` of Σ |length| (units of r), without building their words: the sum
+    does not depend on the letters or on the signs, and is taken in the candidate's own order."""
+    cos_phi, sin_phi = math.cos(phi), math.sin(phi)
+    xb, yb = x * cos_phi + y * sin_phi, x * sin_phi - y * cos_phi
     best = math.inf
-    for _, lengths in _candidates(x, y, phi):
-        best = min(best, sum(abs(s) for s in lengths))
-    return best * radius_m
+    for _, solve, has_backwards in _BASE_WORDS:
+        for backwards in (False, True) if has_backwards else (False,):
+            bx, by = (xb, yb) if backwards else (x, y)
+            for sx, sy, sphi in ((bx, by, phi), (bx, -by, -phi), (-bx, by, -phi), (-bx, -by, phi)):
+                lengths = solve(sx, sy, sphi)
+                if lengths is not None:
+                    total = sum(abs(s) for s in (lengths[::-1] if backwards else lengths))
+                    if total < best:
+                        best = total
+    return best
 
 
 def end_pose(start: tuple[float, float, float], path: ReedsSheppPath) -> tuple[float, float, float]:

@@ -16,7 +16,9 @@ from bomp_core.model.vehicles import footprint_array
 from bomp_core.search.config import SearchConfig
 from bomp_core.search.grid import HeuristicGrid
 from bomp_core.search.motion import motion_model, primitives
-from bomp_core.search.pieces import Chunk, Piece, is_free, max_vertex_motion, sample_pieces
+from bomp_core.search.pieces import (
+    COARSE_EVERY, Chunk, Piece, batches_free, max_vertex_motion, sample_pieces, sample_pieces_every,
+)
 from bomp_core.search.scales import scales
 
 
@@ -145,9 +147,13 @@ class Tree:
 
     def _shoot(self, idx: int) -> None:
         node, ctx = self.nodes[idx], self.ctx
+        footprint, step = ctx.obstacles.footprint, ctx.sc.check_step
         for pieces in ctx.shots(node.pose, self.target):
-            chunk = sample_pieces(node.pose, pieces, ctx.obstacles.footprint, ctx.sc.check_step)
-            if is_free(chunk, ctx.obstacles):
+            # `is_free`'s coarse poses first, so that a blocked shot is never sampled in full
+            if ctx.obstacles.overlaps(sample_pieces_every(node.pose, pieces, footprint, step, COARSE_EVERY)).any():
+                continue
+            chunk = sample_pieces(node.pose, pieces, footprint, step)
+            if batches_free(chunk.poses, ctx.obstacles):
                 self.solutions.append((node.g + ctx.pieces_cost(pieces, node.direction), idx, chunk))
                 return
 

@@ -3,7 +3,7 @@
     ros2 run bomp_ros planner --ros-args --params-file config/burger.yaml
 
 The node only adapts messages and parameters: `bomp_ros.supervisor.Supervisor` decides what to do
-(`bomp_ros.follower` drives the plan), `bomp_core` plans (on a worker thread, `bomp_ros.worker`),
+(`bomp_ros.follower` drives the plan), `bomp_core` plans (in a child process, `bomp_ros.planning_process`, fed by `bomp_ros.worker`),
 `bomp_ros.obstacles` and `bomp_ros.maps` keep the obstacles.
 
 Topics (all relative, so namespaces and remapping work)
@@ -83,7 +83,6 @@ from rclpy.signals import SignalHandlerOptions
 from visualization_msgs.msg import Marker, MarkerArray
 
 from bomp_core.geometry.gridmap import OccupancyGrid
-from bomp_core.planner import BompPlanner
 from bomp_ros.conversions import (MAX_GOAL_TILT_RAD, MessageError, descriptor, diagnostics_message,
                                   grid_from_message, path_message, planar_pose, polygon_points, to_ns, twist_message)
 from bomp_ros.maps import MapLayer, MapResult
@@ -94,7 +93,8 @@ from bomp_ros.params import SPEC_BY_NAME, SPECS, ConfigError, NodeConfig, config
 from bomp_ros.planning import PlanOutcome
 from bomp_ros.status import ACTIVE, Severity, State
 from bomp_ros.supervisor import Effects, Supervisor
-from bomp_ros.worker import PlanWorker, TimeLimitedPlanner, cache_summary, nlp_store
+from bomp_ros.planning_process import ProcessPlanner
+from bomp_ros.worker import PlanWorker, TimeLimitedPlanner, nlp_cache_directory, prebuild_report
 
 NODE_NAME = "bomp_planner"
 WARN_THROTTLE_S = 5.0
@@ -113,9 +113,9 @@ class PlannerNode(Node):
         self._outcomes: queue.SimpleQueue[PlanOutcome] = queue.SimpleQueue()
         # Planner results arrive on the worker thread; the guard condition hands them to the executor.
         self._outcome_ready = self.create_guard_condition(self._drain_outcomes)
-        bomp = BompPlanner(store=nlp_store(self._config.nlp_cache_dir))
-        self._nlp_cache = bomp.cache  # its counters, read for the prebuild's log line
-        self._worker = PlanWorker(TimeLimitedPlanner(bomp, lambda: self._config.planning_timeout_s),
+        self._nlp_dir = nlp_cache_directory(self._config.nlp_cache_dir)
+        self._planner = ProcessPlanner(self._nlp_dir)
+        self._worker = PlanWorker(TimeLimitedPlanner(self._planner, lambda: self._config.planning_timeout_s),
                                   self._on_plan_done, self._supervisor.is_current)
         self._nlps = "building" if self._config.prebuild_nlps else "off"
         if self._config.prebuild_nlps:
@@ -244,9 +244,7 @@ class PlannerNode(Node):
     def _on_prebuilt(self, seconds: float, error: str) -> None:
         """Worker thread: report the NLP prebuild (rclpy's logging is thread-safe)."""
         self._nlps = "off" if error else "built"  # reported with the next status
-        self._log(Severity.WARN if error else Severity.INFO,
-                  f"building the planner's NLPs failed ({error}); they are built per plan instead" if error
-                  else f"planner NLPs ready in {seconds:.1f} s ({cache_summary(self._nlp_cache)}): goals are planned warm")
+        self._log(*prebuild_report(seconds, error, self._planner, self._nlp_dir))
 
     def _on_plan_done(self, outcome: PlanOutcome) -> None:
         """Worker thread: queue the outcome and wake the executor."""
@@ -364,6 +362,7 @@ class PlannerNode(Node):
     def stop(self) -> None:
         """Zero velocity and no more planning; call before destroy_node (the context must be valid)."""
         self._worker.shutdown()  # first: the idle status below must not resume NLP builds
+        self._planner.close()
         self._apply(self._supervisor.shutdown(self._now_s()))
         self._map.shutdown()
         self.get_logger().info("stopped: zero velocity sent")

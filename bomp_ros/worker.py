@@ -1,8 +1,9 @@
 """Runs planning requests off the executor thread, one at a time, with one planner.
 
-One `BompPlanner` lives as long as the worker: it caches its CasADi NLPs per problem structure,
-so only the first plan of a structure pays for building them. It is touched by the worker thread
-only (the cache is not thread-safe). IPOPT cannot be interrupted, so a superseded request that
+One planner lives as long as the worker (the node's: a `ProcessPlanner`, whose child process
+holds the BompPlanner): it caches its CasADi NLPs per problem structure, so only the first plan
+of a structure pays for building them. It is called from the worker thread only (the cache is
+not thread-safe). IPOPT cannot be interrupted, so a superseded request that
 is already running finishes and its outcome is ignored by the caller; requests still queued when
 superseded are skipped.
 """
@@ -20,34 +21,36 @@ from typing import Callable
 
 from bomp_core.model.problem import PlanningProblem
 from bomp_core.model.vehicles import VehicleModel
-from bomp_core.ocp.nlp import NlpCache
-from bomp_core.ocp.nlp_store import NlpStore, default_directory
+from bomp_core.ocp.nlp_store import default_directory
 from bomp_core.ocp.rollout import Motion
 from bomp_core.planner import BompPlanner, PlanResult
 from bomp_ros.planning import PlanOutcome, PlanRequest
+from bomp_ros.planning_process import PLANNING_NICENESS, ProcessPlanner
+from bomp_ros.status import Severity
 
 
 PLANNING_SWITCH_INTERVAL_S = 1e-4
-# Niceness of the planning thread: on a loaded machine the control loop (odometry in, cmd_vel
-# out) and the robot's drivers must keep their CPU while a plan is computed, or odometry goes
-# stale and the robot stops (seen in the end-to-end runs with the simulator on the same 2 cores).
-PLANNING_NICENESS = 10
 
 
 NO_NLP_CACHE = "none"
 
 
-def nlp_store(directory: str) -> NlpStore | None:
+def nlp_cache_directory(setting: str) -> Path | None:
     """The planner's on-disk NLP cache for the nlp_cache_dir parameter: "" the bomp CLI's
     directory, NO_NLP_CACHE none."""
-    if directory == NO_NLP_CACHE:
+    if setting == NO_NLP_CACHE:
         return None
-    return NlpStore(Path(directory).expanduser() if directory else default_directory())
+    return Path(setting).expanduser() if setting else default_directory()
 
 
-def cache_summary(cache: NlpCache) -> str:
-    where = f"from {cache.store.directory}" if cache.store is not None else "(no disk cache)"
-    return f"{cache.loaded} loaded {where}, {cache.built} built"
+def prebuild_report(seconds: float, error: str, planner: ProcessPlanner, directory: Path | None) -> tuple[Severity, str]:
+    """The log line of the NLP prebuild (error "" when it succeeded)."""
+    if error:
+        return Severity.WARN, f"building the planner's NLPs failed ({error}); they are built per plan instead"
+    loaded, built = planner.cache_counts()
+    where = f"from {directory}" if directory is not None else "(no disk cache)"
+    return Severity.INFO, (f"planner NLPs ready in {seconds:.1f} s ({loaded} loaded {where}, {built} built): "
+                           "goals are planned warm")
 
 
 class TimeLimitedPlanner:
@@ -56,7 +59,7 @@ class TimeLimitedPlanner:
     PlanWorker calls `plan(problem, initial_guess)` or `plan_quick(problem)`; the budget is read
     when the call starts, so a parameter change applies from the next planner call."""
 
-    def __init__(self, planner: BompPlanner, time_limit_s: Callable[[], float]) -> None:
+    def __init__(self, planner: BompPlanner | ProcessPlanner, time_limit_s: Callable[[], float]) -> None:
         self._planner = planner
         self._time_limit_s = time_limit_s
 

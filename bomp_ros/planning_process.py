@@ -1,0 +1,138 @@
+"""The planner in a process of its own, so that planning never holds the node's GIL.
+
+A BompPlanner in the node's process shares the interpreter lock with the executor: the search
+and the Python around IPOPT ran 1.4-2.7x slower there than alone, and the control ticks that
+publish the open-loop commands came late while a plan was computed (docs/benchmarks.md, seventh
+session). `ProcessPlanner` has BompPlanner's interface (`plan`, `plan_quick`, `prebuild_steps`)
+and forwards each call over a pipe to a child process that holds the planner and its NLP cache.
+The child is spawned, not forked (the node's DDS threads must not be copied), runs at
+PLANNING_NICENESS and dies with the node. Calls come from one thread at a time (`PlanWorker`'s);
+a child that dies is started again by the next call, which fails.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import threading
+from pathlib import Path
+from typing import Any, Callable
+
+from bomp_core.model.problem import PlanningProblem
+from bomp_core.model.vehicles import VehicleModel
+from bomp_core.ocp.rollout import Motion
+from bomp_core.planner import BompPlanner, PlanResult
+
+# Niceness of planning: on a loaded machine the control loop (odometry in, cmd_vel out) and the
+# robot's drivers must keep their CPU while a plan is computed, or odometry goes stale and the
+# robot stops (seen in the end-to-end runs with the simulator on the same 2 cores).
+PLANNING_NICENESS = 10
+
+
+class PlannerProcessError(RuntimeError):
+    """The planning process died or could not be reached."""
+
+
+def _serve(conn: Any, store_dir: str | None) -> None:
+    """The child: one BompPlanner, answering (method, args) requests until the pipe closes."""
+    try:
+        os.nice(PLANNING_NICENESS)
+    except OSError:
+        pass  # planning at the node's priority
+    from bomp_core.ocp.nlp_store import NlpStore
+
+    planner = BompPlanner(store=NlpStore(Path(store_dir)) if store_dir else None)
+    steps: dict[tuple[VehicleModel, float], list[Callable[[], object]]] = {}
+    while True:
+        try:
+            method, args = conn.recv()
+        except (EOFError, OSError):
+            return
+        try:
+            conn.send(("ok", _answer(planner, steps, method, args)))
+        except Exception as exc:  # noqa: BLE001 - the parent turns it into a failed plan
+            conn.send(("error", f"{type(exc).__name__}: {exc}"))
+
+
+def _answer(planner: BompPlanner, steps: dict, method: str, args: tuple) -> Any:
+    if method == "plan":
+        problem, guess, limit = args
+        return planner.plan(problem, guess, time_limit_s=limit)
+    if method == "plan_quick":
+        problem, limit = args
+        return planner.plan_quick(problem, time_limit_s=limit)
+    if method == "prebuild_step":
+        vehicle, beta, index = args
+        if (vehicle, beta) not in steps:
+            steps[(vehicle, beta)] = planner.prebuild_steps(vehicle, beta)
+        steps[(vehicle, beta)][index]()
+        return None
+    if method == "cache_counts":
+        cache = planner.cache
+        return cache.loaded, cache.built
+    raise ValueError(f"unknown planner call {method!r}")
+
+
+class ProcessPlanner:
+    """BompPlanner's interface, served by a child process (see the module docstring)."""
+
+    def __init__(self, store_dir: Path | None) -> None:
+        self._store_dir = str(store_dir) if store_dir is not None else None
+        self._context = multiprocessing.get_context("spawn")
+        self._lock = threading.Lock()
+        self._conn: Any = None
+        self._process: Any = None
+        self._start()
+
+    def _start(self) -> None:
+        parent, child = self._context.Pipe()
+        self._process = self._context.Process(target=_serve, args=(child, self._store_dir),
+                                              name="bomp_planning", daemon=True)
+        self._process.start()
+        child.close()
+        self._conn = parent
+
+    def _call(self, method: str, *args: Any) -> Any:
+        with self._lock:
+            if self._conn is None:
+                raise PlannerProcessError("the planning process was stopped")
+            if not self._process.is_alive():
+                self._start()
+            try:
+                self._conn.send((method, args))
+                kind, value = self._conn.recv()
+            except (EOFError, OSError) as exc:
+                raise PlannerProcessError(f"the planning process exited ({self._process.exitcode})") from exc
+        if kind == "error":
+            raise PlannerProcessError(value)
+        return value
+
+    def plan(self, problem: PlanningProblem, initial_guess: Motion | None = None,
+             time_limit_s: float | None = None) -> PlanResult:
+        return self._call("plan", problem, initial_guess, time_limit_s)
+
+    def plan_quick(self, problem: PlanningProblem, time_limit_s: float | None = None) -> PlanResult:
+        return self._call("plan_quick", problem, time_limit_s)
+
+    def prebuild_steps(self, vehicle: VehicleModel, beta: float) -> list[Callable[[], object]]:
+        """The child's builds, one call each; their list is the same as a local planner's."""
+        count = len(BompPlanner().prebuild_steps(vehicle, beta))
+        return [lambda i=i: self._call("prebuild_step", vehicle, beta, i) for i in range(count)]
+
+    @property
+    def pid(self) -> int:
+        """The planning process's id."""
+        return int(self._process.pid)
+
+    def cache_counts(self) -> tuple[int, int]:
+        """(NLPs loaded from the store, NLPs built) in the child so far."""
+        return self._call("cache_counts")
+
+    def close(self) -> None:
+        """Stop the child; a call in progress ends with PlannerProcessError."""
+        conn, self._conn = self._conn, None
+        if conn is not None:
+            conn.close()
+        if self._process is not None and self._process.is_alive():
+            self._process.terminate()
+            self._process.join(timeout=2.0)

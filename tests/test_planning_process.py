@@ -1,0 +1,61 @@
+"""The node's planner in a process of its own (`bomp_ros.planning_process`): the same plans as
+in-process, at the planning niceness, NLPs from the on-disk cache, and a dead child replaced."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
+from bomp_core.model.vehicles import BURGER
+from bomp_core.planner import BompPlanner, PlanStatus
+from bomp_core.validation import validate
+from bomp_ros.planning_process import PLANNING_NICENESS, PlannerProcessError, ProcessPlanner
+
+SCENE = load_scenario(SCENARIO_DIR / "tb3_experiment.yaml")
+
+
+@pytest.fixture
+def planner(tmp_path):
+    served = ProcessPlanner(tmp_path / "nlp")
+    yield served
+    served.close()
+
+
+def test_the_child_plans_what_the_planner_plans_here(planner, tmp_path):
+    there = planner.plan(SCENE, None, None)
+    assert planner.pid != os.getpid()
+    assert os.getpriority(os.PRIO_PROCESS, planner.pid) >= PLANNING_NICENESS
+    here = BompPlanner().plan(SCENE)
+    assert there.status is PlanStatus.SUCCESS and validate(SCENE, there.trajectory).ok
+    assert there.trajectory.t_final_s == pytest.approx(here.trajectory.t_final_s, rel=1e-9)
+    assert np.allclose(there.trajectory.states, here.trajectory.states, atol=1e-9)
+    # Its builds went to the store: a second child loads them.
+    assert planner.cache_counts()[1] > 0 and any((tmp_path / "nlp").iterdir())
+    second = ProcessPlanner(tmp_path / "nlp")
+    try:
+        assert second.plan(SCENE, None, None).status is PlanStatus.SUCCESS
+        loaded, built = second.cache_counts()
+        assert loaded > 0 and built == 0
+    finally:
+        second.close()
+
+
+def test_prebuild_steps_run_in_the_child(planner):
+    steps = planner.prebuild_steps(BURGER, 0.5)
+    assert len(steps) == len(BompPlanner().prebuild_steps(BURGER, 0.5))
+    steps[0]()
+    assert sum(planner.cache_counts()) == 1
+
+
+def test_a_dead_child_fails_its_call_and_the_next_call_starts_a_new_one(planner):
+    first = planner.pid
+    os.kill(first, 9)
+    with pytest.raises(PlannerProcessError):
+        planner.cache_counts()
+    assert planner.cache_counts() == (0, 0) and planner.pid != first
+    planner.close()
+    with pytest.raises(PlannerProcessError):
+        planner.cache_counts()

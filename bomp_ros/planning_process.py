@@ -14,12 +14,15 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 import threading
 from pathlib import Path
+from enum import Enum
 from typing import Any, Callable
 
 from bomp_core.model.problem import PlanningProblem
 from bomp_core.model.vehicles import VehicleModel
+from bomp_core.ocp.nlp_store import NlpStore
 from bomp_core.ocp.rollout import Motion
 from bomp_core.planner import BompPlanner, PlanResult
 
@@ -29,48 +32,56 @@ from bomp_core.planner import BompPlanner, PlanResult
 PLANNING_NICENESS = 10
 
 
+class Call(Enum):
+    """What the node asks of the planning process."""
+
+    PLAN = "plan"
+    PLAN_QUICK = "plan_quick"
+    PREBUILD_STEP = "prebuild_step"
+    CACHE_COUNTS = "cache_counts"
+
+
 class PlannerProcessError(RuntimeError):
     """The planning process died or could not be reached."""
 
 
 def _serve(conn: Any, store_dir: str | None) -> None:
-    """The child: one BompPlanner, answering (method, args) requests until the pipe closes."""
+    """The child: one BompPlanner, answering (Call, args) requests until the pipe closes; a
+    failure is answered with the PlannerProcessError that the parent raises."""
+    # Ctrl+C at the node's terminal reaches its whole process group: the node stops the child.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         os.nice(PLANNING_NICENESS)
     except OSError:
         pass  # planning at the node's priority
-    from bomp_core.ocp.nlp_store import NlpStore
-
     planner = BompPlanner(store=NlpStore(Path(store_dir)) if store_dir else None)
     steps: dict[tuple[VehicleModel, float], list[Callable[[], object]]] = {}
     while True:
         try:
-            method, args = conn.recv()
+            call, args = conn.recv()
         except (EOFError, OSError):
             return
         try:
-            conn.send(("ok", _answer(planner, steps, method, args)))
+            conn.send(_answer(planner, steps, call, args))
         except Exception as exc:  # noqa: BLE001 - the parent turns it into a failed plan
-            conn.send(("error", f"{type(exc).__name__}: {exc}"))
+            conn.send(PlannerProcessError(f"{type(exc).__name__}: {exc}"))
 
 
-def _answer(planner: BompPlanner, steps: dict, method: str, args: tuple) -> Any:
-    if method == "plan":
+def _answer(planner: BompPlanner, steps: dict, call: Call, args: tuple) -> Any:
+    if call is Call.PLAN:
         problem, guess, limit = args
         return planner.plan(problem, guess, time_limit_s=limit)
-    if method == "plan_quick":
+    if call is Call.PLAN_QUICK:
         problem, limit = args
         return planner.plan_quick(problem, time_limit_s=limit)
-    if method == "prebuild_step":
+    if call is Call.PREBUILD_STEP:
         vehicle, beta, index = args
         if (vehicle, beta) not in steps:
             steps[(vehicle, beta)] = planner.prebuild_steps(vehicle, beta)
         steps[(vehicle, beta)][index]()
         return None
-    if method == "cache_counts":
-        cache = planner.cache
-        return cache.loaded, cache.built
-    raise ValueError(f"unknown planner call {method!r}")
+    cache = planner.cache  # Call.CACHE_COUNTS
+    return cache.loaded, cache.built
 
 
 class ProcessPlanner:
@@ -92,32 +103,32 @@ class ProcessPlanner:
         child.close()
         self._conn = parent
 
-    def _call(self, method: str, *args: Any) -> Any:
+    def _call(self, call: Call, *args: Any) -> Any:
         with self._lock:
             if self._conn is None:
                 raise PlannerProcessError("the planning process was stopped")
             if not self._process.is_alive():
                 self._start()
             try:
-                self._conn.send((method, args))
-                kind, value = self._conn.recv()
+                self._conn.send((call, args))
+                value = self._conn.recv()
             except (EOFError, OSError) as exc:
                 raise PlannerProcessError(f"the planning process exited ({self._process.exitcode})") from exc
-        if kind == "error":
-            raise PlannerProcessError(value)
+        if isinstance(value, PlannerProcessError):
+            raise value
         return value
 
     def plan(self, problem: PlanningProblem, initial_guess: Motion | None = None,
              time_limit_s: float | None = None) -> PlanResult:
-        return self._call("plan", problem, initial_guess, time_limit_s)
+        return self._call(Call.PLAN, problem, initial_guess, time_limit_s)
 
     def plan_quick(self, problem: PlanningProblem, time_limit_s: float | None = None) -> PlanResult:
-        return self._call("plan_quick", problem, time_limit_s)
+        return self._call(Call.PLAN_QUICK, problem, time_limit_s)
 
     def prebuild_steps(self, vehicle: VehicleModel, beta: float) -> list[Callable[[], object]]:
         """The child's builds, one call each; their list is the same as a local planner's."""
         count = len(BompPlanner().prebuild_steps(vehicle, beta))
-        return [lambda i=i: self._call("prebuild_step", vehicle, beta, i) for i in range(count)]
+        return [lambda i=i: self._call(Call.PREBUILD_STEP, vehicle, beta, i) for i in range(count)]
 
     @property
     def pid(self) -> int:
@@ -126,7 +137,7 @@ class ProcessPlanner:
 
     def cache_counts(self) -> tuple[int, int]:
         """(NLPs loaded from the store, NLPs built) in the child so far."""
-        return self._call("cache_counts")
+        return self._call(Call.CACHE_COUNTS)
 
     def close(self) -> None:
         """Stop the child; a call in progress ends with PlannerProcessError."""

@@ -59,3 +59,9 @@ def test_a_dead_child_fails_its_call_and_the_next_call_starts_a_new_one(planner)
     planner.close()
     with pytest.raises(PlannerProcessError):
         planner.cache_counts()
+
+
+def test_a_planner_fault_in_the_child_is_raised_here_and_the_child_serves_on(planner):
+    with pytest.raises(PlannerProcessError, match="AttributeError"):
+        planner.plan(None)  # type: ignore[arg-type]
+    assert planner.plan(SCENE, None, None).status is PlanStatus.SUCCESS

@@ -7,7 +7,10 @@ session). `ProcessPlanner` has BompPlanner's interface (`plan`, `plan_quick`, `p
 and forwards each call over a pipe to a child process that holds the planner and its NLP cache.
 The child is spawned, not forked (the node's DDS threads must not be copied), runs at
 PLANNING_NICENESS and dies with the node. Calls come from one thread at a time (`PlanWorker`'s);
-a child that dies is started again by the next call, which fails.
+a child that dies is started again by the next call, which fails. As for any spawned process,
+a script that creates the node must guard its entry point (`if __name__ == "__main__":`): the
+child imports the script's main module (`ros2 run` entry points and `python -m` modules with a
+guard are fine).
 """
 
 from __future__ import annotations

@@ -116,6 +116,8 @@ class ProcessPlanner:
                 self._conn.send((call, args))
                 value = self._conn.recv()
             except (EOFError, OSError) as exc:
+                self._process.kill()  # so that the next call finds it dead and starts another
+                self._process.join(timeout=2.0)
                 raise PlannerProcessError(f"the planning process exited ({self._process.exitcode})") from exc
         if isinstance(value, PlannerProcessError):
             raise value

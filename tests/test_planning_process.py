@@ -4,6 +4,8 @@ in-process, at the planning niceness, NLPs from the on-disk cache, and a dead ch
 from __future__ import annotations
 
 import os
+import signal
+import threading
 
 import numpy as np
 import pytest
@@ -50,11 +52,14 @@ def test_prebuild_steps_run_in_the_child(planner):
     assert sum(planner.cache_counts()) == 1
 
 
-def test_a_dead_child_fails_its_call_and_the_next_call_starts_a_new_one(planner):
+def test_a_call_whose_child_dies_fails_and_the_next_call_starts_a_new_child(planner):
     first = planner.pid
-    os.kill(first, 9)
-    with pytest.raises(PlannerProcessError):
-        planner.cache_counts()
+    planner.cache_counts()  # the child is up
+    killer = threading.Timer(0.3, os.kill, (first, signal.SIGKILL))
+    killer.start()  # while it builds and solves its first plan (seconds)
+    with pytest.raises(PlannerProcessError, match="exited"):
+        planner.plan(SCENE, None, None)
+    killer.join()
     assert planner.cache_counts() == (0, 0) and planner.pid != first
     planner.close()
     with pytest.raises(PlannerProcessError):

@@ -156,6 +156,15 @@ class Replanning:
         fx.status_changed = True
         return fx
 
+    def _driven_from_s(self, odom: Odometry, t_odom_s: float) -> float:
+        """The plan time from which the robot will still drive the plan's commands. A robot at the
+        commanded speed (`SpeedRatio` 1) that lags its commands still drives those it is behind
+        on: from where it is on the plan (`Follower.tracking`). A slow one has driven them,
+        slowly: from the odometry's time."""
+        if self._speed.ratios() != (1.0, 1.0):
+            return t_odom_s
+        return self._follower.tracking(odom, min(t_odom_s, self._follower.plan.t_final_s), self.config)[0]
+
     def _handover_for(self, now_s: float, odom: Odometry | None, contact_s: float = math.inf) -> Handover | None:
         """The handover of a replan started now while the robot drives on, or None when it cannot
         come in time: before the plan ends, and STOP_MARGIN_S before contact_s (plan time)."""
@@ -171,7 +180,7 @@ class Replanning:
         if t_h + STOP_MARGIN_S > contact_s:
             return None
         t_odom = min(max(odom.stamp_s - follower.start_s, 0.0), end_s)
-        start = predicted_start(plan, odom, t_odom, t_h, self.config.vehicle)
+        start = predicted_start(plan, odom, self._driven_from_s(odom, t_odom), t_h, self.config.vehicle)
         return Handover(t_h, follower.start_s + t_h, start, now_s, at_rest=t_h >= end_s)
 
     def _request_in_motion(self, fx: Effects, now_s: float, cause: PlanCause, guess: Motion | None,

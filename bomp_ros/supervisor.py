@@ -229,8 +229,7 @@ class Supervisor(Replanning):
         in_flight = self.state is State.REPLANNING and not self.last_requested_cause.optional
         if t_odom >= 0.0 and not in_flight:
             t_on_plan, *error = follower.tracking(odom, min(t_odom, plan.t_final_s), self.config)
-            if (self._check_odometry(fx, now_s, odom, t_on_plan, error)
-                    or self._check_end(fx, now_s, odom, t_odom, t_on_plan)):
+            if self._check_odometry(fx, now_s, odom, t_on_plan, error) or self._check_end(fx, now_s, odom, t_odom):
                 if self._driving:
                     fx.command = follower.command(now_s - follower.start_s, self.config)
                 return
@@ -256,24 +255,19 @@ class Supervisor(Replanning):
         self._replan(fx, now_s, odom, PlanCause.DRIFT, detail, self.plan.remainder(t_s), t_s)
         return True
 
-    def _check_end(self, fx: Effects, now_s: float, odom: Odometry, t_odom_s: float, t_on_plan_s: float) -> bool:
+    def _check_end(self, fx: Effects, now_s: float, odom: Odometry, t_odom_s: float) -> bool:
         """Once the plan's end is two replan latencies away: where odometry says the robot will come
-        to rest, if it keeps to the plan; outside END_CHECK_FRACTION of the goal tolerances, the
-        next plan is asked for now, to take over there (and not after a stop at the end). True when
-        a replan started.
-
-        A robot that drives at the commanded speed (`SpeedRatio` 1) but lags its commands still
-        drives those it is behind on: its rest is the plan's from where it is on it (t_on_plan_s,
-        `Follower.tracking`). A slow robot has driven them, slowly: its rest is the plan's from the
-        odometry's time, at its speed ratio."""
+        to rest, if it drives the rest of the plan (from `_driven_from_s`, at its speed ratio);
+        outside END_CHECK_FRACTION of the goal tolerances, the next plan is asked for now, to take
+        over there (and not after a stop at the end). True when a replan started."""
         follower, goal = self._follower, self.goal
         # Two leads ahead of the end, so that the next plan can still take over in motion.
         if follower.end_checked or follower.plan.t_final_s - t_odom_s > 2.0 * self._latency.lead_s() + self.config.control_period_s:
             return False
         follower.end_checked = True
-        ratios = self._speed.ratios()
-        t_from = t_on_plan_s if ratios == (1.0, 1.0) else min(t_odom_s, follower.plan.t_final_s)
-        end = predicted_start(follower.plan, odom, t_from, follower.plan.t_final_s, self.config.vehicle, ratios).pose
+        t_from = min(self._driven_from_s(odom, t_odom_s), follower.plan.t_final_s)
+        end = predicted_start(follower.plan, odom, t_from, follower.plan.t_final_s, self.config.vehicle,
+                              self._speed.ratios()).pose
         pos_err, head_err = pose_error(goal.pose.as_array(), end)
         if (pos_err <= END_CHECK_FRACTION * goal.position_tolerance_m
                 and head_err <= END_CHECK_FRACTION * goal.heading_tolerance_rad):

@@ -134,4 +134,4 @@ class NlpStore:
                 if now - path.stat().st_mtime > (STALE_AFTER_S if path.suffix == SUFFIX else 3600.0):
                     path.unlink()
             except OSError:
-                pass
+                pass  # another process pruned or replaced it first; nothing left to do

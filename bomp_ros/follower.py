@@ -22,6 +22,8 @@ class Follower:
         # its handover time.
         self.start_s = start_s
         self.end_checked = False  # whether the supervisor has checked where this plan will end
+        # Driven to its end without further checks, and judged where the robot comes to rest.
+        self.settling = False
         self._last_v = 0.0
 
     def start(self, now_s: float) -> None:

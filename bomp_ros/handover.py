@@ -48,15 +48,12 @@ RATIO_STEADY_FRACTION = 0.02  # steady: within this fraction of their value, whi
 @dataclass(frozen=True)
 class Handover:
     """When and from which state a replan takes over: `plan_time_s` into the running plan, at
-    `at_s` on the node clock; asked for at `requested_s`. at_rest: at the running plan's end,
-    where it comes to rest (too near the end for a handover in motion), so a plan that comes later
-    still starts where the robot is."""
+    `at_s` on the node clock; asked for at `requested_s`."""
 
     plan_time_s: float
     at_s: float
     start: Start
     requested_s: float
-    at_rest: bool = False
 
 
 class LatencyEstimate:

@@ -95,6 +95,17 @@ class Replanning:
         if cause.optional:  # the plan being driven is validated: it goes on to the goal
             fx.logs.append((Severity.INFO, f"no replan ({cause}, {detail}): no handover in time"))
             return fx
+        if cause is not PlanCause.OBSTACLE and self._ends_before_handover(now_s):
+            # The validated plan comes to rest before any new plan could take over: it is driven
+            # to its end and judged where the robot comes to rest (`Supervisor._finish`), from
+            # where the next plan starts, if one is needed. A plan taking over at a predicted rest
+            # pose started off a robot still settling (its response lag) and drew chains of
+            # tiny replans at the goal.
+            self._follower.settling = True
+            fx.logs.append((Severity.INFO, f"no replan ({cause}) now: {detail}; the plan ends in "
+                                           f"{self._follower.plan.t_final_s - self._follower.elapsed(now_s):.2f} s, "
+                                           "before a new one could take over, and is judged where the robot comes to rest"))
+            return fx
         fx.logs.append((Severity.WARN, f"replanning ({cause}): {detail}"))
         fx.command = ZERO
         problem = self._odom_problem(now_s, odom)
@@ -159,29 +170,42 @@ class Replanning:
     def _driven_from_s(self, odom: Odometry, t_odom_s: float) -> float:
         """The plan time from which the robot will still drive the plan's commands. A robot at the
         commanded speed (`SpeedRatio` 1) that lags its commands still drives those it is behind
-        on: from where it is on the plan (`Follower.tracking`). A slow one has driven them,
-        slowly: from the odometry's time."""
+        on: from where it is on the plan (`Follower.tracking`), if it is on the plan. A slow one
+        has driven them, slowly, and one off the plan (drift: pushed, slipped) was moved, not
+        delayed (where the closest pose of the plan lies then says nothing about time): from
+        the odometry's time."""
         if self._speed.ratios() != (1.0, 1.0):
             return t_odom_s
-        return self._follower.tracking(odom, min(t_odom_s, self._follower.plan.t_final_s), self.config)[0]
+        cfg = self.config
+        t_on_plan, pos_err, head_err = self._follower.tracking(odom, min(t_odom_s, self._follower.plan.t_final_s), cfg)
+        on_plan = pos_err <= cfg.replan_position_tolerance_m and head_err <= cfg.replan_heading_tolerance_rad
+        return t_on_plan if on_plan else t_odom_s
+
+    def _handover_time_s(self, now_s: float) -> float:
+        """The plan time at which a replan asked for now could take over."""
+        return self._follower.elapsed(now_s) + self._latency.lead_s()
+
+    def _ends_before_handover(self, now_s: float) -> bool:
+        """The plan being driven comes to rest before a replan asked for now could take over."""
+        follower = self._follower
+        return (self._driving and follower is not None
+                and self._handover_time_s(now_s) > follower.plan.t_final_s - self.config.control_period_s)
 
     def _handover_for(self, now_s: float, odom: Odometry | None, contact_s: float = math.inf) -> Handover | None:
         """The handover of a replan started now while the robot drives on, or None when it cannot
-        come in time: before the plan ends, and STOP_MARGIN_S before contact_s (plan time)."""
+        come in time: a control period before the plan ends, and STOP_MARGIN_S before contact_s
+        (plan time)."""
         follower = self._follower
         if (not self._driving or odom is None or follower is None or math.isnan(follower.start_s)
-                or self._requests.hold):
+                or self._requests.hold or self._ends_before_handover(now_s)):
             return None
         plan = follower.plan
-        end_s = plan.t_final_s
-        t_h = follower.elapsed(now_s) + self._latency.lead_s()
-        if t_h > end_s - self.config.control_period_s:
-            t_h = end_s  # too near the end to take over in motion: where the plan comes to rest
+        t_h = self._handover_time_s(now_s)
         if t_h + STOP_MARGIN_S > contact_s:
             return None
-        t_odom = min(max(odom.stamp_s - follower.start_s, 0.0), end_s)
+        t_odom = min(max(odom.stamp_s - follower.start_s, 0.0), plan.t_final_s)
         start = predicted_start(plan, odom, self._driven_from_s(odom, t_odom), t_h, self.config.vehicle)
-        return Handover(t_h, follower.start_s + t_h, start, now_s, at_rest=t_h >= end_s)
+        return Handover(t_h, follower.start_s + t_h, start, now_s)
 
     def _request_in_motion(self, fx: Effects, now_s: float, cause: PlanCause, guess: Motion | None,
                            handover: Handover) -> bool:
@@ -200,8 +224,7 @@ class Replanning:
         if cause.is_replan:
             self.replan_count += 1
         self.state = State.REPLANNING
-        where = "where the current plan comes to rest" if handover.at_rest else "while moving"
-        self.reason = (f"replanning ({cause}) {where}: the new plan takes over at t={handover.plan_time_s:.2f} s "
+        self.reason = (f"replanning ({cause}) while moving: the new plan takes over at t={handover.plan_time_s:.2f} s "
                        f"of the current one, in {handover.at_s - now_s:.2f} s")
         fx.request = request
         fx.status_changed = True

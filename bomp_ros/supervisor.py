@@ -12,7 +12,9 @@ plan) is made in motion where it can be (`bomp_ros.handover`): the running plan 
 the planner works from the state predicted at the handover time, and the new plan takes over then.
 The robot stops to plan from rest (state stopping, then replanning at rest) only when stopping is
 the safe answer: the rest of the plan meets an obstacle too soon, the plan has run out, the new
-plan came too late for an obstacle, or planning keeps failing. While planning for a first goal or
+plan came too late for an obstacle, or planning keeps failing. A plan whose end comes before any
+handover could is driven to its end and judged once odometry shows the robot at rest: the goal is
+reached, or the next plan starts from where the robot stands. While planning for a first goal or
 at rest the command is zero; after stopping for good (idle, succeeded, failed) zero is sent for
 `stop_publish_s`, then nothing.
 
@@ -27,7 +29,6 @@ a plan starts from is `bomp_ros.replanning`'s part.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import numpy as np
 
@@ -38,7 +39,7 @@ from bomp_ros.maps import obstacle_label
 from bomp_ros.odometry import Odometry, pose_error
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.plan_check import ObstaclesInForce
-from bomp_ros.planning import PlanCause, PlanOutcome
+from bomp_ros.planning import REST_TIMEOUT_S, PlanCause, PlanOutcome
 from bomp_ros.replanning import ZERO, Effects, Replanning
 from bomp_ros.status import ACTIVE, Severity, State, format_number, format_pose
 
@@ -182,9 +183,7 @@ class Supervisor(Replanning):
         if not outcome.ok:
             return self._plan_failed(fx, now_s, odom, outcome)
         if handover is not None and now_s >= handover.at_s:
-            if not handover.at_rest:
-                return self._late(fx, now_s, odom, request.cause, handover)
-            handover = replace(handover, at_s=now_s)  # the robot waits at rest where it was predicted
+            return self._late(fx, now_s, odom, request.cause, handover)
         traj = outcome.result.trajectory
         if request.obstacles_version != self._obstacles.version:
             hit = self._obstacles.first_collision(traj, self.config.vehicle)
@@ -215,7 +214,7 @@ class Supervisor(Replanning):
         elif odom.stamp_s - follower.start_s >= follower.plan.t_final_s:
             self._finish(fx, now_s, odom)  # reached, or a replan from where the plan came to rest
             return
-        elif self._handover is not None and not self._handover.at_rest and now_s >= self._handover.at_s:
+        elif self._handover is not None and now_s >= self._handover.at_s:
             self._late(fx, now_s, odom, self.last_requested_cause, self._handover)
             if not self._driving:
                 return
@@ -227,7 +226,7 @@ class Supervisor(Replanning):
         # A replan is on its way: no second one for drift, unless it is optional (the running plan
         # was followed well so far; drift then calls for a replan from where the robot really is).
         in_flight = self.state is State.REPLANNING and not self.last_requested_cause.optional
-        if t_odom >= 0.0 and not in_flight:
+        if t_odom >= 0.0 and not in_flight and not follower.settling:
             t_on_plan, *error = follower.tracking(odom, min(t_odom, plan.t_final_s), self.config)
             if self._check_odometry(fx, now_s, odom, t_on_plan, error) or self._check_end(fx, now_s, odom, t_odom):
                 if self._driving:
@@ -261,8 +260,10 @@ class Supervisor(Replanning):
         outside END_CHECK_FRACTION of the goal tolerances, the next plan is asked for now, to take
         over there (and not after a stop at the end). True when a replan started."""
         follower, goal = self._follower, self.goal
-        # Two leads ahead of the end, so that the next plan can still take over in motion.
-        if follower.end_checked or follower.plan.t_final_s - t_odom_s > 2.0 * self._latency.lead_s() + self.config.control_period_s:
+        # Two leads ahead of the end, so that the next plan can still take over in motion; a plan
+        # too short for that is judged where it comes to rest (`_finish`).
+        if (follower.end_checked or self._ends_before_handover(now_s)
+                or follower.plan.t_final_s - t_odom_s > 2.0 * self._latency.lead_s() + self.config.control_period_s):
             return False
         follower.end_checked = True
         t_from = min(self._driven_from_s(odom, t_odom_s), follower.plan.t_final_s)
@@ -277,7 +278,20 @@ class Supervisor(Replanning):
         return True
 
     def _finish(self, fx: Effects, now_s: float, odom: Odometry) -> None:
-        goal = self.goal
+        """The plan's time has run out: once odometry shows the robot at rest (a robot's response
+        lags its commands), the goal is reached, or the next plan starts from where it stands."""
+        fx.command = ZERO
+        follower, goal = self._follower, self.goal
+        end_s = follower.start_s + follower.plan.t_final_s
+        self._requests.stopped(end_s)
+        if self._handover is not None or self._next is not None:
+            self._stop_replan_in_flight()  # a plan from where the robot comes to rest follows if needed
+        if not odom.at_rest_after(self._requests.moving_until_s) and now_s - end_s < REST_TIMEOUT_S:
+            if not follower.settling:
+                follower.settling = True
+                self.reason = "the plan has ended: waiting for the robot to come to rest"
+                fx.status_changed = True
+            return
         pos_err, head_err = pose_error(goal.pose.as_array(), odom.pose)
         if pos_err <= goal.position_tolerance_m and head_err <= goal.heading_tolerance_rad:
             self._requests.cancel()  # a replan still in flight is not wanted any more
@@ -288,9 +302,6 @@ class Supervisor(Replanning):
             fx.command = ZERO
             fx.status_changed = True
             fx.logs.append((Severity.INFO, self.reason))
-            return
-        if self._handover is not None and self._handover.at_rest:
-            fx.command = ZERO  # the plan from where this one came to rest is on its way
             return
         detail = f"plan finished {pos_err:.3f} m / {head_err:.3f} rad from the goal, outside its tolerance"
         fx.logs.append((Severity.WARN, f"replanning ({PlanCause.GOAL_NOT_REACHED}): {detail}"))

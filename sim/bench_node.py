@@ -5,11 +5,13 @@ drive exactly as commanded.
 
 Runs the real `bomp_planner` node in-process over DDS (localhost only, its own ROS domain) with a
 `sim.kinematic_robot.KinematicRobot` whose wheels are slow by `--speed-error` (its odometry is the
-truth, so the robot drifts from the open-loop plan and the node replans). The node starts with its
+truth, so the robot drifts from the open-loop plan and the node replans); with `--odom-errors` its
+odometry is wheel odometry with the sim demo's errors, and drifts from the truth. The node starts with its
 defaults (NLPs built at start); goals alternate between the scene's start and goal poses, each
 sent once the previous one ended. Per goal: goal → first moving command (wall clock, the node's
 own clock here), replans, stops (state `stopping`), and drive time (first moving command →
-succeeded) ÷ the first optimised plan's duration (the first plan's when none is). The very first goal is sent as soon as the node reports
+succeeded) ÷ the drive the first optimised plan planned (with quick_start: the search's path until
+that plan took over, then its duration). The very first goal is sent as soon as the node reports
 its NLPs built. Not a test: it prints a table and exits 0.
 """
 
@@ -26,7 +28,9 @@ import numpy as np
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_ros.status import TERMINAL, State
 from sim.bench_replan import scene_session, spin_until
+from sim.episode import DEMO_ODOMETRY_ERRORS
 from sim.kinematic_robot import KinematicRobot
+from sim.odometry import OdometryErrors
 
 GOAL_TIMEOUT_S = 120.0
 READY_TIMEOUT_S = 300.0
@@ -38,33 +42,42 @@ class GoalRun:
     first_command_s: float  # goal sent → first moving command
     replans: int
     stops: int
-    drive_ratio: float  # drive time ÷ the first optimised plan's duration
+    drive_ratio: float  # drive time ÷ the drive the first optimised plan planned (`_planned_drive_s`)
     arrival_s: float  # goal sent → succeeded: what the user waits for
 
 
 def _goal_run(robot: KinematicRobot, sent_s: float, n_commands: int, n_statuses: int) -> GoalRun:
     moving = [c for c in robot.commands[n_commands:] if c[1] != 0.0 or c[2] != 0.0]
     statuses = robot.statuses[n_statuses:]
+    times = robot.status_times[n_statuses:]
     last = statuses[-1] if statuses else {}
     stops = sum(1 for a, b in zip(statuses, statuses[1:])
                 if b.get("state") == State.STOPPING and a.get("state") != State.STOPPING)
-    # The first optimised plan: with quick_start, the first plan is the search's (status partial).
-    durations = [float(s["plan_duration_s"]) for s in statuses if s.get("state") == State.EXECUTING
-                 and s.get("plan_duration_s") and s.get("last_plan_status") == "success"] or [
-        float(s["plan_duration_s"]) for s in statuses if s.get("state") == State.EXECUTING and s.get("plan_duration_s")]
-    end_s = next((s_t for s_t, s in zip(robot.status_times[n_statuses:], statuses) if s.get("state") in TERMINAL),
-                 math.nan)
+    end_s = next((s_t for s_t, s in zip(times, statuses) if s.get("state") in TERMINAL), math.nan)
     first_s = moving[0][0] - sent_s if moving else float("nan")
-    drive = (end_s - moving[0][0]) / durations[0] if moving and durations else float("nan")
+    drive = (end_s - moving[0][0]) / _planned_drive_s(statuses, times, moving[0][0]) if moving else float("nan")
     return GoalRun(f"{last.get('state')}: {last.get('reason')}", first_s, int(last.get("replan_count", "0")),
                    stops, drive, end_s - sent_s)
 
 
-def run(scene_name: str, goals: int, speed_error: float, domain_id: int, quick_start: bool = False) -> list[GoalRun]:
+def _planned_drive_s(statuses: list[dict[str, str]], times: list[float], first_move_s: float) -> float:
+    """First moving command → where the first optimised plan ends: its duration, plus, with
+    quick_start, the time the search's path was driven before that plan took over in motion."""
+    executing = [(t, s) for t, s in zip(times, statuses) if s.get("state") == State.EXECUTING and s.get("plan_duration_s")]
+    optimised = [(t, s) for t, s in executing if s.get("last_plan_status") == "success"] or executing
+    if not optimised:
+        return math.nan
+    taken_s, status = optimised[0]
+    return max(taken_s - first_move_s, 0.0) + float(status["plan_duration_s"])
+
+
+def run(scene_name: str, goals: int, speed_error: float, domain_id: int, quick_start: bool = False,
+        odometry_errors: OdometryErrors | None = None) -> list[GoalRun]:
     scene = load_scenario(SCENARIO_DIR / f"{scene_name}.yaml")
     ends = (scene.goal.pose, scene.start.pose)
     runs: list[GoalRun] = []
-    with scene_session(scene, speed_error, domain_id, parameters=(("quick_start", quick_start),)) as (executor, robot):
+    with scene_session(scene, speed_error, domain_id, parameters=(("quick_start", quick_start),),
+                       odometry_errors=odometry_errors) as (executor, robot):
         spin_until(executor, lambda: robot.status().get("planner_nlps") in ("built", "off"), READY_TIMEOUT_S)
         for k in range(goals):
             goal = ends[k % 2]
@@ -89,7 +102,7 @@ def table(runs: list[GoalRun]) -> str:
     lines = [f"{'quantity':<44} {'n':>4} {'median':>8} {'p90':>8} {'max':>8}",
              f"{'goal → first command, very first goal (s)':<44} {stats([runs[0].first_command_s])}",
              f"{'goal → first command, later goals (s)':<44} {stats([r.first_command_s for r in runs[1:]])}",
-             f"{'drive time ÷ first optimised plan duration':<44} {stats([r.drive_ratio for r in runs])}",
+             f"{'drive time ÷ planned (first optimised plan)':<44} {stats([r.drive_ratio for r in runs])}",
              f"{'goal → arrival (s)':<44} {stats([r.arrival_s for r in runs])}",
              f"replans {sum(r.replans for r in runs)}, stops {sum(r.stops for r in runs)}, "
              f"succeeded {sum(r.outcome.startswith('succeeded') for r in runs)} of {len(runs)}"]
@@ -104,11 +117,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--domain-id", type=int, default=77, help="ROS domain for this run (localhost only)")
     parser.add_argument("--quick-start", action="store_true", help="the node's quick_start: drive the search's "
                         "path at once, its optimum taking over in motion")
+    parser.add_argument("--odom-errors", action="store_true", help="the robot reports wheel odometry with the "
+                        "sim demo's errors (wheel radius and separation off, a heading random walk) instead of the truth")
     args = parser.parse_args(argv)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # read by rmw at init: keep the bench private
-    runs = run(args.scene, args.goals, args.speed_error, args.domain_id, args.quick_start)
-    print(f"\n{args.scene} (burger), wheel speed error {args.speed_error:.0%}, quick_start {args.quick_start}, "
-          f"{len(runs)} goals:")
+    errors = DEMO_ODOMETRY_ERRORS if args.odom_errors else None
+    runs = run(args.scene, args.goals, args.speed_error, args.domain_id, args.quick_start, errors)
+    print(f"\n{args.scene} (burger), wheel speed error {args.speed_error:.0%}, odometry errors "
+          f"{'on' if errors else 'off'}, quick_start {args.quick_start}, {len(runs)} goals:")
     for i, r in enumerate(runs, 1):
         print(f"  goal {i}: {r.outcome} | first command {r.first_command_s:.3f} s, replans {r.replans}, "
               f"stops {r.stops}, drive/plan {r.drive_ratio:.3f}")

@@ -33,6 +33,7 @@ from bomp_ros.planner_node import PlannerNode
 from bomp_ros.planning import PlanCause
 from bomp_ros.status import TERMINAL
 from sim.kinematic_robot import KinematicRobot
+from sim.odometry import OdometryErrors
 
 
 @dataclass(frozen=True)
@@ -66,7 +67,7 @@ def spin_until(executor: SingleThreadedExecutor, predicate, timeout_s: float) ->
 
 @contextmanager
 def scene_session(scene: PlanningProblem, speed_error: float, domain_id: int, ready_timeout_s: float = 5.0,
-                  parameters: tuple[tuple[str, object], ...] = ()
+                  parameters: tuple[tuple[str, object], ...] = (), odometry_errors: OdometryErrors | None = None,
                   ) -> Iterator[tuple[SingleThreadedExecutor, KinematicRobot]]:
     """The planner node (its defaults, but for `parameters`) and a kinematic robot at the scene's
     start, in-process on their own ROS domain, with the scene's obstacles sent and held; torn down
@@ -75,7 +76,8 @@ def scene_session(scene: PlanningProblem, speed_error: float, domain_id: int, re
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
     planner = PlannerNode(context=context, parameter_overrides=[Parameter(k, value=v) for k, v in parameters])
-    robot = KinematicRobot(context, (start.x, start.y, start.theta), speed_error=speed_error, name="bench_robot")
+    robot = KinematicRobot(context, (start.x, start.y, start.theta), speed_error=speed_error, name="bench_robot",
+                           odometry_errors=odometry_errors)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(planner)
     executor.add_node(robot)

@@ -2,8 +2,10 @@
 
 It integrates the planner's cmd_vel exactly (`sim.kinematics.unicycle_step`), publishes the result
 as odometry, and records what the planner sends (commands, plans, bomp/status), so the loop is
-closed as on a robot, only without drift unless the caller injects it (`inject`) or the wheels are
-slow (`speed_error`: the true speed, reported by the odometry too, is (1 − speed_error) × the command).
+closed as on a robot, only without drift unless the caller injects it (`inject`), the wheels are
+slow (`speed_error`: the true speed, reported by the odometry too, is (1 − speed_error) × the command),
+or the odometry has errors (`odometry_errors`: it is then the TurtleBot3's wheel odometry,
+`sim.odometry.WheelOdometry`, of the true wheel motion, and drifts from the truth as on the robot).
 The pybullet TurtleBot3 (`sim.turtlebot`) is the robot with physics.
 """
 
@@ -20,8 +22,11 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from bomp_core.model.problem import Pose
+from bomp_core.model.vehicles import BURGER, UnicycleModel
 from bomp_ros.conversions import quaternion_from_yaw, status_values
 from sim.kinematics import unicycle_step
+from sim.odometry import OdometryErrors, WheelOdometry
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -31,7 +36,8 @@ class KinematicRobot(Node):
 
     def __init__(self, context: Context, start: tuple[float, float, float], stamped: bool = True,
                  odom_rate_hz: float = 50.0, frame_id: str = "odom", sim_time: bool = False,
-                 speed_error: float = 0.0, name: str = "kinematic_robot") -> None:
+                 speed_error: float = 0.0, name: str = "kinematic_robot",
+                 odometry_errors: OdometryErrors | None = None, wheels: UnicycleModel = BURGER) -> None:
         super().__init__(name, context=context, parameter_overrides=[Parameter("use_sim_time", value=sim_time)])
         self.pose = np.array(start, dtype=float)
         self.start = self.pose.copy()
@@ -44,6 +50,12 @@ class KinematicRobot(Node):
         self.status_times: list[float] = []  # arrival s of each status
         self._speed_scale = 1.0 - speed_error
         self._cmd = (0.0, 0.0)
+        self._wheels = wheels
+        self._wheel_angles = np.zeros(2)  # (left, right) rad, as the encoders turn
+        self._odometry = (WheelOdometry(wheels.wheel_radius_m, wheels.wheel_separation_m, Pose(*start), odometry_errors)
+                          if odometry_errors is not None else None)
+        if self._odometry is not None:
+            self._odometry.update(0.0, 0.0, 0.0)  # the encoders' reference reading
         self._t = self._now()
         self.create_subscription(TwistStamped if stamped else Twist, "cmd_vel", self._on_cmd, 10)
         self.create_subscription(Path, "plan", self.plans.append, LATCHED)
@@ -67,8 +79,14 @@ class KinematicRobot(Node):
 
     def _advance(self) -> float:
         now = self._now()
-        self.pose = unicycle_step(self.pose, *self._twist, now - self._t)
+        dt = now - self._t
+        self.pose = unicycle_step(self.pose, *self._twist, dt)
         self._t = now
+        if self._odometry is not None and dt > 0.0:
+            v, omega = self._twist
+            half_track = 0.5 * self._wheels.wheel_separation_m * omega
+            self._wheel_angles += np.array([v - half_track, v + half_track]) * dt / self._wheels.wheel_radius_m
+            self._odometry.update(float(self._wheel_angles[0]), float(self._wheel_angles[1]), dt)
         return now
 
     def _on_cmd(self, msg: Twist | TwistStamped) -> None:
@@ -86,13 +104,19 @@ class KinematicRobot(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.header.frame_id = self.frame_id
         msg.child_frame_id = "base_footprint"
-        msg.pose.pose.position.x, msg.pose.pose.position.y = float(self.pose[0]), float(self.pose[1])
-        msg.pose.pose.orientation = quaternion_from_yaw(float(self.pose[2]))
-        msg.twist.twist.linear.x, msg.twist.twist.angular.z = self._twist
+        if self._odometry is None:
+            (x, y, theta), twist = self.pose, self._twist
+        else:
+            state = self._odometry.state
+            (x, y, theta), twist = state.pose.as_array(), (state.v_mps, state.omega_radps)
+        msg.pose.pose.position.x, msg.pose.pose.position.y = float(x), float(y)
+        msg.pose.pose.orientation = quaternion_from_yaw(float(theta))
+        msg.twist.twist.linear.x, msg.twist.twist.angular.z = (float(t) for t in twist)
         self.odom_pub.publish(msg)
 
     def inject(self, dx: float, dy: float, dtheta: float) -> None:
-        """Teleport the robot: odometry drift the planner did not command."""
+        """Teleport the robot: odometry drift the planner did not command (wheel odometry, with
+        `odometry_errors`, does not see it)."""
         self._advance()
         self.pose = self.pose + np.array([dx, dy, dtheta])
 

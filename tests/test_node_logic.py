@@ -135,7 +135,10 @@ def test_commands_are_clamped_and_direction_changes_stop_once():
     assert commands[flip] == 0.0 and commands[flip + 1] < 0.0
 
 
-def test_drift_near_the_end_of_the_plan_replans_from_where_the_plan_comes_to_rest():
+def test_drift_near_the_end_of_the_plan_is_judged_where_the_robot_comes_to_rest():
+    """Too near the end for a handover in motion, drift does not replan: the plan is driven to its
+    end, and the next plan starts from where odometry shows the robot at rest (a plan starting at
+    a predicted rest pose would start off a robot still settling)."""
     traj = line(lambda t: 0.1 + 0.0 * t)
     sup, now = executing(traj)
     sup.tick(now, at_rest(0.0, now))
@@ -143,17 +146,52 @@ def test_drift_near_the_end_of_the_plan_replans_from_where_the_plan_comes_to_res
     planned, _ = traj.at(np.array([1.8, 2.0]))
     drifted = Odometry(Pose(float(planned[0, 0]), 0.07, 0.0), t, t, 0.1, 0.0)
     fx = sup.tick(t, drifted)
-    assert sup.state is State.REPLANNING and fx.request is not None and fx.command[0] > 0.0
+    assert sup.state is State.EXECUTING and fx.request is None and fx.command[0] > 0.0
+    assert "judged where the robot comes to rest" in fx.logs[0][1]
+    assert sup.tick(t + 0.05, drifted).logs == []  # said once
+    end = now + traj.t_final_s + 0.05
+    coasting = Odometry(Pose(float(planned[0, 1]) - 0.005, 0.07, 0.0), end, end, 0.05, 0.0)
+    fx = sup.tick(end, coasting)
+    assert fx.command == (0.0, 0.0) and fx.request is None and sup.state is State.EXECUTING
+    rest = Odometry(Pose(float(planned[0, 1]), 0.07, 0.0), end + 0.1, end + 0.1)
+    fx = sup.tick(end + 0.1, rest)
+    assert fx.request is not None and fx.request.cause == "goal not reached" and sup.state is State.REPLANNING
     start = fx.request.problem.start
-    assert start.v_mps == 0.0 and start.omega_radps == 0.0
-    assert start.pose.x == pytest.approx(float(planned[0, 1])) and start.pose.y == pytest.approx(0.07)
-    end = now + traj.t_final_s + 0.2
-    rest = Odometry(Pose(float(planned[0, 1]), 0.07, 0.0), end, end)
-    assert sup.tick(end, rest).command == (0.0, 0.0) and sup.state is State.REPLANNING  # waits at rest
-    new_plan = in_motion_plan(fx.request)
-    sup.plan_finished(accepted(fx.request, new_plan), end + 0.1, rest)
-    took = sup.tick(end + 0.15, Odometry(rest.pose, end + 0.15, end + 0.15))
-    assert took.plan is new_plan and sup.state is State.EXECUTING and sup.replan_count == 1
+    assert start.pose == rest.pose and start.v_mps == 0.0 and sup.replan_count == 1
+
+
+def test_a_pushed_robot_is_predicted_from_the_odometrys_time_not_the_closest_pose():
+    """Drift in motion: the robot pushed 6 cm sideways and 1 cm ahead drives the plan's commands
+    from now on, from where it is. The closest pose of the plan (1 cm ahead, 0.1 s later) is not
+    where its commands stand: the handover start is odometry's pose moved on by the commands from
+    odometry's time (with the closest pose's time it would be 1 cm short)."""
+    traj = line(lambda t: 0.1 + 0.0 * t)
+    sup, now = executing(traj)
+    sup.tick(now, at_rest(0.0, now))
+    t = now + 0.5
+    planned, _ = traj.at(np.array([0.5]))
+    pushed = Odometry(Pose(float(planned[0, 0]) + 0.01, 0.06, 0.0), t, t, 0.1, 0.0)
+    fx = sup.tick(t, pushed)
+    assert fx.request is not None and fx.request.cause == "drift" and sup.state is State.REPLANNING
+    t_h = sup._handover.plan_time_s
+    ahead, _ = traj.at(np.array([0.5, t_h]))
+    start = fx.request.problem.start.pose
+    assert start.x == pytest.approx(pushed.pose.x + float(ahead[0, 1] - ahead[0, 0]), abs=1e-3)
+    assert start.y == pytest.approx(0.06, abs=1e-6)
+
+
+def test_a_robot_that_lags_past_the_plans_end_succeeds_where_it_comes_to_rest():
+    """At the plan's last tick a lagging robot is still short of the goal and moving; it is judged
+    once odometry shows it at rest, on the goal."""
+    traj = line(lambda t: 0.1 + 0.0 * t)
+    sup, now = executing(traj, goal_position_tolerance_m=0.01)
+    sup.tick(now, at_rest(0.0, now))
+    goal_x = float(traj.states[0, -1])
+    end = now + traj.t_final_s + 0.05
+    fx = sup.tick(end, Odometry(Pose(goal_x - 0.02, 0.0, 0.0), end, end, 0.04, 0.0))
+    assert fx.command == (0.0, 0.0) and fx.request is None and sup.state is State.EXECUTING
+    fx = sup.tick(end + 0.2, Odometry(Pose(goal_x - 0.002, 0.0, 0.0), end + 0.2, end + 0.2))
+    assert sup.state is State.SUCCEEDED and fx.request is None and sup.replan_count == 0
 
 
 def test_a_robot_that_lags_its_commands_is_not_replanned_by_the_end_check():
@@ -178,9 +216,9 @@ def test_a_plan_that_ends_off_the_goal_stops_and_replans_from_rest():
     end = now + traj.t_final_s + 0.1
     short = Odometry(Pose(float(traj.states[0, -1]) - 0.07, 0.0, 0.0), end, end, 0.02, 0.0)
     fx = sup.tick(end, short)
-    assert fx.command == (0.0, 0.0) and sup.state is State.STOPPING and fx.request is None
+    assert fx.command == (0.0, 0.0) and sup.state is State.EXECUTING and fx.request is None  # still moving
+    fx = sup.tick(end + 0.05, Odometry(short.pose, end + 0.05, end + 0.05))
     assert "goal not reached" in fx.logs[0][1]
-    fx = sup.odometry(end + 0.05, Odometry(short.pose, end + 0.05, end + 0.05))
     assert fx.request is not None and fx.request.cause == "goal not reached"
     assert fx.request.problem.start.pose == short.pose and fx.request.problem.start.v_mps == 0.0
     assert sup.state is State.REPLANNING

@@ -10,6 +10,7 @@ import numpy as np
 from bomp_core.ocp.rollout import Motion
 from bomp_ros.odometry import Odometry, pose_error
 from bomp_ros.params import ExecutionConfig
+from bomp_ros.planning import PlanCause
 
 # Poses of the plan compared with one odometry sample, within replan_time_tolerance_s of its time.
 TRACKING_WINDOW_SAMPLES = 11
@@ -24,6 +25,9 @@ class Follower:
         self.end_checked = False  # whether the supervisor has checked where this plan will end
         # Driven to its end without further checks, and judged where the robot comes to rest.
         self.settling = False
+        # (cause, detail, plan time): driven without further checks until then, then a stop to
+        # plan from rest (a replan that could not go in motion before a predicted contact).
+        self.stop_for: tuple[PlanCause, str, float] | None = None
         self._last_v = 0.0
 
     def start(self, now_s: float) -> None:

@@ -48,28 +48,36 @@ RATIO_STEADY_FRACTION = 0.02  # steady: within this fraction of their value, whi
 @dataclass(frozen=True)
 class Handover:
     """When and from which state a replan takes over: `plan_time_s` into the running plan, at
-    `at_s` on the node clock; asked for at `requested_s`."""
+    `at_s` on the node clock; asked for at `requested_s`; guided: the replan has a guess
+    (`LatencyEstimate`)."""
 
     plan_time_s: float
     at_s: float
     start: Start
     requested_s: float
+    guided: bool
 
 
 class LatencyEstimate:
-    """The lead of a handover: LEAD_FACTOR × the slowest of the recent replan latencies."""
+    """The lead of a handover: LEAD_FACTOR × the slowest of the recent latencies of the same kind of
+    replan. A guided one (the rest of the running plan as its guess, straight to stage 2: drift)
+    takes a fraction of one from scratch (the whole algorithm: a new goal, the goal not reached, an
+    obstacle), so one lead for both would hand drift replans over late or not at all. A kind not
+    timed yet gets DEFAULT_LEAD_S; one that comes late is timed by it (`Replanning._late`)."""
 
     def __init__(self) -> None:
-        self._recent: deque[float] = deque(maxlen=LATENCY_HISTORY)
+        self._recent: dict[bool, deque[float]] = {True: deque(maxlen=LATENCY_HISTORY),
+                                                  False: deque(maxlen=LATENCY_HISTORY)}
 
-    def record(self, latency_s: float) -> None:
+    def record(self, latency_s: float, guided: bool) -> None:
         if math.isfinite(latency_s) and latency_s >= 0.0:
-            self._recent.append(latency_s)
+            self._recent[guided].append(latency_s)
 
-    def lead_s(self) -> float:
-        if not self._recent:
+    def lead_s(self, guided: bool) -> float:
+        recent = self._recent[guided]
+        if not recent:
             return DEFAULT_LEAD_S
-        return float(np.clip(LEAD_FACTOR * max(self._recent), MIN_LEAD_S, MAX_LEAD_S))
+        return float(np.clip(LEAD_FACTOR * max(recent), MIN_LEAD_S, MAX_LEAD_S))
 
 
 class SpeedRatio:
@@ -77,10 +85,12 @@ class SpeedRatio:
     the plan's at the same instants, integrated over everything driven where the commands have
     been steady for a while (pose jumps, i.e. drift, and response lag do not count). A robot whose
     wheels run 8 % slow shows 0.92. The check of where a plan will end uses it, so that a slow
-    robot is replanned in motion before it falls short of the goal; a handover's start does not
-    (the plan's own motion is the better guess there: in the simulated TurtleBot3 the estimate put
-    new plans' starts off the robot and led to contacts). 1 until enough has been driven to tell
-    (RATIO_MIN_TRAVEL_M, RATIO_MIN_TURN_RAD), or when odometry reports no twist at all."""
+    robot is replanned in motion before it falls short of the goal, and so do handover starts, so
+    that a slow robot's next plan starts where it will be, not 8 % of the lead's travel ahead of
+    it. (Without the steady filter the estimate read 0.79–0.96 on the nominal pybullet TurtleBot3,
+    its wheels' response lag, and put new plans' starts off the robot; with it, 1.) 1 until enough
+    has been driven to tell (RATIO_MIN_TRAVEL_M, RATIO_MIN_TURN_RAD), or when odometry reports no
+    twist at all."""
 
     def __init__(self) -> None:
         self._odom = np.zeros(2)  # ∫|v| dt, ∫|ω| dt
@@ -129,19 +139,26 @@ class SpeedRatio:
         return float(np.clip(raw[0], lo, hi)), float(np.clip(raw[1], lo, hi))
 
 
-def predicted_start(plan: Motion, odom: Odometry, t_odom_s: float, t_handover_s: float,
-                    vehicle: VehicleModel, ratios: tuple[float, float] = (1.0, 1.0)) -> Start:
-    """The robot's state at plan time t_handover_s if it keeps executing plan from where odometry
-    (stamped at plan time t_odom_s) puts it: the plan's commands from t_odom_s to t_handover_s
-    integrated from odometry's pose, as the robot drives them (speed and yaw rate scaled by its
-    `SpeedRatio`; a car's steering is geometry and not scaled), and the plan's commands at
-    t_handover_s."""
+def driven_rest(plan: Motion, odom: Odometry, t_odom_s: float, vehicle: VehicleModel,
+                ratios: tuple[float, float] = (1.0, 1.0), until_s: float | None = None) -> Motion:
+    """The rest of plan from plan time t_odom_s (to until_s, default its end) as the robot will
+    drive it from where odometry puts it: the plan's commands integrated from odometry's pose,
+    speed and yaw rate scaled by its `SpeedRatio` (a car's steering is geometry and not scaled).
+    Its time axis starts at 0 (plan time t_odom_s)."""
     rest = plan.remainder(t_odom_s)
-    span = max(t_handover_s - t_odom_s, 0.0)
+    span = max((plan.t_final_s if until_s is None else until_s) - t_odom_s, 0.0)
     times = np.append(rest.times_s[rest.times_s < span - 1e-9], span) if span > 0.0 else np.array([0.0, 1e-9])
     signals = np.array([np.interp(times, rest.times_s, row) for row in rest.commanded])
     scale = np.array([ratios[0], 1.0 if vehicle.is_car else ratios[1]])
-    moved = rollout(vehicle, times, np.array(odom.pose.as_array(), dtype=float), signals * scale[:, None])
+    return rollout(vehicle, times, np.array(odom.pose.as_array(), dtype=float), signals * scale[:, None])
+
+
+def predicted_start(plan: Motion, odom: Odometry, t_odom_s: float, t_handover_s: float,
+                    vehicle: VehicleModel, ratios: tuple[float, float] = (1.0, 1.0)) -> Start:
+    """The robot's state at plan time t_handover_s if it keeps executing plan from where odometry
+    (stamped at plan time t_odom_s) puts it (`driven_rest`), with the plan's commands at
+    t_handover_s."""
+    moved = driven_rest(plan, odom, t_odom_s, vehicle, ratios, until_s=t_handover_s)
     end = moved.states[:3, -1]
     pose = Pose(float(end[0]), float(end[1]), float(wrap_angle(end[2])))
     states, controls = plan.at(np.array([t_handover_s]))

@@ -19,6 +19,7 @@ import multiprocessing
 import os
 import signal
 import threading
+import traceback
 from pathlib import Path
 from enum import Enum
 from typing import Any, Callable
@@ -67,7 +68,14 @@ def _serve(conn: Any, store_dir: str | None) -> None:
         try:
             conn.send(_answer(planner, steps, call, args))
         except Exception as exc:  # noqa: BLE001 - the parent turns it into a failed plan
-            conn.send(PlannerProcessError(f"{type(exc).__name__}: {exc}"))
+            conn.send(PlannerProcessError(f"{type(exc).__name__}: {exc} ({_where(exc)})"))
+
+
+def _where(exc: BaseException, frames: int = 3) -> str:
+    """The innermost frames of an exception raised in the child, for the node's log line: the
+    traceback itself stays in the child."""
+    stack = traceback.extract_tb(exc.__traceback__)[-frames:]
+    return "raised at " + " < ".join(f"{Path(f.filename).name}:{f.lineno} {f.name}" for f in reversed(stack))
 
 
 def _answer(planner: BompPlanner, steps: dict, call: Call, args: tuple) -> Any:

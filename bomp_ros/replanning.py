@@ -13,7 +13,7 @@ from bomp_core.model.problem import EndpointCollision, Goal, PlanningProblem, St
 from bomp_core.ocp.rollout import Motion
 from bomp_core.planner import PlanStatus
 from bomp_ros.follower import Follower
-from bomp_ros.handover import STOP_MARGIN_S, Handover, LatencyEstimate, SpeedRatio, predicted_start
+from bomp_ros.handover import STOP_MARGIN_S, Handover, LatencyEstimate, SpeedRatio, driven_rest, predicted_start
 from bomp_ros.odometry import Odometry
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.plan_check import ObstaclesInForce
@@ -84,18 +84,23 @@ class Replanning:
         """Replan in motion where a handover can come in time (before contact_s, plan time of the
         first contact of the rest of the plan, by STOP_MARGIN_S), else stop and plan from rest.
         guess: the rest of the plan (from t_s) for a replan from rest; in motion the rest of the
-        plan from the handover is the guess whenever one is given."""
-        handover = self._handover_for(now_s, odom, contact_s)
+        plan from the handover is the guess whenever one is given. Without contact_s, it is where
+        the rest of the plan as the robot drives it (`driven_rest`: from odometry's pose) first
+        meets an obstacle, if it does."""
+        if math.isinf(contact_s):
+            contact_s = self._driven_contact_s(odom)
+        handover, why = self._handover_for(now_s, odom, guess is not None, contact_s)
         if handover is not None:
             motion_guess = self.plan.remainder(handover.plan_time_s) if guess is not None else None
-            if self._request_in_motion(fx, now_s, cause, motion_guess, handover):
+            why = self._request_in_motion(fx, now_s, cause, motion_guess, handover)
+            if not why:
                 severity = Severity.INFO if cause.optional else Severity.WARN
                 fx.logs.append((severity, f"replanning ({cause}) in motion: {detail}"))
                 return fx
         if cause.optional:  # the plan being driven is validated: it goes on to the goal
-            fx.logs.append((Severity.INFO, f"no replan ({cause}, {detail}): no handover in time"))
+            fx.logs.append((Severity.INFO, f"no replan ({cause}, {detail}): {why}"))
             return fx
-        if cause is not PlanCause.OBSTACLE and self._ends_before_handover(now_s):
+        if math.isinf(contact_s) and self._ends_before_handover(now_s, guess is not None):
             # The validated plan comes to rest before any new plan could take over: it is driven
             # to its end and judged where the robot comes to rest (`Supervisor._finish`), from
             # where the next plan starts, if one is needed. A plan taking over at a predicted rest
@@ -106,7 +111,22 @@ class Replanning:
                                            f"{self._follower.plan.t_final_s - self._follower.elapsed(now_s):.2f} s, "
                                            "before a new one could take over, and is judged where the robot comes to rest"))
             return fx
-        fx.logs.append((Severity.WARN, f"replanning ({cause}): {detail}"))
+        if math.isfinite(contact_s) and "meets an obstacle" not in why:
+            why += f"; driven on from here, the rest of the plan meets an obstacle at t={contact_s:.2f} s"
+        stop_s = contact_s - STOP_MARGIN_S
+        if cause is not PlanCause.OBSTACLE and stop_s - self._follower.elapsed(now_s) > 2.0 * self.config.control_period_s:
+            # Stopping now would plan from where the robot stands, as the plan did (at its start,
+            # the same plan again): it drives on and stops only when the contact comes near.
+            self._follower.stop_for = (cause, detail, stop_s)
+            fx.logs.append((Severity.WARN, f"replanning ({cause}): {detail}; not in motion: {why}; driving on, "
+                                           f"to stop and plan from rest at t={stop_s:.2f} s"))
+            return fx
+        return self._stop_to_plan(fx, now_s, odom, cause, f"{detail}; not in motion: {why}", guess, t_s)
+
+    def _stop_to_plan(self, fx: Effects, now_s: float, odom: Odometry | None, cause: PlanCause, detail: str,
+                      guess: Motion | None, t_s: float | None = None) -> Effects:
+        """Stop, and plan from rest (`_request`)."""
+        fx.logs.append((Severity.WARN, f"replanning ({cause}) from rest: {detail}"))
         fx.command = ZERO
         problem = self._odom_problem(now_s, odom)
         if problem:
@@ -181,42 +201,61 @@ class Replanning:
         on_plan = pos_err <= cfg.replan_position_tolerance_m and head_err <= cfg.replan_heading_tolerance_rad
         return t_on_plan if on_plan else t_odom_s
 
-    def _handover_time_s(self, now_s: float) -> float:
-        """The plan time at which a replan asked for now could take over."""
-        return self._follower.elapsed(now_s) + self._latency.lead_s()
+    def _driven_contact_s(self, odom: Odometry | None) -> float:
+        """Plan time at which the rest of the plan, driven from where odometry puts the robot (at
+        its speed ratio), first overlaps an obstacle; inf when it does not (or nothing is driven)."""
+        follower = self._follower
+        if not self._driving or odom is None or follower is None or math.isnan(follower.start_s):
+            return math.inf
+        plan = follower.plan
+        t_from = min(self._driven_from_s(odom, min(max(odom.stamp_s - follower.start_s, 0.0), plan.t_final_s)),
+                     plan.t_final_s)
+        rest = driven_rest(plan, odom, t_from, self.config.vehicle, self._speed.ratios())
+        hit = self._obstacles.first_collision(rest, self.config.vehicle)
+        return math.inf if hit is None else t_from + hit[1]
 
-    def _ends_before_handover(self, now_s: float) -> bool:
+    def _handover_time_s(self, now_s: float, guided: bool) -> float:
+        """The plan time at which a replan asked for now could take over (guided: with a guess)."""
+        return self._follower.elapsed(now_s) + self._latency.lead_s(guided)
+
+    def _ends_before_handover(self, now_s: float, guided: bool) -> bool:
         """The plan being driven comes to rest before a replan asked for now could take over."""
         follower = self._follower
         return (self._driving and follower is not None
-                and self._handover_time_s(now_s) > follower.plan.t_final_s - self.config.control_period_s)
+                and self._handover_time_s(now_s, guided) > follower.plan.t_final_s - self.config.control_period_s)
 
-    def _handover_for(self, now_s: float, odom: Odometry | None, contact_s: float = math.inf) -> Handover | None:
-        """The handover of a replan started now while the robot drives on, or None when it cannot
-        come in time: a control period before the plan ends, and STOP_MARGIN_S before contact_s
+    def _handover_for(self, now_s: float, odom: Odometry | None, guided: bool,
+                      contact_s: float = math.inf) -> tuple[Handover | None, str]:
+        """The handover of a replan started now while the robot drives on, or None and why not:
+        it must come a control period before the plan ends, and STOP_MARGIN_S before contact_s
         (plan time)."""
         follower = self._follower
-        if (not self._driving or odom is None or follower is None or math.isnan(follower.start_s)
-                or self._requests.hold or self._ends_before_handover(now_s)):
-            return None
+        if not self._driving or odom is None or follower is None or math.isnan(follower.start_s):
+            return None, "no plan being driven"
+        if self._requests.hold:
+            return None, f"planning waits for {self._requests.hold}"
+        if self._ends_before_handover(now_s, guided):
+            return None, "the plan ends before a new one could take over"
         plan = follower.plan
-        t_h = self._handover_time_s(now_s)
+        t_h = self._handover_time_s(now_s, guided)
         if t_h + STOP_MARGIN_S > contact_s:
-            return None
+            return None, f"the rest of the plan meets an obstacle at t={contact_s:.2f} s, before a handover could come"
         t_odom = min(max(odom.stamp_s - follower.start_s, 0.0), plan.t_final_s)
-        start = predicted_start(plan, odom, self._driven_from_s(odom, t_odom), t_h, self.config.vehicle)
-        return Handover(t_h, follower.start_s + t_h, start, now_s)
+        start = predicted_start(plan, odom, self._driven_from_s(odom, t_odom), t_h, self.config.vehicle,
+                                self._speed.ratios())
+        return Handover(t_h, follower.start_s + t_h, start, now_s, guided), ""
 
     def _request_in_motion(self, fx: Effects, now_s: float, cause: PlanCause, guess: Motion | None,
-                           handover: Handover) -> bool:
-        """Ask for a plan from the handover's predicted state; False when that state cannot be
-        planned from (the caller stops instead)."""
+                           handover: Handover) -> str:
+        """Ask for a plan from the handover's predicted state; "" when asked, else why that state
+        cannot be planned from (the caller stops instead)."""
         try:
             problem = self._problem(handover.start, cause)
-        except ValueError:
-            return False
-        if endpoint_collision(problem):
-            return False
+        except ValueError as exc:
+            return f"cannot plan from the state predicted at the handover: {exc}"
+        blocked = endpoint_collision(problem)
+        if blocked:
+            return f"at the state predicted at the handover the {self._name_obstacle(blocked)}"
         request = self._requests.issue(problem, Deferred(cause, guess, handover.start.steer_rad, now_s),
                                        self._obstacles.version)
         self._handover, self._next = handover, None
@@ -228,7 +267,7 @@ class Replanning:
                        f"of the current one, in {handover.at_s - now_s:.2f} s")
         fx.request = request
         fx.status_changed = True
-        return True
+        return ""
 
     def _accept_in_motion(self, fx: Effects, now_s: float, request: PlanRequest, traj: Motion,
                           outcome: PlanOutcome, handover: Handover) -> Effects:
@@ -260,7 +299,7 @@ class Replanning:
         """The replan was not ready at its handover time: its start is behind the robot. Try again
         in motion with a longer lead, or stop when contact is near or tries run out."""
         self._stop_replan_in_flight()
-        self._latency.record(now_s - handover.requested_s)  # at least this long
+        self._latency.record(now_s - handover.requested_s, handover.guided)  # at least this long
         if cause.optional:  # no failure: the running plan drives on meanwhile
             return self._replan(fx, now_s, odom, cause, "the optimum was not ready at its handover time", self.plan)
         self.failures_in_row += 1

@@ -85,8 +85,8 @@ class Supervisor(Replanning):
         fx.logs.append((Severity.INFO, f"goal {format_pose(pose)}, robot at {format_pose(odom.pose)}: planning"))
         if self._driving:
             self._stop_replan_in_flight()
-        handover = self._handover_for(now_s, odom)
-        if handover is not None and self._request_in_motion(fx, now_s, PlanCause.GOAL, None, handover):
+        handover, _ = self._handover_for(now_s, odom, guided=False)
+        if handover is not None and not self._request_in_motion(fx, now_s, PlanCause.GOAL, None, handover):
             return fx
         self._drop_plan(fx)
         return self._request(fx, now_s, odom, PlanCause.GOAL, None)
@@ -179,7 +179,10 @@ class Supervisor(Replanning):
         if handover is not None:
             self.state = State.EXECUTING  # the old plan drives on; whatever follows may go in motion too
         if not request.quick:  # a quick plan's latency is the search's, not a replan's
-            self._latency.record(_latency_without_builds(now_s - request.requested_s, outcome))
+            # Its own latency: not the time it waited behind a superseded request (a call the
+            # planner cannot abort), which would set every handover's lead by a one-off.
+            own_s = min(now_s - request.requested_s, outcome.compute_s + self.config.control_period_s)
+            self._latency.record(_latency_without_builds(own_s, outcome), request.initial_guess is not None)
         if not outcome.ok:
             return self._plan_failed(fx, now_s, odom, outcome)
         if handover is not None and now_s >= handover.at_s:
@@ -226,7 +229,12 @@ class Supervisor(Replanning):
         # A replan is on its way: no second one for drift, unless it is optional (the running plan
         # was followed well so far; drift then calls for a replan from where the robot really is).
         in_flight = self.state is State.REPLANNING and not self.last_requested_cause.optional
-        if t_odom >= 0.0 and not in_flight and not follower.settling:
+        if follower.stop_for is not None and now_s - follower.start_s >= follower.stop_for[2]:
+            cause, detail, _ = follower.stop_for
+            self._stop_to_plan(fx, now_s, odom, cause, f"{detail}; the predicted contact is near", None,
+                               max(t_odom, 0.0))
+            return
+        if t_odom >= 0.0 and not in_flight and not follower.settling and follower.stop_for is None:
             t_on_plan, *error = follower.tracking(odom, min(t_odom, plan.t_final_s), self.config)
             if self._check_odometry(fx, now_s, odom, t_on_plan, error) or self._check_end(fx, now_s, odom, t_odom):
                 if self._driving:
@@ -262,8 +270,9 @@ class Supervisor(Replanning):
         follower, goal = self._follower, self.goal
         # Two leads ahead of the end, so that the next plan can still take over in motion; a plan
         # too short for that is judged where it comes to rest (`_finish`).
-        if (follower.end_checked or self._ends_before_handover(now_s)
-                or follower.plan.t_final_s - t_odom_s > 2.0 * self._latency.lead_s() + self.config.control_period_s):
+        lead = self._latency.lead_s(guided=False)  # the replan it asks for is from scratch
+        if (follower.end_checked or self._ends_before_handover(now_s, guided=False)
+                or follower.plan.t_final_s - t_odom_s > 2.0 * lead + self.config.control_period_s):
             return False
         follower.end_checked = True
         t_from = min(self._driven_from_s(odom, t_odom_s), follower.plan.t_final_s)

@@ -9,7 +9,8 @@ truth, so the robot drifts from the open-loop plan and the node replans); with `
 odometry is wheel odometry with the sim demo's errors, and drifts from the truth. The node starts with its
 defaults (NLPs built at start); goals alternate between the scene's start and goal poses, each
 sent once the previous one ended. Per goal: goal → first moving command (wall clock, the node's
-own clock here), replans, stops (state `stopping`), and drive time (first moving command →
+own clock here), replans, stops (state `stopping`), the least clearance of the robot's true
+footprint (0: contact), and drive time (first moving command →
 succeeded) ÷ the drive the first optimised plan planned (with quick_start: the search's path until
 that plan took over, then its duration). The very first goal is sent as soon as the node reports
 its NLPs built. Not a test: it prints a table and exits 0.
@@ -25,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bomp_core.model.problem import PlanningProblem
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_ros.status import TERMINAL, State
 from sim.bench_replan import scene_session, spin_until
@@ -44,20 +46,26 @@ class GoalRun:
     stops: int
     drive_ratio: float  # drive time ÷ the drive the first optimised plan planned (`_planned_drive_s`)
     arrival_s: float  # goal sent → succeeded: what the user waits for
+    clearance_m: float  # the least distance of the robot's true footprint to an obstacle (0: contact)
 
 
-def _goal_run(robot: KinematicRobot, sent_s: float, n_commands: int, n_statuses: int) -> GoalRun:
+def _goal_run(robot: KinematicRobot, scene: PlanningProblem, sent_s: float, n_commands: int, n_statuses: int,
+              goal_count: str) -> GoalRun:
     moving = [c for c in robot.commands[n_commands:] if c[1] != 0.0 or c[2] != 0.0]
-    statuses = robot.statuses[n_statuses:]
-    times = robot.status_times[n_statuses:]
+    # This goal's statuses only: the first ones after sending it may still be of the previous goal.
+    mine = [(t, s) for t, s in zip(robot.status_times[n_statuses:], robot.statuses[n_statuses:])
+            if s.get("goal_count") == goal_count]
+    times, statuses = [t for t, _ in mine], [s for _, s in mine]
     last = statuses[-1] if statuses else {}
     stops = sum(1 for a, b in zip(statuses, statuses[1:])
                 if b.get("state") == State.STOPPING and a.get("state") != State.STOPPING)
     end_s = next((s_t for s_t, s in zip(times, statuses) if s.get("state") in TERMINAL), math.nan)
     first_s = moving[0][0] - sent_s if moving else float("nan")
     drive = (end_s - moving[0][0]) / _planned_drive_s(statuses, times, moving[0][0]) if moving else float("nan")
+    truth = np.array([q[1:] for q in robot.truth if sent_s <= q[0] <= end_s]).reshape(-1, 3)
+    clearance = float(scene.obstacle_set().distances(truth).min()) if len(truth) and scene.obstacles else math.inf
     return GoalRun(f"{last.get('state')}: {last.get('reason')}", first_s, int(last.get("replan_count", "0")),
-                   stops, drive, end_s - sent_s)
+                   stops, drive, end_s - sent_s, clearance)
 
 
 def _planned_drive_s(statuses: list[dict[str, str]], times: list[float], first_move_s: float) -> float:
@@ -87,7 +95,7 @@ def run(scene_name: str, goals: int, speed_error: float, domain_id: int, quick_s
             count = str(k + 1)
             spin_until(executor, lambda: robot.status().get("goal_count") == count
                        and robot.status().get("state") in TERMINAL, GOAL_TIMEOUT_S)
-            runs.append(_goal_run(robot, sent_s, n_commands, n_statuses))
+            runs.append(_goal_run(robot, scene, sent_s, n_commands, n_statuses, count))
             spin_until(executor, lambda: False, 0.5)
     return runs
 
@@ -104,8 +112,10 @@ def table(runs: list[GoalRun]) -> str:
              f"{'goal → first command, later goals (s)':<44} {stats([r.first_command_s for r in runs[1:]])}",
              f"{'drive time ÷ planned (first optimised plan)':<44} {stats([r.drive_ratio for r in runs])}",
              f"{'goal → arrival (s)':<44} {stats([r.arrival_s for r in runs])}",
+             f"{'least clearance of the true footprint (m)':<44} {stats([r.clearance_m for r in runs])}",
              f"replans {sum(r.replans for r in runs)}, stops {sum(r.stops for r in runs)}, "
-             f"succeeded {sum(r.outcome.startswith('succeeded') for r in runs)} of {len(runs)}"]
+             f"succeeded {sum(r.outcome.startswith('succeeded') for r in runs)} of {len(runs)}, "
+             f"goals with contact {sum(r.clearance_m <= 0.0 for r in runs)}"]
     return "\n".join(lines)
 
 
@@ -127,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{'on' if errors else 'off'}, quick_start {args.quick_start}, {len(runs)} goals:")
     for i, r in enumerate(runs, 1):
         print(f"  goal {i}: {r.outcome} | first command {r.first_command_s:.3f} s, replans {r.replans}, "
-              f"stops {r.stops}, drive/plan {r.drive_ratio:.3f}")
+              f"stops {r.stops}, drive/plan {r.drive_ratio:.3f}, clearance {1000 * r.clearance_m:.1f} mm")
     print(table(runs))
     return 0
 

@@ -48,6 +48,7 @@ class KinematicRobot(Node):
         self.plans: list[Path] = []
         self.statuses: list[dict[str, str]] = []
         self.status_times: list[float] = []  # arrival s of each status
+        self.truth: list[tuple[float, float, float, float]] = []  # (s, x, y, θ) the robot really was at
         self._speed_scale = 1.0 - speed_error
         self._cmd = (0.0, 0.0)
         self._wheels = wheels
@@ -82,6 +83,7 @@ class KinematicRobot(Node):
         dt = now - self._t
         self.pose = unicycle_step(self.pose, *self._twist, dt)
         self._t = now
+        self.truth.append((now, *(float(q) for q in self.pose)))
         if self._odometry is not None and dt > 0.0:
             v, omega = self._twist
             half_track = 0.5 * self._wheels.wheel_separation_m * omega

@@ -18,6 +18,7 @@ from bomp_core.ocp.rollout import Motion, motion_of
 from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.validation import validate
 from bomp_core.model.vehicles import BURGER
+from bomp_ros.handover import DEFAULT_LEAD_S, LatencyEstimate
 from bomp_ros.odometry import Odometry, odometry_sample
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.planning import PlanOutcome
@@ -180,6 +181,48 @@ def test_a_pushed_robot_is_predicted_from_the_odometrys_time_not_the_closest_pos
     assert start.y == pytest.approx(0.06, abs=1e-6)
 
 
+def test_drift_near_the_end_stops_when_the_rest_driven_from_there_meets_an_obstacle():
+    """Near the end, drift is judged at rest only if the rest of the plan, driven from where the
+    robot is, stays clear: here it runs into a post beside the plan, so the robot stops."""
+    traj = line(lambda t: 0.1 + 0.0 * t)
+    sup, now = executing(traj)
+    end_x = float(traj.states[0, -1])
+    post = [(end_x - 0.05, 0.12), (end_x + 0.05, 0.12), (end_x + 0.05, 0.2), (end_x - 0.05, 0.2)]
+    sup.set_obstacles(((9, np.array(post)),), 1, now, at_rest(0.0, now))
+    sup.tick(now, at_rest(0.0, now))
+    t = now + 1.8
+    planned, _ = traj.at(np.array([1.8]))
+    fx = sup.tick(t, Odometry(Pose(float(planned[0, 0]), 0.07, 0.0), t, t, 0.1, 0.0))
+    assert fx.command == (0.0, 0.0) and sup.state is State.STOPPING, fx.logs
+    assert "meets an obstacle" in fx.logs[-1][1]
+
+
+def test_drift_toward_a_far_obstacle_drives_on_and_stops_before_the_contact():
+    """Drift early in a long plan whose rest, driven from the drifted pose, meets a post 4 s on,
+    with no handover possible before it (a 4 s lead): stopping now would only delay; the robot
+    drives on and stops STOP_MARGIN_S before the predicted contact, to plan from rest there."""
+    traj = line(lambda t: 0.1 + 0.0 * t, t_final=6.0, n=31)
+    sup, now = executing(traj)
+    sup._latency.record(2.0, guided=True)  # a lead of 4 s
+    post_x = float(traj.at(np.array([4.5]))[0][0, 0])
+    post = [(post_x - 0.03, 0.1), (post_x + 0.03, 0.1), (post_x + 0.03, 0.16), (post_x - 0.03, 0.16)]
+    sup.set_obstacles(((9, np.array(post)),), 1, now, at_rest(0.0, now))
+    sup.tick(now, at_rest(0.0, now))
+    t = now + 0.5
+    planned, _ = traj.at(np.array([0.5]))
+    fx = sup.tick(t, Odometry(Pose(float(planned[0, 0]), 0.06, 0.0), t, t, 0.1, 0.0))
+    assert fx.request is None and fx.command[0] > 0.0 and sup.state is State.EXECUTING, fx.logs
+    assert "driving on, to stop and plan from rest" in fx.logs[-1][1]
+    stop_s = sup._follower.stop_for[2]
+    assert 3.0 < stop_s < 4.5
+    t = now + stop_s - 0.1
+    assert sup.tick(t, Odometry(Pose(float(traj.at(np.array([stop_s - 0.1]))[0][0, 0]), 0.06, 0.0), t, t, 0.1, 0.0)
+                    ).command[0] > 0.0
+    t = now + stop_s + 0.01
+    fx = sup.tick(t, Odometry(Pose(float(traj.at(np.array([stop_s]))[0][0, 0]), 0.06, 0.0), t, t, 0.1, 0.0))
+    assert fx.command == (0.0, 0.0) and sup.state is State.STOPPING and "contact is near" in fx.logs[-1][1]
+
+
 def test_a_robot_that_lags_past_the_plans_end_succeeds_where_it_comes_to_rest():
     """At the plan's last tick a lagging robot is still short of the goal and moving; it is judged
     once odometry shows it at rest, on the goal."""
@@ -242,6 +285,41 @@ def accepted(request, traj: Motion) -> PlanOutcome:
     problem = dataclasses.replace(request.problem, goal=Goal(Pose(*traj.states[:3, -1]), 0.05, 0.1))
     return PlanOutcome(request, PlanResult("success", "validated", request.problem, traj,
                                            validation=validate(problem, traj)), compute_s=0.1)
+
+
+def test_latency_leads_are_kept_apart_for_guided_replans_and_plans_from_scratch():
+    est = LatencyEstimate()
+    assert est.lead_s(True) == est.lead_s(False) == DEFAULT_LEAD_S
+    est.record(1.6, guided=False)  # a first goal, planned from scratch
+    est.record(0.3, guided=True)  # a drift replan from the rest of the plan
+    assert est.lead_s(False) == pytest.approx(3.2) and est.lead_s(True) == pytest.approx(0.6)
+
+
+def test_a_plan_that_waited_behind_a_superseded_one_does_not_lengthen_the_lead():
+    """The planner cannot abort a call: a request issued while a superseded one still runs waits
+    for it. Its latency on the node clock (here 6 s) is not its own (0.3 s of planning)."""
+    traj = line(lambda t: 0.1 + 0.0 * t, t_final=3.0, n=31)
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER))
+    request = sup.new_goal(Pose(float(traj.states[0, -1]), 0.0, 0.0), 0.0, at_rest(0.0, 0.0)).request
+    outcome = dataclasses.replace(outcome_for(request, traj), compute_s=0.3)
+    sup.plan_finished(outcome, 6.0, at_rest(0.0, 6.0))
+    assert sup._latency.lead_s(guided=False) == pytest.approx(2.0 * (0.3 + sup.config.control_period_s))
+
+
+def test_a_slow_first_plan_does_not_push_a_drift_replans_handover_back():
+    """The first goal took 1.6 s from scratch; a drift replan (guided by the rest of the plan)
+    1.2 s before the plan's end is still made in motion, on the default lead."""
+    traj = line(lambda t: 0.1 + 0.0 * t, t_final=3.0, n=31)
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER))
+    request = sup.new_goal(Pose(float(traj.states[0, -1]), 0.0, 0.0), 0.0, at_rest(0.0, 0.0)).request
+    sup.plan_finished(outcome_for(request, traj), 1.6, at_rest(0.0, 1.6))
+    now = 1.6
+    sup.tick(now, at_rest(0.0, now))
+    planned, _ = traj.at(np.array([1.8]))
+    t = now + 1.8
+    fx = sup.tick(t, Odometry(Pose(float(planned[0, 0]), 0.05, 0.0), t, t, 0.1, 0.0))
+    assert fx.request is not None and fx.request.initial_guess is not None and sup.state is State.REPLANNING
+    assert sup._handover.plan_time_s == pytest.approx(1.8 + DEFAULT_LEAD_S)
 
 
 def test_drift_replans_in_motion_and_the_new_plan_takes_over_at_its_handover_time():

@@ -318,7 +318,7 @@ def test_a_map_update_on_the_remaining_path_causes_a_replan(harness):
     tools.publish(updated)
     harness.spin_until(lambda: robot.status().get("last_plan_cause") == "obstacle" and len(robot.plans) > n_plans
                        and robot.status().get("state") == "executing", 30.0, "a plan around the new obstacle")
-    assert tools.logged("replanning (obstacle): the remaining plan now overlaps map piece")
+    assert tools.logged("replanning (obstacle) from rest: the remaining plan now overlaps map piece")
     new_plan = harness.path_poses(robot.plans[-1])
     assert_clear_of_cells(new_plan, raw_cells(updated))
     assert np.allclose(new_plan[0], robot.pose, atol=0.01)

@@ -114,7 +114,8 @@ class Replanning:
         if math.isfinite(contact_s) and "meets an obstacle" not in why:
             why += f"; driven on from here, the rest of the plan meets an obstacle at t={contact_s:.2f} s"
         stop_s = contact_s - STOP_MARGIN_S
-        if cause is not PlanCause.OBSTACLE and stop_s - self._follower.elapsed(now_s) > 2.0 * self.config.control_period_s:
+        if (cause is not PlanCause.OBSTACLE and math.isfinite(contact_s)
+                and stop_s - self._follower.elapsed(now_s) > 2.0 * self.config.control_period_s):
             # Stopping now would plan from where the robot stands, as the plan did (at its start,
             # the same plan again): it drives on and stops only when the contact comes near.
             self._follower.stop_for = (cause, detail, stop_s)

@@ -223,6 +223,20 @@ def test_drift_toward_a_far_obstacle_drives_on_and_stops_before_the_contact():
     assert fx.command == (0.0, 0.0) and sup.state is State.STOPPING and "contact is near" in fx.logs[-1][1]
 
 
+def test_drift_while_planning_waits_for_a_map_stops_the_robot():
+    """No handover while planning is held for an obstacle update, and nothing ahead to drive on
+    to: the drifted robot stops (and plans from rest once the update is in)."""
+    traj = line(lambda t: 0.1 + 0.0 * t, t_final=6.0, n=31)
+    sup, now = executing(traj)
+    sup.tick(now, at_rest(0.0, now))
+    sup._requests.hold = "a map being converted"
+    t = now + 1.0
+    planned, _ = traj.at(np.array([1.0]))
+    fx = sup.tick(t, Odometry(Pose(float(planned[0, 0]), 0.05, 0.0), t, t, 0.1, 0.0))
+    assert fx.command == (0.0, 0.0) and sup.state is State.STOPPING and sup._follower.stop_for is None
+    assert "planning waits for a map being converted" in fx.logs[-1][1]
+
+
 def test_a_robot_that_lags_past_the_plans_end_succeeds_where_it_comes_to_rest():
     """At the plan's last tick a lagging robot is still short of the goal and moving; it is judged
     once odometry shows it at rest, on the goal."""

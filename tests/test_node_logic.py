@@ -181,18 +181,26 @@ def test_a_pushed_robot_is_predicted_from_the_odometrys_time_not_the_closest_pos
     assert start.y == pytest.approx(0.06, abs=1e-6)
 
 
+def add_post(sup: Supervisor, now: float, x: float, half_width: float, y_span: tuple[float, float]) -> None:
+    """A post (obstacle id 9) across x ± half_width, y_span."""
+    (lo, hi), a, b = y_span, x - half_width, x + half_width
+    sup.set_obstacles(((9, np.array([(a, lo), (b, lo), (b, hi), (a, hi)])),), 1, now, at_rest(0.0, now))
+
+
+def drifted(traj: Motion, now: float, t_plan: float, y: float) -> Odometry:
+    """Odometry at plan time t_plan: on the line's x there, y off it, moving at 0.1 m/s."""
+    x = float(traj.at(np.array([t_plan]))[0][0, 0])
+    return Odometry(Pose(x, y, 0.0), now + t_plan, now + t_plan, 0.1, 0.0)
+
+
 def test_drift_near_the_end_stops_when_the_rest_driven_from_there_meets_an_obstacle():
     """Near the end, drift is judged at rest only if the rest of the plan, driven from where the
     robot is, stays clear: here it runs into a post beside the plan, so the robot stops."""
     traj = line(lambda t: 0.1 + 0.0 * t)
     sup, now = executing(traj)
-    end_x = float(traj.states[0, -1])
-    post = [(end_x - 0.05, 0.12), (end_x + 0.05, 0.12), (end_x + 0.05, 0.2), (end_x - 0.05, 0.2)]
-    sup.set_obstacles(((9, np.array(post)),), 1, now, at_rest(0.0, now))
+    add_post(sup, now, float(traj.states[0, -1]), 0.05, (0.12, 0.2))
     sup.tick(now, at_rest(0.0, now))
-    t = now + 1.8
-    planned, _ = traj.at(np.array([1.8]))
-    fx = sup.tick(t, Odometry(Pose(float(planned[0, 0]), 0.07, 0.0), t, t, 0.1, 0.0))
+    fx = sup.tick(now + 1.8, drifted(traj, now, 1.8, 0.07))
     assert fx.command == (0.0, 0.0) and sup.state is State.STOPPING, fx.logs
     assert "meets an obstacle" in fx.logs[-1][1]
 
@@ -204,22 +212,15 @@ def test_drift_toward_a_far_obstacle_drives_on_and_stops_before_the_contact():
     traj = line(lambda t: 0.1 + 0.0 * t, t_final=6.0, n=31)
     sup, now = executing(traj)
     sup._latency.record(2.0, guided=True)  # a lead of 4 s
-    post_x = float(traj.at(np.array([4.5]))[0][0, 0])
-    post = [(post_x - 0.03, 0.1), (post_x + 0.03, 0.1), (post_x + 0.03, 0.16), (post_x - 0.03, 0.16)]
-    sup.set_obstacles(((9, np.array(post)),), 1, now, at_rest(0.0, now))
+    add_post(sup, now, float(traj.at(np.array([4.5]))[0][0, 0]), 0.03, (0.1, 0.16))
     sup.tick(now, at_rest(0.0, now))
-    t = now + 0.5
-    planned, _ = traj.at(np.array([0.5]))
-    fx = sup.tick(t, Odometry(Pose(float(planned[0, 0]), 0.06, 0.0), t, t, 0.1, 0.0))
+    fx = sup.tick(now + 0.5, drifted(traj, now, 0.5, 0.06))
     assert fx.request is None and fx.command[0] > 0.0 and sup.state is State.EXECUTING, fx.logs
     assert "driving on, to stop and plan from rest" in fx.logs[-1][1]
     stop_s = sup._follower.stop_for[2]
     assert 3.0 < stop_s < 4.5
-    t = now + stop_s - 0.1
-    assert sup.tick(t, Odometry(Pose(float(traj.at(np.array([stop_s - 0.1]))[0][0, 0]), 0.06, 0.0), t, t, 0.1, 0.0)
-                    ).command[0] > 0.0
-    t = now + stop_s + 0.01
-    fx = sup.tick(t, Odometry(Pose(float(traj.at(np.array([stop_s]))[0][0, 0]), 0.06, 0.0), t, t, 0.1, 0.0))
+    assert sup.tick(now + stop_s - 0.1, drifted(traj, now, stop_s - 0.1, 0.06)).command[0] > 0.0
+    fx = sup.tick(now + stop_s + 0.01, drifted(traj, now, stop_s + 0.01, 0.06))
     assert fx.command == (0.0, 0.0) and sup.state is State.STOPPING and "contact is near" in fx.logs[-1][1]
 
 

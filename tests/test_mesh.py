@@ -96,3 +96,25 @@ def test_breaks_sit_at_gear_changes():
     assert len(breaks) == 11 and breaks[0] == 0.0 and breaks[-1] == 1.0
     assert np.min(np.abs(breaks - 0.37)) < 1e-12 and np.min(np.abs(breaks - 0.8)) < 1e-12
     assert np.all(np.diff(breaks) > 0.05)
+
+
+def test_points_between_nodes_are_told_from_the_nodes_on_every_mesh():
+    """One point inside every node interval gives n_nodes − 1 inner points (the columns of Z)
+    whatever the breaks. Matching by rounding to 12 decimals failed on about one mesh in a few
+    hundred, where np.round and round disagreed on a node: the plan then raised (a 37-column
+    guess for a 36-column block)."""
+    from bomp_core.ocp.transcription import Pseudospectral
+
+    rng = np.random.default_rng(3)
+    disagreed = 0
+    for _ in range(2000):
+        widths = 0.02 + 0.76 * rng.dirichlet(np.ones(12))  # segments at least 2 % of the horizon
+        breaks = np.concatenate([[0.0], np.cumsum(widths)])
+        breaks[-1] = 1.0
+        mesh = Mesh(tuple(breaks), (4,) * 12, Scheme.LGR)
+        ps = Pseudospectral(mesh)
+        disagreed += set(np.round(ps.tau, 12)) != {round(float(t), 12) for t in ps.tau}
+        inner = ps.inner_taus(ps.constraint_taus(1))
+        assert len(inner) == mesh.n_nodes - 1
+        assert np.all(np.abs(inner[:, None] - ps.tau[None, :]).min(axis=1) > 1e-6)
+    assert disagreed > 0  # the case the old matching got wrong was met

@@ -15,6 +15,10 @@ from bomp_core.model.vehicles import VehicleModel
 
 # The parameter holding the segment widths h_k of the mesh of a call.
 MESH_WIDTHS = "mesh_h"
+# Points of τ this close are the same point. (Matching by rounding to 12 decimals put a node on
+# either side of a rounding boundary now and then, np.round and round disagreeing on it: one
+# call's mesh then had a point more than the NLP built on another mesh, and the plan raised.)
+SAME_TAU = 1e-9
 
 
 @dataclass(frozen=True)
@@ -86,16 +90,14 @@ class Pseudospectral:
         tau_eval = np.asarray(tau_eval, dtype=float)
         if builder is None:
             return ca.mtimes(syms.states, _sparse(self._interpolation(tau_eval).T))
-        node_of = {round(float(t), 12): k for k, t in enumerate(self.tau)}
         inner = self.inner_taus(tau_eval)
-        inner_of = {round(float(t), 12): c for c, t in enumerate(inner)}
         if len(inner):
             z = builder.var("Z", syms.states.shape[0], len(inner))
             builder.con("interp", z - ca.mtimes(syms.states, _sparse(self._interpolation(inner).T)))
         cols = []
         for t in tau_eval:
-            key = round(float(t), 12)
-            cols.append(syms.states[:, node_of[key]] if key in node_of else z[:, inner_of[key]])
+            k = _nearest(self.tau, t)
+            cols.append(syms.states[:, k] if abs(self.tau[k] - t) <= SAME_TAU else z[:, _nearest(inner, t)])
         return ca.horzcat(*cols)
 
     def states_at_free(self, syms: OcpSymbols, builder: NlpBuilder, n_points: int) -> ca.SX:
@@ -112,9 +114,13 @@ class Pseudospectral:
         return self._interpolation(np.asarray(tau_eval, dtype=float)).T
 
     def inner_taus(self, tau_eval: np.ndarray) -> np.ndarray:
-        """The distinct points of tau_eval that are not nodes, ascending (the columns of Z)."""
-        nodes = set(np.round(self.tau, 12))
-        return np.array(sorted({round(float(t), 12) for t in tau_eval} - nodes))
+        """The distinct points of tau_eval that are not nodes, ascending (the columns of Z);
+        points within SAME_TAU of a node or of each other are one point."""
+        t = np.unique(np.asarray(tau_eval, dtype=float))
+        if not len(t):
+            return t
+        t = t[np.min(np.abs(t[:, None] - self.tau[None, :]), axis=1) > SAME_TAU]
+        return t[np.concatenate([[True], np.diff(t) > SAME_TAU])] if len(t) else t
 
     def constraint_taus(self, between: int) -> np.ndarray:
         """The nodes plus `between` equally spaced points inside every node interval."""
@@ -122,6 +128,10 @@ class Pseudospectral:
 
     def _interpolation(self, tau_eval: np.ndarray) -> np.ndarray:
         return self.mesh.interpolation_matrix(0.5 * (np.asarray(tau_eval, dtype=float) + 1.0))
+
+
+def _nearest(points: np.ndarray, t: float) -> int:
+    return int(np.argmin(np.abs(points - t)))
 
 
 def _sparse(mat: np.ndarray) -> ca.DM:

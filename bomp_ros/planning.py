@@ -55,6 +55,9 @@ class PlanRequest:
     requested_s: float
     obstacles_version: int
     quick: bool = False  # BompPlanner.plan_quick: the search's path, to drive at once
+    # A replan in motion is of no use after its handover time: it gets until then (node-clock
+    # seconds, spent as wall seconds), so that it cannot keep a later request waiting either.
+    time_limit_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -139,10 +142,10 @@ class Requests:
         return deferred, warning
 
     def issue(self, problem: PlanningProblem, deferred: Deferred, obstacles_version: int,
-              quick: bool = False) -> PlanRequest:
+              quick: bool = False, time_limit_s: float | None = None) -> PlanRequest:
         self._seq += 1
         request = PlanRequest(self._seq, problem, deferred.guess, deferred.cause, deferred.since_s, obstacles_version,
-                              quick)
+                              quick, time_limit_s)
         self._pending = request
         self.pending_seq = request.seq
         return request

@@ -101,11 +101,8 @@ class Replanning:
             fx.logs.append((Severity.INFO, f"no replan ({cause}, {detail}): {why}"))
             return fx
         if math.isinf(contact_s) and self._ends_before_handover(now_s, guess is not None):
-            # The validated plan comes to rest before any new plan could take over: it is driven
-            # to its end and judged where the robot comes to rest (`Supervisor._finish`), from
-            # where the next plan starts, if one is needed. A plan taking over at a predicted rest
-            # pose started off a robot still settling (its response lag) and drew chains of
-            # tiny replans at the goal.
+            # Driven to its end and judged where the robot comes to rest (`Supervisor._finish`):
+            # a plan taking over at a predicted rest pose started off a robot still settling.
             self._follower.settling = True
             fx.logs.append((Severity.INFO, f"no replan ({cause}) now: {detail}; the plan ends in "
                                            f"{self._follower.plan.t_final_s - self._follower.elapsed(now_s):.2f} s, "
@@ -257,8 +254,10 @@ class Replanning:
         blocked = endpoint_collision(problem)
         if blocked:
             return f"at the state predicted at the handover the {self._name_obstacle(blocked)}"
+        # It must be ready a control period before the handover, when the tick that takes it over runs.
+        limit = max(handover.at_s - now_s - self.config.control_period_s, self.config.control_period_s)
         request = self._requests.issue(problem, Deferred(cause, guess, handover.start.steer_rad, now_s),
-                                       self._obstacles.version)
+                                       self._obstacles.version, time_limit_s=limit)
         self._handover, self._next = handover, None
         self.last_requested_cause = cause
         if cause.is_replan:

@@ -63,9 +63,11 @@ class TimeLimitedPlanner:
         self._planner = planner
         self._time_limit_s = time_limit_s
 
-    def plan(self, problem: PlanningProblem, initial_guess: Motion | None = None) -> PlanResult:
-        limit = self._time_limit_s()
-        return self._planner.plan(problem, initial_guess, time_limit_s=limit if limit > 0 else None)
+    def plan(self, problem: PlanningProblem, initial_guess: Motion | None = None,
+             time_limit_s: float | None = None) -> PlanResult:
+        """time_limit_s: the request's own limit, if tighter than the budget."""
+        limits = [x for x in (self._time_limit_s(), time_limit_s) if x is not None and x > 0]
+        return self._planner.plan(problem, initial_guess, time_limit_s=min(limits) if limits else None)
 
     def plan_quick(self, problem: PlanningProblem) -> PlanResult:
         limit = self._time_limit_s()
@@ -149,7 +151,7 @@ class PlanWorker:
         t0 = time.perf_counter()
         try:
             result = (self._planner.plan_quick(request.problem) if request.quick
-                      else self._planner.plan(request.problem, request.initial_guess))
+                      else self._planner.plan(request.problem, request.initial_guess, time_limit_s=request.time_limit_s))
             outcome = PlanOutcome(request, result, compute_s=time.perf_counter() - t0)
         except Exception as exc:  # noqa: BLE001 - any planner fault must become a failed plan, not a dead thread
             outcome = PlanOutcome(request, None, f"planner raised {type(exc).__name__}: {exc}",

@@ -337,6 +337,26 @@ def test_a_slow_first_plan_does_not_push_a_drift_replans_handover_back():
     assert sup._handover.plan_time_s == pytest.approx(1.8 + DEFAULT_LEAD_S)
 
 
+def test_a_replan_in_motion_gets_until_its_handover_to_plan():
+    traj = line(lambda t: 0.1 + 0.0 * t, t_final=6.0, n=31)
+    sup, now = executing(traj)
+    sup.tick(now, at_rest(0.0, now))
+    t = now + 1.0
+    fx = sup.tick(t, drifted(traj, now, 1.0, 0.05))
+    assert fx.request is not None and sup.state is State.REPLANNING
+    assert fx.request.time_limit_s == pytest.approx(sup._handover.at_s - t - sup.config.control_period_s)
+    from bomp_ros.worker import TimeLimitedPlanner
+
+    class Limits:
+        def plan(self, problem, initial_guess=None, time_limit_s=None):
+            return time_limit_s
+
+    assert TimeLimitedPlanner(Limits(), lambda: 5.0).plan(None, None, time_limit_s=0.4) == 0.4
+    assert TimeLimitedPlanner(Limits(), lambda: 0.3).plan(None, None, time_limit_s=0.4) == 0.3
+    assert TimeLimitedPlanner(Limits(), lambda: 0.0).plan(None, None, time_limit_s=0.4) == 0.4  # 0: no budget
+    assert TimeLimitedPlanner(Limits(), lambda: 5.0).plan(None, None) == 5.0
+
+
 def test_drift_replans_in_motion_and_the_new_plan_takes_over_at_its_handover_time():
     traj = line(lambda t: 0.1 + 0.0 * t, t_final=6.0, n=31)
     sup, now = executing(traj)
@@ -457,7 +477,7 @@ def test_planning_runs_at_a_lower_priority_than_the_control_loop():
     seen: queue.SimpleQueue = queue.SimpleQueue()
 
     class Recorder:
-        def plan(self, problem, initial_guess=None):
+        def plan(self, problem, initial_guess=None, time_limit_s=None):
             seen.put(os.getpriority(os.PRIO_PROCESS, threading.get_native_id()))
             return None
 

@@ -1,0 +1,72 @@
+"""The sim demo's episode, N times: the pybullet TurtleBot3, the real node, the demo's odometry
+errors with a different seed each run.
+
+    AMENT_PREFIX_PATH=.venv .venv/bin/python -m sim.bench_episodes --runs 3 [--quick-start] [--exact-odometry]
+
+Per run: outcome, replans, stops to replan, goal → first moving command (sim clock), travel (first
+command → succeeded), the final error against ground truth and the contacts; then medians. Not a
+test: it prints a table and exits 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+from dataclasses import dataclass, replace
+
+from sim.episode import DEMO_ODOMETRY_ERRORS, DEMO_PLANNER_PARAMETERS, EpisodeConfig, EpisodeResult
+from sim.episode_runner import run_episode
+
+DOMAIN_ID = 96
+
+
+@dataclass(frozen=True)
+class Run:
+    outcome: str
+    replans: int
+    stops: int
+    first_command_s: float
+    travel_s: float
+    error_m: float
+    error_rad: float
+    contacts: int
+
+
+def _run(result: EpisodeResult) -> Run:
+    moving = result.commands[(result.commands[:, 1] != 0.0) | (result.commands[:, 2] != 0.0)]
+    first_s = moving[0, 0] if len(moving) else float("nan")
+    return Run(result.final_state, result.replan_count, len(result.stops), first_s - result.goal_sent_s,
+               result.finished_s - first_s, result.position_error_m, result.heading_error_rad, result.contacts)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--robot", choices=("burger", "waffle_pi"), default="burger")
+    parser.add_argument("--quick-start", action="store_true", help="the node's quick_start parameter on")
+    parser.add_argument("--exact-odometry", action="store_true", help="no odometry errors (and the default "
+                        "episode parameters instead of the demo's)")
+    args = parser.parse_args(argv)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # read by rmw at init: keep the episodes private
+    params = EpisodeConfig.planner_parameters if args.exact_odometry else DEMO_PLANNER_PARAMETERS
+    runs = []
+    for i in range(args.runs):
+        errors = EpisodeConfig.odometry_errors if args.exact_odometry else replace(DEMO_ODOMETRY_ERRORS, seed=7 + i)
+        config = EpisodeConfig(domain_id=DOMAIN_ID, robot_model=args.robot, real_time_factor=1.0,
+                               odometry_errors=errors, planner_parameters=params + (("quick_start", args.quick_start),))
+        runs.append(_run(run_episode(config)))
+    print(f"\n{args.robot} on tb3_experiment, odometry errors {'off' if args.exact_odometry else 'on (seeds 7…)'}, "
+          f"quick_start {args.quick_start}:")
+    for i, r in enumerate(runs):
+        print(f"  run {i}: {r.outcome}, replans {r.replans}, stops {r.stops}, first command {r.first_command_s:.2f} s, "
+              f"travel {r.travel_s:.2f} s, error {100 * r.error_m:.1f} cm / {r.error_rad:.3f} rad, contacts {r.contacts}")
+    print(f"  median: first command {statistics.median(r.first_command_s for r in runs):.2f} s, travel "
+          f"{statistics.median(r.travel_s for r in runs):.2f} s; replans {sum(r.replans for r in runs)}, stops "
+          f"{sum(r.stops for r in runs)}, contacts {sum(r.contacts for r in runs)}, succeeded "
+          f"{sum(r.outcome == 'succeeded' for r in runs)} of {len(runs)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

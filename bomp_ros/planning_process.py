@@ -41,6 +41,7 @@ class Call(Enum):
 
     PLAN = "plan"
     PLAN_QUICK = "plan_quick"
+    PREBUILD_COUNT = "prebuild_count"
     PREBUILD_STEP = "prebuild_step"
     CACHE_COUNTS = "cache_counts"
 
@@ -85,11 +86,13 @@ def _answer(planner: BompPlanner, steps: dict, call: Call, args: tuple) -> Any:
     if call is Call.PLAN_QUICK:
         problem, limit = args
         return planner.plan_quick(problem, time_limit_s=limit)
-    if call is Call.PREBUILD_STEP:
-        vehicle, beta, index = args
+    if call in (Call.PREBUILD_COUNT, Call.PREBUILD_STEP):
+        vehicle, beta, *index = args
         if (vehicle, beta) not in steps:
             steps[(vehicle, beta)] = planner.prebuild_steps(vehicle, beta)
-        steps[(vehicle, beta)][index]()
+        if call is Call.PREBUILD_COUNT:
+            return len(steps[(vehicle, beta)])
+        steps[(vehicle, beta)][index[0]]()
         return None
     cache = planner.cache  # Call.CACHE_COUNTS
     return cache.loaded, cache.built
@@ -139,8 +142,8 @@ class ProcessPlanner:
         return self._call(Call.PLAN_QUICK, problem, time_limit_s)
 
     def prebuild_steps(self, vehicle: VehicleModel, beta: float) -> list[Callable[[], object]]:
-        """The child's builds, one call each; their list is the same as a local planner's."""
-        count = len(BompPlanner().prebuild_steps(vehicle, beta))
+        """The child's builds, one call each."""
+        count = self._call(Call.PREBUILD_COUNT, vehicle, beta)
         return [lambda i=i: self._call(Call.PREBUILD_STEP, vehicle, beta, i) for i in range(count)]
 
     @property

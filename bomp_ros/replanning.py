@@ -188,9 +188,8 @@ class Replanning:
     def _driven_from_s(self, odom: Odometry, t_odom_s: float) -> float:
         """The plan time from which the robot will still drive the plan's commands. A robot at the
         commanded speed (`SpeedRatio` 1) that lags its commands still drives those it is behind
-        on: from where it is on the plan (`Follower.tracking`), if it is on the plan. A slow one
-        has driven them, slowly, and one off the plan (drift: pushed, slipped) was moved, not
-        delayed (where the closest pose of the plan lies then says nothing about time): from
+        on: from where it is on the plan (`Follower.tracking`), if it is on it. A slow one has
+        driven them, slowly, and one off the plan (pushed, slipped) was moved, not delayed: from
         the odometry's time."""
         if self._speed.ratios() != (1.0, 1.0):
             return t_odom_s
@@ -199,16 +198,19 @@ class Replanning:
         on_plan = pos_err <= cfg.replan_position_tolerance_m and head_err <= cfg.replan_heading_tolerance_rad
         return t_on_plan if on_plan else t_odom_s
 
+    def _driven_from_odometry_s(self, odom: Odometry) -> float:
+        """`_driven_from_s` at odometry's stamp, within the running plan."""
+        end_s = self._follower.plan.t_final_s
+        return min(self._driven_from_s(odom, min(max(odom.stamp_s - self._follower.start_s, 0.0), end_s)), end_s)
+
     def _driven_contact_s(self, odom: Odometry | None) -> float:
         """Plan time at which the rest of the plan, driven from where odometry puts the robot (at
         its speed ratio), first overlaps an obstacle; inf when it does not (or nothing is driven)."""
         follower = self._follower
         if not self._driving or odom is None or follower is None or math.isnan(follower.start_s):
             return math.inf
-        plan = follower.plan
-        t_from = min(self._driven_from_s(odom, min(max(odom.stamp_s - follower.start_s, 0.0), plan.t_final_s)),
-                     plan.t_final_s)
-        rest = driven_rest(plan, odom, t_from, self.config.vehicle, self._speed.ratios())
+        t_from = self._driven_from_odometry_s(odom)
+        rest = driven_rest(follower.plan, odom, t_from, self.config.vehicle, self._speed.ratios())
         hit = self._obstacles.first_collision(rest, self.config.vehicle)
         return math.inf if hit is None else t_from + hit[1]
 
@@ -238,8 +240,7 @@ class Replanning:
         t_h = self._handover_time_s(now_s, guided)
         if t_h + STOP_MARGIN_S > contact_s:
             return None, f"the rest of the plan meets an obstacle at t={contact_s:.2f} s, before a handover could come"
-        t_odom = min(max(odom.stamp_s - follower.start_s, 0.0), plan.t_final_s)
-        start = predicted_start(plan, odom, self._driven_from_s(odom, t_odom), t_h, self.config.vehicle,
+        start = predicted_start(plan, odom, self._driven_from_odometry_s(odom), t_h, self.config.vehicle,
                                 self._speed.ratios())
         return Handover(t_h, follower.start_s + t_h, start, now_s, guided), ""
 

@@ -102,10 +102,10 @@ class PlanWorker:
         self._build_s = 0.0
         self._reported = False
         self._closed = False
-        # CasADi's wrapper releases the GIL around each of the many thousand calls a plan makes.
-        # With the executor's threads also runnable, every re-acquisition waited out the default
-        # 5 ms switch interval, and planning ran 5-10x slower than in a lone process (measured in
-        # the end-to-end runs). A short interval lets the planning thread back in at once.
+        # With other threads busy in Python (the simulator shares the node's process in the demo
+        # and the tests; an in-process planner), the default 5 ms GIL switch interval made the
+        # control ticks late and the robot drift off its plans (`sim.bench_episodes --runs 3`
+        # without it: 1 of 3 reached, one contact). A short interval lets the executor back in.
         sys.setswitchinterval(min(sys.getswitchinterval(), PLANNING_SWITCH_INTERVAL_S))
 
     def submit(self, request: PlanRequest) -> None:

@@ -34,10 +34,9 @@ class Run:
 
 
 def _run(result: EpisodeResult) -> Run:
-    moving = result.commands[(result.commands[:, 1] != 0.0) | (result.commands[:, 2] != 0.0)]
-    first_s = moving[0, 0] if len(moving) else float("nan")
-    return Run(result.final_state, result.replan_count, len(result.stops), first_s - result.goal_sent_s,
-               result.finished_s - first_s, result.position_error_m, result.heading_error_rad, result.contacts)
+    return Run(result.final_state, result.replan_count, len(result.stops),
+               result.first_moving_command_s - result.goal_sent_s, result.travel_time_s,
+               result.position_error_m, result.heading_error_rad, result.contacts)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -149,10 +149,16 @@ class EpisodeResult:
         return self.plan_events[0].compute_s if self.plan_events else math.nan
 
     @property
+    def first_moving_command_s(self) -> float:
+        """Sim time of the first moving command (nan if none)."""
+        moving = self.commands[(self.commands[:, 1] != 0.0) | (self.commands[:, 2] != 0.0)]
+        return float(moving[0, 0]) if len(moving) else math.nan
+
+    @property
     def travel_time_s(self) -> float:
         """Sim time from the first moving command to the end (stops to replan included)."""
-        moving = self.commands[(self.commands[:, 1] != 0.0) | (self.commands[:, 2] != 0.0)]
-        return self.finished_s - moving[0, 0] if len(moving) else 0.0
+        first = self.first_moving_command_s
+        return self.finished_s - first if math.isfinite(first) else 0.0
 
     @property
     def replan_triggers(self) -> tuple[StatusChange, ...]:

@@ -85,6 +85,12 @@ class PlanOutcome:
         return self.result is not None and self.result.infeasible
 
     @property
+    def out_of_time(self) -> bool:
+        """Failed because its time limit came first (a replan in motion gets only until its
+        handover): late, not a planner failure."""
+        return self.result is not None and self.result.out_of_time
+
+    @property
     def reason(self) -> str:
         return self.result.reason if self.result is not None else self.error
 

@@ -305,11 +305,11 @@ class Replanning:
             return self._replan(fx, now_s, odom, cause, "the optimum was not ready at its handover time", self.plan)
         self.failures_in_row += 1
         detail = f"the new plan was not ready at its handover time ({self.failures_in_row} in a row)"
-        if cause is PlanCause.OBSTACLE or self.failures_in_row >= self.config.max_replans:
+        if self.failures_in_row >= self.config.max_replans:
             fx.logs.append((Severity.WARN, f"replanning ({cause}): {detail}"))
             return self._request(fx, now_s, odom, cause, None)
-        keep_path = cause in (PlanCause.DRIFT, PlanCause.OBSTACLE)
-        return self._replan(fx, now_s, odom, cause, detail, self.plan if keep_path else None)
+        # From scratch for an obstacle (the rest of the plan crosses it); `_replan` checks contact.
+        return self._replan(fx, now_s, odom, cause, detail, self.plan if cause is PlanCause.DRIFT else None)
 
     def _accept(self, fx: Effects, now_s: float, request: PlanRequest, traj: Motion,
                 outcome: PlanOutcome) -> Effects:

@@ -183,10 +183,11 @@ class Supervisor(Replanning):
             # planner cannot abort), which would set every handover's lead by a one-off.
             own_s = min(now_s - request.requested_s, outcome.compute_s + self.config.control_period_s)
             self._latency.record(_latency_without_builds(own_s, outcome), request.initial_guess is not None)
+        # A replan in motion that ran out of its time (until its handover) is late, not failed.
+        if handover is not None and (now_s >= handover.at_s if outcome.ok else outcome.out_of_time):
+            return self._late(fx, now_s, odom, request.cause, handover)
         if not outcome.ok:
             return self._plan_failed(fx, now_s, odom, outcome)
-        if handover is not None and now_s >= handover.at_s:
-            return self._late(fx, now_s, odom, request.cause, handover)
         traj = outcome.result.trajectory
         if request.obstacles_version != self._obstacles.version:
             hit = self._obstacles.first_collision(traj, self.config.vehicle)

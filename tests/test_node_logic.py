@@ -357,6 +357,30 @@ def test_a_replan_in_motion_gets_until_its_handover_to_plan():
     assert TimeLimitedPlanner(Limits(), lambda: 5.0).plan(None, None) == 5.0
 
 
+def test_an_obstacle_replan_out_of_its_time_in_motion_is_late_not_failed():
+    """An in-motion replan gets only until its handover; running out of that time is lateness:
+    the obstacle replan is asked for again (in motion, the contact being far), not as a failure
+    retried from a fresh guess."""
+    traj = line(lambda t: 0.1 + 0.0 * t, t_final=8.0, n=31)
+    sup, now = executing(traj)
+    sup.tick(now, at_rest(0.0, now))
+    t = now + 1.0
+    odom = drifted(traj, now, 1.0, 0.0)
+    sup.tick(t, odom)
+    post = np.array([(0.57, -0.05), (0.63, -0.05), (0.63, 0.05), (0.57, 0.05)])
+    first = sup.set_obstacles(((9, post),), 1, t, odom).request
+    assert first is not None and first.cause == "obstacle" and sup.state is State.REPLANNING
+    done = t + first.time_limit_s
+    timed_out = PlanOutcome(first, PlanResult("failed", "time limit reached", first.problem, out_of_time=True),
+                            compute_s=first.time_limit_s)
+    later = drifted(traj, now, done - now, 0.0)
+    fx = sup.plan_finished(timed_out, done, later)
+    assert fx.request is not None and fx.request.cause == "obstacle" and sup.state is State.REPLANNING
+    assert sup.failures_in_row == 1 and not any("planning failed" in m for _, m in fx.logs), fx.logs
+    assert sup.tick(done, later).command[0] > 0.05  # driving on meanwhile
+    assert sup.last_plan_cause == "obstacle"
+
+
 def test_drift_replans_in_motion_and_the_new_plan_takes_over_at_its_handover_time():
     traj = line(lambda t: 0.1 + 0.0 * t, t_final=6.0, n=31)
     sup, now = executing(traj)

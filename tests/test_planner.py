@@ -125,6 +125,9 @@ def test_time_limit_gives_up_quickly_without_an_unvalidated_trajectory(planner):
     assert "time limit" in result.reason
     if result.status == "partial":
         assert validate(problem, result.trajectory).ok
+    else:
+        assert result.out_of_time  # a plan may exist: the caller can tell lateness from failure
+    assert not planner.plan(problem).out_of_time
 
 
 def test_validated_stage1_is_returned_as_partial_when_stage2_cannot_run():

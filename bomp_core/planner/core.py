@@ -130,7 +130,10 @@ class BompPlanner:
             own = default_guess(self.config, local, stages, deadline)
             if own is not None:
                 solved = self._solve_relevant(local, own, stages, deadline, False)
-        return self._result(problem, solved, (dx, dy), stages, t0)
+        result = self._result(problem, solved, (dx, dy), stages, t0)
+        if result.status is PlanStatus.FAILED and time.perf_counter() > deadline:
+            result = replace(result, out_of_time=True)
+        return result
 
     def plan_quick(self, problem: PlanningProblem, time_limit_s: float | None = None) -> PlanResult:
         """A plan to drive at once: the search's path driven exactly and validated

@@ -85,6 +85,8 @@ class PlanResult:
     # FAILED because no plan exists (an end pose in an obstacle, a goal without a passage), not
     # because the solver or the budget fell short: trying again cannot help.
     infeasible: bool = False
+    # FAILED because the time limit came first: a plan may exist, given the time.
+    out_of_time: bool = False
     # Set when the start overlapped obstacles: `trajectory` begins with this escape
     # (bomp_core.planner.escape); `collocated` and `stage1` are the plan from its end.
     escape: Escape | None = None

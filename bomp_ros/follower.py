@@ -17,8 +17,9 @@ TRACKING_WINDOW_SAMPLES = 11
 
 
 class Follower:
-    def __init__(self, plan: Motion, start_s: float = math.nan) -> None:
+    def __init__(self, plan: Motion, start_s: float = math.nan, searched: bool = False) -> None:
         self.plan = plan
+        self.searched = searched  # the search's path (`BompPlanner.plan_quick`), driven until its optimum
         # Set by the first control tick, or given: a plan that takes over in motion starts at
         # its handover time.
         self.start_s = start_s
@@ -55,6 +56,13 @@ class Follower:
         best = min(range(len(window)), key=lambda k: max(errors[k][0] / cfg.replan_position_tolerance_m,
                                                           errors[k][1] / cfg.replan_heading_tolerance_rad))
         return float(window[best]), *errors[best]
+
+    def guide(self, t_s: float) -> Motion | None:
+        """The rest of the plan from t_s, as a replan's initial guess (it goes straight to stage 2);
+        None for the search's path: its rest-to-rest pieces are far from an optimum, and stage 2
+        from them ends in an obstacle more often than not (docs/benchmarks.md, ninth session),
+        after which the planner runs the whole algorithm anyway."""
+        return None if self.searched else self.plan.remainder(t_s)
 
     def steer_at(self, t_s: float) -> float:
         """The planned steering angle (bicycle) at t_s."""

@@ -301,27 +301,27 @@ class Replanning:
         in motion with a longer lead, or stop when contact is near or tries run out."""
         self._stop_replan_in_flight()
         self._latency.record(now_s - handover.requested_s, handover.guided)  # at least this long
+        guide = self._follower.guide(0.0)
         if cause.optional:  # no failure: the running plan drives on meanwhile
-            return self._replan(fx, now_s, odom, cause, "the optimum was not ready at its handover time", self.plan)
+            return self._replan(fx, now_s, odom, cause, "the optimum was not ready at its handover time", guide)
         self.failures_in_row += 1
         detail = f"the new plan was not ready at its handover time ({self.failures_in_row} in a row)"
         if self.failures_in_row >= self.config.max_replans:
             fx.logs.append((Severity.WARN, f"replanning ({cause}): {detail}"))
             return self._request(fx, now_s, odom, cause, None)
         # From scratch for an obstacle (the rest of the plan crosses it); `_replan` checks contact.
-        return self._replan(fx, now_s, odom, cause, detail, self.plan if cause is PlanCause.DRIFT else None)
+        return self._replan(fx, now_s, odom, cause, detail, guide if cause is PlanCause.DRIFT else None)
 
     def _accept(self, fx: Effects, now_s: float, request: PlanRequest, traj: Motion,
                 outcome: PlanOutcome) -> Effects:
-        # The robot was held at rest while planning, so the plan starts now from where it stands; a
-        # robot that coasted meanwhile is caught by the drift check on the next tick.
-        self._follower = Follower(traj)
+        # Held at rest while planning, the robot starts the plan now; coasting shows as drift.
+        escape = outcome.result.escape
+        self._optimise_due = request.quick and outcome.status is PlanStatus.PARTIAL and escape is None
+        self._follower = Follower(traj, searched=self._optimise_due)
         self.last_plan_stamp_s = now_s
         self.failures_in_row = 0
         self.state = State.EXECUTING
         self.reason = f"executing plan ({request.cause})"
-        escape = outcome.result.escape
-        self._optimise_due = request.quick and outcome.status is PlanStatus.PARTIAL and escape is None
         if self._optimise_due:
             self.reason = f"executing the search's path ({request.cause}) while its optimum is computed"
         if escape is not None:

@@ -212,7 +212,7 @@ class Supervisor(Replanning):
         follower.start(now_s)
         if self._optimise_due:  # the quick plan's clock runs now: its optimum can be handed over to
             self._optimise_due = False
-            self._replan(fx, now_s, odom, PlanCause.OPTIMISE, "optimising the search's path", follower.plan)
+            self._replan(fx, now_s, odom, PlanCause.OPTIMISE, "optimising the search's path", follower.guide(0.0))
         if self._next is not None and now_s >= self._next.start_s:
             self._take_over(fx, now_s)
         elif odom.stamp_s - follower.start_s >= follower.plan.t_final_s:
@@ -260,7 +260,7 @@ class Supervisor(Replanning):
         detail = (f"odometry {format_pose(odom.pose)} is {pos_err:.3f} m / {head_err:.3f} rad off the plan at "
                   f"t={t_s:.2f} s (tolerance {cfg.replan_position_tolerance_m} m / "
                   f"{cfg.replan_heading_tolerance_rad} rad)")
-        self._replan(fx, now_s, odom, PlanCause.DRIFT, detail, self.plan.remainder(t_s), t_s)
+        self._replan(fx, now_s, odom, PlanCause.DRIFT, detail, self._follower.guide(t_s), t_s)
         return True
 
     def _check_end(self, fx: Effects, now_s: float, odom: Odometry, t_odom_s: float) -> bool:

@@ -605,7 +605,7 @@ def test_a_goal_from_rest_drives_the_quick_plan_at_once_and_its_optimum_takes_ov
     optimise = fx.request
     assert optimise is not None and optimise.cause == "optimise" and not optimise.quick
     assert fx.command[0] > 0.0 and sup.state is State.REPLANNING
-    assert optimise.initial_guess is not None  # the rest of the quick plan seeds it
+    assert optimise.initial_guess is None  # from scratch: the search's path is a poor stage-2 guess
     optimum = in_motion_plan(optimise, t_final=3.0)
     sup.plan_finished(accepted(optimise, optimum), 0.3, at_rest(0.0, 0.3))
     took = None
@@ -618,6 +618,23 @@ def test_a_goal_from_rest_drives_the_quick_plan_at_once_and_its_optimum_takes_ov
             break
     assert took is optimum and sup.state is State.EXECUTING
     assert sup.replan_count == 0  # the optimum of the quick plan is no replan
+
+
+def test_drift_on_the_search_path_is_replanned_from_scratch_and_on_an_optimum_from_its_rest():
+    quick = line(lambda t: 0.1 + 0.0 * t, t_final=6.0, n=31)
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=True))
+    fx = sup.new_goal(Pose(float(quick.states[0, -1]), 0.0, 0.0), 0.0, at_rest(0.0, 0.0))
+    sup.plan_finished(quick_outcome(fx.request, quick), 0.05, at_rest(0.0, 0.05))
+    sup.tick(0.1, at_rest(0.0, 0.1))
+    fx = sup.tick(1.1, drifted(quick, 0.1, 1.0, 0.05))
+    assert fx.request is not None and fx.request.cause == "drift" and fx.request.initial_guess is None
+    optimum = in_motion_plan(fx.request, t_final=5.0)
+    sup.plan_finished(accepted(fx.request, optimum), 1.3, drifted(quick, 0.1, 1.2, 0.05))
+    sup.tick(sup._next.start_s, drifted(quick, 0.1, sup._next.start_s - 0.1, 0.05))
+    assert sup.plan is optimum and not sup._follower.searched
+    y = float(optimum.states[1, 0]) + 0.05
+    fx = sup.tick(sup._follower.start_s + 1.0, drifted(optimum, sup._follower.start_s, 1.0, y))
+    assert fx.request is not None and fx.request.cause == "drift" and fx.request.initial_guess is not None
 
 
 def test_when_the_optimum_fails_the_quick_plan_drives_on_to_the_goal():

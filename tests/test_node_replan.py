@@ -59,7 +59,9 @@ def test_obstacle_across_the_path_replans_around_it(harness):
 
 
 def test_a_new_goal_preempts_the_current_one(harness):
-    robot = harness.start(START)
+    # Warm: a first plan's NLP builds, on a loaded machine, would set a handover lead longer than
+    # the rest of the first plan, and the node would then rightly plan the new goal from rest.
+    robot = harness.start(START, prebuild_nlps=True)
     robot.send_goal(0.9, 0.0, 0.0)
     harness.driving_for(0.6)
     n_plans, preempted_at = len(robot.plans), len(robot.commands)

@@ -116,7 +116,8 @@ def report(result: EpisodeResult, figures: list[Path], bag: tuple[BagTopicCount,
         f"{result.reason}",
         f"  plan time         {result.first_plan_compute_s:.2f} s (first plan, wall clock)",
         f"  replans           {result.replan_count} requested, {len(replans)} plans accepted: {replan_text}",
-        f"  stops to replan   {len(result.stops)} (the other replans took over in motion)",
+        f"  stops to replan   {len(result.stops)}"
+        + (" (the other replans took over in motion)" if result.replan_count > len(result.stops) else ""),
         f"  travel time       {result.travel_time_s:.2f} s sim (first command to {result.final_state}, "
         "stops to replan included)",
         f"  final error       {result.position_error_m * 100:.1f} cm, {result.heading_error_rad:.3f} rad against "

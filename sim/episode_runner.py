@@ -6,8 +6,8 @@ One episode = the pybullet sim node in a child process, and here one private rcl
 `domain_id` with the `bomp_planner` node on `use_sim_time` and a `Recorder` node that sends the
 goal and records what both publish. Discovery must stay on this machine: the caller sets
 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST before calling (rmw reads it at init), and `run_episode`
-refuses to run otherwise. Planner and recorder spin on one MultiThreadedExecutor in a background
-thread (the planner plans on its own worker thread).
+refuses to run otherwise. Planner and recorder spin on executors of their own on background threads
+(the planner plans in its planning process).
 
 The episode waits for discovery and for the planner to hold every obstacle of the scenario (it
 learns them only from the sim's `obstacles` topic), sends the goal on `goal_pose`, waits until
@@ -36,7 +36,7 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
 from rclpy.context import Context
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -54,7 +54,6 @@ from sim.recorder import BagRecorder
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 POLL_S = 0.01
 DISCOVERY_TIMEOUT_S = 180.0  # NLP builds at the planner's start included (a loaded 2-core machine)
-CALLBACK_DRAIN_S = 0.3
 
 
 class EpisodeError(RuntimeError):
@@ -162,31 +161,42 @@ def planner_parameters(config: EpisodeConfig) -> list[Parameter]:
 
 
 class _Spinner:
-    """executor.spin() on a background thread; keeps the exception that ended it, if any."""
+    """Each node spun by a SingleThreadedExecutor of its own on a background thread (so that a
+    planner callback and the recorder never queue behind each other); keeps the exception that
+    ended one, if any. `stop` returns once no callback runs any more: Jazzy's
+    MultiThreadedExecutor.shutdown does not wait for the callbacks its pool still has queued, and
+    those that ran after destroy_node raised "cannot use Destroyable" at the demo's exit."""
 
-    def __init__(self, executor: MultiThreadedExecutor) -> None:
-        self._executor = executor
+    SPIN_TIMEOUT_S = 0.05  # how long stop() may wait for a thread's idle spin to end
+
+    def __init__(self, nodes: tuple[Node, ...], context: Context) -> None:
         self.error: BaseException | None = None
-        self._thread = threading.Thread(target=self._run, name="e2e_executor", daemon=True)
-        self._thread.start()
+        self._stopping = threading.Event()
+        self._executors = [SingleThreadedExecutor(context=context) for _ in nodes]
+        self._threads = []
+        for node, executor in zip(nodes, self._executors):
+            executor.add_node(node)
+            thread = threading.Thread(target=self._run, args=(executor,), name=f"spin_{node.get_name()}", daemon=True)
+            thread.start()
+            self._threads.append(thread)
 
-    def _run(self) -> None:
+    def _run(self, executor: SingleThreadedExecutor) -> None:
         try:
-            self._executor.spin()
+            while not self._stopping.is_set():
+                executor.spin_once(timeout_sec=self.SPIN_TIMEOUT_S)
         except BaseException as exc:  # noqa: BLE001 - re-raised on the main thread by check()
-            self.error = exc
+            self.error = self.error or exc
 
     def check(self) -> None:
         if self.error is not None:
             raise EpisodeError(f"a node callback raised: {self.error!r}") from self.error
 
     def stop(self) -> None:
-        self._executor.shutdown(timeout_sec=5.0)
-        self._thread.join(timeout=5.0)
-        # Jazzy's Executor.shutdown returns without waiting for callbacks still running in the
-        # MultiThreadedExecutor's pool; destroying a node under one raises in it. Callbacks here
-        # take milliseconds, so a short pause lets them finish first.
-        time.sleep(CALLBACK_DRAIN_S)
+        self._stopping.set()
+        for thread in self._threads:
+            thread.join()
+        for executor in self._executors:
+            executor.shutdown()
 
 
 @dataclass(frozen=True)
@@ -230,11 +240,7 @@ def _run_in_context(context: Context, config: EpisodeConfig) -> EpisodeResult:
     try:
         planner = PlannerNode(context=context, parameter_overrides=planner_parameters(config))
         recorder = Recorder(context, config.bag_path)
-        # Enough threads that a planner callback and the recorder never queue behind each other.
-        executor = MultiThreadedExecutor(num_threads=4, context=context)
-        for node in (planner, recorder):
-            executor.add_node(node)
-        spinner = _Spinner(executor)
+        spinner = _Spinner((planner, recorder), context)
         try:
             return _drive(config, recorder, spinner)
         finally:

@@ -136,3 +136,43 @@ def test_waffle_pi_reaches_the_experiment_goal(domain: int, tmp_path: Path) -> N
                 planner_parameters=NO_PREBUILD)
     assert_arrived(r)
     assert r.odometry_drift_m < 0.01, summary(r)
+
+
+SPINNER_STOP_SCRIPT = """
+import threading, time, rclpy
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.context import Context
+from rclpy.node import Node
+from sim.episode_runner import _Spinner
+
+context = Context()
+rclpy.init(context=context)
+nodes = tuple(Node(f"busy{k}", context=context) for k in range(2))
+group = ReentrantCallbackGroup()  # callbacks that may run side by side, and queue
+for node in nodes:
+    for _ in range(4):
+        node.create_timer(0.001, lambda: time.sleep(0.4), callback_group=group)
+spinner = _Spinner(nodes, context)
+time.sleep(0.3)
+spinner.stop()
+for node in nodes:
+    node.destroy_node()
+spinner.check()
+rclpy.try_shutdown(context=context)
+print("stopped")
+"""
+
+
+def test_no_node_callback_runs_after_the_episode_spinner_stops(domain):
+    """The episode destroys its nodes right after `_Spinner.stop`. On one MultiThreadedExecutor
+    (whose shutdown does not wait for the callbacks its pool has queued), queued callbacks then
+    ran on destroyed nodes and raised; "The following exception was never retrieved: cannot use
+    Destroyable" came out at the demo's exit, in one of four runs (here, with slow callbacks, in
+    every run)."""
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, "-c", SPINNER_STOP_SCRIPT], capture_output=True, text=True, timeout=60,
+                         cwd=Path(__file__).resolve().parents[1])
+    assert run.returncode == 0 and "stopped" in run.stdout, run.stderr
+    assert "never retrieved" not in run.stderr and "Destroyable" not in run.stderr, run.stderr

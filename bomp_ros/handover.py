@@ -23,8 +23,11 @@ from bomp_core.model.vehicles import VehicleModel
 from bomp_core.ocp.rollout import Motion, heading_rate, rollout
 from bomp_ros.odometry import Odometry
 
-# Before any replan has been timed: warm replans take 0.1–0.5 s (docs/benchmarks.md).
-DEFAULT_LEAD_S = 1.0
+# Before a kind of replan has been timed (`LatencyEstimate`): warm guided replans take 0.1–0.6 s,
+# warm plans from scratch 0.5–1.3 s in the sim episodes' planning process (docs/benchmarks.md).
+# With quick start no goal plan times the second kind: the optimum is its first.
+DEFAULT_GUIDED_LEAD_S = 1.0
+DEFAULT_SCRATCH_LEAD_S = 1.5
 LEAD_FACTOR = 2.0  # margin over the slowest recent latency (solve times vary by scene)
 MIN_LEAD_S = 0.5
 MAX_LEAD_S = 4.0
@@ -63,7 +66,7 @@ class LatencyEstimate:
     replan. A guided one (the rest of the running plan as its guess, straight to stage 2: drift)
     takes a fraction of one from scratch (the whole algorithm: a new goal, the goal not reached, an
     obstacle), so one lead for both would hand drift replans over late or not at all. A kind not
-    timed yet gets DEFAULT_LEAD_S; one that comes late is timed by it (`Replanning._late`)."""
+    timed yet gets its default lead; one that comes late is timed by it (`Replanning._late`)."""
 
     def __init__(self) -> None:
         self._recent: dict[bool, deque[float]] = {True: deque(maxlen=LATENCY_HISTORY),
@@ -76,7 +79,7 @@ class LatencyEstimate:
     def lead_s(self, guided: bool) -> float:
         recent = self._recent[guided]
         if not recent:
-            return DEFAULT_LEAD_S
+            return DEFAULT_GUIDED_LEAD_S if guided else DEFAULT_SCRATCH_LEAD_S
         return float(np.clip(LEAD_FACTOR * max(recent), MIN_LEAD_S, MAX_LEAD_S))
 
 

@@ -2,9 +2,10 @@
 errors with a different seed each run.
 
     AMENT_PREFIX_PATH=.venv .venv/bin/python -m sim.bench_episodes --runs 3 [--quick-start] [--exact-odometry]
+        [--param replan_position_tolerance_m=0.02 ...]
 
 Per run: outcome, replans, stops to replan, goal → first moving command (sim clock), travel (first
-command → succeeded), the final error against ground truth and the contacts; then medians. Not a
+command → succeeded), goal → arrival, the final error against ground truth and the contacts; then medians. Not a
 test: it prints a table and exits 0.
 """
 
@@ -13,6 +14,8 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+
+import yaml
 from dataclasses import dataclass, replace
 
 from sim.episode import DEMO_ODOMETRY_ERRORS, DEMO_PLANNER_PARAMETERS, EpisodeConfig, EpisodeResult
@@ -44,27 +47,39 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--robot", choices=("burger", "waffle_pi"), default="burger")
     parser.add_argument("--quick-start", action="store_true", help="the node's quick_start parameter on")
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="a planner parameter over the episode's (YAML value), e.g. replan_position_tolerance_m=0.02")
     parser.add_argument("--exact-odometry", action="store_true", help="no odometry errors (and the default "
                         "episode parameters instead of the demo's)")
     args = parser.parse_args(argv)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # read by rmw at init: keep the episodes private
     params = EpisodeConfig.planner_parameters if args.exact_odometry else DEMO_PLANNER_PARAMETERS
+    overrides = dict(_parameter(text) for text in args.param) | {"quick_start": args.quick_start}
+    params = tuple((k, v) for k, v in params if k not in overrides) + tuple(overrides.items())
     runs = []
     for i in range(args.runs):
         errors = EpisodeConfig.odometry_errors if args.exact_odometry else replace(DEMO_ODOMETRY_ERRORS, seed=7 + i)
         config = EpisodeConfig(domain_id=DOMAIN_ID, robot_model=args.robot, real_time_factor=1.0,
-                               odometry_errors=errors, planner_parameters=params + (("quick_start", args.quick_start),))
+                               odometry_errors=errors, planner_parameters=params)
         runs.append(_run(run_episode(config)))
     print(f"\n{args.robot} on tb3_experiment, odometry errors {'off' if args.exact_odometry else 'on (seeds 7…)'}, "
-          f"quick_start {args.quick_start}:")
+          f"quick_start {args.quick_start}{''.join(f', {t}' for t in args.param)}:")
     for i, r in enumerate(runs):
         print(f"  run {i}: {r.outcome}, replans {r.replans}, stops {r.stops}, first command {r.first_command_s:.2f} s, "
-              f"travel {r.travel_s:.2f} s, error {100 * r.error_m:.1f} cm / {r.error_rad:.3f} rad, contacts {r.contacts}")
+              f"travel {r.travel_s:.2f} s, arrival {r.first_command_s + r.travel_s:.2f} s, error {100 * r.error_m:.1f} cm / {r.error_rad:.3f} rad, contacts {r.contacts}")
     print(f"  median: first command {statistics.median(r.first_command_s for r in runs):.2f} s, travel "
-          f"{statistics.median(r.travel_s for r in runs):.2f} s; replans {sum(r.replans for r in runs)}, stops "
+          f"{statistics.median(r.travel_s for r in runs):.2f} s, arrival "
+          f"{statistics.median(r.first_command_s + r.travel_s for r in runs):.2f} s; replans {sum(r.replans for r in runs)}, stops "
           f"{sum(r.stops for r in runs)}, contacts {sum(r.contacts for r in runs)}, succeeded "
           f"{sum(r.outcome == 'succeeded' for r in runs)} of {len(runs)}")
     return 0
+
+
+def _parameter(text: str) -> tuple[str, object]:
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise SystemExit(f"--param wants NAME=VALUE, got {text!r}")
+    return name, yaml.safe_load(value)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ from bomp_core.ocp.rollout import Motion, motion_of
 from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.validation import validate
 from bomp_core.model.vehicles import BURGER
-from bomp_ros.handover import DEFAULT_LEAD_S, LatencyEstimate
+from bomp_ros.handover import DEFAULT_GUIDED_LEAD_S, DEFAULT_SCRATCH_LEAD_S, LatencyEstimate
 from bomp_ros.odometry import Odometry, odometry_sample
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.planning import PlanOutcome
@@ -304,7 +304,7 @@ def accepted(request, traj: Motion) -> PlanOutcome:
 
 def test_latency_leads_are_kept_apart_for_guided_replans_and_plans_from_scratch():
     est = LatencyEstimate()
-    assert est.lead_s(True) == est.lead_s(False) == DEFAULT_LEAD_S
+    assert est.lead_s(True) == DEFAULT_GUIDED_LEAD_S < est.lead_s(False) == DEFAULT_SCRATCH_LEAD_S
     est.record(1.6, guided=False)  # a first goal, planned from scratch
     est.record(0.3, guided=True)  # a drift replan from the rest of the plan
     assert est.lead_s(False) == pytest.approx(3.2) and est.lead_s(True) == pytest.approx(0.6)
@@ -334,7 +334,7 @@ def test_a_slow_first_plan_does_not_push_a_drift_replans_handover_back():
     t = now + 1.8
     fx = sup.tick(t, Odometry(Pose(float(planned[0, 0]), 0.05, 0.0), t, t, 0.1, 0.0))
     assert fx.request is not None and fx.request.initial_guess is not None and sup.state is State.REPLANNING
-    assert sup._handover.plan_time_s == pytest.approx(1.8 + DEFAULT_LEAD_S)
+    assert sup._handover.plan_time_s == pytest.approx(1.8 + DEFAULT_GUIDED_LEAD_S)
 
 
 def test_a_replan_in_motion_gets_until_its_handover_to_plan():
@@ -609,7 +609,7 @@ def test_a_goal_from_rest_drives_the_quick_plan_at_once_and_its_optimum_takes_ov
     optimum = in_motion_plan(optimise, t_final=3.0)
     sup.plan_finished(accepted(optimise, optimum), 0.3, at_rest(0.0, 0.3))
     took = None
-    for now in np.arange(0.35, 1.2, 0.05):  # the quick plan drives until the optimum takes over
+    for now in np.arange(0.35, 2.0, 0.05):  # the quick plan drives until the optimum takes over
         planned = quick.at(np.array([now - 0.1]))[0]
         fx = sup.tick(float(now), Odometry(Pose(float(planned[0, 0]), 0.0, 0.0), float(now), float(now), 0.1, 0.0))
         assert fx.command[0] > 0.0

@@ -7,7 +7,9 @@ session). `ProcessPlanner` has BompPlanner's interface (`plan`, `plan_quick`, `p
 and forwards each call over a pipe to a child process that holds the planner and its NLP cache.
 The child is spawned, not forked (the node's DDS threads must not be copied), runs at
 PLANNING_NICENESS and dies with the node. Calls come from one thread at a time (`PlanWorker`'s);
-a child that dies is started again by the next call, which fails. As for any spawned process,
+a child that dies is started again by the next call, which fails. A plan call can be cancelled
+while it runs (its `cancelled`, polled here every CANCEL_POLL_S): the child then gives it up at its
+next solver iteration, so that a superseded request does not keep the next one waiting. As for any spawned process,
 a script that creates the node must guard its entry point (`if __name__ == "__main__":`): the
 child imports the script's main module (`ros2 run` entry points and `python -m` modules with a
 guard are fine).
@@ -26,10 +28,13 @@ from typing import Any, Callable
 
 from bomp_core.model.problem import PlanningProblem
 from bomp_core.model.vehicles import VehicleModel
+from bomp_core.ocp.nlp import never
 from bomp_core.ocp.nlp_store import NlpStore
 from bomp_core.ocp.rollout import Motion
 from bomp_core.planner import BompPlanner, PlanResult
 
+# How often the node's side looks whether the call it waits for has been cancelled.
+CANCEL_POLL_S = 0.01
 # Niceness of planning: on a loaded machine the control loop (odometry in, cmd_vel out) and the
 # robot's drivers must keep their CPU while a plan is computed, or odometry goes stale and the
 # robot stops (seen in the end-to-end runs with the simulator on the same 2 cores).
@@ -50,9 +55,10 @@ class PlannerProcessError(RuntimeError):
     """The planning process died or could not be reached."""
 
 
-def _serve(conn: Any, store_dir: str | None) -> None:
-    """The child: one BompPlanner, answering (Call, args) requests until the pipe closes; a
-    failure is answered with the PlannerProcessError that the parent raises."""
+def _serve(conn: Any, store_dir: str | None, cancelled_upto: Any) -> None:
+    """The child: one BompPlanner, answering (Call, args, number) requests until the pipe closes; a
+    failure is answered with the PlannerProcessError that the parent raises. A plan whose number
+    the parent has put in cancelled_upto (a shared counter) gives up as at its time limit."""
     # Ctrl+C at the node's terminal reaches its whole process group: the node stops the child.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
@@ -63,11 +69,11 @@ def _serve(conn: Any, store_dir: str | None) -> None:
     steps: dict[tuple[VehicleModel, float], list[Callable[[], object]]] = {}
     while True:
         try:
-            call, args = conn.recv()
+            call, args, number = conn.recv()
         except (EOFError, OSError):
             return
         try:
-            conn.send(_answer(planner, steps, call, args))
+            conn.send(_answer(planner, steps, call, args, lambda: cancelled_upto.value >= number))
         except Exception as exc:  # noqa: BLE001 - the parent turns it into a failed plan
             conn.send(PlannerProcessError(f"{type(exc).__name__}: {exc} ({_where(exc)})"))
 
@@ -79,13 +85,13 @@ def _where(exc: BaseException, frames: int = 3) -> str:
     return "raised at " + " < ".join(f"{Path(f.filename).name}:{f.lineno} {f.name}" for f in reversed(stack))
 
 
-def _answer(planner: BompPlanner, steps: dict, call: Call, args: tuple) -> Any:
+def _answer(planner: BompPlanner, steps: dict, call: Call, args: tuple, cancelled: Callable[[], bool]) -> Any:
     if call is Call.PLAN:
         problem, guess, limit = args
-        return planner.plan(problem, guess, time_limit_s=limit)
+        return planner.plan(problem, guess, time_limit_s=limit, cancelled=cancelled)
     if call is Call.PLAN_QUICK:
         problem, limit = args
-        return planner.plan_quick(problem, time_limit_s=limit)
+        return planner.plan_quick(problem, time_limit_s=limit, cancelled=cancelled)
     if call in (Call.PREBUILD_COUNT, Call.PREBUILD_STEP):
         vehicle, beta, *index = args
         if (vehicle, beta) not in steps:
@@ -107,24 +113,29 @@ class ProcessPlanner:
         self._lock = threading.Lock()
         self._conn: Any = None
         self._process: Any = None
+        self._calls = 0
+        self._cancelled_upto: Any = None
         self._start()
 
     def _start(self) -> None:
         parent, child = self._context.Pipe()
-        self._process = self._context.Process(target=_serve, args=(child, self._store_dir),
+        self._cancelled_upto = self._context.Value("q", self._calls, lock=False)
+        self._process = self._context.Process(target=_serve, args=(child, self._store_dir, self._cancelled_upto),
                                               name="bomp_planning", daemon=True)
         self._process.start()
         child.close()
         self._conn = parent
 
-    def _call(self, call: Call, *args: Any) -> Any:
+    def _call(self, call: Call, *args: Any, cancelled: Callable[[], bool] = never) -> Any:
         with self._lock:
             if self._conn is None:
                 raise PlannerProcessError("the planning process was stopped")
             if not self._process.is_alive():
                 self._start()
+            self._calls += 1
             try:
-                self._conn.send((call, args))
+                self._conn.send((call, args, self._calls))
+                self._wait(cancelled)
                 value = self._conn.recv()
             except (EOFError, OSError) as exc:
                 self._process.kill()  # so that the next call finds it dead and starts another
@@ -134,12 +145,21 @@ class ProcessPlanner:
             raise value
         return value
 
-    def plan(self, problem: PlanningProblem, initial_guess: Motion | None = None,
-             time_limit_s: float | None = None) -> PlanResult:
-        return self._call(Call.PLAN, problem, initial_guess, time_limit_s)
+    def _wait(self, cancelled: Callable[[], bool]) -> None:
+        """Until the answer is there; once cancelled(), the child is told to give the call up."""
+        told = False
+        while not self._conn.poll(CANCEL_POLL_S):
+            if not told and cancelled():
+                self._cancelled_upto.value = self._calls  # one 8-byte store: no lock needed
+                told = True
 
-    def plan_quick(self, problem: PlanningProblem, time_limit_s: float | None = None) -> PlanResult:
-        return self._call(Call.PLAN_QUICK, problem, time_limit_s)
+    def plan(self, problem: PlanningProblem, initial_guess: Motion | None = None,
+             time_limit_s: float | None = None, cancelled: Callable[[], bool] = never) -> PlanResult:
+        return self._call(Call.PLAN, problem, initial_guess, time_limit_s, cancelled=cancelled)
+
+    def plan_quick(self, problem: PlanningProblem, time_limit_s: float | None = None,
+                   cancelled: Callable[[], bool] = never) -> PlanResult:
+        return self._call(Call.PLAN_QUICK, problem, time_limit_s, cancelled=cancelled)
 
     def prebuild_steps(self, vehicle: VehicleModel, beta: float) -> list[Callable[[], object]]:
         """The child's builds, one call each."""

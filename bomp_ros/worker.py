@@ -3,9 +3,9 @@
 One planner lives as long as the worker (the node's: a `ProcessPlanner`, whose child process
 holds the BompPlanner): it caches its CasADi NLPs per problem structure, so only the first plan
 of a structure pays for building them. It is called from the worker thread only (the cache is
-not thread-safe). IPOPT cannot be interrupted, so a superseded request that
-is already running finishes and its outcome is ignored by the caller; requests still queued when
-superseded are skipped.
+not thread-safe). A request superseded while it runs is cancelled: the planner gives it up at its
+next solver iteration (`bomp_core.planner.context.Budget`; the search runs on to its own time
+limit), and the caller ignores its outcome. Requests still queued when superseded are skipped.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from typing import Callable
 
 from bomp_core.model.problem import PlanningProblem
 from bomp_core.model.vehicles import VehicleModel
+from bomp_core.ocp.nlp import never
 from bomp_core.ocp.nlp_store import default_directory
 from bomp_core.ocp.rollout import Motion
 from bomp_core.planner import BompPlanner, PlanResult
@@ -64,14 +65,15 @@ class TimeLimitedPlanner:
         self._time_limit_s = time_limit_s
 
     def plan(self, problem: PlanningProblem, initial_guess: Motion | None = None,
-             time_limit_s: float | None = None) -> PlanResult:
+             time_limit_s: float | None = None, cancelled: Callable[[], bool] = never) -> PlanResult:
         """time_limit_s: the request's own limit, if tighter than the budget."""
         limits = [x for x in (self._time_limit_s(), time_limit_s) if x is not None and x > 0]
-        return self._planner.plan(problem, initial_guess, time_limit_s=min(limits) if limits else None)
+        return self._planner.plan(problem, initial_guess, time_limit_s=min(limits) if limits else None,
+                                  cancelled=cancelled)
 
-    def plan_quick(self, problem: PlanningProblem) -> PlanResult:
+    def plan_quick(self, problem: PlanningProblem, cancelled: Callable[[], bool] = never) -> PlanResult:
         limit = self._time_limit_s()
-        return self._planner.plan_quick(problem, time_limit_s=limit if limit > 0 else None)
+        return self._planner.plan_quick(problem, time_limit_s=limit if limit > 0 else None, cancelled=cancelled)
 
     def prebuild_steps(self, vehicle: VehicleModel, beta: float) -> list[Callable[[], object]]:
         return self._planner.prebuild_steps(vehicle, beta)
@@ -149,9 +151,11 @@ class PlanWorker:
         if not self._is_current(request.seq):
             return
         t0 = time.perf_counter()
+        superseded = lambda: not self._is_current(request.seq)  # noqa: E731
         try:
-            result = (self._planner.plan_quick(request.problem) if request.quick
-                      else self._planner.plan(request.problem, request.initial_guess, time_limit_s=request.time_limit_s))
+            result = (self._planner.plan_quick(request.problem, cancelled=superseded) if request.quick
+                      else self._planner.plan(request.problem, request.initial_guess, time_limit_s=request.time_limit_s,
+                                              cancelled=superseded))
             outcome = PlanOutcome(request, result, compute_s=time.perf_counter() - t0)
         except Exception as exc:  # noqa: BLE001 - any planner fault must become a failed plan, not a dead thread
             outcome = PlanOutcome(request, None, f"planner raised {type(exc).__name__}: {exc}",

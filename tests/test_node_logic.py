@@ -348,7 +348,7 @@ def test_a_replan_in_motion_gets_until_its_handover_to_plan():
     from bomp_ros.worker import TimeLimitedPlanner
 
     class Limits:
-        def plan(self, problem, initial_guess=None, time_limit_s=None):
+        def plan(self, problem, initial_guess=None, time_limit_s=None, cancelled=None):
             return time_limit_s
 
     assert TimeLimitedPlanner(Limits(), lambda: 5.0).plan(None, None, time_limit_s=0.4) == 0.4
@@ -501,7 +501,7 @@ def test_planning_runs_at_a_lower_priority_than_the_control_loop():
     seen: queue.SimpleQueue = queue.SimpleQueue()
 
     class Recorder:
-        def plan(self, problem, initial_guess=None, time_limit_s=None):
+        def plan(self, problem, initial_guess=None, time_limit_s=None, cancelled=None):
             seen.put(os.getpriority(os.PRIO_PROCESS, threading.get_native_id()))
             return None
 
@@ -516,6 +516,42 @@ def test_planning_runs_at_a_lower_priority_than_the_control_loop():
         worker.shutdown()
     base = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
     assert seen.get(timeout=1.0) == max(base, PLANNING_NICENESS)
+
+
+def test_a_request_superseded_while_it_plans_is_cancelled_and_the_next_one_runs():
+    import queue
+    import time
+
+    from bomp_ros.worker import PlanWorker
+
+    class Slow:
+        """Plans until cancelled (at most 10 s), and says whether it was."""
+
+        def plan(self, problem, initial_guess=None, time_limit_s=None, cancelled=None):
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < 10.0:
+                if cancelled():
+                    return "cancelled"
+                time.sleep(0.005)
+            return "ran to the end"
+
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER))
+    first = sup.new_goal(Pose(1.0, 0.0, 0.0), 0.0, at_rest(0.0, 0.0)).request
+    done: queue.SimpleQueue = queue.SimpleQueue()
+    worker = PlanWorker(Slow(), done.put, sup.is_current)
+    try:
+        worker.submit(first)
+        time.sleep(0.1)  # the first is being planned
+        second = sup.new_goal(Pose(0.5, 0.5, 0.0), 0.1, at_rest(0.0, 0.1)).request  # supersedes it
+        worker.submit(second)
+        given_up = done.get(timeout=5.0)
+        assert given_up.request is first and given_up.result == "cancelled"
+        time.sleep(0.1)
+        assert done.empty()  # the second is being planned, not cancelled
+        sup.shutdown(0.3)  # which cancels it in turn
+        assert done.get(timeout=5.0).request is second
+    finally:
+        worker.shutdown()
 
 
 def test_the_worker_prebuilds_the_nlps_between_requests():

@@ -10,6 +10,7 @@ import pytest
 from bomp_core.cli.main import main as bomp_main
 from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.ocp.mesh import Scheme
+from bomp_core.planner.result import StageKind
 from bomp_core.planner import BompPlanner, PlannerConfig
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.model.scenario import SCENARIO_DIR, bundled_scenarios, load_scenario
@@ -128,6 +129,24 @@ def test_time_limit_gives_up_quickly_without_an_unvalidated_trajectory(planner):
     else:
         assert result.out_of_time  # a plan may exist: the caller can tell lateness from failure
     assert not planner.plan(problem).out_of_time
+
+
+def test_a_cancelled_plan_stops_its_solve_and_says_it_ran_out_of_time(planner):
+    """`cancelled` is polled at every IPOPT iteration: a caller that no longer wants the plan (the
+    node, for a superseded request) gets it back at once, FAILED as out of time."""
+    problem = load_scenario(bundled_scenarios("S3C1")[0])
+    planner.plan(problem)  # built, so that the solves are what runs
+    polls = []
+
+    def cancelled() -> bool:
+        polls.append(1)
+        return len(polls) > 5
+
+    result = planner.plan(problem, cancelled=cancelled)
+    solved = [s for s in result.stages if s.kind is not StageKind.SEARCH]
+    assert result.status == "failed" and result.out_of_time and "time limit" in result.reason
+    assert solved and solved[-1].status == "User_Requested_Stop" and sum(s.iterations for s in solved) <= 6
+    assert planner.plan(problem).ok  # nothing of the cancelled call stays behind
 
 
 def test_validated_stage1_is_returned_as_partial_when_stage2_cannot_run():

@@ -25,17 +25,24 @@ from bomp_core.ocp.nlp_store import NlpStore
 CONVERGED_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
+def never() -> bool:
+    """The `cancelled` of a call that nobody cancels."""
+    return False
+
+
 class _Deadline(ca.Callback):
-    """IPOPT iteration callback that asks the solver to stop once a wall-clock deadline passes.
+    """IPOPT iteration callback that asks the solver to stop once a wall-clock deadline passes,
+    or once the caller cancels the call.
 
     A built solver keeps its options for life, so a per-call time budget cannot be an IPOPT
-    option; the callback reads the deadline set for the current call instead.
+    option; the callback reads the deadline and `cancelled` set for the current call instead.
     """
 
     def __init__(self, nx: int, ng: int, np_: int) -> None:
         ca.Callback.__init__(self)
         self._sizes = {"f": 1, "x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "p": np_, "lam_p": np_}
         self.at_s = math.inf
+        self.cancelled: Callable[[], bool] = never
         self.construct("deadline", {})
 
     def get_n_in(self) -> int:
@@ -54,7 +61,7 @@ class _Deadline(ca.Callback):
         return ca.Sparsity.dense(self._sizes[ca.nlpsol_out(i)], 1)
 
     def eval(self, arg: list) -> list:
-        return [1 if time.perf_counter() > self.at_s else 0]
+        return [1 if time.perf_counter() > self.at_s or self.cancelled() else 0]
 
 
 @dataclass(frozen=True)
@@ -189,10 +196,12 @@ class NlpCall:
             arr = np.broadcast_to(arr, (block.rows, block.cols))
         target[block.slice()] = arr.reshape(-1, order="F")
 
-    def run(self, deadline_s: float = math.inf) -> NlpOutcome:
-        """Solve; IPOPT stops with User_Requested_Stop once time.perf_counter() passes deadline_s."""
+    def run(self, deadline_s: float = math.inf, cancelled: Callable[[], bool] = never) -> NlpOutcome:
+        """Solve; IPOPT stops with User_Requested_Stop once time.perf_counter() passes deadline_s
+        or cancelled() says so (checked at every iteration)."""
         fn = self.nlp.solver
         self.nlp.deadline.at_s = deadline_s
+        self.nlp.deadline.cancelled = cancelled
         sol = fn(x0=self.x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg, p=self.p)
         stats = fn.stats()
         return NlpOutcome(

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -12,7 +13,7 @@ import numpy as np
 from bomp_core.collision.j2 import mj_eval, to_vehicle_frame
 from bomp_core.model.problem import PlanningProblem
 from bomp_core.model.vehicles import footprint_array, footprint_center
-from bomp_core.ocp.nlp import NlpOutcome
+from bomp_core.ocp.nlp import NlpOutcome, never
 from bomp_core.ocp.rollout import Motion, motion_of
 from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.planner.result import PlanStatus, StageKind, StageStats
@@ -48,11 +49,31 @@ class Solved:
     reason: str
 
 
+@dataclass(frozen=True)
+class Budget:
+    """When a plan call gives up: at time.perf_counter() `deadline_s`, or as soon as `cancelled()`
+    (the caller no longer wants the plan: a superseded request), whichever comes first. Every
+    stage checks it between solves and IPOPT at every iteration; the search only by its own time
+    limit, set from deadline_s."""
+
+    deadline_s: float = math.inf
+    cancelled: Callable[[], bool] = never
+
+    def spent(self) -> bool:
+        return time.perf_counter() > self.deadline_s or self.cancelled()
+
+    def left_s(self) -> float | None:
+        """Seconds left before the deadline (None: no deadline; 0 once cancelled)."""
+        if self.cancelled():
+            return 0.0
+        return None if math.isinf(self.deadline_s) else max(0.0, self.deadline_s - time.perf_counter())
+
+
 @dataclass
 class Context:
     problem: PlanningProblem  # in the local frame: start position at the origin
     stages: list[StageStats] = field(default_factory=list)
-    deadline_s: float = math.inf  # time.perf_counter() value at which to give up
+    budget: Budget = Budget()
     fallback: Candidate | None = None  # a stage-1 result whose motion passed the full validation
 
     def __post_init__(self) -> None:
@@ -62,7 +83,7 @@ class Context:
         self.obstacles = self.problem.obstacle_set()
 
     def out_of_time(self) -> bool:
-        return time.perf_counter() > self.deadline_s
+        return self.budget.spent()
 
     def check(self, traj: Trajectory, clearance: bool = True) -> Candidate:
         """The motion traj commands, validated."""

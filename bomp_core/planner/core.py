@@ -29,12 +29,12 @@ import numpy as np
 
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.model.vehicles import VehicleModel, footprint_radius
-from bomp_core.ocp.nlp import NlpCache
+from bomp_core.ocp.nlp import NlpCache, never
 from bomp_core.ocp.nlp_store import NlpStore
 from bomp_core.ocp.rollout import Motion
 from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.planner.config import PlannerConfig
-from bomp_core.planner.context import Candidate, Context, Solved
+from bomp_core.planner.context import Budget, Candidate, Context, Solved
 from bomp_core.planner.escape import needs_escape, plan_escaping
 from bomp_core.planner.quick import margin_clearance_m, search_plan
 from bomp_core.planner.guesses import anchored, as_trajectory, default_guess
@@ -97,45 +97,48 @@ class BompPlanner:
 
     def plan(
         self, problem: PlanningProblem, initial_guess: Trajectory | Motion | None = None,
-        time_limit_s: float | None = None,
+        time_limit_s: float | None = None, cancelled: Callable[[], bool] = never,
     ) -> PlanResult:
         """Plan; status SUCCESS (validated optimum), PARTIAL (the budget ran out or stage 2
         failed, and `trajectory` is an earlier result that did validate) or FAILED.
-        initial_guess: e.g. the rest of the plan being driven; it goes straight to stage 2."""
+        initial_guess: e.g. the rest of the plan being driven; it goes straight to stage 2.
+        cancelled: polled while planning; once true the plan ends as if its time limit had come
+        (`Budget`)."""
         t0 = time.perf_counter()
-        deadline = t0 + time_limit_s if time_limit_s is not None else math.inf
+        budget = Budget(t0 + time_limit_s if time_limit_s is not None else math.inf, cancelled)
         blocked = blocked_result(problem)
         if blocked is not None:
             if not (self.config.escape and needs_escape(problem)):
                 return blocked
-            left = None if time_limit_s is None else max(0.0, deadline - time.perf_counter())
-            return plan_escaping(problem, self.config.escape_clearance_fraction, lambda p: self.plan(p, None, left))
+            return plan_escaping(problem, self.config.escape_clearance_fraction,
+                                 lambda p: self.plan(p, None, budget.left_s(), cancelled))
         dx, dy = -problem.start.pose.x, -problem.start.pose.y
         local = problem.translated(dx, dy)
         stages: list[StageStats] = []
         if initial_guess is not None:
             guess = initial_guess.translated(dx, dy)
         else:
-            guess = default_guess(self.config, local, stages, deadline)
+            guess = default_guess(self.config, local, stages, budget)
         if guess is None:
             reason = "infeasible: goal unreachable (no passage even for the footprint's inscribed disc)"
             return PlanResult(PlanStatus.FAILED, reason, problem, stages=tuple(stages), total_s=time.perf_counter() - t0,
                               infeasible=True)
         direct = initial_guess is not None and self.config.direct_stage2
-        solved = self._solve_relevant(local, guess, stages, deadline, direct)
-        if initial_guess is not None and solved.status is PlanStatus.FAILED and time.perf_counter() < deadline:
+        solved = self._solve_relevant(local, guess, stages, budget, direct)
+        if initial_guess is not None and solved.status is PlanStatus.FAILED and not budget.spent():
             # Stage 2 from the caller's guess (the rest of a plan, from a pose it no longer starts
             # at) did not validate: the whole algorithm from the planner's own guess, as for a new
             # goal (a collision-free search path from where the robot is, not the old plan's).
-            own = default_guess(self.config, local, stages, deadline)
+            own = default_guess(self.config, local, stages, budget)
             if own is not None:
-                solved = self._solve_relevant(local, own, stages, deadline, False)
+                solved = self._solve_relevant(local, own, stages, budget, False)
         result = self._result(problem, solved, (dx, dy), stages, t0)
-        if result.status is PlanStatus.FAILED and time.perf_counter() > deadline:
+        if result.status is PlanStatus.FAILED and budget.spent():
             result = replace(result, out_of_time=True)
         return result
 
-    def plan_quick(self, problem: PlanningProblem, time_limit_s: float | None = None) -> PlanResult:
+    def plan_quick(self, problem: PlanningProblem, time_limit_s: float | None = None,
+                   cancelled: Callable[[], bool] = never) -> PlanResult:
         """A plan to drive at once: the search's path driven exactly and validated
         (`bomp_core.planner.quick`), status PARTIAL (validated, not optimised); the optimum can
         follow from its rest as the initial guess. Where there is no such path (the search fails,
@@ -148,7 +151,7 @@ class BompPlanner:
             if quick.status is PlanStatus.SUCCESS:
                 return replace(quick, status=PlanStatus.PARTIAL,
                                reason="the search's path, driven exactly (not optimised)")
-        return self.plan(problem, None, time_limit_s)
+        return self.plan(problem, None, time_limit_s, cancelled)
 
     @staticmethod
     def _result(problem: PlanningProblem, solved: Solved, shift: tuple[float, float], stages: list[StageStats],
@@ -169,7 +172,7 @@ class BompPlanner:
         )
 
     def _solve_relevant(
-        self, local: PlanningProblem, guess: Trajectory | Motion, stages: list[StageStats], deadline_s: float,
+        self, local: PlanningProblem, guess: Trajectory | Motion, stages: list[StageStats], budget: Budget,
         direct: bool,
     ) -> Solved:
         """Plan against the obstacles near the guess only (the paper's step-9 idea applied to
@@ -178,7 +181,7 @@ class BompPlanner:
         while True:
             order = sorted(included)
             sub = replace(local, obstacles=tuple(local.obstacles[i] for i in order))
-            ctx = Context(sub, stages, deadline_s)
+            ctx = Context(sub, stages, budget)
             solved = self._solve(ctx, guess, direct)
             if solved.best is None or ctx.out_of_time() or order == list(range(len(local.obstacles))):
                 return solved  # numbering already the caller's when every obstacle was included

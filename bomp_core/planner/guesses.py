@@ -15,6 +15,7 @@ from bomp_core.ocp.mesh import Mesh, Scheme
 from bomp_core.ocp.rollout import Motion
 from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.planner.config import InitialGuess, PlannerConfig
+from bomp_core.planner.context import Budget
 from bomp_core.planner.result import StageKind, StageStats
 from bomp_core.search.hybrid_astar import goal_unreachable
 from bomp_core.search.warmstart import search_guess
@@ -24,7 +25,7 @@ ANCHOR_FADE = 0.3  # fraction of t_f over which a guess's offset from the start 
 
 
 def default_guess(
-    config: PlannerConfig, problem: PlanningProblem, stages: list[StageStats], deadline_s: float = math.inf
+    config: PlannerConfig, problem: PlanningProblem, stages: list[StageStats], budget: Budget = Budget()
 ) -> Trajectory | None:
     """The planner's own τ₀, None when the search proves the goal unreachable. SEARCH is a
     collision-free Hybrid A* path in the right homotopy; LINE runs the body origin along the
@@ -34,9 +35,9 @@ def default_guess(
     if kind is InitialGuess.SEARCH:
         t = time.perf_counter()
         search = config.search
-        if math.isfinite(deadline_s):  # the search shares the plan's time budget
-            budget = max(0.0, deadline_s - time.perf_counter())
-            search = replace(search, time_limit_s=min(search.time_limit_s, budget))
+        left = budget.left_s()
+        if left is not None:  # the search shares the plan's time budget
+            search = replace(search, time_limit_s=min(search.time_limit_s, left))
         found = search_guess(problem, config.stage1_nodes, search)
         status = "found" if found else "no path (straight-line guess instead)"
         its = found[1].expansions if found else 0

@@ -103,7 +103,7 @@ class Stage1:
         else:
             call.x0[:] = prev.x
         t = time.perf_counter()
-        out = call.run(ctx.deadline_s)
+        out = call.run(ctx.budget.deadline_s, ctx.budget.cancelled)
         ctx.record(name, StageKind.STAGE1, eps, self.config.stage1_nodes, out, time.perf_counter() - t, build_s)
         return out
 

@@ -176,7 +176,7 @@ class Stage2:
         if pool:
             place_free_points(call, seed, taus[len(fixed):])
         t = time.perf_counter()
-        out = call.run(ctx.deadline_s)
+        out = call.run(ctx.budget.deadline_s, ctx.budget.cancelled)
         ctx.record(name, StageKind.STAGE2, None, seed.mesh.n_nodes, out, time.perf_counter() - t, build_s)
         if not out.converged:
             return None, out

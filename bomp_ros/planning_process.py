@@ -9,10 +9,10 @@ The child is spawned, not forked (the node's DDS threads must not be copied), ru
 PLANNING_NICENESS and dies with the node. Calls come from one thread at a time (`PlanWorker`'s);
 a child that dies is started again by the next call, which fails. A plan call can be cancelled
 while it runs (its `cancelled`, polled here every CANCEL_POLL_S): the child then gives it up at its
-next solver iteration, so that a superseded request does not keep the next one waiting. As for any spawned process,
-a script that creates the node must guard its entry point (`if __name__ == "__main__":`): the
-child imports the script's main module (`ros2 run` entry points and `python -m` modules with a
-guard are fine).
+next solver iteration, so that a superseded request does not keep the next one waiting. As for
+any spawned process, a script that creates the node must guard its entry point
+(`if __name__ == "__main__":`): the child imports the script's main module (`ros2 run` entry
+points and `python -m` modules with a guard are fine).
 """
 
 from __future__ import annotations

@@ -151,7 +151,10 @@ class PlanWorker:
         if not self._is_current(request.seq):
             return
         t0 = time.perf_counter()
-        superseded = lambda: not self._is_current(request.seq)  # noqa: E731
+
+        def superseded() -> bool:
+            return not self._is_current(request.seq)
+
         try:
             result = (self._planner.plan_quick(request.problem, cancelled=superseded) if request.quick
                       else self._planner.plan(request.problem, request.initial_guess, time_limit_s=request.time_limit_s,

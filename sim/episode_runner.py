@@ -168,6 +168,7 @@ class _Spinner:
     those that ran after destroy_node raised "cannot use Destroyable" at the demo's exit."""
 
     SPIN_TIMEOUT_S = 0.05  # how long stop() may wait for a thread's idle spin to end
+    JOIN_TIMEOUT_S = 10.0  # a callback that hangs longer is left behind
 
     def __init__(self, nodes: tuple[Node, ...], context: Context) -> None:
         self.error: BaseException | None = None
@@ -194,7 +195,7 @@ class _Spinner:
     def stop(self) -> None:
         self._stopping.set()
         for thread in self._threads:
-            thread.join()
+            thread.join(timeout=self.JOIN_TIMEOUT_S)
         for executor in self._executors:
             executor.shutdown()
 

@@ -90,17 +90,24 @@ def test_the_install_carries_the_data_files(installed):
         assert (python.parent / script).is_file(), script
 
 
-def test_the_installed_bomp_plans_every_bundled_scenario(installed, tmp_path):
+# A car scene with gear changes, the heaviest paper scene, and the TurtleBot3 room: the install's
+# CLI, data and solver work. Every bundled scene is installed (`test_the_install_carries_the_data_files`)
+# and the others are planned in-process by tests/test_planner.py; a fresh `bomp` process for each
+# of the 14 cost 54 s of the suite.
+INSTALLED_PLANS = ("S1C3", "S3C2", "tb3_room")
+
+
+def test_the_installed_bomp_plans_a_car_and_a_turtlebot_scenario(installed, tmp_path):
     python, package = installed
     bomp = python.parent / "bomp"
     failures = []
     t0 = time.monotonic()
-    for scenario in sorted((package / "scenarios").glob("*.yaml")):
+    for scenario in (package / "scenarios" / f"{name}.yaml" for name in INSTALLED_PLANS):
         out = tmp_path / f"{scenario.stem}.json"
         proc = subprocess.run([str(bomp), "plan", str(scenario), "-o", str(out)], cwd=tmp_path, env=clean_env(),
                               capture_output=True, text=True, timeout=PLAN_TIMEOUT_S)
         status = json.loads(out.read_text())["status"] if out.exists() else "no TRAJ.json"
         if proc.returncode != 0 or status != "success":
             failures.append(f"{scenario.stem}: exit {proc.returncode}, status {status}: {proc.stderr.strip()[-300:]}")
-    print(f"planned {len(BUNDLED)} scenarios in {time.monotonic() - t0:.1f} s with {sys.version.split()[0]}")
+    print(f"planned {len(INSTALLED_PLANS)} scenarios in {time.monotonic() - t0:.1f} s with {sys.version.split()[0]}")
     assert not failures, "\n".join(failures)

@@ -134,7 +134,7 @@ def test_time_limit_gives_up_quickly_without_an_unvalidated_trajectory(planner):
 def test_a_cancelled_plan_stops_its_solve_and_says_it_ran_out_of_time(planner):
     """`cancelled` is polled at every IPOPT iteration: a caller that no longer wants the plan (the
     node, for a superseded request) gets it back at once, FAILED as out of time."""
-    problem = load_scenario(bundled_scenarios("S3C1")[0])
+    problem = load_scenario(bundled_scenarios("tb3_experiment")[0])
     planner.plan(problem)  # built, so that the solves are what runs
     polls = []
 

@@ -6,12 +6,14 @@ from __future__ import annotations
 import os
 import signal
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_core.model.vehicles import BURGER
+from bomp_core.ocp.nlp_store import ENV_DIR
 from bomp_core.planner import BompPlanner, PlanStatus
 from bomp_core.planner.result import StageKind
 from bomp_core.validation import validate
@@ -73,20 +75,23 @@ def test_a_planner_fault_in_the_child_is_raised_here_and_the_child_serves_on(pla
     assert planner.plan(SCENE, None, None).status is PlanStatus.SUCCESS
 
 
-def test_a_cancelled_call_is_given_up_in_the_child_and_the_next_one_runs_in_full(planner):
+def test_a_cancelled_call_is_given_up_in_the_child_and_the_next_one_runs_in_full():
     """The node cancels a request that a newer one superseded: the child gives its plan up at
     the next solver iteration instead of keeping the newer request waiting."""
-    scene = load_scenario(SCENARIO_DIR / "S3C1.yaml")
-    planner.plan(scene, None, None)  # built in the child
+    planner = ProcessPlanner(Path(os.environ[ENV_DIR]))  # the session's NLP cache: loads, no builds
+    scene = SCENE
     asked = []
 
     def cancelled() -> bool:
         asked.append(1)
         return True  # superseded as soon as it was sent
 
-    given_up = planner.plan(scene, None, None, cancelled=cancelled)
-    assert asked and given_up.status is PlanStatus.FAILED and given_up.out_of_time
-    # At most the search (not cancellable) ran in full; any solve stopped at once.
-    solves = [s for s in given_up.stages if s.kind is not StageKind.SEARCH]
-    assert all(s.status == "User_Requested_Stop" and s.iterations <= 3 for s in solves), solves
-    assert planner.plan(scene, None, None).status is PlanStatus.SUCCESS  # the counter cancels only that call
+    try:
+        given_up = planner.plan(scene, None, None, cancelled=cancelled)
+        assert asked and given_up.status is PlanStatus.FAILED and given_up.out_of_time
+        # At most the search (not cancellable) ran in full; any solve stopped at once.
+        solves = [s for s in given_up.stages if s.kind is not StageKind.SEARCH]
+        assert all(s.status == "User_Requested_Stop" and s.iterations <= 3 for s in solves), solves
+        assert planner.plan(scene, None, None).status is PlanStatus.SUCCESS  # the counter cancels only that call
+    finally:
+        planner.close()

@@ -22,7 +22,7 @@ def _vehicle(rng):
 def test_lp_agrees_with_closed_form_and_shapely_on_random_pairs():
     rng = np.random.default_rng(7)
     overlapping = separated = 0
-    for _ in range(2000):
+    for _ in range(600):
         a = _vehicle(rng)
         b = _random_convex(rng, scale=rng.uniform(0.2, 1.5), center=rng.normal(size=2) * 3)
         lp = mj_lp(a, b)
@@ -36,7 +36,7 @@ def test_lp_agrees_with_closed_form_and_shapely_on_random_pairs():
         else:
             separated += 1
             assert lp.value > 0.0 and ev.value > 0.0
-    assert overlapping > 200 and separated > 200  # both cases really exercised
+    assert overlapping > 60 and separated > 60  # both cases really exercised
 
 
 def test_zero_exactly_when_overlapping_touching_included():

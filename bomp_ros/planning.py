@@ -56,7 +56,7 @@ class PlanRequest:
     obstacles_version: int
     quick: bool = False  # BompPlanner.plan_quick: the search's path, to drive at once
     # A replan in motion is of no use after its handover time: it gets until then (node-clock
-    # seconds, spent as wall seconds), so that it cannot keep a later request waiting either.
+    # seconds, spent as wall seconds).
     time_limit_s: float | None = None
 
 

@@ -179,8 +179,8 @@ class Supervisor(Replanning):
         if handover is not None:
             self.state = State.EXECUTING  # the old plan drives on; whatever follows may go in motion too
         if not request.quick:  # a quick plan's latency is the search's, not a replan's
-            # Its own latency: not the time it waited behind a superseded request (a call the
-            # planner cannot abort), which would set every handover's lead by a one-off.
+            # Its own latency: not the time it waited behind a superseded request (its search runs
+            # on when cancelled), which would set every handover's lead by a one-off.
             own_s = min(now_s - request.requested_s, outcome.compute_s + self.config.control_period_s)
             self._latency.record(_latency_without_builds(own_s, outcome), request.initial_guess is not None)
         # A replan in motion that ran out of its time (until its handover) is late, not failed.
@@ -276,9 +276,8 @@ class Supervisor(Replanning):
                 or follower.plan.t_final_s - t_odom_s > 2.0 * lead + self.config.control_period_s):
             return False
         follower.end_checked = True
-        t_from = min(self._driven_from_s(odom, t_odom_s), follower.plan.t_final_s)
-        end = predicted_start(follower.plan, odom, t_from, follower.plan.t_final_s, self.config.vehicle,
-                              self._speed.ratios()).pose
+        end = predicted_start(follower.plan, odom, self._driven_from_odometry_s(odom), follower.plan.t_final_s,
+                              self.config.vehicle, self._speed.ratios()).pose
         pos_err, head_err = pose_error(goal.pose.as_array(), end)
         if (pos_err <= END_CHECK_FRACTION * goal.position_tolerance_m
                 and head_err <= END_CHECK_FRACTION * goal.heading_tolerance_rad):

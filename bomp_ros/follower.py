@@ -4,10 +4,14 @@ odometry is off it."""
 from __future__ import annotations
 
 import math
+from functools import cached_property
 
 import numpy as np
 
-from bomp_core.ocp.rollout import Motion
+from bomp_core.model.problem import Start
+from bomp_core.model.vehicles import VehicleModel
+from bomp_core.ocp.rollout import Motion, joined, rollout
+from bomp_ros.handover import driven_rest, predicted_start
 from bomp_ros.odometry import Odometry, pose_error
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.planning import PlanCause
@@ -16,10 +20,34 @@ from bomp_ros.planning import PlanCause
 TRACKING_WINDOW_SAMPLES = 11
 
 
+def lead_in(plan: Motion, t_s: float, length_s: float, onto: Motion) -> Motion | None:
+    """The last length_s of plan before plan time t_s, moved rigidly to end where onto starts
+    (None when there is none): what a robot that lags its commands still drives when onto takes
+    over from plan at t_s. Poses and commands are the plan's, so it is the integration of its
+    commands from the moved start."""
+    t0 = max(t_s - length_s, 0.0)
+    if t_s - t0 < 1e-3:
+        return None
+    times = np.concatenate([[t0], plan.times_s[(plan.times_s > t0 + 1e-9) & (plan.times_s < t_s - 1e-9)], [t_s]])
+    signals = np.array([np.interp(times, plan.times_s, row) for row in plan.commanded])
+    ends, _ = plan.at(np.array([t0, t_s]))
+    first, last = ends[:3, 0], ends[:3, 1]
+    target = onto.states[:3, 0]
+    turn = target[2] - last[2]
+    c, s = math.cos(turn), math.sin(turn)
+    dx, dy = first[0] - last[0], first[1] - last[1]
+    start = np.array([target[0] + c * dx - s * dy, target[1] + s * dx + c * dy, first[2] + turn])
+    return rollout(plan.vehicle, times - t0, start, signals)
+
+
 class Follower:
-    def __init__(self, plan: Motion, start_s: float = math.nan, searched: bool = False) -> None:
+    def __init__(self, plan: Motion, start_s: float = math.nan, searched: bool = False,
+                 lead_in: Motion | None = None) -> None:
         self.plan = plan
         self.searched = searched  # the search's path (`BompPlanner.plan_quick`), driven until its optimum
+        # A plan that took over in motion: the previous plan's last commands before the handover
+        # (`lead_in`), at plan times [-lead_s, 0). A robot that lags is still on them at first.
+        self.lead_in = lead_in
         # Set by the first control tick, or given: a plan that takes over in motion starts at
         # its handover time.
         self.start_s = start_s
@@ -43,19 +71,47 @@ class Follower:
             return 0.0
         return min(max(now_s - self.start_s, 0.0), self.plan.t_final_s)
 
+    @property
+    def lead_s(self) -> float:
+        return self.lead_in.t_final_s if self.lead_in is not None else 0.0
+
+    @cached_property
+    def _course(self) -> Motion:
+        """The lead-in, then the plan, as one motion (time shifted by lead_s)."""
+        return joined(self.lead_in, self.plan) if self.lead_in is not None else self.plan
+
+    def _driven(self, t_s: float) -> tuple[Motion, float]:
+        """The motion the robot drives from plan time t_s on, and the shift of its time axis."""
+        return (self._course, self.lead_s) if t_s < 0.0 and self.lead_in is not None else (self.plan, 0.0)
+
     def tracking(self, odom: Odometry, t_s: float, cfg: ExecutionConfig) -> tuple[float, float, float]:
         """(plan time, position error, heading error) of the plan's pose closest to odometry
         (stamped at plan time t_s), relative to the replan tolerances, among those up to
         replan_time_tolerance_s behind or ahead: command latency, a robot's response lag, and
         control ticks that come late or early on a loaded machine are not drift. The plan time is
-        where the robot effectively is on the plan; what it will still drive starts there."""
-        window = np.linspace(max(0.0, t_s - cfg.replan_time_tolerance_s),
+        where the robot effectively is on the plan (negative: still on the lead-in); what it will
+        still drive starts there."""
+        window = np.linspace(max(-self.lead_s, t_s - cfg.replan_time_tolerance_s),
                              min(self.plan.t_final_s, t_s + cfg.replan_time_tolerance_s), TRACKING_WINDOW_SAMPLES)
         states, _ = self.plan.at(window)
+        if self.lead_in is not None and window[0] < 0.0:
+            behind = window < 0.0
+            states[:, behind] = self.lead_in.at(window[behind] + self.lead_s)[0][:states.shape[0]]
         errors = [pose_error(states[:3, k], odom.pose) for k in range(len(window))]
         best = min(range(len(window)), key=lambda k: max(errors[k][0] / cfg.replan_position_tolerance_m,
                                                           errors[k][1] / cfg.replan_heading_tolerance_rad))
         return float(window[best]), *errors[best]
+
+    def driven_rest(self, odom: Odometry, t_s: float, vehicle: VehicleModel, ratios: tuple[float, float]) -> Motion:
+        """`handover.driven_rest` from plan time t_s, the lead-in included when t_s is on it."""
+        motion, shift = self._driven(t_s)
+        return driven_rest(motion, odom, t_s + shift, vehicle, ratios)
+
+    def predicted_start(self, odom: Odometry, t_s: float, t_handover_s: float, vehicle: VehicleModel,
+                        ratios: tuple[float, float]) -> Start:
+        """`handover.predicted_start` from plan time t_s, the lead-in included when t_s is on it."""
+        motion, shift = self._driven(t_s)
+        return predicted_start(motion, odom, t_s + shift, t_handover_s + shift, vehicle, ratios)
 
     def guide(self, t_s: float) -> Motion | None:
         """The rest of the plan from t_s, as a replan's initial guess (it goes straight to stage 2);

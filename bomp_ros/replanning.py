@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 from bomp_core.model.problem import EndpointCollision, Goal, PlanningProblem, Start, endpoint_collision
 from bomp_core.ocp.rollout import Motion
 from bomp_core.planner import PlanStatus
-from bomp_ros.follower import Follower
-from bomp_ros.handover import STOP_MARGIN_S, Handover, LatencyEstimate, SpeedRatio, driven_rest, predicted_start
+from bomp_ros.follower import Follower, lead_in
+from bomp_ros.handover import STOP_MARGIN_S, Handover, LatencyEstimate, SpeedRatio
 from bomp_ros.odometry import Odometry
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.plan_check import ObstaclesInForce
@@ -36,7 +36,6 @@ class Effects:
     clear_plan: bool = False  # the published plan no longer holds
     logs: list[tuple[Severity, str]] = field(default_factory=list)
     status_changed: bool = False
-
 
 
 class Replanning:
@@ -201,7 +200,8 @@ class Replanning:
     def _driven_from_odometry_s(self, odom: Odometry) -> float:
         """`_driven_from_s` at odometry's stamp, within the running plan."""
         end_s = self._follower.plan.t_final_s
-        return min(self._driven_from_s(odom, min(max(odom.stamp_s - self._follower.start_s, 0.0), end_s)), end_s)
+        t_odom_s = min(max(odom.stamp_s - self._follower.start_s, -self._follower.lead_s), end_s)
+        return min(self._driven_from_s(odom, t_odom_s), end_s)
 
     def _driven_contact_s(self, odom: Odometry | None) -> float:
         """Plan time at which the rest of the plan, driven from where odometry puts the robot (at
@@ -210,7 +210,7 @@ class Replanning:
         if not self._driving or odom is None or follower is None or math.isnan(follower.start_s):
             return math.inf
         t_from = self._driven_from_odometry_s(odom)
-        rest = driven_rest(follower.plan, odom, t_from, self.config.vehicle, self._speed.ratios())
+        rest = follower.driven_rest(odom, t_from, self.config.vehicle, self._speed.ratios())
         hit = self._obstacles.first_collision(rest, self.config.vehicle)
         return math.inf if hit is None else t_from + hit[1]
 
@@ -236,12 +236,11 @@ class Replanning:
             return None, f"planning waits for {self._requests.hold}"
         if self._ends_before_handover(now_s, guided):
             return None, "the plan ends before a new one could take over"
-        plan = follower.plan
         t_h = self._handover_time_s(now_s, guided)
         if t_h + STOP_MARGIN_S > contact_s:
             return None, f"the rest of the plan meets an obstacle at t={contact_s:.2f} s, before a handover could come"
-        start = predicted_start(plan, odom, self._driven_from_odometry_s(odom), t_h, self.config.vehicle,
-                                self._speed.ratios())
+        start = follower.predicted_start(odom, self._driven_from_odometry_s(odom), t_h, self.config.vehicle,
+                                         self._speed.ratios())
         return Handover(t_h, follower.start_s + t_h, start, now_s, guided), ""
 
     def _request_in_motion(self, fx: Effects, now_s: float, cause: PlanCause, guess: Motion | None,
@@ -272,7 +271,8 @@ class Replanning:
 
     def _accept_in_motion(self, fx: Effects, now_s: float, request: PlanRequest, traj: Motion,
                           outcome: PlanOutcome, handover: Handover) -> Effects:
-        self._next = Follower(traj, start_s=handover.at_s)
+        self._next = Follower(traj, start_s=handover.at_s, lead_in=lead_in(
+            self._follower.plan, handover.plan_time_s, self.config.replan_time_tolerance_s, traj))
         self._handover = handover
         self.state = State.REPLANNING
         self.reason = f"new plan ({request.cause}) takes over in {handover.at_s - now_s:.2f} s"

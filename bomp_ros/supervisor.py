@@ -34,7 +34,7 @@ import numpy as np
 
 from bomp_core.model.problem import Goal, Pose
 from bomp_core.ocp.rollout import Motion
-from bomp_ros.handover import STOP_MARGIN_S, predicted_start
+from bomp_ros.handover import STOP_MARGIN_S
 from bomp_ros.maps import obstacle_label
 from bomp_ros.odometry import Odometry, pose_error
 from bomp_ros.params import ExecutionConfig
@@ -276,8 +276,8 @@ class Supervisor(Replanning):
                 or follower.plan.t_final_s - t_odom_s > 2.0 * lead + self.config.control_period_s):
             return False
         follower.end_checked = True
-        end = predicted_start(follower.plan, odom, self._driven_from_odometry_s(odom), follower.plan.t_final_s,
-                              self.config.vehicle, self._speed.ratios()).pose
+        end = follower.predicted_start(odom, self._driven_from_odometry_s(odom), follower.plan.t_final_s,
+                                       self.config.vehicle, self._speed.ratios()).pose
         pos_err, head_err = pose_error(goal.pose.as_array(), end)
         if (pos_err <= END_CHECK_FRACTION * goal.position_tolerance_m
                 and head_err <= END_CHECK_FRACTION * goal.heading_tolerance_rad):

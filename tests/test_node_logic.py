@@ -415,6 +415,40 @@ def test_drift_replans_in_motion_and_the_new_plan_takes_over_at_its_handover_tim
     assert sup.replan_count == 1 and min(c[0] for c in commands) > 0.0
 
 
+def test_a_robot_that_lags_is_on_the_new_plan_when_it_takes_over():
+    """A robot that drives every command 90 ms late is ~16 mm short of a new plan's start when that
+    plan takes over in motion from the course it was commanded: it still drives the old plan's
+    last commands (`Follower.lead_in`). That is neither drift (tolerance 10 mm) nor a plan that
+    will end short of its end."""
+    traj = line(lambda t: 0.2 + 0.0 * t, t_final=6.0, n=31)
+    sup, now = executing(traj, replan_position_tolerance_m=0.01)
+    lag_s = 0.09
+
+    def lagging(t_plan: float) -> Odometry:  # the robot at plan time t_plan, on the line
+        x = float(traj.at(np.array([t_plan - lag_s]))[0][0, 0])
+        return Odometry(Pose(x, 0.0, 0.0), now + t_plan, now + t_plan, 0.2, 0.0)
+
+    for k in range(21):
+        fx = sup.tick(now + 0.05 * k, lagging(0.05 * k))
+        assert fx.request is None, fx.logs  # on the plan: lag is not drift
+    post = np.array([(0.95, -0.05), (1.0, -0.05), (1.0, 0.05), (0.95, 0.05)])  # across the plan's rest
+    request = sup.set_obstacles(((9, post),), 1, now + 1.0, lagging(1.0)).request
+    assert request is not None and request.cause == "obstacle" and sup.state is State.REPLANNING
+    new_plan = in_motion_plan(request, t_final=2.0)  # ends short of the post
+    sup.plan_finished(accepted(request, new_plan), now + 1.3, lagging(1.3))
+    takeover_s, t_h = sup._next.start_s, sup._handover.plan_time_s
+    odom = lagging(t_h)
+    short_m = float(new_plan.states[0, 0]) - odom.pose.x  # lag less the tracking's 20 ms resolution
+    assert 0.012 < short_m <= 0.2 * lag_s + 1e-9
+    fx = sup.tick(takeover_s, odom)
+    assert sup._follower.plan is new_plan and sup.state is State.EXECUTING and fx.request is None, fx.logs
+    t_on, pos_err, _ = sup._follower.tracking(odom, 0.0, sup.config)
+    assert t_on == pytest.approx(-short_m / 0.2, abs=0.011) and pos_err < 0.0025
+    # What the end check predicts: the rest driven from there, the lead-in's last metres included.
+    end = sup._follower.predicted_start(odom, t_on, new_plan.t_final_s, BURGER, (1.0, 1.0)).pose
+    assert end.x == pytest.approx(float(new_plan.states[0, -1]), abs=0.0025)
+
+
 def test_a_late_replan_is_asked_for_again_in_motion_with_a_longer_lead():
     traj = line(lambda t: 0.1 + 0.0 * t, t_final=8.0, n=31)
     sup, now = executing(traj)

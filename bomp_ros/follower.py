@@ -102,10 +102,12 @@ class Follower:
                                                           errors[k][1] / cfg.replan_heading_tolerance_rad))
         return float(window[best]), *errors[best]
 
-    def driven_rest(self, odom: Odometry, t_s: float, vehicle: VehicleModel, ratios: tuple[float, float]) -> Motion:
-        """`handover.driven_rest` from plan time t_s, the lead-in included when t_s is on it."""
+    def driven_rest(self, odom: Odometry, t_s: float, vehicle: VehicleModel, ratios: tuple[float, float],
+                    until_s: float = math.inf) -> Motion:
+        """`handover.driven_rest` from plan time t_s to until_s (at most the plan's end), the lead-in
+        included when t_s is on it."""
         motion, shift = self._driven(t_s)
-        return driven_rest(motion, odom, t_s + shift, vehicle, ratios)
+        return driven_rest(motion, odom, t_s + shift, vehicle, ratios, min(until_s, self.plan.t_final_s) + shift)
 
     def predicted_start(self, odom: Odometry, t_s: float, t_handover_s: float, vehicle: VehicleModel,
                         ratios: tuple[float, float]) -> Start:

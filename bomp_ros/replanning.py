@@ -203,14 +203,14 @@ class Replanning:
         t_odom_s = min(max(odom.stamp_s - self._follower.start_s, -self._follower.lead_s), end_s)
         return min(self._driven_from_s(odom, t_odom_s), end_s)
 
-    def _driven_contact_s(self, odom: Odometry | None) -> float:
-        """Plan time at which the rest of the plan, driven from where odometry puts the robot (at
-        its speed ratio), first overlaps an obstacle; inf when it does not (or nothing is driven)."""
+    def _driven_contact_s(self, odom: Odometry | None, horizon_s: float = math.inf) -> float:
+        """Plan time at which the rest of the plan (its next horizon_s), driven from where odometry puts
+        the robot (at its speed ratio), first overlaps an obstacle; inf when it does not (or nothing is driven)."""
         follower = self._follower
         if not self._driving or odom is None or follower is None or math.isnan(follower.start_s):
             return math.inf
         t_from = self._driven_from_odometry_s(odom)
-        rest = follower.driven_rest(odom, t_from, self.config.vehicle, self._speed.ratios())
+        rest = follower.driven_rest(odom, t_from, self.config.vehicle, self._speed.ratios(), t_from + horizon_s)
         hit = self._obstacles.first_collision(rest, self.config.vehicle)
         return math.inf if hit is None else t_from + hit[1]
 

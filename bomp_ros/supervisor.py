@@ -230,8 +230,10 @@ class Supervisor(Replanning):
         # A replan is on its way: no second one for drift, unless it is optional (the running plan
         # was followed well so far; drift then calls for a replan from where the robot really is).
         in_flight = self.state is State.REPLANNING and not self.last_requested_cause.optional
-        if follower.stop_for is not None and now_s - follower.start_s >= follower.stop_for[2]:
-            cause, detail, _ = follower.stop_for
+        if (follower.stop_for is not None and now_s - follower.start_s >= follower.stop_for[2]) or (
+                (follower.stop_for is not None or in_flight) and self._contact_near(now_s, odom)):
+            cause, detail, _ = follower.stop_for or (self.last_requested_cause, "a replan is on its way", 0.0)
+            self._stop_replan_in_flight()
             self._stop_to_plan(fx, now_s, odom, cause, f"{detail}; the predicted contact is near", None,
                                max(t_odom, 0.0))
             return
@@ -248,6 +250,14 @@ class Supervisor(Replanning):
         else:
             fx.command = ZERO
             self._requests.stopped(now_s)
+
+    def _contact_near(self, now_s: float, odom: Odometry) -> bool:
+        """The plan driven on from where odometry puts the robot meets an obstacle within
+        STOP_MARGIN_S of the next tick. Checked on every tick where the drift check is off (a replan
+        on its way, or driving on to a stop): drift that keeps growing meanwhile (late control ticks
+        on a loaded machine, a robot that turns short) brings the contact nearer than predicted."""
+        horizon_s = STOP_MARGIN_S + max(now_s - odom.stamp_s, 0.0) + self.config.control_period_s
+        return math.isfinite(self._driven_contact_s(odom, horizon_s))
 
     def _check_odometry(self, fx: Effects, now_s: float, odom: Odometry, t_s: float, error: list[float]) -> bool:
         """Replan when odometry is off the plan (closest at plan time t_s, `Follower.tracking`) by

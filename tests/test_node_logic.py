@@ -224,6 +224,30 @@ def test_drift_toward_a_far_obstacle_drives_on_and_stops_before_the_contact():
     assert fx.command == (0.0, 0.0) and sup.state is State.STOPPING and "contact is near" in fx.logs[-1][1]
 
 
+def test_drift_that_grows_while_a_replan_is_on_its_way_stops_the_robot_before_contact():
+    """A replan in motion is on its way (a 4 s lead), and the robot keeps turning off the plan
+    meanwhile (late control ticks on a loaded machine, a wheel that slips) toward a wall that the
+    rest driven from the first drifted pose cleared: the rest is watched from every odometry, and
+    the robot stops once it would meet the wall within STOP_MARGIN_S."""
+    traj = line(lambda t: 0.1 + 0.0 * t, t_final=6.0, n=31)
+    sup, now = executing(traj)
+    sup._latency.record(2.0, guided=True)  # a lead of 4 s
+    wall = np.array([(0.0, 0.13), (0.6, 0.13), (0.6, 0.2), (0.0, 0.2)])  # 4 cm beside the footprint
+    sup.set_obstacles(((9, wall),), 1, now, at_rest(0.0, now))
+    sup.tick(now, at_rest(0.0, now))
+
+    def turned(t_plan: float, heading: float) -> Odometry:  # 3 cm off the line at plan time t_plan
+        x = float(traj.at(np.array([t_plan]))[0][0, 0])
+        return Odometry(Pose(x, 0.03, heading), now + t_plan, now + t_plan, 0.1, 0.0)
+
+    fx = sup.tick(now + 0.5, turned(0.5, 0.01))
+    assert fx.request is not None and sup.state is State.REPLANNING and fx.command[0] > 0.0, fx.logs
+    assert sup.tick(now + 1.0, turned(1.0, 0.05)).command[0] > 0.0  # the wall more than 0.5 s away
+    fx = sup.tick(now + 1.5, turned(1.5, 0.2))  # its front corner reaches the wall 0.2 s on
+    assert fx.command == (0.0, 0.0) and sup.state is State.STOPPING, fx.logs
+    assert "contact is near" in fx.logs[-1][1]
+
+
 def test_drift_while_planning_waits_for_a_map_stops_the_robot():
     """No handover while planning is held for an obstacle update, and nothing ahead to drive on
     to: the drifted robot stops (and plans from rest once the update is in)."""

@@ -105,10 +105,11 @@ class PlannerConfig:
         ("ipopt.tol", 1e-2), ("ipopt.constr_viol_tol", 1e-4), ("ipopt.compl_inf_tol", 1e-4),
         ("ipopt.mu_strategy", "adaptive"), ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),
     )
-    # Stage 2 starts next to its solution and converges in 15–65 iterations; a hundred mean it
-    # is lost, and the thorough path (or the fallback) does better than more of the same.
+    # Stage 2 starts next to its solution and mostly converges in 15–65 iterations, but the same
+    # solve can take twice that on another CPU (docs/benchmarks.md, tenth session); far beyond
+    # that it is lost, and the thorough path (or the fallback) does better than more of the same.
     stage2_solver_options: tuple[tuple[str, Any], ...] = (
-        ("ipopt.max_iter", 100), ("ipopt.mu_strategy", "adaptive"), ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),
+        ("ipopt.max_iter", 150), ("ipopt.mu_strategy", "adaptive"), ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),
     )
 
     def __post_init__(self) -> None:

@@ -84,7 +84,7 @@ def test_a_scene_far_from_the_origin_plans_exactly_like_the_same_scene_at_it(pla
     area of an obstacle, which in world coordinates would lose every digit). The coordinates are
     multiples of 2⁻⁴, exact at 4.5e9 m too (float64 spacing there: 2⁻²⁰ m), so that the far scene is
     the same scene: 0.8 m would move the goal by 0.2 µm there, and this nonconvex problem may then
-    end in another local optimum (0.4 % apart, measured on an AMD EPYC)."""
+    end in another local optimum."""
     box = np.array([[0.3125, -0.3125], [0.5, -0.3125], [0.5, 0.125], [0.3125, 0.125]])  # the way round is above it
     near = PlanningProblem(BURGER, Start(Pose(0.0, 0.0, 0.0)), Goal(Pose(0.8125, 0.0, 0.0), 0.02, 0.05), (box,))
     shift = 4.5e9

@@ -62,9 +62,8 @@ def test_fatrop_and_ipopt_reach_the_same_optimum(burger_case):
     ap_val = nlp.con_blocks["ap_val"].slice()
     assert np.min(ipopt.g[ap_val] - call.lbg[ap_val]) < 1e-6  # a collision constraint is active
     out = StagedNlp(nlp, mesh, options | {"mu_init": 0.01}).run(call)
-    # Where fatrop stops depends on the CPU (its BLASFEO kernels): it converged on an Intel Xeon;
-    # on an AMD EPYC it reaches the optimum below but its termination test never passes there, and
-    # it stops at the iteration cap. What it returns is IPOPT's optimum either way.
+    # Whether fatrop's own termination test passes at this optimum depends on the CPU (on some it
+    # stops at the iteration cap there); what it returns must be IPOPT's optimum either way.
     assert out.converged or out.iterations > options["max_iter"], out.status
     assert np.max(np.abs(out.g - np.clip(out.g, call.lbg, call.ubg))) < 1e-8
     assert out.f == pytest.approx(ipopt.f, rel=1e-6)

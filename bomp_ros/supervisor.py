@@ -253,11 +253,15 @@ class Supervisor(Replanning):
 
     def _contact_near(self, now_s: float, odom: Odometry) -> bool:
         """The plan driven on from where odometry puts the robot meets an obstacle within
-        STOP_MARGIN_S of the next tick. Checked on every tick where the drift check is off (a replan
-        on its way, or driving on to a stop): drift that keeps growing meanwhile (late control ticks
-        on a loaded machine, a robot that turns short) brings the contact nearer than predicted."""
+        STOP_MARGIN_S of the next tick, and no handover comes STOP_MARGIN_S before that (the
+        condition a replan in motion was asked for under). Checked on every tick where the drift
+        check is off (a replan on its way, or driving on to a stop): drift that keeps growing
+        meanwhile (late control ticks on a loaded machine, a robot that turns short) brings the
+        contact nearer than predicted."""
         horizon_s = STOP_MARGIN_S + max(now_s - odom.stamp_s, 0.0) + self.config.control_period_s
-        return math.isfinite(self._driven_contact_s(odom, horizon_s))
+        contact_s = self._driven_contact_s(odom, horizon_s)
+        handover = self._handover
+        return math.isfinite(contact_s) and (handover is None or handover.plan_time_s + STOP_MARGIN_S > contact_s)
 
     def _check_odometry(self, fx: Effects, now_s: float, odom: Odometry, t_s: float, error: list[float]) -> bool:
         """Replan when odometry is off the plan (closest at plan time t_s, `Follower.tracking`) by

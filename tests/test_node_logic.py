@@ -18,7 +18,7 @@ from bomp_core.ocp.rollout import Motion, motion_of
 from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.validation import validate
 from bomp_core.model.vehicles import BURGER
-from bomp_ros.handover import DEFAULT_GUIDED_LEAD_S, DEFAULT_SCRATCH_LEAD_S, LatencyEstimate
+from bomp_ros.handover import DEFAULT_GUIDED_LEAD_S, DEFAULT_SCRATCH_LEAD_S, STOP_MARGIN_S, LatencyEstimate
 from bomp_ros.odometry import Odometry, odometry_sample
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.planning import PlanOutcome
@@ -248,6 +248,34 @@ def test_drift_that_grows_while_a_replan_is_on_its_way_stops_the_robot_before_co
     assert "contact is near" in fx.logs[-1][1]
 
 
+def test_an_obstacle_replan_whose_handover_comes_just_in_time_drives_on_to_it():
+    """The contact watch does not stop a robot whose replan in motion takes over STOP_MARGIN_S
+    before the contact (what it was asked for under), odometry a tick old included."""
+    traj = line(lambda t: 0.1 + 0.0 * t, t_final=8.0, n=31)
+    sup, now = executing(traj)
+    sup.tick(now, at_rest(0.0, now))
+
+    def on_plan(t_plan: float) -> Odometry:  # stamped a tick before now
+        x = float(traj.at(np.array([t_plan - 0.05]))[0][0, 0])
+        return Odometry(Pose(x, 0.0, 0.0), now + t_plan - 0.05, now + t_plan - 0.05, 0.1, 0.0)
+
+    t_h = sup._handover_time_s(now + 0.5, guided=False)  # of a replan from scratch asked for at 0.5 s
+    face = float(traj.at(np.array([t_h + STOP_MARGIN_S + 0.02]))[0][0, 0]) + 0.04  # the footprint's front
+    post = np.array([(face, -0.05), (face + 0.05, -0.05), (face + 0.05, 0.05), (face, 0.05)])
+    request = sup.set_obstacles(((9, post),), 1, now + 0.5, on_plan(0.5)).request
+    assert request is not None and request.cause == "obstacle" and sup._handover.plan_time_s == pytest.approx(t_h)
+    stop = in_motion_plan(request, t_final=0.4, fade_s=0.3)  # 2.5 cm on, short of the post
+    for k in range(11, 41):
+        if k == 20:
+            assert sup.plan_finished(accepted(request, stop), now + 0.98, on_plan(0.98)).command is None
+        t = 0.05 * k + 0.03  # ticks that do not fall on the handover time
+        fx = sup.tick(now + t, on_plan(t))
+        assert fx.command[0] > 0.0 and sup.state is not State.STOPPING, (t, fx.logs)
+        if sup._follower.plan is stop:
+            break
+    assert sup._follower.plan is stop and sup.state is State.EXECUTING  # taken over in motion
+
+
 def test_drift_while_planning_waits_for_a_map_stops_the_robot():
     """No handover while planning is held for an obstacle update, and nothing ahead to drive on
     to: the drifted robot stops (and plans from rest once the update is in)."""
@@ -306,11 +334,12 @@ def test_a_plan_that_ends_off_the_goal_stops_and_replans_from_rest():
     assert sup.state is State.REPLANNING
 
 
-def in_motion_plan(request, t_final: float = 4.0) -> Motion:
-    """A plan from a request's (moving) start: straight on at the start's speed, ramping to rest."""
+def in_motion_plan(request, t_final: float = 4.0, fade_s: float = 1.0) -> Motion:
+    """A plan from a request's (moving) start: straight on at the start's speed, ramping to rest
+    over its last fade_s."""
     start = request.problem.start
     v0 = start.v_mps
-    fade = lambda t: v0 * np.clip((t_final - t) / 1.0, 0.0, 1.0)  # noqa: E731
+    fade = lambda t: v0 * np.clip((t_final - t) / fade_s, 0.0, 1.0)  # noqa: E731
     n = 31
     t = 0.5 * t_final * (lgl_nodes(n) + 1.0)
     fine = np.linspace(0.0, t_final, 4001)

@@ -230,9 +230,9 @@ class Supervisor(Replanning):
         # A replan is on its way: no second one for drift, unless it is optional (the running plan
         # was followed well so far; drift then calls for a replan from where the robot really is).
         in_flight = self.state is State.REPLANNING and not self.last_requested_cause.optional
-        if (follower.stop_for is not None and now_s - follower.start_s >= follower.stop_for[2]) or (
-                (follower.stop_for is not None or in_flight) and self._contact_near(now_s, odom)):
-            cause, detail, _ = follower.stop_for or (self.last_requested_cause, "a replan is on its way", 0.0)
+        stop = self._stop_due(now_s, odom, in_flight)
+        if stop is not None:
+            cause, detail = stop
             self._stop_replan_in_flight()
             self._stop_to_plan(fx, now_s, odom, cause, f"{detail}; the predicted contact is near", None,
                                max(t_odom, 0.0))
@@ -250,6 +250,17 @@ class Supervisor(Replanning):
         else:
             fx.command = ZERO
             self._requests.stopped(now_s)
+
+    def _stop_due(self, now_s: float, odom: Odometry, in_flight: bool) -> tuple[PlanCause, str] | None:
+        """(cause, detail) when the robot must stop now to plan from rest: the stop it drives on to
+        is due, or, while the drift check is off (that stop ahead, or a replan on its way), the rest
+        of the plan comes near an obstacle (`_contact_near`)."""
+        stop_for = self._follower.stop_for
+        if stop_for is None and not in_flight:
+            return None
+        if stop_for is not None and now_s - self._follower.start_s >= stop_for[2] or self._contact_near(now_s, odom):
+            return stop_for[:2] if stop_for is not None else (self.last_requested_cause, "a replan is on its way")
+        return None
 
     def _contact_near(self, now_s: float, odom: Odometry) -> bool:
         """The plan driven on from where odometry puts the robot meets an obstacle within

@@ -18,6 +18,12 @@ from bomp_ros.planning import PlanCause
 
 # Poses of the plan compared with one odometry sample, within replan_time_tolerance_s of its time.
 TRACKING_WINDOW_SAMPLES = 11
+# The share of a command's limit that may go to making up for control periods held longer or
+# shorter than planned (`Follower.command`).
+CATCH_UP_FRACTION = 0.5
+# A command held longer than this many periods was not the robot's for all of it: its command
+# timeout may have stopped it.
+MAX_HELD_PERIODS = 2.0
 
 
 def lead_in(plan: Motion, t_s: float, length_s: float, onto: Motion) -> Motion | None:
@@ -58,6 +64,10 @@ class Follower:
         # plan from rest (a replan that could not go in motion before a predicted contact).
         self.stop_for: tuple[PlanCause, str, float] | None = None
         self._last_v = 0.0
+        # The last command and the plan time it was sent at, and what the commands sent so far
+        # still owe the plan's integral (`command`).
+        self._held: tuple[float, np.ndarray] | None = None
+        self._owed = np.zeros(2)
 
     def start(self, now_s: float) -> None:
         """The plan's clock starts with its first command, not when it arrived: the robot is at
@@ -126,28 +136,70 @@ class Follower:
         """The planned steering angle (bicycle) at t_s."""
         return float(self.plan.at(np.array([t_s]))[0][3, 0])
 
-    def command(self, elapsed_s: float, cfg: ExecutionConfig) -> tuple[float, float]:
-        """The planned (v, ω) for the control period starting now, clamped to the limits.
+    @cached_property
+    def _cumulative(self) -> np.ndarray:
+        """∫ of the commanded signals from 0 to each sample time (exact: they are linear between samples)."""
+        signals, times = self.plan.commanded, self.plan.times_s
+        steps = 0.5 * (signals[:, 1:] + signals[:, :-1]) * np.diff(times)
+        return np.hstack([np.zeros((2, 1)), np.cumsum(steps, axis=1)])
 
-        The robot holds each command for one period, so the plan is sampled at the middle of the
-        period (midpoint rule: second-order accurate, where sampling at its start lags the plan).
-        The last period is only partly inside the plan; its command is scaled by that part, so the
-        robot does not keep turning past t_f (the planner fixes v(t_f) = 0, not ω(t_f)).
+    def _integral(self, t_s: float) -> np.ndarray:
+        """∫₀ᵗ of the commanded signals, (v, ω) or (v, steer), for t clipped to [0, t_f]."""
+        times, signals = self.plan.times_s, self.plan.commanded
+        if len(times) < 2:
+            return np.zeros(2)
+        t = min(max(t_s, 0.0), self.plan.t_final_s)
+        k = int(np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2))
+        a, h = t - times[k], times[k + 1] - times[k]
+        slope = (signals[:, k + 1] - signals[:, k]) / h if h > 0.0 else np.zeros(2)
+        return self._cumulative[:, k] + signals[:, k] * a + 0.5 * slope * a * a
+
+    def _owed_now(self, elapsed_s: float, limits: np.ndarray, period_s: float) -> np.ndarray:
+        """What the commands held so far fall short of the plan's integral up to elapsed_s, per
+        signal (a car's second one, its steering angle, is geometry: never owed). Neither a command
+        held longer than MAX_HELD_PERIODS (a node that stalled: the robot's command may have timed
+        out) nor a shortfall beyond CATCH_UP_FRACTION of a period at the limit is made up."""
+        if self._held is not None:
+            t_prev, held = self._held
+            span = elapsed_s - t_prev
+            if 0.0 <= span <= MAX_HELD_PERIODS * period_s:
+                self._owed += self._integral(elapsed_s) - self._integral(t_prev) - held * span
+            else:
+                self._owed[:] = 0.0
+        cap = CATCH_UP_FRACTION * limits * period_s
+        self._owed = np.clip(self._owed, -cap, cap)
+        if self.plan.vehicle.is_car:
+            self._owed[1] = 0.0
+        return self._owed
+
+    def command(self, elapsed_s: float, cfg: ExecutionConfig) -> tuple[float, float]:
+        """The (v, ω) for the control period starting now, clamped to the limits.
+
+        The robot holds each command until the next one. The command is the plan's mean over the
+        period, plus what the commands held so far still owe the plan's integral up to now
+        (`_owed_now`): a tick that comes late has held the previous command longer, and one that
+        comes early shorter, so the distance driven and the heading turned would drift from the
+        plan's at every change of command on a loaded machine or a coarse clock. The mean is
+        second-order accurate, where the value at the period's start lags the plan. The last period
+        is only partly inside the plan: its mean counts the plan's part only, so the robot does not
+        keep turning past t_f (the planner fixes v(t_f) = 0, not ω(t_f)).
         """
-        plan = self.plan
-        period = cfg.control_period_s
-        inside = min(period, plan.t_final_s - elapsed_s)
-        states, controls = plan.at(np.array([elapsed_s + 0.5 * inside]))
-        controls = controls * (inside / period)
-        vehicle = cfg.vehicle
-        v = float(np.clip(controls[0, 0], -vehicle.v_max_mps, vehicle.v_max_mps))
+        plan, vehicle, period = self.plan, cfg.vehicle, cfg.control_period_s
+        limits = np.array([vehicle.v_max_mps, math.inf if vehicle.is_car else vehicle.omega_max_radps])
+        owed = self._owed_now(elapsed_s, limits, period)
+        mean = (self._integral(elapsed_s + period) - self._integral(elapsed_s)) / period
+        wanted = np.clip(mean + owed / period, -limits, limits)
+        if vehicle.is_car:
+            wanted[1] = mean[1] * period / max(min(period, plan.t_final_s - elapsed_s), 1e-9)  # the steer angle
+        v = float(wanted[0])
         if self._last_v * v < 0.0:
             # A change of direction passes through a full stop: one period at zero, then on.
             v = 0.0
             self._last_v = 0.0
         elif v != 0.0:
             self._last_v = v
+        self._held = (elapsed_s, np.array([v, wanted[1]]))
         if vehicle.is_car:
             # cmd_vel carries the yaw rate; a car-like base turns it back into a steering angle.
-            return v, v * math.tan(float(states[3, 0])) / vehicle.wheelbase_m
-        return v, float(np.clip(controls[1, 0], -vehicle.omega_max_radps, vehicle.omega_max_radps))
+            return v, v * math.tan(float(wanted[1])) / vehicle.wheelbase_m
+        return v, float(wanted[1])

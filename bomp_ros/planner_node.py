@@ -240,6 +240,7 @@ class PlannerNode(Node):
                                       f"{self._config.obstacle_timeout_s}: dropped")
             self._obstacles_changed()
         self._apply(self._supervisor.tick(now_s, self._odom))
+        self._apply(self._supervisor.after_command(now_s, self._odom))
 
     def _on_prebuilt(self, seconds: float, error: str) -> None:
         """Worker thread: report the NLP prebuild (rclpy's logging is thread-safe)."""
@@ -281,14 +282,16 @@ class PlannerNode(Node):
 
     # ------------------------------------------------------------------ outputs
     def _apply(self, fx: Effects) -> None:
+        # The command first: it is held open loop until the next one, so one sent late (after a
+        # plan's markers, say) is held for less than its period.
+        if fx.command is not None:
+            self._publish_command(*fx.command)
         for severity, text in fx.logs:
             self._log(severity, text)
         if fx.request is not None:
             self._worker.submit(fx.request)
         if fx.plan is not None or fx.clear_plan:
             self._publish_plan()
-        if fx.command is not None:
-            self._publish_command(*fx.command)
         if fx.status_changed:
             self._publish_status()
             if self._supervisor.state not in ACTIVE:

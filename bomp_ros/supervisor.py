@@ -162,6 +162,17 @@ class Supervisor(Replanning):
             fx.command = ZERO
         return fx
 
+    def after_command(self, now_s: float, odom: Odometry | None) -> Effects:
+        """What a tick leaves until its command is sent, because it cannot change that command:
+        asking for the optimum of a quick plan whose clock the tick started (a command sent late
+        is held for less than its period, and the robot turns short). Called after `tick`."""
+        fx = Effects()
+        if self._optimise_due and self._driving and not math.isnan(self._follower.start_s):
+            self._optimise_due = False
+            self._replan(fx, now_s, odom, PlanCause.OPTIMISE, "optimising the search's path",
+                         self._follower.guide(0.0))
+        return fx
+
     def odometry(self, now_s: float, odom: Odometry) -> Effects:
         """New odometry: start a planning request that was waiting for the robot to stop."""
         return self._maybe_start(Effects(), now_s, odom)
@@ -210,9 +221,6 @@ class Supervisor(Replanning):
     def _execute(self, fx: Effects, now_s: float, odom: Odometry) -> None:
         follower = self._follower
         follower.start(now_s)
-        if self._optimise_due:  # the quick plan's clock runs now: its optimum can be handed over to
-            self._optimise_due = False
-            self._replan(fx, now_s, odom, PlanCause.OPTIMISE, "optimising the search's path", follower.guide(0.0))
         if self._next is not None and now_s >= self._next.start_s:
             self._take_over(fx, now_s)
         elif odom.stamp_s - follower.start_s >= follower.plan.t_final_s:

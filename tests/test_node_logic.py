@@ -14,10 +14,11 @@ import shapely
 from bomp_core.ocp.collocation import lgl_nodes
 from bomp_core.planner import PlanResult
 from bomp_core.model.problem import Goal, Pose
-from bomp_core.ocp.rollout import Motion, motion_of
+from bomp_core.ocp.rollout import Motion, motion_of, rollout
 from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.validation import validate
 from bomp_core.model.vehicles import BURGER
+from bomp_ros.follower import Follower
 from bomp_ros.handover import DEFAULT_GUIDED_LEAD_S, DEFAULT_SCRATCH_LEAD_S, STOP_MARGIN_S, LatencyEstimate
 from bomp_ros.odometry import Odometry, odometry_sample
 from bomp_ros.params import ExecutionConfig
@@ -114,7 +115,7 @@ def test_odometry_stamp_falls_back_to_arrival_time():
 
 
 # ---------------------------------------------------------------- supervisor
-def test_commands_follow_the_plan_at_the_period_midpoint_and_stop_after_it():
+def test_commands_follow_the_plans_mean_over_each_period_and_stop_after_it():
     traj = line(lambda t: 0.1 + 0.0 * t)
     sup, now = executing(traj)
     fx = sup.tick(now, at_rest(0.0, now))
@@ -134,6 +135,37 @@ def test_commands_are_clamped_and_direction_changes_stop_once():
     assert max(commands) == slower.v_max_mps and min(commands) == -slower.v_max_mps
     flip = next(i for i, v in enumerate(commands) if v <= 0.0)
     assert commands[flip] == 0.0 and commands[flip + 1] < 0.0
+
+
+def _held_commands_end_pose(plan: Motion, tick_times: np.ndarray) -> np.ndarray:
+    """Where a kinematic unicycle ends that holds each of the Follower's commands until the next tick."""
+    follower, pose = Follower(plan, start_s=0.0), np.zeros(3)
+    for t, t_next in zip(tick_times[:-1], tick_times[1:]):
+        if t >= plan.t_final_s:
+            break
+        v, w = follower.command(float(t), ExecutionConfig(vehicle=BURGER))
+        h, theta = t_next - t, pose[2]
+        if abs(w) > 1e-12:
+            pose = pose + [v / w * (math.sin(theta + w * h) - math.sin(theta)),
+                           v / w * (math.cos(theta) - math.cos(theta + w * h)), w * h]
+        else:
+            pose = pose + [v * h * math.cos(theta), v * h * math.sin(theta), 0.0]
+    return pose
+
+
+def test_a_control_tick_that_comes_late_is_made_up_by_the_next_command():
+    """A tick 30 ms late in the ramp-down of a 2 rad/s turn holds the previous command 30 ms too
+    long; the next command makes up the difference, so the robot turns what the plan turns (the
+    plan's value at the period's middle instead ends 9 mrad and 1.8 mm off)."""
+    t = np.arange(0.0, 2.0001, 0.05)
+    omega = np.interp(t, [0.0, 0.2, 0.6, 0.8, 2.0], [0.0, 2.0, 2.0, 0.0, 0.0])
+    v = np.interp(t, [0.0, 0.8, 1.0, 1.8, 2.0], [0.0, 0.0, 0.2, 0.2, 0.0])
+    plan = rollout(BURGER, t, np.zeros(3), np.vstack([v, omega]))
+    ticks = np.arange(0.0, 2.5, 0.05)
+    ticks[14] += 0.03  # the tick at 0.7 s
+    end = _held_commands_end_pose(plan, ticks)
+    assert abs(end[2] - plan.states[2, -1]) < 1e-9
+    assert math.hypot(*(end[:2] - plan.states[:2, -1])) < 1e-6
 
 
 def test_drift_near_the_end_of_the_plan_is_judged_where_the_robot_comes_to_rest():
@@ -723,11 +755,14 @@ def test_a_goal_from_rest_drives_the_quick_plan_at_once_and_its_optimum_takes_ov
     assert fx.request.quick and fx.request.cause == "goal"
     fx = sup.plan_finished(quick_outcome(fx.request, quick), 0.05, at_rest(0.0, 0.05))
     assert fx.plan is quick and sup.state is State.EXECUTING and "search's path" in sup.reason
-    # The first control tick starts the plan's clock, drives, and asks for the optimum in motion.
+    # The first control tick starts the plan's clock and drives; once its command is out, the
+    # optimum is asked for in motion.
     fx = sup.tick(0.1, at_rest(0.0, 0.1))
+    assert fx.command[0] > 0.0 and fx.request is None
+    fx = sup.after_command(0.1, at_rest(0.0, 0.1))
     optimise = fx.request
     assert optimise is not None and optimise.cause == "optimise" and not optimise.quick
-    assert fx.command[0] > 0.0 and sup.state is State.REPLANNING
+    assert fx.command is None and sup.state is State.REPLANNING
     assert optimise.initial_guess is None  # from scratch: the search's path is a poor stage-2 guess
     optimum = in_motion_plan(optimise, t_final=3.0)
     sup.plan_finished(accepted(optimise, optimum), 0.3, at_rest(0.0, 0.3))
@@ -765,7 +800,8 @@ def test_when_the_optimum_fails_the_quick_plan_drives_on_to_the_goal():
     sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=True))
     fx = sup.new_goal(Pose(float(quick.states[0, -1]), 0.0, 0.0), 0.0, at_rest(0.0, 0.0))
     sup.plan_finished(quick_outcome(fx.request, quick), 0.05, at_rest(0.0, 0.05))
-    optimise = sup.tick(0.1, at_rest(0.0, 0.1)).request
+    sup.tick(0.1, at_rest(0.0, 0.1))
+    optimise = sup.after_command(0.1, at_rest(0.0, 0.1)).request
     fx = sup.plan_finished(outcome_for(optimise, quick, ok=False), 0.5, at_rest(0.0, 0.5))
     assert sup.state is State.EXECUTING and sup.failures_in_row == 0 and fx.request is None
     assert any("driving it on to the goal" in line for _, line in fx.logs)

@@ -4,7 +4,7 @@ A plan leaves bomp_core as a `Motion`: commanded signals at sample times and the
 integrating the kinematics under those signals produces. Every commanded signal is held
 linearly between samples (`ControlHold.LINEAR`): for a differential drive (v, ω), for the
 bicycle (v, steer), whose steer_rate is then constant on each sample interval. A robot that
-executes the samples so (or, at a control rate, the midpoint of each period) drives exactly the
+executes the samples so (or, at a control rate, the mean over each period) drives exactly the
 motion that validation checked.
 
 In both kinematic models the heading rate depends on time only (ω(t), or v(t) tan(steer(t)) / l),

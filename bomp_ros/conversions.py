@@ -34,6 +34,12 @@ class MessageError(ValueError):
     """A message the node cannot use; the text says why."""
 
 
+def check_frame(frame_id: str, planning_frame: str, topic: str) -> None:
+    if frame_id != planning_frame:
+        raise MessageError(f"{topic} is in frame '{frame_id}', not the planning frame "
+                           f"'{planning_frame}' (no tf2 here: publish in '{planning_frame}')")
+
+
 def to_ns(stamp: Time) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 

@@ -11,7 +11,7 @@ import numpy as np
 from bomp_core.model.problem import Start
 from bomp_core.model.vehicles import VehicleModel
 from bomp_core.ocp.rollout import Motion, joined, rollout
-from bomp_ros.handover import driven_rest, predicted_start
+from bomp_ros.handover import Pace, driven_rest, predicted_start
 from bomp_ros.odometry import Odometry, pose_error
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.planning import PlanCause
@@ -48,8 +48,9 @@ def lead_in(plan: Motion, t_s: float, length_s: float, onto: Motion) -> Motion |
 
 class Follower:
     def __init__(self, plan: Motion, start_s: float = math.nan, searched: bool = False,
-                 lead_in: Motion | None = None) -> None:
+                 lead_in: Motion | None = None, pace: Pace = Pace()) -> None:
         self.plan = plan
+        self.pace = pace  # the plan's clock runs at pace.rate × the node's
         self.searched = searched  # the search's path (`BompPlanner.plan_quick`), driven until its optimum
         # A plan that took over in motion: the previous plan's last commands before the handover
         # (`lead_in`), at plan times [-lead_s, 0). A robot that lags is still on them at first.
@@ -75,11 +76,18 @@ class Follower:
         if math.isnan(self.start_s):
             self.start_s = now_s
 
+    def plan_time(self, t_s: float) -> float:
+        """The plan time of node time t_s (negative before the plan's clock started)."""
+        return (t_s - self.start_s) * self.pace.rate
+
+    def node_time(self, plan_t_s: float) -> float:
+        return self.start_s + plan_t_s / self.pace.rate
+
     def elapsed(self, now_s: float) -> float:
         """Time into the plan, 0 before its first command."""
         if math.isnan(self.start_s):
             return 0.0
-        return min(max(now_s - self.start_s, 0.0), self.plan.t_final_s)
+        return min(max(self.plan_time(now_s), 0.0), self.plan.t_final_s)
 
     @property
     def lead_s(self) -> float:
@@ -173,7 +181,8 @@ class Follower:
         return self._owed
 
     def command(self, elapsed_s: float, cfg: ExecutionConfig) -> tuple[float, float]:
-        """The (v, ω) for the control period starting now, clamped to the limits.
+        """The (v, ω) for the control period starting now (plan time elapsed_s), clamped to the
+        limits, times the pace's gains.
 
         The robot holds each command until the next one. The command is the plan's mean over the
         period, plus what the commands held so far still owe the plan's integral up to now
@@ -184,13 +193,16 @@ class Follower:
         is only partly inside the plan: its mean counts the plan's part only, so the robot does not
         keep turning past t_f (the planner fixes v(t_f) = 0, not ω(t_f)).
         """
-        plan, vehicle, period = self.plan, cfg.vehicle, cfg.control_period_s
+        plan, vehicle = self.plan, cfg.vehicle
+        period = self.pace.rate * cfg.control_period_s  # of plan time
         limits = np.array([vehicle.v_max_mps, math.inf if vehicle.is_car else vehicle.omega_max_radps])
         owed = self._owed_now(elapsed_s, limits, period)
         mean = (self._integral(elapsed_s + period) - self._integral(elapsed_s)) / period
-        wanted = np.clip(mean + owed / period, -limits, limits)
+        gains = np.array(self.pace.gains)
+        wanted = np.clip((mean + owed / period) * gains, -limits, limits)
         if vehicle.is_car:
             wanted[1] = mean[1] * period / max(min(period, plan.t_final_s - elapsed_s), 1e-9)  # the steer angle
+            gains[1] = 1.0
         v = float(wanted[0])
         if self._last_v * v < 0.0:
             # A change of direction passes through a full stop: one period at zero, then on.
@@ -198,7 +210,7 @@ class Follower:
             self._last_v = 0.0
         elif v != 0.0:
             self._last_v = v
-        self._held = (elapsed_s, np.array([v, wanted[1]]))
+        self._held = (elapsed_s, np.array([v, wanted[1]]) / gains)  # as the plan's signals
         if vehicle.is_car:
             # cmd_vel carries the yaw rate; a car-like base turns it back into a steering angle.
             return v, v * math.tan(float(wanted[1])) / vehicle.wheelbase_m

@@ -99,15 +99,17 @@ class SpeedRatio:
         self._odom = np.zeros(2)  # ∫|v| dt, ∫|ω| dt
         self._plan = np.zeros(2)
         self._driven: Motion | None = None  # the plan the samples below belong to
+        self._gains = np.ones(2)  # and the gains its commands were sent with
         self._samples: list[tuple[float, float, float]] = []  # (plan time, odometry's |v|, |ω|)
 
-    def update(self, plan: Motion, t_odom_s: float, odom: Odometry) -> None:
-        """Record one odometry sample on the plan being driven (cheap: it runs every control
-        tick; the sums are formed when `ratios` is asked for)."""
+    def update(self, plan: Motion, t_odom_s: float, odom: Odometry, gains: tuple[float, float] = (1.0, 1.0)) -> None:
+        """Record one odometry sample on the plan being driven, whose commands are sent times
+        gains (`Pace`), at plan time t_odom_s (cheap: it runs every control tick; the sums are
+        formed when `ratios` is asked for)."""
         if plan is not self._driven:
             self._flush()
             self._samples = []
-            self._driven = plan
+            self._driven, self._gains = plan, np.array(gains, dtype=float)
         if not self._samples or t_odom_s > self._samples[-1][0]:
             self._samples.append((t_odom_s, abs(odom.v_mps), abs(odom.omega_radps)))
 
@@ -124,6 +126,7 @@ class SpeedRatio:
         times = np.maximum(t[1:, None] - RATIO_SETTLE_S * np.linspace(1.0, 0.0, 4)[None, :], 0.0)  # (n, 4)
         signals = np.array([np.interp(times, plan.times_s, row) for row in plan.commanded])  # (2, n, 4)
         rates = np.abs(np.stack([signals[0], heading_rate(plan.vehicle, signals.reshape(2, -1)).reshape(times.shape)]))
+        rates *= self._gains[:, None, None]  # what was commanded
         vehicle = plan.vehicle
         limits = np.array([vehicle.v_max_mps, math.inf if vehicle.is_car else vehicle.omega_max_radps])[:, None]
         now = rates[:, :, -1]  # (2, n)
@@ -140,6 +143,31 @@ class SpeedRatio:
         raw = np.where(np.abs(raw - 1.0) > RATIO_DEADBAND, raw, 1.0)
         lo, hi = RATIO_BOUNDS
         return float(np.clip(raw[0], lo, hi)), float(np.clip(raw[1], lo, hi))
+
+
+@dataclass(frozen=True)
+class Pace:
+    """How a plan is driven on a robot that moves at `SpeedRatio` × its commands: the plan's clock
+    runs at `rate`, the smaller ratio (at most 1), and each command is the plan's times `gains`
+    (rate / ratio), so that the robot drives the plan's path, at `rate` × its speed. Driven on
+    the plan's own clock, a robot whose speed falls 8 % short but turns as commanded turns 8 %
+    tighter than planned, and one 8 % slow throughout falls behind where the commands change.
+    A car's steering angle is geometry: never scaled."""
+
+    rate: float = 1.0
+    gains: tuple[float, float] = (1.0, 1.0)
+
+    @staticmethod
+    def for_ratios(ratios: tuple[float, float], is_car: bool) -> Pace:
+        speed, turn = ratios[0], 1.0 if is_car else ratios[1]
+        rate = min(speed, turn, 1.0)
+        return Pace(rate, (rate / speed, rate / turn))
+
+    def residual(self, ratios: tuple[float, float]) -> tuple[float, float]:
+        """The ratios per second of this pace's plan clock: (1, 1) while they are the ones it was
+        set for, the robot then driving the plan itself."""
+        scaled = [r * g / self.rate for r, g in zip(ratios, self.gains)]
+        return tuple(1.0 if abs(x - 1.0) < 1e-9 else float(x) for x in scaled)
 
 
 def driven_rest(plan: Motion, odom: Odometry, t_odom_s: float, vehicle: VehicleModel,

@@ -83,7 +83,7 @@ from rclpy.signals import SignalHandlerOptions
 from visualization_msgs.msg import Marker, MarkerArray
 
 from bomp_core.geometry.gridmap import OccupancyGrid
-from bomp_ros.conversions import (MAX_GOAL_TILT_RAD, MessageError, descriptor, diagnostics_message,
+from bomp_ros.conversions import (MAX_GOAL_TILT_RAD, MessageError, check_frame, descriptor, diagnostics_message,
                                   grid_from_message, path_message, planar_pose, polygon_points, to_ns, twist_message)
 from bomp_ros.maps import MapLayer, MapResult
 from bomp_ros.markers import map_marker, plan_markers
@@ -92,7 +92,8 @@ from bomp_ros.odometry import Odometry, odometry_sample
 from bomp_ros.params import SPEC_BY_NAME, SPECS, ConfigError, NodeConfig, config_from_values, execution_config
 from bomp_ros.planning import PlanOutcome
 from bomp_ros.status import ACTIVE, Severity, State
-from bomp_ros.supervisor import Effects, Supervisor
+from bomp_ros.effects import Effects
+from bomp_ros.supervisor import Supervisor
 from bomp_ros.planning_process import ProcessPlanner
 from bomp_ros.worker import PlanWorker, TimeLimitedPlanner, nlp_cache_directory, prebuild_report
 
@@ -161,7 +162,7 @@ class PlannerNode(Node):
     # ------------------------------------------------------------------ callbacks
     def _on_goal(self, msg: PoseStamped) -> None:
         try:
-            self._check_frame(msg.header.frame_id, "goal_pose")
+            check_frame(msg.header.frame_id, self._config.frame_id, "goal_pose")
             pose = planar_pose(msg.pose, "goal_pose", MAX_GOAL_TILT_RAD)
         except MessageError as exc:
             self.get_logger().warning(f"goal rejected: {exc}")
@@ -171,7 +172,7 @@ class PlannerNode(Node):
 
     def _on_odom(self, msg: OdometryMsg) -> None:
         try:
-            self._check_frame(msg.header.frame_id, "odom")
+            check_frame(msg.header.frame_id, self._config.frame_id, "odom")
             pose = planar_pose(msg.pose.pose, "odom")
         except MessageError as exc:
             self.get_logger().warning(f"odometry dropped: {exc}", throttle_duration_sec=WARN_THROTTLE_S)
@@ -188,7 +189,7 @@ class PlannerNode(Node):
 
     def _on_obstacle(self, msg: PolygonInstanceStamped) -> None:
         try:
-            self._check_frame(msg.header.frame_id, "obstacles")
+            check_frame(msg.header.frame_id, self._config.frame_id, "obstacles")
         except MessageError as exc:
             self.get_logger().warning(f"obstacle id {msg.polygon.id} dropped: {exc}",
                                       throttle_duration_sec=WARN_THROTTLE_S)
@@ -202,7 +203,7 @@ class PlannerNode(Node):
 
     def _on_map(self, msg: OccupancyGridMsg) -> None:
         try:
-            self._check_frame(msg.header.frame_id, "map")
+            check_frame(msg.header.frame_id, self._config.frame_id, "map")
             grid = grid_from_message(msg)
         except (MessageError, ValueError) as exc:
             self.get_logger().warning(f"map rejected: {exc}", throttle_duration_sec=WARN_THROTTLE_S)
@@ -282,8 +283,7 @@ class PlannerNode(Node):
 
     # ------------------------------------------------------------------ outputs
     def _apply(self, fx: Effects) -> None:
-        # The command first: it is held open loop until the next one, so one sent late (after a
-        # plan's markers, say) is held for less than its period.
+        # The command first: held open loop until the next one, it would be held short if sent late.
         if fx.command is not None:
             self._publish_command(*fx.command)
         for severity, text in fx.logs:
@@ -351,11 +351,6 @@ class PlannerNode(Node):
         self._publish_markers()
 
     # ------------------------------------------------------------------ helpers
-    def _check_frame(self, frame_id: str, topic: str) -> None:
-        if frame_id != self._config.frame_id:
-            raise MessageError(f"{topic} is in frame '{frame_id}', not the planning frame "
-                               f"'{self._config.frame_id}' (no tf2 here: publish in '{self._config.frame_id}')")
-
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 

@@ -7,35 +7,24 @@ inputs and the execution; this is the part that decides where a plan starts from
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 from bomp_core.model.problem import EndpointCollision, Goal, PlanningProblem, Start, endpoint_collision
 from bomp_core.ocp.rollout import Motion
 from bomp_core.planner import PlanStatus
+from bomp_ros.effects import ZERO, Effects
 from bomp_ros.follower import Follower, lead_in
-from bomp_ros.handover import STOP_MARGIN_S, Handover, LatencyEstimate, SpeedRatio
+from bomp_ros.handover import STOP_MARGIN_S, Handover, LatencyEstimate, Pace, SpeedRatio
 from bomp_ros.odometry import Odometry
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.plan_check import ObstaclesInForce
 from bomp_ros.planning import Deferred, PlanCause, PlanOutcome, PlanRequest, Requests
 from bomp_ros.status import Severity, State, format_pose
 
-ZERO = (0.0, 0.0)
 # The planner is asked for this fraction of the goal tolerances. A time-optimal plan ends on the
 # boundary of its terminal set, so planning to the full tolerance would leave any tracking error
 # outside it; and a "goal not reached" replan from outside the success tolerance then always has
 # a real distance to cover.
 PLAN_TOLERANCE_FRACTION = 0.5
-
-
-@dataclass
-class Effects:
-    command: tuple[float, float] | None = None  # (v m/s, omega rad/s); None: publish nothing
-    request: PlanRequest | None = None
-    plan: Motion | None = None  # a newly accepted plan to publish
-    clear_plan: bool = False  # the published plan no longer holds
-    logs: list[tuple[Severity, str]] = field(default_factory=list)
-    status_changed: bool = False
 
 
 class Replanning:
@@ -190,17 +179,25 @@ class Replanning:
         on: from where it is on the plan (`Follower.tracking`), if it is on it. A slow one has
         driven them, slowly, and one off the plan (pushed, slipped) was moved, not delayed: from
         the odometry's time."""
-        if self._speed.ratios() != (1.0, 1.0):
+        if self._ratios() != (1.0, 1.0):
             return t_odom_s
         cfg = self.config
         t_on_plan, pos_err, head_err = self._follower.tracking(odom, min(t_odom_s, self._follower.plan.t_final_s), cfg)
         on_plan = pos_err <= cfg.replan_position_tolerance_m and head_err <= cfg.replan_heading_tolerance_rad
         return t_on_plan if on_plan else t_odom_s
 
+    def _ratios(self) -> tuple[float, float]:
+        """The robot's `SpeedRatio` on the running plan's clock (`Pace.residual`)."""
+        return self._follower.pace.residual(self._speed.ratios())
+
+    def _pace(self) -> Pace:
+        """The pace of a plan that starts now, for the robot's `SpeedRatio` as known now."""
+        return Pace.for_ratios(self._speed.ratios(), self.config.vehicle.is_car)
+
     def _driven_from_odometry_s(self, odom: Odometry) -> float:
         """`_driven_from_s` at odometry's stamp, within the running plan."""
         end_s = self._follower.plan.t_final_s
-        t_odom_s = min(max(odom.stamp_s - self._follower.start_s, -self._follower.lead_s), end_s)
+        t_odom_s = min(max(self._follower.plan_time(odom.stamp_s), -self._follower.lead_s), end_s)
         return min(self._driven_from_s(odom, t_odom_s), end_s)
 
     def _driven_contact_s(self, odom: Odometry | None, horizon_s: float = math.inf) -> float:
@@ -210,13 +207,13 @@ class Replanning:
         if not self._driving or odom is None or follower is None or math.isnan(follower.start_s):
             return math.inf
         t_from = self._driven_from_odometry_s(odom)
-        rest = follower.driven_rest(odom, t_from, self.config.vehicle, self._speed.ratios(), t_from + horizon_s)
+        rest = follower.driven_rest(odom, t_from, self.config.vehicle, self._ratios(), t_from + horizon_s)
         hit = self._obstacles.first_collision(rest, self.config.vehicle)
         return math.inf if hit is None else t_from + hit[1]
 
     def _handover_time_s(self, now_s: float, guided: bool) -> float:
         """The plan time at which a replan asked for now could take over (guided: with a guess)."""
-        return self._follower.elapsed(now_s) + self._latency.lead_s(guided)
+        return self._follower.elapsed(now_s) + self._latency.lead_s(guided) * self._follower.pace.rate
 
     def _ends_before_handover(self, now_s: float, guided: bool) -> bool:
         """The plan being driven comes to rest before a replan asked for now could take over."""
@@ -240,8 +237,8 @@ class Replanning:
         if t_h + STOP_MARGIN_S > contact_s:
             return None, f"the rest of the plan meets an obstacle at t={contact_s:.2f} s, before a handover could come"
         start = follower.predicted_start(odom, self._driven_from_odometry_s(odom), t_h, self.config.vehicle,
-                                         self._speed.ratios())
-        return Handover(t_h, follower.start_s + t_h, start, now_s, guided), ""
+                                         self._ratios())
+        return Handover(t_h, follower.node_time(t_h), start, now_s, guided), ""
 
     def _request_in_motion(self, fx: Effects, now_s: float, cause: PlanCause, guess: Motion | None,
                            handover: Handover) -> str:
@@ -272,7 +269,7 @@ class Replanning:
     def _accept_in_motion(self, fx: Effects, now_s: float, request: PlanRequest, traj: Motion,
                           outcome: PlanOutcome, handover: Handover) -> Effects:
         self._next = Follower(traj, start_s=handover.at_s, lead_in=lead_in(
-            self._follower.plan, handover.plan_time_s, self.config.replan_time_tolerance_s, traj))
+            self._follower.plan, handover.plan_time_s, self.config.replan_time_tolerance_s, traj), pace=self._pace())
         self._handover = handover
         self.state = State.REPLANNING
         self.reason = f"new plan ({request.cause}) takes over in {handover.at_s - now_s:.2f} s"
@@ -317,7 +314,7 @@ class Replanning:
         # Held at rest while planning, the robot starts the plan now; coasting shows as drift.
         escape = outcome.result.escape
         self._optimise_due = request.quick and outcome.status is PlanStatus.PARTIAL and escape is None
-        self._follower = Follower(traj, searched=self._optimise_due)
+        self._follower = Follower(traj, searched=self._optimise_due, pace=self._pace())
         self.last_plan_stamp_s = now_s
         self.failures_in_row = 0
         self.state = State.EXECUTING

@@ -40,7 +40,8 @@ from bomp_ros.odometry import Odometry, pose_error
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.plan_check import ObstaclesInForce
 from bomp_ros.planning import REST_TIMEOUT_S, PlanCause, PlanOutcome
-from bomp_ros.replanning import ZERO, Effects, Replanning
+from bomp_ros.effects import ZERO, Effects
+from bomp_ros.replanning import Replanning
 from bomp_ros.status import ACTIVE, Severity, State, format_number, format_pose
 
 
@@ -223,7 +224,7 @@ class Supervisor(Replanning):
         follower.start(now_s)
         if self._next is not None and now_s >= self._next.start_s:
             self._take_over(fx, now_s)
-        elif odom.stamp_s - follower.start_s >= follower.plan.t_final_s:
+        elif follower.plan_time(odom.stamp_s) >= follower.plan.t_final_s:
             self._finish(fx, now_s, odom)  # reached, or a replan from where the plan came to rest
             return
         elif self._handover is not None and now_s >= self._handover.at_s:
@@ -232,9 +233,9 @@ class Supervisor(Replanning):
                 return
         follower = self._follower
         plan = follower.plan
-        t_odom = odom.stamp_s - follower.start_s
+        t_odom = follower.plan_time(odom.stamp_s)
         if t_odom >= 0.0:
-            self._speed.update(plan, t_odom, odom)
+            self._speed.update(plan, t_odom, odom, follower.pace.gains)
         # A replan is on its way: no second one for drift, unless it is optional (the running plan
         # was followed well so far; drift then calls for a replan from where the robot really is).
         in_flight = self.state is State.REPLANNING and not self.last_requested_cause.optional
@@ -249,9 +250,9 @@ class Supervisor(Replanning):
             t_on_plan, *error = follower.tracking(odom, min(t_odom, plan.t_final_s), self.config)
             if self._check_odometry(fx, now_s, odom, t_on_plan, error) or self._check_end(fx, now_s, odom, t_odom):
                 if self._driving:
-                    fx.command = follower.command(now_s - follower.start_s, self.config)
+                    fx.command = follower.command(follower.plan_time(now_s), self.config)
                 return
-        elapsed = now_s - follower.start_s
+        elapsed = follower.plan_time(now_s)
         if elapsed < plan.t_final_s:
             self._requests.moving()
             fx.command = follower.command(elapsed, self.config)
@@ -266,7 +267,7 @@ class Supervisor(Replanning):
         stop_for = self._follower.stop_for
         if stop_for is None and not in_flight:
             return None
-        if stop_for is not None and now_s - self._follower.start_s >= stop_for[2] or self._contact_near(now_s, odom):
+        if stop_for is not None and self._follower.plan_time(now_s) >= stop_for[2] or self._contact_near(now_s, odom):
             return stop_for[:2] if stop_for is not None else (self.last_requested_cause, "a replan is on its way")
         return None
 
@@ -310,7 +311,7 @@ class Supervisor(Replanning):
             return False
         follower.end_checked = True
         end = follower.predicted_start(odom, self._driven_from_odometry_s(odom), follower.plan.t_final_s,
-                                       self.config.vehicle, self._speed.ratios()).pose
+                                       self.config.vehicle, self._ratios()).pose
         pos_err, head_err = pose_error(goal.pose.as_array(), end)
         if (pos_err <= END_CHECK_FRACTION * goal.position_tolerance_m
                 and head_err <= END_CHECK_FRACTION * goal.heading_tolerance_rad):
@@ -324,7 +325,7 @@ class Supervisor(Replanning):
         lags its commands), the goal is reached, or the next plan starts from where it stands."""
         fx.command = ZERO
         follower, goal = self._follower, self.goal
-        end_s = follower.start_s + follower.plan.t_final_s
+        end_s = follower.node_time(follower.plan.t_final_s)
         self._requests.stopped(end_s)
         if self._handover is not None or self._next is not None:
             self._stop_replan_in_flight()  # a plan from where the robot comes to rest follows if needed

@@ -19,7 +19,7 @@ from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.validation import validate
 from bomp_core.model.vehicles import BURGER
 from bomp_ros.follower import Follower
-from bomp_ros.handover import DEFAULT_GUIDED_LEAD_S, DEFAULT_SCRATCH_LEAD_S, STOP_MARGIN_S, LatencyEstimate
+from bomp_ros.handover import DEFAULT_GUIDED_LEAD_S, DEFAULT_SCRATCH_LEAD_S, STOP_MARGIN_S, LatencyEstimate, Pace
 from bomp_ros.odometry import Odometry, odometry_sample
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.planning import PlanOutcome
@@ -137,13 +137,15 @@ def test_commands_are_clamped_and_direction_changes_stop_once():
     assert commands[flip] == 0.0 and commands[flip + 1] < 0.0
 
 
-def _held_commands_end_pose(plan: Motion, tick_times: np.ndarray) -> np.ndarray:
-    """Where a kinematic unicycle ends that holds each of the Follower's commands until the next tick."""
-    follower, pose = Follower(plan, start_s=0.0), np.zeros(3)
+def _held_commands_end_pose(plan: Motion, tick_times: np.ndarray, pace: Pace = Pace(),
+                            robot: tuple[float, float] = (1.0, 1.0)) -> np.ndarray:
+    """Where a kinematic unicycle ends that holds each of the Follower's commands (at node times
+    tick_times) until the next tick, moving at robot × what it is commanded."""
+    follower, pose = Follower(plan, start_s=0.0, pace=pace), np.zeros(3)
     for t, t_next in zip(tick_times[:-1], tick_times[1:]):
-        if t >= plan.t_final_s:
+        if follower.plan_time(t) >= plan.t_final_s:
             break
-        v, w = follower.command(float(t), ExecutionConfig(vehicle=BURGER))
+        v, w = np.multiply(follower.command(follower.plan_time(t), ExecutionConfig(vehicle=BURGER)), robot)
         h, theta = t_next - t, pose[2]
         if abs(w) > 1e-12:
             pose = pose + [v / w * (math.sin(theta + w * h) - math.sin(theta)),
@@ -166,6 +168,20 @@ def test_a_control_tick_that_comes_late_is_made_up_by_the_next_command():
     end = _held_commands_end_pose(plan, ticks)
     assert abs(end[2] - plan.states[2, -1]) < 1e-9
     assert math.hypot(*(end[:2] - plan.states[:2, -1])) < 1e-6
+
+
+def test_a_robot_that_drives_8_percent_slow_but_turns_as_commanded_drives_the_planned_path_at_its_pace():
+    """Its plan's clock at 0.92 and its turn commands × 0.92 (`Pace`): the robot's arc is the
+    plan's. On the plan's own clock it turns as fast on an arc 8 % shorter: 3.1 cm off at the end."""
+    t = np.arange(0.0, 3.0001, 0.05)
+    ramp = np.interp(t, [0.0, 0.3, 2.7, 3.0], [0.0, 1.0, 1.0, 0.0])
+    plan = rollout(BURGER, t, np.zeros(3), np.vstack([0.2 * ramp, 1.0 * ramp]))
+    ticks = np.arange(0.0, 4.0, 0.05)
+    paced = _held_commands_end_pose(plan, ticks, Pace.for_ratios((0.92, 1.0), is_car=False), robot=(0.92, 1.0))
+    assert math.hypot(*(paced[:2] - plan.states[:2, -1])) < 1e-3 and abs(paced[2] - plan.states[2, -1]) < 1e-3
+    unpaced = _held_commands_end_pose(plan, ticks, robot=(0.92, 1.0))
+    assert math.hypot(*(unpaced[:2] - plan.states[:2, -1])) > 0.02
+    assert Pace.for_ratios((0.92, 1.0), is_car=False).residual((0.92, 1.0)) == (1.0, 1.0)
 
 
 def test_drift_near_the_end_of_the_plan_is_judged_where_the_robot_comes_to_rest():

@@ -11,6 +11,7 @@ import numpy as np
 from bomp_core.model.problem import Start
 from bomp_core.model.vehicles import VehicleModel
 from bomp_core.ocp.rollout import Motion, joined, rollout
+from bomp_ros.commands import Commands
 from bomp_ros.handover import Pace, driven_rest, predicted_start
 from bomp_ros.odometry import Odometry, pose_error
 from bomp_ros.params import ExecutionConfig
@@ -18,12 +19,6 @@ from bomp_ros.planning import PlanCause
 
 # Poses of the plan compared with one odometry sample, within replan_time_tolerance_s of its time.
 TRACKING_WINDOW_SAMPLES = 11
-# The share of a command's limit that may go to making up for control periods held longer or
-# shorter than planned (`Follower.command`).
-CATCH_UP_FRACTION = 0.5
-# A command held longer than this many periods was not the robot's for all of it: its command
-# timeout may have stopped it.
-MAX_HELD_PERIODS = 2.0
 
 
 def lead_in(plan: Motion, t_s: float, length_s: float, onto: Motion) -> Motion | None:
@@ -64,11 +59,7 @@ class Follower:
         # (cause, detail, plan time): driven without further checks until then, then a stop to
         # plan from rest (a replan that could not go in motion before a predicted contact).
         self.stop_for: tuple[PlanCause, str, float] | None = None
-        self._last_v = 0.0
-        # The last command and the plan time it was sent at, and what the commands sent so far
-        # still owe the plan's integral (`command`).
-        self._held: tuple[float, np.ndarray] | None = None
-        self._owed = np.zeros(2)
+        self._commands = Commands(plan, pace)
 
     def start(self, now_s: float) -> None:
         """The plan's clock starts with its first command, not when it arrived: the robot is at
@@ -144,74 +135,7 @@ class Follower:
         """The planned steering angle (bicycle) at t_s."""
         return float(self.plan.at(np.array([t_s]))[0][3, 0])
 
-    @cached_property
-    def _cumulative(self) -> np.ndarray:
-        """∫ of the commanded signals from 0 to each sample time (exact: they are linear between samples)."""
-        signals, times = self.plan.commanded, self.plan.times_s
-        steps = 0.5 * (signals[:, 1:] + signals[:, :-1]) * np.diff(times)
-        return np.hstack([np.zeros((2, 1)), np.cumsum(steps, axis=1)])
-
-    def _integral(self, t_s: float) -> np.ndarray:
-        """∫₀ᵗ of the commanded signals, (v, ω) or (v, steer), for t clipped to [0, t_f]."""
-        times, signals = self.plan.times_s, self.plan.commanded
-        if len(times) < 2:
-            return np.zeros(2)
-        t = min(max(t_s, 0.0), self.plan.t_final_s)
-        k = int(np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2))
-        a, h = t - times[k], times[k + 1] - times[k]
-        slope = (signals[:, k + 1] - signals[:, k]) / h if h > 0.0 else np.zeros(2)
-        return self._cumulative[:, k] + signals[:, k] * a + 0.5 * slope * a * a
-
-    def _owed_now(self, elapsed_s: float, limits: np.ndarray, period_s: float) -> np.ndarray:
-        """What the commands held so far fall short of the plan's integral up to elapsed_s, per
-        signal (a car's second one, its steering angle, is geometry: never owed). Neither a command
-        held longer than MAX_HELD_PERIODS (a node that stalled: the robot's command may have timed
-        out) nor a shortfall beyond CATCH_UP_FRACTION of a period at the limit is made up."""
-        if self._held is not None:
-            t_prev, held = self._held
-            span = elapsed_s - t_prev
-            if 0.0 <= span <= MAX_HELD_PERIODS * period_s:
-                self._owed += self._integral(elapsed_s) - self._integral(t_prev) - held * span
-            else:
-                self._owed[:] = 0.0
-        cap = CATCH_UP_FRACTION * limits * period_s
-        self._owed = np.clip(self._owed, -cap, cap)
-        if self.plan.vehicle.is_car:
-            self._owed[1] = 0.0
-        return self._owed
-
     def command(self, elapsed_s: float, cfg: ExecutionConfig) -> tuple[float, float]:
-        """The (v, ω) for the control period starting now (plan time elapsed_s), clamped to the
-        limits, times the pace's gains.
-
-        The robot holds each command until the next one. The command is the plan's mean over the
-        period, plus what the commands held so far still owe the plan's integral up to now
-        (`_owed_now`): a tick that comes late has held the previous command longer, and one that
-        comes early shorter, so the distance driven and the heading turned would drift from the
-        plan's at every change of command on a loaded machine or a coarse clock. The mean is
-        second-order accurate, where the value at the period's start lags the plan. The last period
-        is only partly inside the plan: its mean counts the plan's part only, so the robot does not
-        keep turning past t_f (the planner fixes v(t_f) = 0, not ω(t_f)).
-        """
-        plan, vehicle = self.plan, cfg.vehicle
-        period = self.pace.rate * cfg.control_period_s  # of plan time
-        limits = np.array([vehicle.v_max_mps, math.inf if vehicle.is_car else vehicle.omega_max_radps])
-        owed = self._owed_now(elapsed_s, limits, period)
-        mean = (self._integral(elapsed_s + period) - self._integral(elapsed_s)) / period
-        gains = np.array(self.pace.gains)
-        wanted = np.clip((mean + owed / period) * gains, -limits, limits)
-        if vehicle.is_car:
-            wanted[1] = mean[1] * period / max(min(period, plan.t_final_s - elapsed_s), 1e-9)  # the steer angle
-            gains[1] = 1.0
-        v = float(wanted[0])
-        if self._last_v * v < 0.0:
-            # A change of direction passes through a full stop: one period at zero, then on.
-            v = 0.0
-            self._last_v = 0.0
-        elif v != 0.0:
-            self._last_v = v
-        self._held = (elapsed_s, np.array([v, wanted[1]]) / gains)  # as the plan's signals
-        if vehicle.is_car:
-            # cmd_vel carries the yaw rate; a car-like base turns it back into a steering angle.
-            return v, v * math.tan(float(wanted[1])) / vehicle.wheelbase_m
-        return v, float(wanted[1])
+        """The (v, ω) to send for the control period starting at plan time elapsed_s
+        (`bomp_ros.commands.Commands`)."""
+        return self._commands.next(elapsed_s, cfg)

@@ -1,6 +1,7 @@
 """A kinematic unicycle robot node for tests and benchmarks: no physics, exact motion on cmd_vel.
 
-It integrates the planner's cmd_vel exactly (`sim.kinematics.unicycle_step`), publishes the result
+It integrates the planner's cmd_vel exactly, its wheels spinning up to each command at the robot
+model's acceleration limit (`sim.kinematics.spin_up_step`), publishes the result
 as odometry, and records what the planner sends (commands, plans, bomp/status), so the loop is
 closed as on a robot, only without drift unless the caller injects it (`inject`), the wheels are
 slow (`speed_error`: the true speed, reported by the odometry too, is (1 − speed_error) × the command),
@@ -25,7 +26,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from bomp_core.model.problem import Pose
 from bomp_core.model.vehicles import BURGER, UnicycleModel
 from bomp_ros.conversions import quaternion_from_yaw, status_values
-from sim.kinematics import unicycle_step
+from sim.kinematics import spin_up_step
 from sim.odometry import OdometryErrors, WheelOdometry
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -51,6 +52,7 @@ class KinematicRobot(Node):
         self.truth: list[tuple[float, float, float, float]] = []  # (s, x, y, θ) the robot really was at
         self._speed_scale = 1.0 - speed_error
         self._cmd = (0.0, 0.0)
+        self._rims = np.zeros(2)  # (v + ω·L/2, v − ω·L/2) as the wheels turn now
         self._wheels = wheels
         self._wheel_angles = np.zeros(2)  # (left, right) rad, as the encoders turn
         self._odometry = (WheelOdometry(wheels.wheel_radius_m, wheels.wheel_separation_m, Pose(*start), odometry_errors)
@@ -75,19 +77,22 @@ class KinematicRobot(Node):
 
     @property
     def _twist(self) -> tuple[float, float]:
-        """The true (v, ω): the command, with the wheels' speed error."""
-        return self._cmd[0] * self._speed_scale, self._cmd[1]
+        """The true (v, ω): what the wheels turn now, with their speed error."""
+        half = 0.5 * self._wheels.wheel_separation_m
+        return 0.5 * (self._rims[0] + self._rims[1]) * self._speed_scale, 0.5 * (self._rims[0] - self._rims[1]) / half
 
     def _advance(self) -> float:
         now = self._now()
         dt = now - self._t
-        self.pose = unicycle_step(self.pose, *self._twist, dt)
+        half = 0.5 * self._wheels.wheel_separation_m
+        target = np.array([self._cmd[0] + half * self._cmd[1], self._cmd[0] - half * self._cmd[1]])
+        if dt > 0.0:
+            self.pose, self._rims, (dist, turn) = spin_up_step(self.pose, self._rims, target, dt, self._wheels,
+                                                                self._speed_scale)
         self._t = now
         self.truth.append((now, *(float(q) for q in self.pose)))
         if self._odometry is not None and dt > 0.0:
-            v, omega = self._twist
-            half_track = 0.5 * self._wheels.wheel_separation_m * omega
-            self._wheel_angles += np.array([v - half_track, v + half_track]) * dt / self._wheels.wheel_radius_m
+            self._wheel_angles += np.array([dist - half * turn, dist + half * turn]) / self._wheels.wheel_radius_m
             self._odometry.update(float(self._wheel_angles[0]), float(self._wheel_angles[1]), dt)
         return now
 

@@ -18,6 +18,7 @@ from bomp_core.ocp.rollout import Motion, motion_of, rollout
 from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.validation import validate
 from bomp_core.model.vehicles import BURGER
+from bomp_ros import spinup
 from bomp_ros.follower import Follower
 from bomp_ros.handover import DEFAULT_GUIDED_LEAD_S, DEFAULT_SCRATCH_LEAD_S, STOP_MARGIN_S, LatencyEstimate, Pace
 from bomp_ros.odometry import Odometry, odometry_sample
@@ -115,12 +116,20 @@ def test_odometry_stamp_falls_back_to_arrival_time():
 
 
 # ---------------------------------------------------------------- supervisor
-def test_commands_follow_the_plans_mean_over_each_period_and_stop_after_it():
+def test_commands_drive_the_plans_integral_over_each_period_and_stop_after_it():
     traj = line(lambda t: 0.1 + 0.0 * t)
     sup, now = executing(traj)
     fx = sup.tick(now, at_rest(0.0, now))
-    assert fx.command == pytest.approx((float(traj.at(np.array([0.025]))[1][0, 0]), 0.0))  # mid-period
-    fx = sup.tick(now + 1.0, Odometry(Pose(float(traj.at(np.array([1.0]))[0][0, 0]), 0.0, 0.0), now + 1.0, now + 1.0))
+    # Held for the period from rest, the first command drives what the plan drives over it,
+    # the wheels spinning up to it at their limit.
+    half, accel = 0.5 * BURGER.wheel_separation_m, BURGER.wheel_radius_m * BURGER.wheel_accel_max_radps2
+    driven, _ = spinup.held(np.zeros(2), spinup.rims(np.array(fx.command), half), 0.05, accel)
+    planned = float(traj.at(np.array([0.05]))[0][0, 0] - traj.states[0, 0])  # the distance
+    assert spinup.unicycle(driven, half) == pytest.approx((planned, 0.0), abs=1e-9)
+    assert fx.command[0] > float(traj.at(np.array([0.025]))[1][0, 0])  # more than the plan's mean: the spin-up
+    for k in range(1, 21):  # on the plan, every period for a second: at its steady speed
+        t = now + 0.05 * k
+        fx = sup.tick(t, Odometry(Pose(float(traj.at(np.array([t - now]))[0][0, 0]), 0.0, 0.0), t, t))
     assert fx.command == pytest.approx((0.1, 0.0))
     fx = sup.tick(now + 2.5, Odometry(Pose(float(traj.states[0, -1]), 0.0, 0.0), now + 2.45, now + 2.5))
     assert fx.command == (0.0, 0.0) and sup.state is State.SUCCEEDED
@@ -138,27 +147,34 @@ def test_commands_are_clamped_and_direction_changes_stop_once():
 
 
 def _held_commands_end_pose(plan: Motion, tick_times: np.ndarray, pace: Pace = Pace(),
-                            robot: tuple[float, float] = (1.0, 1.0)) -> np.ndarray:
-    """Where a kinematic unicycle ends that holds each of the Follower's commands (at node times
-    tick_times) until the next tick, moving at robot × what it is commanded."""
-    follower, pose = Follower(plan, start_s=0.0, pace=pace), np.zeros(3)
+                            robot: tuple[float, float] = (1.0, 1.0), spin_up: bool = True) -> np.ndarray:
+    """Where a burger ends that holds each of the Follower's commands (sent at node times
+    tick_times) until the next one, its wheels spinning up to each at their acceleration limit
+    (1 ms steps), moving at robot × what its wheels turn."""
+    follower, pose, rims = Follower(plan, start_s=0.0, pace=pace), np.zeros(3), np.zeros(2)
+    half, accel = 0.5 * BURGER.wheel_separation_m, BURGER.wheel_radius_m * BURGER.wheel_accel_max_radps2
     for t, t_next in zip(tick_times[:-1], tick_times[1:]):
         if follower.plan_time(t) >= plan.t_final_s:
             break
-        v, w = np.multiply(follower.command(follower.plan_time(t), ExecutionConfig(vehicle=BURGER)), robot)
-        h, theta = t_next - t, pose[2]
-        if abs(w) > 1e-12:
-            pose = pose + [v / w * (math.sin(theta + w * h) - math.sin(theta)),
-                           v / w * (math.cos(theta) - math.cos(theta + w * h)), w * h]
-        else:
-            pose = pose + [v * h * math.cos(theta), v * h * math.sin(theta), 0.0]
+        command = np.array(follower.command(follower.plan_time(t), ExecutionConfig(vehicle=BURGER)))
+        target = np.array([command[0] + half * command[1], command[0] - half * command[1]])
+        steps = int(round((t_next - t) / 1e-3))
+        for _ in range(steps):
+            before = rims
+            rims = rims + np.clip(target - rims, -accel * 1e-3, accel * 1e-3) if spin_up else target
+            mean = 0.5 * (before + rims)
+            v, w = robot[0] * 0.5 * (mean[0] + mean[1]), robot[1] * 0.5 * (mean[0] - mean[1]) / half
+            mid = pose[2] + 0.5 * w * 1e-3
+            pose = pose + 1e-3 * np.array([v * math.cos(mid), v * math.sin(mid), w])
     return pose
 
 
 def test_a_control_tick_that_comes_late_is_made_up_by_the_next_command():
     """A tick 30 ms late in the ramp-down of a 2 rad/s turn holds the previous command 30 ms too
-    long; the next command makes up the difference, so the robot turns what the plan turns (the
-    plan's value at the period's middle instead ends 9 mrad and 1.8 mm off)."""
+    long; the next command makes up the difference, so the robot turns what the plan turns.
+    (Commands that make up for late ticks but not for the wheels' spin-up end 11 mrad and 2.1 mm
+    off here; the plan's value at each period's middle, 9 mrad and 1.8 mm off without the
+    spin-up.)"""
     t = np.arange(0.0, 2.0001, 0.05)
     omega = np.interp(t, [0.0, 0.2, 0.6, 0.8, 2.0], [0.0, 2.0, 2.0, 0.0, 0.0])
     v = np.interp(t, [0.0, 0.8, 1.0, 1.8, 2.0], [0.0, 0.0, 0.2, 0.2, 0.0])
@@ -166,8 +182,8 @@ def test_a_control_tick_that_comes_late_is_made_up_by_the_next_command():
     ticks = np.arange(0.0, 2.5, 0.05)
     ticks[14] += 0.03  # the tick at 0.7 s
     end = _held_commands_end_pose(plan, ticks)
-    assert abs(end[2] - plan.states[2, -1]) < 1e-9
-    assert math.hypot(*(end[:2] - plan.states[:2, -1])) < 1e-6
+    assert abs(end[2] - plan.states[2, -1]) < 1e-4
+    assert math.hypot(*(end[:2] - plan.states[:2, -1])) < 1e-4
 
 
 def test_a_robot_that_drives_8_percent_slow_but_turns_as_commanded_drives_the_planned_path_at_its_pace():

@@ -1,0 +1,162 @@
+"""The commands that drive one plan open loop: for each control period the (v, ω) to send, such
+that what the robot drives follows the plan's integral (`Commands`)."""
+
+from __future__ import annotations
+
+import math
+from functools import cached_property
+
+import numpy as np
+
+from bomp_core.model.vehicles import VehicleModel
+from bomp_core.ocp.rollout import Motion
+from bomp_ros import spinup
+from bomp_ros.handover import Pace
+from bomp_ros.params import ExecutionConfig
+
+# The share of a command's limit that may go to making up for control periods held longer or
+# shorter than planned (`Commands.next`).
+CATCH_UP_FRACTION = 0.5
+# A command held longer than this many periods was not the robot's for all of it: its command
+# timeout may have stopped it.
+MAX_HELD_PERIODS = 2.0
+
+
+class Commands:
+    def __init__(self, plan: Motion, pace: Pace = Pace()) -> None:
+        self.plan = plan
+        self.pace = pace
+        self._last_v = 0.0
+        # The last command sent and the plan time it was sent at, and what the robot still owes
+        # the plan's integral (`next`).
+        self._held: tuple[float, np.ndarray] | None = None
+        self._owed = np.zeros(2)
+        self._rim_speeds = np.zeros(2)  # a differential drive's, as its spin-up makes them (`bomp_ros.spinup`)
+
+    @cached_property
+    def _cumulative(self) -> np.ndarray:
+        """∫ of the commanded signals from 0 to each sample time (exact: they are linear between samples)."""
+        signals, times = self.plan.commanded, self.plan.times_s
+        steps = 0.5 * (signals[:, 1:] + signals[:, :-1]) * np.diff(times)
+        return np.hstack([np.zeros((2, 1)), np.cumsum(steps, axis=1)])
+
+    def _integral(self, t_s: float) -> np.ndarray:
+        """∫₀ᵗ of the commanded signals, (v, ω) or (v, steer), for t clipped to [0, t_f]."""
+        times, signals = self.plan.times_s, self.plan.commanded
+        if len(times) < 2:
+            return np.zeros(2)
+        t = min(max(t_s, 0.0), self.plan.t_final_s)
+        k = int(np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2))
+        a, h = t - times[k], times[k + 1] - times[k]
+        slope = (signals[:, k + 1] - signals[:, k]) / h if h > 0.0 else np.zeros(2)
+        return self._cumulative[:, k] + signals[:, k] * a + 0.5 * slope * a * a
+
+    def _spin_up(self, vehicle: VehicleModel) -> tuple[float, float] | None:
+        """(half track m, rim acceleration m/s²) of a differential drive with a spin-up limit
+        (`bomp_ros.spinup`); None: each command is held as sent."""
+        if vehicle.is_car or not math.isfinite(vehicle.wheel_accel_max_radps2):
+            return None
+        return 0.5 * vehicle.wheel_separation_m, vehicle.wheel_radius_m * vehicle.wheel_accel_max_radps2
+
+    def _held_integral(self, sent: np.ndarray, span_s: float, vehicle: VehicleModel,
+                       moved: bool = True) -> np.ndarray:
+        """∫ of what the robot drives while it holds `sent` for span_s (node time) from its rim
+        speeds now, spin-up included; moved: the rim speeds are then the ones at the end."""
+        spin = self._spin_up(vehicle)
+        if spin is None:
+            return sent * span_s
+        integral, end = spinup.held(self._rim_speeds, spinup.rims(sent, spin[0]), span_s, spin[1])
+        if moved:
+            self._rim_speeds = end
+        return spinup.unicycle(integral, spin[0])
+
+    def _to_send(self, integral: np.ndarray, period_s: float, vehicle: VehicleModel) -> np.ndarray:
+        """The command whose held integral over the control period is `integral`."""
+        spin = self._spin_up(vehicle)
+        if spin is None:
+            return integral / period_s
+        return spinup.unicycle(spinup.command_for(self._rim_speeds, spinup.rims(integral, spin[0]), period_s, spin[1]),
+                               spin[0])
+
+    def _beyond_reach(self, planned: np.ndarray, gains: np.ndarray, cfg: ExecutionConfig) -> bool:
+        """Whether no command held over the control period drives the plan's integral over it."""
+        vehicle, rate, period = cfg.vehicle, self.pace.rate, cfg.control_period_s
+        limits = np.array([vehicle.v_max_mps, math.inf if vehicle.is_car else vehicle.omega_max_radps])
+        wanted = planned * gains / rate
+        command = self._to_send(wanted, period, vehicle)
+        if np.any(np.abs(command) > limits + 1e-12):
+            return True
+        driven = self._held_integral(command, period, vehicle, moved=False)
+        return bool(np.any(np.abs(driven - wanted)[: 1 if vehicle.is_car else 2] > 1e-9))
+
+    def _owed_now(self, elapsed_s: float, limits: np.ndarray, period_s: float, vehicle: VehicleModel) -> np.ndarray:
+        """What the robot has driven so far falls short of the plan's integral up to elapsed_s,
+        per signal, in plan units (a car's second one, its steering angle, is geometry: never
+        owed). Neither a command held longer than MAX_HELD_PERIODS (a node that stalled: the
+        robot's command may have timed out) nor a shortfall beyond CATCH_UP_FRACTION of a period
+        at the limit is made up."""
+        rate, gains = self.pace.rate, np.array(self.pace.gains)
+        if self._held is None:
+            spin = self._spin_up(vehicle)
+            self._rim_speeds = spinup.rims(self.plan.commanded[:, 0] * gains, spin[0]) if spin else np.zeros(2)
+        else:
+            t_prev, sent = self._held
+            span = elapsed_s - t_prev
+            if 0.0 <= span <= MAX_HELD_PERIODS * period_s:
+                driven = self._held_integral(sent, span / rate, vehicle) * rate / gains
+                self._owed += self._integral(elapsed_s) - self._integral(t_prev) - driven
+            else:
+                self._owed[:] = 0.0
+                spin = self._spin_up(vehicle)
+                self._rim_speeds = spinup.rims(sent, spin[0]) if spin else np.zeros(2)
+        cap = CATCH_UP_FRACTION * limits * period_s
+        self._owed = np.clip(self._owed, -cap, cap)
+        if self.plan.vehicle.is_car:
+            self._owed[1] = 0.0
+        return self._owed
+
+    def next(self, elapsed_s: float, cfg: ExecutionConfig) -> tuple[float, float]:
+        """The (v, ω) for the control period starting now (plan time elapsed_s), clamped to the
+        limits, times the pace's gains.
+
+        The robot holds each command until the next one. The command is the one whose hold over
+        the period drives the plan's integral over it, plus what the robot still owes the plan's
+        integral up to now (`_owed_now`): a tick that comes late has held the previous command
+        longer, and one that comes early shorter, and a differential drive's wheels spin up to
+        each new command at their acceleration limit (`bomp_ros.spinup`) rather than at once, so
+        the distance driven and the heading turned would drift from the plan's at every change
+        of command. The last period is only partly inside the plan: its integral counts the
+        plan's part only, so the robot does not keep turning past t_f (the planner fixes
+        v(t_f) = 0, not ω(t_f)).
+        """
+        plan, vehicle = self.plan, cfg.vehicle
+        rate, gains = self.pace.rate, np.array(self.pace.gains)
+        period = rate * cfg.control_period_s  # of plan time
+        limits = np.array([vehicle.v_max_mps, math.inf if vehicle.is_car else vehicle.omega_max_radps])
+        owed = self._owed_now(elapsed_s, limits, period, vehicle)
+        planned = self._integral(elapsed_s + period) - self._integral(elapsed_s)
+        sent = np.clip(self._to_send((planned + owed) * gains / rate, cfg.control_period_s, vehicle), -limits, limits)
+        if vehicle.is_car:
+            sent[1] = planned[1] / max(min(period, plan.t_final_s - elapsed_s), 1e-9)  # the mean steering angle
+        v = float(sent[0])
+        if self._last_v * v < 0.0:
+            # A change of direction passes through a full stop: one period at zero, then on.
+            v = 0.0
+            self._last_v = 0.0
+        elif v != 0.0:
+            self._last_v = v
+        sent[0] = v
+        if self._beyond_reach(planned, gains, cfg):
+            # The plan itself asks for more than the robot can do in this period (a limit, its
+            # wheels already spinning up at full slope): what is not driven is not carried on, as
+            # made up later it would be driven elsewhere on the path. The robot is then late on
+            # the plan, which the tracking window allows for.
+            delivered = self._held_integral(sent, cfg.control_period_s, vehicle, moved=False) * rate / gains
+            self._owed -= planned + owed - delivered
+            if vehicle.is_car:
+                self._owed[1] = 0.0
+        self._held = (elapsed_s, sent)
+        if vehicle.is_car:
+            # cmd_vel carries the yaw rate; a car-like base turns it back into a steering angle.
+            return v, v * math.tan(float(sent[1])) / vehicle.wheelbase_m
+        return v, float(sent[1])

@@ -200,6 +200,24 @@ def test_a_robot_that_drives_8_percent_slow_but_turns_as_commanded_drives_the_pl
     assert Pace.for_ratios((0.92, 1.0), is_car=False).residual((0.92, 1.0)) == (1.0, 1.0)
 
 
+def test_a_car_is_commanded_its_speed_and_the_yaw_rate_of_its_planned_steering():
+    """A car-like base turns cmd_vel's yaw rate back into a steering angle; held per period, the
+    commands drive the planned arc (the steering is geometry: no spin-up, nothing owed)."""
+    from bomp_core.model.vehicles import PAPER_CAR
+    t = np.arange(0.0, 5.0001, 0.05)
+    v = np.interp(t, [0.0, 1.0, 4.0, 5.0], [0.0, 2.0, 2.0, 0.0])
+    plan = rollout(PAPER_CAR, t, np.zeros(3), np.vstack([v, np.full_like(t, 0.3)]))
+    follower, pose = Follower(plan, start_s=0.0), np.zeros(3)
+    cfg = ExecutionConfig(vehicle=PAPER_CAR)
+    for k in range(100):
+        speed, yaw_rate = follower.command(0.05 * k, cfg)
+        if speed != 0.0:
+            assert math.atan(yaw_rate * PAPER_CAR.wheelbase_m / speed) == pytest.approx(0.3)
+        for _ in range(10):
+            pose = pose + 0.005 * np.array([speed * math.cos(pose[2]), speed * math.sin(pose[2]), yaw_rate])
+    assert math.hypot(*(pose[:2] - plan.states[:2, -1])) < 0.01 and abs(pose[2] - plan.states[2, -1]) < 1e-3
+
+
 def test_drift_near_the_end_of_the_plan_is_judged_where_the_robot_comes_to_rest():
     """Too near the end for a handover in motion, drift does not replan: the plan is driven to its
     end, and the next plan starts from where odometry shows the robot at rest (a plan starting at

@@ -20,6 +20,8 @@ CATCH_UP_FRACTION = 0.5
 # A command held longer than this many periods was not the robot's for all of it: its command
 # timeout may have stopped it.
 MAX_HELD_PERIODS = 2.0
+# The spin-up is made up for on plans whose wheels accelerate at most this share of their limit.
+SPIN_UP_HEADROOM = 0.75
 
 
 class Commands:
@@ -32,6 +34,7 @@ class Commands:
         self._held: tuple[float, np.ndarray] | None = None
         self._owed = np.zeros(2)
         self._rim_speeds = np.zeros(2)  # a differential drive's, as its spin-up makes them (`bomp_ros.spinup`)
+        self._spin_up_headroom = self._leaves_headroom(plan)
 
     @cached_property
     def _cumulative(self) -> np.ndarray:
@@ -51,10 +54,23 @@ class Commands:
         slope = (signals[:, k + 1] - signals[:, k]) / h if h > 0.0 else np.zeros(2)
         return self._cumulative[:, k] + signals[:, k] * a + 0.5 * slope * a * a
 
+    @staticmethod
+    def _leaves_headroom(plan: Motion) -> bool:
+        """Whether the plan's wheels accelerate at most SPIN_UP_HEADROOM of their limit anywhere."""
+        vehicle = plan.vehicle
+        if vehicle.is_car or not math.isfinite(vehicle.wheel_accel_max_radps2) or len(plan.times_s) < 2:
+            return True
+        rim = spinup.rims(plan.commanded, 0.5 * vehicle.wheel_separation_m)
+        accel = np.abs(np.diff(rim, axis=1)) / np.diff(plan.times_s)
+        return float(accel.max()) <= SPIN_UP_HEADROOM * vehicle.wheel_radius_m * vehicle.wheel_accel_max_radps2
+
     def _spin_up(self, vehicle: VehicleModel) -> tuple[float, float] | None:
         """(half track m, rim acceleration m/s²) of a differential drive with a spin-up limit
-        (`bomp_ros.spinup`); None: each command is held as sent."""
-        if vehicle.is_car or not math.isfinite(vehicle.wheel_accel_max_radps2):
+        (`bomp_ros.spinup`) on a plan that leaves the commands room to make up for it; None: each
+        command is held as sent. (The search's path spins its wheels up at the limit, where no
+        command can make up for a period; its own lag, the same at every change, is then the
+        smaller error: docs/benchmarks.md, eleventh session.)"""
+        if vehicle.is_car or not math.isfinite(vehicle.wheel_accel_max_radps2) or not self._spin_up_headroom:
             return None
         return 0.5 * vehicle.wheel_separation_m, vehicle.wheel_radius_m * vehicle.wheel_accel_max_radps2
 

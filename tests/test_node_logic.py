@@ -166,6 +166,8 @@ def _held_commands_end_pose(plan: Motion, tick_times: np.ndarray, pace: Pace = P
             v, w = robot[0] * 0.5 * (mean[0] + mean[1]), robot[1] * 0.5 * (mean[0] - mean[1]) / half
             mid = pose[2] + 0.5 * w * 1e-3
             pose = pose + 1e-3 * np.array([v * math.cos(mid), v * math.sin(mid), w])
+        if follower.plan_time(t_next) >= plan.t_final_s:
+            target = np.zeros(2)  # the plan is over: the node sends zero, the wheels spin down
     return pose
 
 
@@ -184,6 +186,17 @@ def test_a_control_tick_that_comes_late_is_made_up_by_the_next_command():
     end = _held_commands_end_pose(plan, ticks)
     assert abs(end[2] - plan.states[2, -1]) < 1e-4
     assert math.hypot(*(end[:2] - plan.states[:2, -1])) < 1e-4
+
+
+def test_the_searchs_path_at_the_wheels_limit_is_driven_with_the_spin_ups_own_lag():
+    """The search's path spins the wheels up at their limit, where no command can make up for the
+    spin-up: its commands leave the lag alone, which the spin-up gives back at the next change.
+    (Made up for where it can be, the same path ends 28 mm and 65 mrad off.)"""
+    from bomp_core.search.drive import drive
+    from bomp_core.search.pieces import Piece
+    plan = drive(BURGER, np.zeros(3), [Piece(0.0, 0.0, 1.2), Piece(0.0, 0.4), Piece(0.0, 0.0, -1.0), Piece(2.0, 0.3)])
+    end = _held_commands_end_pose(plan, np.arange(0.0, plan.t_final_s + 1.0, 0.05))
+    assert math.hypot(*(end[:2] - plan.states[:2, -1])) < 0.006 and abs(end[2] - plan.states[2, -1]) < 0.015
 
 
 def test_a_robot_that_drives_8_percent_slow_but_turns_as_commanded_drives_the_planned_path_at_its_pace():

@@ -20,11 +20,15 @@ CATCH_UP_FRACTION = 0.5
 # A command held longer than this many periods was not the robot's for all of it: its command
 # timeout may have stopped it.
 MAX_HELD_PERIODS = 2.0
-# The spin-up is made up for on plans whose wheels accelerate at most this share of their limit.
+# The spin-up is made up for on plans whose wheels accelerate at most this share of their limit:
+# the optimum's (0.25–0.57 on the drift bench's scenes), not the search's path (0.999), where no
+# command can make up for it (docs/benchmarks.md, eleventh session).
 SPIN_UP_HEADROOM = 0.75
 
 
 class Commands:
+    """The command stream of one plan, driven at `pace` (`next`: one per control period)."""
+
     def __init__(self, plan: Motion, pace: Pace = Pace()) -> None:
         self.plan = plan
         self.pace = pace

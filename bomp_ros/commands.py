@@ -11,7 +11,7 @@ import numpy as np
 from bomp_core.model.vehicles import VehicleModel
 from bomp_core.ocp.rollout import Motion
 from bomp_ros import spinup
-from bomp_ros.handover import Pace
+from bomp_ros.handover import Pace, cmd_vel_limits
 from bomp_ros.params import ExecutionConfig
 
 # The share of a command's limit that may go to making up for control periods held longer or
@@ -101,7 +101,7 @@ class Commands:
     def _beyond_reach(self, planned: np.ndarray, gains: np.ndarray, cfg: ExecutionConfig) -> bool:
         """Whether no command held over the control period drives the plan's integral over it."""
         vehicle, rate, period = cfg.vehicle, self.pace.rate, cfg.control_period_s
-        limits = np.array([vehicle.v_max_mps, math.inf if vehicle.is_car else vehicle.omega_max_radps])
+        limits = cmd_vel_limits(vehicle)
         wanted = planned * gains / rate
         command = self._to_send(wanted, period, vehicle)
         if np.any(np.abs(command) > limits + 1e-12):
@@ -152,7 +152,7 @@ class Commands:
         plan, vehicle = self.plan, cfg.vehicle
         rate, gains = self.pace.rate, np.array(self.pace.gains)
         period = rate * cfg.control_period_s  # of plan time
-        limits = np.array([vehicle.v_max_mps, math.inf if vehicle.is_car else vehicle.omega_max_radps])
+        limits = cmd_vel_limits(vehicle)
         owed = self._owed_now(elapsed_s, limits, period, vehicle)
         planned = self._integral(elapsed_s + period) - self._integral(elapsed_s)
         sent = np.clip(self._to_send((planned + owed) * gains / rate, cfg.control_period_s, vehicle), -limits, limits)

@@ -48,6 +48,12 @@ RATIO_SETTLE_S = 0.3  # the commands must have been steady this long (a TurtleBo
 RATIO_STEADY_FRACTION = 0.02  # steady: within this fraction of their value, which is above it × the limit
 
 
+def cmd_vel_limits(vehicle: VehicleModel) -> np.ndarray:
+    """The bounds of the (v, ω) sent on cmd_vel: the model's; a car's yaw rate follows from its
+    speed and steering, and has none of its own."""
+    return np.array([vehicle.v_max_mps, math.inf if vehicle.is_car else vehicle.omega_max_radps])
+
+
 @dataclass(frozen=True)
 class Handover:
     """When and from which state a replan takes over: `plan_time_s` into the running plan, at
@@ -128,7 +134,7 @@ class SpeedRatio:
         rates = np.abs(np.stack([signals[0], heading_rate(plan.vehicle, signals.reshape(2, -1)).reshape(times.shape)]))
         rates *= self._gains[:, None, None]  # what was commanded
         vehicle = plan.vehicle
-        limits = np.array([vehicle.v_max_mps, math.inf if vehicle.is_car else vehicle.omega_max_radps])[:, None]
+        limits = cmd_vel_limits(vehicle)[:, None]
         now = rates[:, :, -1]  # (2, n)
         steady = (np.ptp(rates, axis=2) <= RATIO_STEADY_FRACTION * now) & (t[None, 1:] >= RATIO_SETTLE_S)
         steady &= now >= RATIO_STEADY_FRACTION * limits  # a car's yaw rate is not scaled

@@ -25,6 +25,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from bomp_core.model.problem import Pose
 from bomp_core.model.vehicles import BURGER, UnicycleModel
+from bomp_ros import spinup
 from bomp_ros.conversions import quaternion_from_yaw, status_values
 from sim.kinematics import spin_up_step
 from sim.odometry import OdometryErrors, WheelOdometry
@@ -78,14 +79,14 @@ class KinematicRobot(Node):
     @property
     def _twist(self) -> tuple[float, float]:
         """The true (v, ω): what the wheels turn now, with their speed error."""
-        half = 0.5 * self._wheels.wheel_separation_m
-        return 0.5 * (self._rims[0] + self._rims[1]) * self._speed_scale, 0.5 * (self._rims[0] - self._rims[1]) / half
+        v, omega = spinup.unicycle(self._rims, 0.5 * self._wheels.wheel_separation_m)
+        return float(v) * self._speed_scale, float(omega)
 
     def _advance(self) -> float:
         now = self._now()
         dt = now - self._t
         half = 0.5 * self._wheels.wheel_separation_m
-        target = np.array([self._cmd[0] + half * self._cmd[1], self._cmd[0] - half * self._cmd[1]])
+        target = spinup.rims(np.array(self._cmd), half)
         if dt > 0.0:
             self.pose, self._rims, (dist, turn) = spin_up_step(self.pose, self._rims, target, dt, self._wheels,
                                                                 self._speed_scale)

@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from bomp_core.model.vehicles import BURGER, UnicycleModel
+from bomp_ros import spinup
 
 # Below this yaw rate the motion is integrated as a straight line (the arc formula divides by it).
 STRAIGHT_YAW_RATE_RADPS = 1e-9
@@ -38,7 +39,7 @@ def spin_up_step(pose: np.ndarray, rims: np.ndarray, target: np.ndarray, dt: flo
         h = min(SPIN_UP_STEP_S, left) if np.any(rims != target) else left
         new = rims + np.clip(target - rims, -accel * h, accel * h)
         mean = 0.5 * (rims + new)
-        v, omega = speed_scale * 0.5 * (mean[0] + mean[1]), 0.5 * (mean[0] - mean[1]) / half
+        v, omega = spinup.unicycle(mean, half) * (speed_scale, 1.0)
         pose = unicycle_step(pose, v, omega, h)
         driven += np.array([v, omega]) * h
         rims, left = new, left - h
@@ -51,5 +52,5 @@ def integrate_commands(start: np.ndarray, commands: list[tuple[float, float, flo
     the wheels spinning up to each (`spin_up_step`)."""
     pose, rims, half = np.array(start, dtype=float), np.zeros(2), 0.5 * wheels.wheel_separation_m
     for (t, v, w), nxt in zip(commands, [c[0] for c in commands[1:]] + [t_end]):
-        pose, rims, _ = spin_up_step(pose, rims, np.array([v + half * w, v - half * w]), max(nxt - t, 0.0), wheels)
+        pose, rims, _ = spin_up_step(pose, rims, spinup.rims(np.array([v, w]), half), max(nxt - t, 0.0), wheels)
     return pose

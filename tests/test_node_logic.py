@@ -27,6 +27,7 @@ from bomp_ros.planning import PlanOutcome
 from bomp_ros.status import State
 from bomp_ros.supervisor import Supervisor
 from bomp_ros.obstacles import ObstacleStore, UpdateKind
+from sim.kinematics import spin_up_step
 
 RAMP_S = 0.2
 SQUARE = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)]
@@ -147,27 +148,18 @@ def test_commands_are_clamped_and_direction_changes_stop_once():
 
 
 def _held_commands_end_pose(plan: Motion, tick_times: np.ndarray, pace: Pace = Pace(),
-                            robot: tuple[float, float] = (1.0, 1.0), spin_up: bool = True) -> np.ndarray:
-    """Where a burger ends that holds each of the Follower's commands (sent at node times
+                            speed_scale: float = 1.0) -> np.ndarray:
+    """Where a burger comes to rest that holds each of the Follower's commands (sent at node times
     tick_times) until the next one, its wheels spinning up to each at their acceleration limit
-    (1 ms steps), moving at robot × what its wheels turn."""
+    (`sim.kinematics.spin_up_step`), driving speed_scale × the speed they make."""
     follower, pose, rims = Follower(plan, start_s=0.0, pace=pace), np.zeros(3), np.zeros(2)
-    half, accel = 0.5 * BURGER.wheel_separation_m, BURGER.wheel_radius_m * BURGER.wheel_accel_max_radps2
+    half = 0.5 * BURGER.wheel_separation_m
     for t, t_next in zip(tick_times[:-1], tick_times[1:]):
         if follower.plan_time(t) >= plan.t_final_s:
             break
         command = np.array(follower.command(follower.plan_time(t), ExecutionConfig(vehicle=BURGER)))
-        target = np.array([command[0] + half * command[1], command[0] - half * command[1]])
-        steps = int(round((t_next - t) / 1e-3))
-        for _ in range(steps):
-            before = rims
-            rims = rims + np.clip(target - rims, -accel * 1e-3, accel * 1e-3) if spin_up else target
-            mean = 0.5 * (before + rims)
-            v, w = robot[0] * 0.5 * (mean[0] + mean[1]), robot[1] * 0.5 * (mean[0] - mean[1]) / half
-            mid = pose[2] + 0.5 * w * 1e-3
-            pose = pose + 1e-3 * np.array([v * math.cos(mid), v * math.sin(mid), w])
-        if follower.plan_time(t_next) >= plan.t_final_s:
-            target = np.zeros(2)  # the plan is over: the node sends zero, the wheels spin down
+        pose, rims, _ = spin_up_step(pose, rims, spinup.rims(command, half), t_next - t, BURGER, speed_scale)
+    pose, _, _ = spin_up_step(pose, rims, np.zeros(2), 0.5, BURGER, speed_scale)  # the node sends zero
     return pose
 
 
@@ -206,9 +198,9 @@ def test_a_robot_that_drives_8_percent_slow_but_turns_as_commanded_drives_the_pl
     ramp = np.interp(t, [0.0, 0.3, 2.7, 3.0], [0.0, 1.0, 1.0, 0.0])
     plan = rollout(BURGER, t, np.zeros(3), np.vstack([0.2 * ramp, 1.0 * ramp]))
     ticks = np.arange(0.0, 4.0, 0.05)
-    paced = _held_commands_end_pose(plan, ticks, Pace.for_ratios((0.92, 1.0), is_car=False), robot=(0.92, 1.0))
+    paced = _held_commands_end_pose(plan, ticks, Pace.for_ratios((0.92, 1.0), is_car=False), speed_scale=0.92)
     assert math.hypot(*(paced[:2] - plan.states[:2, -1])) < 1e-3 and abs(paced[2] - plan.states[2, -1]) < 1e-3
-    unpaced = _held_commands_end_pose(plan, ticks, robot=(0.92, 1.0))
+    unpaced = _held_commands_end_pose(plan, ticks, speed_scale=0.92)
     assert math.hypot(*(unpaced[:2] - plan.states[:2, -1])) > 0.02
     assert Pace.for_ratios((0.92, 1.0), is_car=False).residual((0.92, 1.0)) == (1.0, 1.0)
 

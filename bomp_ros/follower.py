@@ -135,6 +135,10 @@ class Follower:
         """The planned steering angle (bicycle) at t_s."""
         return float(self.plan.at(np.array([t_s]))[0][3, 0])
 
+    def lag_s(self, cfg: ExecutionConfig) -> float:
+        """How far behind its commands the robot drives this plan (`Commands.lag_s`), plan time."""
+        return self._commands.lag_s(cfg) * self.pace.rate
+
     def command(self, elapsed_s: float, cfg: ExecutionConfig) -> tuple[float, float]:
         """The (v, ω) to send for the control period starting at plan time elapsed_s
         (`bomp_ros.commands.Commands`)."""

@@ -58,13 +58,16 @@ def cmd_vel_limits(vehicle: VehicleModel) -> np.ndarray:
 class Handover:
     """When and from which state a replan takes over: `plan_time_s` into the running plan, at
     `at_s` on the node clock; asked for at `requested_s`; guided: the replan has a guess
-    (`LatencyEstimate`)."""
+    (`LatencyEstimate`). `driven_to_s` is how far into the running plan the robot will have
+    driven by then: `plan_time_s` less the lag it drives the plan with (a robot whose wheels
+    spin up to each command lags the commands it is sent), and `start` is that state."""
 
     plan_time_s: float
     at_s: float
     start: Start
     requested_s: float
     guided: bool
+    driven_to_s: float
 
 
 class LatencyEstimate:

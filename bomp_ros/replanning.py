@@ -79,7 +79,7 @@ class Replanning:
             contact_s = self._driven_contact_s(odom)
         handover, why = self._handover_for(now_s, odom, guess is not None, contact_s)
         if handover is not None:
-            motion_guess = self.plan.remainder(handover.plan_time_s) if guess is not None else None
+            motion_guess = self.plan.remainder(handover.driven_to_s) if guess is not None else None
             why = self._request_in_motion(fx, now_s, cause, motion_guess, handover)
             if not why:
                 severity = Severity.INFO if cause.optional else Severity.WARN
@@ -236,9 +236,10 @@ class Replanning:
         t_h = self._handover_time_s(now_s, guided)
         if t_h + STOP_MARGIN_S > contact_s:
             return None, f"the rest of the plan meets an obstacle at t={contact_s:.2f} s, before a handover could come"
-        start = follower.predicted_start(odom, self._driven_from_odometry_s(odom), t_h, self.config.vehicle,
-                                         self._ratios())
-        return Handover(t_h, follower.node_time(t_h), start, now_s, guided), ""
+        t_from = self._driven_from_odometry_s(odom)
+        driven_to = max(t_h - follower.lag_s(self.config), t_from)  # where the robot is at the handover
+        start = follower.predicted_start(odom, t_from, driven_to, self.config.vehicle, self._ratios())
+        return Handover(t_h, follower.node_time(t_h), start, now_s, guided, driven_to), ""
 
     def _request_in_motion(self, fx: Effects, now_s: float, cause: PlanCause, guess: Motion | None,
                            handover: Handover) -> str:
@@ -269,7 +270,7 @@ class Replanning:
     def _accept_in_motion(self, fx: Effects, now_s: float, request: PlanRequest, traj: Motion,
                           outcome: PlanOutcome, handover: Handover) -> Effects:
         self._next = Follower(traj, start_s=handover.at_s, lead_in=lead_in(
-            self._follower.plan, handover.plan_time_s, self.config.replan_time_tolerance_s, traj), pace=self._pace())
+            self._follower.plan, handover.driven_to_s, self.config.replan_time_tolerance_s, traj), pace=self._pace())
         self._handover = handover
         self.state = State.REPLANNING
         self.reason = f"new plan ({request.cause}) takes over in {handover.at_s - now_s:.2f} s"

@@ -850,6 +850,36 @@ def test_drift_on_the_search_path_is_replanned_from_scratch_and_on_an_optimum_fr
     assert fx.request is not None and fx.request.cause == "drift" and fx.request.initial_guess is not None
 
 
+def test_the_optimum_of_the_searchs_path_is_planned_from_where_the_robot_is_when_it_takes_over():
+    """The search's path is driven with the spin-up's own lag, half a control period behind its
+    commands (`Commands.lag_s`): its optimum is planned from the path's state that much before the
+    handover, which is where the robot is then. (From the path's state at the handover itself, it
+    starts 4.9 mm ahead of the robot along the path, and the robot drives the whole optimum that far
+    behind.)"""
+    from bomp_core.search.drive import drive
+    from bomp_core.search.pieces import Piece
+    quick = drive(BURGER, np.zeros(3), [Piece(0.0, 0.0, 0.6), Piece(0.0, 1.0)])
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=True))
+    fx = sup.new_goal(Pose(*quick.states[:3, -1]), 0.0, at_rest(0.0, 0.0))
+    sup.plan_finished(quick_outcome(fx.request, quick), 0.05, at_rest(0.0, 0.05))
+    pose, rims, half = np.zeros(3), np.zeros(2), 0.5 * BURGER.wheel_separation_m
+    now, optimise = 0.1, None
+    while optimise is None or now < sup._handover.at_s - 1e-9:
+        v, omega = spinup.unicycle(rims, half)
+        odom = Odometry(Pose(*pose), now, now, float(v), float(omega))
+        command = sup.tick(now, odom).command
+        optimise = optimise or sup.after_command(now, odom).request
+        step = min(0.05, sup._handover.at_s - now)
+        pose, rims, _ = spin_up_step(pose, rims, spinup.rims(np.array(command), half), step, BURGER)
+        now += step
+    start = optimise.problem.start
+    assert optimise.cause == "optimise" and start.v_mps == pytest.approx(BURGER.v_max_mps)  # cruising
+    # Along the path it is where the robot is; across it, the turn before leaves 8 mrad of heading.
+    along = (pose[0] - start.pose.x) * math.cos(start.pose.theta) + (pose[1] - start.pose.y) * math.sin(start.pose.theta)
+    assert abs(along) < 1e-3
+    assert math.hypot(start.pose.x - pose[0], start.pose.y - pose[1]) < 2.5e-3
+
+
 def test_when_the_optimum_fails_the_quick_plan_drives_on_to_the_goal():
     quick = line(lambda t: 0.1 + 0.0 * t, t_final=6.0, n=31)
     sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=True))

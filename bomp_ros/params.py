@@ -108,10 +108,9 @@ class NodeConfig:
                                        "runs out the planner returns its validated stage-1 trajectory (status "
                                        "partial, executed) or fails (retried, then the goal fails after "
                                        "max_replans).", 0.0, 600.0)
-    # Off by default: the search's path is driven rest to rest on every piece at the wheels'
-    # acceleration limit, which a simulated TurtleBot3 tracks less well than an optimised plan
-    # (more drift replans; docs/benchmarks.md).
-    quick_start: bool = _param(False, "From rest, drive the search's path (validated, not optimised) as soon as "
+    # On by default: the robot moves within the search's time (0.1–0.2 s) instead of the
+    # optimiser's (0.5–0.8 s), and arrives no later (docs/benchmarks.md, twelfth session).
+    quick_start: bool = _param(True, "From rest, drive the search's path (validated, not optimised) as soon as "
                                "it is found, and let the optimised plan, computed meanwhile from its rest, "
                                "take over in motion; false waits for the optimised plan.")
     prebuild_nlps: bool = _param(True, "Build the planner's NLPs for the robot at start, on the planning thread "

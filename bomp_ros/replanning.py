@@ -233,11 +233,11 @@ class Replanning:
             return None, f"planning waits for {self._requests.hold}"
         if self._ends_before_handover(now_s, guided):
             return None, "the plan ends before a new one could take over"
-        t_h = self._handover_time_s(now_s, guided)
+        t_h, driven_to = follower.handover_at(self._handover_time_s(now_s, guided), self.config)
         if t_h + STOP_MARGIN_S > contact_s:
             return None, f"the rest of the plan meets an obstacle at t={contact_s:.2f} s, before a handover could come"
         t_from = self._driven_from_odometry_s(odom)
-        driven_to = max(t_h - follower.lag_s(self.config), t_from)  # where the robot is at the handover
+        driven_to = max(driven_to, t_from)
         start = follower.predicted_start(odom, t_from, driven_to, self.config.vehicle, self._ratios())
         return Handover(t_h, follower.node_time(t_h), start, now_s, guided, driven_to), ""
 

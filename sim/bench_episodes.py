@@ -1,7 +1,7 @@
 """The sim demo's episode, N times: the pybullet TurtleBot3, the real node, the demo's odometry
 errors with a different seed each run.
 
-    AMENT_PREFIX_PATH=.venv .venv/bin/python -m sim.bench_episodes --runs 3 [--quick-start] [--exact-odometry]
+    AMENT_PREFIX_PATH=.venv .venv/bin/python -m sim.bench_episodes --runs 3 [--no-quick-start] [--exact-odometry]
         [--param replan_position_tolerance_m=0.02 ...]
 
 Per run: outcome, replans, stops to replan, goal → first moving command (sim clock), travel (first
@@ -46,7 +46,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--robot", choices=("burger", "waffle_pi"), default="burger")
-    parser.add_argument("--quick-start", action="store_true", help="the node's quick_start parameter on")
+    parser.add_argument("--quick-start", action=argparse.BooleanOptionalAction, default=True,
+                        help="the node's quick_start parameter (its default: on)")
     parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                         help="a planner parameter over the episode's (YAML value), e.g. replan_position_tolerance_m=0.02")
     parser.add_argument("--exact-odometry", action="store_true", help="no odometry errors (and the default "

@@ -79,7 +79,7 @@ def _planned_drive_s(statuses: list[dict[str, str]], times: list[float], first_m
     return max(taken_s - first_move_s, 0.0) + float(status["plan_duration_s"])
 
 
-def run(scene_name: str, goals: int, speed_error: float, domain_id: int, quick_start: bool = False,
+def run(scene_name: str, goals: int, speed_error: float, domain_id: int, quick_start: bool = True,
         odometry_errors: OdometryErrors | None = None) -> list[GoalRun]:
     scene = load_scenario(SCENARIO_DIR / f"{scene_name}.yaml")
     ends = (scene.goal.pose, scene.start.pose)
@@ -125,8 +125,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--goals", type=int, default=10)
     parser.add_argument("--speed-error", type=float, default=0.08, help="wheel speed shortfall (fraction)")
     parser.add_argument("--domain-id", type=int, default=77, help="ROS domain for this run (localhost only)")
-    parser.add_argument("--quick-start", action="store_true", help="the node's quick_start: drive the search's "
-                        "path at once, its optimum taking over in motion")
+    parser.add_argument("--quick-start", action=argparse.BooleanOptionalAction, default=True,
+                        help="the node's quick_start (its default: on): drive the search's path at once, its optimum "
+                        "taking over in motion; --no-quick-start waits for the optimum")
     parser.add_argument("--odom-errors", action="store_true", help="the robot reports wheel odometry with the "
                         "sim demo's errors (wheel radius and separation off, a heading random walk) instead of the truth")
     args = parser.parse_args(argv)

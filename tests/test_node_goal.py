@@ -26,11 +26,15 @@ def assert_path_clear(poses: np.ndarray, obstacles) -> None:
         assert len(hits) == 0, f"plan footprint overlaps obstacle {j} at path poses {hits[:5]}"
 
 
-@pytest.mark.parametrize("stamped", [True, False], ids=["TwistStamped", "Twist"])
-def test_goal_is_reached_open_loop(harness, stamped):
+@pytest.mark.parametrize("stamped, quick_start", [(True, True), (False, False)],
+                         ids=["TwistStamped-quick_start", "Twist-optimum_first"])
+def test_goal_is_reached_open_loop(harness, stamped, quick_start):
+    """With quick_start (the default: the NLPs prebuilt, as the node does by default) the robot
+    drives the search's path until its optimum takes over in motion; without, the optimum alone."""
     start, goal = SCENE.start.pose, SCENE.goal.pose
-    robot = harness.start((start.x, start.y, start.theta), stamped=stamped,
-                          goal_position_tolerance_m=GOAL_TOL_M, goal_heading_tolerance_rad=GOAL_TOL_RAD)
+    robot = harness.start((start.x, start.y, start.theta), stamped=stamped, quick_start=quick_start,
+                          prebuild_nlps=quick_start, goal_position_tolerance_m=GOAL_TOL_M,
+                          goal_heading_tolerance_rad=GOAL_TOL_RAD)
     for i, obstacle in enumerate(SCENE.obstacles):
         robot.send_obstacle(i + 1, obstacle)
     harness.spin_until(lambda: robot.status().get("obstacle_count") == str(len(SCENE.obstacles)), 5.0, "obstacles")

@@ -16,10 +16,12 @@ from bomp_core.planner import PlanResult
 from bomp_core.model.problem import Goal, Pose
 from bomp_core.ocp.rollout import Motion, motion_of, rollout
 from bomp_core.ocp.trajectory import Trajectory
+from bomp_core.search.drive import drive
+from bomp_core.search.pieces import Piece
 from bomp_core.validation import validate
 from bomp_core.model.vehicles import BURGER
 from bomp_ros import spinup
-from bomp_ros.follower import Follower
+from bomp_ros.follower import REST_HANDOVER_WAIT_S, Follower
 from bomp_ros.handover import DEFAULT_GUIDED_LEAD_S, DEFAULT_SCRATCH_LEAD_S, STOP_MARGIN_S, LatencyEstimate, Pace
 from bomp_ros.odometry import Odometry, odometry_sample
 from bomp_ros.params import ExecutionConfig
@@ -57,7 +59,8 @@ def outcome_for(request, traj: Motion, ok: bool = True) -> PlanOutcome:
 
 
 def executing(traj: Trajectory, **cfg) -> tuple[Supervisor, float]:
-    sup = Supervisor(ExecutionConfig(vehicle=BURGER, **cfg))
+    """A supervisor executing traj, planned from rest for a goal (no quick start: traj is the optimum)."""
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER, **({"quick_start": False} | cfg)))
     fx = sup.new_goal(Pose(float(traj.states[0, -1]), 0.0, 0.0), 0.0, at_rest(0.0, 0.0))
     assert fx.request is not None and fx.command == (0.0, 0.0) and sup.state is State.PLANNING
     fx = sup.plan_finished(outcome_for(fx.request, traj), 0.1, at_rest(0.0, 0.1))
@@ -184,8 +187,6 @@ def test_the_searchs_path_at_the_wheels_limit_is_driven_with_the_spin_ups_own_la
     """The search's path spins the wheels up at their limit, where no command can make up for the
     spin-up: its commands leave the lag alone, which the spin-up gives back at the next change.
     (Made up for where it can be, the same path ends 28 mm and 65 mrad off.)"""
-    from bomp_core.search.drive import drive
-    from bomp_core.search.pieces import Piece
     plan = drive(BURGER, np.zeros(3), [Piece(0.0, 0.0, 1.2), Piece(0.0, 0.4), Piece(0.0, 0.0, -1.0), Piece(2.0, 0.3)])
     end = _held_commands_end_pose(plan, np.arange(0.0, plan.t_final_s + 1.0, 0.05))
     assert math.hypot(*(end[:2] - plan.states[:2, -1])) < 0.006 and abs(end[2] - plan.states[2, -1]) < 0.015
@@ -454,7 +455,7 @@ def test_a_plan_that_waited_behind_a_superseded_one_does_not_lengthen_the_lead()
     """The planner cannot abort a call: a request issued while a superseded one still runs waits
     for it. Its latency on the node clock (here 6 s) is not its own (0.3 s of planning)."""
     traj = line(lambda t: 0.1 + 0.0 * t, t_final=3.0, n=31)
-    sup = Supervisor(ExecutionConfig(vehicle=BURGER))
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=False))
     request = sup.new_goal(Pose(float(traj.states[0, -1]), 0.0, 0.0), 0.0, at_rest(0.0, 0.0)).request
     outcome = dataclasses.replace(outcome_for(request, traj), compute_s=0.3)
     sup.plan_finished(outcome, 6.0, at_rest(0.0, 6.0))
@@ -679,7 +680,7 @@ def test_planning_runs_at_a_lower_priority_than_the_control_loop():
             seen.put(os.getpriority(os.PRIO_PROCESS, threading.get_native_id()))
             return None
 
-    sup = Supervisor(ExecutionConfig(vehicle=BURGER))
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=False))
     request = sup.new_goal(Pose(1.0, 0.0, 0.0), 0.0, at_rest(0.0, 0.0)).request
     done: queue.SimpleQueue = queue.SimpleQueue()
     worker = PlanWorker(Recorder(), done.put, lambda seq: True)
@@ -709,7 +710,7 @@ def test_a_request_superseded_while_it_plans_is_cancelled_and_the_next_one_runs(
                 time.sleep(0.005)
             return "ran to the end"
 
-    sup = Supervisor(ExecutionConfig(vehicle=BURGER))
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=False))
     first = sup.new_goal(Pose(1.0, 0.0, 0.0), 0.0, at_rest(0.0, 0.0)).request
     done: queue.SimpleQueue = queue.SimpleQueue()
     worker = PlanWorker(Slow(), done.put, sup.is_current)
@@ -737,7 +738,7 @@ def test_the_worker_prebuilds_the_nlps_between_requests():
     from bomp_ros.worker import PlanWorker
 
     events: queue.SimpleQueue = queue.SimpleQueue()
-    sup = Supervisor(ExecutionConfig(vehicle=BURGER))
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=False))
     near = sup.new_goal(Pose(0.5, 0.2, 0.0), 0.0, at_rest(0.0, 0.0)).request
     worker = PlanWorker(BompPlanner(), lambda outcome: events.put(("plan", outcome)), lambda seq: True)
     try:
@@ -772,8 +773,6 @@ def test_a_replan_in_flight_when_the_goal_is_reached_is_dropped():
 
 
 def test_a_slow_robot_is_predicted_where_it_will_be():
-    from bomp_core.search.drive import drive
-    from bomp_core.search.pieces import Piece
     from bomp_ros.handover import SpeedRatio, predicted_start
 
     plan = drive(BURGER, np.zeros(3), [Piece(0.0, 0.9)])  # 0.9 m straight ahead, rest to rest
@@ -850,15 +849,10 @@ def test_drift_on_the_search_path_is_replanned_from_scratch_and_on_an_optimum_fr
     assert fx.request is not None and fx.request.cause == "drift" and fx.request.initial_guess is not None
 
 
-def test_the_optimum_of_the_searchs_path_is_planned_from_where_the_robot_is_when_it_takes_over():
-    """The search's path is driven with the spin-up's own lag, half a control period behind its
-    commands (`Commands.lag_s`): its optimum is planned from the path's state that much before the
-    handover, which is where the robot is then. (From the path's state at the handover itself, it
-    starts 4.9 mm ahead of the robot along the path, and the robot drives the whole optimum that far
-    behind.)"""
-    from bomp_core.search.drive import drive
-    from bomp_core.search.pieces import Piece
-    quick = drive(BURGER, np.zeros(3), [Piece(0.0, 0.0, 0.6), Piece(0.0, 1.0)])
+def _driven_to_handover(quick: Motion):
+    """The optimise request of quick (the search's path) driven by a burger whose wheels spin up
+    (`sim.kinematics.spin_up_step`), its handover, the robot's pose at the handover time, and the
+    pose where it would come to rest from there."""
     sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=True))
     fx = sup.new_goal(Pose(*quick.states[:3, -1]), 0.0, at_rest(0.0, 0.0))
     sup.plan_finished(quick_outcome(fx.request, quick), 0.05, at_rest(0.0, 0.05))
@@ -872,12 +866,45 @@ def test_the_optimum_of_the_searchs_path_is_planned_from_where_the_robot_is_when
         step = min(0.05, sup._handover.at_s - now)
         pose, rims, _ = spin_up_step(pose, rims, spinup.rims(np.array(command), half), step, BURGER)
         now += step
+    assert optimise.cause == "optimise"
+    rest, _, _ = spin_up_step(pose, rims, np.zeros(2), 0.3, BURGER)  # where it comes to rest from there
+    return optimise, sup._handover, pose, rest
+
+
+def test_the_optimum_of_the_searchs_path_is_planned_from_where_the_robot_is_when_it_takes_over():
+    """The search's path is driven with the spin-up's own lag, half a control period behind its
+    commands (`Commands.lag_s`): its optimum is planned from the path's state that much before the
+    handover, which is where the robot is then. (From the path's state at the handover itself, it
+    starts 4.9 mm ahead of the robot along the path, and the robot drives the whole optimum that far
+    behind.)"""
+    quick = drive(BURGER, np.zeros(3), [Piece(0.0, 0.0, 0.6), Piece(0.0, 1.0)])
+    optimise, _, pose, _ = _driven_to_handover(quick)
     start = optimise.problem.start
-    assert optimise.cause == "optimise" and start.v_mps == pytest.approx(BURGER.v_max_mps)  # cruising
+    assert start.v_mps == pytest.approx(BURGER.v_max_mps)  # cruising: no rest before the handover
     # Along the path it is where the robot is; across it, the turn before leaves 8 mrad of heading.
     along = (pose[0] - start.pose.x) * math.cos(start.pose.theta) + (pose[1] - start.pose.y) * math.sin(start.pose.theta)
     assert abs(along) < 1e-3
     assert math.hypot(start.pose.x - pose[0], start.pose.y - pose[1]) < 2.5e-3
+
+
+def test_a_handover_on_the_searchs_path_waits_for_its_next_rest_and_the_optimum_starts_from_rest():
+    """Where the search's path comes to rest between pieces soon after the earliest handover, the
+    optimum takes over there: the robot is at rest at that pose whatever its lag, and the optimum is
+    planned from rest."""
+    quick = drive(BURGER, np.zeros(3), [Piece(0.0, 0.0, 0.6), Piece(0.0, 0.3), Piece(0.0, 0.0, -0.6), Piece(0.0, 0.5)])
+    optimise, handover, _, rest = _driven_to_handover(quick)
+    start = optimise.problem.start
+    earliest = 0.1 + DEFAULT_SCRATCH_LEAD_S  # the first tick, and the lead of a plan from scratch
+    assert earliest <= handover.plan_time_s <= earliest + REST_HANDOVER_WAIT_S
+    assert handover.driven_to_s == handover.plan_time_s
+    assert start.v_mps == 0.0 and start.omega_radps == 0.0
+    planned = quick.at(np.array([handover.plan_time_s]))[0][:3, 0]
+    assert np.allclose([start.pose.x, start.pose.y, start.pose.theta], planned, atol=1e-9)
+    # Held at zero from its state at the handover, the robot comes to rest there, as far as it
+    # drives the path's pieces before: 0.9 mm short along the path, and the turn leaves it 8 mrad
+    # off in heading (2.4 mm across the path).
+    along = (rest[0] - start.pose.x) * math.cos(start.pose.theta) + (rest[1] - start.pose.y) * math.sin(start.pose.theta)
+    assert abs(along) < 1.5e-3 and abs(rest[2] - start.pose.theta) < 0.01
 
 
 def test_when_the_optimum_fails_the_quick_plan_drives_on_to_the_goal():
@@ -896,5 +923,6 @@ def test_when_the_optimum_fails_the_quick_plan_drives_on_to_the_goal():
 
 
 def test_without_quick_start_the_goal_waits_for_the_optimum():
-    sup = Supervisor(ExecutionConfig(vehicle=BURGER))  # the default
+    assert ExecutionConfig(vehicle=BURGER).quick_start  # on by default
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=False))
     assert not sup.new_goal(Pose(1.0, 0.0, 0.0), 0.0, at_rest(0.0, 0.0)).request.quick

@@ -187,7 +187,7 @@ def test_planning_waits_while_a_map_converts_and_map_pieces_are_named():
 
 
 def test_a_partial_plan_is_executed_and_its_status_reported():
-    sup = Supervisor(ExecutionConfig(vehicle=BURGER))
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=False))
     request = sup.new_goal(Pose(0.2, 0.0, 0.0), 0.0, at_rest(0.0, 0.0)).request
     traj = line_plan(0.2, 4.0)
     report = validate(request.problem, traj)
@@ -199,7 +199,7 @@ def test_a_partial_plan_is_executed_and_its_status_reported():
     assert any(sev == "warn" and "partial" in text for sev, text in fx.logs)
     assert sup.status(0.2, at_rest(0.0, 0.2))["last_plan_status"] == "partial"
     # A "partial" result whose trajectory did not validate is not executed.
-    sup2 = Supervisor(ExecutionConfig(vehicle=BURGER, max_replans=1))
+    sup2 = Supervisor(ExecutionConfig(vehicle=BURGER, max_replans=1, quick_start=False))
     request2 = sup2.new_goal(Pose(0.5, 0.0, 0.0), 0.0, at_rest(0.0, 0.0)).request
     bad = validate(request2.problem, traj)  # ends 0.3 m short of the goal
     result2 = PlanResult("partial", "time limit reached", request2.problem, traj, validation=bad)

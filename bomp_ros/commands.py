@@ -82,10 +82,8 @@ class Commands:
         """How far behind its commands the robot drives the plan, in node seconds: half a control
         period on a plan whose wheels spin up at their limit (each command is the mean over its
         period, and the wheels reach it only at the period's end: the ramp is driven half a period
-        late throughout), none where the commands make up for the spin-up."""
-        vehicle = cfg.vehicle
-        spins_up = not vehicle.is_car and math.isfinite(vehicle.wheel_accel_max_radps2)
-        return 0.5 * cfg.control_period_s if spins_up and self._spin_up(vehicle) is None else 0.0
+        late throughout), none where the commands make up for the spin-up or there is none."""
+        return 0.0 if self._spin_up_headroom else 0.5 * cfg.control_period_s
 
     def _held_integral(self, sent: np.ndarray, span_s: float, vehicle: VehicleModel,
                        moved: bool = True) -> np.ndarray:

@@ -19,7 +19,6 @@ import yaml
 from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.model.problem import Pose
 from bomp_core.model.scenario import SCENARIO_DIR
-from bomp_ros.planning import PlanCause
 from bomp_ros.status import State
 from sim.odometry import OdometryErrors
 
@@ -164,13 +163,12 @@ class EpisodeResult:
     @property
     def replan_triggers(self) -> tuple[StatusChange, ...]:
         """The moments the node decided to replan (drift, obstacle, goal not reached, retry): it
-        left executing for replanning (in motion) or stopping. Asking for the optimum of the
-        search's path it drives (quick start) is no replan."""
+        left executing for replanning (in motion) or stopping, and counted a replan (asking for
+        the optimum of the search's path it drives, with quick start, is none)."""
         changes = self.status_changes
-        optimise = f"({PlanCause.OPTIMISE.value})"
         return tuple(c for prev, c in zip(changes, changes[1:])
                      if prev.state == State.EXECUTING and c.state in (State.REPLANNING, State.STOPPING)
-                     and optimise not in c.reason)
+                     and c.replan_count > prev.replan_count)
 
     @property
     def stops(self) -> tuple[StatusChange, ...]:

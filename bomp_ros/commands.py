@@ -21,8 +21,9 @@ CATCH_UP_FRACTION = 0.5
 # timeout may have stopped it.
 MAX_HELD_PERIODS = 2.0
 # The spin-up is made up for on plans whose wheels accelerate at most this share of their limit:
-# the optimum's (0.25–0.57 on the drift bench's scenes), not the search's path (0.999), where no
-# command can make up for it (docs/benchmarks.md, eleventh session).
+# the optimum's (0.25–0.57 on the drift bench's scenes) and the search's path (timed at 0.7,
+# `bomp_core.search.drive.DriveConfig`). At the limit no command can make up for it
+# (docs/benchmarks.md, eleventh and thirteenth sessions).
 SPIN_UP_HEADROOM = 0.75
 
 
@@ -71,9 +72,9 @@ class Commands:
     def _spin_up(self, vehicle: VehicleModel) -> tuple[float, float] | None:
         """(half track m, rim acceleration m/s²) of a differential drive with a spin-up limit
         (`bomp_ros.spinup`) on a plan that leaves the commands room to make up for it; None: each
-        command is held as sent. (The search's path spins its wheels up at the limit, where no
-        command can make up for a period; its own lag, the same at every change, is then the
-        smaller error: docs/benchmarks.md, eleventh session.)"""
+        command is held as sent. (A plan that spins its wheels up at the limit leaves no room to
+        make up for a period; its own lag, the same at every change, is then the smaller error:
+        docs/benchmarks.md, eleventh session.)"""
         if vehicle.is_car or not math.isfinite(vehicle.wheel_accel_max_radps2) or not self._spin_up_headroom:
             return None
         return 0.5 * vehicle.wheel_separation_m, vehicle.wheel_radius_m * vehicle.wheel_accel_max_radps2
@@ -97,13 +98,15 @@ class Commands:
             self._rim_speeds = end
         return spinup.unicycle(integral, spin[0])
 
-    def _to_send(self, integral: np.ndarray, period_s: float, vehicle: VehicleModel) -> np.ndarray:
-        """The command whose held integral over the control period is `integral`."""
+    def _to_send(self, integral: np.ndarray, period_s: float, vehicle: VehicleModel, last: bool = False) -> np.ndarray:
+        """The command whose held integral over the control period is `integral`; last: the
+        plan's last command, whose integral includes the wheels' spin-down after it (the node
+        sends zero next, and nothing makes up for what the spin-down drives)."""
         spin = self._spin_up(vehicle)
         if spin is None:
             return integral / period_s
-        return spinup.unicycle(spinup.command_for(self._rim_speeds, spinup.rims(integral, spin[0]), period_s, spin[1]),
-                               spin[0])
+        solve = spinup.command_then_stop_for if last else spinup.command_for
+        return spinup.unicycle(solve(self._rim_speeds, spinup.rims(integral, spin[0]), period_s, spin[1]), spin[0])
 
     def _beyond_reach(self, planned: np.ndarray, gains: np.ndarray, cfg: ExecutionConfig) -> bool:
         """Whether no command held over the control period drives the plan's integral over it."""
@@ -162,7 +165,8 @@ class Commands:
         limits = cmd_vel_limits(vehicle)
         owed = self._owed_now(elapsed_s, limits, period, vehicle)
         planned = self._integral(elapsed_s + period) - self._integral(elapsed_s)
-        sent = np.clip(self._to_send((planned + owed) * gains / rate, cfg.control_period_s, vehicle), -limits, limits)
+        last = elapsed_s + period >= plan.t_final_s
+        sent = np.clip(self._to_send((planned + owed) * gains / rate, cfg.control_period_s, vehicle, last), -limits, limits)
         if vehicle.is_car:
             sent[1] = planned[1] / max(min(period, plan.t_final_s - elapsed_s), 1e-9)  # the mean steering angle
         v = float(sent[0])

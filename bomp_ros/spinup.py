@@ -43,3 +43,23 @@ def command_for(start: np.ndarray, wanted: np.ndarray, period_s: float, accel_mp
     excess = np.clip(wanted - start * period_s, -0.5 * reach * period_s, 0.5 * reach * period_s)
     gap = np.sign(excess) * (reach - np.sqrt(np.maximum(reach**2 - 2.0 * accel_mps2 * np.abs(excess), 0.0)))
     return start + gap
+
+
+def command_then_stop_for(start: np.ndarray, wanted: np.ndarray, period_s: float, accel_mps2: float) -> np.ndarray:
+    """The command whose `held` integral over period_s, followed by the wheels' spin-down to
+    rest (e·|e|/(2α) from end speed e), is `wanted`: a plan's last command, after which the node
+    sends zero. The integral grows monotonically with the command; solved by bisection."""
+    if np.isinf(accel_mps2):
+        return wanted / period_s
+
+    def total(command: np.ndarray) -> np.ndarray:
+        integral, end = held(start, command, period_s, accel_mps2)
+        return integral + end * np.abs(end) / (2.0 * accel_mps2)
+
+    span = np.abs(start) + accel_mps2 * period_s + 2.0 * np.abs(wanted) / period_s + 1.0
+    low, high = start - span, start + span
+    for _ in range(60):
+        mid = 0.5 * (low + high)
+        below = total(mid) < wanted
+        low, high = np.where(below, mid, low), np.where(below, high, mid)
+    return 0.5 * (low + high)

@@ -27,8 +27,7 @@
     status_rate_hz: 2.0
     stop_publish_s: 1.0
     planning_timeout_s: 10.0          # planner budget per call; partial plans are executed; 0 = none
-    quick_start: false                # true: from rest, drive the search's validated path at once; its optimum takes over in motion
-                                      # (off here: at the wheels' acceleration limit the simulated waffle_pi's wheels slip, docs/benchmarks.md)
+    quick_start: true                 # from rest, drive the search's validated path at once; its optimum takes over in motion
     prebuild_nlps: true               # build the NLPs at start (seconds, on the planning thread): goals are planned warm
     nlp_cache_dir: ""                 # built NLPs on disk: "" = $BOMP_NLP_CACHE_DIR or ~/.cache/bomp/nlp; "none" = off
     map_occupied_threshold: 65        # map cells >= this are obstacles (map_server's occupied_thresh 0.65)

@@ -1,11 +1,13 @@
 """The sim demo's episode, N times: the pybullet TurtleBot3, the real node, the demo's odometry
 errors with a different seed each run.
 
-    AMENT_PREFIX_PATH=.venv .venv/bin/python -m sim.bench_episodes --runs 3 [--no-quick-start] [--exact-odometry]
-        [--param replan_position_tolerance_m=0.02 ...]
+    AMENT_PREFIX_PATH=.venv .venv/bin/python -m sim.bench_episodes --runs 3 [--robot waffle_pi] [--no-quick-start]
+        [--exact-odometry] [--param replan_position_tolerance_m=0.02 ...]
 
-Per run: outcome, replans, stops to replan, goal → first moving command (sim clock), travel (first
-command → succeeded), goal → arrival, the final error against ground truth and the contacts; then medians. Not a
+The waffle_pi drives the scene scaled for it (sim.episode.experiment_scenario). Per run: outcome,
+replans, stops to replan, goal → first moving command (sim clock), travel (first command →
+succeeded), goal → arrival, the final error against ground truth, the odometry's final distance
+from the truth and the contacts; then medians. Not a
 test: it prints a table and exits 0.
 """
 
@@ -14,11 +16,13 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import tempfile
+from pathlib import Path
 
 import yaml
 from dataclasses import dataclass, replace
 
-from sim.episode import DEMO_ODOMETRY_ERRORS, DEMO_PLANNER_PARAMETERS, EpisodeConfig, EpisodeResult
+from sim.episode import DEMO_ODOMETRY_ERRORS, DEMO_PLANNER_PARAMETERS, EpisodeConfig, EpisodeResult, experiment_scenario
 from sim.episode_runner import run_episode
 
 DOMAIN_ID = 96
@@ -34,12 +38,13 @@ class Run:
     error_m: float
     error_rad: float
     contacts: int
+    odometry_drift_m: float
 
 
 def _run(result: EpisodeResult) -> Run:
     return Run(result.final_state, result.replan_count, len(result.stops),
                result.first_moving_command_s - result.goal_sent_s, result.travel_time_s,
-               result.position_error_m, result.heading_error_rad, result.contacts)
+               result.position_error_m, result.heading_error_rad, result.contacts, result.odometry_drift_m)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -58,16 +63,19 @@ def main(argv: list[str] | None = None) -> int:
     overrides = dict(_parameter(text) for text in args.param) | {"quick_start": args.quick_start}
     params = tuple((k, v) for k, v in params if k not in overrides) + tuple(overrides.items())
     runs = []
-    for i in range(args.runs):
-        errors = EpisodeConfig.odometry_errors if args.exact_odometry else replace(DEMO_ODOMETRY_ERRORS, seed=7 + i)
-        config = EpisodeConfig(domain_id=DOMAIN_ID, robot_model=args.robot, real_time_factor=1.0,
-                               odometry_errors=errors, planner_parameters=params)
-        runs.append(_run(run_episode(config)))
-    print(f"\n{args.robot} on tb3_experiment, odometry errors {'off' if args.exact_odometry else 'on (seeds 7…)'}, "
+    with tempfile.TemporaryDirectory(prefix="bomp_bench_") as folder:
+        scenario = experiment_scenario(args.robot, Path(folder))
+        for i in range(args.runs):
+            errors = EpisodeConfig.odometry_errors if args.exact_odometry else replace(DEMO_ODOMETRY_ERRORS, seed=7 + i)
+            config = EpisodeConfig(domain_id=DOMAIN_ID, robot_model=args.robot, scenario_path=scenario,
+                                   real_time_factor=1.0, odometry_errors=errors, planner_parameters=params)
+            runs.append(_run(run_episode(config)))
+    print(f"\n{args.robot} on tb3_experiment{' (scaled)' if args.robot != 'burger' else ''}, odometry errors {'off' if args.exact_odometry else 'on (seeds 7…)'}, "
           f"quick_start {args.quick_start}{''.join(f', {t}' for t in args.param)}:")
     for i, r in enumerate(runs):
         print(f"  run {i}: {r.outcome}, replans {r.replans}, stops {r.stops}, first command {r.first_command_s:.2f} s, "
-              f"travel {r.travel_s:.2f} s, arrival {r.first_command_s + r.travel_s:.2f} s, error {100 * r.error_m:.1f} cm / {r.error_rad:.3f} rad, contacts {r.contacts}")
+              f"travel {r.travel_s:.2f} s, arrival {r.first_command_s + r.travel_s:.2f} s, error {100 * r.error_m:.1f} cm / {r.error_rad:.3f} rad, "
+              f"odometry off the truth {1000 * r.odometry_drift_m:.1f} mm, contacts {r.contacts}")
     print(f"  median: first command {statistics.median(r.first_command_s for r in runs):.2f} s, travel "
           f"{statistics.median(r.travel_s for r in runs):.2f} s, arrival "
           f"{statistics.median(r.first_command_s + r.travel_s for r in runs):.2f} s; replans {sum(r.replans for r in runs)}, stops "

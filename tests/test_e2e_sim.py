@@ -132,13 +132,14 @@ def test_goal_behind_walls_fails_with_the_robot_stopped_and_no_contact(domain: i
 
 def test_waffle_pi_reaches_the_experiment_goal(domain: int, tmp_path: Path) -> None:
     # The waffle_pi does not fit the burger scene's gaps; experiment_scenario scales the scene for it.
-    # Its config's quick_start: false (config/waffle_pi.yaml). The search's path spins the wheels up
-    # at their limit, where the waffle's slip: its odometry ended 5.5–12.8 mm off the truth in
-    # three runs with quick start, 2.3–2.7 mm without (docs/benchmarks.md, twelfth session).
+    # Quick start: the search's path spins the wheels up at their limit, and the exact odometry
+    # still agrees with the truth (it did not while the sim's contact solver crept: 5.5–12.8 mm).
     r = episode(domain, robot_model="waffle_pi", scenario_path=experiment_scenario("waffle_pi", tmp_path),
-                planner_parameters=NO_PREBUILD + (("quick_start", False),))
+                planner_parameters=NO_PREBUILD)
     assert_arrived(r)
     assert r.odometry_drift_m < 0.01, summary(r)
+    # It started on the search's path and the optimum took over in motion.
+    assert [e.cause for e in r.plan_events][:2] == ["goal", "optimise"], summary(r)
 
 
 SPINNER_STOP_SCRIPT = """

@@ -16,12 +16,12 @@ from bomp_core.planner import PlanResult
 from bomp_core.model.problem import Goal, Pose
 from bomp_core.ocp.rollout import Motion, motion_of, rollout
 from bomp_core.ocp.trajectory import Trajectory
-from bomp_core.search.drive import drive
+from bomp_core.search.drive import DriveConfig, drive
 from bomp_core.search.pieces import Piece
 from bomp_core.validation import validate
 from bomp_core.model.vehicles import BURGER
 from bomp_ros import spinup
-from bomp_ros.follower import REST_HANDOVER_WAIT_S, Follower
+from bomp_ros.follower import Follower
 from bomp_ros.handover import DEFAULT_GUIDED_LEAD_S, DEFAULT_SCRATCH_LEAD_S, STOP_MARGIN_S, LatencyEstimate, Pace
 from bomp_ros.odometry import Odometry, odometry_sample
 from bomp_ros.params import ExecutionConfig
@@ -183,13 +183,25 @@ def test_a_control_tick_that_comes_late_is_made_up_by_the_next_command():
     assert math.hypot(*(end[:2] - plan.states[:2, -1])) < 1e-4
 
 
-def test_the_searchs_path_at_the_wheels_limit_is_driven_with_the_spin_ups_own_lag():
-    """The search's path spins the wheels up at their limit, where no command can make up for the
+def test_a_path_at_the_wheels_limit_is_driven_with_the_spin_ups_own_lag():
+    """A path that spins the wheels up at their limit, where no command can make up for the
     spin-up: its commands leave the lag alone, which the spin-up gives back at the next change.
     (Made up for where it can be, the same path ends 28 mm and 65 mrad off.)"""
-    plan = drive(BURGER, np.zeros(3), [Piece(0.0, 0.0, 1.2), Piece(0.0, 0.4), Piece(0.0, 0.0, -1.0), Piece(2.0, 0.3)])
+    plan = drive(BURGER, np.zeros(3), [Piece(0.0, 0.0, 1.2), Piece(0.0, 0.4), Piece(0.0, 0.0, -1.0), Piece(2.0, 0.3)],
+                 config=DriveConfig(accel_fraction=0.999))
     end = _held_commands_end_pose(plan, np.arange(0.0, plan.t_final_s + 1.0, 0.05))
     assert math.hypot(*(end[:2] - plan.states[:2, -1])) < 0.006 and abs(end[2] - plan.states[2, -1]) < 0.015
+
+
+def test_a_short_turns_last_command_counts_the_spin_down_after_it():
+    """A 0.07 rad turn in place lasts 0.11 s, so its second command is its last, and the wheels
+    spin down from it after the node sends zero: that command's integral includes the spin-down
+    (`spinup.command_then_stop_for`), and the robot stops where the plan ends. (Held as if
+    another command followed, it ended 8 mrad short of the turn.)"""
+    plan = drive(BURGER, np.zeros(3), [Piece(0.0, 0.0, 0.07)])
+    assert 0.05 < plan.t_final_s < 0.15
+    end = _held_commands_end_pose(plan, np.arange(0.0, 1.0, 0.05))
+    assert abs(end[2] - plan.states[2, -1]) < 1e-4 and math.hypot(*end[:2]) < 1e-9
 
 
 def test_a_robot_that_drives_8_percent_slow_but_turns_as_commanded_drives_the_planned_path_at_its_pace():
@@ -871,40 +883,41 @@ def _driven_to_handover(quick: Motion):
     return optimise, sup._handover, pose, rest
 
 
-def test_the_optimum_of_the_searchs_path_is_planned_from_where_the_robot_is_when_it_takes_over():
-    """The search's path is driven with the spin-up's own lag, half a control period behind its
-    commands (`Commands.lag_s`): its optimum is planned from the path's state that much before the
-    handover, which is where the robot is then. (From the path's state at the handover itself, it
-    starts 4.9 mm ahead of the robot along the path, and the robot drives the whole optimum that far
-    behind.)"""
+def _along_and_off(pose: np.ndarray, start) -> tuple[float, float]:
+    """How far pose is ahead of the start along its heading, and how far from it."""
+    p = start.pose
+    along = (pose[0] - p.x) * math.cos(p.theta) + (pose[1] - p.y) * math.sin(p.theta)
+    return along, math.hypot(p.x - pose[0], p.y - pose[1])
+
+
+def test_the_optimum_of_the_searchs_path_is_planned_from_the_path_where_the_robot_is_on_it():
+    """The search's path leaves the wheels headroom (`DriveConfig.accel_fraction`), so the
+    commands make up for their spin-up and the robot drives the path itself: its optimum is
+    planned from the path's state at the handover, where the robot is then."""
     quick = drive(BURGER, np.zeros(3), [Piece(0.0, 0.0, 0.6), Piece(0.0, 1.0)])
-    optimise, _, pose, _ = _driven_to_handover(quick)
+    optimise, handover, pose, _ = _driven_to_handover(quick)
     start = optimise.problem.start
-    assert start.v_mps == pytest.approx(BURGER.v_max_mps)  # cruising: no rest before the handover
-    # Along the path it is where the robot is; across it, the turn before leaves 8 mrad of heading.
-    along = (pose[0] - start.pose.x) * math.cos(start.pose.theta) + (pose[1] - start.pose.y) * math.sin(start.pose.theta)
-    assert abs(along) < 1e-3
-    assert math.hypot(start.pose.x - pose[0], start.pose.y - pose[1]) < 2.5e-3
-
-
-def test_a_handover_on_the_searchs_path_waits_for_its_next_rest_and_the_optimum_starts_from_rest():
-    """Where the search's path comes to rest between pieces soon after the earliest handover, the
-    optimum takes over there: the robot is at rest at that pose whatever its lag, and the optimum is
-    planned from rest."""
-    quick = drive(BURGER, np.zeros(3), [Piece(0.0, 0.0, 0.6), Piece(0.0, 0.3), Piece(0.0, 0.0, -0.6), Piece(0.0, 0.5)])
-    optimise, handover, _, rest = _driven_to_handover(quick)
-    start = optimise.problem.start
-    earliest = 0.1 + DEFAULT_SCRATCH_LEAD_S  # the first tick, and the lead of a plan from scratch
-    assert earliest <= handover.plan_time_s <= earliest + REST_HANDOVER_WAIT_S
+    assert start.v_mps == pytest.approx(BURGER.v_max_mps)  # cruising
     assert handover.driven_to_s == handover.plan_time_s
-    assert start.v_mps == 0.0 and start.omega_radps == 0.0
     planned = quick.at(np.array([handover.plan_time_s]))[0][:3, 0]
     assert np.allclose([start.pose.x, start.pose.y, start.pose.theta], planned, atol=1e-9)
-    # Held at zero from its state at the handover, the robot comes to rest there, as far as it
-    # drives the path's pieces before: 0.9 mm short along the path, and the turn leaves it 8 mrad
-    # off in heading (2.4 mm across the path).
-    along = (rest[0] - start.pose.x) * math.cos(start.pose.theta) + (rest[1] - start.pose.y) * math.sin(start.pose.theta)
-    assert abs(along) < 1.5e-3 and abs(rest[2] - start.pose.theta) < 0.01
+    # What the commands cannot make up (the last of the spin-up to the speed limit) leaves it
+    # 1.4 mm behind along the path, 0.8 mm across it and 3.8 mrad short of the turn.
+    along, off = _along_and_off(pose, start)
+    assert abs(along) < 1.5e-3 and off < 2e-3 and abs(pose[2] - start.pose.theta) < 5e-3
+
+
+def test_a_plan_that_spins_the_wheels_up_at_their_limit_is_replanned_from_where_the_lagging_robot_is():
+    """At the wheels' limit no command makes up for the spin-up: the robot drives the plan half a
+    control period behind (`Commands.lag_s`), and its replan is planned from the plan's state that
+    much before the handover. (From the state at the handover itself, it starts 4.9 mm ahead of
+    the robot along the path, and the robot drives the whole new plan that far behind.)"""
+    quick = drive(BURGER, np.zeros(3), [Piece(0.0, 0.0, 0.6), Piece(0.0, 1.0)], config=DriveConfig(accel_fraction=0.999))
+    optimise, handover, pose, _ = _driven_to_handover(quick)
+    start = optimise.problem.start
+    assert handover.plan_time_s - handover.driven_to_s == pytest.approx(0.5 * ExecutionConfig(vehicle=BURGER).control_period_s)
+    along, off = _along_and_off(pose, start)
+    assert abs(along) < 1e-3 and off < 2.5e-3
 
 
 def test_when_the_optimum_fails_the_quick_plan_drives_on_to_the_goal():

@@ -171,6 +171,30 @@ def test_exact_odometry_matches_ground_truth(model: UnicycleModel) -> None:
     assert worst_m < 0.003 and worst_rad < 0.005, (worst_m, worst_rad)
 
 
+@pytest.mark.parametrize("model", ROBOTS, ids=lambda m: m.name)
+def test_turns_at_the_wheels_acceleration_limit_do_not_slip(model: UnicycleModel) -> None:
+    """Six turns in place at full yaw rate, each spun up and braked at the wheels' limit (the
+    search's paths do this): the exact odometry still matches the truth. With Bullet's solver at
+    50 iterations this run ended 11 mrad (burger) and 1.1 mrad (waffle_pi) off; now 0.1 and 0.02."""
+    config = SimConfig()
+    hold = round(0.05 / config.time_step_s)
+    turns = [(model.omega_max_radps, 10), (0.0, 5), (-model.omega_max_radps, 10), (0.0, 5)] * 3
+    with TurtleBotSim(model, [], START, config) as sim:
+        for k, omega in enumerate(np.repeat([w for w, _ in turns], [n * hold for _, n in turns])):
+            sim.command(0.0, omega)
+            sim.step()
+            if k % ODOM_EVERY == ODOM_EVERY - 1:
+                odom = sim.read_odometry()
+        for _ in range(40):
+            sim.command(0.0, 0.0)
+            sim.step(ODOM_EVERY)
+            odom = sim.read_odometry()
+        truth = sim.ground_truth()
+    assert abs(truth.omega_radps) < 1e-3
+    position_m, heading_rad = pose_error(odom.pose, truth.pose)
+    assert position_m < 0.001 and heading_rad < 0.001, (position_m, heading_rad)
+
+
 def test_wheel_radius_error_scales_odometry_distance() -> None:
     error_m = 0.001  # the odometry believes 34 mm wheels: 3 % too far
     with TurtleBotSim(BURGER, [], Pose(0, 0, 0), odometry_errors=OdometryErrors(wheel_radius_error_m=error_m)) as sim:

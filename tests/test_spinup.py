@@ -28,6 +28,18 @@ def test_the_command_for_an_integral_is_the_inverse_of_holding_it():
     assert command == pytest.approx([0.1])
 
 
+def test_a_last_command_integrates_with_the_spin_down_after_it():
+    # From rest at α = 1 over T = 1, a command c ≤ 1 ramps up for c seconds (c²/2), holds
+    # (c − c²), and spins down (c²/2) once the node sends zero: c in all.
+    assert spinup.command_then_stop_for(np.array([0.0, 0.0]), np.array([0.3, -0.8]), 1.0, 1.0) == pytest.approx(
+        [0.3, -0.8], abs=1e-12)
+    start = np.array([0.05, -0.1, 0.2])
+    wanted = np.array([0.004, -0.003, 0.012])
+    command = spinup.command_then_stop_for(start, wanted, 0.05, 2.475)
+    integral, end = spinup.held(start, command, 0.05, 2.475)
+    assert integral + end * np.abs(end) / (2 * 2.475) == pytest.approx(wanted, abs=1e-12)
+
+
 def test_without_a_spin_up_limit_a_command_is_held_as_sent():
     integral, end = spinup.held(np.array([0.0]), np.array([0.3]), 0.05, math.inf)
     assert integral == pytest.approx([0.015]) and end == pytest.approx([0.3])

@@ -40,11 +40,14 @@ class UndrivablePath(ValueError):
 class DriveConfig:
     """How a path is timed. The bicycle has no acceleration limit, so its speed ramps over ramp_s
     (the fastest change the linear hold shows smoothly at the sample step); a differential drive
-    accelerates at accel_fraction of its wheel acceleration limit (the rest is round-off room)."""
+    accelerates at accel_fraction of its wheel acceleration limit. Its wheels spin up to each
+    command at that limit, so an executor holding commands per control period can drive the
+    path's integral only with room to spare (the node makes up for the spin-up on plans up to
+    0.75 of the limit)."""
 
     cruise_cap_fraction: float = 1.0
     ramp_s: float = 0.1
-    accel_fraction: float = 0.999
+    accel_fraction: float = 0.7
     step_s: float = SAMPLE_STEP_S
 
 

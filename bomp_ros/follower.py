@@ -19,6 +19,8 @@ from bomp_ros.planning import PlanCause
 
 # Poses of the plan compared with one odometry sample, within replan_time_tolerance_s of its time.
 TRACKING_WINDOW_SAMPLES = 11
+# A handover on the search's path waits this long at most for its next rest between pieces.
+REST_HANDOVER_WAIT_S = 0.5
 
 
 def lead_in(plan: Motion, t_s: float, length_s: float, onto: Motion) -> Motion | None:
@@ -135,10 +137,28 @@ class Follower:
         """The planned steering angle (bicycle) at t_s."""
         return float(self.plan.at(np.array([t_s]))[0][3, 0])
 
-    def driven_to(self, t_s: float, cfg: ExecutionConfig) -> float:
-        """How far into the plan the robot will have driven by plan time t_s: `Commands.lag_s`
-        behind it."""
-        return t_s - self._commands.lag_s(cfg) * self.pace.rate
+    def handover_at(self, t_s: float, cfg: ExecutionConfig) -> tuple[float, float]:
+        """(plan time of a handover that can come at t_s or later, how far into the plan the robot
+        will have driven by then). On the search's path: its next rest between pieces, if one
+        comes within REST_HANDOVER_WAIT_S, where the robot is at rest whatever its lag, and the
+        optimum is planned from rest: from the path's moving states it is planned less reliably
+        (on tb3_experiment, from cruise on its first straight stage 2 hit its iteration cap at two
+        of ten states, docs/benchmarks.md, thirteenth session). Elsewhere the robot is
+        `Commands.lag_s` behind the plan."""
+        rest = self._rest_after(t_s, REST_HANDOVER_WAIT_S * self.pace.rate) if self.searched else None
+        if rest is not None:
+            return rest, rest
+        return t_s, t_s - self._commands.lag_s(cfg) * self.pace.rate
+
+    def _rest_after(self, t_s: float, within_s: float) -> float | None:
+        """The first sample time in [t_s, t_s + within_s], before the plan's end, at which it is
+        at rest (a car's steering angle may change there)."""
+        times, signals = self.plan.times_s, self.plan.commanded
+        still = np.abs(signals[0]) < 1e-12
+        if not self.plan.vehicle.is_car:
+            still &= np.abs(signals[1]) < 1e-12
+        hits = times[still & (times >= t_s) & (times <= t_s + within_s) & (times < self.plan.t_final_s - 1e-9)]
+        return float(hits[0]) if len(hits) else None
 
     def command(self, elapsed_s: float, cfg: ExecutionConfig) -> tuple[float, float]:
         """The (v, ω) to send for the control period starting at plan time elapsed_s

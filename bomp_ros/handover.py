@@ -59,8 +59,8 @@ class Handover:
     """When and from which state a replan takes over: `plan_time_s` into the running plan, at
     `at_s` on the node clock; asked for at `requested_s`; guided: the replan has a guess
     (`LatencyEstimate`). `driven_to_s` is how far into the running plan the robot will have
-    driven by then (`Follower.driven_to`: behind `plan_time_s` by the lag it drives the plan
-    with), and `start` is that state."""
+    driven by then (`Follower.handover_at`: behind `plan_time_s` by the lag it drives the plan
+    with, none at a rest), and `start` is that state."""
 
     plan_time_s: float
     at_s: float

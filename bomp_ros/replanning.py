@@ -233,8 +233,7 @@ class Replanning:
             return None, f"planning waits for {self._requests.hold}"
         if self._ends_before_handover(now_s, guided):
             return None, "the plan ends before a new one could take over"
-        t_h = self._handover_time_s(now_s, guided)
-        driven_to = follower.driven_to(t_h, self.config)
+        t_h, driven_to = follower.handover_at(self._handover_time_s(now_s, guided), self.config)
         if t_h + STOP_MARGIN_S > contact_s:
             return None, f"the rest of the plan meets an obstacle at t={contact_s:.2f} s, before a handover could come"
         t_from = self._driven_from_odometry_s(odom)

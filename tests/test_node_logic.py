@@ -21,7 +21,7 @@ from bomp_core.search.pieces import Piece
 from bomp_core.validation import validate
 from bomp_core.model.vehicles import BURGER
 from bomp_ros import spinup
-from bomp_ros.follower import Follower
+from bomp_ros.follower import REST_HANDOVER_WAIT_S, Follower
 from bomp_ros.handover import DEFAULT_GUIDED_LEAD_S, DEFAULT_SCRATCH_LEAD_S, STOP_MARGIN_S, LatencyEstimate, Pace
 from bomp_ros.odometry import Odometry, odometry_sample
 from bomp_ros.params import ExecutionConfig
@@ -918,6 +918,26 @@ def test_a_plan_that_spins_the_wheels_up_at_their_limit_is_replanned_from_where_
     assert handover.plan_time_s - handover.driven_to_s == pytest.approx(0.5 * ExecutionConfig(vehicle=BURGER).control_period_s)
     along, off = _along_and_off(pose, start)
     assert abs(along) < 1e-3 and off < 2.5e-3
+
+
+def test_a_handover_on_the_searchs_path_waits_for_its_next_rest_and_the_optimum_starts_from_rest():
+    """Where the search's path comes to rest between pieces soon after the earliest handover, the
+    optimum takes over there: the robot is at rest at that pose whatever its lag, and the optimum is
+    planned from rest."""
+    quick = drive(BURGER, np.zeros(3), [Piece(0.0, 0.0, 0.6), Piece(0.0, 0.3), Piece(0.0, 0.0, -0.6), Piece(0.0, 0.5)])
+    optimise, handover, _, rest = _driven_to_handover(quick)
+    start = optimise.problem.start
+    earliest = 0.1 + DEFAULT_SCRATCH_LEAD_S  # the first tick, and the lead of a plan from scratch
+    assert earliest <= handover.plan_time_s <= earliest + REST_HANDOVER_WAIT_S
+    assert handover.driven_to_s == handover.plan_time_s
+    assert start.v_mps == 0.0 and start.omega_radps == 0.0
+    planned = quick.at(np.array([handover.plan_time_s]))[0][:3, 0]
+    assert np.allclose([start.pose.x, start.pose.y, start.pose.theta], planned, atol=1e-9)
+    # Held at zero from its state at the handover, the robot comes to rest there, as far as it
+    # drives the path's pieces before: 0.6 mm short along the path, and the turns leave it 5.6 mrad
+    # off in heading (1.0 mm across the path).
+    along = (rest[0] - start.pose.x) * math.cos(start.pose.theta) + (rest[1] - start.pose.y) * math.sin(start.pose.theta)
+    assert abs(along) < 1.5e-3 and abs(rest[2] - start.pose.theta) < 0.01
 
 
 def test_when_the_optimum_fails_the_quick_plan_drives_on_to_the_goal():

@@ -132,8 +132,8 @@ def test_goal_behind_walls_fails_with_the_robot_stopped_and_no_contact(domain: i
 
 def test_waffle_pi_reaches_the_experiment_goal(domain: int, tmp_path: Path) -> None:
     # The waffle_pi does not fit the burger scene's gaps; experiment_scenario scales the scene for it.
-    # Quick start: the search's path spins the wheels up at their limit, and the exact odometry
-    # still agrees with the truth (it did not while the sim's contact solver crept: 5.5–12.8 mm).
+    # Quick start: the search's path spins the wheels up at 0.7 of their limit, and the exact
+    # odometry agrees with the truth (it did not while the sim's contact solver crept: 5.5–12.8 mm).
     r = episode(domain, robot_model="waffle_pi", scenario_path=experiment_scenario("waffle_pi", tmp_path),
                 planner_parameters=NO_PREBUILD)
     assert_arrived(r)

@@ -21,7 +21,7 @@ def test_drift_beyond_tolerance_replans_in_motion_from_the_drifted_pose(harness)
     harness.spin_until(lambda: robot.status().get("last_plan_cause") == "optimise"
                        and robot.status().get("state") == "executing", 10.0, "the optimum to take over")
     n_plans = len(robot.plans)
-    robot.inject(0.0, 0.06, 0.0)  # 6 cm sideways: four times the replan tolerance
+    robot.inject(0.0, 0.06, 0.0)  # 6 cm sideways: three times the replan tolerance
     drifted_at = len(robot.commands)
     harness.spin_until(lambda: robot.status().get("state") == "replanning", 2.0, "the drift to be noticed")
     harness.spin_until(lambda: len(robot.plans) > n_plans, 10.0, "a new plan")

@@ -936,7 +936,7 @@ def test_a_handover_on_the_searchs_path_waits_for_its_next_rest_and_the_optimum_
     # Held at zero from its state at the handover, the robot comes to rest there, as far as it
     # drives the path's pieces before: 0.6 mm short along the path, and the turns leave it 5.6 mrad
     # off in heading (1.0 mm across the path).
-    along = (rest[0] - start.pose.x) * math.cos(start.pose.theta) + (rest[1] - start.pose.y) * math.sin(start.pose.theta)
+    along, _ = _along_and_off(rest, start)
     assert abs(along) < 1.5e-3 and abs(rest[2] - start.pose.theta) < 0.01
 
 

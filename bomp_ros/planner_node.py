@@ -74,6 +74,7 @@ from nav_msgs.msg import Odometry as OdometryMsg
 from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.logging import get_logger
@@ -100,6 +101,7 @@ from bomp_ros.worker import PlanWorker, TimeLimitedPlanner, nlp_cache_directory,
 NODE_NAME = "bomp_planner"
 WARN_THROTTLE_S = 5.0
 MAP_HOLD = "the map conversion"
+STOP_ACK_TIMEOUT_S = 1.0  # for the final zero: the process may exit next, losing an undelivered sample
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
@@ -362,8 +364,9 @@ class PlannerNode(Node):
         self._worker.shutdown()  # first: the idle status below must not resume NLP builds
         self._planner.close()
         self._apply(self._supervisor.shutdown(self._now_s()))
+        acked = self._cmd_pub.wait_for_all_acked(Duration(seconds=STOP_ACK_TIMEOUT_S))
         self._map.shutdown()
-        self.get_logger().info("stopped: zero velocity sent")
+        self.get_logger().info("stopped: zero velocity sent" + ("" if acked else ", not acknowledged"))
 
 
 def _interrupt(signum: int, frame: object) -> None:

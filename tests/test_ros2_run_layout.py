@@ -104,7 +104,10 @@ def test_colcon_build_gives_an_executable_ros2_run_finds(tmp_path, ros_domain, m
         deadline = time.monotonic() + 10.0
         while proc.poll() is None and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
-        executor.spin_once(timeout_sec=0.2)
+        # The node waits for the zero to be acknowledged before it exits; a spin takes one callback.
+        drain = time.monotonic() + 2.0
+        while len(commands) == n_before and time.monotonic() < drain:
+            executor.spin_once(timeout_sec=0.05)
         assert proc.returncode == 0, log.read_text()
         assert "stopped: zero velocity sent" in log.read_text()
         final = commands[n_before:]

@@ -32,7 +32,7 @@ from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_ros.planner_node import PlannerNode
 from bomp_ros.planning import PlanCause
 from bomp_ros.status import TERMINAL
-from sim.kinematic_robot import KinematicRobot
+from sim.kinematic_robot import KinematicRobot, RobotThread
 from sim.odometry import OdometryErrors
 
 
@@ -70,8 +70,8 @@ def scene_session(scene: PlanningProblem, speed_error: float, domain_id: int, re
                   parameters: tuple[tuple[str, object], ...] = (), odometry_errors: OdometryErrors | None = None,
                   ) -> Iterator[tuple[SingleThreadedExecutor, KinematicRobot]]:
     """The planner node (its defaults, but for `parameters`) and a kinematic robot at the scene's
-    start, in-process on their own ROS domain, with the scene's obstacles sent and held; torn down
-    on exit."""
+    start, in-process on their own ROS domain (the planner on the returned executor, the robot on
+    its own thread), with the scene's obstacles sent and held; torn down on exit."""
     start = scene.start.pose
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
@@ -80,7 +80,7 @@ def scene_session(scene: PlanningProblem, speed_error: float, domain_id: int, re
                            odometry_errors=odometry_errors)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(planner)
-    executor.add_node(robot)
+    robot_thread = RobotThread(context, robot)
     try:
         spin_until(executor, lambda: robot.goal_pub.get_subscription_count() > 0 and robot.statuses, 10.0)
         for i, obstacle in enumerate(scene.obstacles):
@@ -90,6 +90,7 @@ def scene_session(scene: PlanningProblem, speed_error: float, domain_id: int, re
         yield executor, robot
     finally:
         planner.stop()
+        robot_thread.close()
         executor.shutdown()
         planner.destroy_node()
         robot.destroy_node()
@@ -102,7 +103,7 @@ def run(replans: int, speed_error: float, domain_id: int, max_goals: int) -> tup
     outcomes: list[str] = []
     with scene_session(scene, speed_error, domain_id) as (executor, robot):
         while len(replans_of(robot.statuses)) < replans and len(outcomes) < max_goals:
-            robot.pose = np.array([start.x, start.y, start.theta])  # back to the start, at rest
+            robot.place((start.x, start.y, start.theta))  # back to the start, at rest
             spin_until(executor, lambda: False, 0.3)
             robot.send_goal(goal.x, goal.y, goal.theta)
             count = str(len(outcomes) + 1)

@@ -12,6 +12,8 @@ The pybullet TurtleBot3 (`sim.turtlebot`) is the robot with physics.
 
 from __future__ import annotations
 
+import sys
+import threading
 from typing import Sequence
 
 import numpy as np
@@ -19,6 +21,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point32, PolygonInstanceStamped, PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -41,6 +44,7 @@ class KinematicRobot(Node):
                  speed_error: float = 0.0, name: str = "kinematic_robot",
                  odometry_errors: OdometryErrors | None = None, wheels: UnicycleModel = BURGER) -> None:
         super().__init__(name, context=context, parameter_overrides=[Parameter("use_sim_time", value=sim_time)])
+        self._lock = threading.Lock()  # the robot may spin on its own thread (`RobotThread`)
         self.pose = np.array(start, dtype=float)
         self.start = self.pose.copy()
         self.frame_id = frame_id
@@ -98,14 +102,16 @@ class KinematicRobot(Node):
         return now
 
     def _on_cmd(self, msg: Twist | TwistStamped) -> None:
-        now = self._advance()
+        with self._lock:
+            now = self._advance()
+            twist = msg.twist if isinstance(msg, TwistStamped) else msg
+            self._cmd = (twist.linear.x, twist.angular.z)
         self.cmd_msgs.append(msg)
-        twist = msg.twist if isinstance(msg, TwistStamped) else msg
-        self._cmd = (twist.linear.x, twist.angular.z)
         self.commands.append((now, *self._cmd))
 
     def _publish_odom(self) -> None:
-        self._advance()
+        with self._lock:
+            self._advance()
         if not self.odom_enabled:
             return
         msg = Odometry()
@@ -125,8 +131,22 @@ class KinematicRobot(Node):
     def inject(self, dx: float, dy: float, dtheta: float) -> None:
         """Teleport the robot: odometry drift the planner did not command (wheel odometry, with
         `odometry_errors`, does not see it)."""
-        self._advance()
-        self.pose = self.pose + np.array([dx, dy, dtheta])
+        with self._lock:
+            self._advance()
+            self.pose = self.pose + np.array([dx, dy, dtheta])
+
+    def pose_at(self, t_s: float) -> np.ndarray:
+        """The true pose at node time t_s (the last one recorded by then)."""
+        times = np.array([row[0] for row in self.truth])
+        k = max(int(np.searchsorted(times, t_s, side="right")) - 1, 0)
+        return np.array(self.truth[k][1:])
+
+    def place(self, pose: Sequence[float]) -> None:
+        """Put the robot at `pose`, at rest (a bench's next episode)."""
+        with self._lock:
+            self._advance()
+            self.pose = np.array(pose, dtype=float)
+            self._cmd, self._rims = (0.0, 0.0), np.zeros(2)
 
     def send_goal(self, x: float, y: float, theta: float, frame_id: str = "odom") -> None:
         msg = PoseStamped()
@@ -146,3 +166,33 @@ class KinematicRobot(Node):
 
     def status(self) -> dict[str, str]:
         return self.statuses[-1] if self.statuses else {}
+
+
+class RobotThread:
+    """Spins nodes (a robot, a clock) on their own executor and thread, so that a command reaches
+    the robot when it is sent, as it would reach a robot's own process, and not after whatever
+    else the sender's callback does on a shared executor (up to 15 ms here, the robot meanwhile
+    holding the previous command). The interpreter's thread switch interval is shortened while it
+    runs, as the robot otherwise waits up to 5 ms for the GIL; `close` restores it."""
+
+    SWITCH_INTERVAL_S = 0.0005
+
+    def __init__(self, context: Context, *nodes: Node) -> None:
+        self._executor = SingleThreadedExecutor(context=context)
+        for node in nodes:
+            self._executor.add_node(node)
+        self._interval = sys.getswitchinterval()
+        sys.setswitchinterval(self.SWITCH_INTERVAL_S)
+        self._running = True
+        self._thread = threading.Thread(target=self._spin, name="robot", daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while self._running and self._executor.context.ok():
+            self._executor.spin_once(timeout_sec=0.005)
+
+    def close(self) -> None:
+        self._running = False
+        self._thread.join(timeout=5.0)
+        self._executor.shutdown()
+        sys.setswitchinterval(self._interval)

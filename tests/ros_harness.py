@@ -1,7 +1,8 @@
 """The in-process ROS harness of the planner-node tests: the real `bomp_planner` node and a
 `sim.kinematic_robot.KinematicRobot` (a perfect unicycle on cmd_vel that publishes odometry, so
 the loop is closed exactly as on a robot, only without drift unless a test injects it) on one
-private rclpy Context and executor. conftest's `harness` fixture hands one to each test, on the
+private rclpy Context; the planner on the test's executor, the robot (and a sim clock) on their
+own thread (`sim.kinematic_robot.RobotThread`), as separate processes would be. conftest's `harness` fixture hands one to each test, on the
 test's own ROS domain.
 """
 
@@ -21,7 +22,7 @@ from rosgraph_msgs.msg import Clock
 
 from bomp_ros.conversions import to_ns, yaw_and_tilt
 from bomp_ros.planner_node import PlannerNode
-from sim.kinematic_robot import KinematicRobot
+from sim.kinematic_robot import KinematicRobot, RobotThread
 from sim.kinematics import integrate_commands
 
 
@@ -59,6 +60,7 @@ class Harness:
         self.planner: PlannerNode | None = None
         self.robot: KinematicRobot | None = None
         self.clock: SimClock | None = None
+        self._robot_thread: RobotThread | None = None
 
     def start(self, start_pose: tuple[float, float, float], stamped: bool = True,
               sim_time_offset_s: float | None = None, speed_error: float = 0.0, **params) -> KinematicRobot:
@@ -67,7 +69,6 @@ class Harness:
         sim_time = sim_time_offset_s is not None
         if sim_time:
             self.clock = SimClock(self.context, sim_time_offset_s)
-            self.executor.add_node(self.clock)
             params["use_sim_time"] = True
         # A loaded 2-core machine can stall a test's executor for half a second; the default 0.5 s
         # odometry timeout would then stop the robot. Tests about stale odometry set their own.
@@ -78,7 +79,7 @@ class Harness:
         self.planner = PlannerNode(context=self.context, parameter_overrides=overrides)
         self.robot = KinematicRobot(self.context, start_pose, stamped, sim_time=sim_time, speed_error=speed_error)
         self.executor.add_node(self.planner)
-        self.executor.add_node(self.robot)
+        self._robot_thread = RobotThread(self.context, *(n for n in (self.robot, self.clock) if n is not None))
         self.spin_until(lambda: self.robot.goal_pub.get_subscription_count() > 0
                         and self.robot.obstacle_pub.get_subscription_count() > 0
                         and self.robot.statuses, 10.0, "discovery")
@@ -120,6 +121,8 @@ class Harness:
     def close(self) -> None:
         if self.planner is not None:
             self.planner.stop()
+        if self._robot_thread is not None:
+            self._robot_thread.close()
         self.executor.shutdown()
         for node in (self.planner, self.robot, self.clock):
             if node is not None:

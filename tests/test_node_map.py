@@ -321,7 +321,8 @@ def test_a_map_update_on_the_remaining_path_causes_a_replan(harness):
     assert tools.logged("replanning (obstacle) from rest: the remaining plan now overlaps map piece")
     new_plan = harness.path_poses(robot.plans[-1])
     assert_clear_of_cells(new_plan, raw_cells(updated))
-    assert np.allclose(new_plan[0], robot.pose, atol=0.01)
+    # It starts where the robot came to rest (which, on its own thread, may already be moving on).
+    assert np.allclose(new_plan[0], robot.pose_at(harness.path_times(robot.plans[-1])[0]), atol=0.01)
     harness.wait_state("succeeded", 60.0)
     assert math.hypot(robot.pose[0] - goal.x, robot.pose[1] - goal.y) <= 0.05
 

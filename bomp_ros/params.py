@@ -78,11 +78,11 @@ class NodeConfig:
                                               0.001, 5.0)
     goal_heading_tolerance_rad: float = _param(0.1, "Goal heading tolerance for the planner and for success.",
                                                0.001, math.pi)
-    # docs/drift.md measures what these should be; the values it derives (0.015 m / 0.05 rad) made
-    # the simulated burger slip in end-to-end runs, so they are not the defaults yet.
-    replan_position_tolerance_m: float = _param(0.02, "Replan when odometry is farther than this from the "
+    # The burger's, from docs/drift.md: the largest that keep the footprint's drift within the
+    # clearance the safety margin gives (p + h·R < 22.4 mm at δ = 0.2).
+    replan_position_tolerance_m: float = _param(0.015, "Replan when odometry is farther than this from the "
                                                 "planned position at the same time.", 0.001, 5.0)
-    replan_heading_tolerance_rad: float = _param(0.1, "Replan when the heading differs more than this from "
+    replan_heading_tolerance_rad: float = _param(0.05, "Replan when the heading differs more than this from "
                                                  "the planned heading at the same time.", 0.001, math.pi)
     replan_time_tolerance_s: float = _param(0.1, "Open-loop commands arrive with latency: odometry is compared "
                                             "with the plan over the last this many seconds and the closest "

@@ -14,8 +14,8 @@
     cmd_vel_stamped: true             # Jazzy turtlebot3_node takes TwistStamped
     goal_position_tolerance_m: 0.05
     goal_heading_tolerance_rad: 0.1
-    replan_position_tolerance_m: 0.02 # docs/drift.md derives 0.015 m / 0.05 rad; not adopted yet (see there)
-    replan_heading_tolerance_rad: 0.1
+    replan_position_tolerance_m: 0.015 # docs/drift.md: drift within the clearance of safety_margin 0.2
+    replan_heading_tolerance_rad: 0.05
     replan_time_tolerance_s: 0.1      # commands arrive late by up to about two control periods
     max_replans: 3
     odom_timeout_s: 0.5               # turtlebot3_node publishes odom at 30 Hz (sim: 50 Hz)

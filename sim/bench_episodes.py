@@ -19,10 +19,10 @@ import statistics
 import tempfile
 from pathlib import Path
 
-import yaml
 from dataclasses import dataclass, replace
 
-from sim.episode import DEMO_ODOMETRY_ERRORS, DEMO_PLANNER_PARAMETERS, EpisodeConfig, EpisodeResult, experiment_scenario
+from sim.episode import DEMO_ODOMETRY_ERRORS, DEMO_PLANNER_PARAMETERS, EpisodeConfig, EpisodeResult, experiment_scenario,
+                         parameter_override)
 from sim.episode_runner import run_episode
 
 DOMAIN_ID = 96
@@ -60,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # read by rmw at init: keep the episodes private
     params = EpisodeConfig.planner_parameters if args.exact_odometry else DEMO_PLANNER_PARAMETERS
-    overrides = dict(_parameter(text) for text in args.param) | {"quick_start": args.quick_start}
+    overrides = dict(parameter_override(text) for text in args.param) | {"quick_start": args.quick_start}
     params = tuple((k, v) for k, v in params if k not in overrides) + tuple(overrides.items())
     runs = []
     with tempfile.TemporaryDirectory(prefix="bomp_bench_") as folder:
@@ -82,13 +82,6 @@ def main(argv: list[str] | None = None) -> int:
           f"{sum(r.stops for r in runs)}, contacts {sum(r.contacts for r in runs)}, succeeded "
           f"{sum(r.outcome == 'succeeded' for r in runs)} of {len(runs)}")
     return 0
-
-
-def _parameter(text: str) -> tuple[str, object]:
-    name, sep, value = text.partition("=")
-    if not sep or not name:
-        raise SystemExit(f"--param wants NAME=VALUE, got {text!r}")
-    return name, yaml.safe_load(value)
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ from bomp_core.model.problem import PlanningProblem
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_ros.status import TERMINAL, State
 from sim.bench_replan import scene_session, spin_until
-from sim.episode import DEMO_ODOMETRY_ERRORS
+from sim.episode import DEMO_ODOMETRY_ERRORS, parameter_override
 from sim.kinematic_robot import KinematicRobot
 from sim.odometry import OdometryErrors
 
@@ -80,11 +80,11 @@ def _planned_drive_s(statuses: list[dict[str, str]], times: list[float], first_m
 
 
 def run(scene_name: str, goals: int, speed_error: float, domain_id: int, quick_start: bool = True,
-        odometry_errors: OdometryErrors | None = None) -> list[GoalRun]:
+        odometry_errors: OdometryErrors | None = None, parameters: tuple[tuple[str, object], ...] = ()) -> list[GoalRun]:
     scene = load_scenario(SCENARIO_DIR / f"{scene_name}.yaml")
     ends = (scene.goal.pose, scene.start.pose)
     runs: list[GoalRun] = []
-    with scene_session(scene, speed_error, domain_id, parameters=(("quick_start", quick_start),),
+    with scene_session(scene, speed_error, domain_id, parameters=(("quick_start", quick_start), *parameters),
                        odometry_errors=odometry_errors) as (executor, robot):
         spin_until(executor, lambda: robot.status().get("planner_nlps") in ("built", "off"), READY_TIMEOUT_S)
         for k in range(goals):
@@ -130,12 +130,16 @@ def main(argv: list[str] | None = None) -> int:
                         "taking over in motion; --no-quick-start waits for the optimum")
     parser.add_argument("--odom-errors", action="store_true", help="the robot reports wheel odometry with the "
                         "sim demo's errors (wheel radius and separation off, a heading random walk) instead of the truth")
+    parser.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="a planner parameter over its default, e.g. replan_position_tolerance_m=0.02")
     args = parser.parse_args(argv)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # read by rmw at init: keep the bench private
     errors = DEMO_ODOMETRY_ERRORS if args.odom_errors else None
-    runs = run(args.scene, args.goals, args.speed_error, args.domain_id, args.quick_start, errors)
+    overrides = tuple(parameter_override(text) for text in args.param)
+    runs = run(args.scene, args.goals, args.speed_error, args.domain_id, args.quick_start, errors, overrides)
     print(f"\n{args.scene} (burger), wheel speed error {args.speed_error:.0%}, odometry errors "
-          f"{'on' if errors else 'off'}, quick_start {args.quick_start}, {len(runs)} goals:")
+          f"{'on' if errors else 'off'}, quick_start {args.quick_start}{''.join(f', {t}' for t in args.param)}, "
+          f"{len(runs)} goals:")
     for i, r in enumerate(runs, 1):
         print(f"  goal {i}: {r.outcome} | first command {r.first_command_s:.3f} s, replans {r.replans}, "
               f"stops {r.stops}, drive/plan {r.drive_ratio:.3f}, clearance {1000 * r.clearance_m:.1f} mm")

@@ -217,3 +217,11 @@ def experiment_scenario(robot_model: str, out_dir: Path) -> Path:
         out_dir.mkdir(parents=True, exist_ok=True)
         return scaled_scenario(TB3_EXPERIMENT, WAFFLE_PI_SCENE_SCALE, out_dir / "tb3_experiment_waffle_pi.yaml")
     raise ValueError(f"robot_model must be burger or waffle_pi, got {robot_model!r}")
+
+
+def parameter_override(text: str) -> tuple[str, object]:
+    """A bench's `--param NAME=VALUE`: the planner parameter and its YAML value."""
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise SystemExit(f"--param wants NAME=VALUE, got {text!r}")
+    return name, yaml.safe_load(value)

@@ -136,8 +136,9 @@ def trajectory_samples(traj: Motion, dt_s: float = PATH_SAMPLE_S) -> tuple[np.nd
     return times, states[:3]
 
 
-def path_message(traj: Motion | None, frame_id: str, start_ns: int) -> Path:
-    """The plan as nav_msgs/Path; each pose is stamped with the time it is due. None → empty path."""
+def path_message(traj: Motion | None, frame_id: str, start_ns: int, rate: float = 1.0) -> Path:
+    """The plan as nav_msgs/Path; each pose is stamped with the time it is due: plan time t at
+    start_ns + t / rate (rate: plan seconds per node second). None → empty path."""
     path = Path()
     path.header.frame_id = frame_id
     path.header.stamp = time_msg(start_ns)
@@ -147,7 +148,7 @@ def path_message(traj: Motion | None, frame_id: str, start_ns: int) -> Path:
     for t, (x, y, theta) in zip(times, poses.T):
         pose = PoseStamped()
         pose.header.frame_id = frame_id
-        pose.header.stamp = time_msg(start_ns + int(round(t * 1e9)))
+        pose.header.stamp = time_msg(start_ns + int(round(t / rate * 1e9)))
         pose.pose.position.x = float(x)
         pose.pose.position.y = float(y)
         pose.pose.orientation = quaternion_from_yaw(float(theta))

@@ -26,7 +26,8 @@ published
   cmd_vel     geometry_msgs/msg/TwistStamped (default; header.frame_id = base_frame_id) or
               geometry_msgs/msg/Twist with cmd_vel_stamped:=false; reliable, depth 10.
   plan        nav_msgs/msg/Path, reliable, transient local, depth 1. Pose stamps are the times the
-              poses are due; an empty path is published when a plan is dropped (goal failed/preempted).
+              poses are due: a plan is published once its clock starts (from rest: at its first
+              control tick); an empty path is published when a plan is dropped (goal failed/preempted).
   plan_markers  visualization_msgs/msg/MarkerArray, transient local, depth 1: obstacles, map polygons
               ("map_polygons"), path, footprints every 0.5 s along it, goal footprint (rviz/bomp.rviz).
   bomp/status diagnostic_msgs/msg/DiagnosticArray, reliable, depth 10, at status_rate_hz and on every
@@ -55,12 +56,9 @@ published
                 map_piece_count       convex pieces of the map in force ('0' without a map)
                 map_conversion_s      wall-clock seconds the last map conversion took
                 planner_nlps          building (at start, between goals) | built | off (prebuild_nlps)
-Obstacles from the map are named "map piece k" in status reasons and log lines, those from the
-`obstacles` topic "obstacle id <polygon.id>".
-
-Behaviour: `bomp_ros.supervisor`. Timing uses the node clock (`use_sim_time:=true` works). Frames:
-all stamped in `frame_id` (no tf2 here; others are rejected). Parameters: `bomp_ros.params.NodeConfig`.
-"""
+Obstacles from the map are "map piece k" in status reasons and log lines, those from `obstacles`
+"obstacle id <polygon.id>". Behaviour: `bomp_ros.supervisor`; parameters: `bomp_ros.params.NodeConfig`.
+Timing uses the node clock (`use_sim_time:=true` works). Frames: all stamped in `frame_id` (no tf2)."""
 
 from __future__ import annotations
 
@@ -112,6 +110,7 @@ class PlannerNode(Node):
         self._store = ObstacleStore()
         self._supervisor = Supervisor(execution_config(self._config))
         self._odom: Odometry | None = None
+        self._plan_due = False  # a new plan (or none) to publish once its clock has started
         self._warned_child_frame = False
         self._outcomes: queue.SimpleQueue[PlanOutcome] = queue.SimpleQueue()
         # Planner results arrive on the worker thread; the guard condition hands them to the executor.
@@ -292,7 +291,8 @@ class PlannerNode(Node):
             self._log(severity, text)
         if fx.request is not None:
             self._worker.submit(fx.request)
-        if fx.plan is not None or fx.clear_plan:
+        self._plan_due |= fx.plan is not None or fx.clear_plan
+        if self._plan_due and (self._supervisor.plan is None or self._supervisor.plan_clock is not None):
             self._publish_plan()
         if fx.status_changed:
             self._publish_status()
@@ -313,9 +313,9 @@ class PlannerNode(Node):
         self._cmd_pub.publish(twist_message(v, omega, cfg.cmd_vel_stamped, self._now_ns(), cfg.base_frame_id))
 
     def _publish_plan(self) -> None:
-        # Published on arrival; the plan's clock starts at the next control tick, so the pose
-        # stamps are early by less than one control period.
-        self._plan_pub.publish(path_message(self._supervisor.plan, self._config.frame_id, self._now_ns()))
+        start_s, rate = self._supervisor.plan_clock or (self._now_s(), 1.0)
+        self._plan_due = False
+        self._plan_pub.publish(path_message(self._supervisor.plan, self._config.frame_id, int(start_s * 1e9), rate))
         self._publish_markers()
 
     def _publish_markers(self) -> None:

@@ -58,6 +58,15 @@ class Supervisor(Replanning):
         """The plan being executed (or just replaced by a replan in flight), None without one."""
         return self._follower.plan if self._follower is not None else None
 
+    @property
+    def plan_clock(self) -> tuple[float, float] | None:
+        """(node time at which the plan's clock starts, plan seconds per node second); None
+        before it has (a plan from rest starts with its first control tick)."""
+        follower = self._follower
+        if follower is None or math.isnan(follower.start_s):
+            return None
+        return follower.start_s, follower.pace.rate
+
     # ------------------------------------------------------------------ inputs
     def configure(self, config: ExecutionConfig) -> None:
         """New limits clamp commands at once; model and tolerances apply from the next plan."""

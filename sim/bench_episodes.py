@@ -21,8 +21,8 @@ from pathlib import Path
 
 from dataclasses import dataclass, replace
 
-from sim.episode import DEMO_ODOMETRY_ERRORS, DEMO_PLANNER_PARAMETERS, EpisodeConfig, EpisodeResult, experiment_scenario,
-                         parameter_override)
+from sim.episode import (DEMO_ODOMETRY_ERRORS, DEMO_PLANNER_PARAMETERS, EpisodeConfig, EpisodeResult,
+                         experiment_scenario, parameter_override)
 from sim.episode_runner import run_episode
 
 DOMAIN_ID = 96

@@ -13,6 +13,7 @@ from geometry_msgs.msg import Twist, TwistStamped
 from bomp_core.geometry.polygons import footprints_at, wrap_angle
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_core.model.vehicles import BURGER, footprint_array
+from bomp_ros.conversions import to_ns
 
 SCENE = load_scenario(SCENARIO_DIR / "tb3_experiment.yaml")
 GOAL_TOL_M = 0.02  # the scenario's; the node's default is 0.05
@@ -46,6 +47,11 @@ def test_goal_is_reached_open_loop(harness, stamped, quick_start):
     plans = [p for p in robot.plans if p.poses]
     first = harness.path_poses(plans[0])
     assert np.allclose(first[0], [start.x, start.y, start.theta], atol=1e-6)
+    if stamped:
+        # The plan is stamped with its own clock: its first pose is due when its first command is
+        # sent (published on arrival, it was early by up to a control period).
+        moving = [m for m in robot.cmd_msgs if m.twist.linear.x or m.twist.angular.z]
+        assert abs(to_ns(moving[0].header.stamp) * 1e-9 - harness.path_times(plans[0])[0]) < 0.005
     for plan in plans:
         poses = harness.path_poses(plan)
         assert plan.header.frame_id == "odom"

@@ -4,6 +4,7 @@ appendix's stage-1 variable count."""
 from __future__ import annotations
 
 import csv
+import json
 import math
 
 import casadi as ca
@@ -67,6 +68,15 @@ def test_bench_cli_writes_csv_and_plot(tmp_path):
     rows = list(csv.DictReader(out.open()))
     assert [r["method"] for r in rows] == ["obca15", "circles"]
     assert png.stat().st_size > 1000
+
+
+def test_bench_warm_start_plans_the_scenario_cases_from_the_search(tmp_path):
+    """--warm-start: BOMP as `bomp plan` runs it (the search's guess); by default the straight line."""
+    for flag, first_stage in (([], "stage1"), (["--warm-start"], "search")):
+        plans = tmp_path / (flag[0].strip("-") if flag else "line")
+        assert main(["bench", "--cases", str(CASE), "--methods", "bomp", "--plans", str(plans), *flag]) == 0
+        doc = json.loads((plans / f"{CASE.stem}.bomp.json").read_text())
+        assert doc["status"] == "success" and doc["stats"]["stages"][0]["name"] == first_stage
 
 
 def test_method_names_expand():

@@ -157,8 +157,22 @@ def test_validated_stage1_is_returned_as_partial_when_stage2_cannot_run():
     assert result.status == "partial" and not result.ok
     assert result.trajectory is not None and result.collocated.n_nodes == 15
     assert validate(problem, result.trajectory).ok
+
+
+
+def test_the_searchs_path_driven_exactly_is_returned_when_nothing_optimised_validates():
+    """On S2C3 stage 1's 15-node polynomial strays too far from what its commands drive, and
+    without stage 2 nothing optimised validates: the plan is then the search's path, driven
+    exactly and validated (PARTIAL), and the reason says why; from another guess, nothing."""
     scene = load_scenario(bundled_scenarios("S2C3")[0])
-    assert BompPlanner(PlannerConfig(stage2_between=())).plan(scene).trajectory is None
+    result = BompPlanner(PlannerConfig(stage2_between=())).plan(scene)
+    assert result.status == "partial" and result.collocated is None
+    assert "returning the search's path, driven exactly" in result.reason
+    assert [s.name for s in result.stages][-2:] == ["search", "drive+validate"]
+    assert validate(scene, result.trajectory).ok
+    assert replay_drift_m(result.trajectory, scene.vehicle) < 1e-3
+    line = BompPlanner(PlannerConfig(stage2_between=(), initial_guess="line")).plan(scene)
+    assert line.status == "failed" and line.trajectory is None
 
 
 def test_cli_time_limit_exit_code(tmp_path, capsys):

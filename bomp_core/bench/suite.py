@@ -53,6 +53,7 @@ class BenchOptions:
     peers: tuple[str, ...] = ()  # the search alone and OMPL planners (bomp_core.bench.peers.PEER_NAMES)
     ompl_budgets_s: tuple[float, ...] = (1.0,)  # one run per budget and seed for every OMPL planner
     ompl_seeds: tuple[int, ...] = (1, 2, 3)
+    warm_start: bool = False  # scenario cases from the planner's own warm start (the search), as the hard set
 
 
 def case_paths(selectors: list[str]) -> list[Path]:
@@ -182,7 +183,8 @@ def run_suite(options: BenchOptions) -> int:
     """Run, print, write; 0 when BOMP validates every scenario case and meets the hard set's
     validation target, 1 otherwise, 2 without cases."""
     names = options.methods
-    methods = make_methods(names, options.max_solve_s, options.mesh)
+    make = make_warm_methods if options.warm_start else make_methods
+    methods = make(names, options.max_solve_s, options.mesh)
     peers = make_peers(options.peers, options.ompl_budgets_s, options.ompl_seeds)
     warm: dict[str, Method] = {}
     print_machine()

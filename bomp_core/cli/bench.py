@@ -30,6 +30,9 @@ def add_bench_parser(sub: argparse._SubParsersAction) -> None:
                         "(one LGL segment of 30 nodes, as in the paper)")
     b.add_argument("--max-solve-s", type=float, default=None,
                    help="IPOPT wall-time cap per NLP, for every method (default: none; --scaling: 120)")
+    b.add_argument("--warm-start", action="store_true",
+                   help="scenario cases from the planner's own warm start (the search), as `bomp plan` and the "
+                        "hard set do; by default every method starts from the same straight line")
     b.set_defaults(func=run_bench)
 
 
@@ -57,4 +60,4 @@ def run_bench(args: argparse.Namespace) -> int:
     return run_suite(BenchOptions(
         tuple(c for arg in args.cases for c in arg.split(",") if c), names, args.repeat, args.max_solve_s,
         MeshChoice(args.mesh),
-        _path(args.plans), _path(args.csv), _path(args.plot), peers, budgets, seeds))
+        _path(args.plans), _path(args.csv), _path(args.plot), peers, budgets, seeds, args.warm_start))

@@ -33,7 +33,7 @@ from bomp_core.ocp.nlp import NlpCache, never
 from bomp_core.ocp.nlp_store import NlpStore
 from bomp_core.ocp.rollout import Motion
 from bomp_core.ocp.trajectory import Trajectory
-from bomp_core.planner.config import PlannerConfig
+from bomp_core.planner.config import InitialGuess, PlannerConfig
 from bomp_core.planner.context import Budget, Candidate, Context, Solved
 from bomp_core.planner.escape import needs_escape, plan_escaping
 from bomp_core.planner.quick import margin_clearance_m, search_plan
@@ -135,7 +135,27 @@ class BompPlanner:
         result = self._result(problem, solved, (dx, dy), stages, t0)
         if result.status is PlanStatus.FAILED and budget.spent():
             result = replace(result, out_of_time=True)
+        elif result.status is PlanStatus.FAILED and initial_guess is None and self.config.initial_guess is InitialGuess.SEARCH:
+            result = self._driven_search_instead(problem, result, budget, t0)
         return result
+
+    def _driven_search_instead(self, problem: PlanningProblem, failed: PlanResult, budget: Budget,
+                               t0: float) -> PlanResult:
+        """Where the optimisation of the search's path did not validate, that path driven
+        exactly, if it validates: PARTIAL, a plan the robot can drive rather than none."""
+        quick = self._search_plan(problem, budget.left_s())
+        if quick.status is not PlanStatus.SUCCESS:
+            return failed
+        return replace(quick, status=PlanStatus.PARTIAL, stages=failed.stages + quick.stages,
+                       total_s=time.perf_counter() - t0, unvalidated=failed.unvalidated,
+                       reason=f"{failed.reason}; returning the search's path, driven exactly (not optimised)")
+
+    def _search_plan(self, problem: PlanningProblem, time_limit_s: float | None) -> PlanResult:
+        """The search's path driven and validated, with the clearance the safety margin keeps."""
+        search = replace(self.config.search, clearance_m=margin_clearance_m(problem))
+        if time_limit_s is not None:
+            search = replace(search, time_limit_s=min(search.time_limit_s, time_limit_s))
+        return search_plan(problem, replace(self.config, search=search))
 
     def plan_quick(self, problem: PlanningProblem, time_limit_s: float | None = None,
                    cancelled: Callable[[], bool] = never) -> PlanResult:
@@ -144,10 +164,7 @@ class BompPlanner:
         follow from its rest as the initial guess. Where there is no such path (the search fails,
         the start needs an escape) the whole algorithm answers instead."""
         if blocked_result(problem) is None:
-            search = replace(self.config.search, clearance_m=margin_clearance_m(problem))
-            if time_limit_s is not None:
-                search = replace(search, time_limit_s=min(search.time_limit_s, time_limit_s))
-            quick = search_plan(problem, replace(self.config, search=search))
+            quick = self._search_plan(problem, time_limit_s)
             if quick.status is PlanStatus.SUCCESS:
                 return replace(quick, status=PlanStatus.PARTIAL,
                                reason="the search's path, driven exactly (not optimised)")

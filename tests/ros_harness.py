@@ -2,8 +2,8 @@
 `sim.kinematic_robot.KinematicRobot` (a perfect unicycle on cmd_vel that publishes odometry, so
 the loop is closed exactly as on a robot, only without drift unless a test injects it) on one
 private rclpy Context; the planner on the test's executor, the robot (and a sim clock) on their
-own thread (`sim.kinematic_robot.RobotThread`), as separate processes would be. conftest's `harness` fixture hands one to each test, on the
-test's own ROS domain.
+own thread (`sim.kinematic_robot.RobotThread`), as separate processes would be. conftest's
+`harness` fixture hands one to each test, on the test's own ROS domain.
 """
 
 from __future__ import annotations

@@ -151,13 +151,12 @@ def test_a_cancelled_plan_stops_its_solve_and_says_it_ran_out_of_time(planner):
 
 def test_validated_stage1_is_returned_as_partial_when_stage2_cannot_run():
     """Stage 1's commands, integrated, validate on a plain drive (on the paper's scenes its
-    15-node polynomial strays too far from what its commands drive, and nothing is returned)."""
+    15-node polynomial strays too far from what its commands drive: the next test)."""
     problem = PlanningProblem(BURGER, Start(Pose(0.0, 0.0, 0.0)), Goal(Pose(1.0, 0.0, 0.0), 0.1, 0.17))
     result = BompPlanner(PlannerConfig(stage2_between=())).plan(problem)
     assert result.status == "partial" and not result.ok
     assert result.trajectory is not None and result.collocated.n_nodes == 15
     assert validate(problem, result.trajectory).ok
-
 
 
 def test_the_searchs_path_driven_exactly_is_returned_when_nothing_optimised_validates():

@@ -135,7 +135,8 @@ class BompPlanner:
         result = self._result(problem, solved, (dx, dy), stages, t0)
         if result.status is PlanStatus.FAILED and budget.spent():
             result = replace(result, out_of_time=True)
-        elif result.status is PlanStatus.FAILED and initial_guess is None and self.config.initial_guess is InitialGuess.SEARCH:
+        elif (result.status is PlanStatus.FAILED and initial_guess is None
+              and self.config.initial_guess is InitialGuess.SEARCH):
             result = self._driven_search_instead(problem, result, budget, t0)
         return result
 

@@ -74,7 +74,16 @@ class Context:
     problem: PlanningProblem  # in the local frame: start position at the origin
     stages: list[StageStats] = field(default_factory=list)
     budget: Budget = Budget()
-    fallback: Candidate | None = None  # a stage-1 result whose motion passed the full validation
+    stage1_results: list[Trajectory] = field(default_factory=list)  # in the order solved
+
+    def fallback(self) -> Candidate | None:
+        """The latest stage-1 result whose motion passes the full validation (but for clearance
+        reporting), None without one; validated only when asked, once stage 2 has failed."""
+        for traj in reversed(self.stage1_results):
+            cand = self.check(traj, clearance=False)
+            if cand.ok:
+                return cand
+        return None
 
     def __post_init__(self) -> None:
         # The J2 frame: the footprint about its centroid (strictly inside it, as MJ needs).

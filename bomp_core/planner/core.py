@@ -244,12 +244,13 @@ class BompPlanner:
         # solved again from the initial guess with MAKKT points between its nodes too, and stage 2
         # starts again from it.
         traj1 = first.traj
-        if first.collides and not ctx.out_of_time():
+        if not ctx.out_of_time() and first.collides(ctx):
             traj1 = stage1.thorough(ctx, guess, first)
             seed = traj1.on_mesh(stage2.first_mesh(traj1))
             best, reason = stage2.rounds(ctx, seed, cfg.stage2_between, "stage2-thorough", widen=True)
         if best is not None and best.ok:
             return Solved(best, traj1, PlanStatus.SUCCESS, "validated")
-        if ctx.fallback is not None:
-            return Solved(ctx.fallback, traj1, PlanStatus.PARTIAL, f"{reason}; returning the validated stage-1 trajectory")
+        fallback = ctx.fallback()
+        if fallback is not None:
+            return Solved(fallback, traj1, PlanStatus.PARTIAL, f"{reason}; returning the validated stage-1 trajectory")
         return Solved(best, traj1, PlanStatus.FAILED, reason)

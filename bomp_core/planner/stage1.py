@@ -34,7 +34,11 @@ SLOT_SAMPLES = 121  # footprints along the trajectory from which the slots are c
 class Stage1Pass:
     traj: Trajectory | None
     out: NlpOutcome | None  # the last solver outcome (of the failed solve when traj is None)
-    collides: bool  # the trajectory overlaps an obstacle somewhere between its points
+
+    def collides(self, ctx: Context) -> bool:
+        """The trajectory overlaps an obstacle somewhere between its points (asked only once
+        stage 2 from it has failed, so not swept for every ε)."""
+        return self.traj is None or bool(swept_contacts(ctx.problem, self.traj))
 
 
 class Stage1:
@@ -65,7 +69,7 @@ class Stage1:
         seed = guess.on_mesh(mesh)
         layout = self.slot_layout(ctx, seed, taus)
         prev = None
-        result = Stage1Pass(None, None, True)
+        result = Stage1Pass(None, None)
         repairs, i = 0, 0
         while i < len(cfg.epsilons):
             eps = cfg.epsilons[i]
@@ -79,10 +83,8 @@ class Stage1:
                 layout, seed, prev, repairs = wider, traj, None, repairs + 1
                 continue  # the same ε again, with the slots this result needs
             prev = out
-            cand = ctx.check(traj, clearance=False)
-            if cand.ok:
-                ctx.fallback = cand
-            result = Stage1Pass(traj, out, bool(swept_contacts(ctx.problem, traj)))
+            ctx.stage1_results.append(traj)
+            result = Stage1Pass(traj, out)
             if not self._collides_at(ctx, traj, taus) or ctx.out_of_time():
                 break
             i, repairs = i + 1, 0

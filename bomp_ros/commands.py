@@ -166,7 +166,8 @@ class Commands:
         owed = self._owed_now(elapsed_s, limits, period, vehicle)
         planned = self._integral(elapsed_s + period) - self._integral(elapsed_s)
         last = elapsed_s + period >= plan.t_final_s
-        sent = np.clip(self._to_send((planned + owed) * gains / rate, cfg.control_period_s, vehicle, last), -limits, limits)
+        wanted = (planned + owed) * gains / rate
+        sent = np.clip(self._to_send(wanted, cfg.control_period_s, vehicle, last), -limits, limits)
         if vehicle.is_car:
             sent[1] = planned[1] / max(min(period, plan.t_final_s - elapsed_s), 1e-9)  # the mean steering angle
         v = float(sent[0])

@@ -142,9 +142,8 @@ class Follower:
         will have driven by then). On the search's path: its next rest between pieces, if one
         comes within REST_HANDOVER_WAIT_S, where the robot is at rest whatever its lag, and the
         optimum is planned from rest: from the path's moving states it is planned less reliably
-        (on tb3_experiment, from two of the cruise states on its first straight stage 2 hit its
-        iteration cap: docs/benchmarks.md, thirteenth session). Elsewhere the robot is
-        `Commands.lag_s` behind the plan."""
+        (docs/benchmarks.md, thirteenth session). Elsewhere the robot is `Commands.lag_s` behind
+        the plan."""
         rest = self._rest_after(t_s, REST_HANDOVER_WAIT_S * self.pace.rate) if self.searched else None
         if rest is not None:
             return rest, rest

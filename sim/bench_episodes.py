@@ -70,11 +70,13 @@ def main(argv: list[str] | None = None) -> int:
             config = EpisodeConfig(domain_id=DOMAIN_ID, robot_model=args.robot, scenario_path=scenario,
                                    real_time_factor=1.0, odometry_errors=errors, planner_parameters=params)
             runs.append(_run(run_episode(config)))
-    print(f"\n{args.robot} on tb3_experiment{' (scaled)' if args.robot != 'burger' else ''}, odometry errors {'off' if args.exact_odometry else 'on (seeds 7…)'}, "
+    scene = "tb3_experiment" + (" (scaled)" if args.robot != "burger" else "")
+    print(f"\n{args.robot} on {scene}, odometry errors {'off' if args.exact_odometry else 'on (seeds 7…)'}, "
           f"quick_start {args.quick_start}{''.join(f', {t}' for t in args.param)}:")
     for i, r in enumerate(runs):
         print(f"  run {i}: {r.outcome}, replans {r.replans}, stops {r.stops}, first command {r.first_command_s:.2f} s, "
-              f"travel {r.travel_s:.2f} s, arrival {r.first_command_s + r.travel_s:.2f} s, error {100 * r.error_m:.1f} cm / {r.error_rad:.3f} rad, "
+              f"travel {r.travel_s:.2f} s, arrival {r.first_command_s + r.travel_s:.2f} s, "
+              f"error {100 * r.error_m:.1f} cm / {r.error_rad:.3f} rad, "
               f"odometry off the truth {1000 * r.odometry_drift_m:.1f} mm, contacts {r.contacts}")
     print(f"  median: first command {statistics.median(r.first_command_s for r in runs):.2f} s, travel "
           f"{statistics.median(r.travel_s for r in runs):.2f} s, arrival "

@@ -80,7 +80,8 @@ def _planned_drive_s(statuses: list[dict[str, str]], times: list[float], first_m
 
 
 def run(scene_name: str, goals: int, speed_error: float, domain_id: int, quick_start: bool = True,
-        odometry_errors: OdometryErrors | None = None, parameters: tuple[tuple[str, object], ...] = ()) -> list[GoalRun]:
+        odometry_errors: OdometryErrors | None = None,
+        parameters: tuple[tuple[str, object], ...] = ()) -> list[GoalRun]:
     scene = load_scenario(SCENARIO_DIR / f"{scene_name}.yaml")
     ends = (scene.goal.pose, scene.start.pose)
     runs: list[GoalRun] = []

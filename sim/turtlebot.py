@@ -39,11 +39,10 @@ class SimConfig:
     wheel_friction: float = 1.0
     ground_friction: float = 1.0
     obstacle_friction: float = 0.5
-    # Bullet's contact solver (projected Gauss-Seidel) converges slowly here: the wheels weigh
-    # 1/60 of the body. At 50 iterations the unconverged friction let the wheels creep whenever they
-    # spun up at the acceleration limit, which looked like slip: six turns in place at full yaw
-    # rate put the heading 1-26 mrad off the wheels' own odometry. Up to 1000 iterations, stopping
-    # once the residual is below the threshold, it is 0.1 mrad (tests/test_sim_turtlebot.py).
+    # Bullet's contact solver (projected Gauss-Seidel) converges slowly here, as the wheels weigh
+    # 1/60 of the body: unconverged, its friction lets the wheels creep when they spin up at the
+    # acceleration limit. So it iterates until the residual is small (docs/benchmarks.md,
+    # thirteenth session; tests/test_sim_turtlebot.py).
     solver_iterations: int = 1000
     solver_residual_threshold: float = 1e-7
     gravity_mps2: float = 9.81

@@ -76,15 +76,6 @@ class Context:
     budget: Budget = Budget()
     stage1_results: list[Trajectory] = field(default_factory=list)  # in the order solved
 
-    def fallback(self) -> Candidate | None:
-        """The latest stage-1 result whose motion passes the full validation (but for clearance
-        reporting), None without one; validated only when asked, once stage 2 has failed."""
-        for traj in reversed(self.stage1_results):
-            cand = self.check(traj, clearance=False)
-            if cand.ok:
-                return cand
-        return None
-
     def __post_init__(self) -> None:
         # The J2 frame: the footprint about its centroid (strictly inside it, as MJ needs).
         self.center_b = footprint_center(self.problem.vehicle)
@@ -98,6 +89,15 @@ class Context:
         """The motion traj commands, validated."""
         motion = motion_of(traj, self.problem.vehicle)
         return Candidate(traj, motion, validate(self.problem, motion, traj, clearance=clearance))
+
+    def fallback(self) -> Candidate | None:
+        """The latest stage-1 result whose motion passes the full validation (but for clearance
+        reporting), None without one; validated only when asked, once stage 2 has failed."""
+        for traj in reversed(self.stage1_results):
+            cand = self.check(traj, clearance=False)
+            if cand.ok:
+                return cand
+        return None
 
     def record(self, name: str, kind: StageKind, eps: float | None, nodes: int, out: NlpOutcome,
                solve_s: float, build_s: float) -> None:

@@ -17,7 +17,7 @@ import os
 import statistics
 import time
 from collections.abc import Callable, Hashable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any
 
@@ -85,7 +85,7 @@ class Captured:
 def _near_obstacles(problem: PlanningProblem, guess, cfg: PlannerConfig) -> PlanningProblem:
     """The planner's obstacle subset for this guess (`relevant_obstacles`)."""
     keep = sorted(relevant_obstacles(problem, guess, cfg))
-    return replace(problem, obstacles=tuple(problem.obstacles[i] for i in keep))
+    return problem.subset(keep)
 
 
 def capture(problem: PlanningProblem, cfg: PlannerConfig) -> tuple[list[Captured], Context | None]:

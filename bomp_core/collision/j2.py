@@ -15,6 +15,7 @@ minimizer also names the active points of eq. 16 (the nonzero x*, y* of a basic 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -160,14 +161,33 @@ def mj_kkt_point(a_pts: FloatArray, b_pts: FloatArray) -> tuple[FloatArray, Floa
     The active points give the basic columns B of Q; duality gives v from Q_Bᵀ v = −c_B (λ_B = 0)
     and then λ = c + Qᵀ v. None when B contains the origin (the uncapped LP is unbounded).
     """
-    ev = mj_eval(a_pts, b_pts)
-    if not ev.active_a:
-        return None
-    c, q, rhs = compact_form(a_pts, b_pts)
+    return mj_kkt_points(a_pts, np.asarray(b_pts, dtype=float)[None])[0]
+
+
+def mj_kkt_points(a_pts: FloatArray, b_pts: FloatArray) -> list[tuple[FloatArray, FloatArray, FloatArray] | None]:
+    """`mj_kkt_point` of one footprint against m polygons (m, nb, 2), their MJ evaluated at once."""
+    out: list[tuple[FloatArray, FloatArray, FloatArray] | None] = []
     na = len(a_pts)
-    basis = list(ev.active_a) + [na + j for j in ev.active_b]
-    p = np.zeros(q.shape[1])
-    p[basis] = np.maximum(np.linalg.lstsq(q[:, basis], rhs, rcond=None)[0], 0.0)
-    v = np.linalg.lstsq(q[:, basis].T, -c[basis], rcond=None)[0]
-    lam = np.maximum(c + q.T @ v, 0.0)
-    return p, lam, v
+    for b_q, ev in zip(b_pts, mj_eval_many(a_pts, b_pts)):
+        if not ev.active_a:
+            out.append(None)
+            continue
+        c, q, rhs = compact_form(a_pts, b_q)
+        basis = list(ev.active_a) + [na + j for j in ev.active_b]
+        p = np.zeros(q.shape[1])
+        p[basis] = np.maximum(np.linalg.lstsq(q[:, basis], rhs, rcond=None)[0], 0.0)
+        v = np.linalg.lstsq(q[:, basis].T, -c[basis], rcond=None)[0]
+        out.append((p, np.maximum(c + q.T @ v, 0.0), v))
+    return out
+
+
+def mj_values(a_pts: FloatArray, polygons: Sequence[FloatArray]) -> FloatArray:
+    """(k,) MJ values of one footprint against k polygons of any vertex counts (batched per count)."""
+    values = np.zeros(len(polygons))
+    by_count: dict[int, list[int]] = {}
+    for i, poly in enumerate(polygons):
+        by_count.setdefault(len(poly), []).append(i)
+    for rows in by_count.values():
+        evals = mj_eval_many(a_pts, np.stack([polygons[i] for i in rows]))
+        values[rows] = [ev.value for ev in evals]
+    return values

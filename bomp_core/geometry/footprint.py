@@ -286,18 +286,9 @@ class ObstacleSet:
     def distances(self, poses: np.ndarray, within_m: float = math.inf) -> np.ndarray:
         """(m, k) distance from the footprint at each pose to each obstacle (0 on overlap);
         with within_m, pairs farther apart than that are inf (and cost nothing)."""
-        return self._distances(shapely.polygons(self.place(poses)), within_m)
-
-    def _distances(self, feet: np.ndarray, within_m: float) -> np.ndarray:
-        if not self.obstacles:
-            return np.full((len(feet), 0), np.inf)
-        if math.isinf(within_m):
-            return shapely.distance(feet[:, None], self.shapes[None, :])
-        near = shapely.dwithin(feet[:, None], self.shapes[None, :], within_m)
-        dist = np.full(near.shape, np.inf)
-        i, j = np.nonzero(near)
-        dist[i, j] = shapely.distance(feet[i], self.shapes[j])
-        return dist
+        if math.isinf(within_m) and self.obstacles:
+            return shapely.distance(shapely.polygons(self.place(poses))[:, None], self.shapes[None, :])
+        return self._near_distances(self.place(poses), within_m)
 
     def point_distances(self, points: np.ndarray) -> np.ndarray:
         """(m, k) distance from each of (m, 2) points (a body point already placed, e.g. the
@@ -319,7 +310,7 @@ class ObstacleSet:
             return Contacts(empty, empty, np.zeros(0, dtype=bool))
         travel = 1.1 * path.vertex_steps_m
         reach = float(np.max(travel)) if len(travel) else 0.0
-        dist = self._near_distances(path, reach)  # only the near pairs can fail
+        dist = self._near_distances(path.vertices, reach)  # only the near pairs can fail
         bad = np.zeros(dist.shape, dtype=bool)
         bad[:-1] = dist[:-1] + dist[1:] <= travel[:, None]
         overlap = dist <= 0.0
@@ -327,53 +318,73 @@ class ObstacleSet:
         a, b = np.nonzero(bad)  # row-major: by sample, then obstacle
         return Contacts(a, b, overlap[a, b])
 
-    def _near_distances(self, path: Sweep, within_m: float) -> np.ndarray:
-        """(m, k) exact distances of the sampled footprints to the obstacles, inf for the pairs
-        farther apart than within_m. For a half-plane n·p ≤ h of an obstacle, every footprint
-        point q has n·q ≥ min over its vertices, so the distance is at least that minimum minus
-        h; the largest such bound rules out most pairs without building their GEOS polygons (a
-        sweep has thousands of samples)."""
-        verts = path.vertices
-        dist = np.full((len(verts), self.n_obstacles), np.inf)
+    def _plane_gaps(self, verts: np.ndarray) -> np.ndarray:
+        """(m, k) lower bounds on the distance from each placed footprint (m, n, 2) to each
+        obstacle. For a half-plane n·p ≤ h of an obstacle, every footprint point q has n·q ≥ the
+        minimum over its vertices, so the distance is at least that minimum minus h; the largest
+        such bound is taken (≤ 0 on overlap)."""
         k, e = self.plane_h.shape
-        block = max(64, (1 << 20) // (k * e * verts.shape[1]))  # samples per pass: bounded memory
+        out = np.empty((len(verts), k))
+        block = max(64, (1 << 20) // (k * e * verts.shape[1]))  # footprints per pass: bounded memory
         nx, ny = self.plane_n[..., 0].ravel(), self.plane_n[..., 1].ravel()
         for start in range(0, len(verts), block):
             part = verts[start : start + block]
             proj = part[:, 0, 0, None] * nx + part[:, 0, 1, None] * ny  # (m, k e), vertex by vertex
             for v in range(1, part.shape[1]):
                 np.minimum(proj, part[:, v, 0, None] * nx + part[:, v, 1, None] * ny, out=proj)
-            gap = (proj.reshape(len(part), k, e) - self.plane_h[None]).max(axis=2)
-            slack = 1e-9 * (1.0 + np.abs(part[:, 0]).max(axis=1))  # round-off of the bound far from the origin
-            i, j = np.nonzero(gap <= within_m + slack[:, None])
-            if not len(i):
-                continue
-            rows, slot = np.unique(i, return_inverse=True)
-            feet = shapely.polygons(part[rows])[slot]
-            near = shapely.dwithin(feet, self.shapes[j], within_m)
-            dist[start + i[near], j[near]] = shapely.distance(feet[near], self.shapes[j[near]])
+            out[start : start + block] = (proj.reshape(len(part), k, e) - self.plane_h[None]).max(axis=2)
+        return out
+
+    def _near_distances(self, verts: np.ndarray, within_m: float) -> np.ndarray:
+        """(m, k) exact distances of the placed footprints (m, n, 2) to the obstacles, inf for the
+        pairs farther apart than within_m. GEOS polygons are built only for the pairs whose boxes,
+        grown by within_m, meet (the spatial index) and that the half-plane bound of
+        `_plane_gaps` does not rule out: a sweep has thousands of samples."""
+        dist = np.full((len(verts), self.n_obstacles), np.inf)
+        if not self.obstacles or not len(verts):
+            return dist
+        pad = within_m + 1e-9 * (1.0 + np.abs(verts[:, 0]).max(axis=1))  # round-off far from the origin
+        lo, hi = verts.min(axis=1) - pad[:, None], verts.max(axis=1) + pad[:, None]
+        i, j = self._index.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
+        proj = np.einsum("pvd,ped->pev", verts[i], self.plane_n[j]).min(axis=2)  # (pairs, edges)
+        near = (proj - self.plane_h[j]).max(axis=1) <= pad[i]
+        i, j = i[near], j[near]
+        if len(i):
+            dist[i, j] = self._pair_distances(verts, i, j)
+            dist[dist > within_m] = np.inf
         return dist
+
+    def _pair_distances(self, verts: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """GEOS distances of the footprints verts[i] to the obstacles j, pair by pair."""
+        rows, slot = np.unique(i, return_inverse=True)
+        return shapely.distance(shapely.polygons(verts[rows])[slot], self.shapes[j])
 
     def min_clearance(self, path: Sweep, stride: int = 10) -> float:
         """Smallest footprint–obstacle distance over the samples, exact but without all the pairs.
 
-        The distance to an obstacle changes by at most the Hausdorff distance between two
-        footprints, which for convex footprints is at most their largest vertex displacement. So
-        distances at every stride-th sample bound those of the samples around it from below, and
-        only the pairs whose bound is under the best coarse distance are computed exactly.
+        At every stride-th sample, the pair with the least `_plane_gaps` bound gives an upper bound
+        on the minimum, and only the pairs whose bound is below it are computed exactly. The
+        distance to an obstacle changes by at most the Hausdorff distance between two footprints,
+        which for convex footprints is at most their largest vertex displacement; so these
+        distances bound those of the samples around them from below, and again only the pairs
+        whose bound is under the best so far are computed exactly.
         """
         if not self.obstacles:
             return math.inf
         verts = path.vertices
         coarse = np.arange(0, len(verts), stride)
-        d = shapely.distance(shapely.polygons(verts[coarse])[:, None], self.shapes[None, :])  # (coarse, obstacles)
-        best = float(d.min())
+        d = self._plane_gaps(verts[coarse])  # (coarse, obstacles): lower bounds, made exact where needed
+        rows, first = np.arange(len(coarse)), d.argmin(axis=1)
+        d[rows, first] = self._pair_distances(verts[coarse], rows, first)
+        best = float(d[rows, first].min())
+        i, j = np.nonzero(d < best)
+        if len(i):
+            d[i, j] = self._pair_distances(verts[coarse], i, j)
+            best = min(best, float(d[i, j].min()))
         nearest = np.minimum(np.rint(np.arange(len(verts)) / stride).astype(int), len(coarse) - 1)
         moved = np.max(np.linalg.norm(verts - verts[coarse[nearest]], axis=2), axis=1)  # per sample
         bound = d[nearest] - moved[:, None]
         i, j = np.nonzero(bound < best)
-        if len(i):  # GEOS polygons only for the samples that still matter
-            rows, slot = np.unique(i, return_inverse=True)
-            feet = shapely.polygons(verts[rows])
-            best = min(best, float(np.min(shapely.distance(feet[slot], self.shapes[j]))))
+        if len(i):
+            best = min(best, float(np.min(self._pair_distances(verts, i, j))))
         return best

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -84,9 +86,19 @@ class PlanningProblem:
         goal = dataclasses.replace(
             self.goal, pose=Pose(self.goal.pose.x + dx, self.goal.pose.y + dy, self.goal.pose.theta)
         )
-        return dataclasses.replace(
-            self, start=start, goal=goal, obstacles=tuple(o + shift for o in self.obstacles)
-        )
+        return self._unchecked(start=start, goal=goal, obstacles=tuple(o + shift for o in self.obstacles))
+
+    def subset(self, indices: Sequence[int]) -> PlanningProblem:
+        """The same problem with only the obstacles of indices, in that order."""
+        return self._unchecked(obstacles=tuple(self.obstacles[i] for i in indices))
+
+    def _unchecked(self, **changes: object) -> PlanningProblem:
+        """A copy with changes that need no validation: obstacles already validated, moved or
+        picked out (`__post_init__` costs a GEOS hull per obstacle)."""
+        out = copy.copy(self)
+        for name, value in changes.items():
+            object.__setattr__(out, name, value)
+        return out
 
     def footprint_at(self, pose: Pose) -> np.ndarray:
         return footprints_at(footprint_array(self.vehicle), pose.as_array()[None, :])[0]

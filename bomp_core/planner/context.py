@@ -7,10 +7,11 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
-from bomp_core.collision.j2 import mj_eval, to_vehicle_frame
+from bomp_core.collision.j2 import mj_values, to_vehicle_frame
 from bomp_core.model.problem import PlanningProblem
 from bomp_core.model.vehicles import footprint_array, footprint_center
 from bomp_core.ocp.nlp import NlpOutcome, never
@@ -113,17 +114,21 @@ class Context:
         delta = problem.safety_margin
         s = 0.5 * (np.asarray(taus) + 1.0)
         out = np.full((len(problem.obstacles), len(s)), delta)
-        ends = ((problem.start.pose.as_array(), s), (problem.goal.pose.as_array(), 1.0 - s))
-        for j, obs in enumerate(problem.obstacles):
-            for pose, dist in ends:
-                j_end = mj_eval(self.footprint_c, to_vehicle_frame(obs, pose, self.center_b)).value
-                target = epsilon + delta
-                if j_end >= target:
-                    continue
-                w = np.clip(dist / end_ramp, 0.0, 1.0)
-                low = END_MARGIN_FRACTION * j_end
+        target = epsilon + delta
+        for j_end, dist in ((self._end_mj[0], s), (self._end_mj[1], 1.0 - s)):
+            w = np.clip(dist / end_ramp, 0.0, 1.0)
+            for j in np.flatnonzero(j_end < target):
+                low = END_MARGIN_FRACTION * j_end[j]
                 out[j] = np.minimum(out[j], low + w * (target - low) - epsilon)
         return out
+
+    @cached_property
+    def _end_mj(self) -> np.ndarray:
+        """(2, k): MJ of the start's and of the goal's footprint against each obstacle."""
+        problem = self.problem
+        ends = (problem.start.pose.as_array(), problem.goal.pose.as_array())
+        return np.array([mj_values(self.footprint_c, [to_vehicle_frame(o, pose, self.center_b) for o in problem.obstacles])
+                         for pose in ends]).reshape(2, len(problem.obstacles))
 
 
 def max_vertices(problem: PlanningProblem) -> int:

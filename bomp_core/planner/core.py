@@ -198,7 +198,7 @@ class BompPlanner:
         included = relevant_obstacles(local, guess, self.config)
         while True:
             order = sorted(included)
-            sub = replace(local, obstacles=tuple(local.obstacles[i] for i in order))
+            sub = local.subset(order)
             ctx = Context(sub, stages, budget)
             solved = self._solve(ctx, guess, direct)
             if solved.best is None or ctx.out_of_time() or order == list(range(len(local.obstacles))):

@@ -14,7 +14,7 @@ from functools import partial
 
 import numpy as np
 
-from bomp_core.collision.j2 import mj_kkt_point, to_vehicle_frame
+from bomp_core.collision.j2 import mj_kkt_points, to_vehicle_frame
 from bomp_core.collision.makkt import MakktJ2, SlotLayout
 from bomp_core.model.vehicles import footprint_radius
 from bomp_core.ocp.mesh import Mesh
@@ -187,16 +187,19 @@ class Stage1:
         p = np.zeros((na + nb, len(flat)))
         lam = np.zeros_like(p)
         v = np.zeros((3, len(flat)))
-        for col, j in enumerate(flat):
-            if j < 0:
-                continue
-            obs = ctx.problem.obstacles[j]
-            kkt = mj_kkt_point(ctx.footprint_c, to_vehicle_frame(obs, states[:3, col // layout.slots], ctx.center_b))
-            if kkt is None:
-                continue
-            n = na + len(obs)
-            p[:n, col], lam[:n, col], v[:, col] = kkt
-            lam[n:, col] = kkt[1][-1]
+        obstacles = ctx.problem.obstacles
+        by_count: dict[int, list[int]] = {}
+        for col in np.flatnonzero(flat >= 0):
+            by_count.setdefault(len(obstacles[flat[col]]), []).append(int(col))
+        for n_b, cols in by_count.items():
+            frames = np.stack([to_vehicle_frame(obstacles[flat[col]], states[:3, col // layout.slots], ctx.center_b)
+                               for col in cols])
+            for col, kkt in zip(cols, mj_kkt_points(ctx.footprint_c, frames)):
+                if kkt is None:
+                    continue
+                n = na + n_b
+                p[:n, col], lam[:n, col], v[:, col] = kkt
+                lam[n:, col] = kkt[1][-1]
         call.set_x0("mk_p", p)
         call.set_x0("mk_lam", lam)
         call.set_x0("mk_v", v)

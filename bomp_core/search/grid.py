@@ -20,7 +20,7 @@ class HeuristicGrid:
     """
 
     def __init__(self, lo: np.ndarray, cell: float, blocked: np.ndarray, goal_xy: np.ndarray) -> None:
-        self.lo, self.cell, self.shape = lo, cell, blocked.shape
+        self.lo, self.cell, self.shape, self.blocked = lo, cell, blocked.shape, blocked
         goal = self.index(goal_xy[None, :])[0]
         self.cost = self._dijkstra(blocked, goal) if goal >= 0 else np.full(self.shape, np.inf)
 
@@ -68,6 +68,12 @@ class HeuristicGrid:
         ny, nx = self.shape
         inside = (ij[:, 0] >= 0) & (ij[:, 0] < nx) & (ij[:, 1] >= 0) & (ij[:, 1] < ny)
         return np.where(inside, ij[:, 1] * nx + ij[:, 0], -1)
+
+    def occupied(self, xy: np.ndarray) -> np.ndarray:
+        """(m,) bool: the footprint centre at xy surely overlaps an obstacle (a blocked cell); False
+        says nothing, the exact test decides."""
+        idx = self.index(xy)
+        return (idx >= 0) & self.blocked.ravel()[np.maximum(idx, 0)]
 
     def lookup(self, xy: np.ndarray) -> np.ndarray:
         idx = self.index(xy)

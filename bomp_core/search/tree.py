@@ -150,7 +150,8 @@ class Tree:
         footprint, step = ctx.obstacles.footprint, ctx.sc.check_step
         for pieces in ctx.shots(node.pose, self.target):
             # `is_free`'s coarse poses first, so that a blocked shot is never sampled in full
-            if ctx.obstacles.overlaps(sample_pieces_every(node.pose, pieces, footprint, step, COARSE_EVERY)).any():
+            coarse = sample_pieces_every(node.pose, pieces, footprint, step, COARSE_EVERY)
+            if self._surely_blocked(coarse) or ctx.obstacles.overlaps(coarse).any():
                 continue
             chunk = sample_pieces(node.pose, pieces, footprint, step)
             if batches_free(chunk.poses, ctx.obstacles):
@@ -207,6 +208,11 @@ class Tree:
             hit[rows] = ctx.obstacles.overlaps(world[rows], reach)
             blocked |= np.logical_or.reduceat(hit, ctx.prim_starts)
         return blocked
+
+    def _surely_blocked(self, poses: np.ndarray) -> bool:
+        """Some pose has its footprint centre in a cell that no centre can occupy (`HeuristicGrid`):
+        a cheap, exact rejection before the separating-axis test."""
+        return bool(self.grid.occupied(self.ctx.obstacles.centers(poses)).any())
 
     def _switch_cost(self, node: _Node, direction: int, level: int) -> float:
         if node.parent < 0:

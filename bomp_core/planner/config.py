@@ -49,7 +49,7 @@ class PlannerConfig:
     paper_nodes: int = 30
     hp_nodes_per_segment: int = 4  # support points: 3 Radau points and the segment's end
     hp_segment_s: float = 0.5  # the longest segment the first mesh aims for
-    hp_sizes: tuple[int, ...] = (12, 20, 32, 48)  # segment counts (one built NLP each)
+    hp_sizes: tuple[int, ...] = (12, 20, 32, 40, 48)  # segment counts (one built NLP each)
     # When the executed motion strays more than integration_tolerance_m from the collocated one,
     # the mesh is refined (up to mesh_rounds times) where the segment error e_k exceeds
     # segment_tolerance_m (bomp_core.ocp.refinement).

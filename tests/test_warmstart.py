@@ -16,6 +16,8 @@ from bomp_core.search.reeds_shepp import end_pose, reeds_shepp_length, reeds_she
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_core.geometry.footprint import ObstacleSet, inflate_convex
 from bomp_core.search.config import SearchConfig
+from bomp_core.search.grid import HeuristicGrid
+from bomp_core.search.tree import Context as SearchContext
 from bomp_core.model.vehicles import BURGER, PAPER_CAR, footprint_array
 from bomp_core.search.warmstart import cruise_speed_mps, search_guess, timed_guess
 
@@ -115,6 +117,21 @@ def test_checker_agrees_with_shapely(name):
     reference = _shapely_hits(footprints_at(footprint_array(problem.vehicle), poses), problem)
     assert 0 < reference.sum() < len(poses)
     assert np.array_equal(checker.overlaps(poses), reference)
+
+
+@pytest.mark.parametrize("name", ["S3C1", "tb3_experiment"])
+def test_a_centre_in_an_occupied_grid_cell_always_overlaps(name):
+    """The search rejects a shot on the heuristic grid alone when a footprint centre lies in a
+    blocked cell; that is only exact if every such pose does overlap an obstacle."""
+    problem = _load(name)
+    ctx = SearchContext(problem, SearchConfig())
+    grid = HeuristicGrid(ctx.lo, ctx.grid_cell, ctx.blocked, ctx.goal[:2])
+    rng = np.random.default_rng(5)
+    poses = np.column_stack([rng.uniform(ctx.lo[0], ctx.hi[0], 20000), rng.uniform(ctx.lo[1], ctx.hi[1], 20000),
+                             rng.uniform(-4, 4, 20000)])
+    occupied = grid.occupied(ctx.obstacles.centers(poses))
+    assert occupied.sum() > 100  # the test says something
+    assert ctx.obstacles.overlaps(poses[occupied]).all()
 
 
 def test_inflated_footprint_is_offset_by_the_clearance():

@@ -126,9 +126,10 @@ class Context:
     def _end_mj(self) -> np.ndarray:
         """(2, k): MJ of the start's and of the goal's footprint against each obstacle."""
         problem = self.problem
-        ends = (problem.start.pose.as_array(), problem.goal.pose.as_array())
-        return np.array([mj_values(self.footprint_c, [to_vehicle_frame(o, pose, self.center_b) for o in problem.obstacles])
-                         for pose in ends]).reshape(2, len(problem.obstacles))
+        values = [mj_values(self.footprint_c, [to_vehicle_frame(o, pose.as_array(), self.center_b)
+                                               for o in problem.obstacles])
+                  for pose in (problem.start.pose, problem.goal.pose)]
+        return np.array(values).reshape(2, len(problem.obstacles))
 
 
 def max_vertices(problem: PlanningProblem) -> int:

@@ -201,7 +201,11 @@ def test_node_as_a_subprocess_with_plain_twist_and_waffle_pi(ros_context: Callab
         assert (start.x, start.y) == pytest.approx((0.75, 0.75), abs=0.002)
         sim0 = probe.sim_time_s()
         drive_for(executor, probe, 0.1, until_sim_s=sim0 + 2.0, timeout_s=10.0)  # east, free for > 0.2 m
-        end = probe.truth[-1].pose.pose.position
+        # Judged by the truth's own stamps over the second second: where the probe stands in sim
+        # time lags the subprocess by some tens of ms of wall time (discovery of the first commands,
+        # messages waiting to be taken), a centimetre or more at 4x real time; the full suite saw
+        # 0.172 m where 0.2 m was asserted.
+        first, last = (min(probe.truth, key=lambda m: abs(stamp_s(m) - t)) for t in (sim0 + 0.9, sim0 + 1.9))
     finally:
         executor.shutdown()
         probe.node.destroy_node()
@@ -212,7 +216,8 @@ def test_node_as_a_subprocess_with_plain_twist_and_waffle_pi(ros_context: Callab
             proc.kill()  # never leave it running on the test's ROS domain
             output, _ = proc.communicate()
             pytest.fail(f"the sim node did not stop within 10 s of SIGINT:\n{output}")
-    assert end.x - start.x == pytest.approx(0.2, abs=0.02), output
+    assert stamp_s(last) - stamp_s(first) == pytest.approx(1.0, abs=0.05)
+    assert last.pose.pose.position.x - first.pose.pose.position.x == pytest.approx(0.1, abs=0.005), output
     assert "waffle_pi" in output
     assert proc.returncode == 0, output
 

@@ -203,8 +203,7 @@ def test_node_as_a_subprocess_with_plain_twist_and_waffle_pi(ros_context: Callab
         drive_for(executor, probe, 0.1, until_sim_s=sim0 + 2.0, timeout_s=10.0)  # east, free for > 0.2 m
         # Judged by the truth's own stamps over the second second: where the probe stands in sim
         # time lags the subprocess by some tens of ms of wall time (discovery of the first commands,
-        # messages waiting to be taken), a centimetre or more at 4x real time; the full suite saw
-        # 0.172 m where 0.2 m was asserted.
+        # messages waiting to be taken), a centimetre or more at 4x real time.
         first, last = (min(probe.truth, key=lambda m: abs(stamp_s(m) - t)) for t in (sim0 + 0.9, sim0 + 1.9))
     finally:
         executor.shutdown()

@@ -1,5 +1,6 @@
 """End-to-end planning: every paper case and the TurtleBot3 scene come back validated."""
 
+import dataclasses
 import json
 import math
 
@@ -164,7 +165,7 @@ def test_the_searchs_path_driven_exactly_is_returned_when_nothing_optimised_vali
     without stage 2 nothing optimised validates: the plan is then the search's path, driven
     exactly and validated (PARTIAL), and the reason says why; from another guess, nothing."""
     scene = load_scenario(bundled_scenarios("S2C3")[0])
-    result = BompPlanner(PlannerConfig(stage2_between=())).plan(scene)
+    result = BompPlanner(PlannerConfig(stage2_between=(), stage1_retry_nodes=0)).plan(scene)
     assert result.status == "partial" and result.collocated is None
     assert "returning the search's path, driven exactly" in result.reason
     assert [s.name for s in result.stages][-2:] == ["search", "drive+validate"]
@@ -172,6 +173,21 @@ def test_the_searchs_path_driven_exactly_is_returned_when_nothing_optimised_vali
     assert replay_drift_m(result.trajectory, scene.vehicle) < 1e-3
     line = BompPlanner(PlannerConfig(stage2_between=(), initial_guess="line")).plan(scene)
     assert line.status == "failed" and line.trajectory is None
+
+
+def test_a_stage_1_too_coarse_for_the_path_is_solved_again_on_more_nodes():
+    """Where Algorithm 1 fails from the search's path, it runs once more on `stage1_retry_nodes`
+    stage-1 nodes (a long path through clutter is more than the paper's 15 can follow; 4 nodes
+    stand in for too few here): the plan validates and says how; without the retry it does not."""
+    scene = load_scenario(bundled_scenarios("tb3_experiment")[0])
+    coarse = PlannerConfig(stage1_nodes=4, stage1_retry_nodes=15)
+    result = BompPlanner(coarse).plan(scene)
+    assert result.status == "success" and "with stage 1 on 15 nodes (on 4: " in result.reason
+    assert {s.nodes for s in result.stages if s.kind is StageKind.STAGE1} == {4, 15}
+    assert validate(scene, result.trajectory).ok
+    assert replay_drift_m(result.trajectory, scene.vehicle) < 0.01
+    without = BompPlanner(dataclasses.replace(coarse, stage1_retry_nodes=0)).plan(scene)
+    assert without.status != "success"
 
 
 def test_cli_time_limit_exit_code(tmp_path, capsys):

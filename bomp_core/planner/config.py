@@ -62,6 +62,10 @@ class PlannerConfig:
     # When the quick path fails and its stage-1 result cuts an obstacle between nodes, stage 1 is
     # solved once more from the initial guess with this many points inside every node interval.
     stage1_dense_between: int = 1
+    # When Algorithm 1 fails from the search's path, it runs once more with this many stage-1 nodes
+    # (0: never): the paper's 15 cannot follow a long path through clutter, and their motion cuts
+    # obstacles between the nodes.
+    stage1_retry_nodes: int = 30
     # Candidate APMJ points inside each stage-2 node interval, one entry per round: the first
     # round puts them in every interval; each refinement round raises the node intervals where
     # validation found contact (and, one level lower, their neighbours) to the next entry, with

@@ -11,8 +11,8 @@ collocated one, the mesh is refined by the segment errors (`bomp_core.ocp.refine
 touches an obstacle, stage 2 is solved again with denser constraint points in the node
 intervals that touch (`local_refinement`; `stage2_between`, one entry per round). If that quick
 path does not validate, stage 1 is solved again from the initial guess with constraint points
-between its nodes, and stage 2 starts again from it. Only a validated motion is reported as a
-success.
+between its nodes, and stage 2 starts again from it. If that fails too, the whole algorithm runs
+once more on `stage1_retry_nodes` stage-1 nodes. Only a validated motion is reported as a success.
 
 The stages live in `stage1` and `stage2`, the initial guesses in `guesses`; this module holds the
 orchestration: the local frame, the obstacles that matter, and the order of the paths.
@@ -75,6 +75,8 @@ class BompPlanner:
         self.cache = NlpCache(store, nlp_context(self.config))
         self._stage1 = Stage1(self.config, self.cache)
         self._stage2 = Stage2(self.config, self.cache)
+        # the configuration of `_with_finer_stage1` (never fewer stage-1 nodes than the first pass)
+        self._finer = replace(self.config, stage1_nodes=max(self.config.stage1_retry_nodes, self.config.stage1_nodes))
 
     def prebuild_steps(self, vehicle: VehicleModel, beta: float = 0.5,
                        slot_counts: tuple[int, ...] = PREBUILT_SLOTS, vertices: int = 4) -> list[Callable[[], object]]:
@@ -137,8 +139,37 @@ class BompPlanner:
             result = replace(result, out_of_time=True)
         elif (result.status is PlanStatus.FAILED and initial_guess is None
               and self.config.initial_guess is InitialGuess.SEARCH):
-            result = self._driven_search_instead(problem, result, budget, t0)
+            result = self._instead_of_failure(problem, local, (dx, dy), result, budget, t0)
         return result
+
+    def _instead_of_failure(self, problem: PlanningProblem, local: PlanningProblem, shift: tuple[float, float],
+                            failed: PlanResult, budget: Budget, t0: float) -> PlanResult:
+        """Where Algorithm 1 from the search's path failed: the same on `stage1_retry_nodes`
+        stage-1 nodes if that validates, else the search's path driven exactly (PARTIAL) if that
+        does, else the failure."""
+        fallback = self._driven_search_instead(problem, failed, budget, t0)
+        finer = self._with_finer_stage1(problem, local, shift, budget, t0)
+        if finer is None:
+            return fallback
+        if finer.status is PlanStatus.SUCCESS:
+            reason = (f"validated with stage 1 on {self._finer.stage1_nodes} nodes "
+                      f"(on {self.config.stage1_nodes}: {failed.reason})")
+            return replace(finer, stages=fallback.stages + finer.stages, reason=reason)
+        return replace(fallback, stages=fallback.stages + finer.stages, total_s=time.perf_counter() - t0)
+
+    def _with_finer_stage1(self, problem: PlanningProblem, local: PlanningProblem, shift: tuple[float, float],
+                           budget: Budget, t0: float) -> PlanResult | None:
+        """Algorithm 1 once more with `stage1_retry_nodes` stage-1 nodes, from the search's path
+        timed on them; None when there are no more nodes to try or no time left."""
+        finer = self._finer
+        if finer.stage1_nodes <= self.config.stage1_nodes or budget.spent():
+            return None
+        stages: list[StageStats] = []
+        guess = default_guess(finer, local, stages, budget)
+        if guess is None:
+            return None
+        solved = self._solve_relevant(local, guess, stages, budget, False, Stage1(finer, self.cache))
+        return self._result(problem, solved, shift, stages, t0)
 
     def _driven_search_instead(self, problem: PlanningProblem, failed: PlanResult, budget: Budget,
                                t0: float) -> PlanResult:
@@ -191,7 +222,7 @@ class BompPlanner:
 
     def _solve_relevant(
         self, local: PlanningProblem, guess: Trajectory | Motion, stages: list[StageStats], budget: Budget,
-        direct: bool,
+        direct: bool, stage1: Stage1 | None = None,
     ) -> Solved:
         """Plan against the obstacles near the guess only (the paper's step-9 idea applied to
         whole obstacles); obstacles the result then touches are added and the plan is repeated."""
@@ -200,7 +231,7 @@ class BompPlanner:
             order = sorted(included)
             sub = local.subset(order)
             ctx = Context(sub, stages, budget)
-            solved = self._solve(ctx, guess, direct)
+            solved = self._solve(ctx, guess, direct, stage1)
             if solved.best is None or ctx.out_of_time() or order == list(range(len(local.obstacles))):
                 return solved  # numbering already the caller's when every obstacle was included
             best = solved.best
@@ -214,14 +245,15 @@ class BompPlanner:
             included |= missing
 
 
-    def _solve(self, ctx: Context, guess: Trajectory | Motion, direct: bool = False) -> Solved:
+    def _solve(self, ctx: Context, guess: Trajectory | Motion, direct: bool = False,
+               stage1: Stage1 | None = None) -> Solved:
         """The best candidate, the stage-1 trajectory, status and reason, in the local frame.
 
         direct: the guess is itself a good approximate solution (the rest of a validated plan), so
         it takes stage 1's role: APMJ on its active points, and nothing more (see `plan`).
         """
         cfg = self.config
-        stage1, stage2 = self._stage1, self._stage2
+        stage1, stage2 = stage1 or self._stage1, self._stage2
         guess = anchored(as_trajectory(guess), ctx.problem)
         if direct and cfg.stage2_between:
             best, reason = stage2.rounds(ctx, guess.on_mesh(stage2.first_mesh(guess)), cfg.stage2_between[:1],

@@ -164,11 +164,12 @@ def mj_kkt_point(a_pts: FloatArray, b_pts: FloatArray) -> tuple[FloatArray, Floa
     return mj_kkt_points(a_pts, np.asarray(b_pts, dtype=float)[None])[0]
 
 
-def mj_kkt_points(a_pts: FloatArray, b_pts: FloatArray) -> list[tuple[FloatArray, FloatArray, FloatArray] | None]:
-    """`mj_kkt_point` of one footprint against m polygons (m, nb, 2), their MJ evaluated at once."""
+def mj_kkt_points(a_pts: FloatArray,
+                  polygons: Sequence[FloatArray]) -> list[tuple[FloatArray, FloatArray, FloatArray] | None]:
+    """`mj_kkt_point` of one footprint against each of the polygons (any vertex counts)."""
     out: list[tuple[FloatArray, FloatArray, FloatArray] | None] = []
     na = len(a_pts)
-    for b_q, ev in zip(b_pts, mj_eval_many(a_pts, b_pts)):
+    for b_q, ev in zip(polygons, mj_eval_each(a_pts, polygons)):
         if not ev.active_a:
             out.append(None)
             continue
@@ -182,12 +183,18 @@ def mj_kkt_points(a_pts: FloatArray, b_pts: FloatArray) -> list[tuple[FloatArray
 
 
 def mj_values(a_pts: FloatArray, polygons: Sequence[FloatArray]) -> FloatArray:
-    """(k,) MJ values of one footprint against k polygons of any vertex counts (batched per count)."""
-    values = np.zeros(len(polygons))
+    """(k,) MJ values of one footprint against k polygons of any vertex counts."""
+    return np.array([ev.value for ev in mj_eval_each(a_pts, polygons)], dtype=float)
+
+
+def mj_eval_each(a_pts: FloatArray, polygons: Sequence[FloatArray]) -> list[MjEval]:
+    """`mj_eval` of one footprint against each of the polygons, batched (`mj_eval_many`) per
+    vertex count."""
+    out: list[MjEval | None] = [None] * len(polygons)
     by_count: dict[int, list[int]] = {}
     for i, poly in enumerate(polygons):
         by_count.setdefault(len(poly), []).append(i)
     for rows in by_count.values():
-        evals = mj_eval_many(a_pts, np.stack([polygons[i] for i in rows]))
-        values[rows] = [ev.value for ev in evals]
-    return values
+        for i, ev in zip(rows, mj_eval_many(a_pts, np.stack([polygons[i] for i in rows]))):
+            out[i] = ev
+    return out

@@ -75,8 +75,8 @@ class BompPlanner:
         self.cache = NlpCache(store, nlp_context(self.config))
         self._stage1 = Stage1(self.config, self.cache)
         self._stage2 = Stage2(self.config, self.cache)
-        # the configuration of `_with_finer_stage1` (never fewer stage-1 nodes than the first pass)
-        self._finer = replace(self.config, stage1_nodes=max(self.config.stage1_retry_nodes, self.config.stage1_nodes))
+        retry = replace(self.config, stage1_nodes=self.config.stage1_retry_nodes)
+        self._retry_stage1 = Stage1(retry, self.cache) if retry.stage1_nodes > self.config.stage1_nodes else None
 
     def prebuild_steps(self, vehicle: VehicleModel, beta: float = 0.5,
                        slot_counts: tuple[int, ...] = PREBUILT_SLOTS, vertices: int = 4) -> list[Callable[[], object]]:
@@ -152,7 +152,7 @@ class BompPlanner:
         if finer is None:
             return fallback
         if finer.status is PlanStatus.SUCCESS:
-            reason = (f"validated with stage 1 on {self._finer.stage1_nodes} nodes "
+            reason = (f"validated with stage 1 on {self.config.stage1_retry_nodes} nodes "
                       f"(on {self.config.stage1_nodes}: {failed.reason})")
             return replace(finer, stages=fallback.stages + finer.stages, reason=reason)
         return replace(fallback, stages=fallback.stages + finer.stages, total_s=time.perf_counter() - t0)
@@ -161,14 +161,14 @@ class BompPlanner:
                            budget: Budget, t0: float) -> PlanResult | None:
         """Algorithm 1 once more with `stage1_retry_nodes` stage-1 nodes, from the search's path
         timed on them; None when there are no more nodes to try or no time left."""
-        finer = self._finer
-        if finer.stage1_nodes <= self.config.stage1_nodes or budget.spent():
+        retry = self._retry_stage1
+        if retry is None or budget.spent():
             return None
         stages: list[StageStats] = []
-        guess = default_guess(finer, local, stages, budget)
+        guess = default_guess(retry.config, local, stages, budget)
         if guess is None:
             return None
-        solved = self._solve_relevant(local, guess, stages, budget, False, Stage1(finer, self.cache))
+        solved = self._solve_relevant(local, guess, stages, budget, False, retry)
         return self._result(problem, solved, shift, stages, t0)
 
     def _driven_search_instead(self, problem: PlanningProblem, failed: PlanResult, budget: Budget,

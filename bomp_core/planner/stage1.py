@@ -188,18 +188,14 @@ class Stage1:
         lam = np.zeros_like(p)
         v = np.zeros((3, len(flat)))
         obstacles = ctx.problem.obstacles
-        by_count: dict[int, list[int]] = {}
-        for col in np.flatnonzero(flat >= 0):
-            by_count.setdefault(len(obstacles[flat[col]]), []).append(int(col))
-        for n_b, cols in by_count.items():
-            frames = np.stack([to_vehicle_frame(obstacles[flat[col]], states[:3, col // layout.slots], ctx.center_b)
-                               for col in cols])
-            for col, kkt in zip(cols, mj_kkt_points(ctx.footprint_c, frames)):
-                if kkt is None:
-                    continue
-                n = na + n_b
-                p[:n, col], lam[:n, col], v[:, col] = kkt
-                lam[n:, col] = kkt[1][-1]
+        cols = np.flatnonzero(flat >= 0)
+        frames = [to_vehicle_frame(obstacles[flat[col]], states[:3, col // layout.slots], ctx.center_b) for col in cols]
+        for col, kkt in zip(cols, mj_kkt_points(ctx.footprint_c, frames)):
+            if kkt is None:
+                continue
+            n = na + len(obstacles[flat[col]])
+            p[:n, col], lam[:n, col], v[:, col] = kkt
+            lam[n:, col] = kkt[1][-1]
         call.set_x0("mk_p", p)
         call.set_x0("mk_lam", lam)
         call.set_x0("mk_v", v)

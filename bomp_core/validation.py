@@ -10,17 +10,23 @@ samples, so that bounds them everywhere. The motion must begin at the start, end
 the terminal set, and, when the collocated solution it came from is given, the distance between
 the two is reported (`integration_error_m`). A motion that starts overlapping obstacles may touch
 them only while it departs from them (`bomp_core.geometry.departure`): an escape.
+
+Moving obstacles are checked at the same instant: the sweep is taken in each one's own frame
+(`bomp_core.geometry.spacetime`), sampled so finely that the relative motion too moves no vertex
+more than `max_step_m`, and the footprint at rest at the goal must stay clear of them for
+`REST_HORIZON_S` after arrival.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from bomp_core.geometry.departure import Departure, departure_reasons, departures, excused
-from bomp_core.geometry.footprint import ObstacleSet, Sweep, sweep
+from bomp_core.geometry.footprint import Contacts, ObstacleSet, Sweep, sweep
 from bomp_core.geometry.polygons import wrap_angle
+from bomp_core.geometry.spacetime import REST_HORIZON_S, TimedObstacles
 from bomp_core.model.problem import PlanningProblem
 from bomp_core.ocp.rollout import Motion, integration_error
 from bomp_core.ocp.trajectory import Trajectory
@@ -59,14 +65,32 @@ class ValidationReport:
     # The obstacles the start overlaps, which the motion departs from (an escape), and how deep.
     departed: tuple[int, ...] = ()
     start_depth_m: float = 0.0
+    # Smallest distance to a moving obstacle at the same instant (inf without one).
+    min_clearance_moving_m: float = float("inf")
 
 
 def swept_contacts(problem: PlanningProblem, path: Motion | Trajectory, max_step_m: float = 0.01,
                    max_heading_step_rad: float = 0.01) -> list[Collision]:
     """Where the footprint swept along path (sampled as `validate` samples) is not proved clear
     of the obstacles."""
-    swept = sweep(path, footprint_array(problem.vehicle), max_step_m, max_heading_step_rad)
-    return _collisions(problem.obstacle_set(), swept)[0]
+    obstacles = problem.timed_obstacles()
+    swept = timed_sweep(path, obstacles, max_step_m, max_heading_step_rad)
+    return _collisions(obstacles, swept)[0]
+
+
+def timed_sweep(path: Motion | Trajectory, obstacles: TimedObstacles, max_step_m: float,
+                max_heading_step_rad: float) -> Sweep:
+    """`sweep`, resampled where a moving obstacle's relative motion would step further."""
+    swept = sweep(path, obstacles.footprint, max_step_m, max_heading_step_rad)
+    if not obstacles.has_moving:
+        return swept
+    factor = obstacles.relative_step_m(swept) / max_step_m
+    if factor <= 1.0:
+        return swept
+    times = np.linspace(0.0, path.t_final_s, int(np.ceil(1.1 * factor * len(swept.times_s))) + 1)
+    states, _ = path.at(times)
+    poses = np.ascontiguousarray(states[:3].T)
+    return Sweep(times, poses, obstacles.static.place(poses))
 
 
 def validate(
@@ -80,15 +104,18 @@ def validate(
     """Check the motion against the problem; reference: the collocated solution it came from
     (for `integration_error_m`); clearance=False skips the (costlier) distance computation."""
     vehicle = problem.vehicle
-    swept = sweep(motion, footprint_array(vehicle), max_step_m, max_heading_step_rad)
+    obstacles = problem.timed_obstacles()
+    swept = timed_sweep(motion, obstacles, max_step_m, max_heading_step_rad)
     step = swept.max_vertex_step_m
     reasons: list[str] = []
     if step > max_step_m * 1.5:
         reasons.append(f"sampling too coarse: vertex step {step:.4f} m")
-    obstacles = problem.obstacle_set()
     collisions, left = _collisions(obstacles, swept)
-    min_clear = obstacles.min_clearance(swept) if clearance or not obstacles.n_obstacles else float("nan")
-    reasons += _collision_reasons(collisions) + departure_reasons(left)
+    min_clear, min_moving = float("nan"), float("inf")
+    if clearance or not obstacles.n_obstacles:
+        static_clear, min_moving = obstacles.min_clearance(swept)
+        min_clear = min(static_clear, min_moving)
+    reasons += _collision_reasons(collisions) + departure_reasons(left) + _rest_reasons(obstacles, motion, max_step_m)
     excess = _bound_excess(vehicle, motion)
     violation = max(float(np.max(excess)), 0.0)
     if violation > 0.0:
@@ -114,7 +141,21 @@ def validate(
         integration_error_rad=drift[1],
         departed=tuple(d.obstacle for d in left),
         start_depth_m=max((d.depth_m for d in left), default=0.0),
+        min_clearance_moving_m=min_moving,
     )
+
+
+def _rest_reasons(obstacles: TimedObstacles, motion: Motion, max_step_m: float) -> list[str]:
+    """A robot at rest at the goal must not be run into by a moving obstacle it arrived before."""
+    if not obstacles.has_moving:
+        return []
+    rest = obstacles.rest_sweep(motion.states[:3, -1], motion.t_final_s, max_step_m)
+    _, hits = obstacles.sweep_contacts(rest)
+    if not len(hits.samples):
+        return []
+    first = int(np.argmin(hits.samples))
+    return [f"at rest at the goal, the footprint meets moving obstacle {int(hits.obstacles[first])} at "
+            f"t={rest.times_s[hits.samples[first]]:.3f} s (within {REST_HORIZON_S:g} s of arrival)"]
 
 
 def _collision_reasons(collisions: list[Collision]) -> list[str]:
@@ -170,13 +211,20 @@ def _start_command_error(problem: PlanningProblem, motion: Motion) -> float:
     return max(abs(float(first[0]) - start.v_mps), abs(float(first[1]) - start.omega_radps))
 
 
-def _collisions(obstacles: ObstacleSet, swept: Sweep) -> tuple[list[Collision], tuple[Departure, ...]]:
-    """Samples whose motion to the next sample is not proved clear (`ObstacleSet.sweep_contacts`),
-    but for those of a departure from an obstacle the start overlaps; and those departures."""
-    a, b, o = obstacles.sweep_contacts(swept)
-    left = departures(obstacles, swept.poses, a, b) if len(a) else ()
+def _collisions(obstacles: TimedObstacles, swept: Sweep) -> tuple[list[Collision], tuple[Departure, ...]]:
+    """Samples whose motion to the next sample is not proved clear (`ObstacleSet.sweep_contacts`,
+    moving obstacles in their own frames), but for those of a departure from a static obstacle the
+    start overlaps; and those departures (problem indices)."""
+    (a, b, o), moving = obstacles.sweep_contacts(swept)
+    static: ObstacleSet = obstacles.static
+    left = departures(static, swept.poses, a, b) if len(a) else ()
     keep = ~excused(left, a, b)
-    return [Collision(float(swept.times_s[i]), int(j), bool(k)) for i, j, k in zip(a[keep], b[keep], o[keep])], left
+    index = obstacles.static_idx
+    left = tuple(replace(d, obstacle=int(index[d.obstacle])) for d in left)
+    a, b, o = (np.concatenate([x[keep], y]) for x, y in zip((a, index[b], o), moving))
+    order = np.lexsort((b, a))
+    found = Contacts(a[order], b[order], o[order])
+    return [Collision(float(swept.times_s[i]), int(j), bool(k)) for i, j, k in zip(*found)], left
 
 
 def _bound_excess(vehicle: VehicleModel, motion: Motion) -> np.ndarray:

@@ -143,11 +143,12 @@ def to_vehicle_frame(points_w: FloatArray, pose: FloatArray, center_b: FloatArra
 
 
 def to_vehicle_frames(points_w: FloatArray, poses: FloatArray, center_b: FloatArray) -> FloatArray:
-    """`to_vehicle_frame` of one polygon (n, 2) at m poses (m, 3): (m, n, 2)."""
+    """`to_vehicle_frame` of one polygon (n, 2), or of one polygon per pose (m, n, 2), at m
+    poses (m, 3): (m, n, 2)."""
     c, s = np.cos(poses[:, 2])[:, None], np.sin(poses[:, 2])[:, None]
     ox = poses[:, 0, None] + c * center_b[0] - s * center_b[1]
     oy = poses[:, 1, None] + s * center_b[0] + c * center_b[1]
-    rx, ry = points_w[None, :, 0] - ox, points_w[None, :, 1] - oy
+    rx, ry = points_w[..., 0] - ox, points_w[..., 1] - oy
     return np.stack([rx * c + ry * s, -rx * s + ry * c], axis=2)
 
 

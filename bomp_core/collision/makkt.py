@@ -3,6 +3,12 @@
 All geometry is in the J2 frame of the paper: origin at the footprint centre, axes of the body.
 The footprint A is constant there; an obstacle's vertices become B(x) = R(θ)ᵀ (O − c(x)) with
 c(x) = (x, y) + R(θ) c_b.
+
+Where obstacles move, a formulation is declared with `moving=True`: the world vertices of a
+constraint point at time s t_f (s its fraction of the horizon) are then expressions of t_f,
+O(t_f) = O(s t̂_f) + s Ȯ(s t̂_f) (t_f − t̂_f), exact for a constant velocity and the first-order
+expansion of any other motion about the reference horizon t̂_f (`PointTimes`): the NLP sees what
+arriving later does. Static scenes declare no such terms, so their NLPs are unchanged.
 """
 
 from __future__ import annotations
@@ -12,7 +18,36 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from bomp_core.geometry.motion import polygons_at, vertex_rates
+from bomp_core.model.problem import PlanningProblem
 from bomp_core.ocp.nlp import NlpBuilder, NlpCall
+
+
+@dataclass(frozen=True)
+class PointTimes:
+    """When the constraint points are: fractions s ∈ [0, 1] of t_f (one per point, in NLP
+    order) and the horizon t̂_f the moving vertices are expanded about."""
+
+    fractions: np.ndarray
+    t_final_ref_s: float
+
+    def times_s(self) -> np.ndarray:
+        return self.fractions * self.t_final_ref_s
+
+
+def timed_vertices(builder: NlpBuilder, name: str, base: ca.SX, t_final: ca.SX) -> ca.SX:
+    """World vertices base (rows × m, at the reference times) plus rate × (t_f − t̂_f)."""
+    rate = builder.par(f"{name}_rate", *base.shape)
+    t_ref = builder.par(f"{name}_tref", 1)
+    return base + rate * (t_final - t_ref)
+
+
+def moving_polygon(problem: PlanningProblem, j: int, times: PointTimes, point: int) -> tuple[np.ndarray, np.ndarray]:
+    """Obstacle j at a constraint point's reference time, and its vertices' rates per unit t_f."""
+    s = times.fractions[point]
+    at = np.array([s * times.t_final_ref_s])
+    motion = problem.motion(j)
+    return polygons_at(problem.obstacles[j], motion, at)[0], s * vertex_rates(problem.obstacles[j], motion, at)[0]
 
 
 def obstacle_in_vehicle_frame(pose: ca.SX, obstacle_w: ca.SX, center_b: np.ndarray) -> ca.SX:
@@ -60,11 +95,15 @@ class MakktJ2:
     slots: int
     max_vertices: int
 
-    def declare(self, builder: NlpBuilder, poses: ca.SX, footprint_c: np.ndarray, center_b: np.ndarray) -> None:
+    def declare(self, builder: NlpBuilder, poses: ca.SX, footprint_c: np.ndarray, center_b: np.ndarray,
+                t_final: ca.SX | None = None) -> None:
+        """t_final: the horizon symbol, for obstacles that move (see the module docstring)."""
         na, nb = len(footprint_c), self.max_vertices
         m = poses.shape[1] * self.slots
         a_t = ca.DM(footprint_c.T)
         obs = builder.par("mk_obs", 2 * nb, m)  # columns: (x_1 … x_nb, y_1 … y_nb), world frame
+        if t_final is not None:
+            obs = timed_vertices(builder, "mk_obs", obs, t_final)
         p = builder.var("mk_p", na + nb, m)
         lam = builder.var("mk_lam", na + nb, m)
         v = builder.var("mk_v", 3, m)
@@ -82,23 +121,33 @@ class MakktJ2:
         builder.con("mk_comp", ca.horzcat(*comp))
         builder.con("mk_val", ca.horzcat(*val))
 
-    def fill(self, call: NlpCall, layout: SlotLayout, n_a: int, obstacles: tuple[np.ndarray, ...]) -> None:
-        """Obstacle parameters and the variable bounds that do not depend on ε."""
+    def fill(self, call: NlpCall, layout: SlotLayout, n_a: int, problem: PlanningProblem,
+             times: PointTimes | None = None) -> None:
+        """Obstacle parameters and the variable bounds that do not depend on ε; times: where the
+        NLP was declared for moving obstacles."""
         if not layout.slots:
             return
         nb = self.max_vertices
         flat = layout.flat()
         par = np.zeros((2 * nb, len(flat)))
+        rate = np.zeros_like(par)
         p_ub = np.zeros((n_a + nb, len(flat)))
         v_lim = np.zeros((3, len(flat)))
+        obstacles = problem.obstacles
         for k, j in enumerate(flat):
             if j < 0:
                 continue
-            padded = _padded_vertices(obstacles[j], nb)
-            par[:, k] = padded.T.ravel()
+            polygon = obstacles[j]
+            if times is not None and not problem.motion(j).is_static:
+                polygon, rates = moving_polygon(problem, j, times, k // layout.slots)
+                rate[:, k] = _padded_vertices(rates, nb).T.ravel()
+            par[:, k] = _padded_vertices(polygon, nb).T.ravel()
             p_ub[: n_a + len(obstacles[j]), k] = np.inf
             v_lim[:, k] = np.inf
         call.set_par("mk_obs", par)
+        if times is not None:
+            call.set_par("mk_obs_rate", rate)
+            call.set_par("mk_obs_tref", np.array([[times.t_final_ref_s]]))
         call.set_var_bounds("mk_p", 0.0, p_ub)
         call.set_var_bounds("mk_lam", 0.0, np.where(flat >= 0, np.inf, 0.0)[None, :])
         call.set_var_bounds("mk_v", -v_lim, v_lim)
@@ -155,11 +204,14 @@ class Apmj:
 
     slots: int
 
-    def declare(self, builder: NlpBuilder, poses: ca.SX, center_b: np.ndarray) -> None:
+    def declare(self, builder: NlpBuilder, poses: ca.SX, center_b: np.ndarray, t_final: ca.SX | None = None) -> None:
+        """t_final: the horizon symbol, for obstacles that move (see the module docstring)."""
         m = poses.shape[1] * self.slots
         p = builder.var("ap_p", 4, m)
         a_pts = builder.par("ap_a", 4, m)  # columns: (a1x, a1y, a2x, a2y) in the J2 frame
         o_pts = builder.par("ap_o", 4, m)  # columns: (o1x, o1y, o2x, o2y) in the world frame
+        if t_final is not None:
+            o_pts = timed_vertices(builder, "ap_o", o_pts, t_final)
         on = builder.par("ap_on", 1, m)
         eq, val = [], []
         for k in range(m):
@@ -179,13 +231,16 @@ class Apmj:
         n_points: int,
         active: list[list[ActiveConstraint]],
         footprint_c: np.ndarray,
-        obstacles: tuple[np.ndarray, ...],
+        problem: PlanningProblem,
         margins: list[list[float]],
+        times: PointTimes | None = None,
     ) -> None:
-        """Parameters, bounds and seeds for the active constraints of each point (≤ slots each)."""
+        """Parameters, bounds and seeds for the active constraints of each point (≤ slots each);
+        times: where the NLP was declared for moving obstacles."""
         m = n_points * self.slots
         a_par = np.tile(np.concatenate([footprint_c[0], footprint_c[1]])[:, None], (1, m))
         o_par = np.zeros((4, m))
+        o_rate = np.zeros((4, m))
         on = np.zeros((1, m))
         seed = np.full((4, m), 0.5)
         lb = np.full((1, m), -np.inf)
@@ -194,12 +249,19 @@ class Apmj:
                 k = i * self.slots + s
                 a_i, b_i = _two(act.a_idx), _two(act.b_idx)
                 a_par[:, k] = footprint_c[list(a_i)].ravel()
-                o_par[:, k] = obstacles[act.obstacle][list(b_i)].ravel()
+                polygon = problem.obstacles[act.obstacle]
+                if times is not None and not problem.motion(act.obstacle).is_static:
+                    polygon, rates = moving_polygon(problem, act.obstacle, times, i)
+                    o_rate[:, k] = rates[list(b_i)].ravel()
+                o_par[:, k] = polygon[list(b_i)].ravel()
                 on[0, k] = 1.0
                 seed[:, k] = np.concatenate([_split(act.x_guess), _split(act.y_guess)])
                 lb[0, k] = margins[i][s]
         call.set_par("ap_a", a_par)
         call.set_par("ap_o", o_par)
+        if times is not None:
+            call.set_par("ap_o_rate", o_rate)
+            call.set_par("ap_o_tref", np.array([[times.t_final_ref_s]]))
         call.set_par("ap_on", on)
         call.set_var_bounds("ap_p", 0.0, np.inf)
         call.set_x0("ap_p", seed)

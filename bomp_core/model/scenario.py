@@ -10,6 +10,7 @@ import numpy as np
 import yaml
 
 from bomp_core.geometry.decompose import obstacle_pieces
+from bomp_core.geometry.motion import STATIC, ConstantVelocity, ObstacleMotion, PoseTrack
 from bomp_core.geometry.polygons import PolygonError, convex_polygon
 from bomp_core.geometry.gridmap import GridConversion, grid_to_polygons, load_map_yaml
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start, endpoint_collision
@@ -19,6 +20,15 @@ SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"  # bomp_core/sc
 
 _BICYCLE_LIMITS = ("v_max_mps", "steer_max_rad", "steer_rate_max_radps")
 _UNICYCLE_LIMITS = ("v_max_mps", "omega_max_radps")
+_WHEEL_KEYS = ("wheel_radius_m", "wheel_separation_m", "wheel_speed_max_radps", "wheel_accel_max_radps2")
+_TOP_KEYS = ("name", "vehicle", "limits", "start", "goal", "obstacles", "map", "map_conversion", "safety_margin",
+             "beta")
+_VEHICLE_KEYS = ("model", "preset", "footprint", "name", "wheelbase_m", *_WHEEL_KEYS)
+_START_KEYS = ("x", "y", "theta", "steer")
+_GOAL_KEYS = ("x", "y", "theta", "position_tolerance_m", "heading_tolerance_rad")
+_MOVING_KEYS = ("vertices", "velocity_mps", "poses")
+# Coordinates beyond this are no place on Earth, and squares of them overflow.
+MAX_COORDINATE_M = 1.0e12
 
 
 class ScenarioError(ValueError):
@@ -40,25 +50,28 @@ def load_scenario(path: str | Path) -> PlanningProblem:
 def parse_scenario(data: Any, default_name: str = "scenario", base_dir: Path | None = None) -> PlanningProblem:
     if not isinstance(data, dict):
         raise ScenarioError("scenario must be a mapping")
+    _known(data, _TOP_KEYS, "scenario")
     vehicle = _vehicle(data.get("vehicle"), data.get("limits"))
     start = _start(_mapping(data, "start"))
     goal = _goal(_mapping(data, "goal"))
     raw_obstacles = data.get("obstacles") or []
     if not isinstance(raw_obstacles, list):
         raise ScenarioError("obstacles: must be a list of polygons")
-    obstacles = []
-    for i, poly in enumerate(raw_obstacles):
-        try:
-            obstacles.extend(obstacle_pieces(poly, f"obstacles[{i}]"))
-        except PolygonError as exc:
-            raise ScenarioError(str(exc)) from None
+    obstacles: list[np.ndarray] = []
+    motions: list[ObstacleMotion] = []
+    for i, raw in enumerate(raw_obstacles):
+        pieces, motion = _obstacle(raw, f"obstacles[{i}]")
+        obstacles.extend(pieces)
+        motions.extend([motion] * len(pieces))
     if data.get("map") is not None:
-        obstacles.extend(_map_obstacles(data, base_dir or Path.cwd()))
+        pieces = _map_obstacles(data, base_dir or Path.cwd())
+        obstacles.extend(pieces)
+        motions.extend([STATIC] * len(pieces))
     margin = _number(data, "safety_margin", 0.05)
     beta = _number(data, "beta", 0.5)
     try:
         problem = PlanningProblem(
-            vehicle, start, goal, tuple(obstacles), margin, beta, str(data.get("name", default_name))
+            vehicle, start, goal, tuple(obstacles), margin, beta, str(data.get("name", default_name)), tuple(motions)
         )
     except ValueError as exc:
         raise ScenarioError(str(exc)) from None
@@ -66,6 +79,72 @@ def parse_scenario(data: Any, default_name: str = "scenario", base_dir: Path | N
     if blocked:
         raise ScenarioError(f"{blocked.end}: {blocked}")
     return problem
+
+
+def _known(data: dict, known: tuple[str, ...], where: str) -> None:
+    unknown = sorted(str(k) for k in set(data) - set(known))
+    if unknown:
+        raise ScenarioError(f"{where}: unknown key(s) {unknown} (known: {list(known)})")
+
+
+def _obstacle(raw: Any, where: str) -> tuple[list[np.ndarray], ObstacleMotion]:
+    """An obstacle as given: a vertex list (static), or a mapping with its vertices at t = 0 and
+    velocity_mps [vx, vy], or its vertices at the first of poses [[t, x, y, theta], ...]."""
+    motion: ObstacleMotion = STATIC
+    vertices = raw
+    if isinstance(raw, dict):
+        _known(raw, _MOVING_KEYS, where)
+        if "vertices" not in raw:
+            raise ScenarioError(f"{where}.vertices: missing")
+        if "velocity_mps" in raw and "poses" in raw:
+            raise ScenarioError(f"{where}: give velocity_mps or poses, not both")
+        vertices = raw["vertices"]
+        if "velocity_mps" in raw:
+            vx, vy = _numbers(raw["velocity_mps"], 2, f"{where}.velocity_mps", bound=1.0e3)
+            motion = ConstantVelocity((vx, vy))
+        elif "poses" in raw:
+            motion = _track(raw["poses"], f"{where}.poses")
+        where = f"{where}.vertices"
+    _vertex_list(vertices, where)
+    try:
+        return obstacle_pieces(vertices, where), motion
+    except PolygonError as exc:
+        raise ScenarioError(str(exc)) from None
+
+
+def _vertex_list(raw: Any, where: str) -> None:
+    if not isinstance(raw, list) or len(raw) < 3:
+        raise ScenarioError(f"{where}: must be a list of at least 3 [x, y] vertices, got {_short(raw)}")
+    for k, vertex in enumerate(raw):
+        _numbers(vertex, 2, f"{where}[{k}]")
+
+
+def _track(raw: Any, where: str) -> PoseTrack:
+    if not isinstance(raw, list) or not raw:
+        raise ScenarioError(f"{where}: must be a non-empty list of [t, x, y, theta] rows, got {_short(raw)}")
+    rows = [_numbers(row, 4, f"{where}[{k}]") for k, row in enumerate(raw)]
+    times = [r[0] for r in rows]
+    for k in range(1, len(times)):
+        if times[k] <= times[k - 1]:
+            raise ScenarioError(f"{where}[{k}]: times must increase strictly ({times[k - 1]} then {times[k]})")
+    return PoseTrack(np.array(rows))
+
+
+def _numbers(raw: Any, n: int, where: str, bound: float = MAX_COORDINATE_M) -> list[float]:
+    """A list of n finite real numbers of magnitude at most bound."""
+    if not isinstance(raw, (list, tuple)) or len(raw) != n:
+        raise ScenarioError(f"{where}: must be a list of {n} numbers, got {_short(raw)}")
+    for value in raw:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ScenarioError(f"{where}: must be numbers, got {_short(value)}")
+        if not math.isfinite(value) or abs(value) > bound:
+            raise ScenarioError(f"{where}: must be finite and within ±{bound:g}, got {value}")
+    return [float(v) for v in raw]
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _map_obstacles(data: dict, base_dir: Path) -> list[np.ndarray]:
@@ -99,22 +178,28 @@ def _number(data: dict, key: str, default: float | None = None, where: str = "",
         return default
     value = data[key]
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"{label}: must be a number, got {value!r}")
+        raise ScenarioError(f"{label}: must be a number, got {_short(value)}")
     if math.isnan(value) or (finite and not math.isfinite(value)):
         raise ScenarioError(f"{label}: must be finite, got {value}")
     return float(value)
 
 
 def _pose(data: dict, where: str) -> Pose:
-    return Pose(_number(data, "x", where=where), _number(data, "y", where=where), _number(data, "theta", where=where))
+    x, y = (_number(data, k, where=where) for k in ("x", "y"))
+    for key, value in (("x", x), ("y", y)):
+        if abs(value) > MAX_COORDINATE_M:
+            raise ScenarioError(f"{where}.{key}: must lie within ±{MAX_COORDINATE_M:g} m, got {value}")
+    return Pose(x, y, _number(data, "theta", where=where))
 
 
 def _start(data: dict) -> Start:
+    _known(data, _START_KEYS, "start")
     steer = _number(data, "steer", where="start") if "steer" in data else None
     return Start(_pose(data, "start"), steer)
 
 
 def _goal(data: dict) -> Goal:
+    _known(data, _GOAL_KEYS, "goal")
     pos_tol = _number(data, "position_tolerance_m", 0.1, "goal")
     head_tol = _number(data, "heading_tolerance_rad", 0.17, "goal")
     if pos_tol <= 0 or head_tol <= 0:
@@ -125,6 +210,7 @@ def _goal(data: dict) -> Goal:
 def _vehicle(spec: Any, limits: Any) -> VehicleModel:
     if not isinstance(spec, dict):
         raise ScenarioError("vehicle: missing or not a mapping")
+    _known(spec, _VEHICLE_KEYS, "vehicle")
     model = spec.get("model")
     if model not in ("bicycle", "unicycle"):
         raise ScenarioError(f"vehicle.model: unknown model {model!r} (bicycle or unicycle)")
@@ -156,8 +242,7 @@ def _vehicle(spec: Any, limits: Any) -> VehicleModel:
         if model == "bicycle":
             wheelbase = _number(spec, "wheelbase_m", where="vehicle")
             return BicycleModel(wheelbase_m=wheelbase, footprint=footprint, name=name, **overrides)
-        wheel_keys = ("wheel_radius_m", "wheel_separation_m", "wheel_speed_max_radps", "wheel_accel_max_radps2")
-        extra = {k: _number(spec, k, where="vehicle", finite=False) for k in wheel_keys if k in spec}
+        extra = {k: _number(spec, k, where="vehicle", finite=False) for k in _WHEEL_KEYS if k in spec}
         return UnicycleModel(footprint=footprint, name=name, **overrides, **extra)
     except ValueError as exc:
         if isinstance(exc, ScenarioError):
@@ -187,10 +272,21 @@ def scenario_to_dict(problem: PlanningProblem) -> dict[str, Any]:
         "start": start,
         "goal": {"x": g.pose.x, "y": g.pose.y, "theta": g.pose.theta,
                  "position_tolerance_m": g.position_tolerance_m, "heading_tolerance_rad": g.heading_tolerance_rad},
-        "obstacles": [np.round(o, 6).tolist() for o in problem.obstacles],
+        "obstacles": [_obstacle_dict(o, problem.motion(j)) for j, o in enumerate(problem.obstacles)],
         "safety_margin": problem.safety_margin,
         "beta": problem.beta,
     }
+
+
+def _obstacle_dict(vertices: np.ndarray, motion: ObstacleMotion) -> Any:
+    polygon = np.round(vertices, 6).tolist()
+    if motion.is_static:
+        return polygon
+    if isinstance(motion, ConstantVelocity):
+        return {"vertices": polygon, "velocity_mps": list(motion.velocity_mps)}
+    if isinstance(motion, PoseTrack):
+        return {"vertices": polygon, "poses": motion.poses.tolist()}
+    raise ScenarioError(f"a {type(motion).__name__} motion has no scenario form")
 
 
 def bundled_scenarios(prefix: str = "") -> list[Path]:

@@ -81,7 +81,7 @@ class Context:
         # The J2 frame: the footprint about its centroid (strictly inside it, as MJ needs).
         self.center_b = footprint_center(self.problem.vehicle)
         self.footprint_c = footprint_array(self.problem.vehicle) - self.center_b
-        self.obstacles = self.problem.obstacle_set()
+        self.obstacles = self.problem.timed_obstacles()
 
     def out_of_time(self) -> bool:
         return self.budget.spent()
@@ -124,12 +124,15 @@ class Context:
 
     @cached_property
     def _end_mj(self) -> np.ndarray:
-        """(2, k): MJ of the start's and of the goal's footprint against each obstacle."""
+        """(2, k): MJ of the start's and of the goal's footprint against each obstacle (at t = 0).
+        A moving obstacle gets no ramp at the goal: it is not where it was when the robot arrives."""
         problem = self.problem
         values = [mj_values(self.footprint_c, [to_vehicle_frame(o, pose.as_array(), self.center_b)
                                                for o in problem.obstacles])
                   for pose in (problem.start.pose, problem.goal.pose)]
-        return np.array(values).reshape(2, len(problem.obstacles))
+        out = np.array(values).reshape(2, len(problem.obstacles))
+        out[1, list(problem.moving_indices)] = 1.0
+        return out
 
 
 def max_vertices(problem: PlanningProblem) -> int:

@@ -55,8 +55,9 @@ def relevant_obstacles(problem: PlanningProblem, guess: Trajectory | Motion, con
     if not problem.obstacles:
         return set()
     horizon = config.obstacle_horizon * footprint_radius(problem.vehicle)
-    states, _ = guess.at(np.linspace(0.0, guess.t_final_s, GUESS_SAMPLES))
-    near = problem.obstacle_set().distances(states[:3].T).min(axis=0) <= horizon
+    times = np.linspace(0.0, guess.t_final_s, GUESS_SAMPLES)
+    states, _ = guess.at(times)
+    near = problem.timed_obstacles().distances(states[:3].T, times).min(axis=0) <= horizon
     return set(np.flatnonzero(near).tolist())
 
 

@@ -18,6 +18,7 @@ from bomp_core.planner.config import InitialGuess, PlannerConfig
 from bomp_core.planner.context import Budget
 from bomp_core.planner.result import StageKind, StageStats
 from bomp_core.search.hybrid_astar import goal_unreachable
+from bomp_core.search.spacetime import spacetime_guess
 from bomp_core.search.warmstart import search_guess
 
 GUESS_SEGMENTS = 64  # the most linear segments a caller's Motion guess is resampled on
@@ -28,7 +29,8 @@ def default_guess(
     config: PlannerConfig, problem: PlanningProblem, stages: list[StageStats], budget: Budget = Budget()
 ) -> Trajectory | None:
     """The planner's own τ₀, None when the search proves the goal unreachable. SEARCH is a
-    collision-free Hybrid A* path in the right homotopy; LINE runs the body origin along the
+    collision-free Hybrid A* path in the right homotopy (timed to yield to moving obstacles,
+    `bomp_core.search.spacetime`); LINE runs the body origin along the
     straight segment to the goal (heading turning the short way) at half the speed limit;
     CONSTANT is the paper's: the start state held, zero controls."""
     kind = config.initial_guess
@@ -38,7 +40,8 @@ def default_guess(
         left = budget.left_s()
         if left is not None:  # the search shares the plan's time budget
             search = replace(search, time_limit_s=min(search.time_limit_s, left))
-        found = search_guess(problem, config.stage1_nodes, search)
+        guess = spacetime_guess if problem.is_dynamic else search_guess
+        found = guess(problem, config.stage1_nodes, search)
         status = "found" if found else "no path (straight-line guess instead)"
         its = found[1].expansions if found else 0
         stages.append(StageStats("search", None, config.stage1_nodes, its, status,

@@ -15,7 +15,8 @@ from functools import partial
 import numpy as np
 
 from bomp_core.collision.j2 import mj_kkt_points, to_vehicle_frame
-from bomp_core.collision.makkt import MakktJ2, SlotLayout
+from bomp_core.collision.makkt import MakktJ2, PointTimes, SlotLayout
+from bomp_core.geometry.motion import polygons_at
 from bomp_core.model.vehicles import footprint_radius
 from bomp_core.ocp.mesh import Mesh
 from bomp_core.ocp.nlp import BuiltNlp, NlpCache, NlpCall, NlpOutcome
@@ -98,7 +99,9 @@ class Stage1:
         nlp, build_s = self._nlp(ctx, between, formulation)
         call = nlp.new_call()
         set_ocp_bounds(call, problem, mesh, self.config.t_final_bounds_s)
-        formulation.fill(call, layout, len(ctx.footprint_c), problem.obstacles)
+        t_ref = seed.t_final_s if prev is None else float(prev.value("tf")[0, 0])
+        times = PointTimes(0.5 * (taus + 1.0), t_ref) if problem.is_dynamic else None
+        formulation.fill(call, layout, len(ctx.footprint_c), problem, times)
         formulation.set_bounds(call, layout, eps, ctx.margins(taus, eps, self.config.end_ramp))
         if prev is None:
             self._seed(call, ctx, seed, taus, layout)
@@ -124,7 +127,7 @@ class Stage1:
             return None if close_only else SlotLayout(np.full((len(taus), 0), -1))
         frac = np.linspace(0.0, 1.0, SLOT_SAMPLES)
         states, _ = traj.at(frac * traj.t_final_s)
-        dist = ctx.obstacles.distances(states[:3].T)  # (samples, obstacles)
+        dist = ctx.obstacles.distances(states[:3].T, frac * traj.t_final_s)  # (samples, obstacles)
         window = np.abs(frac[None, :] - 0.5 * (taus[:, None] + 1.0)) <= cfg.slot_window
         near = np.where(window[:, :, None], dist[None, :, :], np.inf).min(axis=1)  # (points, obstacles)
         horizon = cfg.slot_horizon * footprint_radius(ctx.problem.vehicle)
@@ -150,8 +153,9 @@ class Stage1:
         """Whether the footprint overlaps an obstacle at any of the constraint points."""
         if not ctx.problem.obstacles:
             return False
-        states, _ = traj.at(0.5 * traj.t_final_s * (taus + 1.0))
-        return ctx.obstacles.first_overlap(states[:3].T) is not None
+        times = 0.5 * traj.t_final_s * (taus + 1.0)
+        states, _ = traj.at(times)
+        return ctx.obstacles.first_overlap(states[:3].T, times) is not None
 
     def prebuild_steps(self, ctx: Context, slot_counts: tuple[int, ...], vertices: int) -> list[Callable[[], object]]:
         """One build each: the first pass's NLP for these slot counts, obstacles of up to `vertices`."""
@@ -160,16 +164,18 @@ class Stage1:
 
     def _nlp(self, ctx: Context, between: int, formulation: MakktJ2) -> tuple[BuiltNlp, float]:
         cfg = self.config
+        moving = ctx.problem.is_dynamic
         key = ("stage1", ctx.problem.vehicle, ctx.problem.beta, cfg.stage1_nodes, between, formulation)
-        return self._cache.get(key, lambda: self._build(ctx, between, formulation))
+        key += ("moving",) if moving else ()
+        return self._cache.get(key, lambda: self._build(ctx, between, formulation, moving))
 
-    def _build(self, ctx: Context, between: int, formulation: MakktJ2) -> BuiltNlp:
+    def _build(self, ctx: Context, between: int, formulation: MakktJ2, moving: bool) -> BuiltNlp:
         cfg = self.config
         draft = declare_ocp(ctx.problem.vehicle, Mesh.single(cfg.stage1_nodes))
         b, ps = draft.builder, draft.transcription
         if formulation.slots:
             poses = ps.states_at(draft.syms, ps.constraint_taus(between), b)[:3, :]
-            formulation.declare(b, poses, ctx.footprint_c, ctx.center_b)
+            formulation.declare(b, poses, ctx.footprint_c, ctx.center_b, draft.syms.t_final if moving else None)
         options = dict(cfg.solver_options) | dict(cfg.stage1_solver_options)
         return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.bound_between)
 
@@ -181,15 +187,23 @@ class Stage1:
         seed_ocp(call, seed, taus)
         if not layout.slots:
             return
-        states, _ = seed.at(0.5 * seed.t_final_s * (taus + 1.0))
+        times = 0.5 * seed.t_final_s * (taus + 1.0)
+        states, _ = seed.at(times)
         na, nb = len(ctx.footprint_c), max_vertices(ctx.problem)
         flat = layout.flat()
         p = np.zeros((na + nb, len(flat)))
         lam = np.zeros_like(p)
         v = np.zeros((3, len(flat)))
-        obstacles = ctx.problem.obstacles
+        problem = ctx.problem
+        obstacles = problem.obstacles
         cols = np.flatnonzero(flat >= 0)
-        frames = [to_vehicle_frame(obstacles[flat[col]], states[:3, col // layout.slots], ctx.center_b) for col in cols]
+
+        def frame(col: int) -> np.ndarray:
+            j, point = flat[col], col // layout.slots
+            polygon = polygons_at(obstacles[j], problem.motion(j), times[point:point + 1])[0]
+            return to_vehicle_frame(polygon, states[:3, point], ctx.center_b)
+
+        frames = [frame(col) for col in cols]
         for col, kkt in zip(cols, mj_kkt_points(ctx.footprint_c, frames)):
             if kkt is None:
                 continue

@@ -17,7 +17,8 @@ import casadi as ca
 import numpy as np
 
 from bomp_core.collision.j2 import mj_eval_many, to_vehicle_frames
-from bomp_core.collision.makkt import ActiveConstraint, Apmj
+from bomp_core.collision.makkt import ActiveConstraint, Apmj, PointTimes
+from bomp_core.geometry.motion import polygons_at
 from bomp_core.model.vehicles import footprint_radius
 from bomp_core.ocp.mesh import Mesh, Scheme
 from bomp_core.ocp.nlp import BuiltNlp, NlpCache, NlpOutcome
@@ -168,9 +169,10 @@ class Stage2:
         # Stage 1 (or the plan being replaced) chose how far to turn; stage 2 refines, so it stays
         # on that terminal-heading branch (no extra turn in place, see set_ocp_bounds).
         set_ocp_bounds(call, problem, seed.mesh, cfg.t_final_bounds_s, float(seed.states[2, -1]))
+        times = PointTimes(0.5 * (taus + 1.0), seed.t_final_s) if problem.is_dynamic else None
         Apmj(cfg.stage2_slots).fill(
-            call, len(taus), active, ctx.footprint_c, problem.obstacles,
-            [[margins[a.obstacle, i] for a in acts] for i, acts in enumerate(active)],
+            call, len(taus), active, ctx.footprint_c, problem,
+            [[margins[a.obstacle, i] for a in acts] for i, acts in enumerate(active)], times,
         )
         seed_ocp(call, seed, fixed)
         if pool:
@@ -187,13 +189,18 @@ class Stage2:
         """Steps 9–10: per constraint point, the obstacles with exact MJ ≤ J_a, nearest first,
         with their active points (eq. 16). MJ is evaluated per obstacle, at all the points that
         may reach it at once."""
-        states, _ = traj.at(0.5 * traj.t_final_s * (taus + 1.0))
+        times = 0.5 * traj.t_final_s * (taus + 1.0)
+        states, _ = traj.at(times)
         poses = states[:3].T
-        candidates = self._within_reach(ctx, states[:3])
+        candidates = self._within_reach(ctx, states[:3], times)
         found: list[list[ActiveConstraint]] = [[] for _ in taus]
+        problem = ctx.problem
         for j in sorted({int(j) for row in candidates for j in row}):
             points = np.array([k for k, row in enumerate(candidates) if j in row])
-            b_pts = to_vehicle_frames(ctx.problem.obstacles[j], poses[points], ctx.center_b)
+            polygon = problem.obstacles[j]
+            if not problem.motion(j).is_static:
+                polygon = polygons_at(polygon, problem.motion(j), times[points])
+            b_pts = to_vehicle_frames(polygon, poses[points], ctx.center_b)
             for k, b_k, ev in zip(points.tolist(), b_pts, mj_eval_many(ctx.footprint_c, b_pts)):
                 if ev.active_a and ev.value <= self.config.active_threshold:
                     x, y = _active_weights(ctx.footprint_c[list(ev.active_a)], b_k[list(ev.active_b)])
@@ -201,7 +208,7 @@ class Stage2:
                                                      ev.value))
         return [sorted(acts, key=lambda a: a.value) for acts in found]
 
-    def _within_reach(self, ctx: Context, poses: np.ndarray) -> list[np.ndarray]:
+    def _within_reach(self, ctx: Context, poses: np.ndarray, times: np.ndarray) -> list[np.ndarray]:
         """Per pose, the obstacles that can have MJ ≤ J_a at all: MJ ≤ J_a needs σ* ≥ 1 − J_a, so
         some obstacle point within r_max / (1 − J_a) of the footprint centre (r_max the largest
         centre-to-vertex distance). A cheap vectorized distance test spares most exact MJ
@@ -212,7 +219,7 @@ class Stage2:
         c, s = np.cos(poses[2]), np.sin(poses[2])
         cx = poses[0] + c * ctx.center_b[0] - s * ctx.center_b[1]
         cy = poses[1] + s * ctx.center_b[0] + c * ctx.center_b[1]
-        dist = ctx.obstacles.point_distances(np.column_stack([cx, cy]))
+        dist = ctx.obstacles.point_distances(np.column_stack([cx, cy]), times)
         return [np.flatnonzero(row <= reach * (1.0 + 1e-9)) for row in dist]
 
     # ------------------------------------------------------------------ NLP
@@ -230,17 +237,19 @@ class Stage2:
 
     def _nlp(self, ctx: Context, mesh: Mesh, between: int, pool: int) -> tuple[BuiltNlp, float]:
         cfg = self.config
+        moving = ctx.problem.is_dynamic
         key = ("stage2", ctx.problem.vehicle, ctx.problem.beta, mesh.structure, between, pool, cfg.stage2_slots)
-        return self._cache.get(key, lambda: self._build(ctx, mesh, between, pool))
+        key += ("moving",) if moving else ()
+        return self._cache.get(key, lambda: self._build(ctx, mesh, between, pool, moving))
 
-    def _build(self, ctx: Context, mesh: Mesh, between: int, pool: int) -> BuiltNlp:
+    def _build(self, ctx: Context, mesh: Mesh, between: int, pool: int, moving: bool) -> BuiltNlp:
         cfg = self.config
         draft = declare_ocp(ctx.problem.vehicle, mesh)
         ps = draft.transcription
         poses = ps.states_at(draft.syms, ps.constraint_taus(between), draft.builder)[:3, :]
         if pool:
             poses = ca.horzcat(poses, ps.states_at_free(draft.syms, draft.builder, pool)[:3, :])
-        Apmj(cfg.stage2_slots).declare(draft.builder, poses, ctx.center_b)
+        Apmj(cfg.stage2_slots).declare(draft.builder, poses, ctx.center_b, draft.syms.t_final if moving else None)
         options = dict(cfg.solver_options) | dict(cfg.stage2_solver_options)
         return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.bound_between)
 

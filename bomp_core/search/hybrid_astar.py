@@ -35,11 +35,12 @@ def hybrid_astar(problem: PlanningProblem, config: SearchConfig | None = None) -
     Two trees grow in turn, from the start and (config.bidirectional) from the goal: the second
     wins when the goal sits in a tight spot, from which getting out is easier than getting in.
     The path starts exactly at the start; it ends exactly at the goal after a shot, else within
-    the internal tolerance.
+    the internal tolerance. A geometric search: it sees the static obstacles only (moving ones
+    are yielded to by the timing, `bomp_core.search.spacetime`).
     """
     config = config or SearchConfig()
     t0 = time.perf_counter()
-    ctx = Context(problem, config)
+    ctx = Context(problem.static_part(), config)
     if ctx.obstacles.overlaps(np.vstack([ctx.start, ctx.goal])).any():
         return None  # the inflated footprint touches an obstacle at an end
     tol = config.internal_tolerance_fraction
@@ -83,6 +84,6 @@ def _best_path(ctx: Context, trees: list[Tree], expansions: int, seconds: float)
 def goal_unreachable(problem: PlanningProblem, config: SearchConfig | None = None) -> bool:
     """True when the 2-D grid proves that no pose path joins start and goal: not even the
     footprint's inscribed disc gets through (a conservative proof, cells blocked only when no
-    vehicle centre fits in them)."""
-    ctx = Context(problem, config or SearchConfig())
+    vehicle centre fits in them); static obstacles only, as the search sees them."""
+    ctx = Context(problem.static_part(), config or SearchConfig())
     return Tree(ctx, ctx.start, ctx.goal, (0.0, 0.0)).unreachable

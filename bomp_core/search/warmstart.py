@@ -26,6 +26,7 @@ from bomp_core.search.pieces import GeometricPath
 __all__ = [
     "SearchResult",
     "Segment",
+    "TimedPath",
     "TimingConfig",
     "cruise_speed_mps",
     "search_guess",
@@ -183,32 +184,53 @@ def timed_guess(path: GeometricPath | SearchResult, vehicle: VehicleModel, n_nod
     path's steering curvature (θ' = v tan(steer) / l = κ v), its steer rate is a finite difference
     over the nodes; the unicycle's ω is κ v or the turn rate. All are clipped to the limits.
     """
-    pieces = _pieces(path, vehicle, beta, timing)
-    durations = np.array([p.profile.duration for p in pieces])
-    t_final = max(float(durations.sum()), timing.min_duration_s)
-    starts = np.concatenate([[0.0], np.cumsum(durations)])
-    t = 0.5 * t_final * (lgl_nodes(n_nodes) + 1.0)
-    poses, speed, curvature, direction = (np.zeros((n_nodes, 3)), np.zeros(n_nodes), np.zeros(n_nodes),
-                                          np.zeros(n_nodes, dtype=int))
-    which = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(pieces) - 1)
-    for k, p in enumerate(pieces):
-        mask = which == k
-        local = t[mask] - starts[k]
-        s = p.profile.position(local)
-        seg = path.poses[p.first : p.last + 1]
-        for c in range(3):
-            poses[mask, c] = np.interp(s, p.param, seg[:, c])
-        speed[mask] = p.profile.speed(local)
-        # curvature of the motion that leads into the sample interval holding s
-        j = np.clip(np.searchsorted(p.param, s, side="right"), 1, len(p.param) - 1)
-        curvature[mask] = path.curvatures_per_m[p.first + j]
-        if p.direction == 0:  # a turn in place: carry the turn's sense for ω
-            curvature[mask] = np.sign(seg[-1, 2] - seg[0, 2])
-        direction[mask] = p.direction
-    return _assemble(vehicle, poses, speed, curvature, direction, t, t_final, start_steer_rad)
+    timed = TimedPath.of(path, vehicle, beta, timing)
+    t = 0.5 * timed.t_final_s * (lgl_nodes(n_nodes) + 1.0)
+    poses, speed, curvature, direction = timed.at(t)
+    return assemble_guess(vehicle, poses, speed, curvature, direction, t, timed.t_final_s, start_steer_rad)
 
 
-def _assemble(vehicle: VehicleModel, poses: np.ndarray, speed: np.ndarray, curvature: np.ndarray,
+@dataclass(frozen=True)
+class TimedPath:
+    """A path with its speed profile: rest to rest on every direction piece (`time_segments`)."""
+
+    path: GeometricPath | SearchResult
+    pieces: tuple[_Piece, ...]
+    t_final_s: float
+
+    @staticmethod
+    def of(path: GeometricPath | SearchResult, vehicle: VehicleModel, beta: float = 0.5,
+           timing: TimingConfig = TimingConfig()) -> TimedPath:
+        pieces = tuple(_pieces(path, vehicle, beta, timing))
+        total = float(sum(p.profile.duration for p in pieces))
+        return TimedPath(path, pieces, max(total, timing.min_duration_s))
+
+    def at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(poses (m, 3), speed, curvature, direction) at times t of the profile."""
+        pieces, path = self.pieces, self.path
+        n = len(t)
+        durations = np.array([p.profile.duration for p in pieces])
+        starts = np.concatenate([[0.0], np.cumsum(durations)])
+        poses, speed, curvature, direction = np.zeros((n, 3)), np.zeros(n), np.zeros(n), np.zeros(n, dtype=int)
+        which = np.clip(np.searchsorted(starts, t, side="right") - 1, 0, len(pieces) - 1)
+        for k, p in enumerate(pieces):
+            mask = which == k
+            local = t[mask] - starts[k]
+            s = p.profile.position(local)
+            seg = path.poses[p.first : p.last + 1]
+            for c in range(3):
+                poses[mask, c] = np.interp(s, p.param, seg[:, c])
+            speed[mask] = p.profile.speed(local)
+            # curvature of the motion that leads into the sample interval holding s
+            j = np.clip(np.searchsorted(p.param, s, side="right"), 1, len(p.param) - 1)
+            curvature[mask] = path.curvatures_per_m[p.first + j]
+            if p.direction == 0:  # a turn in place: carry the turn's sense for ω
+                curvature[mask] = np.sign(seg[-1, 2] - seg[0, 2])
+            direction[mask] = p.direction
+        return poses, speed, curvature, direction
+
+
+def assemble_guess(vehicle: VehicleModel, poses: np.ndarray, speed: np.ndarray, curvature: np.ndarray,
               direction: np.ndarray, t: np.ndarray, t_final: float, start_steer_rad: float | None) -> Trajectory:
     speed[[0, -1]] = 0.0  # at rest at both ends exactly, not up to the rounding of Σ durations
     v = np.clip(direction * speed, -vehicle.v_max_mps, vehicle.v_max_mps)

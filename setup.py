@@ -14,7 +14,7 @@ EXTRAS = {
     "bench": ["ompl"],
     "sim": ["pybullet", "rosbags"],
     "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
-    "test": ["pytest"],
+    "test": ["pytest", "hypothesis"],
 }
 
 setup(

@@ -1,5 +1,6 @@
 """`bomp bench`: the paper's comparison table for BOMP and its peers (bomp_core.bench.suite);
-`bomp bench --scaling` for growth with the obstacle count (bomp_core.bench.scaling)."""
+`bomp bench --scaling` for growth with the obstacle count (bomp_core.bench.scaling);
+`bomp bench --cases moving` among moving obstacles (bomp_core.bench.moving)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,11 @@ from bomp_core.planner import MeshChoice
 def add_bench_parser(sub: argparse._SubParsersAction) -> None:
     b = sub.add_parser("bench", help="BOMP and its peers on the paper's 12 cases, the paper's numbers beside")
     b.add_argument("--cases", nargs="+", default=["paper"], help="paper, tb3, all, hard (seeded scene families, bomp_core.bench.scenes.hard_set), or scenario paths; "
-                        "space- or comma-separated")
+                        "space- or comma-separated; or moving alone (seeded scenes with moving obstacles, "
+                        "bomp_core.bench.moving_scenes: methods bomp, frozen, search)")
+    b.add_argument("--moving-seeds", type=int, default=5,
+                   help="--cases moving: seeds per TurtleBot3 family (4 families); the car gets 4 × as many")
+    b.add_argument("--time-limit", type=float, default=30.0, help="--cases moving: seconds per plan")
     b.add_argument("--methods", default="bomp,mjac,ac,obca,circles",
                    help="comma-separated: bomp, mjac, ac, obca (= obca15,obca30), obca15, obca30, circles; "
                         "third-party peers: search (the Hybrid A* warm start alone), ompl-bitstar, ompl-rrtconnect, "
@@ -54,10 +59,27 @@ def run_bench(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"bomp bench: {exc}")
         return 2
+    cases = tuple(c for arg in args.cases for c in arg.split(",") if c)
+    if "moving" in cases:
+        return _run_moving(args, cases)
     if args.scaling:
         return run_scaling_report(ScalingOptions(
             names, args.scaling_max, args.max_solve_s or ScalingOptions.max_solve_s, _path(args.csv)))
     return run_suite(BenchOptions(
-        tuple(c for arg in args.cases for c in arg.split(",") if c), names, args.repeat, args.max_solve_s,
+        cases, names, args.repeat, args.max_solve_s,
         MeshChoice(args.mesh),
         _path(args.plans), _path(args.csv), _path(args.plot), peers, budgets, seeds, args.warm_start))
+
+
+def _run_moving(args: argparse.Namespace, cases: tuple[str, ...]) -> int:
+    """0 when every BOMP plan validates against the true motion, 1 otherwise, 2 on bad options."""
+    from bomp_core.bench.moving import METHODS, print_moving_table, run_moving
+
+    methods = tuple(m for m in args.methods.split(",") if m) if args.methods != "bomp,mjac,ac,obca,circles" else METHODS
+    unknown = [m for m in methods if m not in METHODS]
+    if cases != ("moving",) or unknown:
+        print(f"bomp bench: --cases moving runs alone, with methods from {list(METHODS)}")
+        return 2
+    rows = run_moving(methods, args.time_limit, args.moving_seeds, 4 * args.moving_seeds)
+    print_moving_table(rows)
+    return 0 if all(r.ok for r in rows if r.method == "bomp") else 1

@@ -76,6 +76,16 @@ class PlannerConfig:
     refine_pool: int = 48
     global_between_max: int = 7
     stage2_slots: int = 2  # APMJ constraints per point (the nearest obstacles)
+    # Where obstacles move, a point may meet a wall and a passer-by at once, and the solution
+    # shifts in time as well as in space, so more of them are kept, from farther away.
+    moving_stage2_slots: int = 4
+    moving_obstacle_horizon: float = 6.0
+    # The MJ margin δ kept from moving obstacles (at least the problem's): a wider berth, since
+    # between two constraint points the gap closes at the relative speed, not the robot's own.
+    moving_margin: float = 0.2
+    # J_a for moving obstacles: a solution shifts in time too, so a point meets one that was far
+    # from the seed's point at the seed's time.
+    moving_active_threshold: float = 0.7
     # A caller's initial guess (e.g. the rest of the plan being driven, when replanning) goes
     # straight to stage 2; stage 1 runs only if that does not validate.
     direct_stage2: bool = True

@@ -105,19 +105,21 @@ class Context:
         self.stages.append(StageStats(name, eps, nodes, out.iterations, out.status, solve_s, build_s,
                                       out.nlp.nx, out.nlp.ng, kind))
 
-    def margins(self, taus: np.ndarray, epsilon: float, end_ramp: float) -> np.ndarray:
+    def margins(self, taus: np.ndarray, epsilon: float, end_ramp: float, moving_margin: float = 0.0) -> np.ndarray:
         """Lower bounds on MJ − ε per (obstacle, τ): δ, except near a start or goal pose that
         itself clears an obstacle by less than ε + δ. There the bound ramps linearly from 90 % of
         that end's own value to ε + δ over the first (last) `end_ramp` of the time span, so a
-        robot that starts close to a wall may still leave it."""
+        robot that starts close to a wall may still leave it. Moving obstacles get δ of at least
+        moving_margin."""
         problem = self.problem
-        delta = problem.safety_margin
+        delta = np.full(len(problem.obstacles), problem.safety_margin)
+        delta[list(problem.moving_indices)] = max(problem.safety_margin, moving_margin)
         s = 0.5 * (np.asarray(taus) + 1.0)
-        out = np.full((len(problem.obstacles), len(s)), delta)
-        target = epsilon + delta
+        out = np.repeat(delta[:, None], len(s), axis=1)
         for j_end, dist in ((self._end_mj[0], s), (self._end_mj[1], 1.0 - s)):
             w = np.clip(dist / end_ramp, 0.0, 1.0)
-            for j in np.flatnonzero(j_end < target):
+            for j in np.flatnonzero(j_end < epsilon + delta):
+                target = epsilon + delta[j]
                 low = END_MARGIN_FRACTION * j_end[j]
                 out[j] = np.minimum(out[j], low + w * (target - low) - epsilon)
         return out

@@ -54,7 +54,8 @@ def relevant_obstacles(problem: PlanningProblem, guess: Trajectory | Motion, con
     plan from this guess starts with."""
     if not problem.obstacles:
         return set()
-    horizon = config.obstacle_horizon * footprint_radius(problem.vehicle)
+    radii = config.moving_obstacle_horizon if problem.is_dynamic else config.obstacle_horizon
+    horizon = radii * footprint_radius(problem.vehicle)
     times = np.linspace(0.0, guess.t_final_s, GUESS_SAMPLES)
     states, _ = guess.at(times)
     near = problem.timed_obstacles().distances(states[:3].T, times).min(axis=0) <= horizon

@@ -19,6 +19,7 @@ import numpy as np
 from bomp_core.collision.j2 import mj_eval_many, to_vehicle_frames
 from bomp_core.collision.makkt import ActiveConstraint, Apmj, PointTimes
 from bomp_core.geometry.motion import polygons_at
+from bomp_core.model.problem import PlanningProblem
 from bomp_core.model.vehicles import footprint_radius
 from bomp_core.ocp.mesh import Mesh, Scheme
 from bomp_core.ocp.nlp import BuiltNlp, NlpCache, NlpOutcome
@@ -164,13 +165,13 @@ class Stage2:
         unused = np.full(pool - len(free_taus), -1.0)
         taus = np.concatenate([fixed, free_taus, unused])
         active = self._active_constraints(ctx, seed, taus[: len(taus) - len(unused)]) + [[] for _ in unused]
-        margins = ctx.margins(taus, 0.0, cfg.end_ramp)
+        margins = ctx.margins(taus, 0.0, cfg.end_ramp, cfg.moving_margin)
         call = nlp.new_call()
         # Stage 1 (or the plan being replaced) chose how far to turn; stage 2 refines, so it stays
         # on that terminal-heading branch (no extra turn in place, see set_ocp_bounds).
         set_ocp_bounds(call, problem, seed.mesh, cfg.t_final_bounds_s, float(seed.states[2, -1]))
         times = PointTimes(0.5 * (taus + 1.0), seed.t_final_s) if problem.is_dynamic else None
-        Apmj(cfg.stage2_slots).fill(
+        Apmj(self._slots(problem)).fill(
             call, len(taus), active, ctx.footprint_c, problem,
             [[margins[a.obstacle, i] for a in acts] for i, acts in enumerate(active)], times,
         )
@@ -197,12 +198,13 @@ class Stage2:
         problem = ctx.problem
         for j in sorted({int(j) for row in candidates for j in row}):
             points = np.array([k for k, row in enumerate(candidates) if j in row])
-            polygon = problem.obstacles[j]
+            polygon, threshold = problem.obstacles[j], self.config.active_threshold
             if not problem.motion(j).is_static:
                 polygon = polygons_at(polygon, problem.motion(j), times[points])
+                threshold = self.config.moving_active_threshold
             b_pts = to_vehicle_frames(polygon, poses[points], ctx.center_b)
             for k, b_k, ev in zip(points.tolist(), b_pts, mj_eval_many(ctx.footprint_c, b_pts)):
-                if ev.active_a and ev.value <= self.config.active_threshold:
+                if ev.active_a and ev.value <= threshold:
                     x, y = _active_weights(ctx.footprint_c[list(ev.active_a)], b_k[list(ev.active_b)])
                     found[k].append(ActiveConstraint(float(taus[k]), j, ev.active_a, ev.active_b, tuple(x), tuple(y),
                                                      ev.value))
@@ -215,7 +217,9 @@ class Stage2:
         evaluations."""
         if not ctx.problem.obstacles:
             return [np.empty(0, dtype=int)] * poses.shape[1]
-        reach = np.max(np.linalg.norm(ctx.footprint_c, axis=1)) / max(1.0 - self.config.active_threshold, 1e-6)
+        cfg = self.config
+        loosest = max(cfg.active_threshold, cfg.moving_active_threshold if ctx.problem.is_dynamic else 0.0)
+        reach = np.max(np.linalg.norm(ctx.footprint_c, axis=1)) / max(1.0 - loosest, 1e-6)
         c, s = np.cos(poses[2]), np.sin(poses[2])
         cx = poses[0] + c * ctx.center_b[0] - s * ctx.center_b[1]
         cy = poses[1] + s * ctx.center_b[0] + c * ctx.center_b[1]
@@ -223,6 +227,9 @@ class Stage2:
         return [np.flatnonzero(row <= reach * (1.0 + 1e-9)) for row in dist]
 
     # ------------------------------------------------------------------ NLP
+    def _slots(self, problem: PlanningProblem) -> int:
+        return self.config.moving_stage2_slots if problem.is_dynamic else self.config.stage2_slots
+
     def prebuild_steps(self, ctx: Context) -> list[Callable[[], object]]:
         """One build each: the first round's NLP for every mesh size, smallest first (a round's
         structure depends on nothing else)."""
@@ -238,7 +245,7 @@ class Stage2:
     def _nlp(self, ctx: Context, mesh: Mesh, between: int, pool: int) -> tuple[BuiltNlp, float]:
         cfg = self.config
         moving = ctx.problem.is_dynamic
-        key = ("stage2", ctx.problem.vehicle, ctx.problem.beta, mesh.structure, between, pool, cfg.stage2_slots)
+        key = ("stage2", ctx.problem.vehicle, ctx.problem.beta, mesh.structure, between, pool, self._slots(ctx.problem))
         key += ("moving",) if moving else ()
         return self._cache.get(key, lambda: self._build(ctx, mesh, between, pool, moving))
 
@@ -249,7 +256,7 @@ class Stage2:
         poses = ps.states_at(draft.syms, ps.constraint_taus(between), draft.builder)[:3, :]
         if pool:
             poses = ca.horzcat(poses, ps.states_at_free(draft.syms, draft.builder, pool)[:3, :])
-        Apmj(cfg.stage2_slots).declare(draft.builder, poses, ctx.center_b, draft.syms.t_final if moving else None)
+        Apmj(self._slots(ctx.problem)).declare(draft.builder, poses, ctx.center_b, draft.syms.t_final if moving else None)
         options = dict(cfg.solver_options) | dict(cfg.stage2_solver_options)
         return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.bound_between)
 

@@ -38,6 +38,7 @@ MARKS: dict[str, tuple[str, ...]] = {
     "test_bag": (ROS,),
     "test_install": (SLOW,),
     "test_planner": (SLOW,),
+    "test_moving_planner": (SLOW,),
     "test_executable": (SLOW,),
     "test_hard_scenes": (SLOW,),
     "test_methods": (SLOW,),

@@ -23,7 +23,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from bomp_core.bench.scenes import box, perpendicular_parking
+from bomp_core.bench.scenes import CAR, box, perpendicular_parking
 from bomp_core.geometry.motion import STATIC, ConstantVelocity
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start, endpoint_collision
 from bomp_core.model.vehicles import BURGER
@@ -96,9 +96,11 @@ def parking_pedestrian(seed, n_cars: int = 8) -> PlanningProblem:
     lot = perpendicular_parking(n_cars, seed)
     sx, gx = lot.start.pose.x, lot.goal.pose.x
     aisle_y = lot.start.pose.y
-    x_c = gx + (sx - gx) * rng.uniform(0.3, 0.6)
+    # Ahead of the car's front (not through the car where it stands), before the slot.
+    ahead = CAR.front_m + rng.uniform(1.5, max(1.5, min(4.0, abs(gx - sx) - CAR.front_m - 0.5)))
+    x_c = sx + math.copysign(ahead, gx - sx)
     speed = rng.uniform(1.0, 1.4)
-    meet = abs(sx - x_c) / 1.0 + rng.uniform(-1.0, 1.0)
+    meet = ahead / 1.0 + rng.uniform(-1.0, 1.0)
     side = 1.0 if rng.random() < 0.5 else -1.0
     pedestrian = box(x_c, aisle_y + side * speed * meet, 0.6, 0.6, 0.0)
     problem = replace(lot, obstacles=lot.obstacles + (pedestrian,), name=f"park_ped_{seed}",

@@ -119,7 +119,11 @@ class BompPlanner:
         dx, dy = -problem.start.pose.x, -problem.start.pose.y
         local = problem.translated(dx, dy)
         stages: list[StageStats] = []
-        if initial_guess is not None:
+        quick = self._yielding_start(problem, initial_guess, budget)
+        if quick is not None:  # stage 2 from a drive that already yields, as from a plan being driven
+            stages += quick.stages
+            guess = quick.trajectory.translated(dx, dy)
+        elif initial_guess is not None:
             guess = initial_guess.translated(dx, dy)
         else:
             guess = default_guess(self.config, local, stages, budget)
@@ -127,9 +131,10 @@ class BompPlanner:
             reason = "infeasible: goal unreachable (no passage even for the footprint's inscribed disc)"
             return PlanResult(PlanStatus.FAILED, reason, problem, stages=tuple(stages), total_s=time.perf_counter() - t0,
                               infeasible=True)
-        direct = initial_guess is not None and self.config.direct_stage2
+        given = initial_guess is not None or quick is not None
+        direct = given and self.config.direct_stage2
         solved = self._solve_relevant(local, guess, stages, budget, direct)
-        if initial_guess is not None and solved.status is PlanStatus.FAILED and not budget.spent():
+        if given and solved.status is PlanStatus.FAILED and not budget.spent():
             # Stage 2 from the caller's guess (the rest of a plan, from a pose it no longer starts
             # at) did not validate: the whole algorithm from the planner's own guess, as for a new
             # goal (a collision-free search path from where the robot is, not the old plan's).
@@ -141,15 +146,24 @@ class BompPlanner:
             result = replace(result, out_of_time=True)
         elif (result.status is PlanStatus.FAILED and initial_guess is None
               and self.config.initial_guess is InitialGuess.SEARCH):
-            result = self._instead_of_failure(problem, local, (dx, dy), result, budget, t0)
+            result = self._instead_of_failure(problem, local, (dx, dy), result, budget, t0, quick)
         return result
 
+    def _yielding_start(self, problem: PlanningProblem, initial_guess: Trajectory | Motion | None,
+                        budget: Budget) -> PlanResult | None:
+        """Among moving obstacles, with no guess given: the search's path driven to yield to them
+        (`search_plan`), when it validates; None otherwise."""
+        if initial_guess is not None or not problem.is_dynamic or self.config.initial_guess is not InitialGuess.SEARCH:
+            return None
+        quick = self._search_plan(problem, budget.left_s())
+        return quick if quick.status is PlanStatus.SUCCESS else None
+
     def _instead_of_failure(self, problem: PlanningProblem, local: PlanningProblem, shift: tuple[float, float],
-                            failed: PlanResult, budget: Budget, t0: float) -> PlanResult:
+                            failed: PlanResult, budget: Budget, t0: float, quick: PlanResult | None = None) -> PlanResult:
         """Where Algorithm 1 from the search's path failed: the same on `stage1_retry_nodes`
         stage-1 nodes if that validates, else the search's path driven exactly (PARTIAL) if that
-        does, else the failure."""
-        fallback = self._driven_search_instead(problem, failed, budget, t0)
+        does, else the failure. quick: that driven path, when already planned."""
+        fallback = self._driven_search_instead(problem, failed, budget, t0, quick)
         finer = self._with_finer_stage1(problem, local, shift, budget, t0)
         if finer is None:
             return fallback
@@ -174,13 +188,14 @@ class BompPlanner:
         return self._result(problem, solved, shift, stages, t0)
 
     def _driven_search_instead(self, problem: PlanningProblem, failed: PlanResult, budget: Budget,
-                               t0: float) -> PlanResult:
+                               t0: float, quick: PlanResult | None = None) -> PlanResult:
         """Where the optimisation of the search's path did not validate, that path driven
         exactly, if it validates: PARTIAL, a plan the robot can drive rather than none."""
-        quick = self._search_plan(problem, budget.left_s())
+        searched = () if quick is not None else None
+        quick = quick or self._search_plan(problem, budget.left_s())
         if quick.status is not PlanStatus.SUCCESS:
             return failed
-        return replace(quick, status=PlanStatus.PARTIAL, stages=failed.stages + quick.stages,
+        return replace(quick, status=PlanStatus.PARTIAL, stages=failed.stages + (searched or quick.stages),
                        total_s=time.perf_counter() - t0, unvalidated=failed.unvalidated,
                        reason=f"{failed.reason}; returning the search's path, driven exactly (not optimised)")
 

@@ -12,29 +12,49 @@ that the search keeps the clearance the safety margin gives the optimised plans
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 
 from bomp_core.geometry.polygons import halfplanes
 from bomp_core.model.problem import PlanningProblem
 from bomp_core.model.vehicles import footprint_array, footprint_center
+from bomp_core.ocp.rollout import Motion
 from bomp_core.planner.config import PlannerConfig
 from bomp_core.planner.result import PlanResult, PlanStatus, StageKind, StageStats, blocked_result
 from bomp_core.search.drive import UndrivablePath, drive, path_pieces
 from bomp_core.search.pieces import GeometricPath, Piece
+from bomp_core.search.spacetime import YieldConfig, warped_motion, yield_timing, yielding_search
+from bomp_core.search.warmstart import TimingConfig
 from bomp_core.search.warmstart import search_guess
 from bomp_core.validation import validate
 
 
 def drive_and_validate(problem: PlanningProblem, pieces: list[Piece], stages: list[StageStats],
                        t0: float) -> PlanResult:
-    """The pieces driven from the start under the limits and validated; a failure says why."""
+    """The pieces driven from the start under the limits (and, among moving obstacles, timed to
+    yield to them: `bomp_core.search.spacetime`) and validated; a failure says why."""
     t = time.perf_counter()
     try:
-        motion = drive(problem.vehicle, problem.start.pose.as_array(), pieces, problem.beta, problem.start.steer_rad)
+        motion = _driven(problem, pieces)
     except UndrivablePath as exc:
         return PlanResult(PlanStatus.FAILED, f"not drivable within the limits: {exc}", problem,
                           stages=tuple(stages), total_s=time.perf_counter() - t0)
+    if problem.is_dynamic:
+        warp, _ = yield_timing(problem, _poses_of(motion), motion.t_final_s)
+        motion = warped_motion(motion, warp) if warp is not None else motion
+    return _validated(problem, motion, stages, t, t0)
+
+
+def _driven(problem: PlanningProblem, pieces: list[Piece]) -> Motion:
+    return drive(problem.vehicle, problem.start.pose.as_array(), pieces, problem.beta, problem.start.steer_rad)
+
+
+def _poses_of(motion: Motion) -> Callable[[np.ndarray], np.ndarray]:
+    return lambda t: motion.at(t)[0][:3].T
+
+
+def _validated(problem: PlanningProblem, motion: Motion, stages: list[StageStats], t: float, t0: float) -> PlanResult:
     report = validate(problem, motion)
     stages.append(StageStats("drive+validate", None, len(motion.times_s), 0, "validated" if report.ok else "failed",
                              time.perf_counter() - t, 0.0, 0, 0, StageKind.SEARCH))
@@ -64,15 +84,47 @@ def search_plan(problem: PlanningProblem, config: PlannerConfig = PlannerConfig(
         return blocked
     dx, dy = -problem.start.pose.x, -problem.start.pose.y
     local = problem.translated(dx, dy)
-    found = search_guess(local, config.stage1_nodes, config.search)
-    stages = [StageStats("search", None, len(found[1].poses) if found else 0, found[1].expansions if found else 0,
-                         "found" if found else "no path", time.perf_counter() - t0, 0.0, 0, 0, StageKind.SEARCH)]
-    if found is None:
-        return PlanResult(PlanStatus.FAILED, "the search found no path", problem, stages=tuple(stages),
-                          total_s=time.perf_counter() - t0)
-    res = found[1]
-    path = GeometricPath(res.poses, res.directions, res.curvatures_per_m, res.expansions, res.seconds)
-    result = drive_and_validate(local, path_pieces(path), stages, t0)
+    if local.is_dynamic:
+        result = _yielding_search_plan(local, config, t0)
+    else:
+        found = search_guess(local, config.stage1_nodes, config.search)
+        stages = [_search_stage(found, t0)]
+        result = (drive_and_validate(local, path_pieces(_geometric(found[1])), stages, t0) if found is not None
+                  else _no_path(local, stages, t0))
     move = (lambda m: m.translated(-dx, -dy) if m is not None else None)
     return PlanResult(result.status, result.reason, problem, move(result.trajectory), stages=result.stages,
                       total_s=result.total_s, validation=result.validation, unvalidated=move(result.unvalidated))
+
+
+def _yielding_search_plan(local: PlanningProblem, config: PlannerConfig, t0: float) -> PlanResult:
+    """Among moving obstacles: the search's path driven, timed to yield, searched again around a
+    meeting that no timing avoids (`bomp_core.search.spacetime.yielding_search`)."""
+
+    def timed(found):
+        try:
+            motion = _driven(local, path_pieces(_geometric(found[1])))
+        except UndrivablePath:
+            return None, None
+        return _poses_of(motion), motion
+
+    found, motion, warp = yielding_search(local, config.stage1_nodes, config.search, TimingConfig(), YieldConfig(),
+                                          timed)
+    stages = [_search_stage(found, t0)]
+    if found is None or motion is None:
+        return _no_path(local, stages, t0)
+    return _validated(local, warped_motion(motion, warp) if warp is not None else motion, stages,
+                      time.perf_counter(), t0)
+
+
+def _geometric(res) -> GeometricPath:
+    return GeometricPath(res.poses, res.directions, res.curvatures_per_m, res.expansions, res.seconds)
+
+
+def _search_stage(found, t0: float) -> StageStats:
+    return StageStats("search", None, len(found[1].poses) if found else 0, found[1].expansions if found else 0,
+                      "found" if found else "no path", time.perf_counter() - t0, 0.0, 0, 0, StageKind.SEARCH)
+
+
+def _no_path(problem: PlanningProblem, stages: list[StageStats], t0: float) -> PlanResult:
+    return PlanResult(PlanStatus.FAILED, "the search found no path", problem, stages=tuple(stages),
+                      total_s=time.perf_counter() - t0)

@@ -14,6 +14,7 @@ timed again.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -25,6 +26,7 @@ from bomp_core.geometry.spacetime import REST_HORIZON_S
 from bomp_core.model.problem import PlanningProblem
 from bomp_core.model.vehicles import footprint_array, footprint_radius
 from bomp_core.ocp.collocation import lgl_nodes
+from bomp_core.ocp.rollout import SAMPLE_STEP_S, Motion, rollout
 from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.search.config import SearchConfig
 from bomp_core.search.warmstart import SearchResult, TimedPath, TimingConfig, assemble_guess, search_guess
@@ -74,17 +76,36 @@ def spacetime_guess(problem: PlanningProblem, n_nodes: int, config: SearchConfig
                     yielding: YieldConfig = YieldConfig()) -> tuple[Trajectory, SearchResult] | None:
     """A path among the static obstacles timed to yield to the moving ones, on n_nodes LGL nodes;
     the nominal timing of the last path when no yielding timing is found; None without a path."""
+
+    def timed(found: tuple[Trajectory, SearchResult]) -> TimedPath:
+        return TimedPath.of(found[1], problem.vehicle, problem.beta, timing)
+
+    found, path, warp = yielding_search(problem, n_nodes, config, timing, yielding,
+                                        lambda f: (lambda t, p=timed(f): p.at(t)[0], timed(f)))
+    if found is None or warp is None:
+        return found
+    return warped_guess(problem, path, warp, n_nodes), found[1]
+
+
+def yielding_search(problem: PlanningProblem, n_nodes: int, config: SearchConfig, timing: TimingConfig,
+                    yielding: YieldConfig, timed: Callable[[tuple[Trajectory, SearchResult]], tuple]):
+    """The search, and its path timed (timed(found) → (poses at nominal times, the timed path
+    with its t_final_s)) and warped to yield; searched again around a meeting no warp avoids.
+    (found, timed path, warp): the warp None when none was found (found the last path), found
+    None without a path."""
     searched = problem.static_part()
-    last = None
+    last = (None, None, None)
     for _ in range(yielding.detours + 1):
         found = search_guess(searched, n_nodes, config, timing)
         if found is None:
             break
-        last = found
-        timed = TimedPath.of(found[1], problem.vehicle, problem.beta, timing)
-        warp, meeting = yield_timing(problem, timed, yielding)
+        poses_at, path = timed(found)
+        if path is None:
+            return found, None, None
+        warp, meeting = yield_timing(problem, poses_at, path.t_final_s, yielding)
         if warp is not None:
-            return warped_guess(problem, timed, warp, n_nodes), found[1]
+            return found, path, warp
+        last = (found, path, None)
         detour = _around(problem, searched, meeting, yielding)
         if detour is None:
             break
@@ -92,16 +113,17 @@ def spacetime_guess(problem: PlanningProblem, n_nodes: int, config: SearchConfig
     return last
 
 
-def yield_timing(problem: PlanningProblem, timed: TimedPath,
+def yield_timing(problem: PlanningProblem, poses_at: Callable[[np.ndarray], np.ndarray], t_final_s: float,
                  cfg: YieldConfig = YieldConfig()) -> tuple[Warp | None, Meeting | None]:
-    """The earliest-arriving warp of the timed path that keeps clear of every moving obstacle,
-    or None and the first meeting of the nominal timing."""
-    step = max(cfg.step_s, timed.t_final_s / cfg.max_cells)
-    nominal = np.append(np.arange(0.0, timed.t_final_s, step), timed.t_final_s)
-    n_real = int(math.ceil((cfg.wait_factor * timed.t_final_s + cfg.extra_s) / step)) + 1
+    """The earliest-arriving warp of a timed path (poses_at: nominal times → (m, 3) poses, over
+    [0, t_final_s]) that keeps clear of every moving obstacle, or None and the first meeting of
+    the nominal timing."""
+    step = max(cfg.step_s, t_final_s / cfg.max_cells)
+    nominal = np.append(np.arange(0.0, t_final_s, step), t_final_s)
+    n_real = int(math.ceil((cfg.wait_factor * t_final_s + cfg.extra_s) / step)) + 1
     n_rest = int(math.ceil(REST_HORIZON_S / step)) + 1
     real = step * np.arange(n_real + n_rest)
-    poses, _, _, _ = timed.at(nominal)
+    poses = poses_at(nominal)
     blocked, which = _occupancy(problem, poses, real, cfg)
     free_from = _free_until_end(blocked[-1])
     reach = np.zeros(len(nominal), dtype=bool)
@@ -113,7 +135,9 @@ def yield_timing(problem: PlanningProblem, timed: TimedPath,
         reach = (reach | moved) & ~blocked[:, j]
         history.append(reach)
         if reach[-1] and free_from[j] >= n_rest:
-            return _smoothed(_backtrack(history, nominal, step), cfg.smoothing_s), None
+            raw = _backtrack(history, nominal, step)
+            smooth = _smoothed(raw, cfg.smoothing_s)
+            return (raw if _meets(smooth, blocked, step) else smooth), None
     diagonal = np.arange(min(len(nominal), n_real))
     hits = np.flatnonzero(blocked[diagonal, diagonal])
     first = int(hits[0]) if len(hits) else int(diagonal[-1])
@@ -130,6 +154,23 @@ def warped_guess(problem: PlanningProblem, timed: TimedPath, warp: Warp, n_nodes
                           problem.start.steer_rad)
 
 
+def warped_motion(motion: Motion, warp: Warp, step_s: float = SAMPLE_STEP_S) -> Motion:
+    """The motion driven under the warp: each command where the nominal motion then is, its
+    speeds (v, and ω of a differential drive) scaled by the warp's slope, integrated again."""
+    n = max(2, int(math.ceil(warp.t_final_s / step_s)) + 1)
+    real = np.linspace(0.0, warp.t_final_s, n)
+    nominal = np.interp(real, warp.real_s, warp.nominal_s)
+    slope = np.interp(real, 0.5 * (warp.real_s[1:] + warp.real_s[:-1]), np.diff(warp.nominal_s) / np.diff(warp.real_s))
+    slope[[0, -1]] = 0.0  # from rest, to rest
+    signals = np.array([np.interp(nominal, motion.times_s, row) for row in motion.commanded])
+    signals[0] *= slope
+    if not motion.vehicle.is_car:
+        signals[1] *= slope
+    return rollout(motion.vehicle, real, motion.states[:3, 0], signals)
+
+
+
+
 def _occupancy(problem: PlanningProblem, poses: np.ndarray, real: np.ndarray,
                cfg: YieldConfig) -> tuple[np.ndarray, np.ndarray]:
     """(nominal, real) cells where the footprint, grown by the buffer, meets a moving obstacle;
@@ -143,7 +184,8 @@ def _occupancy(problem: PlanningProblem, poses: np.ndarray, real: np.ndarray,
         one = ObstacleSet(grown, [problem.obstacles[j]])
         hit, _ = one.overlap_pairs(to_obstacle_frame(poses[pi], problem.motion(j), tj))
         rows, cols = np.divmod(hit, len(real))
-        which[rows[~blocked[rows, cols]], cols[~blocked[rows, cols]]] = j
+        first = ~blocked[rows, cols]
+        which[rows[first], cols[first]] = j
         blocked[rows, cols] = True
     return blocked, which
 
@@ -172,7 +214,8 @@ def _backtrack(history: list[np.ndarray], nominal: np.ndarray, step: float) -> W
 
 
 def _smoothed(warp: Warp, window_s: float) -> Warp:
-    """The warp with its slope averaged over window_s (ends kept, still monotone, slope ≤ 1)."""
+    """The warp with its slope averaged over window_s (a mean of slopes in [0, 1] stays in it),
+    run until it reaches the end."""
     dt = float(warp.real_s[1] - warp.real_s[0]) if len(warp.real_s) > 1 else 1.0
     width = max(1, int(round(window_s / dt)))
     if len(warp.real_s) <= width + 1:
@@ -180,9 +223,23 @@ def _smoothed(warp: Warp, window_s: float) -> Warp:
     slope = np.diff(warp.nominal_s) / dt
     kernel = np.ones(width) / width
     smooth = np.convolve(np.pad(slope, (width // 2, width - 1 - width // 2), mode="edge"), kernel, mode="valid")
+    end = float(warp.nominal_s[-1])
     nominal = np.concatenate([[0.0], np.cumsum(smooth) * dt])
-    nominal *= warp.nominal_s[-1] / max(nominal[-1], 1e-12)
-    return Warp(warp.real_s, np.minimum(np.maximum.accumulate(nominal), warp.nominal_s[-1]))
+    short = end - nominal[-1]
+    if short > 0.0:  # the rest at full nominal pace
+        nominal = np.concatenate([nominal, nominal[-1] + dt * np.arange(1, int(math.ceil(short / dt)) + 1)])
+    nominal = np.minimum(nominal, end)
+    last = int(np.argmax(nominal >= end - 1e-12))
+    return Warp(dt * np.arange(last + 1), nominal[: last + 1])
+
+
+def _meets(warp: Warp, blocked: np.ndarray, step: float) -> bool:
+    """Whether the warp passes through a blocked (nominal, real) cell, or the goal is blocked
+    within the rest horizon after its arrival."""
+    rows = np.clip(np.rint(warp.nominal_s / step).astype(int), 0, blocked.shape[0] - 1)
+    cols = np.clip(np.rint(warp.real_s / step).astype(int), 0, blocked.shape[1] - 1)
+    rest = blocked[-1, cols[-1]: cols[-1] + int(math.ceil(REST_HORIZON_S / step)) + 1]
+    return bool(blocked[rows, cols].any() or rest.any() or len(rest) == 0)
 
 
 def _around(problem: PlanningProblem, searched: PlanningProblem, meeting: Meeting | None,

@@ -23,7 +23,7 @@ MAX_HELD_PERIODS = 2.0
 # The spin-up is made up for on plans whose wheels accelerate at most this share of their limit:
 # the optimum's (0.25–0.57 on the drift bench's scenes) and the search's path (timed at 0.7,
 # `bomp_core.search.drive.DriveConfig`). At the limit no command can make up for it
-# (docs/benchmarks.md, eleventh and thirteenth sessions).
+# (docs/decisions.md, "The search's path at 0.7 of the wheels' limit").
 SPIN_UP_HEADROOM = 0.75
 
 
@@ -74,7 +74,7 @@ class Commands:
         (`bomp_ros.spinup`) on a plan that leaves the commands room to make up for it; None: each
         command is held as sent. (A plan that spins its wheels up at the limit leaves no room to
         make up for a period; its own lag, the same at every change, is then the smaller error:
-        docs/benchmarks.md, eleventh session.)"""
+        docs/decisions.md, "Commands that drive the plan's integral".)"""
         if vehicle.is_car or not math.isfinite(vehicle.wheel_accel_max_radps2) or not self._spin_up_headroom:
             return None
         return 0.5 * vehicle.wheel_separation_m, vehicle.wheel_radius_m * vehicle.wheel_accel_max_radps2

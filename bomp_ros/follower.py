@@ -129,7 +129,7 @@ class Follower:
     def guide(self, t_s: float) -> Motion | None:
         """The rest of the plan from t_s, as a replan's initial guess (it goes straight to stage 2);
         None for the search's path: its rest-to-rest pieces are far from an optimum, and stage 2
-        from them ends in an obstacle more often than not (docs/benchmarks.md, ninth session),
+        from them ends in an obstacle more often than not (docs/decisions.md, "Replan guesses"),
         after which the planner runs the whole algorithm anyway."""
         return None if self.searched else self.plan.remainder(t_s)
 
@@ -142,7 +142,7 @@ class Follower:
         will have driven by then). On the search's path: its next rest between pieces, if one
         comes within REST_HANDOVER_WAIT_S, where the robot is at rest whatever its lag, and the
         optimum is planned from rest: from the path's moving states it is planned less reliably
-        (docs/benchmarks.md, thirteenth session). Elsewhere the robot is `Commands.lag_s` behind
+        (docs/decisions.md, "Handover at a rest"). Elsewhere the robot is `Commands.lag_s` behind
         the plan."""
         rest = self._rest_after(t_s, REST_HANDOVER_WAIT_S * self.pace.rate) if self.searched else None
         if rest is not None:

@@ -110,7 +110,7 @@ class NodeConfig:
                                        "max_replans).", 0.0, 600.0)
     # On by default: the robot moves within the search's time (0.1–0.2 s) instead of the
     # optimiser's (0.5–0.8 s); when it arrives then depends on the search's path, earlier or later
-    # (docs/benchmarks.md, twelfth session).
+    # (docs/decisions.md, "Quick start").
     quick_start: bool = _param(True, "From rest, drive the search's path (validated, not optimised) as soon as "
                                "it is found, and let the optimised plan, computed meanwhile from its rest, "
                                "take over in motion; false waits for the optimised plan.")

@@ -2,8 +2,8 @@
 
 A BompPlanner in the node's process shares the interpreter lock with the executor: the search
 and the Python around IPOPT ran 1.4-2.7x slower there than alone, and the control ticks that
-publish the open-loop commands came late while a plan was computed (docs/benchmarks.md, seventh
-session). `ProcessPlanner` has BompPlanner's interface (`plan`, `plan_quick`, `prebuild_steps`)
+publish the open-loop commands came late while a plan was computed (docs/decisions.md,
+"The planner in its own process"). `ProcessPlanner` has BompPlanner's interface (`plan`, `plan_quick`, `prebuild_steps`)
 and forwards each call over a pipe to a child process that holds the planner and its NLP cache.
 The child is spawned, not forked (the node's DDS threads must not be copied), runs at
 PLANNING_NICENESS and dies with the node. Calls come from one thread at a time (`PlanWorker`'s);

@@ -29,7 +29,7 @@ import numpy as np
 from bomp_core.model.problem import PlanningProblem
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_ros.status import TERMINAL, State
-from sim.bench_replan import scene_session, spin_until
+from sim.bench_replan import running_scene, spin_until
 from sim.episode import DEMO_ODOMETRY_ERRORS, parameter_override
 from sim.kinematic_robot import KinematicRobot
 from sim.odometry import OdometryErrors
@@ -85,7 +85,7 @@ def run(scene_name: str, goals: int, speed_error: float, domain_id: int, quick_s
     scene = load_scenario(SCENARIO_DIR / f"{scene_name}.yaml")
     ends = (scene.goal.pose, scene.start.pose)
     runs: list[GoalRun] = []
-    with scene_session(scene, speed_error, domain_id, parameters=(("quick_start", quick_start), *parameters),
+    with running_scene(scene, speed_error, domain_id, parameters=(("quick_start", quick_start), *parameters),
                        odometry_errors=odometry_errors) as (executor, robot):
         spin_until(executor, lambda: robot.status().get("planner_nlps") in ("built", "off"), READY_TIMEOUT_S)
         for k in range(goals):

@@ -66,7 +66,7 @@ def spin_until(executor: SingleThreadedExecutor, predicate, timeout_s: float) ->
 
 
 @contextmanager
-def scene_session(scene: PlanningProblem, speed_error: float, domain_id: int, ready_timeout_s: float = 5.0,
+def running_scene(scene: PlanningProblem, speed_error: float, domain_id: int, ready_timeout_s: float = 5.0,
                   parameters: tuple[tuple[str, object], ...] = (), odometry_errors: OdometryErrors | None = None,
                   ) -> Iterator[tuple[SingleThreadedExecutor, KinematicRobot]]:
     """The planner node (its defaults, but for `parameters`) and a kinematic robot at the scene's
@@ -101,7 +101,7 @@ def run(replans: int, speed_error: float, domain_id: int, max_goals: int) -> tup
     scene = load_scenario(SCENARIO_DIR / "tb3_experiment.yaml")
     start, goal = scene.start.pose, scene.goal.pose
     outcomes: list[str] = []
-    with scene_session(scene, speed_error, domain_id) as (executor, robot):
+    with running_scene(scene, speed_error, domain_id) as (executor, robot):
         while len(replans_of(robot.statuses)) < replans and len(outcomes) < max_goals:
             robot.place((start.x, start.y, start.theta))  # back to the start, at rest
             spin_until(executor, lambda: False, 0.3)

@@ -42,7 +42,7 @@ DEMO_ODOMETRY_ERRORS = OdometryErrors(wheel_radius_error_m=0.00066, wheel_separa
 DEMO_PLANNER_PARAMETERS: tuple[tuple[str, object], ...] = (
     ("goal_position_tolerance_m", 0.03), ("goal_heading_tolerance_rad", 0.05), ("replan_position_tolerance_m", 0.01),
     ("safety_margin", 0.3))
-# The Done-when bar of issue 6, judged on the ground truth.
+# What counts as reaching the goal in an episode, judged on the ground truth.
 GOAL_POSITION_TOLERANCE_M = 0.05
 GOAL_HEADING_TOLERANCE_RAD = 0.1
 

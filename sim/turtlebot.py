@@ -41,8 +41,8 @@ class SimConfig:
     obstacle_friction: float = 0.5
     # Bullet's contact solver (projected Gauss-Seidel) converges slowly here, as the wheels weigh
     # 1/60 of the body: unconverged, its friction lets the wheels creep when they spin up at the
-    # acceleration limit. So it iterates until the residual is small (docs/benchmarks.md,
-    # thirteenth session; tests/test_sim_turtlebot.py).
+    # acceleration limit. So it iterates until the residual is small (docs/decisions.md,
+    # "The simulator's contact solver"; tests/test_sim_turtlebot.py).
     solver_iterations: int = 1000
     solver_residual_threshold: float = 1e-7
     gravity_mps2: float = 9.81

@@ -61,17 +61,17 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
             item.add_marker(name)
 
 
-@pytest.fixture(scope="session", autouse=True)
+@pytest.fixture(scope="package", autouse=True)
 def _nlp_cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
-    """Every planner of the session (in-process nodes, `bomp` subprocesses, the installed package's)
+    """Every planner of the test run (in-process nodes, `bomp` subprocesses, the installed package's)
     shares one on-disk NLP cache of its own, never the user's ~/.cache: a structure is built once
-    per session and loaded by every later process."""
+    per run and loaded by every later process."""
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv(ENV_DIR, str(tmp_path_factory.mktemp("nlp_cache")))
         yield
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def _domain_pools() -> dict[range, Iterator[int]]:
     return {}
 

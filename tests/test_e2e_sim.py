@@ -24,8 +24,7 @@ from sim.episode_runner import run_episode
 DOMAIN_IDS = range(80, 100)
 # Real time: the sim, the node and the planner share one process and two cores, and faster than
 # real time the sim's Python work delays the node's control ticks (GIL) so much that the
-# open-loop commands drift into obstacles (contacts in about a third of the runs at 2x;
-# docs/benchmarks.md, sixth session).
+# open-loop commands drift into obstacles (contacts in about a third of the runs at 2x).
 REAL_TIME_FACTOR = 1.0
 WALL_LIMIT_S = 100.0
 REST_SPEED_MPS = 0.005
@@ -79,7 +78,7 @@ def test_burger_reaches_the_experiment_goal(domain: int) -> None:
     assert_arrived(r)
     # Error-free encoders: the odometry the planner used agrees with the truth to a few millimetres.
     assert r.odometry_drift_m < 0.01, summary(r)
-    # With exact odometry the plan's own commands drive the robot along it: no replan (issue 12).
+    # With exact odometry the plan's own commands drive the robot along it: no replan.
     assert r.replan_count == 0, summary(r)
     # A plan was published and driven at speed, open loop on cmd_vel.
     assert r.plans and np.abs(r.commands[:, 1]).max() > 0.1, summary(r)

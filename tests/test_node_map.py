@@ -1,4 +1,4 @@
-"""Occupancy-grid maps in the planner node (issue 7, item 2) and the planning time budget.
+"""Occupancy-grid maps in the planner node and the planning time budget.
 
 ROS-free: the map adapter (nav_msgs/OccupancyGrid → bomp_core OccupancyGrid → convex pieces with
 ids that no message id can take), the map layer (newest map wins, a failed conversion keeps the
@@ -54,7 +54,7 @@ ROSOUT = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, durabili
 NODE_CONVERSION = GridConversion()  # the node's defaults: map_include_unknown false
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def _map_domain_pool() -> Iterator[int]:
     return iter(DOMAIN_IDS)
 

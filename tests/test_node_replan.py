@@ -45,7 +45,7 @@ def test_obstacle_across_the_path_replans_around_it(harness):
     robot.send_goal(1.2, 0.0, 0.0)
     harness.driving_for(0.8)
     # A post right on the straight path. (A wider wall centred on the path defeats bomp_core's
-    # straight-line initial guess from most start points today; that is bomp_core's issue 4.)
+    # straight-line initial guess from most start points.)
     wall = [(0.62, -0.05), (0.68, -0.05), (0.68, 0.05), (0.62, 0.05)]
     n_plans = len(robot.plans)
     robot.send_obstacle(42, wall)

@@ -1,4 +1,4 @@
-"""The third-party peers of `bomp bench` (issue 14): OMPL's planners and the search alone, their
+"""The third-party peers of `bomp bench`: OMPL's planners and the search alone, their
 paths driven under the vehicle's limits (bomp_core.search.drive) and validated."""
 
 from __future__ import annotations

@@ -78,7 +78,7 @@ def test_a_planner_fault_in_the_child_is_raised_here_and_the_child_serves_on(pla
 def test_a_cancelled_call_is_given_up_in_the_child_and_the_next_one_runs_in_full():
     """The node cancels a request that a newer one superseded: the child gives its plan up at
     the next solver iteration instead of keeping the newer request waiting."""
-    planner = ProcessPlanner(Path(os.environ[ENV_DIR]))  # the session's NLP cache: loads, no builds
+    planner = ProcessPlanner(Path(os.environ[ENV_DIR]))  # the run's NLP cache: loads, no builds
     scene = SCENE
     asked = []
 

@@ -7,7 +7,10 @@ import pytest
 import shapely
 import yaml
 
+from bomp_core.geometry.polygons import PolygonError
 from bomp_core.model.scenario import ScenarioError, bundled_scenarios, load_scenario, parse_scenario, scenario_to_dict
+from bomp_ros.obstacles import to_pieces
+from bomp_ros.params import ConfigError, parse_footprint
 
 BASE = {
     "name": "t",
@@ -90,10 +93,26 @@ def test_non_convex_obstacle_is_decomposed():
     assert total == pytest.approx(0.5 * 0.1 + 2 * 0.4 * 0.1, rel=1e-9)
 
 
-def test_convex_obstacle_in_any_vertex_order():
-    shuffled = [[0.4, 0.3], [0.6, 0.5], [0.6, 0.3], [0.4, 0.5]]  # a square listed crosswise
-    problem = parse_scenario(_with(obstacles=[shuffled]))
-    assert len(problem.obstacles) == 1 and len(problem.obstacles[0]) == 4
+CROSSED = [[0.4, 0.3], [0.6, 0.5], [0.6, 0.3], [0.4, 0.5]]  # a square's corners in a crossing order
+
+
+def test_a_crossed_ring_is_rejected_by_the_loader_and_the_node_alike():
+    """A self-intersecting ring is malformed input wherever it comes in: a scenario's obstacle or
+    footprint, the node's obstacles topic and its footprint parameter each reject it, naming the
+    field; the same corners in ring order are accepted everywhere."""
+    with pytest.raises(ScenarioError, match=r"obstacles\[0\]: self-intersecting"):
+        parse_scenario(_with(obstacles=[CROSSED]))
+    crossed_car = {"model": "unicycle", "footprint": [[0.1, 0.1], [-0.1, -0.1], [0.1, -0.1], [-0.1, 0.1]]}
+    with pytest.raises(ScenarioError, match="vehicle.footprint: self-intersecting"):
+        parse_scenario(_with(vehicle=crossed_car))
+    with pytest.raises(PolygonError, match="obstacle id 7: self-intersecting"):
+        to_pieces(CROSSED, "obstacle id 7")
+    with pytest.raises(ConfigError, match="footprint: self-intersecting"):
+        parse_footprint(str(crossed_car["footprint"]))
+    ring = [CROSSED[0], CROSSED[2], CROSSED[1], CROSSED[3]]
+    assert len(parse_scenario(_with(obstacles=[ring])).obstacles) == 1
+    assert len(to_pieces(ring, "obstacle id 7")[0]) == 1
+    assert parse_footprint("[[0.1, 0.1], [-0.1, 0.1], [-0.1, -0.1], [0.1, -0.1]]") is not None
 
 
 def test_unreadable_file(tmp_path):

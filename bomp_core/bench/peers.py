@@ -1,4 +1,4 @@
-"""The third-party peers of `bomp bench` (issue 14): the search alone and OMPL's planners, run
+"""The third-party peers of `bomp bench`: the search alone and OMPL's planners, run
 beside BOMP on the same cases, and the table a user reads: per method and scene family, how many
 runs validate, how long they take, and how the trajectories they return compare with BOMP's.
 
@@ -111,7 +111,7 @@ def print_peer_table(rows: list[dict]) -> None:
 
 
 def print_peer_targets(rows: list[dict]) -> None:
-    """Issue 14's targets on this run, each marked met or missed."""
+    """The peer comparison's targets on this run, each marked met or missed."""
     labels = _labels(rows)
     if BOMP not in labels:
         return

@@ -97,25 +97,11 @@ def _ccw(points: np.ndarray) -> np.ndarray:
 
 
 def obstacle_pieces(points, what: str = "obstacle") -> list[np.ndarray]:
-    """The convex pieces of an obstacle as a user gives it.
-
-    A valid simple ring is decomposed (one piece when convex). A ring that crosses itself is
-    accepted only when it lists the vertices of a convex polygon in some other order (the
-    scenario format allows any vertex order for convex obstacles); otherwise it is rejected.
-    """
+    """The convex pieces of an obstacle as a user gives it: a simple ring, in either winding, is
+    decomposed (one piece when convex), judged relative to itself (see local_frame). A ring that
+    crosses itself is malformed input and is rejected, as the node rejects it on its topics."""
     arr = np.asarray(points, dtype=float) if not isinstance(points, shapely.Polygon) else None
     if arr is not None and arr.ndim == 2 and len(arr) >= 3 and np.all(np.isfinite(arr)):
-        arr, origin = local_frame(arr)  # judged relative to itself (see local_frame)
-        return [p + origin for p in _pieces_local(arr, what)]
+        arr, origin = local_frame(arr)
+        return [p + origin for p in decompose(arr, what)]
     return decompose(points, what)
-
-
-def _pieces_local(arr: np.ndarray, what: str) -> list[np.ndarray]:
-    if not shapely.Polygon(arr).is_valid:
-        hull = shapely.MultiPoint(arr).convex_hull
-        on_hull = isinstance(hull, shapely.Polygon) and all(
-            hull.exterior.distance(shapely.Point(p)) < 1e-9 for p in arr
-        )
-        if on_hull:
-            return [convex_polygon(arr, what)]
-    return decompose(arr, what)

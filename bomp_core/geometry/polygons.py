@@ -78,10 +78,10 @@ def _simple_local(arr: FloatArray, what: str) -> FloatArray:
 
 
 def convex_polygon(points: Sequence[Sequence[float]] | FloatArray, what: str = "polygon") -> FloatArray:
-    """Validate a convex polygon given in any vertex order; return its CCW hull vertices.
+    """Validate a convex polygon (a simple ring, either winding); return its CCW hull vertices.
 
-    Any order is accepted (the scenario format promises it), so the hull is taken first; a
-    simple polygon whose hull differs from it is not convex and is rejected.
+    A ring that crosses itself is malformed and rejected, as `simple_polygon` rejects it; a
+    simple ring whose hull differs from it is not convex and is rejected.
     """
     arr, origin = local_frame(as_points(points, what))
     return _convex_local(dedupe(arr), what) + origin
@@ -96,7 +96,9 @@ def _convex_local(arr: FloatArray, what: str) -> FloatArray:
     ring = np.asarray(hull.exterior.coords)[:-1]
     ring = ring if signed_area(ring) > 0 else ring[::-1]
     as_given = shapely.Polygon(arr)
-    if as_given.is_valid and as_given.area < hull.area * (1.0 - 1e-9):
+    if not as_given.is_valid:
+        raise PolygonError(f"{what}: self-intersecting or degenerate ({shapely.is_valid_reason(as_given)})")
+    if as_given.area < hull.area * (1.0 - 1e-9):
         raise PolygonError(f"{what}: is not convex (area {as_given.area:.4g} < hull {hull.area:.4g})")
     return np.ascontiguousarray(_drop_collinear(ring))
 

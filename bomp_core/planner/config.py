@@ -110,7 +110,7 @@ class PlannerConfig:
         ("ipopt.mu_strategy", "adaptive"), ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),
     )
     # Stage 2 starts next to its solution and mostly converges in 15–65 iterations, but the same
-    # solve can take twice that on another CPU (docs/benchmarks.md, tenth session); far beyond
+    # solve can take twice that on another CPU (docs/decisions.md, "Stage 2's iteration cap"); far beyond
     # that it is lost, and the thorough path (or the fallback) does better than more of the same.
     stage2_solver_options: tuple[tuple[str, Any], ...] = (
         ("ipopt.max_iter", 150), ("ipopt.mu_strategy", "adaptive"), ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),

@@ -21,7 +21,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(include=["bomp_core", "bomp_core.*", "bomp_ros", "bomp_ros.*", "sim", "sim.*"]),
-    package_data={"bomp_core": ["scenarios/*.yaml", "maps/*.yaml", "maps/*.pgm"]},
+    package_data={"bomp_core": ["py.typed", "scenarios/*.yaml", "maps/*.yaml", "maps/*.pgm"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

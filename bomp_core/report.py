@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Any
 
 from bomp_core.planner import PlanResult
@@ -60,3 +62,10 @@ def result_to_dict(result: PlanResult) -> dict[str, Any]:
             "departed_obstacles": list(v.departed),
         }
     return doc
+
+
+def write_trajectory(result: PlanResult, path: str | Path) -> Path:
+    """Write the result as TRAJ.json (`result_to_dict`) and return the path written."""
+    path = Path(path)
+    path.write_text(json.dumps(result_to_dict(result), indent=1))
+    return path

@@ -43,6 +43,7 @@ MARKS: dict[str, tuple[str, ...]] = {
     "test_methods": (SLOW,),
     "test_ompl": (SLOW,),
     "test_bench_drift": (SLOW,),
+    "test_readme::test_the_bomp_commands_run_in_order": (SLOW,),
     "test_gridmap::test_plan_on_sample_map_is_free_of_raw_cells": (SLOW,),
     "test_j2::test_lp_agrees_with_closed_form_and_shapely_on_random_pairs": (SLOW,),
     "test_node_logic::test_the_worker_prebuilds_the_nlps_between_requests": (SLOW,),

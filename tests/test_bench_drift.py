@@ -59,7 +59,7 @@ def test_the_recorded_deviation_is_the_nodes_comparison(setup, nominal, toleranc
     cfg = replace(cfg, replan_position_tolerance_m=position_m, replan_heading_tolerance_rad=heading_rad)
     follower = Follower(plan, start_s=0.0)
     node_says = []
-    for t_s, (x, y, theta) in zip(nominal.times_s, nominal.odom):
+    for t_s, (x, y, theta) in zip(nominal.times_s, nominal.odom, strict=True):
         _, pos_err, head_err = follower.tracking(Odometry(Pose(x, y, theta), t_s, t_s), t_s, cfg)
         node_says.append(pos_err > position_m or head_err > heading_rad)
     bench_says = nominal.triggers(position_m, heading_rad)

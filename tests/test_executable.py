@@ -18,6 +18,7 @@ from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.model.scenario import load_scenario
 from bomp_core.segments import trajectory_segments
 from bomp_core.model.vehicles import BURGER
+from plan_checks import assert_limits_hold
 from replay import replay_drift_m
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "bomp_core" / "scenarios"
@@ -26,18 +27,6 @@ SCENARIOS = Path(__file__).resolve().parents[1] / "bomp_core" / "scenarios"
 @pytest.fixture(scope="module")
 def planner() -> BompPlanner:
     return BompPlanner()
-
-
-def _within_bounds(motion, vehicle) -> None:
-    lo, hi = vehicle.control_bounds()
-    assert np.all(np.abs(motion.controls[0]) <= hi[0])
-    if vehicle.is_car:
-        assert np.all(np.abs(motion.states[3]) <= vehicle.steer_max_rad)
-        assert np.all(np.abs(motion.controls[1]) <= vehicle.steer_rate_max_radps * (1 + 1e-9))
-    else:
-        assert np.all(np.abs(motion.controls[1]) <= hi[1])
-        rims = np.abs(motion.controls[0]) + 0.5 * vehicle.wheel_separation_m * np.abs(motion.controls[1])
-        assert np.all(rims <= vehicle.wheel_rim_speed_max_mps * (1 + 1e-9))
 
 
 def test_a_gear_change_parking_replays_within_a_centimetre(planner):
@@ -49,7 +38,7 @@ def test_a_gear_change_parking_replays_within_a_centimetre(planner):
     assert directions.count("reverse") >= 1 and directions.count("forward") >= 1 and len(directions) >= 3
     assert replay_drift_m(motion, problem.vehicle) < 0.01
     assert result.validation.integration_error_m < 0.01
-    _within_bounds(motion, problem.vehicle)
+    assert_limits_hold(motion, problem.vehicle)
     assert np.max(np.diff(motion.times_s)) <= 0.05 + 1e-12
 
 
@@ -61,7 +50,7 @@ def test_the_steering_angle_never_exceeds_its_limit(planner):
         assert result.ok, (case, result.reason)
         steer = result.trajectory.states[3]
         assert np.max(np.abs(steer)) >= 0.95 * problem.vehicle.steer_max_rad  # it does use the limit
-        _within_bounds(result.trajectory, problem.vehicle)
+        assert_limits_hold(result.trajectory, problem.vehicle)
         assert replay_drift_m(result.trajectory, problem.vehicle) < 0.01
 
 
@@ -76,7 +65,7 @@ def test_a_bang_bang_turtlebot_turn_is_driven_as_planned(planner):
     saturated = np.mean(rims >= 0.99 * BURGER.wheel_rim_speed_max_mps)
     assert saturated > 0.5, saturated
     assert replay_drift_m(motion, BURGER) < 0.005
-    _within_bounds(motion, BURGER)
+    assert_limits_hold(motion, BURGER)
 
 
 def test_a_scene_far_from_the_origin_plans_exactly_like_the_same_scene_at_it(planner):

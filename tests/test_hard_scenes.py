@@ -47,7 +47,7 @@ def _same(a, b) -> bool:
     return (
         a.name == b.name and a.vehicle == b.vehicle and a.start == b.start and a.goal == b.goal
         and len(a.obstacles) == len(b.obstacles)
-        and all(np.array_equal(x, y) for x, y in zip(a.obstacles, b.obstacles))
+        and all(np.array_equal(x, y) for x, y in zip(a.obstacles, b.obstacles, strict=True))
     )
 
 
@@ -64,10 +64,10 @@ def _end_clearance(problem) -> float:
 def test_hard_set_is_fixed_and_seeded(scenes):
     again = hard_set(seed=0)
     assert len(scenes) >= 30
-    assert all(_same(a, b) for a, b in zip(scenes, again))
+    assert all(_same(a, b) for a, b in zip(scenes, again, strict=True))
     assert len({p.name for p in scenes}) == len(scenes)
     other = hard_set(seed=1)
-    assert not all(_same(a, b) for a, b in zip(scenes, other))
+    assert not all(_same(a, b) for a, b in zip(scenes, other, strict=True))
     families = ("perp", "para", "passage_paper_car", "passage_burger", "ubay", "lcorner", "tb3room", "_turn", "_far")
     for family in families:
         assert any(family in p.name for p in scenes), family

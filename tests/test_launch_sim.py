@@ -18,7 +18,7 @@ def console_scripts() -> set[str]:
     tree = ast.parse((ROOT / "setup.py").read_text())
     for node in ast.walk(tree):
         if isinstance(node, ast.Dict):
-            for key, value in zip(node.keys, node.values):
+            for key, value in zip(node.keys, node.values, strict=True):
                 if isinstance(key, ast.Constant) and key.value == "console_scripts":
                     return {ast.literal_eval(item).split("=")[0].strip() for item in value.elts}
     raise AssertionError("setup.py declares no console_scripts")

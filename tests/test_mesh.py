@@ -43,17 +43,17 @@ def test_piecewise_interpolation_quadrature_and_derivative_are_exact(scheme):
 
     def f(s):
         seg = mesh.segment_of(s)
-        return np.array([pieces[k](x) for k, x in zip(seg, s)])
+        return np.array([pieces[k](x) for k, x in zip(seg, s, strict=True)])
 
     def df(s):
         seg = mesh.segment_of(s)
-        return np.array([pieces[k].deriv()(x) for k, x in zip(seg, s)])
+        return np.array([pieces[k].deriv()(x) for k, x in zip(seg, s, strict=True)])
 
     values = f(mesh.node_s)
     s = np.linspace(0.0, 1.0, 97)
     assert np.max(np.abs(mesh.interpolation_matrix(s) @ values - f(s))) < 1e-11
     assert np.max(np.abs(mesh.derivative_matrix(s) @ values - df(s))) < 1e-9
-    exact = sum(p.integ()(b) - p.integ()(a) for p, a, b in zip(pieces, mesh.breaks[:-1], mesh.breaks[1:]))
+    exact = sum(p.integ()(b) - p.integ()(a) for p, a, b in zip(pieces, mesh.breaks[:-1], mesh.breaks[1:], strict=True))
     assert np.dot(mesh.quadrature_weights(), values) == pytest.approx(exact, abs=1e-12)
 
 

@@ -64,7 +64,7 @@ def test_reduced_bench_every_success_validates(case_results):
 
 def test_bench_cli_writes_csv_and_plot(tmp_path):
     out, png = tmp_path / "b.csv", tmp_path / "b.png"
-    main(["bench", "--cases", str(CASE), "--methods", "obca15,circles", "--csv", str(out), "--plot", str(png)])
+    assert main(["bench", "--cases", str(CASE), "--methods", "obca15,circles", "--csv", str(out), "--plot", str(png)]) == 0
     rows = list(csv.DictReader(out.open()))
     assert [r["method"] for r in rows] == ["obca15", "circles"]
     assert png.stat().st_size > 1000

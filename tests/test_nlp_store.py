@@ -17,6 +17,7 @@ import pytest
 
 from bomp_core.cli.main import main as bomp_main
 from bomp_core.ocp.nlp import BuiltNlp, NlpBuilder, NlpCache, NlpOutcome, load_nlp
+from bomp_core.ocp import nlp_store
 from bomp_core.ocp.nlp_store import ENV_DIR, SUFFIX, NlpStore, default_directory, source_digest
 from bomp_core.planner.config import DEFAULT_IPOPT
 
@@ -200,3 +201,43 @@ def test_bomp_plan_keeps_its_nlps_in_the_given_directory_and_plans_the_same(monk
     monkeypatch.setenv(ENV_DIR, str(tmp_path / "unused"))
     assert bomp_main(["plan", scenario, "-o", str(tmp_path / "none.json"), "--no-nlp-cache"]) == 0
     assert not (tmp_path / "unused").exists()
+
+
+@pytest.mark.parametrize("library", ["casadi", "numpy", "format"])
+def test_the_stamp_follows_the_libraries_and_the_format_and_another_stamp_is_not_loaded(tmp_path, monkeypatch,
+                                                                                          library):
+    store = NlpStore(tmp_path, code_digest="v1")
+    NlpCache(store, "context").get(KEY, toy_nlp)
+    before = store.stamp
+    if library == "casadi":
+        monkeypatch.setattr(ca, "__version__", ca.__version__ + ".post1")
+    elif library == "numpy":
+        monkeypatch.setattr(np, "__version__", np.__version__ + ".post1")
+    else:
+        monkeypatch.setattr(nlp_store, "FORMAT", nlp_store.FORMAT + 1)
+    assert store.stamp != before and store.path_for("k").name.startswith(store.stamp + "-")
+    cache = NlpCache(store, "context")
+    cache.get(KEY, toy_nlp)
+    assert (cache.built, cache.loaded) == (1, 0)
+
+
+def test_saving_prunes_other_versions_and_abandoned_files_once_they_are_old(tmp_path):
+    store = NlpStore(tmp_path, code_digest="v1")
+    now = time.time()
+
+    def aged(name: str, age_s: float) -> Path:
+        path = tmp_path / name
+        path.write_bytes(b"x")
+        os.utime(path, (now - age_s, now - age_s))
+        return path
+
+    week = nlp_store.STALE_AFTER_S
+    other_old = aged(f"{'0' * 16}-old{SUFFIX}", week + 60.0)
+    other_new = aged(f"{'0' * 16}-new{SUFFIX}", week - 60.0)
+    ours_old = aged(f"{store.stamp}-ours{SUFFIX}", week + 60.0)
+    tmp_old, tmp_new = aged("a.nlp.1.tmp", 3600.0 + 60.0), aged("b.nlp.2.tmp", 60.0)
+    unrelated = aged("notes.txt", week + 60.0)
+    NlpCache(store, "context").get(KEY, toy_nlp)  # a save, which prunes
+    assert not other_old.exists() and not tmp_old.exists()
+    assert other_new.exists() and ours_old.exists() and tmp_new.exists() and unrelated.exists()
+    assert len([p for p in entries(tmp_path) if p.name.startswith(store.stamp)]) == 2

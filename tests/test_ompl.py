@@ -22,6 +22,7 @@ from bomp_core.search.drive import UndrivablePath, drive
 from bomp_core.search.pieces import Piece
 from bomp_core.search.reeds_shepp import end_pose, reeds_shepp_paths
 from bomp_core.validation import validate
+from plan_checks import assert_at_rest_at_both_ends, assert_limits_hold
 
 # A budget in validity checks, not seconds: what a planner does between checks does not depend on
 # the clock, so a seed reproduces its path exactly on a loaded machine too.
@@ -32,25 +33,10 @@ def _cases():
     return [load_scenario(p) for p in bundled_scenarios("S")[:3]] + [load_scenario(p) for p in bundled_scenarios("tb3")]
 
 
-def _limits_hold(motion: Motion) -> None:
-    """Every commanded signal within its limit at every sample (no allowance but round-off)."""
-    veh, tol = motion.vehicle, 1e-9
-    v = motion.controls[0]
-    assert np.all(np.abs(v) <= veh.v_max_mps * (1 + tol))
-    assert abs(v[0]) < tol and abs(v[-1]) < tol
-    if veh.is_car:
-        assert np.all(np.abs(motion.states[3]) <= veh.steer_max_rad * (1 + tol))
-        slopes = np.diff(motion.states[3]) / np.diff(motion.times_s)
-        assert np.all(np.abs(slopes) <= veh.steer_rate_max_radps * (1 + tol))
-        assert np.all(np.abs(motion.controls[1]) <= veh.steer_rate_max_radps * (1 + tol))
-        return
-    omega = motion.controls[1]
-    assert np.all(np.abs(omega) <= veh.omega_max_radps * (1 + tol))
-    half = 0.5 * veh.wheel_separation_m
-    rims = np.vstack([v + half * omega, v - half * omega])
-    assert np.all(np.abs(rims) <= veh.wheel_rim_speed_max_mps * (1 + tol))
-    change = np.max(np.abs(np.diff(rims, axis=1)), axis=0)
-    assert np.all(change <= veh.wheel_radius_m * veh.wheel_accel_max_radps2 * np.diff(motion.times_s) * (1 + tol))
+def _checked(motion: Motion) -> None:
+    """At rest at both ends, and every commanded signal within its limit at every sample."""
+    assert_at_rest_at_both_ends(motion)
+    assert_limits_hold(motion)
 
 
 @pytest.mark.parametrize("vehicle", [PAPER_CAR, BURGER, WAFFLE_PI], ids=lambda v: v.name)
@@ -63,13 +49,13 @@ def test_driven_reeds_shepp_paths_keep_every_limit_and_follow_the_path(vehicle):
         goal = (float(rng.uniform(-scale, scale)), float(rng.uniform(-scale, scale)), float(rng.uniform(-math.pi, math.pi)))
         path = reeds_shepp_paths(start, goal, radius)[0]
         motion = drive(vehicle, np.array(start), [Piece(k, s) for k, s in path.pieces()])
-        _limits_hold(motion)
+        _checked(motion)
         assert np.allclose(motion.states[:3, -1], end_pose(start, path), atol=1e-6)
 
 
 def test_turns_in_place_keep_the_wheel_limits():
     motion = drive(BURGER, np.zeros(3), [Piece(0.0, 0.0, 2.5), Piece(0.0, 0.4), Piece(0.0, 0.0, -1.0)])
-    _limits_hold(motion)
+    _checked(motion)
     assert np.allclose(motion.states[:3, -1], [0.4 * math.cos(2.5), 0.4 * math.sin(2.5), 1.5], atol=1e-6)
 
 
@@ -89,7 +75,7 @@ def test_every_ompl_success_is_a_validated_motion(planner):
         if r.ok:
             assert isinstance(r.trajectory, Motion)
             assert validate(r.problem, r.trajectory).ok
-            _limits_hold(r.trajectory)
+            _checked(r.trajectory)
         else:
             assert r.trajectory is None and r.reason
 
@@ -107,10 +93,10 @@ def test_a_fixed_seed_reproduces_the_same_path(planner):
 
 def test_the_search_alone_validates_its_successes():
     results = [SearchMethod().plan(p) for p in _cases()]
-    assert all(r.ok for r in results)
+    assert len(results) == 5 and all(r.ok for r in results)
     for r in results:
         assert validate(r.problem, r.trajectory).ok
-        _limits_hold(r.trajectory)
+        _checked(r.trajectory)
 
 
 def test_bench_rows_of_the_peers(tmp_path):

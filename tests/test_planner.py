@@ -5,6 +5,7 @@ import json
 import math
 
 import numpy as np
+from plan_checks import assert_at_rest_at_both_ends, assert_limits_hold
 from replay import replay_drift_m
 import pytest
 
@@ -15,7 +16,7 @@ from bomp_core.planner.result import StageKind
 from bomp_core.planner import BompPlanner, PlannerConfig
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.model.scenario import SCENARIO_DIR, bundled_scenarios, load_scenario
-from bomp_core.validation import validate
+from bomp_core.validation import BOUND_REL_TOL, validate
 from bomp_core.model.vehicles import BURGER
 
 CASES = [p.stem for p in bundled_scenarios("S")] + ["tb3_experiment"]
@@ -45,7 +46,8 @@ def test_case_is_planned_and_validated(planner, case):
     assert np.hypot(final[0] - goal.pose.x, final[1] - goal.pose.y) <= goal.position_tolerance_m + 1e-6
     assert abs(wrap_angle(final[2] - goal.pose.theta)) <= goal.heading_tolerance_rad + 1e-6
     assert np.allclose(traj.states[:3, 0], problem.start.pose.as_array(), atol=1e-6)
-    assert traj.controls[0, 0] == pytest.approx(0.0, abs=1e-9) and traj.controls[0, -1] == pytest.approx(0.0, abs=1e-9)
+    assert_at_rest_at_both_ends(traj)
+    assert_limits_hold(traj, rel_tol=BOUND_REL_TOL)
     names = [s.name for s in result.stages]
     assert names[0] == "search" and names[1] == "stage1" and result.stages[1].nodes == 15
     assert any(s.name == "stage2" for s in result.stages)
@@ -66,7 +68,8 @@ def test_walled_in_goal_fails_without_a_trajectory(planner):
     result = planner.plan(problem)
     assert not result.ok and result.status == "failed"
     assert result.trajectory is None and "goal unreachable" in result.reason
-    assert result.total_s < 1.0  # proved by the search grid, not by exhausting the optimizer
+    # Proved by the search's grid: no NLP was tried.
+    assert result.infeasible and [s.kind for s in result.stages] == [StageKind.SEARCH]
 
 
 def test_start_in_obstacle_is_reported(planner):
@@ -116,13 +119,12 @@ def test_cli_rejects_bad_scenario(tmp_path, capsys):
 
 
 def test_time_limit_gives_up_quickly_without_an_unvalidated_trajectory(planner):
-    import time
-
     problem = load_scenario(bundled_scenarios("S3C1")[0])
     planner.plan(problem)  # build the NLPs first, so the budget measures solving only
-    t0 = time.perf_counter()
     result = planner.plan(problem, time_limit_s=0.05)
-    assert time.perf_counter() - t0 < 1.0
+    solves = [s for s in result.stages if s.kind is not StageKind.SEARCH]
+    # The budget stops the solve it runs out in, at once, and starts none after it.
+    assert solves and solves[-1].status == "User_Requested_Stop" and solves[-1].iterations <= 3, solves
     assert result.status in ("failed", "partial")
     assert "time limit" in result.reason
     if result.status == "partial":

@@ -91,7 +91,7 @@ def test_a_cancelled_call_is_given_up_in_the_child_and_the_next_one_runs_in_full
         assert asked and given_up.status is PlanStatus.FAILED and given_up.out_of_time
         # At most the search (not cancellable) ran in full; any solve stopped at once.
         solves = [s for s in given_up.stages if s.kind is not StageKind.SEARCH]
-        assert all(s.status == "User_Requested_Stop" and s.iterations <= 3 for s in solves), solves
+        assert solves and all(s.status == "User_Requested_Stop" and s.iterations <= 3 for s in solves), solves
         assert planner.plan(scene, None, None).status is PlanStatus.SUCCESS  # the counter cancels only that call
     finally:
         planner.close()

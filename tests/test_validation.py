@@ -9,19 +9,11 @@ from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.ocp.rollout import rollout, sample_times
 from bomp_core.validation import validate
 from bomp_core.model.vehicles import BURGER, PAPER_CAR, footprint_array
-
-
-def _straight(length=1.0, t_f=6.0):
-    """Straight ahead: v ramps up over the first fifth, cruises, ramps down over the last (the
-    distance covered is `length`)."""
-    times = sample_times(t_f, np.array([0.0, 0.2, 0.8, 1.0]))
-    cruise = length / (0.8 * t_f)
-    v = np.interp(times, [0.0, 0.2 * t_f, 0.8 * t_f, t_f], [0.0, cruise, cruise, 0.0])
-    return rollout(BURGER, times, np.zeros(3), np.vstack([v, np.zeros_like(v)]))
+from plan_checks import straight_motion
 
 
 def test_obstacle_between_nodes_is_found():
-    traj = _straight()
+    traj = straight_motion()
     # a thin obstacle right between two of the coarse check points (x = 0.5 and x = 0.75)
     node_x = np.linspace(0.0, 1.0, 5)  # where a coarse node-only check would look
     gap_x = 0.5 * (node_x[2] + node_x[3])
@@ -36,17 +28,17 @@ def test_obstacle_between_nodes_is_found():
 
 
 def test_terminal_and_bound_violations_are_reported():
-    traj = _straight()
+    traj = straight_motion()
     problem = PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(1.5, 0, 0), 0.05, 0.1))
     report = validate(problem, traj)
     assert not report.ok and any("final position" in r for r in report.reasons)
-    fast = _straight(length=3.0, t_f=5.0)  # 0.75 m/s > 0.22 m/s
+    fast = straight_motion(3.0, 5.0)  # 0.75 m/s > 0.22 m/s
     report = validate(PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(3.0, 0, 0))), fast)
     assert not report.ok and any("bounds" in r for r in report.reasons)
 
 
 def test_clean_trajectory_passes():
-    traj = _straight(length=1.0, t_f=6.0)
+    traj = straight_motion(1.0, 6.0)
     problem = PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(1.0, 0, 0), 0.01, 0.01))
     report = validate(problem, traj)
     assert report.ok, report.reasons
@@ -59,7 +51,7 @@ def test_contact_between_samples_is_found_even_when_no_sample_overlaps():
     from bomp_core.geometry.footprint import sweep_times
     from bomp_core.model.vehicles import footprint_radius
 
-    traj = _straight(length=100.0, t_f=5.0)
+    traj = straight_motion(100.0, 5.0)
     times = sweep_times(traj, footprint_radius(BURGER), 0.45, 0.01)
     states, _ = traj.at(times)
     feet = footprints_at(footprint_array(BURGER), states.T)
@@ -81,14 +73,14 @@ def test_contact_between_samples_is_found_even_when_no_sample_overlaps():
 
 def test_bound_excess_is_located_in_time():
     """Validation says when the bounds are exceeded, so that refinement can put points there."""
-    fast = _straight(length=3.0, t_f=5.0)  # 0.75 m/s cruising, 0 at the ends
+    fast = straight_motion(3.0, 5.0)  # 0.75 m/s cruising, 0 at the ends
     report = validate(PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(3.0, 0, 0))), fast)
     times = np.array(report.bound_violation_times_s)
     assert len(times) and np.all((times > 0.0) & (times < 5.0))
     _, controls = fast.at(times)
     assert np.all(np.abs(controls[0]) > BURGER.v_max_mps)  # each reported time exceeds the bound
     assert not validate(PlanningProblem(BURGER, Start(Pose(0, 0, 0)), Goal(Pose(1.0, 0, 0))),
-                        _straight(length=1.0, t_f=6.0)).bound_violation_times_s
+                        straight_motion(1.0, 6.0)).bound_violation_times_s
 
 
 def test_no_overshoot_allowance_on_any_bound():

@@ -3,7 +3,6 @@
 
 import dataclasses
 import math
-import time
 
 import numpy as np
 import pytest
@@ -20,6 +19,7 @@ from bomp_core.search.grid import HeuristicGrid
 from bomp_core.search.tree import Context as SearchContext
 from bomp_core.model.vehicles import BURGER, PAPER_CAR, footprint_array
 from bomp_core.search.warmstart import cruise_speed_mps, search_guess, timed_guess
+from plan_checks import assert_footprint_clear, shapely_hits
 
 PAPER_CASES = [f"S{s}C{c}" for s in range(1, 5) for c in range(1, 4)]
 SCENES = [*PAPER_CASES, "tb3_experiment"]
@@ -114,7 +114,7 @@ def test_checker_agrees_with_shapely(name):
     corners = np.vstack(problem.obstacles)
     lo, hi = corners.min(axis=0) - 2 * checker.radius, corners.max(axis=0) + 2 * checker.radius
     poses = np.column_stack([rng.uniform(lo[0], hi[0], 3000), rng.uniform(lo[1], hi[1], 3000), rng.uniform(-4, 4, 3000)])
-    reference = _shapely_hits(footprints_at(footprint_array(problem.vehicle), poses), problem)
+    reference = shapely_hits(footprints_at(footprint_array(problem.vehicle), poses), problem)
     assert 0 < reference.sum() < len(poses)
     assert np.array_equal(checker.overlaps(poses), reference)
 
@@ -139,24 +139,6 @@ def test_inflated_footprint_is_offset_by_the_clearance():
     assert grown.area == pytest.approx((4.689 + 0.2) * (1.942 + 0.2))
 
 
-def _shapely_hits(footprints: np.ndarray, problem: PlanningProblem) -> np.ndarray:
-    obstacles = shapely.union_all([shapely.Polygon(o) for o in problem.obstacles])
-    return shapely.intersects(shapely.polygons(footprints), obstacles)
-
-
-# ---------------------------------------------------------------------------- the search
-def _dense(poses: np.ndarray, footprint: np.ndarray, step_m: float) -> np.ndarray:
-    """Poses between the path's samples, so that no footprint vertex moves more than step_m."""
-    reach = float(np.max(np.linalg.norm(footprint, axis=1)))
-    motion = np.hypot(*np.diff(poses[:, :2], axis=0).T) + reach * np.abs(np.diff(poses[:, 2]))
-    out = [poses[:1]]
-    for i, m in enumerate(motion):
-        n = max(1, math.ceil(m / step_m))
-        f = np.arange(1, n + 1)[:, None] / n
-        out.append(poses[i] + f * (poses[i + 1] - poses[i]))
-    return np.vstack(out)
-
-
 @pytest.mark.parametrize("name", SCENES)
 def test_search_finds_a_collision_free_drivable_path(name, guesses):
     problem = _load(name)
@@ -168,9 +150,7 @@ def test_search_finds_a_collision_free_drivable_path(name, guesses):
     assert math.hypot(*(poses[-1, :2] - goal.pose.as_array()[:2])) <= goal.position_tolerance_m
     assert abs(float(wrap_angle(poses[-1, 2] - goal.pose.theta))) <= goal.heading_tolerance_rad
     # independent check: the true footprint at ≤ 1 cm vertex steps misses every obstacle
-    footprint = footprint_array(problem.vehicle)
-    dense = _dense(poses, footprint, 0.01)
-    assert not _shapely_hits(footprints_at(footprint, dense), problem).any()
+    assert_footprint_clear(problem, poses)
     _assert_drivable(res, problem.vehicle)
 
 
@@ -200,10 +180,12 @@ def test_start_facing_away_needs_a_gear_change_or_a_turn_round(guesses):
     assert res.gear_changes >= 1 or heading_travel >= math.pi - 0.17
 
 
-def test_search_is_fast_enough_on_the_bundled_scenes(guesses):
-    # generous against the 0.15 s median target: the machine is shared while tests run
-    times = [g[1].seconds for g in guesses.values()]
-    assert float(np.median(times)) < 1.0 and max(times) < 5.0
+def test_the_search_finds_every_bundled_scene_well_within_its_expansion_budget(guesses):
+    """Found by the heuristic's guidance, not by exhausting the search (how long it takes is the
+    benchmarks' business: `bomp bench --methods search`)."""
+    expansions = {name: g[1].expansions for name, g in guesses.items()}
+    assert len(expansions) == len(SCENES)
+    assert max(expansions.values()) <= SearchConfig().max_expansions // 100, expansions
 
 
 def _walled(problem: PlanningProblem, gap_m: float) -> PlanningProblem:
@@ -226,20 +208,20 @@ def _walled(problem: PlanningProblem, gap_m: float) -> PlanningProblem:
 
 
 @pytest.mark.parametrize("gap_m", [0.0, 2.05])
-def test_walled_in_goal_returns_none_in_bounded_time(gap_m):
-    problem = _walled(_load("S1C1"), gap_m)  # a 2.05 m gap is narrower than the inflated car
-    config = SearchConfig(time_limit_s=1.5)
-    t0 = time.perf_counter()
+def test_walled_in_goal_returns_none_within_its_expansion_budget(gap_m):
+    """Without a clock (no time limit) the search still ends: the closed box is proved
+    unreachable by the heuristic grid, the too-narrow gap (2.05 m, narrower than the inflated car)
+    when its expansion budget is spent."""
+    problem = _walled(_load("S1C1"), gap_m)
+    config = SearchConfig(time_limit_s=math.inf, max_expansions=500)
     assert search_guess(problem, config=config) is None
-    assert time.perf_counter() - t0 < config.time_limit_s + 1.0
 
 
 def test_open_gap_is_found():
     problem = _walled(_load("S1C1"), 4.0)
     out = search_guess(problem)
     assert out is not None
-    footprint = footprint_array(problem.vehicle)
-    assert not _shapely_hits(footprints_at(footprint, _dense(out[1].poses, footprint, 0.01)), problem).any()
+    assert_footprint_clear(problem, out[1].poses)
 
 
 def test_start_at_the_goal_is_a_trivial_path():
@@ -258,7 +240,7 @@ def test_timed_guess_respects_limits_and_ends(name, guesses):
     assert traj.n_nodes == 15 and traj.t_final_s > 0
     assert traj.state_names == vehicle.state_names and traj.control_names == vehicle.control_names
     v = traj.controls[0]
-    assert v[0] == 0.0 and v[-1] == 0.0
+    assert v[0] == 0.0 and v[-1] == 0.0  # exactly: the timed guess starts and ends at rest
     assert np.all(np.abs(v) <= vehicle.v_max_mps)
     assert np.allclose(traj.states[:3, 0], problem.start.pose.as_array())
     assert np.allclose(traj.states[:3, -1], res.poses[-1])

@@ -11,7 +11,8 @@ from pathlib import Path
 from bomp_core.cli.bench import add_bench_parser
 from bomp_core.ocp.nlp_store import ENV_DIR, NlpStore, default_directory
 from bomp_core.planner import BompPlanner, PlanStatus
-from bomp_core.report import result_to_dict
+from bomp_core import __version__
+from bomp_core.report import write_trajectory
 from bomp_core.model.scenario import ScenarioError, load_scenario
 
 
@@ -35,9 +36,8 @@ def _plan(args: argparse.Namespace) -> int:
     store = nlp_store(args)
     planner = BompPlanner(store=store)
     result = planner.plan(problem, time_limit_s=args.time_limit)
-    doc = result_to_dict(result)
     if args.output:
-        Path(args.output).write_text(json.dumps(doc, indent=1))
+        write_trajectory(result, args.output)
     if args.verbose:
         cache = planner.cache
         where = f"from {store.directory}" if store is not None else "(no on-disk cache)"
@@ -89,8 +89,10 @@ def _demo(args: argparse.Namespace) -> int:
     return run_demo(args)
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The `bomp` command line; each subcommand's `func` runs it."""
     parser = argparse.ArgumentParser(prog="bomp", description="Bilevel optimal motion planning (BOMP).")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("plan", help="plan a scenario; exit 0 only for a validated trajectory")
     p.add_argument("scenario")
@@ -109,7 +111,11 @@ def main(argv: list[str] | None = None) -> int:
     d.add_argument("--out", default="out")
     _add_cache_flag(d)
     d.set_defaults(func=_demo)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     return args.func(args)
 
 

@@ -78,8 +78,8 @@ class NodeConfig:
                                               0.001, 5.0)
     goal_heading_tolerance_rad: float = _param(0.1, "Goal heading tolerance for the planner and for success.",
                                                0.001, math.pi)
-    # The burger's, from docs/drift.md: the largest that keep the footprint's drift within the
-    # clearance the safety margin gives (p + h·R < 22.4 mm at δ = 0.2).
+    # The burger's (docs/sim.md, "Drift tolerances"): the largest that keep the footprint's drift
+    # within the clearance the safety margin gives (p + h·R < 22.4 mm at δ = 0.2).
     replan_position_tolerance_m: float = _param(0.015, "Replan when odometry is farther than this from the "
                                                 "planned position at the same time.", 0.001, 5.0)
     replan_heading_tolerance_rad: float = _param(0.05, "Replan when the heading differs more than this from "

@@ -14,14 +14,14 @@
     cmd_vel_stamped: true             # Jazzy turtlebot3_node takes TwistStamped
     goal_position_tolerance_m: 0.05
     goal_heading_tolerance_rad: 0.1
-    replan_position_tolerance_m: 0.015 # docs/drift.md: drift within the clearance of safety_margin 0.2
+    replan_position_tolerance_m: 0.015 # docs/sim.md, drift tolerances: within the clearance of safety_margin 0.2
     replan_heading_tolerance_rad: 0.05
     replan_time_tolerance_s: 0.1      # commands arrive late by up to about two control periods
     max_replans: 3
     odom_timeout_s: 0.5               # turtlebot3_node publishes odom at 30 Hz (sim: 50 Hz)
     obstacle_timeout_s: 0.0           # keep obstacles until removed (the sim republishes at 1 Hz)
     obstacles_transient_local: false
-    safety_margin: 0.2                # MJ margin: about 2 cm of clearance for the burger (docs/drift.md)
+    safety_margin: 0.2                # MJ margin: about 2 cm of clearance for the burger (docs/sim.md, drift tolerances)
     beta: 0.5
     max_goal_distance_m: 10.0
     status_rate_hz: 2.0

@@ -1,5 +1,5 @@
 """How far an accurately driven plan drifts, as the planner node measures it: the basis of the
-replan tolerances (docs/drift.md).
+replan tolerances (docs/sim.md, "Drift tolerances").
 
     AMENT_PREFIX_PATH=.venv .venv/bin/python -m sim.bench_drift [--robots burger,waffle_pi] [--seeds 16]
 

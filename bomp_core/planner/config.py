@@ -104,7 +104,7 @@ class PlannerConfig:
     # (feasible to 1e-4, scaled optimality 1e-2): its MAKKT problems are degenerate, and a tight
     # solve spends most of its iterations creeping along a flat objective. The adaptive barrier
     # update without the monotone fallback avoids the stalls of the monotone rule (heavy Hessian
-    # regularisation at ε = 0.01) on crowded scenes. docs/benchmarks.md has the measurements.
+    # regularisation at ε = 0.01) on crowded scenes (docs/decisions.md, "Stage 1's solver options").
     stage1_solver_options: tuple[tuple[str, Any], ...] = (
         ("ipopt.tol", 1e-2), ("ipopt.constr_viol_tol", 1e-4), ("ipopt.compl_inf_tol", 1e-4),
         ("ipopt.mu_strategy", "adaptive"), ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),

@@ -32,6 +32,11 @@ _EXPORTS: dict[str, str] = {
     "ScenarioError": "bomp_core.model.scenario",
     "SCENARIO_DIR": "bomp_core.model.scenario",
     "PolygonError": "bomp_core.geometry.polygons",
+    # moving obstacles: one motion per obstacle (PlanningProblem.motions)
+    "ObstacleMotion": "bomp_core.geometry.motion",
+    "ConstantVelocity": "bomp_core.geometry.motion",
+    "PoseTrack": "bomp_core.geometry.motion",
+    "STATIC": "bomp_core.geometry.motion",
     # vehicles
     "BicycleModel": "bomp_core.model.vehicles",
     "UnicycleModel": "bomp_core.model.vehicles",
@@ -62,6 +67,7 @@ _EXPORTS: dict[str, str] = {
 __all__ = ["__version__", *_EXPORTS]
 
 if TYPE_CHECKING:  # what a type checker and a reader see; at run time __getattr__ loads them
+    from bomp_core.geometry.motion import STATIC, ConstantVelocity, ObstacleMotion, PoseTrack
     from bomp_core.geometry.polygons import PolygonError
     from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
     from bomp_core.model.scenario import (SCENARIO_DIR, ScenarioError, bundled_scenarios, load_scenario,

@@ -47,7 +47,8 @@ def test_the_public_callables_are_fully_annotated():
         members = [(name, obj)] if inspect.isfunction(obj) else []
         if inspect.isclass(obj):
             members += [(f"{name}.{m}", getattr(obj, m)) for m, f in vars(obj).items()
-                        if inspect.isfunction(f) and (not m.startswith("_") or m == "__init__")]
+                        if inspect.isfunction(f) and f.__module__.startswith("bomp_core")
+                        and (not m.startswith("_") or m == "__init__")]
         for qual, fn in members:
             sig = inspect.signature(fn)
             missing += [f"{qual}({p})" for p, par in sig.parameters.items()

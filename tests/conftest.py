@@ -11,7 +11,9 @@ other ranges on this machine at the same time), one range per module that runs D
 processes, so that modules (and a concurrent `make demo`) never share a domain.
 
 Helpers live beside this file: `ros_harness` (the in-process planner node and fake robot),
-`replay` (open-loop replays of commands). Test modules import those, never this file.
+`replay` (open-loop replays of commands), `plan_checks` (a plan's limits, rest and clearance,
+checked independently of the planner) and `docs_blocks` (the fenced blocks of the README and the
+docs). Test modules import those, never this file.
 """
 
 from __future__ import annotations

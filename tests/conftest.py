@@ -11,7 +11,9 @@ other ranges on this machine at the same time), one range per module that runs D
 processes, so that modules (and a concurrent `make demo`) never share a domain.
 
 Helpers live beside this file: `ros_harness` (the in-process planner node and fake robot),
-`replay` (open-loop replays of commands). Test modules import those, never this file.
+`replay` (open-loop replays of commands), `plan_checks` (a plan's limits, rest and clearance,
+checked independently of the planner) and `docs_blocks` (the fenced blocks of the README and the
+docs). Test modules import those, never this file.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ MARKS: dict[str, tuple[str, ...]] = {
     "test_methods": (SLOW,),
     "test_ompl": (SLOW,),
     "test_bench_drift": (SLOW,),
+    "test_readme::test_the_bomp_commands_run_in_order": (SLOW,),
     "test_gridmap::test_plan_on_sample_map_is_free_of_raw_cells": (SLOW,),
     "test_j2::test_lp_agrees_with_closed_form_and_shapely_on_random_pairs": (SLOW,),
     "test_node_logic::test_the_worker_prebuilds_the_nlps_between_requests": (SLOW,),
@@ -62,17 +65,17 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
             item.add_marker(name)
 
 
-@pytest.fixture(scope="session", autouse=True)
+@pytest.fixture(scope="package", autouse=True)
 def _nlp_cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
-    """Every planner of the session (in-process nodes, `bomp` subprocesses, the installed package's)
+    """Every planner of the test run (in-process nodes, `bomp` subprocesses, the installed package's)
     shares one on-disk NLP cache of its own, never the user's ~/.cache: a structure is built once
-    per session and loaded by every later process."""
+    per run and loaded by every later process."""
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv(ENV_DIR, str(tmp_path_factory.mktemp("nlp_cache")))
         yield
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def _domain_pools() -> dict[range, Iterator[int]]:
     return {}
 

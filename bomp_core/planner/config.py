@@ -114,13 +114,13 @@ class PlannerConfig:
     # (feasible to 1e-4, scaled optimality 1e-2): its MAKKT problems are degenerate, and a tight
     # solve spends most of its iterations creeping along a flat objective. The adaptive barrier
     # update without the monotone fallback avoids the stalls of the monotone rule (heavy Hessian
-    # regularisation at ε = 0.01) on crowded scenes. docs/benchmarks.md has the measurements.
+    # regularisation at ε = 0.01) on crowded scenes (docs/decisions.md, "Stage 1's solver options").
     stage1_solver_options: tuple[tuple[str, Any], ...] = (
         ("ipopt.tol", 1e-2), ("ipopt.constr_viol_tol", 1e-4), ("ipopt.compl_inf_tol", 1e-4),
         ("ipopt.mu_strategy", "adaptive"), ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),
     )
     # Stage 2 starts next to its solution and mostly converges in 15–65 iterations, but the same
-    # solve can take twice that on another CPU (docs/benchmarks.md, tenth session); far beyond
+    # solve can take twice that on another CPU (docs/decisions.md, "Stage 2's iteration cap"); far beyond
     # that it is lost, and the thorough path (or the fallback) does better than more of the same.
     stage2_solver_options: tuple[tuple[str, Any], ...] = (
         ("ipopt.max_iter", 150), ("ipopt.mu_strategy", "adaptive"), ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),

@@ -61,6 +61,8 @@ def result_to_dict(result: PlanResult) -> dict[str, Any]:
             "integration_error_rad": v.integration_error_rad,
             "departed_obstacles": list(v.departed),
         }
+        if result.problem.is_dynamic:
+            doc["validation"]["min_clearance_moving_m"] = v.min_clearance_moving_m
     return doc
 
 

@@ -55,6 +55,7 @@ def _plan(args: argparse.Namespace) -> int:
                 f"  validation: {v.n_samples} samples, vertex step <= {v.max_vertex_step_m * 100:.2f} cm, "
                 f"min clearance {v.min_clearance_m:.3f} m, final error {v.final_position_error_m:.3f} m / "
                 f"{v.final_heading_error_rad:.3f} rad"
+                + (f", to moving obstacles {v.min_clearance_moving_m:.3f} m" if problem.is_dynamic else "")
             )
     if result.ok:
         print(

@@ -78,7 +78,7 @@ class PlannerConfig:
     stage2_slots: int = 2  # APMJ constraints per point (the nearest obstacles)
     # Where obstacles move, a point may meet a wall and a passer-by at once, and the solution
     # shifts in time as well as in space, so more of them are kept, from farther away.
-    moving_stage2_slots: int = 4
+    moving_stage2_slots: int = 3
     moving_obstacle_horizon: float = 6.0
     # The MJ margin δ kept from moving obstacles (at least the problem's): a wider berth, since
     # between two constraint points the gap closes at the relative speed, not the robot's own.

@@ -144,6 +144,8 @@ class BompPlanner:
         result = self._result(problem, solved, (dx, dy), stages, t0)
         if result.status is PlanStatus.FAILED and budget.spent():
             result = replace(result, out_of_time=True)
+            if quick is not None:  # the yielding drive validated: drive that rather than nothing
+                result = self._driven_search_instead(problem, result, budget, t0, quick)
         elif (result.status is PlanStatus.FAILED and initial_guess is None
               and self.config.initial_guess is InitialGuess.SEARCH):
             result = self._instead_of_failure(problem, local, (dx, dy), result, budget, t0, quick)
@@ -267,14 +269,16 @@ class BompPlanner:
         """The best candidate, the stage-1 trajectory, status and reason, in the local frame.
 
         direct: the guess is itself a good approximate solution (the rest of a validated plan), so
-        it takes stage 1's role: APMJ on its active points, and nothing more (see `plan`).
+        it takes stage 1's role: APMJ on its active points, and nothing more (see `plan`); among
+        moving obstacles with its refinement rounds, since the solution shifts in time where a
+        seed's active points do not follow it.
         """
         cfg = self.config
         stage1, stage2 = stage1 or self._stage1, self._stage2
         guess = anchored(as_trajectory(guess), ctx.problem)
         if direct and cfg.stage2_between:
-            best, reason = stage2.rounds(ctx, guess.on_mesh(stage2.first_mesh(guess)), cfg.stage2_between[:1],
-                                         "stage2-direct")
+            rounds = cfg.stage2_between if ctx.problem.is_dynamic else cfg.stage2_between[:1]
+            best, reason = stage2.rounds(ctx, guess.on_mesh(stage2.first_mesh(guess)), rounds, "stage2-direct")
             if best is not None and best.ok:
                 return Solved(best, None, PlanStatus.SUCCESS, "validated")
             return Solved(best, None, PlanStatus.FAILED, reason)  # the caller falls back to its own guess

@@ -41,6 +41,16 @@ def odometry_sample(pose: Pose, stamp_s: float, received_s: float, timeout_s: fl
     return Odometry(pose, stamp_s, received_s, *twist)
 
 
+def odometry_problem(now_s: float, odom: Odometry | None, timeout_s: float) -> str:
+    """Why odometry cannot be driven on now ("" when it can): none yet, or stale."""
+    if odom is None:
+        return "no odometry received yet"
+    age = now_s - odom.received_s
+    if age > timeout_s:
+        return f"odometry stale: last message {age:.2f} s ago (odom_timeout_s {timeout_s})"
+    return ""
+
+
 def pose_error(planned: np.ndarray, actual: Pose) -> tuple[float, float]:
     """Position (m) and absolute heading (rad) error between a planned (x, y, θ) and a pose."""
     return (float(math.hypot(actual.x - planned[0], actual.y - planned[1])),

@@ -12,6 +12,7 @@ import numpy as np
 
 from bomp_core.geometry.departure import departures, excused
 from bomp_core.geometry.footprint import ObstacleSet, sweep
+from bomp_core.model.problem import EndpointCollision
 from bomp_core.model.vehicles import VehicleModel, footprint_array
 from bomp_core.ocp.rollout import Motion
 from bomp_ros.maps import obstacle_label
@@ -38,6 +39,10 @@ class ObstaclesInForce:
     def label(self, index: int) -> str:
         """The user's name of the obstacle bomp_core calls `index`."""
         return obstacle_label(self.items[index][0])
+
+    def blocked_label(self, blocked: EndpointCollision) -> str:
+        """A start or goal footprint's overlap, in the user's names of obstacles."""
+        return f"{blocked.end} footprint overlaps {self.label(blocked.obstacle)}"
 
     def first_collision(self, traj: Motion, vehicle: VehicleModel) -> tuple[int, float] | None:
         """(obstacle id, time) of the first overlap of traj with the current obstacles, or None;

@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from enum import StrEnum
 
-from bomp_core.model.problem import PlanningProblem
+from bomp_core.model.problem import Goal, PlanningProblem
 from bomp_core.ocp.rollout import Motion
 from bomp_core.planner import PlanResult, PlanStatus
 from bomp_ros.odometry import Odometry
@@ -20,6 +20,17 @@ from bomp_ros.odometry import Odometry
 # A robot that does not report rest (bomp_ros.odometry) within this time after the stop command
 # (e.g. odometry without twist and a creeping base) is planned for from its latest pose anyway.
 REST_TIMEOUT_S = 1.0
+# The planner is asked for this fraction of the goal tolerances. A time-optimal plan ends on the
+# boundary of its terminal set, so planning to the full tolerance would leave any tracking error
+# outside it; and a "goal not reached" replan from outside the success tolerance then always has
+# a real distance to cover.
+PLAN_TOLERANCE_FRACTION = 0.5
+
+
+def planning_goal(goal: Goal) -> Goal:
+    """The goal the planner is asked for (PLAN_TOLERANCE_FRACTION of its tolerances)."""
+    return Goal(goal.pose, PLAN_TOLERANCE_FRACTION * goal.position_tolerance_m,
+                PLAN_TOLERANCE_FRACTION * goal.heading_tolerance_rad)
 
 
 class PlanCause(StrEnum):

@@ -7,24 +7,30 @@ inputs and the execution; this is the part that decides where a plan starts from
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
-from bomp_core.model.problem import EndpointCollision, Goal, PlanningProblem, Start, endpoint_collision
+from bomp_core.model.problem import Goal, PlanningProblem, Start, endpoint_collision
 from bomp_core.ocp.rollout import Motion
 from bomp_core.planner import PlanStatus
 from bomp_ros.effects import ZERO, Effects
 from bomp_ros.follower import Follower, lead_in
-from bomp_ros.handover import STOP_MARGIN_S, Handover, LatencyEstimate, Pace, SpeedRatio
-from bomp_ros.odometry import Odometry
+from bomp_ros.handover import Handover, LatencyEstimate, Pace, SpeedRatio
+from bomp_ros.odometry import Odometry, odometry_problem
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.plan_check import ObstaclesInForce
-from bomp_ros.planning import Deferred, PlanCause, PlanOutcome, PlanRequest, Requests
+from bomp_ros.planning import Deferred, PlanCause, PlanOutcome, PlanRequest, Requests, planning_goal
 from bomp_ros.status import Severity, State, format_pose
+from bomp_ros.transitions import (Ask, Event, Move, NoHandover, NoHandoverWhy, Phase, decide, in_time,
+                                  next_phase)
 
-# The planner is asked for this fraction of the goal tolerances. A time-optimal plan ends on the
-# boundary of its terminal set, so planning to the full tolerance would leave any tracking error
-# outside it; and a "goal not reached" replan from outside the success tolerance then always has
-# a real distance to cover.
-PLAN_TOLERANCE_FRACTION = 0.5
+
+
+@dataclass(frozen=True)
+class InMotion:
+    """A replan that can go in motion: its handover, and the problem from the handover's state."""
+
+    handover: Handover
+    problem: PlanningProblem
 
 
 class Replanning:
@@ -32,7 +38,7 @@ class Replanning:
 
     def __init__(self, config: ExecutionConfig) -> None:
         self.config = config
-        self.state = State.IDLE
+        self._phase = Phase.IDLE
         self.reason = "waiting for a goal"
         self.goal: Goal | None = None
         self.replan_count = 0
@@ -55,17 +61,31 @@ class Replanning:
         self._next: Follower | None = None  # a replan accepted in motion, waiting for its handover
         self._optimise_due = False  # a quick plan was accepted: its optimum is asked for on its first tick
 
+    @property
+    def state(self) -> State:
+        """bomp/status's state (`Phase.state`)."""
+        return self._phase.state
+
+    @property
+    def phase(self) -> Phase:
+        return self._phase
+
+    def _enter(self, event: Event, reason: str | None = None) -> None:
+        """The one place the phase changes: by `bomp_ros.transitions.TABLE`."""
+        self._phase = next_phase(self._phase, event)
+        if reason is not None:
+            self.reason = reason
+
     def _stop_replan_in_flight(self) -> None:
         """Forget the replan in flight (or waiting for its handover); the old plan drives on."""
         self._requests.cancel()
         self._handover = self._next = None
-        self.state = State.EXECUTING
+        self._enter(Event.REPLAN_ENDED)
 
     @property
     def _driving(self) -> bool:
         """A plan is being driven: executing, or replanning in motion."""
-        return self.state is State.EXECUTING or (
-            self.state is State.REPLANNING and (self._handover is not None or self._next is not None))
+        return self._phase.driving
 
     def _replan(self, fx: Effects, now_s: float, odom: Odometry | None, cause: PlanCause, detail: str,
                 guess: Motion | None, t_s: float | None = None, contact_s: float = math.inf) -> Effects:
@@ -77,35 +97,32 @@ class Replanning:
         meets an obstacle, if it does."""
         if math.isinf(contact_s):
             contact_s = self._driven_contact_s(odom)
-        handover, why = self._handover_for(now_s, odom, guess is not None, contact_s)
-        if handover is not None:
-            motion_guess = self.plan.remainder(handover.driven_to_s) if guess is not None else None
-            why = self._request_in_motion(fx, now_s, cause, motion_guess, handover)
-            if not why:
-                severity = Severity.INFO if cause.optional else Severity.WARN
-                fx.logs.append((severity, f"replanning ({cause}) in motion: {detail}"))
-                return fx
-        if cause.optional:  # the plan being driven is validated: it goes on to the goal
+        start = self._motion_start(now_s, odom, cause, guess is not None, contact_s)
+        no_handover = start if isinstance(start, NoHandover) else None
+        elapsed_s = self._follower.elapsed(now_s) if self._follower is not None else 0.0
+        decision = decide(self._phase, Ask(cause), no_handover, contact_s, elapsed_s, self.config.control_period_s)
+        if decision.move is Move.IN_MOTION:
+            motion_guess = self.plan.remainder(start.handover.driven_to_s) if guess is not None else None
+            self._request_in_motion(fx, now_s, cause, motion_guess, start)
+            severity = Severity.INFO if cause.optional else Severity.WARN
+            fx.logs.append((severity, f"replanning ({cause}) in motion: {detail}"))
+            return fx
+        why = no_handover.detail
+        if decision.move is Move.DRIVE_ON:
             fx.logs.append((Severity.INFO, f"no replan ({cause}, {detail}): {why}"))
             return fx
-        if math.isinf(contact_s) and self._ends_before_handover(now_s, guess is not None):
-            # Driven to its end and judged where the robot comes to rest (`Supervisor._finish`):
-            # a plan taking over at a predicted rest pose started off a robot still settling.
+        if decision.move is Move.SETTLE:  # judged where the robot comes to rest (`Supervisor._finish`)
             self._follower.settling = True
             fx.logs.append((Severity.INFO, f"no replan ({cause}) now: {detail}; the plan ends in "
-                                           f"{self._follower.plan.t_final_s - self._follower.elapsed(now_s):.2f} s, "
+                                           f"{self._follower.plan.t_final_s - elapsed_s:.2f} s, "
                                            "before a new one could take over, and is judged where the robot comes to rest"))
             return fx
-        if math.isfinite(contact_s) and "meets an obstacle" not in why:
+        if math.isfinite(contact_s) and no_handover.why is not NoHandoverWhy.CONTACT_FIRST:
             why += f"; driven on from here, the rest of the plan meets an obstacle at t={contact_s:.2f} s"
-        stop_s = contact_s - STOP_MARGIN_S
-        if (cause is not PlanCause.OBSTACLE and math.isfinite(contact_s)
-                and stop_s - self._follower.elapsed(now_s) > 2.0 * self.config.control_period_s):
-            # Stopping now would plan from where the robot stands, as the plan did (at its start,
-            # the same plan again): it drives on and stops only when the contact comes near.
-            self._follower.stop_for = (cause, detail, stop_s)
+        if decision.move is Move.STOP_AHEAD:
+            self._follower.stop_for = (cause, detail, decision.stop_at_s)
             fx.logs.append((Severity.WARN, f"replanning ({cause}): {detail}; not in motion: {why}; driving on, "
-                                           f"to stop and plan from rest at t={stop_s:.2f} s"))
+                                           f"to stop and plan from rest at t={decision.stop_at_s:.2f} s"))
             return fx
         return self._stop_to_plan(fx, now_s, odom, cause, f"{detail}; not in motion: {why}", guess, t_s)
 
@@ -131,8 +148,8 @@ class Replanning:
         self._handover = self._next = None
         if cause.is_replan:
             self.replan_count += 1
-        self.state = State.STOPPING if self.plan is not None or cause is not PlanCause.GOAL else State.PLANNING
-        self.reason = self._stopping_reason(cause)
+        first = self.plan is None and cause is PlanCause.GOAL
+        self._enter(Event.GOAL_FROM_REST if first else Event.STOP_TO_REPLAN, self._stopping_reason(cause))
         fx.command = ZERO
         fx.status_changed = True
         return self._maybe_start(fx, now_s, odom)
@@ -147,7 +164,7 @@ class Replanning:
 
     def _problem(self, start: Start, cause: PlanCause) -> PlanningProblem:
         cfg = self.config
-        return PlanningProblem(cfg.vehicle, start, self._planning_goal(), self._obstacles.polygons,
+        return PlanningProblem(cfg.vehicle, start, planning_goal(self.goal), self._obstacles.polygons,
                                cfg.safety_margin, cfg.beta, name=f"goal{self.goal_count}-{cause.value.replace(' ', '_')}")
 
     def _start_planning(self, fx: Effects, now_s: float, odom: Odometry, deferred: Deferred) -> Effects:
@@ -158,17 +175,16 @@ class Replanning:
             return self._fail(fx, now_s, f"cannot build the planning problem: {exc}")
         blocked = endpoint_collision(problem)
         if blocked and blocked.end == "start":
-            fx.logs.append((Severity.WARN, f"{self._name_obstacle(blocked)}: planning an escape that only moves away "
+            fx.logs.append((Severity.WARN, f"{self._obstacles.blocked_label(blocked)}: planning an escape that only moves away "
                                            "from it, then on to the goal"))
         elif blocked:
-            return self._fail(fx, now_s, f"infeasible: {self._name_obstacle(blocked)}")
+            return self._fail(fx, now_s, f"infeasible: {self._obstacles.blocked_label(blocked)}")
         # From rest the search's path can be driven at once, its optimum following in motion.
         quick = self.config.quick_start and not blocked
         request = self._requests.issue(problem, deferred, self._obstacles.version, quick)
         self.last_requested_cause = cause
-        if self.state is State.STOPPING:
-            self.state = State.REPLANNING
-        self.reason = f"planning ({cause})" + (" at rest" if self.state is State.REPLANNING else "")
+        self._enter(Event.REQUEST_FROM_REST)
+        self.reason = f"planning ({cause})" + (" at rest" if self._phase is Phase.REPLANNING_AT_REST else "")
         fx.request = request
         fx.status_changed = True
         return fx
@@ -221,59 +237,61 @@ class Replanning:
         return (self._driving and follower is not None
                 and self._handover_time_s(now_s, guided) > follower.plan.t_final_s - self.config.control_period_s)
 
-    def _handover_for(self, now_s: float, odom: Odometry | None, guided: bool,
-                      contact_s: float = math.inf) -> tuple[Handover | None, str]:
-        """The handover of a replan started now while the robot drives on, or None and why not:
-        it must come a control period before the plan ends, and STOP_MARGIN_S before contact_s
-        (plan time)."""
+    def _motion_start(self, now_s: float, odom: Odometry | None, cause: PlanCause, guided: bool,
+                      contact_s: float = math.inf) -> InMotion | NoHandover:
+        """The handover of a replan started now while the robot drives on, and its problem; or why
+        there is none: it must come a control period before the plan ends, `in_time` for contact_s
+        (plan time), and from a state that can be planned from."""
         follower = self._follower
         if not self._driving or odom is None or follower is None or math.isnan(follower.start_s):
-            return None, "no plan being driven"
+            return NoHandover(NoHandoverWhy.NOT_DRIVING, "no plan being driven", self._ends_before_handover(now_s, guided))
         if self._requests.hold:
-            return None, f"planning waits for {self._requests.hold}"
+            return NoHandover(NoHandoverWhy.HELD, f"planning waits for {self._requests.hold}",
+                              self._ends_before_handover(now_s, guided))
         if self._ends_before_handover(now_s, guided):
-            return None, "the plan ends before a new one could take over"
+            return NoHandover(NoHandoverWhy.ENDS_FIRST, "the plan ends before a new one could take over", True)
         t_h, driven_to = follower.handover_at(self._handover_time_s(now_s, guided), self.config)
-        if t_h + STOP_MARGIN_S > contact_s:
-            return None, f"the rest of the plan meets an obstacle at t={contact_s:.2f} s, before a handover could come"
+        if not in_time(t_h, contact_s):
+            return NoHandover(NoHandoverWhy.CONTACT_FIRST, f"the rest of the plan meets an obstacle at "
+                                                           f"t={contact_s:.2f} s, before a handover could come")
         t_from = self._driven_from_odometry_s(odom)
         driven_to = max(driven_to, t_from)
         start = follower.predicted_start(odom, t_from, driven_to, self.config.vehicle, self._ratios())
-        return Handover(t_h, follower.node_time(t_h), start, now_s, guided, driven_to), ""
-
-    def _request_in_motion(self, fx: Effects, now_s: float, cause: PlanCause, guess: Motion | None,
-                           handover: Handover) -> str:
-        """Ask for a plan from the handover's predicted state; "" when asked, else why that state
-        cannot be planned from (the caller stops instead)."""
+        handover = Handover(t_h, follower.node_time(t_h), start, now_s, guided, driven_to)
         try:
             problem = self._problem(handover.start, cause)
         except ValueError as exc:
-            return f"cannot plan from the state predicted at the handover: {exc}"
+            return NoHandover(NoHandoverWhy.BAD_START, f"cannot plan from the state predicted at the handover: {exc}")
         blocked = endpoint_collision(problem)
         if blocked:
-            return f"at the state predicted at the handover the {self._name_obstacle(blocked)}"
+            return NoHandover(NoHandoverWhy.BAD_START,
+                              f"at the state predicted at the handover the {self._obstacles.blocked_label(blocked)}")
+        return InMotion(handover, problem)
+
+    def _request_in_motion(self, fx: Effects, now_s: float, cause: PlanCause, guess: Motion | None,
+                           start: InMotion) -> None:
+        """Ask for a plan from the handover's predicted state."""
+        handover = start.handover
         # It must be ready a control period before the handover, when the tick that takes it over runs.
         limit = max(handover.at_s - now_s - self.config.control_period_s, self.config.control_period_s)
-        request = self._requests.issue(problem, Deferred(cause, guess, handover.start.steer_rad, now_s),
+        request = self._requests.issue(start.problem, Deferred(cause, guess, handover.start.steer_rad, now_s),
                                        self._obstacles.version, time_limit_s=limit)
         self._handover, self._next = handover, None
         self.last_requested_cause = cause
         if cause.is_replan:
             self.replan_count += 1
-        self.state = State.REPLANNING
-        self.reason = (f"replanning ({cause}) while moving: the new plan takes over at t={handover.plan_time_s:.2f} s "
-                       f"of the current one, in {handover.at_s - now_s:.2f} s")
+        self._enter(Event.REQUEST_IN_MOTION, f"replanning ({cause}) while moving: the new plan takes over at "
+                                             f"t={handover.plan_time_s:.2f} s of the current one, in "
+                                             f"{handover.at_s - now_s:.2f} s")
         fx.request = request
         fx.status_changed = True
-        return ""
 
     def _accept_in_motion(self, fx: Effects, now_s: float, request: PlanRequest, traj: Motion,
                           outcome: PlanOutcome, handover: Handover) -> Effects:
         self._next = Follower(traj, start_s=handover.at_s, lead_in=lead_in(
             self._follower.plan, handover.driven_to_s, self.config.replan_time_tolerance_s, traj), pace=self._pace())
         self._handover = handover
-        self.state = State.REPLANNING
-        self.reason = f"new plan ({request.cause}) takes over in {handover.at_s - now_s:.2f} s"
+        self._enter(Event.PLAN_READY_IN_MOTION, f"new plan ({request.cause}) takes over in {handover.at_s - now_s:.2f} s")
         fx.logs.append((Severity.INFO, f"plan ready ({request.cause}): duration {traj.t_final_s:.2f} s, computed "
                                        f"in {outcome.compute_s:.3f} s, takes over in motion in "
                                        f"{handover.at_s - now_s:.3f} s"))
@@ -284,9 +302,8 @@ class Replanning:
         self._follower, self._next, self._handover = self._next, None, None
         self.last_plan_stamp_s = now_s
         self.failures_in_row = 0
-        self.state = State.EXECUTING
         cause = self.last_requested_cause
-        self.reason = f"executing plan ({cause}), taken over in motion"
+        self._enter(Event.TAKE_OVER, f"executing plan ({cause}), taken over in motion")
         if cause.is_replan:
             self.last_replan_latency_s = now_s - handover.requested_s
         fx.plan = self._follower.plan
@@ -318,8 +335,7 @@ class Replanning:
         self._follower = Follower(traj, searched=self._optimise_due, pace=self._pace())
         self.last_plan_stamp_s = now_s
         self.failures_in_row = 0
-        self.state = State.EXECUTING
-        self.reason = f"executing plan ({request.cause})"
+        self._enter(Event.PLAN_ACCEPTED, f"executing plan ({request.cause})")
         if self._optimise_due:
             self.reason = f"executing the search's path ({request.cause}) while its optimum is computed"
         if escape is not None:
@@ -359,24 +375,13 @@ class Replanning:
         hold = self._requests.hold
         return f"stopping to plan ({cause})" + (f"; waiting for {hold}" if hold else "")
 
-    def _planning_goal(self) -> Goal:
-        goal = self.goal
-        return Goal(goal.pose, PLAN_TOLERANCE_FRACTION * goal.position_tolerance_m,
-                    PLAN_TOLERANCE_FRACTION * goal.heading_tolerance_rad)
-
     def _odom_problem(self, now_s: float, odom: Odometry | None) -> str:
-        if odom is None:
-            return "no odometry received yet"
-        age = now_s - odom.received_s
-        if age > self.config.odom_timeout_s:
-            return f"odometry stale: last message {age:.2f} s ago (odom_timeout_s {self.config.odom_timeout_s})"
-        return ""
+        return odometry_problem(now_s, odom, self.config.odom_timeout_s)
 
     def _fail(self, fx: Effects, now_s: float, reason: str) -> Effects:
         self._requests.cancel()
         self._drop_plan(fx)
-        self.state = State.FAILED
-        self.reason = reason
+        self._enter(Event.FAILURE, reason)
         self._stopped_s = now_s
         fx.command = ZERO
         fx.request = None
@@ -391,8 +396,4 @@ class Replanning:
         if self._follower is not None:
             fx.clear_plan = True
         self._follower = None
-
-    def _name_obstacle(self, blocked: EndpointCollision) -> str:
-        """bomp_core numbers obstacles by position; the user knows them by message id."""
-        return f"{blocked.end} footprint overlaps {self._obstacles.label(blocked.obstacle)}"
 

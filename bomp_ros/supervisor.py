@@ -34,15 +34,16 @@ import numpy as np
 
 from bomp_core.model.problem import Goal, Pose
 from bomp_core.ocp.rollout import Motion
-from bomp_ros.handover import STOP_MARGIN_S
 from bomp_ros.maps import obstacle_label
 from bomp_ros.odometry import Odometry, pose_error
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.plan_check import ObstaclesInForce
 from bomp_ros.planning import REST_TIMEOUT_S, PlanCause, PlanOutcome
 from bomp_ros.effects import ZERO, Effects
+from bomp_ros.handover import STOP_MARGIN_S
 from bomp_ros.replanning import Replanning
-from bomp_ros.status import ACTIVE, Severity, State, format_number, format_pose
+from bomp_ros.status import ACTIVE, Severity, format_number, format_pose
+from bomp_ros.transitions import Ask, Event, Move, NoHandover, Phase, decide, in_time
 
 
 # A plan predicted to end beyond this fraction of the goal tolerances is replanned before its end:
@@ -95,8 +96,13 @@ class Supervisor(Replanning):
         fx.logs.append((Severity.INFO, f"goal {format_pose(pose)}, robot at {format_pose(odom.pose)}: planning"))
         if self._driving:
             self._stop_replan_in_flight()
-        handover, _ = self._handover_for(now_s, odom, guided=False)
-        if handover is not None and not self._request_in_motion(fx, now_s, PlanCause.GOAL, None, handover):
+        start = self._motion_start(now_s, odom, PlanCause.GOAL, guided=False)
+        elapsed_s = self._follower.elapsed(now_s) if self._follower is not None else 0.0
+        no_handover = start if isinstance(start, NoHandover) else None
+        decision = decide(self._phase, Ask(PlanCause.GOAL, new_goal=True), no_handover, math.inf, elapsed_s,
+                          cfg.control_period_s)
+        if decision.move is Move.IN_MOTION:
+            self._request_in_motion(fx, now_s, PlanCause.GOAL, None, start)
             return fx
         self._drop_plan(fx)
         return self._request(fx, now_s, odom, PlanCause.GOAL, None)
@@ -129,7 +135,7 @@ class Supervisor(Replanning):
             detail = f"the remaining plan now overlaps {obstacle_label(hit[0])} at t={contact_s:.2f} s"
         if self._handover is not None:
             optional = self.last_requested_cause.optional and hit is not None
-            if self._handover.plan_time_s + STOP_MARGIN_S <= contact_s and not optional:
+            if in_time(self._handover.plan_time_s, contact_s) and not optional:
                 return fx  # the replan in flight takes over in time; it is checked against this set
             # (An optional replan may come late while the running plan drives on into the
             # obstacle: an obstacle replan, whose lateness stops the robot, instead.)
@@ -196,9 +202,9 @@ class Supervisor(Replanning):
         self.last_plan_cause = request.cause.value
         self.last_plan_status = outcome.status
         fx.status_changed = True
-        handover, self._handover = self._handover, None
+        handover = self._handover
         if handover is not None:
-            self.state = State.EXECUTING  # the old plan drives on; whatever follows may go in motion too
+            self._stop_replan_in_flight()  # the old plan drives on; whatever follows may go in motion too
         if not request.quick:  # a quick plan's latency is the search's, not a replan's
             # Its own latency: not the time it waited behind a superseded request (its search runs
             # on when cancelled), which would set every handover's lead by a one-off.
@@ -222,8 +228,7 @@ class Supervisor(Replanning):
     def shutdown(self, now_s: float) -> Effects:
         fx = Effects(command=ZERO, status_changed=True)
         self._requests.cancel()
-        self.state = State.IDLE
-        self.reason = "shutting down"
+        self._enter(Event.SHUTDOWN, "shutting down")
         self._stopped_s = now_s
         return fx
 
@@ -247,7 +252,7 @@ class Supervisor(Replanning):
             self._speed.update(plan, t_odom, odom, follower.pace.gains)
         # A replan is on its way: no second one for drift, unless it is optional (the running plan
         # was followed well so far; drift then calls for a replan from where the robot really is).
-        in_flight = self.state is State.REPLANNING and not self.last_requested_cause.optional
+        in_flight = self._phase in (Phase.REPLANNING_IN_MOTION, Phase.HANDING_OVER) and not self.last_requested_cause.optional
         stop = self._stop_due(now_s, odom, in_flight)
         if stop is not None:
             cause, detail = stop
@@ -290,7 +295,7 @@ class Supervisor(Replanning):
         horizon_s = STOP_MARGIN_S + max(now_s - odom.stamp_s, 0.0) + self.config.control_period_s
         contact_s = self._driven_contact_s(odom, horizon_s)
         handover = self._handover
-        return math.isfinite(contact_s) and (handover is None or handover.plan_time_s + STOP_MARGIN_S > contact_s)
+        return math.isfinite(contact_s) and (handover is None or not in_time(handover.plan_time_s, contact_s))
 
     def _check_odometry(self, fx: Effects, now_s: float, odom: Odometry, t_s: float, error: list[float]) -> bool:
         """Replan when odometry is off the plan (closest at plan time t_s, `Follower.tracking`) by
@@ -348,8 +353,7 @@ class Supervisor(Replanning):
         if pos_err <= goal.position_tolerance_m and head_err <= goal.heading_tolerance_rad:
             self._requests.cancel()  # a replan still in flight is not wanted any more
             self._handover = self._next = None
-            self.state = State.SUCCEEDED
-            self.reason = f"goal reached: {pos_err:.3f} m / {head_err:.3f} rad from the goal"
+            self._enter(Event.GOAL_REACHED, f"goal reached: {pos_err:.3f} m / {head_err:.3f} rad from the goal")
             self._stopped_s = now_s
             fx.command = ZERO
             fx.status_changed = True

@@ -6,7 +6,9 @@ the previous polygon of that id is kept: forgetting a known obstacle because of 
 would be the unsafe choice. The planner needs convex obstacles; a simple non-convex polygon is
 split into convex pieces (bomp_core.geometry.decompose), which all carry the message's id.
 
-ROS-free: times are plain seconds of the node clock.
+Each polygon is dated by its message's header stamp (`obstacle_stamp_s`), so that its timeout
+counts from when it was seen, not from when it arrived. ROS-free: times are plain seconds of the
+node clock.
 """
 
 from __future__ import annotations
@@ -48,6 +50,15 @@ class _Entry:
     stamp_s: float
 
 
+def obstacle_stamp_s(header_stamp_s: float, received_s: float) -> tuple[float, bool]:
+    """(the time an obstacle message dates its polygon to, whether that is the arrival time): its
+    header stamp; a zero stamp (a publisher that leaves it unset) says nothing, and the arrival
+    time stands in for it."""
+    if header_stamp_s <= 0.0:
+        return received_s, True
+    return header_stamp_s, False
+
+
 def to_pieces(points: Sequence[Sequence[float]], what: str) -> tuple[tuple[np.ndarray, ...], str]:
     """Validate a simple polygon; return its convex CCW pieces and a note ('' if it was convex).
 
@@ -77,7 +88,8 @@ class ObstacleStore:
     def __len__(self) -> int:
         return len(self._entries)
 
-    def update(self, obstacle_id: int, points: Sequence[Sequence[float]], now_s: float) -> ObstacleUpdate:
+    def update(self, obstacle_id: int, points: Sequence[Sequence[float]], stamp_s: float) -> ObstacleUpdate:
+        """One message's polygon for obstacle_id, seen at stamp_s (`obstacle_stamp_s`)."""
         if len(points) == 0:
             return self._remove(obstacle_id)
         what = f"obstacle id {obstacle_id}"
@@ -88,7 +100,7 @@ class ObstacleStore:
             kept = " (its previous polygon is kept)" if obstacle_id in self._entries else ""
             return ObstacleUpdate(UpdateKind.REJECTED, obstacle_id, f"dropped {exc}{kept}")
         old = self._entries.get(obstacle_id)
-        self._entries[obstacle_id] = _Entry(pieces, now_s)
+        self._entries[obstacle_id] = _Entry(pieces, stamp_s)
         if old is not None and _same(old.pieces, pieces):
             return ObstacleUpdate(UpdateKind.REFRESHED, obstacle_id)
         self.version += 1
@@ -102,7 +114,8 @@ class ObstacleStore:
         return ObstacleUpdate(UpdateKind.REMOVED, obstacle_id)
 
     def expire(self, now_s: float, timeout_s: float) -> list[int]:
-        """Drop obstacles not refreshed within timeout_s (0 disables); returns the dropped ids."""
+        """Drop obstacles whose latest polygon is stamped more than timeout_s before now_s (0
+        disables); returns the dropped ids."""
         if timeout_s <= 0:
             return []
         stale = [i for i, e in self._entries.items() if now_s - e.stamp_s > timeout_s]

@@ -13,7 +13,7 @@ subscribed
                                                      A new goal preempts the current one.
   odom        nav_msgs/msg/Odometry                  sensor-data QoS (best effort, depth 5): the latest
                                                      pose matters; matches reliable and best-effort writers.
-  obstacles   geometry_msgs/msg/PolygonInstanceStamped  reliable, volatile, depth 100 (a burst of one
+  obstacles   geometry_msgs/msg/PolygonInstanceStamped  reliable, volatile, depth 1000 (a burst of one
                                                      message per obstacle must not be cut short);
                                                      transient local with `obstacles_transient_local`.
                                                      Keyed by polygon.id; an empty polygon removes its id.
@@ -63,9 +63,7 @@ Timing uses the node clock (`use_sim_time:=true` works). Frames: all stamped in 
 from __future__ import annotations
 
 import queue
-import signal
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PolygonInstanceStamped, PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry as OdometryMsg
@@ -74,11 +72,8 @@ from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
-from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rclpy.signals import SignalHandlerOptions
 from visualization_msgs.msg import Marker, MarkerArray
 
 from bomp_core.geometry.gridmap import OccupancyGrid
@@ -86,7 +81,7 @@ from bomp_ros.conversions import (MAX_GOAL_TILT_RAD, MessageError, check_frame, 
                                   grid_from_message, path_message, planar_pose, polygon_points, to_ns, twist_message)
 from bomp_ros.maps import MapLayer, MapResult
 from bomp_ros.markers import map_marker, plan_markers
-from bomp_ros.obstacles import ObstacleStore
+from bomp_ros.obstacles import ObstacleStore, obstacle_stamp_s
 from bomp_ros.odometry import Odometry, odometry_sample
 from bomp_ros.params import SPEC_BY_NAME, SPECS, ConfigError, NodeConfig, config_from_values, execution_config
 from bomp_ros.planning import PlanOutcome
@@ -111,6 +106,9 @@ class PlannerNode(Node):
         self._supervisor = Supervisor(execution_config(self._config))
         self._odom: Odometry | None = None
         self._plan_due = False  # a new plan (or none) to publish once its clock has started
+        # Obstacle messages changed the store since the plan was last checked against it: a scan's
+        # burst of polygons is checked once, on the next control tick, not once per message.
+        self._obstacles_due = False
         self._warned_child_frame = False
         self._outcomes: queue.SimpleQueue[PlanOutcome] = queue.SimpleQueue()
         # Planner results arrive on the worker thread; the guard condition hands them to the executor.
@@ -151,7 +149,7 @@ class PlannerNode(Node):
         self._plan_pub = self.create_publisher(Path, "plan", LATCHED)
         self._marker_pub = self.create_publisher(MarkerArray, "plan_markers", LATCHED)
         self._status_pub = self.create_publisher(DiagnosticArray, "bomp/status", 10)
-        obstacle_qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=(
+        obstacle_qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=(
             DurabilityPolicy.TRANSIENT_LOCAL if cfg.obstacles_transient_local else DurabilityPolicy.VOLATILE))
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10)
         self.create_subscription(OdometryMsg, "odom", self._on_odom, qos_profile_sensor_data)
@@ -162,6 +160,8 @@ class PlannerNode(Node):
 
     # ------------------------------------------------------------------ callbacks
     def _on_goal(self, msg: PoseStamped) -> None:
+        if self._obstacles_due:
+            self._obstacles_changed()  # the goal is planned against every obstacle received so far
         try:
             check_frame(msg.header.frame_id, self._config.frame_id, "goal_pose")
             pose = planar_pose(msg.pose, "goal_pose", MAX_GOAL_TILT_RAD)
@@ -195,12 +195,16 @@ class PlannerNode(Node):
             self.get_logger().warning(f"obstacle id {msg.polygon.id} dropped: {exc}",
                                       throttle_duration_sec=WARN_THROTTLE_S)
             return
-        update = self._store.update(msg.polygon.id, polygon_points(msg.polygon.polygon.points), self._now_s())
+        stamp_s, unstamped = obstacle_stamp_s(to_ns(msg.header.stamp) * 1e-9, self._now_s())
+        if unstamped:
+            self.get_logger().warning(f"obstacle id {msg.polygon.id} has a zero header stamp: dated by its arrival "
+                                      "instead", throttle_duration_sec=WARN_THROTTLE_S)
+        update = self._store.update(msg.polygon.id, polygon_points(msg.polygon.polygon.points), stamp_s)
         if update.warning:
             self.get_logger().warning(update.warning)
         if update.changed:
             self.get_logger().info(f"obstacle id {update.obstacle_id} {update.kind.value}; {len(self._store)} held")
-            self._obstacles_changed()
+            self._obstacles_due = True  # checked once per batch, on the next control tick
 
     def _on_map(self, msg: OccupancyGridMsg) -> None:
         try:
@@ -240,6 +244,7 @@ class PlannerNode(Node):
         if expired:
             self.get_logger().warning(f"obstacles {expired} not refreshed within obstacle_timeout_s "
                                       f"{self._config.obstacle_timeout_s}: dropped")
+        if expired or self._obstacles_due:
             self._obstacles_changed()
         self._apply(self._supervisor.tick(now_s, self._odom))
         self._apply(self._supervisor.after_command(now_s, self._odom))
@@ -346,6 +351,7 @@ class PlannerNode(Node):
         return f"{last.conversion_s:.4f}" if last is not None else ""
 
     def _obstacles_changed(self) -> None:
+        self._obstacles_due = False
         # Both versions only grow, so their sum changes whenever either set does.
         obstacles = self._store.items() + self._map.pieces
         self._apply(self._supervisor.set_obstacles(obstacles, self._store.version + self._map.version,
@@ -367,34 +373,3 @@ class PlannerNode(Node):
         acked = self._cmd_pub.wait_for_all_acked(Duration(seconds=STOP_ACK_TIMEOUT_S))
         self._map.shutdown()
         self.get_logger().info("stopped: zero velocity sent" + ("" if acked else ", not acknowledged"))
-
-
-def _interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt  # SIGTERM ends the node like SIGINT: through stop(), with a zero command
-
-
-def main(args: list[str] | None = None) -> int:
-    # Not rclpy's signal handler (it shuts the context down before the final zero): KeyboardInterrupt.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, signal.default_int_handler)  # also when started with SIGINT ignored (`cmd &`)
-    signal.signal(signal.SIGTERM, _interrupt)
-    node = None
-    code = 0
-    try:
-        node = PlannerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass  # Ctrl-C or context shutdown is a normal stop: `finally` sends zero velocity
-    except ConfigError as exc:
-        get_logger(NODE_NAME).fatal(f"invalid parameters: {exc}")
-        code = 1
-    finally:
-        if node is not None:
-            node.stop()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -70,7 +70,7 @@ class KinematicRobot(Node):
         self.create_subscription(DiagnosticArray, "bomp/status", self._on_status, 50)
         self.odom_pub = self.create_publisher(Odometry, "odom", 10)
         self.goal_pub = self.create_publisher(PoseStamped, "goal_pose", 10)
-        self.obstacle_pub = self.create_publisher(PolygonInstanceStamped, "obstacles", 100)
+        self.obstacle_pub = self.create_publisher(PolygonInstanceStamped, "obstacles", 1000)
         self.create_timer(1.0 / odom_rate_hz, self._publish_odom)
 
     def _on_status(self, msg: DiagnosticArray) -> None:

@@ -25,7 +25,7 @@ from bomp_ros.params import ExecutionConfig
 from bomp_ros.planning import PlanOutcome
 from bomp_ros.status import State
 from bomp_ros.supervisor import Supervisor
-from bomp_ros.obstacles import ObstacleStore, UpdateKind
+from bomp_ros.obstacles import ObstacleStore, UpdateKind, obstacle_stamp_s
 from plans import accepted, at_rest, drifted, executing, in_motion_plan, line, outcome_for, quick_outcome
 from sim.kinematics import spin_up_step
 
@@ -74,6 +74,14 @@ def test_non_convex_polygon_becomes_convex_pieces_with_a_note():
     union = shapely.union_all([shapely.Polygon(p) for _, p in items])
     assert union.symmetric_difference(shapely.Polygon(ell)).area < 1e-9  # exactly the L, not its hull
     assert store.update(1, list(reversed(ell)), 1.0).kind is UpdateKind.REFRESHED
+
+
+def test_obstacles_are_dated_by_their_header_stamp_and_expire_from_it():
+    assert obstacle_stamp_s(9.5, 10.0) == (9.5, False)
+    assert obstacle_stamp_s(0.0, 10.0) == (10.0, True)  # unset: the arrival time stands in
+    store = ObstacleStore()
+    store.update(1, SQUARE, 9.0)  # seen at 9 s, arrived later
+    assert store.expire(10.5, 1.0) == [1]  # 1.5 s after it was seen, though 0.5 s after it arrived
 
 
 # ---------------------------------------------------------------- odometry

@@ -115,3 +115,46 @@ def test_a_robot_started_5mm_inside_an_obstacle_escapes_and_reaches_its_goal(har
     assert math.hypot(robot.pose[0] + 0.5, robot.pose[1] - 0.4) <= 0.05
     # It only ever moved out of the wall, and once out it stayed out.
     assert depths[0] > 0.0 and np.all(np.diff(depths) <= 1e-12) and depths[-1] == 0.0
+
+
+def test_a_burst_of_200_obstacle_messages_is_checked_once_by_the_next_control_tick(harness, monkeypatch):
+    """A scan's worth of polygons (200 messages at once, far off the plan) while the robot drives:
+    the plan is checked against them by the control ticks, at most once per tick, never per
+    message, and the tick right after the burst's last message checks all of them; the ticks
+    go on meanwhile. Asserted on the order of the node's own calls, not on wall-clock times."""
+    robot = harness.start(START)
+    robot.send_goal(0.9, 0.0, 0.0)
+    harness.driving_for(0.3)
+    node, events = harness.planner, []
+    supervisor, store = node._supervisor, node._store
+    tick, check, update = supervisor.tick, supervisor.set_obstacles, store.update
+
+    def on_tick(now_s, odom):
+        events.append(("tick", now_s, 0))
+        return tick(now_s, odom)
+
+    def on_check(obstacles, version, now_s, odom):
+        events.append(("check", now_s, len({i for i, _ in obstacles})))
+        return check(obstacles, version, now_s, odom)
+
+    def on_update(obstacle_id, points, stamp_s):
+        events.append(("message", stamp_s, obstacle_id))
+        return update(obstacle_id, points, stamp_s)
+
+    monkeypatch.setattr(supervisor, "tick", on_tick)
+    monkeypatch.setattr(supervisor, "set_obstacles", on_check)
+    monkeypatch.setattr(store, "update", on_update)
+    for k in range(200):  # 3 m and more beside the path
+        x, y = 0.3 * (k % 20), 3.0 + 0.3 * (k // 20)
+        robot.send_obstacle(1000 + k, [(x, y), (x + 0.1, y), (x + 0.1, y + 0.1), (x, y + 0.1)])
+    harness.spin_until(lambda: any(e[0] == "check" and e[2] == 200 for e in events), 10.0, "the burst checked")
+    harness.spin_until(lambda: events[-1][0] == "tick", 1.0, "the next tick")
+    kinds = [e[0] for e in events]
+    assert kinds.count("message") == 200
+    checks = [i for i, kind in enumerate(kinds) if kind == "check"]
+    assert all(kinds[i + 1] == "tick" for i in checks), kinds  # each made by a control tick, before its command
+    ticks_with_news = sum(1 for a, b in zip(kinds, kinds[1:]) if a == "message" and b in ("tick", "check"))
+    assert 1 <= len(checks) <= ticks_with_news < 200
+    last = max(i for i, kind in enumerate(kinds) if kind == "message")
+    assert kinds[last + 1] == "check" and events[last + 1][2] == 200  # the next tick saw the whole burst
+    assert robot.status().get("state") in ("executing", "replanning", "succeeded")

@@ -115,6 +115,7 @@ class ProcessPlanner:
         self._process: Any = None
         self._calls = 0
         self._cancelled_upto: Any = None
+        self._closed = False
         self._start()
 
     def _start(self) -> None:
@@ -128,16 +129,19 @@ class ProcessPlanner:
 
     def _call(self, call: Call, *args: Any, cancelled: Callable[[], bool] = never) -> Any:
         with self._lock:
-            if self._conn is None:
+            if self._closed:
                 raise PlannerProcessError("the planning process was stopped")
             if not self._process.is_alive():
                 self._start()
             self._calls += 1
+            conn = self._conn
             try:
-                self._conn.send((call, args, self._calls))
-                self._wait(cancelled)
-                value = self._conn.recv()
+                conn.send((call, args, self._calls))
+                self._wait(conn, cancelled)
+                value = conn.recv()
             except (EOFError, OSError) as exc:
+                if self._closed:
+                    raise PlannerProcessError("the planning process was stopped") from exc
                 self._process.kill()  # so that the next call finds it dead and starts another
                 self._process.join(timeout=2.0)
                 raise PlannerProcessError(f"the planning process exited ({self._process.exitcode})") from exc
@@ -145,10 +149,10 @@ class ProcessPlanner:
             raise value
         return value
 
-    def _wait(self, cancelled: Callable[[], bool]) -> None:
+    def _wait(self, conn: Any, cancelled: Callable[[], bool]) -> None:
         """Until the answer is there; once cancelled(), the child is told to give the call up."""
         told = False
-        while not self._conn.poll(CANCEL_POLL_S):
+        while not conn.poll(CANCEL_POLL_S):
             if not told and cancelled():
                 self._cancelled_upto.value = self._calls  # one 8-byte store: no lock needed
                 told = True
@@ -176,10 +180,12 @@ class ProcessPlanner:
         return self._call(Call.CACHE_COUNTS)
 
     def close(self) -> None:
-        """Stop the child; a call in progress ends with PlannerProcessError."""
-        conn, self._conn = self._conn, None
-        if conn is not None:
-            conn.close()
-        if self._process is not None and self._process.is_alive():
+        """Stop the child; a call in progress ends with PlannerProcessError, and no call starts
+        another child. The pipe is closed only once no call uses it: a call in progress holds the
+        lock, and ends (EOF) when the child is gone."""
+        self._closed = True
+        if self._process.is_alive():
             self._process.terminate()
             self._process.join(timeout=2.0)
+        with self._lock:
+            self._conn.close()

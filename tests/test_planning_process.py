@@ -95,3 +95,32 @@ def test_a_cancelled_call_is_given_up_in_the_child_and_the_next_one_runs_in_full
         assert planner.plan(scene, None, None).status is PlanStatus.SUCCESS  # the counter cancels only that call
     finally:
         planner.close()
+
+
+def test_closing_while_a_call_runs_ends_that_call_and_starts_no_other_child(tmp_path):
+    """close() from another thread while the worker's call waits on the pipe: the call ends with
+    PlannerProcessError (it used to find the pipe gone under it, an AttributeError, or, between its
+    check and its start, spawn a new child after the close), and nothing is left running."""
+    import multiprocessing
+
+    planner = ProcessPlanner(tmp_path / "nlp")  # an empty cache: the first plan builds for seconds
+    first = planner.pid
+    raised: list[BaseException] = []
+    started = threading.Event()
+
+    def call() -> None:
+        started.set()
+        try:
+            planner.plan(SCENE, None, None)
+        except BaseException as exc:  # noqa: BLE001 - what it raised is the point
+            raised.append(exc)
+
+    worker = threading.Thread(target=call)
+    worker.start()
+    started.wait(5.0)
+    threading.Timer(0.3, planner.close).start()
+    worker.join(30.0)
+    assert not worker.is_alive() and len(raised) == 1 and isinstance(raised[0], PlannerProcessError), raised
+    assert planner.pid == first and not multiprocessing.active_children()
+    with pytest.raises(PlannerProcessError, match="stopped"):
+        planner.cache_counts()

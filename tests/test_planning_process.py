@@ -118,8 +118,10 @@ def test_closing_while_a_call_runs_ends_that_call_and_starts_no_other_child(tmp_
     worker = threading.Thread(target=call)
     worker.start()
     started.wait(5.0)
-    threading.Timer(0.3, planner.close).start()
+    closer = threading.Timer(0.3, planner.close)
+    closer.start()
     worker.join(30.0)
+    closer.join(10.0)
     assert not worker.is_alive() and len(raised) == 1 and isinstance(raised[0], PlannerProcessError), raised
     assert planner.pid == first and not multiprocessing.active_children()
     with pytest.raises(PlannerProcessError, match="stopped"):

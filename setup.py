@@ -39,7 +39,7 @@ setup(
     entry_points={
         "console_scripts": [
             "bomp = bomp_core.cli.main:main",
-            "planner = bomp_ros.planner_main:main",
+            "planner = bomp_ros.ros.planner_main:main",
             "sim = sim.sim_node:main",
         ],
     },

@@ -2,7 +2,7 @@
 
 Every `NodeConfig` field declared with `_param` is a ROS parameter: its default, description, range
 and read-only flag are written once, there. `SPECS` is read from those fields; the node declares
-each with a ROS `ParameterDescriptor` built from it (`bomp_ros.conversions.descriptor`), and
+each with a ROS `ParameterDescriptor` built from it (`bomp_ros.ros.conversions.descriptor`), and
 `config_from_values` checks the same ranges plus the cross-field rules a descriptor cannot express
 (a footprint that parses and is convex, a known robot model, positive limits for an explicit
 footprint). The node runs it on start and on every parameter change, so both paths reject the same

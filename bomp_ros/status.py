@@ -1,6 +1,6 @@
 """What the planner node reports: its state, the severities of its log lines, and the status text.
 
-`State` values are the `state` key of bomp/status (documented in `bomp_ros.planner_node`); the
+`State` values are the `state` key of bomp/status (documented in `bomp_ros.ros.planner_node`); the
 simulator harness reads them back from there, so they are part of the node's interface.
 """
 

@@ -6,7 +6,7 @@ replan tolerances (docs/drift.md).
 Per robot, the node's own problems (config/<robot>.yaml: safety margin, β, goal tolerances) on a
 few TurtleBot3 scenes are planned once and driven open loop in the pybullet sim (`sim.turtlebot`)
 with seeded, realistic wheel-odometry errors, never replanned. The node is not run over DDS; what
-it does with a plan is: a `bomp_ros.follower.Follower` commands every control period, the sim
+it does with a plan is: a `bomp_ros.execution.follower.Follower` commands every control period, the sim
 steps at 200 Hz and reports odometry at 50 Hz, and at every control tick the latest odometry is
 compared with the plan as the node compares it (`Supervisor._check_odometry`: the plan's poses
 over the last replan_time_tolerance_s before the odometry's stamp, the closest counting). Printed
@@ -35,8 +35,8 @@ from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_core.model.vehicles import UnicycleModel, footprint_array, footprint_radius
 from bomp_core.ocp.rollout import Motion
 from bomp_core.planner import BompPlanner
-from bomp_ros.follower import TRACKING_WINDOW_SAMPLES, Follower
-from bomp_ros.odometry import Odometry
+from bomp_ros.execution.follower import TRACKING_WINDOW_SAMPLES, Follower
+from bomp_ros.world.odometry import Odometry
 from bomp_ros.params import ExecutionConfig, NodeConfig, config_from_values, execution_config
 from sim.episode import experiment_scenario
 from sim.odometry import OdometryErrors

@@ -29,8 +29,8 @@ from rclpy.executors import SingleThreadedExecutor
 
 from bomp_core.model.problem import PlanningProblem
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
-from bomp_ros.planner_node import PlannerNode
-from bomp_ros.planning import PlanCause
+from bomp_ros.ros.planner_node import PlannerNode
+from bomp_ros.planning.requests import PlanCause
 from bomp_ros.status import TERMINAL
 from sim.kinematic_robot import KinematicRobot, RobotThread
 from sim.odometry import OdometryErrors

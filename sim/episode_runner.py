@@ -44,9 +44,9 @@ from std_msgs.msg import UInt32
 
 from bomp_core.model.problem import Pose
 from bomp_core.model.scenario import load_scenario
-from bomp_ros.conversions import quaternion_from_yaw, status_values, to_ns, yaw_and_tilt
+from bomp_ros.ros.conversions import quaternion_from_yaw, status_values, to_ns, yaw_and_tilt
 from bomp_ros.params import NodeConfig
-from bomp_ros.planner_node import PlannerNode
+from bomp_ros.ros.planner_node import PlannerNode
 from bomp_ros.status import TERMINAL
 from sim.episode import EpisodeConfig, EpisodeResult, PlanEvent, PlanPath, StatusChange
 from sim.recorder import BagRecorder

@@ -28,8 +28,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from bomp_core.model.problem import Pose
 from bomp_core.model.vehicles import BURGER, UnicycleModel
-from bomp_ros import spinup
-from bomp_ros.conversions import quaternion_from_yaw, status_values
+from bomp_ros.execution import spinup
+from bomp_ros.ros.conversions import quaternion_from_yaw, status_values
 from sim.kinematics import spin_up_step
 from sim.odometry import OdometryErrors, WheelOdometry
 

@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from bomp_core.model.vehicles import BURGER, UnicycleModel
-from bomp_ros import spinup
+from bomp_ros.execution import spinup
 
 # Below this yaw rate the motion is integrated as a straight line (the arc formula divides by it).
 STRAIGHT_YAW_RATE_RADPS = 1e-9
@@ -30,7 +30,7 @@ SPIN_UP_STEP_S = 0.002  # sub-steps while the wheels spin up (their speeds chang
 def spin_up_step(pose: np.ndarray, rims: np.ndarray, target: np.ndarray, dt: float, wheels: UnicycleModel,
                  speed_scale: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(pose, rim speeds, ∫(v, ω) dt) after dt seconds in which each wheel's rim speed moves toward
-    target at the model's spin-up limit (r·α_max; `bomp_ros.spinup`); rims are (v + ω·L/2,
+    target at the model's spin-up limit (r·α_max; `bomp_ros.execution.spinup`); rims are (v + ω·L/2,
     v − ω·L/2), and the speed is speed_scale × what the rims make (a robot whose wheels run slow)."""
     half, accel = 0.5 * wheels.wheel_separation_m, wheels.wheel_radius_m * wheels.wheel_accel_max_radps2
     driven, left = np.zeros(2), dt

@@ -38,7 +38,7 @@ from rosbags.typesys import Stores, get_typestore
 from std_msgs.msg import UInt32
 from visualization_msgs.msg import MarkerArray
 
-from bomp_ros.conversions import to_ns
+from bomp_ros.ros.conversions import to_ns
 
 # rosbag2's metadata version in Jazzy; MCAP is Jazzy's default storage and Foxglove's native format.
 BAG_VERSION = 9

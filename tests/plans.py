@@ -14,11 +14,11 @@ from bomp_core.ocp.rollout import Motion, motion_of
 from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.planner import PlanResult
 from bomp_core.validation import validate
-from bomp_ros.odometry import Odometry
+from bomp_ros.world.odometry import Odometry
 from bomp_ros.params import ExecutionConfig
-from bomp_ros.planning import PlanOutcome
+from bomp_ros.planning.requests import PlanOutcome
 from bomp_ros.status import State
-from bomp_ros.supervisor import Supervisor
+from bomp_ros.decisions.supervisor import Supervisor
 
 RAMP_S = 0.2
 

@@ -20,8 +20,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
-from bomp_ros.conversions import to_ns, yaw_and_tilt
-from bomp_ros.planner_node import PlannerNode
+from bomp_ros.ros.conversions import to_ns, yaw_and_tilt
+from bomp_ros.ros.planner_node import PlannerNode
 from sim.kinematic_robot import KinematicRobot, RobotThread
 from sim.kinematics import integrate_commands
 

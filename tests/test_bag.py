@@ -35,7 +35,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import UInt32
 from visualization_msgs.msg import Marker, MarkerArray
 
-from bomp_ros.planner_node import NODE_NAME, PlannerNode
+from bomp_ros.ros.planner_node import NODE_NAME, PlannerNode
 from sim.recorder import EPISODE_TOPICS, TYPESTORE, BagRecorder, bag_contents, type_name
 
 DOMAIN_IDS = range(40, 60)

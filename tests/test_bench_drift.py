@@ -12,8 +12,8 @@ import pytest
 
 from bomp_core.model.problem import Pose
 from bomp_core.planner import BompPlanner
-from bomp_ros.follower import Follower
-from bomp_ros.odometry import Odometry
+from bomp_ros.execution.follower import Follower
+from bomp_ros.world.odometry import Odometry
 from bomp_ros.params import execution_config
 from sim.bench_drift import SLOW_WHEEL_SCALE, DriftRun, Wheels, drive, node_config, realistic_errors, scene_problem
 

@@ -18,7 +18,7 @@ from bomp_core.planner import BompPlanner, PlannerConfig, PlanStatus
 from bomp_core.search.drive import drive
 from bomp_core.search.pieces import Piece
 from bomp_core.validation import validate
-from bomp_ros.plan_check import ObstaclesInForce
+from bomp_ros.world.plan_check import ObstaclesInForce
 from replay import replay_drift_m
 
 BURGER_NOSE_M = float(footprint_array(BURGER)[:, 0].max())

@@ -29,6 +29,21 @@ LAYERS = (
     ("bomp_core.report", "bomp_core.segments"),
     ("bomp_core.cli", "bomp_core.bench"),
 )
+# bomp_ros's parts, lowest first: a part imports only from its own layer or lower ones (each
+# folder's __init__ docstring says so). params and status are shared by all.
+ROS_LAYERS = (
+    ("bomp_ros.params", "bomp_ros.status"),
+    ("bomp_ros.world",),
+    ("bomp_ros.planning",),
+    ("bomp_ros.execution",),
+    ("bomp_ros.decisions",),
+    ("bomp_ros.ros", "bomp_ros.perception"),
+)
+# Perception (sensors to obstacles) sits beside the node, but may import only these of bomp_ros.
+PERCEPTION = "bomp_ros.perception"
+PERCEPTION_MAY_IMPORT = ("bomp_ros.params", "bomp_ros.status", "bomp_ros.world", "bomp_ros.ros.conversions",
+                         "bomp_ros.ros.markers")
+ROS_ADAPTER_HELPERS = ("bomp_ros.ros.conversions", "bomp_ros.ros.markers")
 # What the library (bomp_core outside its applications) must never import.
 APPLICATIONS = ("bomp_core.cli", "bomp_core.bench")
 HARNESS_AND_ROS = ("bomp_ros", "sim")
@@ -170,7 +185,8 @@ def layer_of(name: str) -> int | None:
 
 
 def test_module_discovery_sees_the_packages_and_their_imports():
-    assert {"bomp_core.planner", "bomp_core.cli.main", "bomp_ros.planner_node", "sim.sim_node"} <= set(modules())
+    assert {"bomp_core.planner", "bomp_core.cli.main", "bomp_ros.ros.planner_node", "bomp_ros.decisions.transitions",
+            "sim.sim_node"} <= set(modules())
     assert any(i.target.startswith("bomp_core.model") for i in imports_of("bomp_core.cli.main"))
 
 
@@ -216,6 +232,41 @@ def test_third_party_imports_are_in_the_requirements_of_their_part():
         allowed = library.union(*(extras[e] for e in next(ex for parts, ex in EXTRAS_OF if _within(source, parts))))
         missing += [f"{source}: {name}" for name in sorted(third_party_of(source)) if distribution_of(name) not in allowed]
     assert not missing, "imports setup.py does not require for that part:\n" + "\n".join(missing)
+
+
+def ros_layer_of(name: str) -> int | None:
+    return next((i for i, layer in enumerate(ROS_LAYERS) if _within(name, layer)), None)
+
+
+def test_every_bomp_ros_module_has_a_layer():
+    unplaced = [m for m in modules() if m.startswith("bomp_ros.") and ros_layer_of(m) is None]
+    assert not unplaced, f"modules outside every layer of ROS_LAYERS: {unplaced}"
+
+
+def test_bomp_ros_parts_import_only_downwards():
+    upward = [
+        i for i in all_imports()
+        if (src := ros_layer_of(i.source)) is not None and (dst := ros_layer_of(i.target)) is not None and dst > src
+    ]
+    assert not upward, "imports of a higher part of bomp_ros:\n" + "\n".join(map(str, upward))
+
+
+def test_perception_and_the_adapter_helpers_stay_below_the_node():
+    """Perception may use the world and the message helpers, not the node, its decisions or its
+    planning; those helpers import nothing of the node either, and only the node uses perception."""
+    ours = [i for i in all_imports() if i.target.startswith("bomp_ros")]
+    bad = [i for i in ours if _within(i.source, (PERCEPTION,)) and not _within(i.target, (PERCEPTION,) + PERCEPTION_MAY_IMPORT)]
+    bad += [i for i in ours if _within(i.source, ROS_ADAPTER_HELPERS)
+            and not _within(i.target, ("bomp_ros.params", "bomp_ros.status") + ROS_ADAPTER_HELPERS)]
+    bad += [i for i in ours if _within(i.target, (PERCEPTION,)) and not _within(i.source, (PERCEPTION, "bomp_ros.ros"))]
+    assert not bad, "imports across perception's bounds:\n" + "\n".join(map(str, bad))
+
+
+def test_the_layer_rules_catch_an_upward_and_a_perception_import():
+    assert ros_layer_of("bomp_ros.world.maps") < ros_layer_of("bomp_ros.decisions.supervisor")
+    assert ros_layer_of("bomp_ros.perception.scan_node") == ros_layer_of("bomp_ros.ros.planner_node")
+    assert not _within("bomp_ros.decisions.supervisor", (PERCEPTION,) + PERCEPTION_MAY_IMPORT)
+    assert _within("bomp_ros.world.obstacles", PERCEPTION_MAY_IMPORT)
 
 
 def test_no_module_is_over_the_line_limit():

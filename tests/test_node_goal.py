@@ -13,7 +13,7 @@ from geometry_msgs.msg import Twist, TwistStamped
 from bomp_core.geometry.polygons import footprints_at, wrap_angle
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_core.model.vehicles import BURGER, footprint_array
-from bomp_ros.conversions import to_ns
+from bomp_ros.ros.conversions import to_ns
 
 SCENE = load_scenario(SCENARIO_DIR / "tb3_experiment.yaml")
 GOAL_TOL_M = 0.02  # the scenario's; the node's default is 0.05

@@ -17,15 +17,15 @@ from bomp_core.ocp.rollout import Motion, rollout
 from bomp_core.search.drive import DriveConfig, drive
 from bomp_core.search.pieces import Piece
 from bomp_core.model.vehicles import BURGER
-from bomp_ros import spinup
-from bomp_ros.follower import REST_HANDOVER_WAIT_S, Follower
-from bomp_ros.handover import DEFAULT_GUIDED_LEAD_S, DEFAULT_SCRATCH_LEAD_S, STOP_MARGIN_S, LatencyEstimate, Pace
-from bomp_ros.odometry import Odometry, odometry_sample
+from bomp_ros.execution import spinup
+from bomp_ros.execution.follower import REST_HANDOVER_WAIT_S, Follower
+from bomp_ros.execution.handover import DEFAULT_GUIDED_LEAD_S, DEFAULT_SCRATCH_LEAD_S, STOP_MARGIN_S, LatencyEstimate, Pace
+from bomp_ros.world.odometry import Odometry, odometry_sample
 from bomp_ros.params import ExecutionConfig
-from bomp_ros.planning import PlanOutcome
+from bomp_ros.planning.requests import PlanOutcome
 from bomp_ros.status import State
-from bomp_ros.supervisor import Supervisor
-from bomp_ros.obstacles import ObstacleStore, UpdateKind, obstacle_stamp_s
+from bomp_ros.decisions.supervisor import Supervisor
+from bomp_ros.world.obstacles import ObstacleStore, UpdateKind, obstacle_stamp_s
 from plans import accepted, at_rest, drifted, executing, in_motion_plan, line, outcome_for, quick_outcome
 from sim.kinematics import spin_up_step
 
@@ -443,7 +443,7 @@ def test_a_replan_in_motion_gets_until_its_handover_to_plan():
     fx = sup.tick(t, drifted(traj, now, 1.0, 0.05))
     assert fx.request is not None and sup.state is State.REPLANNING
     assert fx.request.time_limit_s == pytest.approx(sup._handover.at_s - t - sup.config.control_period_s)
-    from bomp_ros.worker import TimeLimitedPlanner
+    from bomp_ros.planning.worker import TimeLimitedPlanner
 
     class Limits:
         def plan(self, problem, initial_guess=None, time_limit_s=None, cancelled=None):
@@ -628,7 +628,7 @@ def test_planning_runs_at_a_lower_priority_than_the_control_loop():
     import queue
     import threading
 
-    from bomp_ros.worker import PLANNING_NICENESS, PlanWorker
+    from bomp_ros.planning.worker import PLANNING_NICENESS, PlanWorker
 
     seen: queue.SimpleQueue = queue.SimpleQueue()
 
@@ -654,12 +654,15 @@ def test_a_request_superseded_while_it_plans_is_cancelled_and_the_next_one_runs(
     import queue
     import time
 
-    from bomp_ros.worker import PlanWorker
+    from bomp_ros.planning.worker import PlanWorker
+
+    started: queue.SimpleQueue = queue.SimpleQueue()
 
     class Slow:
         """Plans until cancelled (at most 10 s), and says whether it was."""
 
         def plan(self, problem, initial_guess=None, time_limit_s=None, cancelled=None):
+            started.put(problem)
             t0 = time.monotonic()
             while time.monotonic() - t0 < 10.0:
                 if cancelled():
@@ -673,12 +676,12 @@ def test_a_request_superseded_while_it_plans_is_cancelled_and_the_next_one_runs(
     worker = PlanWorker(Slow(), done.put, sup.is_current)
     try:
         worker.submit(first)
-        time.sleep(0.1)  # the first is being planned
+        assert started.get(timeout=5.0) is first.problem  # the first is being planned
         second = sup.new_goal(Pose(0.5, 0.5, 0.0), 0.1, at_rest(0.0, 0.1)).request  # supersedes it
         worker.submit(second)
         given_up = done.get(timeout=5.0)
         assert given_up.request is first and given_up.result == "cancelled"
-        time.sleep(0.1)
+        assert started.get(timeout=5.0) is second.problem
         assert done.empty()  # the second is being planned, not cancelled
         sup.shutdown(0.3)  # which cancels it in turn
         assert done.get(timeout=5.0).request is second
@@ -692,7 +695,7 @@ def test_the_worker_prebuilds_the_nlps_between_requests():
     import queue
 
     from bomp_core.planner import BompPlanner
-    from bomp_ros.worker import PlanWorker
+    from bomp_ros.planning.worker import PlanWorker
 
     events: queue.SimpleQueue = queue.SimpleQueue()
     sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=False))
@@ -730,7 +733,7 @@ def test_a_replan_in_flight_when_the_goal_is_reached_is_dropped():
 
 
 def test_a_slow_robot_is_predicted_where_it_will_be():
-    from bomp_ros.handover import SpeedRatio, predicted_start
+    from bomp_ros.execution.handover import SpeedRatio, predicted_start
 
     plan = drive(BURGER, np.zeros(3), [Piece(0.0, 0.9)])  # 0.9 m straight ahead, rest to rest
     speed = SpeedRatio()

@@ -36,14 +36,14 @@ from bomp_core.ocp.rollout import Motion, motion_of
 from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.validation import validate
 from bomp_core.model.vehicles import BURGER, footprint_array
-from bomp_ros.conversions import MessageError, grid_from_message, grid_message
-from bomp_ros.odometry import Odometry
+from bomp_ros.ros.conversions import MessageError, grid_from_message, grid_message
+from bomp_ros.world.odometry import Odometry
 from bomp_ros.params import ExecutionConfig
-from bomp_ros.planning import PlanOutcome
+from bomp_ros.planning.requests import PlanOutcome
 from bomp_ros.status import State
-from bomp_ros.supervisor import Supervisor
-from bomp_ros.worker import TimeLimitedPlanner
-from bomp_ros.maps import MAP_ID_BASE, MapJob, MapLayer, convert_map, is_map_id, map_piece_id, obstacle_label
+from bomp_ros.decisions.supervisor import Supervisor
+from bomp_ros.planning.worker import TimeLimitedPlanner
+from bomp_ros.world.maps import MAP_ID_BASE, MapJob, MapLayer, convert_map, is_map_id, map_piece_id, obstacle_label
 
 DOMAIN_IDS = range(100, 120)
 ROOM = SCENARIO_DIR.parent / "maps" / "room.yaml"

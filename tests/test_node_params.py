@@ -10,7 +10,7 @@ from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter
 
 from bomp_ros.params import SPECS, ConfigError, config_from_values
-from bomp_ros.planner_node import PlannerNode
+from bomp_ros.ros.planner_node import PlannerNode
 
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "config"
 

@@ -1,4 +1,4 @@
-"""The node's transition table (`bomp_ros.transitions`): every pair it allows is made by the
+"""The node's transition table (`bomp_ros.decisions.transitions`): every pair it allows is made by the
 supervisor from real inputs (a test per row), every other pair is refused, and the decision
 between a replan in motion and a stop is the pure function it says it is."""
 
@@ -12,13 +12,13 @@ import pytest
 
 from bomp_core.model.problem import Pose
 from bomp_core.model.vehicles import BURGER
-from bomp_ros.handover import STOP_MARGIN_S
-from bomp_ros.odometry import Odometry
+from bomp_ros.execution.handover import STOP_MARGIN_S
+from bomp_ros.world.odometry import Odometry
 from bomp_ros.params import ExecutionConfig
-from bomp_ros.planning import PlanCause
+from bomp_ros.planning.requests import PlanCause
 from bomp_ros.status import State
-from bomp_ros.supervisor import Supervisor
-from bomp_ros.transitions import (TABLE, Ask, Decision, Event, IllegalTransition, Move, NoHandover, NoHandoverWhy,
+from bomp_ros.decisions.supervisor import Supervisor
+from bomp_ros.decisions.transitions import (TABLE, Ask, Decision, Event, IllegalTransition, Move, NoHandover, NoHandoverWhy,
                                   Phase, decide, in_time, next_phase)
 from plans import accepted, at_rest, drifted, in_motion_plan, line, outcome_for, quick_outcome
 

@@ -1,4 +1,4 @@
-"""The node's planner in a process of its own (`bomp_ros.planning_process`): the same plans as
+"""The node's planner in a process of its own (`bomp_ros.planning.planning_process`): the same plans as
 in-process, at the planning niceness, NLPs from the on-disk cache, and a dead child replaced."""
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from bomp_core.ocp.nlp_store import ENV_DIR
 from bomp_core.planner import BompPlanner, PlanStatus
 from bomp_core.planner.result import StageKind
 from bomp_core.validation import validate
-from bomp_ros.planning_process import PLANNING_NICENESS, PlannerProcessError, ProcessPlanner
+from bomp_ros.planning.planning_process import PLANNING_NICENESS, PlannerProcessError, ProcessPlanner
 
 SCENE = load_scenario(SCENARIO_DIR / "tb3_experiment.yaml")
 

@@ -20,7 +20,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from bomp_ros.conversions import status_values
+from bomp_ros.ros.conversions import status_values
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = "bomp_ros"

@@ -1,8 +1,8 @@
 """rviz/bomp.rviz against the planner node's code: topics, message types, QoS, marker namespaces,
 the goal tool and the fixed frame.
 
-The node's interfaces are read from the source of bomp_ros/planner_node.py (its create_publisher
-and create_subscription calls and its imports) and the marker namespaces from bomp_ros/markers.py,
+The node's interfaces are read from the source of bomp_ros/ros/planner_node.py (its create_publisher
+and create_subscription calls and its imports) and the marker namespaces from bomp_ros/ros/markers.py,
 without importing either, so this stays a unit test without ROS; a topic renamed or retyped in
 the node fails here until the rviz config follows.
 """
@@ -21,8 +21,8 @@ from bomp_ros.params import NodeConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 RVIZ = ROOT / "rviz" / "bomp.rviz"
-NODE_SOURCE = ROOT / "bomp_ros" / "planner_node.py"
-MARKERS_SOURCE = ROOT / "bomp_ros" / "markers.py"
+NODE_SOURCE = ROOT / "bomp_ros" / "ros" / "planner_node.py"
+MARKERS_SOURCE = ROOT / "bomp_ros" / "ros" / "markers.py"
 # What each rviz_default_plugins display subscribes to (rviz's contract, not the node's).
 DISPLAY_TYPES = {
     "rviz_default_plugins/Path": "nav_msgs/msg/Path",
@@ -78,7 +78,7 @@ def node_endpoints(method: str) -> dict[str, Endpoint]:
 
 
 def marker_namespaces() -> set[str]:
-    """The namespaces bomp_ros.markers gives its markers (the first argument of its `_marker` calls)."""
+    """The namespaces bomp_ros.ros.markers gives its markers (the first argument of its `_marker` calls)."""
     tree = ast.parse(MARKERS_SOURCE.read_text())
     return {call.args[0].value for call in ast.walk(tree)
             if isinstance(call, ast.Call) and isinstance(call.func, ast.Name) and call.func.id == "_marker"

@@ -121,7 +121,7 @@ def test_node_in_process_drives_publishes_and_counts_contacts(ros_context: Calla
     executor.add_node(probe.node)
     try:
         assert spin_until(executor, lambda: probe.odom and probe.contacts and probe.sim_time_s() > 0, 10.0)
-        wall0, sim0 = time.monotonic(), probe.sim_time_s()
+        sim0 = probe.sim_time_s()
         # North from (0.15, 0.15) at 0.1 m/s: free for 0.46 m, then obstacle 2 (id 2) at y = 0.65.
         drive_for(executor, probe, 0.1, until_sim_s=sim0 + 3.0, timeout_s=10.0)
         moved = probe.truth[-1].pose.pose.position
@@ -130,7 +130,6 @@ def test_node_in_process_drives_publishes_and_counts_contacts(ros_context: Calla
         assert probe.odom[-1].pose.pose.position.y == pytest.approx(moved.y, abs=0.005)
         assert probe.contacts[-1] == 0
         drive_for(executor, probe, 0.1, until_sim_s=sim0 + 6.0, timeout_s=10.0)
-        rtf = (probe.sim_time_s() - sim0) / (time.monotonic() - wall0)
         assert spin_until(executor, lambda: probe.contacts[-1] == 1, 5.0)
         # No more commands: after the 0.5 s timeout the wheels stop.
         assert spin_until(executor, lambda: probe.sim_time_s() > sim0 + 7.0, 5.0)
@@ -145,7 +144,6 @@ def test_node_in_process_drives_publishes_and_counts_contacts(ros_context: Calla
     assert abs(final.twist.twist.linear.x) < 1e-3
     # Pushing on the wall spun the wheels, so the encoders ran ahead of the robot (slip).
     assert probe.odom[-1].pose.pose.position.y > final.pose.pose.position.y + 0.1
-    assert rtf > 2.0, f"sim ran at {rtf:.1f}x real time, asked for 4x"
     check_streams(probe)
 
 

@@ -1,11 +1,11 @@
-"""bomp_ros.spinup: a held command under the wheels' spin-up limit, against the analytic ramp."""
+"""bomp_ros.execution.spinup: a held command under the wheels' spin-up limit, against the analytic ramp."""
 
 import math
 
 import numpy as np
 import pytest
 
-from bomp_ros import spinup
+from bomp_ros.execution import spinup
 
 
 def test_a_held_command_ramps_at_the_limit_then_holds():

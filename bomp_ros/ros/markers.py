@@ -15,7 +15,7 @@ from bomp_core.geometry.polygons import footprints_at
 from bomp_core.model.problem import Pose
 from bomp_core.ocp.rollout import Motion
 from bomp_core.model.vehicles import VehicleModel, footprint_array
-from bomp_ros.conversions import time_msg, trajectory_samples
+from bomp_ros.ros.conversions import time_msg, trajectory_samples
 
 FOOTPRINT_EVERY_S = 0.5
 LINE_WIDTH_M = 0.005

@@ -1,4 +1,4 @@
-"""The planner node's executable (`ros2 run bomp_ros planner`): `bomp_ros.planner_node.PlannerNode`
+"""The planner node's executable (`ros2 run bomp_ros planner`): `bomp_ros.ros.planner_node.PlannerNode`
 spun until Ctrl-C or SIGTERM, then stopped with a final zero command."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from rclpy.logging import get_logger
 from rclpy.signals import SignalHandlerOptions
 
 from bomp_ros.params import ConfigError
-from bomp_ros.planner_node import NODE_NAME, PlannerNode
+from bomp_ros.ros.planner_node import NODE_NAME, PlannerNode
 
 
 def _interrupt(signum: int, frame: object) -> None:

@@ -21,7 +21,7 @@ from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.model.problem import Pose, Start
 from bomp_core.model.vehicles import VehicleModel
 from bomp_core.ocp.rollout import Motion, heading_rate, rollout
-from bomp_ros.odometry import Odometry
+from bomp_ros.world.odometry import Odometry
 
 # Before a kind of replan has been timed (`LatencyEstimate`): warm guided replans take 0.1–0.6 s,
 # warm plans from scratch 0.5–1.3 s in the sim episodes' planning process (docs/benchmarks.md).

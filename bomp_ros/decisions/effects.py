@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from bomp_core.ocp.rollout import Motion
-from bomp_ros.planning import PlanRequest
+from bomp_ros.planning.requests import PlanRequest
 from bomp_ros.status import Severity
 
 ZERO = (0.0, 0.0)

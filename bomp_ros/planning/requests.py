@@ -15,9 +15,9 @@ from enum import StrEnum
 from bomp_core.model.problem import Goal, PlanningProblem
 from bomp_core.ocp.rollout import Motion
 from bomp_core.planner import PlanResult, PlanStatus
-from bomp_ros.odometry import Odometry
+from bomp_ros.world.odometry import Odometry
 
-# A robot that does not report rest (bomp_ros.odometry) within this time after the stop command
+# A robot that does not report rest (bomp_ros.world.odometry) within this time after the stop command
 # (e.g. odometry without twist and a creeping base) is planned for from its latest pose anyway.
 REST_TIMEOUT_S = 1.0
 # The planner is asked for this fraction of the goal tolerances. A time-optimal plan ends on the

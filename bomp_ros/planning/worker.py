@@ -25,8 +25,8 @@ from bomp_core.ocp.nlp import never
 from bomp_core.ocp.nlp_store import default_directory
 from bomp_core.ocp.rollout import Motion
 from bomp_core.planner import BompPlanner, PlanResult
-from bomp_ros.planning import PlanOutcome, PlanRequest
-from bomp_ros.planning_process import PLANNING_NICENESS, ProcessPlanner
+from bomp_ros.planning.requests import PlanOutcome, PlanRequest
+from bomp_ros.planning.planning_process import PLANNING_NICENESS, ProcessPlanner
 from bomp_ros.status import Severity
 
 

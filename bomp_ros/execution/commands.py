@@ -10,8 +10,8 @@ import numpy as np
 
 from bomp_core.model.vehicles import VehicleModel
 from bomp_core.ocp.rollout import Motion
-from bomp_ros import spinup
-from bomp_ros.handover import Pace, cmd_vel_limits
+from bomp_ros.execution import spinup
+from bomp_ros.execution.handover import Pace, cmd_vel_limits
 from bomp_ros.params import ExecutionConfig
 
 # The share of a command's limit that may go to making up for control periods held longer or
@@ -38,7 +38,7 @@ class Commands:
         # the plan's integral (`next`).
         self._held: tuple[float, np.ndarray] | None = None
         self._owed = np.zeros(2)
-        self._rim_speeds = np.zeros(2)  # a differential drive's, as its spin-up makes them (`bomp_ros.spinup`)
+        self._rim_speeds = np.zeros(2)  # a differential drive's, as its spin-up makes them (`bomp_ros.execution.spinup`)
         self._spin_up_headroom = self._leaves_headroom(plan)
 
     @cached_property
@@ -71,7 +71,7 @@ class Commands:
 
     def _spin_up(self, vehicle: VehicleModel) -> tuple[float, float] | None:
         """(half track m, rim acceleration m/s²) of a differential drive with a spin-up limit
-        (`bomp_ros.spinup`) on a plan that leaves the commands room to make up for it; None: each
+        (`bomp_ros.execution.spinup`) on a plan that leaves the commands room to make up for it; None: each
         command is held as sent. (A plan that spins its wheels up at the limit leaves no room to
         make up for a period; its own lag, the same at every change, is then the smaller error:
         docs/benchmarks.md, eleventh session.)"""
@@ -153,7 +153,7 @@ class Commands:
         the period drives the plan's integral over it, plus what the robot still owes the plan's
         integral up to now (`_owed_now`): a tick that comes late has held the previous command
         longer, and one that comes early shorter, and a differential drive's wheels spin up to
-        each new command at their acceleration limit (`bomp_ros.spinup`) rather than at once, so
+        each new command at their acceleration limit (`bomp_ros.execution.spinup`) rather than at once, so
         the distance driven and the heading turned would drift from the plan's at every change
         of command. The last period is only partly inside the plan: its integral counts the
         plan's part only, so the robot does not keep turning past t_f (the planner fixes

@@ -2,9 +2,9 @@
 
     ros2 run bomp_ros planner --ros-args --params-file config/burger.yaml
 
-The node only adapts messages and parameters: `bomp_ros.supervisor.Supervisor` decides what to do
-(`bomp_ros.follower` drives the plan), `bomp_core` plans (in a child process, `bomp_ros.planning_process`, fed by `bomp_ros.worker`),
-`bomp_ros.obstacles` and `bomp_ros.maps` keep the obstacles.
+The node only adapts messages and parameters: `bomp_ros.decisions.supervisor.Supervisor` decides what to do
+(`bomp_ros.execution.follower` drives the plan), `bomp_core` plans (in a child process, `bomp_ros.planning.planning_process`, fed by `bomp_ros.planning.worker`),
+`bomp_ros.world.obstacles` and `bomp_ros.world.maps` keep the obstacles.
 
 Topics (all relative, so namespaces and remapping work)
 -------------------------------------------------------
@@ -57,7 +57,7 @@ published
                 map_conversion_s      wall-clock seconds the last map conversion took
                 planner_nlps          building (at start, between goals) | built | off (prebuild_nlps)
 Obstacles from the map are "map piece k" in status reasons and log lines, those from `obstacles`
-"obstacle id <polygon.id>". Behaviour: `bomp_ros.supervisor`; parameters: `bomp_ros.params.NodeConfig`.
+"obstacle id <polygon.id>". Behaviour: `bomp_ros.decisions.supervisor`; parameters: `bomp_ros.params.NodeConfig`.
 Timing uses the node clock (`use_sim_time:=true` works). Frames: all stamped in `frame_id` (no tf2)."""
 
 from __future__ import annotations
@@ -77,19 +77,19 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profi
 from visualization_msgs.msg import Marker, MarkerArray
 
 from bomp_core.geometry.gridmap import OccupancyGrid
-from bomp_ros.conversions import (MAX_GOAL_TILT_RAD, MessageError, check_frame, descriptor, diagnostics_message,
+from bomp_ros.ros.conversions import (MAX_GOAL_TILT_RAD, MessageError, check_frame, descriptor, diagnostics_message,
                                   grid_from_message, path_message, planar_pose, polygon_points, to_ns, twist_message)
-from bomp_ros.maps import MapLayer, MapResult
-from bomp_ros.markers import map_marker, plan_markers
-from bomp_ros.obstacles import ObstacleStore, obstacle_stamp_s
-from bomp_ros.odometry import Odometry, odometry_sample
+from bomp_ros.world.maps import MapLayer, MapResult
+from bomp_ros.ros.markers import map_marker, plan_markers
+from bomp_ros.world.obstacles import ObstacleStore, obstacle_stamp_s
+from bomp_ros.world.odometry import Odometry, odometry_sample
 from bomp_ros.params import SPEC_BY_NAME, SPECS, ConfigError, NodeConfig, config_from_values, execution_config
-from bomp_ros.planning import PlanOutcome
+from bomp_ros.planning.requests import PlanOutcome
 from bomp_ros.status import ACTIVE, Severity, State
-from bomp_ros.effects import Effects
-from bomp_ros.supervisor import Supervisor
-from bomp_ros.planning_process import ProcessPlanner
-from bomp_ros.worker import PlanWorker, TimeLimitedPlanner, nlp_cache_directory, prebuild_report
+from bomp_ros.decisions.effects import Effects
+from bomp_ros.decisions.supervisor import Supervisor
+from bomp_ros.planning.planning_process import ProcessPlanner
+from bomp_ros.planning.worker import PlanWorker, TimeLimitedPlanner, nlp_cache_directory, prebuild_report
 
 NODE_NAME = "bomp_planner"
 WARN_THROTTLE_S = 5.0

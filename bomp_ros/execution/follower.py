@@ -11,11 +11,11 @@ import numpy as np
 from bomp_core.model.problem import Start
 from bomp_core.model.vehicles import VehicleModel
 from bomp_core.ocp.rollout import Motion, joined, rollout
-from bomp_ros.commands import Commands
-from bomp_ros.handover import Pace, driven_rest, predicted_start
-from bomp_ros.odometry import Odometry, pose_error
+from bomp_ros.execution.commands import Commands
+from bomp_ros.execution.handover import Pace, driven_rest, predicted_start
+from bomp_ros.world.odometry import Odometry, pose_error
 from bomp_ros.params import ExecutionConfig
-from bomp_ros.planning import PlanCause
+from bomp_ros.planning.requests import PlanCause
 
 # Poses of the plan compared with one odometry sample, within replan_time_tolerance_s of its time.
 TRACKING_WINDOW_SAMPLES = 11
@@ -161,5 +161,5 @@ class Follower:
 
     def command(self, elapsed_s: float, cfg: ExecutionConfig) -> tuple[float, float]:
         """The (v, ω) to send for the control period starting at plan time elapsed_s
-        (`bomp_ros.commands.Commands`)."""
+        (`bomp_ros.execution.commands.Commands`)."""
         return self._commands.next(elapsed_s, cfg)

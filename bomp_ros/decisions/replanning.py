@@ -1,6 +1,6 @@
 """How the supervisor plans: requests from rest (stop, wait for rest, plan) and in motion (the
 running plan drives on while the planner works from the state predicted at a handover time,
-`bomp_ros.handover`), their outcomes, and the goal's failure. `bomp_ros.supervisor` holds the
+`bomp_ros.execution.handover`), their outcomes, and the goal's failure. `bomp_ros.decisions.supervisor` holds the
 inputs and the execution; this is the part that decides where a plan starts from.
 """
 
@@ -12,15 +12,15 @@ from dataclasses import dataclass
 from bomp_core.model.problem import Goal, PlanningProblem, Start, endpoint_collision
 from bomp_core.ocp.rollout import Motion
 from bomp_core.planner import PlanStatus
-from bomp_ros.effects import ZERO, Effects
-from bomp_ros.follower import Follower, lead_in
-from bomp_ros.handover import Handover, LatencyEstimate, Pace, SpeedRatio
-from bomp_ros.odometry import Odometry, odometry_problem
+from bomp_ros.decisions.effects import ZERO, Effects
+from bomp_ros.execution.follower import Follower, lead_in
+from bomp_ros.execution.handover import Handover, LatencyEstimate, Pace, SpeedRatio
+from bomp_ros.world.odometry import Odometry, odometry_problem
 from bomp_ros.params import ExecutionConfig
-from bomp_ros.plan_check import ObstaclesInForce
-from bomp_ros.planning import Deferred, PlanCause, PlanOutcome, PlanRequest, Requests, planning_goal
+from bomp_ros.world.plan_check import ObstaclesInForce
+from bomp_ros.planning.requests import Deferred, PlanCause, PlanOutcome, PlanRequest, Requests, planning_goal
 from bomp_ros.status import Severity, State, format_pose
-from bomp_ros.transitions import (Ask, Event, Move, NoHandover, NoHandoverWhy, Phase, decide, in_time,
+from bomp_ros.decisions.transitions import (Ask, Event, Move, NoHandover, NoHandoverWhy, Phase, decide, in_time,
                                   next_phase)
 
 
@@ -34,7 +34,7 @@ class InMotion:
 
 
 class Replanning:
-    """Planning requests and their outcomes, for `bomp_ros.supervisor.Supervisor`."""
+    """Planning requests and their outcomes, for `bomp_ros.decisions.supervisor.Supervisor`."""
 
     def __init__(self, config: ExecutionConfig) -> None:
         self.config = config
@@ -71,7 +71,7 @@ class Replanning:
         return self._phase
 
     def _enter(self, event: Event, reason: str | None = None) -> None:
-        """The one place the phase changes: by `bomp_ros.transitions.TABLE`."""
+        """The one place the phase changes: by `bomp_ros.decisions.transitions.TABLE`."""
         self._phase = next_phase(self._phase, event)
         if reason is not None:
             self.reason = reason

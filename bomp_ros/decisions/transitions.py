@@ -26,8 +26,8 @@ import math
 from dataclasses import dataclass
 from enum import Enum, StrEnum
 
-from bomp_ros.handover import STOP_MARGIN_S
-from bomp_ros.planning import PlanCause
+from bomp_ros.execution.handover import STOP_MARGIN_S
+from bomp_ros.planning.requests import PlanCause
 from bomp_ros.status import State
 
 

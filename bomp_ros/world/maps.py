@@ -1,6 +1,6 @@
 """Occupancy-grid maps for the planner node: convex pieces, their ids, and conversion off the executor.
 
-A map (nav_msgs/OccupancyGrid on `map`, adapted by `bomp_ros.conversions.grid_from_message`) becomes
+A map (nav_msgs/OccupancyGrid on `map`, adapted by `bomp_ros.ros.conversions.grid_from_message`) becomes
 convex obstacles through `bomp_core.geometry.gridmap.grid_to_polygons`. The conversion time grows quickly
 with the map (the 4 m × 4 m sample map takes ~15 ms, the same room tiled 3 × 3 several seconds), so
 `MapConverter` runs it on its own thread and the newest map wins: a map superseded before its

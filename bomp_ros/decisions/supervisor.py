@@ -8,7 +8,7 @@ whole behaviour is unit-testable without DDS.
 
 States: idle → planning → executing ⇄ replanning (⇄ stopping) → succeeded | failed; a new goal
 preempts from any state. A replan (drift, an obstacle on the rest of the plan, a new goal, a failed
-plan) is made in motion where it can be (`bomp_ros.handover`): the running plan keeps driving while
+plan) is made in motion where it can be (`bomp_ros.execution.handover`): the running plan keeps driving while
 the planner works from the state predicted at the handover time, and the new plan takes over then.
 The robot stops to plan from rest (state stopping, then replanning at rest) only when stopping is
 the safe answer: the rest of the plan meets an obstacle too soon, the plan has run out, the new
@@ -18,12 +18,12 @@ reached, or the next plan starts from where the robot stands. While planning for
 at rest the command is zero; after stopping for good (idle, succeeded, failed) zero is sent for
 `stop_publish_s`, then nothing.
 
-Planner results: "success" and "partial" are executed (`bomp_ros.planning`); "failed" is retried,
+Planner results: "success" and "partial" are executed (`bomp_ros.planning.requests`); "failed" is retried,
 up to `max_replans` in a row. Requests from rest wait for the robot to rest
-(`bomp_ros.planning.Requests`); while an obstacle update is known to be on its way (a map being
+(`bomp_ros.planning.requests.Requests`); while an obstacle update is known to be on its way (a map being
 converted), `hold_planning` keeps them waiting too. The plan is driven by a
-`bomp_ros.follower.Follower` and checked against obstacle updates by `bomp_ros.plan_check`; where
-a plan starts from is `bomp_ros.replanning`'s part.
+`bomp_ros.execution.follower.Follower` and checked against obstacle updates by `bomp_ros.world.plan_check`; where
+a plan starts from is `bomp_ros.decisions.replanning`'s part.
 """
 
 from __future__ import annotations
@@ -34,16 +34,16 @@ import numpy as np
 
 from bomp_core.model.problem import Goal, Pose
 from bomp_core.ocp.rollout import Motion
-from bomp_ros.maps import obstacle_label
-from bomp_ros.odometry import Odometry, pose_error
+from bomp_ros.world.maps import obstacle_label
+from bomp_ros.world.odometry import Odometry, pose_error
 from bomp_ros.params import ExecutionConfig
-from bomp_ros.plan_check import ObstaclesInForce
-from bomp_ros.planning import REST_TIMEOUT_S, PlanCause, PlanOutcome
-from bomp_ros.effects import ZERO, Effects
-from bomp_ros.handover import STOP_MARGIN_S
-from bomp_ros.replanning import Replanning
+from bomp_ros.world.plan_check import ObstaclesInForce
+from bomp_ros.planning.requests import REST_TIMEOUT_S, PlanCause, PlanOutcome
+from bomp_ros.decisions.effects import ZERO, Effects
+from bomp_ros.execution.handover import STOP_MARGIN_S
+from bomp_ros.decisions.replanning import Replanning
 from bomp_ros.status import ACTIVE, Severity, format_number, format_pose
-from bomp_ros.transitions import Ask, Event, Move, NoHandover, Phase, decide, in_time
+from bomp_ros.decisions.transitions import Ask, Event, Move, NoHandover, Phase, decide, in_time
 
 
 # A plan predicted to end beyond this fraction of the goal tolerances is replanned before its end:

@@ -1,6 +1,6 @@
 """The obstacles a plan is checked against, and the check: where a plan first meets one of them.
 
-Obstacles are (id, convex polygon) pairs; ids name them in logs (`bomp_ros.maps.obstacle_label`:
+Obstacles are (id, convex polygon) pairs; ids name them in logs (`bomp_ros.world.maps.obstacle_label`:
 message ids, or "map piece k" for pieces of the occupancy map).
 """
 
@@ -15,7 +15,7 @@ from bomp_core.geometry.footprint import ObstacleSet, sweep
 from bomp_core.model.problem import EndpointCollision
 from bomp_core.model.vehicles import VehicleModel, footprint_array
 from bomp_core.ocp.rollout import Motion
-from bomp_ros.maps import obstacle_label
+from bomp_ros.world.maps import obstacle_label
 
 # Footprint sampling of the remaining-plan collision check: bomp_core.validation.validate's defaults.
 VALIDATION_STEP_M = 0.01

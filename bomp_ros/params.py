@@ -104,7 +104,8 @@ class NodeConfig:
     stop_publish_s: float = _param(1.0, "After stopping (idle, succeeded, failed) zero velocity is published "
                                    "for this long, then cmd_vel goes quiet so other sources (teleop) can drive.",
                                    0.0, 60.0)
-    planning_timeout_s: float = _param(10.0, "Time budget of one planner call in seconds; 0 = none. When it "
+    planning_timeout_s: float = _param(10.0, "Time budget of one planner call in seconds of the node clock (sim time under "
+                                       "use_sim_time); 0 = none. When it "
                                        "runs out the planner returns its validated stage-1 trajectory (status "
                                        "partial, executed) or fails (retried, then the goal fails after "
                                        "max_replans).", 0.0, 600.0)

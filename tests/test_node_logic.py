@@ -900,3 +900,34 @@ def test_without_quick_start_the_goal_waits_for_the_optimum():
     assert ExecutionConfig(vehicle=BURGER).quick_start  # on by default
     sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=False))
     assert not sup.new_goal(Pose(1.0, 0.0, 0.0), 0.0, at_rest(0.0, 0.0)).request.quick
+
+
+def test_budgets_and_leads_are_node_time():
+    """Under sim time running 4x real time, a 2 s budget of node time is 0.5 s of the planner's
+    own (wall) budget, and a plan's latency for the handover lead is measured on the node clock."""
+    from bomp_ros.planning.worker import RATE_WINDOW_S, ClockRate, TimeLimitedPlanner
+
+    rate = ClockRate()
+    assert rate.rate() == 1.0  # nothing seen yet
+    for k in range(30):
+        rate.sample(node_s=100.0 + 0.2 * k, wall_s=0.05 * k)  # 4 node seconds per wall second
+    assert rate.rate() == pytest.approx(4.0)
+
+    class Limits:
+        def plan(self, problem, initial_guess=None, time_limit_s=None, cancelled=None):
+            return time_limit_s
+
+        def plan_quick(self, problem, time_limit_s=None, cancelled=None):
+            return time_limit_s
+
+    planner = TimeLimitedPlanner(Limits(), lambda: 2.0, rate.rate)
+    assert planner.plan(None) == pytest.approx(0.5) and planner.plan_quick(None) == pytest.approx(0.5)
+    assert planner.plan(None, None, time_limit_s=1.0) == pytest.approx(0.25)
+    rate.sample(node_s=50.0, wall_s=2.0)  # the clock jumped back: unknown again
+    assert rate.rate() == 1.0 and RATE_WINDOW_S > 0.0
+    traj = line(lambda t: 0.1 + 0.0 * t, t_final=3.0, n=31)
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=False))
+    request = sup.new_goal(Pose(float(traj.states[0, -1]), 0.0, 0.0), 0.0, at_rest(0.0, 0.0)).request
+    outcome = dataclasses.replace(outcome_for(request, traj), compute_s=0.3, node_compute_s=1.2)
+    sup.plan_finished(outcome, 6.0, at_rest(0.0, 6.0))
+    assert sup._latency.lead_s(guided=False) == pytest.approx(2.0 * (1.2 + sup.config.control_period_s))

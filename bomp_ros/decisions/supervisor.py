@@ -208,7 +208,7 @@ class Supervisor(Replanning):
         if not request.quick:  # a quick plan's latency is the search's, not a replan's
             # Its own latency: not the time it waited behind a superseded request (its search runs
             # on when cancelled), which would set every handover's lead by a one-off.
-            own_s = min(now_s - request.requested_s, outcome.compute_s + self.config.control_period_s)
+            own_s = min(now_s - request.requested_s, outcome.latency_s + self.config.control_period_s)
             self._latency.record(_latency_without_builds(own_s, outcome), request.initial_guess is not None)
         # A replan in motion that ran out of its time (until its handover) is late, not failed.
         if handover is not None and (now_s >= handover.at_s if outcome.ok else outcome.out_of_time):

@@ -76,7 +76,13 @@ class PlanOutcome:
     request: PlanRequest
     result: PlanResult | None
     error: str = ""  # set when the planner raised instead of returning
-    compute_s: float = 0.0
+    compute_s: float = 0.0  # wall seconds the planner call took (bomp/status's last_plan_time_s)
+    node_compute_s: float | None = None  # the same on the node's clock; None: taken as compute_s
+
+    @property
+    def latency_s(self) -> float:
+        """The planner call's duration on the node clock (leads and budgets are node time)."""
+        return self.compute_s if self.node_compute_s is None else self.node_compute_s
 
     @property
     def ok(self) -> bool:

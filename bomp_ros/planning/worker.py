@@ -31,6 +31,7 @@ from bomp_ros.status import Severity
 
 
 PLANNING_SWITCH_INTERVAL_S = 1e-4
+RATE_WINDOW_S = 1.0
 
 
 NO_NLP_CACHE = "none"
@@ -54,26 +55,60 @@ def prebuild_report(seconds: float, error: str, planner: ProcessPlanner, directo
                            "goals are planned warm")
 
 
+class ClockRate:
+    """How fast the node's clock runs: node seconds per wall second over the last RATE_WINDOW_S
+    of wall time (sim time under `use_sim_time` may run faster or slower than real time), 1 until
+    that much has been seen. Budgets are node seconds; the planner counts its own in wall seconds,
+    so this is the one conversion between the two."""
+
+    def __init__(self) -> None:
+        self._samples: deque[tuple[float, float]] = deque()  # (wall s, node s)
+        self._lock = threading.Lock()  # sampled on the executor, read on the planning thread
+
+    def sample(self, node_s: float, wall_s: float | None = None) -> None:
+        wall_s = time.monotonic() if wall_s is None else wall_s
+        with self._lock:
+            if self._samples and node_s < self._samples[-1][1]:
+                self._samples.clear()  # the clock jumped back (a restarted simulation)
+            self._samples.append((wall_s, node_s))
+            while len(self._samples) > 2 and wall_s - self._samples[1][0] >= RATE_WINDOW_S:
+                self._samples.popleft()
+
+    def rate(self) -> float:
+        with self._lock:
+            if len(self._samples) < 2:
+                return 1.0
+            (w0, n0), (w1, n1) = self._samples[0], self._samples[-1]
+        if w1 - w0 < RATE_WINDOW_S or n1 <= n0:
+            return 1.0
+        return (n1 - n0) / (w1 - w0)
+
+
 class TimeLimitedPlanner:
-    """A BompPlanner whose calls get the current time budget (`time_limit_s()`, 0 = none).
+    """A BompPlanner whose calls get the current time budget (`time_limit_s()`, node seconds, 0 =
+    none), spent as wall seconds at the node clock's `rate()`.
 
     PlanWorker calls `plan(problem, initial_guess)` or `plan_quick(problem)`; the budget is read
     when the call starts, so a parameter change applies from the next planner call."""
 
-    def __init__(self, planner: BompPlanner | ProcessPlanner, time_limit_s: Callable[[], float]) -> None:
+    def __init__(self, planner: BompPlanner | ProcessPlanner, time_limit_s: Callable[[], float],
+                 rate: Callable[[], float] = lambda: 1.0) -> None:
         self._planner = planner
         self._time_limit_s = time_limit_s
+        self._rate = rate
+
+    def _wall_s(self, limits: list[float | None]) -> float | None:
+        given = [x for x in limits if x is not None and x > 0]
+        return min(given) / self._rate() if given else None
 
     def plan(self, problem: PlanningProblem, initial_guess: Motion | None = None,
              time_limit_s: float | None = None, cancelled: Callable[[], bool] = never) -> PlanResult:
-        """time_limit_s: the request's own limit, if tighter than the budget."""
-        limits = [x for x in (self._time_limit_s(), time_limit_s) if x is not None and x > 0]
-        return self._planner.plan(problem, initial_guess, time_limit_s=min(limits) if limits else None,
+        """time_limit_s: the request's own limit (node seconds), if tighter than the budget."""
+        return self._planner.plan(problem, initial_guess, time_limit_s=self._wall_s([self._time_limit_s(), time_limit_s]),
                                   cancelled=cancelled)
 
     def plan_quick(self, problem: PlanningProblem, cancelled: Callable[[], bool] = never) -> PlanResult:
-        limit = self._time_limit_s()
-        return self._planner.plan_quick(problem, time_limit_s=limit if limit > 0 else None, cancelled=cancelled)
+        return self._planner.plan_quick(problem, time_limit_s=self._wall_s([self._time_limit_s()]), cancelled=cancelled)
 
     def prebuild_steps(self, vehicle: VehicleModel, beta: float) -> list[Callable[[], object]]:
         return self._planner.prebuild_steps(vehicle, beta)
@@ -91,8 +126,10 @@ def _lower_priority() -> None:
 
 class PlanWorker:
     def __init__(self, planner: BompPlanner | TimeLimitedPlanner, on_done: Callable[[PlanOutcome], None],
-                 is_current: Callable[[int], bool]) -> None:
+                 is_current: Callable[[int], bool], now_s: Callable[[], float] = time.monotonic) -> None:
+        """now_s: the node's clock, on which each outcome's latency is measured too."""
         self._planner = planner
+        self._now_s = now_s
         self._on_done = on_done  # called on the worker thread
         self._is_current = is_current
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bomp_planning", initializer=_lower_priority)
@@ -150,7 +187,7 @@ class PlanWorker:
             self._waiting -= 1
         if not self._is_current(request.seq):
             return
-        t0 = time.perf_counter()
+        t0, node_t0 = time.perf_counter(), self._now_s()
 
         def superseded() -> bool:
             return not self._is_current(request.seq)
@@ -159,10 +196,11 @@ class PlanWorker:
             result = (self._planner.plan_quick(request.problem, cancelled=superseded) if request.quick
                       else self._planner.plan(request.problem, request.initial_guess, time_limit_s=request.time_limit_s,
                                               cancelled=superseded))
-            outcome = PlanOutcome(request, result, compute_s=time.perf_counter() - t0)
+            outcome = PlanOutcome(request, result, compute_s=time.perf_counter() - t0,
+                                  node_compute_s=self._now_s() - node_t0)
         except Exception as exc:  # noqa: BLE001 - any planner fault must become a failed plan, not a dead thread
             outcome = PlanOutcome(request, None, f"planner raised {type(exc).__name__}: {exc}",
-                                  time.perf_counter() - t0)
+                                  time.perf_counter() - t0, self._now_s() - node_t0)
         self._on_done(outcome)
         self.resume_prebuild()
 

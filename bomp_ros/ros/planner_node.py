@@ -89,7 +89,7 @@ from bomp_ros.status import ACTIVE, Severity, State
 from bomp_ros.decisions.effects import Effects
 from bomp_ros.decisions.supervisor import Supervisor
 from bomp_ros.planning.planning_process import ProcessPlanner
-from bomp_ros.planning.worker import PlanWorker, TimeLimitedPlanner, nlp_cache_directory, prebuild_report
+from bomp_ros.planning.worker import ClockRate, PlanWorker, TimeLimitedPlanner, nlp_cache_directory, prebuild_report
 
 NODE_NAME = "bomp_planner"
 WARN_THROTTLE_S = 5.0
@@ -115,8 +115,10 @@ class PlannerNode(Node):
         self._outcome_ready = self.create_guard_condition(self._drain_outcomes)
         self._nlp_dir = nlp_cache_directory(self._config.nlp_cache_dir)
         self._planner = ProcessPlanner(self._nlp_dir)
-        self._worker = PlanWorker(TimeLimitedPlanner(self._planner, lambda: self._config.planning_timeout_s),
-                                  self._on_plan_done, self._supervisor.is_current)
+        self._clock_rate = ClockRate()
+        self._worker = PlanWorker(TimeLimitedPlanner(self._planner, lambda: self._config.planning_timeout_s,
+                                                     self._clock_rate.rate),
+                                  self._on_plan_done, self._supervisor.is_current, self._now_s)
         self._nlps = "building" if self._config.prebuild_nlps else "off"
         if self._config.prebuild_nlps:
             self._worker.prebuild(self._config.vehicle, self._config.beta, self._on_prebuilt,
@@ -240,6 +242,7 @@ class PlannerNode(Node):
 
     def _on_control_tick(self) -> None:
         now_s = self._now_s()
+        self._clock_rate.sample(now_s)
         expired = self._store.expire(now_s, self._config.obstacle_timeout_s)
         if expired:
             self.get_logger().warning(f"obstacles {expired} not refreshed within obstacle_timeout_s "

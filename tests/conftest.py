@@ -8,10 +8,14 @@ takes more than a few seconds (planning many scenes, installing, building); ever
 Each test that touches DDS gets its own ROS_DOMAIN_ID with discovery restricted to localhost. A
 module's ids come from its DOMAIN_IDS (default DEFAULT_DOMAIN_IDS: 60–79; other developers use
 other ranges on this machine at the same time), one range per module that runs DDS next to other
-processes, so that modules (and a concurrent `make demo`) never share a domain.
+processes, so that modules (and a concurrent `make demo`) never share a domain; the ranges may
+not overlap (`check_domain_ranges`, at collection). Every DDS test takes its domain from the
+`ros_domain` fixture, never a number of its own.
 
 Helpers live beside this file: `ros_harness` (the in-process planner node and fake robot),
-`replay` (open-loop replays of commands). Test modules import those, never this file.
+`spinning` (the one `spin_until`), `plans` (straight plans and outcomes for the supervisor),
+`domains` (the domain ranges), `replay` (open-loop replays of commands). Test modules import
+those, never this file.
 """
 
 from __future__ import annotations
@@ -22,8 +26,8 @@ from typing import Callable, Iterator
 import pytest
 
 from bomp_core.ocp.nlp_store import ENV_DIR
+from domains import DEFAULT_DOMAIN_IDS, check_domain_ranges
 
-DEFAULT_DOMAIN_IDS = range(60, 80)
 UNIT, ROS, E2E, SLOW = "unit", "ros", "e2e", "slow"
 # Test module (or module::test function) -> its markers; UNIT for everything not named here.
 MARKS: dict[str, tuple[str, ...]] = {
@@ -59,6 +63,8 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
         for name in marks_of(item):
             item.add_marker(name)
+    check_domain_ranges({item.module.__name__: getattr(item.module, "DOMAIN_IDS", DEFAULT_DOMAIN_IDS)
+                         for item in items if getattr(item, "module", None) is not None})
 
 
 @pytest.fixture(scope="session", autouse=True)

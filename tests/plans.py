@@ -4,6 +4,7 @@ along x, odometry on or beside them, and a supervisor executing one."""
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -88,3 +89,13 @@ def quick_outcome(request, traj: Motion) -> PlanOutcome:
     return PlanOutcome(request, PlanResult("partial", "the search's path, driven exactly (not optimised)",
                                            request.problem, traj, validation=validate(request.problem, traj)),
                        compute_s=0.05)
+
+
+def line_plan(distance_m: float, t_final_s: float, n: int = 15) -> Motion:
+    """Straight along x, v = v_peak sin(pi t / t_f): at rest at both ends, states exact on the nodes."""
+    t = 0.5 * t_final_s * (lgl_nodes(n) + 1.0)
+    v_peak = 0.5 * math.pi * distance_m / t_final_s
+    x = 0.5 * distance_m * (1.0 - np.cos(math.pi * t / t_final_s))
+    states = np.vstack([x, np.zeros(n), np.zeros(n)])
+    controls = np.vstack([v_peak * np.sin(math.pi * t / t_final_s), np.zeros(n)])
+    return motion_of(Trajectory(BURGER.state_names, BURGER.control_names, states, controls, t_final_s), BURGER)

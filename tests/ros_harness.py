@@ -24,6 +24,7 @@ from bomp_ros.ros.conversions import to_ns, yaw_and_tilt
 from bomp_ros.ros.planner_node import PlannerNode
 from sim.kinematic_robot import KinematicRobot, RobotThread
 from sim.kinematics import integrate_commands
+from spinning import spin_until
 
 
 class SimClock(Node):
@@ -88,12 +89,8 @@ class Harness:
         return self.robot
 
     def spin_until(self, predicate: Callable[[], object], timeout_s: float, what: str = "condition") -> None:
-        deadline = time.monotonic() + timeout_s
-        while not predicate():
-            if time.monotonic() > deadline:
-                status = self.robot.status() if self.robot else {}
-                raise AssertionError(f"timed out after {timeout_s} s waiting for {what}; last status {status}")
-            self.executor.spin_once(timeout_sec=0.005)
+        spin_until(self.executor, predicate, timeout_s, what,
+                   describe=lambda: f"; last status {self.robot.status() if self.robot else {}}")
 
     def spin_for(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds

@@ -12,9 +12,7 @@ to the content that was sent.
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
-from typing import Callable
 
 import pytest
 import rclpy
@@ -37,6 +35,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from bomp_ros.ros.planner_node import NODE_NAME, PlannerNode
 from sim.recorder import EPISODE_TOPICS, TYPESTORE, BagRecorder, bag_contents, type_name
+from spinning import spin_until
 
 DOMAIN_IDS = range(40, 60)
 REQUIRED_TOPICS = {"odom", "ground_truth/odom", "cmd_vel", "plan", "plan_markers", "obstacles", "bomp/status"}
@@ -107,14 +106,6 @@ class Source(Node):
             self._clock_pub.publish(msg)
 
 
-def spin_until(executor: SingleThreadedExecutor, done: Callable[[], bool], what: str) -> None:
-    deadline = time.monotonic() + WAIT_S
-    while not done():
-        if time.monotonic() > deadline:
-            pytest.fail(f"not within {WAIT_S} s: {what}")
-        executor.spin_once(timeout_sec=0.01)
-
-
 def record(domain: int, bag: Path) -> tuple[dict[str, object], int]:
     """The samples, published on `domain` and recorded into `bag`; returns them and the last clock."""
     context = Context()
@@ -129,17 +120,17 @@ def record(domain: int, bag: Path) -> tuple[dict[str, object], int]:
         recording.create_subscription(Odometry, "odom", lambda m: recorder.write("odom", m), 100)
         recorder.subscribe(skip={"odom"})
         spin_until(executor, lambda: all(p.get_subscription_count() > 0 for p in source.pubs.values()),
-                   "discovery")
+                   WAIT_S, "discovery")
         sent = samples()
         # Unstamped and sent before the clock runs: held, then stamped like the next message.
         source.pubs["sim/contacts"].publish(sent["sim/contacts"])
-        spin_until(executor, lambda: recorder.held_count == 1, "the contacts received before the clock")
+        spin_until(executor, lambda: recorder.held_count == 1, WAIT_S, "the contacts received before the clock")
         source.clock_ns = CLOCK_START_NS
-        spin_until(executor, lambda: recording.get_clock().now().nanoseconds > CLOCK_START_NS, "sim time")
+        spin_until(executor, lambda: recording.get_clock().now().nanoseconds > CLOCK_START_NS, WAIT_S, "sim time")
         for topic, msg in sent.items():
             if topic != "sim/contacts":
                 source.pubs[topic].publish(msg)
-        spin_until(executor, lambda: min(recorder.counts().values()) == 1, "one message on every topic")
+        spin_until(executor, lambda: min(recorder.counts().values()) == 1, WAIT_S, "one message on every topic")
         recorder.close()
         return sent, source.clock_ns
     finally:

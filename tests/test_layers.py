@@ -273,3 +273,12 @@ def test_no_module_is_over_the_line_limit():
     sizes = {str(p.relative_to(ROOT)): len(p.read_text().splitlines()) for p in modules().values()}
     over = {path: n for path, n in sizes.items() if n > MAX_LINES}
     assert not over, f"modules over {MAX_LINES} lines: {over}"
+
+
+def test_overlapping_ros_domain_ranges_are_refused():
+    import pytest
+    from domains import DEFAULT_DOMAIN_IDS, check_domain_ranges
+
+    check_domain_ranges({"a": range(200, 210), "b": range(210, 220), "c": DEFAULT_DOMAIN_IDS})
+    with pytest.raises(pytest.UsageError, match="overlap"):
+        check_domain_ranges({"a": range(200, 210), "b": range(205, 215)})

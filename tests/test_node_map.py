@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 import queue
-from typing import Iterator
 
 import numpy as np
 import pytest
@@ -26,24 +25,21 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import MarkerArray
 
-from bomp_core.ocp.collocation import lgl_nodes
 from bomp_core.geometry.polygons import footprints_at, is_convex_ccw
 from bomp_core.geometry.gridmap import GridConversion, OccupancyGrid, load_map_yaml, occupied_mask
 from bomp_core.planner import BompPlanner, PlanResult
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
-from bomp_core.ocp.rollout import Motion, motion_of
-from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.validation import validate
 from bomp_core.model.vehicles import BURGER, footprint_array
 from bomp_ros.ros.conversions import MessageError, grid_from_message, grid_message
-from bomp_ros.world.odometry import Odometry
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.planning.requests import PlanOutcome
 from bomp_ros.status import State
 from bomp_ros.decisions.supervisor import Supervisor
 from bomp_ros.planning.worker import TimeLimitedPlanner
 from bomp_ros.world.maps import MAP_ID_BASE, MapJob, MapLayer, convert_map, is_map_id, map_piece_id, obstacle_label
+from plans import at_rest, line_plan
 
 DOMAIN_IDS = range(100, 120)
 ROOM = SCENARIO_DIR.parent / "maps" / "room.yaml"
@@ -52,17 +48,6 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 ODOM_TIMEOUT_S = 2.0
 ROSOUT = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 NODE_CONVERSION = GridConversion()  # the node's defaults: map_include_unknown false
-
-
-@pytest.fixture(scope="session")
-def _map_domain_pool() -> Iterator[int]:
-    return iter(DOMAIN_IDS)
-
-
-@pytest.fixture
-def ros_domain(_map_domain_pool: Iterator[int], claim_domain) -> int:
-    """Overrides conftest's: this module's DDS tests run on domains 100–119."""
-    return claim_domain(_map_domain_pool, DOMAIN_IDS)
 
 
 # ---------------------------------------------------------------- helpers
@@ -82,20 +67,6 @@ def assert_clear_of_cells(poses: np.ndarray, cells: shapely.Geometry) -> None:
     feet = shapely.polygons(footprints_at(footprint_array(BURGER), densify(poses)))
     hits = np.flatnonzero(shapely.intersects(feet, cells))
     assert len(hits) == 0, f"footprints overlap occupied cells at {len(hits)} dense path poses"
-
-
-def line_plan(distance_m: float, t_final_s: float, n: int = 15) -> Motion:
-    """Straight along x, v = v_peak sin(pi t / t_f): at rest at both ends, states exact on the nodes."""
-    t = 0.5 * t_final_s * (lgl_nodes(n) + 1.0)
-    v_peak = 0.5 * math.pi * distance_m / t_final_s
-    x = 0.5 * distance_m * (1.0 - np.cos(math.pi * t / t_final_s))
-    states = np.vstack([x, np.zeros(n), np.zeros(n)])
-    controls = np.vstack([v_peak * np.sin(math.pi * t / t_final_s), np.zeros(n)])
-    return motion_of(Trajectory(BURGER.state_names, BURGER.control_names, states, controls, t_final_s), BURGER)
-
-
-def at_rest(x: float, now_s: float) -> Odometry:
-    return Odometry(Pose(x, 0.0, 0.0), now_s, now_s)
 
 
 # ---------------------------------------------------------------- ROS-free: the adapter

@@ -7,8 +7,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -26,28 +24,23 @@ from std_msgs.msg import UInt32
 
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from sim.sim_node import SimNode
+from spinning import spin_until
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIO = load_scenario(SCENARIO_DIR / "tb3_experiment.yaml")
 
 
+DOMAIN_IDS = range(120, 140)
+
+
 @pytest.fixture
-def ros_context(monkeypatch: pytest.MonkeyPatch):
-    """Call with a domain id (40-59, ours): a private rclpy Context, DDS on localhost only."""
-    contexts = []
-
-    def start(domain_id: int) -> Context:
-        assert 40 <= domain_id <= 59
-        monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))  # also for subprocesses
-        context = Context()
-        rclpy.init(context=context, domain_id=domain_id)
-        contexts.append(context)
-        return context
-
-    yield start
-    for context in contexts:
-        rclpy.try_shutdown(context=context)
+def ros_context(ros_domain: int):
+    """A private rclpy Context on this test's ROS domain (conftest's `ros_domain`: localhost only,
+    also for subprocesses)."""
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    yield context
+    rclpy.try_shutdown(context=context)
 
 
 class Probe:
@@ -87,18 +80,6 @@ def stamp_s(msg: Odometry | PolygonInstanceStamped) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
-def spin_until(
-    executor: SingleThreadedExecutor, done: Callable[[], bool], timeout_s: float, each: Callable[[], None] = lambda: None
-) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.005)
-        each()
-        if done():
-            return True
-    return False
-
-
 def drive_for(executor: SingleThreadedExecutor, probe: Probe, v_mps: float, until_sim_s: float, timeout_s: float) -> None:
     """Send v at 10 Hz of sim time (as a planner on use_sim_time would) until the sim clock says so."""
     last = [-1.0]
@@ -108,11 +89,11 @@ def drive_for(executor: SingleThreadedExecutor, probe: Probe, v_mps: float, unti
             last[0] = probe.sim_time_s()
             probe.send(v_mps)
 
-    assert spin_until(executor, lambda: probe.sim_time_s() >= until_sim_s, timeout_s, maybe_send)
+    spin_until(executor, lambda: probe.sim_time_s() >= until_sim_s, timeout_s, "sim time", each=maybe_send)
 
 
-def test_node_in_process_drives_publishes_and_counts_contacts(ros_context: Callable[[int], Context]) -> None:
-    context = ros_context(41)
+def test_node_in_process_drives_publishes_and_counts_contacts(ros_context: Context) -> None:
+    context = ros_context
     overrides = [Parameter("real_time_factor", value=4.0), Parameter("start_theta", value=math.pi / 2)]
     sim = SimNode(context=context, parameter_overrides=overrides)
     probe = Probe(context)
@@ -120,7 +101,7 @@ def test_node_in_process_drives_publishes_and_counts_contacts(ros_context: Calla
     executor.add_node(sim)
     executor.add_node(probe.node)
     try:
-        assert spin_until(executor, lambda: probe.odom and probe.contacts and probe.sim_time_s() > 0, 10.0)
+        spin_until(executor, lambda: probe.odom and probe.contacts and probe.sim_time_s() > 0, 10.0)
         sim0 = probe.sim_time_s()
         # North from (0.15, 0.15) at 0.1 m/s: free for 0.46 m, then obstacle 2 (id 2) at y = 0.65.
         drive_for(executor, probe, 0.1, until_sim_s=sim0 + 3.0, timeout_s=10.0)
@@ -130,9 +111,9 @@ def test_node_in_process_drives_publishes_and_counts_contacts(ros_context: Calla
         assert probe.odom[-1].pose.pose.position.y == pytest.approx(moved.y, abs=0.005)
         assert probe.contacts[-1] == 0
         drive_for(executor, probe, 0.1, until_sim_s=sim0 + 6.0, timeout_s=10.0)
-        assert spin_until(executor, lambda: probe.contacts[-1] == 1, 5.0)
+        spin_until(executor, lambda: probe.contacts[-1] == 1, 5.0)
         # No more commands: after the 0.5 s timeout the wheels stop.
-        assert spin_until(executor, lambda: probe.sim_time_s() > sim0 + 7.0, 5.0)
+        spin_until(executor, lambda: probe.sim_time_s() > sim0 + 7.0, 5.0)
         final = probe.truth[-1]
     finally:
         executor.shutdown()
@@ -183,8 +164,8 @@ def check_obstacles(messages: list[PolygonInstanceStamped]) -> None:
         assert got.shape == expected.shape and np.allclose(got, expected, atol=1e-6)  # float32 points
 
 
-def test_node_as_a_subprocess_with_plain_twist_and_waffle_pi(ros_context: Callable[[int], Context]) -> None:
-    context = ros_context(42)
+def test_node_as_a_subprocess_with_plain_twist_and_waffle_pi(ros_context: Context) -> None:
+    context = ros_context
     env = dict(os.environ, AMENT_PREFIX_PATH=os.environ.get("AMENT_PREFIX_PATH", sys.prefix))
     args = ["-p", "cmd_vel_stamped:=false", "-p", "robot_model:=waffle_pi", "-p", "real_time_factor:=4.0",
             "-p", "start_x:=0.75", "-p", "start_y:=0.75"]
@@ -194,7 +175,7 @@ def test_node_as_a_subprocess_with_plain_twist_and_waffle_pi(ros_context: Callab
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(probe.node)
     try:
-        assert spin_until(executor, lambda: len(probe.truth) > 0, 20.0), "no ground truth from the subprocess"
+        spin_until(executor, lambda: len(probe.truth) > 0, 20.0, "ground truth from the subprocess")
         start = probe.truth[-1].pose.pose.position
         assert (start.x, start.y) == pytest.approx((0.75, 0.75), abs=0.002)
         sim0 = probe.sim_time_s()
@@ -224,7 +205,7 @@ def test_node_as_a_subprocess_with_plain_twist_and_waffle_pi(ros_context: Callab
     [("odom_rate_hz", 30.0, "must divide"), ("robot_model", "paper_car", "burger or waffle_pi"),
      ("robot_model", "tank", "unknown vehicle preset")],
 )
-def test_node_rejects_bad_parameters(ros_context: Callable[[int], Context], name: str, value: object, message: str) -> None:
-    context = ros_context(43)
+def test_node_rejects_bad_parameters(ros_context: Context, name: str, value: object, message: str) -> None:
+    context = ros_context
     with pytest.raises(ValueError, match=message):
         SimNode(context=context, parameter_overrides=[Parameter(name, value=value)])

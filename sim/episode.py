@@ -19,6 +19,7 @@ import yaml
 from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.model.problem import Pose
 from bomp_core.model.scenario import SCENARIO_DIR
+from bomp_ros.decisions.transitions import Phase
 from bomp_ros.status import State
 from sim.odometry import OdometryErrors
 
@@ -85,6 +86,7 @@ class StatusChange:
     replan_count: int
     position_error_m: float = math.nan
     heading_error_rad: float = math.nan
+    phase: str = ""  # bomp/status's phase (`bomp_ros.decisions.transitions.Phase`)
 
 
 @dataclass(frozen=True, eq=False)
@@ -180,8 +182,7 @@ class EpisodeResult:
     def at_rest_for_planning(self, change: StatusChange) -> bool:
         """Whether the robot is held at rest in this state: planning a first plan, stopping, or
         replanning after a stop (not while driving on)."""
-        return change.state in (State.PLANNING, State.STOPPING) or (
-            change.state == State.REPLANNING and "at rest" in change.reason)
+        return change.state in (State.PLANNING, State.STOPPING) or change.phase == Phase.REPLANNING_AT_REST
 
     def truth_at(self, stamp_s: float) -> np.ndarray:
         """The ground-truth row nearest to a sim time."""

@@ -353,10 +353,10 @@ def _plan_events(statuses: list[tuple[float, dict[str, str]]]) -> tuple[PlanEven
 def _changes(statuses: list[tuple[float, dict[str, str]]]) -> tuple[StatusChange, ...]:
     changes: list[StatusChange] = []
     for stamp, s in statuses:
-        state, replans = s.get("state", ""), int(s.get("replan_count") or 0)
-        if not changes or (changes[-1].state, changes[-1].replan_count) != (state, replans):
+        state, replans, phase = s.get("state", ""), int(s.get("replan_count") or 0), s.get("phase", "")
+        if not changes or (changes[-1].state, changes[-1].replan_count, changes[-1].phase) != (state, replans, phase):
             changes.append(StatusChange(stamp, state, s.get("reason", ""), replans,
-                                        _number(s, "position_error_m"), _number(s, "heading_error_rad")))
+                                        _number(s, "position_error_m"), _number(s, "heading_error_rad"), phase))
     return tuple(changes)
 
 

@@ -369,6 +369,7 @@ class Supervisor(Replanning):
         elapsed = self._follower.elapsed(now_s) if self._driving else math.nan
         return {
             "state": self.state.value,
+            "phase": self.phase.value,
             "reason": self.reason,
             "goal": format_pose(goal.pose) if goal else "",
             "goal_count": str(self.goal_count),

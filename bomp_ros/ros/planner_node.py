@@ -37,6 +37,10 @@ published
                 state                 idle | planning | executing | replanning (a new plan in flight,
                                       the robot driving on or at rest) | stopping (to plan from
                                       rest) | succeeded | failed
+                phase                 what the state is made of: idle | planning | executing |
+                                      replanning in motion | handing over (the new plan waits for
+                                      its handover time) | stopping | replanning at rest |
+                                      succeeded | failed (bomp_ros.decisions.transitions)
                 reason                why the node is in that state (failure reason, ...)
                 goal                  "(x, y, theta)" of the current goal in frame_id
                 goal_count            goals received so far

@@ -76,6 +76,16 @@ class PlannerConfig:
     refine_pool: int = 48
     global_between_max: int = 7
     stage2_slots: int = 2  # APMJ constraints per point (the nearest obstacles)
+    # Where obstacles move, a point may meet a wall and a passer-by at once, and the solution
+    # shifts in time as well as in space, so more of them are kept, from farther away.
+    moving_stage2_slots: int = 4
+    moving_obstacle_horizon: float = 6.0
+    # The MJ margin δ kept from moving obstacles (at least the problem's): a wider berth, since
+    # between two constraint points the gap closes at the relative speed, not the robot's own.
+    moving_margin: float = 0.2
+    # J_a for moving obstacles: a solution shifts in time too, so a point meets one that was far
+    # from the seed's point at the seed's time.
+    moving_active_threshold: float = 0.7
     # A caller's initial guess (e.g. the rest of the plan being driven, when replanning) goes
     # straight to stage 2; stage 1 runs only if that does not validate.
     direct_stage2: bool = True
@@ -104,13 +114,13 @@ class PlannerConfig:
     # (feasible to 1e-4, scaled optimality 1e-2): its MAKKT problems are degenerate, and a tight
     # solve spends most of its iterations creeping along a flat objective. The adaptive barrier
     # update without the monotone fallback avoids the stalls of the monotone rule (heavy Hessian
-    # regularisation at ε = 0.01) on crowded scenes. docs/benchmarks.md has the measurements.
+    # regularisation at ε = 0.01) on crowded scenes (docs/decisions.md, "Stage 1's solver options").
     stage1_solver_options: tuple[tuple[str, Any], ...] = (
         ("ipopt.tol", 1e-2), ("ipopt.constr_viol_tol", 1e-4), ("ipopt.compl_inf_tol", 1e-4),
         ("ipopt.mu_strategy", "adaptive"), ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),
     )
     # Stage 2 starts next to its solution and mostly converges in 15–65 iterations, but the same
-    # solve can take twice that on another CPU (docs/benchmarks.md, tenth session); far beyond
+    # solve can take twice that on another CPU (docs/decisions.md, "Stage 2's iteration cap"); far beyond
     # that it is lost, and the thorough path (or the fallback) does better than more of the same.
     stage2_solver_options: tuple[tuple[str, Any], ...] = (
         ("ipopt.max_iter", 150), ("ipopt.mu_strategy", "adaptive"), ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),

@@ -2,7 +2,7 @@
 
 Every `NodeConfig` field declared with `_param` is a ROS parameter: its default, description, range
 and read-only flag are written once, there. `SPECS` is read from those fields; the node declares
-each with a ROS `ParameterDescriptor` built from it (`bomp_ros.conversions.descriptor`), and
+each with a ROS `ParameterDescriptor` built from it (`bomp_ros.ros.conversions.descriptor`), and
 `config_from_values` checks the same ranges plus the cross-field rules a descriptor cannot express
 (a footprint that parses and is convex, a known robot model, positive limits for an explicit
 footprint). The node runs it on start and on every parameter change, so both paths reject the same
@@ -104,7 +104,8 @@ class NodeConfig:
     stop_publish_s: float = _param(1.0, "After stopping (idle, succeeded, failed) zero velocity is published "
                                    "for this long, then cmd_vel goes quiet so other sources (teleop) can drive.",
                                    0.0, 60.0)
-    planning_timeout_s: float = _param(10.0, "Time budget of one planner call in seconds; 0 = none. When it "
+    planning_timeout_s: float = _param(10.0, "Time budget of one planner call in seconds of the node clock (sim time under "
+                                       "use_sim_time); 0 = none. When it "
                                        "runs out the planner returns its validated stage-1 trajectory (status "
                                        "partial, executed) or fails (retried, then the goal fails after "
                                        "max_replans).", 0.0, 600.0)

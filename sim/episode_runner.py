@@ -44,9 +44,9 @@ from std_msgs.msg import UInt32
 
 from bomp_core.model.problem import Pose
 from bomp_core.model.scenario import load_scenario
-from bomp_ros.conversions import quaternion_from_yaw, status_values, to_ns, yaw_and_tilt
+from bomp_ros.ros.conversions import quaternion_from_yaw, status_values, to_ns, yaw_and_tilt
 from bomp_ros.params import NodeConfig
-from bomp_ros.planner_node import PlannerNode
+from bomp_ros.ros.planner_node import PlannerNode
 from bomp_ros.status import TERMINAL
 from sim.episode import EpisodeConfig, EpisodeResult, PlanEvent, PlanPath, StatusChange
 from sim.recorder import BagRecorder
@@ -353,10 +353,10 @@ def _plan_events(statuses: list[tuple[float, dict[str, str]]]) -> tuple[PlanEven
 def _changes(statuses: list[tuple[float, dict[str, str]]]) -> tuple[StatusChange, ...]:
     changes: list[StatusChange] = []
     for stamp, s in statuses:
-        state, replans = s.get("state", ""), int(s.get("replan_count") or 0)
-        if not changes or (changes[-1].state, changes[-1].replan_count) != (state, replans):
+        state, replans, phase = s.get("state", ""), int(s.get("replan_count") or 0), s.get("phase", "")
+        if not changes or (changes[-1].state, changes[-1].replan_count, changes[-1].phase) != (state, replans, phase):
             changes.append(StatusChange(stamp, state, s.get("reason", ""), replans,
-                                        _number(s, "position_error_m"), _number(s, "heading_error_rad")))
+                                        _number(s, "position_error_m"), _number(s, "heading_error_rad"), phase))
     return tuple(changes)
 
 

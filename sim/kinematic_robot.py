@@ -28,8 +28,8 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from bomp_core.model.problem import Pose
 from bomp_core.model.vehicles import BURGER, UnicycleModel
-from bomp_ros import spinup
-from bomp_ros.conversions import quaternion_from_yaw, status_values
+from bomp_ros.execution import spinup
+from bomp_ros.ros.conversions import quaternion_from_yaw, status_values
 from sim.kinematics import spin_up_step
 from sim.odometry import OdometryErrors, WheelOdometry
 
@@ -70,7 +70,7 @@ class KinematicRobot(Node):
         self.create_subscription(DiagnosticArray, "bomp/status", self._on_status, 50)
         self.odom_pub = self.create_publisher(Odometry, "odom", 10)
         self.goal_pub = self.create_publisher(PoseStamped, "goal_pose", 10)
-        self.obstacle_pub = self.create_publisher(PolygonInstanceStamped, "obstacles", 100)
+        self.obstacle_pub = self.create_publisher(PolygonInstanceStamped, "obstacles", 1000)
         self.create_timer(1.0 / odom_rate_hz, self._publish_odom)
 
     def _on_status(self, msg: DiagnosticArray) -> None:

@@ -11,61 +11,25 @@ import numpy as np
 import pytest
 import shapely
 
-from bomp_core.ocp.collocation import lgl_nodes
 from bomp_core.planner import PlanResult
-from bomp_core.model.problem import Goal, Pose
-from bomp_core.ocp.rollout import Motion, motion_of, rollout
-from bomp_core.ocp.trajectory import Trajectory
+from bomp_core.model.problem import Pose
+from bomp_core.ocp.rollout import Motion, rollout
 from bomp_core.search.drive import DriveConfig, drive
 from bomp_core.search.pieces import Piece
-from bomp_core.validation import validate
 from bomp_core.model.vehicles import BURGER
-from bomp_ros import spinup
-from bomp_ros.follower import REST_HANDOVER_WAIT_S, Follower
-from bomp_ros.handover import DEFAULT_GUIDED_LEAD_S, DEFAULT_SCRATCH_LEAD_S, STOP_MARGIN_S, LatencyEstimate, Pace
-from bomp_ros.odometry import Odometry, odometry_sample
+from bomp_ros.execution import spinup
+from bomp_ros.execution.follower import REST_HANDOVER_WAIT_S, Follower
+from bomp_ros.execution.handover import DEFAULT_GUIDED_LEAD_S, DEFAULT_SCRATCH_LEAD_S, STOP_MARGIN_S, LatencyEstimate, Pace
+from bomp_ros.world.odometry import Odometry, odometry_sample
 from bomp_ros.params import ExecutionConfig
-from bomp_ros.planning import PlanOutcome
+from bomp_ros.planning.requests import PlanOutcome
 from bomp_ros.status import State
-from bomp_ros.supervisor import Supervisor
-from bomp_ros.obstacles import ObstacleStore, UpdateKind
+from bomp_ros.decisions.supervisor import Supervisor
+from bomp_ros.world.obstacles import ObstacleStore, UpdateKind, obstacle_stamp_s
+from plans import accepted, at_rest, drifted, executing, in_motion_plan, line, outcome_for, quick_outcome
 from sim.kinematics import spin_up_step
 
-RAMP_S = 0.2
 SQUARE = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)]
-
-
-def line(v_of_t, t_final: float = 2.0, n: int = 15) -> Motion:
-    """A straight drive along x with speed profile v_of_t, ramped from and to rest over RAMP_S
-    (the motion its node controls command)."""
-    t = 0.5 * t_final * (lgl_nodes(n) + 1.0)
-    fine = np.linspace(0.0, t_final, 4001)
-    x = np.interp(t, fine, np.concatenate([[0.0], np.cumsum(v_of_t(fine[1:]) * np.diff(fine))]))
-    states = np.vstack([x, np.zeros(n), np.zeros(n)])
-    ramp = np.clip(np.minimum(t, t_final - t) / RAMP_S, 0.0, 1.0)  # at rest at both ends, within the wheels' acceleration
-    controls = np.vstack([v_of_t(t) * ramp, np.zeros(n)])
-    return motion_of(Trajectory(BURGER.state_names, BURGER.control_names, states, controls, t_final), BURGER)
-
-
-def at_rest(x: float, now: float, y: float = 0.0) -> Odometry:
-    return Odometry(Pose(x, y, 0.0), now, now)
-
-
-def outcome_for(request, traj: Motion, ok: bool = True) -> PlanOutcome:
-    report = validate(request.problem, traj)
-    result = PlanResult("success" if ok else "failed", "validated" if ok else "stage 2 solver failed",
-                        request.problem, traj if ok else None, validation=report)
-    return PlanOutcome(request, result, compute_s=0.1)
-
-
-def executing(traj: Trajectory, **cfg) -> tuple[Supervisor, float]:
-    """A supervisor executing traj, planned from rest for a goal (no quick start: traj is the optimum)."""
-    sup = Supervisor(ExecutionConfig(vehicle=BURGER, **({"quick_start": False} | cfg)))
-    fx = sup.new_goal(Pose(float(traj.states[0, -1]), 0.0, 0.0), 0.0, at_rest(0.0, 0.0))
-    assert fx.request is not None and fx.command == (0.0, 0.0) and sup.state is State.PLANNING
-    fx = sup.plan_finished(outcome_for(fx.request, traj), 0.1, at_rest(0.0, 0.1))
-    assert fx.plan is traj and sup.state is State.EXECUTING
-    return sup, 0.1
 
 
 # ---------------------------------------------------------------- obstacle store
@@ -110,6 +74,14 @@ def test_non_convex_polygon_becomes_convex_pieces_with_a_note():
     union = shapely.union_all([shapely.Polygon(p) for _, p in items])
     assert union.symmetric_difference(shapely.Polygon(ell)).area < 1e-9  # exactly the L, not its hull
     assert store.update(1, list(reversed(ell)), 1.0).kind is UpdateKind.REFRESHED
+
+
+def test_obstacles_are_dated_by_their_header_stamp_and_expire_from_it():
+    assert obstacle_stamp_s(9.5, 10.0) == (9.5, False)
+    assert obstacle_stamp_s(0.0, 10.0) == (10.0, True)  # unset: the arrival time stands in
+    store = ObstacleStore()
+    store.update(1, SQUARE, 9.0)  # seen at 9 s, arrived later
+    assert store.expire(10.5, 1.0) == [1]  # 1.5 s after it was seen, though 0.5 s after it arrived
 
 
 # ---------------------------------------------------------------- odometry
@@ -287,12 +259,6 @@ def add_post(sup: Supervisor, now: float, x: float, half_width: float, y_span: t
     sup.set_obstacles(((9, np.array([(a, lo), (b, lo), (b, hi), (a, hi)])),), 1, now, at_rest(0.0, now))
 
 
-def drifted(traj: Motion, now: float, t_plan: float, y: float) -> Odometry:
-    """Odometry at plan time t_plan: on the line's x there, y off it, moving at 0.1 m/s."""
-    x = float(traj.at(np.array([t_plan]))[0][0, 0])
-    return Odometry(Pose(x, y, 0.0), now + t_plan, now + t_plan, 0.1, 0.0)
-
-
 def test_drift_near_the_end_stops_when_the_rest_driven_from_there_meets_an_obstacle():
     """Near the end, drift is judged at rest only if the rest of the plan, driven from where the
     robot is, stays clear: here it runs into a post beside the plan, so the robot stops."""
@@ -434,27 +400,6 @@ def test_a_plan_that_ends_off_the_goal_stops_and_replans_from_rest():
     assert sup.state is State.REPLANNING
 
 
-def in_motion_plan(request, t_final: float = 4.0, fade_s: float = 1.0) -> Motion:
-    """A plan from a request's (moving) start: straight on at the start's speed, ramping to rest
-    over its last fade_s."""
-    start = request.problem.start
-    v0 = start.v_mps
-    fade = lambda t: v0 * np.clip((t_final - t) / fade_s, 0.0, 1.0)  # noqa: E731
-    n = 31
-    t = 0.5 * t_final * (lgl_nodes(n) + 1.0)
-    fine = np.linspace(0.0, t_final, 4001)
-    x = np.interp(t, fine, np.concatenate([[0.0], np.cumsum(fade(fine[1:]) * np.diff(fine))]))
-    states = np.vstack([start.pose.x + x, np.full(n, start.pose.y), np.zeros(n)])
-    controls = np.vstack([fade(t), np.zeros(n)])
-    return motion_of(Trajectory(BURGER.state_names, BURGER.control_names, states, controls, t_final), BURGER)
-
-
-def accepted(request, traj: Motion) -> PlanOutcome:
-    problem = dataclasses.replace(request.problem, goal=Goal(Pose(*traj.states[:3, -1]), 0.05, 0.1))
-    return PlanOutcome(request, PlanResult("success", "validated", request.problem, traj,
-                                           validation=validate(problem, traj)), compute_s=0.1)
-
-
 def test_latency_leads_are_kept_apart_for_guided_replans_and_plans_from_scratch():
     est = LatencyEstimate()
     assert est.lead_s(True) == DEFAULT_GUIDED_LEAD_S < est.lead_s(False) == DEFAULT_SCRATCH_LEAD_S
@@ -498,7 +443,7 @@ def test_a_replan_in_motion_gets_until_its_handover_to_plan():
     fx = sup.tick(t, drifted(traj, now, 1.0, 0.05))
     assert fx.request is not None and sup.state is State.REPLANNING
     assert fx.request.time_limit_s == pytest.approx(sup._handover.at_s - t - sup.config.control_period_s)
-    from bomp_ros.worker import TimeLimitedPlanner
+    from bomp_ros.planning.worker import TimeLimitedPlanner
 
     class Limits:
         def plan(self, problem, initial_guess=None, time_limit_s=None, cancelled=None):
@@ -683,7 +628,7 @@ def test_planning_runs_at_a_lower_priority_than_the_control_loop():
     import queue
     import threading
 
-    from bomp_ros.worker import PLANNING_NICENESS, PlanWorker
+    from bomp_ros.planning.worker import PLANNING_NICENESS, PlanWorker
 
     seen: queue.SimpleQueue = queue.SimpleQueue()
 
@@ -709,12 +654,15 @@ def test_a_request_superseded_while_it_plans_is_cancelled_and_the_next_one_runs(
     import queue
     import time
 
-    from bomp_ros.worker import PlanWorker
+    from bomp_ros.planning.worker import PlanWorker
+
+    started: queue.SimpleQueue = queue.SimpleQueue()
 
     class Slow:
         """Plans until cancelled (at most 10 s), and says whether it was."""
 
         def plan(self, problem, initial_guess=None, time_limit_s=None, cancelled=None):
+            started.put(problem)
             t0 = time.monotonic()
             while time.monotonic() - t0 < 10.0:
                 if cancelled():
@@ -728,12 +676,12 @@ def test_a_request_superseded_while_it_plans_is_cancelled_and_the_next_one_runs(
     worker = PlanWorker(Slow(), done.put, sup.is_current)
     try:
         worker.submit(first)
-        time.sleep(0.1)  # the first is being planned
+        assert started.get(timeout=5.0) is first.problem  # the first is being planned
         second = sup.new_goal(Pose(0.5, 0.5, 0.0), 0.1, at_rest(0.0, 0.1)).request  # supersedes it
         worker.submit(second)
         given_up = done.get(timeout=5.0)
         assert given_up.request is first and given_up.result == "cancelled"
-        time.sleep(0.1)
+        assert started.get(timeout=5.0) is second.problem
         assert done.empty()  # the second is being planned, not cancelled
         sup.shutdown(0.3)  # which cancels it in turn
         assert done.get(timeout=5.0).request is second
@@ -747,7 +695,7 @@ def test_the_worker_prebuilds_the_nlps_between_requests():
     import queue
 
     from bomp_core.planner import BompPlanner
-    from bomp_ros.worker import PlanWorker
+    from bomp_ros.planning.worker import PlanWorker
 
     events: queue.SimpleQueue = queue.SimpleQueue()
     sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=False))
@@ -785,7 +733,7 @@ def test_a_replan_in_flight_when_the_goal_is_reached_is_dropped():
 
 
 def test_a_slow_robot_is_predicted_where_it_will_be():
-    from bomp_ros.handover import SpeedRatio, predicted_start
+    from bomp_ros.execution.handover import SpeedRatio, predicted_start
 
     plan = drive(BURGER, np.zeros(3), [Piece(0.0, 0.9)])  # 0.9 m straight ahead, rest to rest
     speed = SpeedRatio()
@@ -805,13 +753,6 @@ def test_a_slow_robot_is_predicted_where_it_will_be():
     assert math.hypot(slow.pose.x - 0.5, slow.pose.y - 0.1) == pytest.approx(travel * rest_m, abs=1e-6)
     assert math.atan2(slow.pose.y - 0.1, slow.pose.x - 0.5) == pytest.approx(0.2, abs=1e-9)
     assert slow.v_mps == exact.v_mps == pytest.approx(0.0, abs=1e-9)
-
-
-def quick_outcome(request, traj: Motion) -> PlanOutcome:
-    """What BompPlanner.plan_quick answers: the search's path, validated, status partial."""
-    return PlanOutcome(request, PlanResult("partial", "the search's path, driven exactly (not optimised)",
-                                           request.problem, traj, validation=validate(request.problem, traj)),
-                       compute_s=0.05)
 
 
 def test_a_goal_from_rest_drives_the_quick_plan_at_once_and_its_optimum_takes_over_in_motion():
@@ -959,3 +900,34 @@ def test_without_quick_start_the_goal_waits_for_the_optimum():
     assert ExecutionConfig(vehicle=BURGER).quick_start  # on by default
     sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=False))
     assert not sup.new_goal(Pose(1.0, 0.0, 0.0), 0.0, at_rest(0.0, 0.0)).request.quick
+
+
+def test_budgets_and_leads_are_node_time():
+    """Under sim time running 4x real time, a 2 s budget of node time is 0.5 s of the planner's
+    own (wall) budget, and a plan's latency for the handover lead is measured on the node clock."""
+    from bomp_ros.planning.worker import RATE_WINDOW_S, ClockRate, TimeLimitedPlanner
+
+    rate = ClockRate()
+    assert rate.rate() == 1.0  # nothing seen yet
+    for k in range(30):
+        rate.sample(node_s=100.0 + 0.2 * k, wall_s=0.05 * k)  # 4 node seconds per wall second
+    assert rate.rate() == pytest.approx(4.0)
+
+    class Limits:
+        def plan(self, problem, initial_guess=None, time_limit_s=None, cancelled=None):
+            return time_limit_s
+
+        def plan_quick(self, problem, time_limit_s=None, cancelled=None):
+            return time_limit_s
+
+    planner = TimeLimitedPlanner(Limits(), lambda: 2.0, rate.rate)
+    assert planner.plan(None) == pytest.approx(0.5) and planner.plan_quick(None) == pytest.approx(0.5)
+    assert planner.plan(None, None, time_limit_s=1.0) == pytest.approx(0.25)
+    rate.sample(node_s=50.0, wall_s=2.0)  # the clock jumped back: unknown again
+    assert rate.rate() == 1.0 and RATE_WINDOW_S > 0.0
+    traj = line(lambda t: 0.1 + 0.0 * t, t_final=3.0, n=31)
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=False))
+    request = sup.new_goal(Pose(float(traj.states[0, -1]), 0.0, 0.0), 0.0, at_rest(0.0, 0.0)).request
+    outcome = dataclasses.replace(outcome_for(request, traj), compute_s=0.3, node_compute_s=1.2)
+    sup.plan_finished(outcome, 6.0, at_rest(0.0, 6.0))
+    assert sup._latency.lead_s(guided=False) == pytest.approx(2.0 * (1.2 + sup.config.control_period_s))

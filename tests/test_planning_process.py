@@ -1,4 +1,4 @@
-"""The node's planner in a process of its own (`bomp_ros.planning_process`): the same plans as
+"""The node's planner in a process of its own (`bomp_ros.planning.planning_process`): the same plans as
 in-process, at the planning niceness, NLPs from the on-disk cache, and a dead child replaced."""
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from bomp_core.ocp.nlp_store import ENV_DIR
 from bomp_core.planner import BompPlanner, PlanStatus
 from bomp_core.planner.result import StageKind
 from bomp_core.validation import validate
-from bomp_ros.planning_process import PLANNING_NICENESS, PlannerProcessError, ProcessPlanner
+from bomp_ros.planning.planning_process import PLANNING_NICENESS, PlannerProcessError, ProcessPlanner
 
 SCENE = load_scenario(SCENARIO_DIR / "tb3_experiment.yaml")
 
@@ -95,3 +95,34 @@ def test_a_cancelled_call_is_given_up_in_the_child_and_the_next_one_runs_in_full
         assert planner.plan(scene, None, None).status is PlanStatus.SUCCESS  # the counter cancels only that call
     finally:
         planner.close()
+
+
+def test_closing_while_a_call_runs_ends_that_call_and_starts_no_other_child(tmp_path):
+    """close() from another thread while the worker's call waits on the pipe: the call ends with
+    PlannerProcessError (it used to find the pipe gone under it, an AttributeError, or, between its
+    check and its start, spawn a new child after the close), and nothing is left running."""
+    import multiprocessing
+
+    planner = ProcessPlanner(tmp_path / "nlp")  # an empty cache: the first plan builds for seconds
+    first = planner.pid
+    raised: list[BaseException] = []
+    started = threading.Event()
+
+    def call() -> None:
+        started.set()
+        try:
+            planner.plan(SCENE, None, None)
+        except BaseException as exc:  # noqa: BLE001 - what it raised is the point
+            raised.append(exc)
+
+    worker = threading.Thread(target=call)
+    worker.start()
+    started.wait(5.0)
+    closer = threading.Timer(0.3, planner.close)
+    closer.start()
+    worker.join(30.0)
+    closer.join(10.0)
+    assert not worker.is_alive() and len(raised) == 1 and isinstance(raised[0], PlannerProcessError), raised
+    assert planner.pid == first and not multiprocessing.active_children()
+    with pytest.raises(PlannerProcessError, match="stopped"):
+        planner.cache_counts()

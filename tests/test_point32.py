@@ -10,8 +10,8 @@ import pytest
 from geometry_msgs.msg import Point32, Polygon
 from rclpy.serialization import deserialize_message, serialize_message
 
-from bomp_ros.conversions import polygon_points
-from bomp_ros.obstacles import to_pieces
+from bomp_ros.ros.conversions import polygon_points
+from bomp_ros.world.obstacles import to_pieces
 
 
 @pytest.mark.parametrize("origin_m, spacing_m", [(1.0e4, 2.0**-10), (1.0e6, 2.0**-4)])

@@ -9,7 +9,7 @@ import yaml
 
 from bomp_core.geometry.polygons import PolygonError
 from bomp_core.model.scenario import ScenarioError, bundled_scenarios, load_scenario, parse_scenario, scenario_to_dict
-from bomp_ros.obstacles import to_pieces
+from bomp_ros.world.obstacles import to_pieces
 from bomp_ros.params import ConfigError, parse_footprint
 
 BASE = {

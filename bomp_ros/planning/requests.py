@@ -12,14 +12,25 @@ import math
 from dataclasses import dataclass
 from enum import StrEnum
 
-from bomp_core.model.problem import PlanningProblem
+from bomp_core.model.problem import Goal, PlanningProblem
 from bomp_core.ocp.rollout import Motion
 from bomp_core.planner import PlanResult, PlanStatus
-from bomp_ros.odometry import Odometry
+from bomp_ros.world.odometry import Odometry
 
-# A robot that does not report rest (bomp_ros.odometry) within this time after the stop command
+# A robot that does not report rest (bomp_ros.world.odometry) within this time after the stop command
 # (e.g. odometry without twist and a creeping base) is planned for from its latest pose anyway.
 REST_TIMEOUT_S = 1.0
+# The planner is asked for this fraction of the goal tolerances. A time-optimal plan ends on the
+# boundary of its terminal set, so planning to the full tolerance would leave any tracking error
+# outside it; and a "goal not reached" replan from outside the success tolerance then always has
+# a real distance to cover.
+PLAN_TOLERANCE_FRACTION = 0.5
+
+
+def planning_goal(goal: Goal) -> Goal:
+    """The goal the planner is asked for (PLAN_TOLERANCE_FRACTION of its tolerances)."""
+    return Goal(goal.pose, PLAN_TOLERANCE_FRACTION * goal.position_tolerance_m,
+                PLAN_TOLERANCE_FRACTION * goal.heading_tolerance_rad)
 
 
 class PlanCause(StrEnum):
@@ -65,7 +76,13 @@ class PlanOutcome:
     request: PlanRequest
     result: PlanResult | None
     error: str = ""  # set when the planner raised instead of returning
-    compute_s: float = 0.0
+    compute_s: float = 0.0  # wall seconds the planner call took (bomp/status's last_plan_time_s)
+    node_compute_s: float | None = None  # the same on the node's clock; None: taken as compute_s
+
+    @property
+    def latency_s(self) -> float:
+        """The planner call's duration on the node clock (leads and budgets are node time)."""
+        return self.compute_s if self.node_compute_s is None else self.node_compute_s
 
     @property
     def ok(self) -> bool:

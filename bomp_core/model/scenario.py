@@ -68,13 +68,17 @@ def parse_scenario(data: Any, default_name: str = "scenario", base_dir: Path | N
         obstacles.extend(pieces)
         motions.extend([STATIC] * len(pieces))
     margin = _number(data, "safety_margin", 0.05)
+    if not 0.0 <= margin < 1.0:
+        raise ScenarioError(f"safety_margin: must lie in [0, 1), got {margin}")
     beta = _number(data, "beta", 0.5)
+    if not 0.0 <= beta <= 1.0:
+        raise ScenarioError(f"beta: must lie in [0, 1], got {beta}")
     try:
         problem = PlanningProblem(
             vehicle, start, goal, tuple(obstacles), margin, beta, str(data.get("name", default_name)), tuple(motions)
         )
     except ValueError as exc:
-        raise ScenarioError(str(exc)) from None
+        raise ScenarioError(f"scenario: {exc}") from None
     blocked = endpoint_collision(problem)
     if blocked:
         raise ScenarioError(f"{blocked.end}: {blocked}")

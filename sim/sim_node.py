@@ -8,7 +8,11 @@ Publishes
                        `base_footprint`, from physics
   obstacles            geometry_msgs/PolygonInstanceStamped, frame `obstacles_frame_id` (odom), once per second of
                        sim time: one message per obstacle, all with the same stamp;
-                       polygon.id = 1 + the obstacle's index in the scenario file (0 = unset)
+                       polygon.id = 1 + the obstacle's index in the scenario file (0 = unset);
+                       none with publish_obstacles false, so that the lidar is the only source
+  scan                 sensor_msgs/LaserScan, frame `base_scan`, at the lidar's rate (5 Hz), sensor-data
+                       QoS as the TurtleBot3 drivers publish it (`lidar`: LDS-01, LDS-02 or none;
+                       sim.lidar says how it is cast)
   sim/contacts         std_msgs/UInt32, contacts so far (on every new contact and once a second;
                        transient local, so a late subscriber gets the current count)
   /clock               rosgraph_msgs/Clock
@@ -37,14 +41,16 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from rclpy.impl.implementation_singleton import rclpy_implementation
 from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import LaserScan
 from std_msgs.msg import UInt32
 
 from bomp_core.model.problem import PlanningProblem, Pose
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_core.model.vehicles import preset
+from sim.lidar import LidarSpec, lidar_spec
 from sim.odometry import OdometryErrors
 from sim.turtlebot import SimConfig, TurtleBotSim
 
@@ -74,7 +80,12 @@ PARAMETERS: dict[str, tuple[object, str, list | None]] = {
     "odom_encoder_noise_std_rad": (0.0, "white noise on each wheel increment per odom update", _range(0.0, 1.0)),
     "odom_heading_random_walk_rad_per_sqrt_m": (0.0, "heading random walk per sqrt metre", _range(0.0, 1.0)),
     "odom_seed": (0, "seed of the odometry noise", None),
+    "publish_obstacles": (True, "publish the scenario's polygons on obstacles (false: only the lidar sees them)", None),
+    "lidar": ("LDS-01", "the lidar on scan: LDS-01 (0.12-3.5 m), LDS-02 (0.16-8 m) or none", None),
+    "lidar_noise_std_m": (0.01, "Gaussian noise of each range reading, m", _range(0.0, 0.5)),
+    "lidar_seed": (0, "seed of the lidar noise", None),
 }
+NO_LIDAR = "none"
 
 
 class SimNode(Node):
@@ -91,6 +102,7 @@ class SimNode(Node):
         self.sim = self._build_sim(problem)
         self._truth_frame = self._param("ground_truth_frame_id")
         self._next_obstacles_s = 0.0
+        self._next_scan_s = self.sim.lidar.spec.scan_time_s if self.sim.lidar is not None else math.inf
         self._make_interfaces()
         rtf = self._param("real_time_factor")
         period_s = self._steps_per_tick * self.sim.config.time_step_s / rtf if rtf > 0 else 0.0
@@ -111,7 +123,14 @@ class SimNode(Node):
         config = SimConfig(
             physics_rate_hz=self._param("physics_rate_hz"), cmd_timeout_s=self._param("cmd_vel_timeout_s")
         )
-        return TurtleBotSim(model, problem.obstacles, self._start(problem.start.pose), config, self._odometry_errors())
+        return TurtleBotSim(model, problem.obstacles, self._start(problem.start.pose), config, self._odometry_errors(),
+                            self._lidar_spec(), self._param("lidar_seed"))
+
+    def _lidar_spec(self) -> LidarSpec | None:
+        name = self._param("lidar")
+        if name == NO_LIDAR:
+            return None
+        return lidar_spec(name, self._param("robot_model"), self._param("lidar_noise_std_m"))
 
     def _start(self, scenario_start: Pose) -> Pose:
         def pick(name: str, fallback: float) -> float:
@@ -144,6 +163,7 @@ class SimNode(Node):
         depth = max(10, len(self._obstacle_msgs))  # a whole burst fits the history
         self._obstacles_pub = self.create_publisher(PolygonInstanceStamped, "obstacles", depth)
         self._contacts_pub = self.create_publisher(UInt32, "sim/contacts", latched)
+        self._scan_pub = self.create_publisher(LaserScan, "scan", qos_profile_sensor_data)
         stamped = self._param("cmd_vel_stamped")
         self.create_subscription(TwistStamped if stamped else Twist, "cmd_vel", self._on_cmd_vel, 10)
 
@@ -166,12 +186,15 @@ class SimNode(Node):
             )
         if events:
             self._contacts_pub.publish(UInt32(data=self.sim.contact_count))
+        if self.sim.time_s >= self._next_scan_s - 1e-9:
+            self._next_scan_s += self.sim.lidar.spec.scan_time_s
+            self._scan_pub.publish(scan_msg(stamp, self.sim.lidar.spec, self.sim.scan()))
         if self.sim.time_s >= self._next_obstacles_s - 1e-9:
             self._next_obstacles_s += OBSTACLES_PERIOD_S
             self._publish_world(stamp)
 
     def _publish_world(self, stamp: Time) -> None:
-        for msg in self._obstacle_msgs:
+        for msg in self._obstacle_msgs if self._param("publish_obstacles") else ():
             msg.header.stamp = stamp
             self._obstacles_pub.publish(msg)
         self._contacts_pub.publish(UInt32(data=self.sim.contact_count))
@@ -205,6 +228,22 @@ def odometry_msg(stamp: Time, frame_id: str, pose: Pose, v_mps: float, omega_rad
     msg.pose.pose.orientation.w = math.cos(pose.theta / 2)
     msg.twist.twist.linear.x = float(v_mps)
     msg.twist.twist.angular.z = float(omega_radps)
+    return msg
+
+
+def scan_msg(stamp: Time, spec: LidarSpec, ranges: object) -> LaserScan:
+    """Every beam at the same instant (time_increment 0), as Gazebo's lidar publishes them."""
+    msg = LaserScan()
+    msg.header.stamp = stamp
+    msg.header.frame_id = spec.frame_id
+    msg.angle_min = spec.angle_min_rad
+    msg.angle_max = spec.angle_max_rad
+    msg.angle_increment = spec.angle_increment_rad
+    msg.time_increment = 0.0
+    msg.scan_time = spec.scan_time_s
+    msg.range_min = spec.range_min_m
+    msg.range_max = spec.range_max_m
+    msg.ranges = [float(r) for r in ranges]
     return msg
 
 

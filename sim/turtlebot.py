@@ -23,6 +23,7 @@ from pybullet_utils.bullet_client import BulletClient
 
 from bomp_core.model.problem import Pose
 from bomp_core.model.vehicles import UnicycleModel
+from sim.lidar import Lidar, LidarSpec
 from sim.odometry import OdometryErrors, OdometryState, WheelOdometry
 from sim.urdf import RobotGeometry, robot_geometry, write_urdf
 
@@ -97,6 +98,8 @@ class TurtleBotSim:
         start: Pose,
         config: SimConfig = SimConfig(),
         odometry_errors: OdometryErrors = OdometryErrors(),
+        lidar: LidarSpec | None = None,
+        lidar_seed: int = 0,
     ) -> None:
         self.model = model
         self.config = config
@@ -107,6 +110,7 @@ class TurtleBotSim:
         self._joints = self._joint_indices()
         self._set_robot_dynamics()
         self._obstacles = [self._add_obstacle(np.asarray(o, dtype=float)) for o in obstacles]
+        self.lidar = Lidar(self._client, lidar, lidar_seed, excluded_bodies=(self._robot,)) if lidar else None
         self._odometry = WheelOdometry(model.wheel_radius_m, model.wheel_separation_m, start, odometry_errors)
         self._steps = 0
         self._odom_time_s = 0.0
@@ -257,10 +261,20 @@ class TurtleBotSim:
     def contact_count(self) -> int:
         return len(self.contact_events)
 
+    def _base_link(self) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
+        """World position and orientation (x, y, z, w) of base_link."""
+        link = self._client.getLinkState(self._robot, self._joints["base_link"], computeForwardKinematics=True)
+        return link[4], link[5]
+
+    def scan(self) -> np.ndarray:
+        """One lidar scan from where base_link is now (REP 117 ranges, beam order of the spec)."""
+        if self.lidar is None:
+            raise RuntimeError("this TurtleBotSim has no lidar")
+        return self.lidar.scan(*self._base_link())
+
     def ground_truth(self) -> BodyState:
         c = self._client
-        link = c.getLinkState(self._robot, self._joints["base_link"], computeForwardKinematics=True)
-        (x, y, _), orientation = link[4], link[5]
+        (x, y, _), orientation = self._base_link()
         theta = c.getEulerFromQuaternion(orientation)[2]
         (vx, vy, _), (_, _, wz) = c.getBaseVelocity(self._robot)
         v = vx * math.cos(theta) + vy * math.sin(theta)

@@ -20,8 +20,9 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import LaserScan
 from std_msgs.msg import UInt32
 
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
@@ -60,7 +61,9 @@ class Probe:
         self.truth: list[Odometry] = []
         self.obstacles: list[PolygonInstanceStamped] = []
         self.contacts: list[int] = []
+        self.scans: list[LaserScan] = []
         n = self.node
+        n.create_subscription(LaserScan, "scan", self.scans.append, qos_profile_sensor_data)
         n.create_subscription(Clock, "/clock", self.clock.append, 100)
         n.create_subscription(Odometry, "odom", self.odom.append, 100)
         n.create_subscription(Odometry, "ground_truth/odom", self.truth.append, 100)
@@ -149,6 +152,34 @@ def test_node_in_process_drives_publishes_and_counts_contacts(ros_context: Calla
     check_streams(probe)
 
 
+def test_node_scans_with_the_lds_02_and_can_leave_the_polygons_out(ros_context: Callable[[int], Context]) -> None:
+    context = ros_context(44)
+    overrides = [Parameter("real_time_factor", value=4.0), Parameter("start_theta", value=math.pi / 2),
+                 Parameter("lidar", value="LDS-02"), Parameter("publish_obstacles", value=False)]
+    sim = SimNode(context=context, parameter_overrides=overrides)
+    probe = Probe(context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(sim)
+    executor.add_node(probe.node)
+    try:
+        assert spin_until(executor, lambda: len(probe.scans) >= 8 and probe.sim_time_s() > 2.0, 20.0)
+    finally:
+        executor.shutdown()
+        sim.destroy_node()
+        probe.node.destroy_node()
+    assert probe.obstacles == [], "publish_obstacles false: the lidar is the only source"
+    stamps = [stamp_s(m) for m in probe.scans]
+    assert np.allclose(np.diff(stamps), 0.2, atol=1e-6), stamps  # 5 Hz of sim time
+    scan = probe.scans[-1]
+    assert scan.header.frame_id == "base_scan" and len(scan.ranges) == 360
+    assert (scan.angle_min, scan.range_min, scan.range_max) == pytest.approx((0.0, 0.16, 8.0))
+    assert scan.angle_increment == pytest.approx(2 * math.pi / 360)
+    # Facing north from (0.15, 0.15): base_scan is at y = 0.118, obstacle 2's face at y = 0.65.
+    assert scan.ranges[0] == pytest.approx(0.65 - 0.118, abs=0.05)
+    valid = np.array([r for r in scan.ranges if math.isfinite(r)])
+    assert np.all((valid >= scan.range_min) & (valid <= scan.range_max))  # float32 both
+
+
 def check_streams(probe: Probe) -> None:
     clock_ns = [c.clock.sec * 10**9 + c.clock.nanosec for c in probe.clock]
     assert len(clock_ns) > 300
@@ -224,7 +255,7 @@ def test_node_as_a_subprocess_with_plain_twist_and_waffle_pi(ros_context: Callab
 @pytest.mark.parametrize(
     ("name", "value", "message"),
     [("odom_rate_hz", 30.0, "must divide"), ("robot_model", "paper_car", "burger or waffle_pi"),
-     ("robot_model", "tank", "unknown vehicle preset")],
+     ("robot_model", "tank", "unknown vehicle preset"), ("lidar", "hokuyo", "LDS-01, LDS-02")],
 )
 def test_node_rejects_bad_parameters(ros_context: Callable[[int], Context], name: str, value: object, message: str) -> None:
     context = ros_context(43)

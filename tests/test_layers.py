@@ -35,6 +35,12 @@ HARNESS_AND_ROS = ("bomp_ros", "sim")
 # The distribution an import name comes from, where the two differ.
 DISTRIBUTION = {"yaml": "pyyaml", "pybullet_utils": "pybullet"}
 ROS_MODULES = frozenset({"rclpy", "rcl_interfaces", "builtin_interfaces", "ament_index_python", "launch", "launch_ros"})
+# The lidar perception: pure library modules beside a thin node; it builds on bomp_core and on the
+# node's adapters, never on the planner node or its supervisor.
+PERCEPTION = "bomp_ros.perception"
+PERCEPTION_MAY_IMPORT = ("bomp_core", PERCEPTION, "bomp_ros.conversions", "bomp_ros.markers", "bomp_ros.params",
+                         "bomp_ros.maps", "bomp_ros.obstacles", "bomp_ros.status")
+PERCEPTION_ROS = ("bomp_ros.perception.node", "bomp_ros.perception.messages")
 # Which of setup.py's extras each part of the project may import besides install_requires.
 EXTRAS_OF = (
     (APPLICATIONS, ("plot", "bench")),
@@ -194,6 +200,18 @@ def test_the_library_imports_no_application_ros_or_sim_code():
 def test_the_ros_node_imports_no_sim_code():
     bad = [i for i in all_imports() if _within(i.source, ("bomp_ros",)) and _within(i.target, ("sim",))]
     assert not bad, "bomp_ros imports the simulator:\n" + "\n".join(map(str, bad))
+
+
+def test_perception_imports_only_bomp_core_and_the_adapters():
+    bad = [i for i in all_imports() if _within(i.source, (PERCEPTION,)) and not _within(i.target, PERCEPTION_MAY_IMPORT)]
+    assert not bad, "perception imports what it must not:\n" + "\n".join(map(str, bad))
+
+
+def test_perception_library_modules_are_free_of_ros():
+    pure = [m for m in modules() if _within(m, (PERCEPTION,)) and not _within(m, PERCEPTION_ROS)]
+    assert len(pure) >= 5
+    bad = [f"{m}: {name}" for m in pure for name in sorted(third_party_of(m)) if distribution_of(name) == "ros"]
+    assert not bad, "ROS in perception's library modules:\n" + "\n".join(bad)
 
 
 def test_every_bomp_core_module_has_a_layer():

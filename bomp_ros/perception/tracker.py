@@ -1,0 +1,146 @@
+"""Detections matched to tracks across scans: stable ids, velocities, deletion after misses.
+
+Each scan's detections (a cluster's centroid and covering polygon) are matched to the tracks by
+the Hungarian algorithm (scipy's linear_sum_assignment) on the distance between a track's predicted
+position and a detection's centroid; pairs farther apart than association_gate_m stay unmatched.
+A matched track takes the detection's polygon and feeds its centroid to the track's
+constant-velocity filter; an unmatched detection starts a track with the next id; a track unmatched
+for more than max_misses scans in a row is deleted, which is published as an empty polygon.
+
+Polygons are held: while a track's previous polygon still contains every lit point and lies
+within hold_tolerance_m (Hausdorff) of the new one, the previous polygon is published again, so
+that noise alone never changes an obstacle's geometry (the planner then sees it refreshed, not
+moved, and does not re-check its plan against it).
+
+ROS-free: times are seconds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from enum import Enum
+
+import numpy as np
+import shapely
+from scipy.optimize import linear_sum_assignment
+
+from bomp_ros.perception.cv_filter import ConstantVelocityFilter, CvEstimate, CvFilterConfig
+
+UNMATCHABLE = 1e9  # cost of a pair beyond the gate: the assignment never needs it
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    association_gate_m: float = 0.5
+    max_misses: int = 5
+    hold_tolerance_m: float = 0.05
+    first_id: int = 1000
+    filter: CvFilterConfig = field(default_factory=CvFilterConfig)
+
+
+@dataclass(frozen=True, eq=False)
+class Detection:
+    centroid: np.ndarray  # (2,): the mean of the lit points
+    polygon: np.ndarray  # (m, 2) convex CCW
+    points: np.ndarray  # (k, 2) the lit points
+
+
+@dataclass(frozen=True, eq=False)
+class Track:
+    obstacle_id: int
+    estimate: CvEstimate
+    polygon: np.ndarray
+    misses: int = 0
+    hits: int = 1
+
+
+class TrackEvent(Enum):
+    NEW = "new"
+    MOVED = "moved"  # a new polygon
+    HELD = "held"  # the previous polygon again
+    DELETED = "deleted"  # the polygon is empty
+
+
+@dataclass(frozen=True, eq=False)
+class TrackOutput:
+    """What to publish for one id this scan."""
+
+    obstacle_id: int
+    event: TrackEvent
+    polygon: np.ndarray  # (m, 2); (0, 2) when deleted
+    velocity_mps: np.ndarray  # (2,)
+
+
+def _held(previous: np.ndarray, detection: Detection, tolerance_m: float) -> bool:
+    old, new = shapely.Polygon(previous), shapely.Polygon(detection.polygon)
+    if old.hausdorff_distance(new) > tolerance_m:
+        return False
+    return bool(np.all(shapely.contains_xy(old, detection.points[:, 0], detection.points[:, 1])))
+
+
+class Tracker:
+    def __init__(self, config: TrackerConfig = TrackerConfig()) -> None:
+        self.config = config
+        self.filter = ConstantVelocityFilter(config.filter)
+        self._tracks: dict[int, Track] = {}
+        self._next_id = config.first_id
+
+    @property
+    def tracks(self) -> tuple[Track, ...]:
+        return tuple(self._tracks[i] for i in sorted(self._tracks))
+
+    def step(self, t_s: float, detections: list[Detection]) -> tuple[TrackOutput, ...]:
+        tracks = self.tracks
+        pairs = self._associate(t_s, tracks, detections)
+        outputs = []
+        matched_tracks = {ti for ti, _ in pairs}
+        for ti, di in pairs:
+            outputs.append(self._update(tracks[ti], t_s, detections[di]))
+        for ti, track in enumerate(tracks):
+            if ti not in matched_tracks:
+                out = self._miss(track)
+                if out is not None:
+                    outputs.append(out)
+        matched_detections = {di for _, di in pairs}
+        for di, detection in enumerate(detections):
+            if di not in matched_detections:
+                outputs.append(self._start(t_s, detection))
+        return tuple(sorted(outputs, key=lambda o: o.obstacle_id))
+
+    def _associate(self, t_s: float, tracks: tuple[Track, ...], detections: list[Detection]) -> list[tuple[int, int]]:
+        if not tracks or not detections:
+            return []
+        predicted = np.array([self.filter.predict(t.estimate, t_s).position for t in tracks])
+        centroids = np.array([d.centroid for d in detections])
+        cost = np.linalg.norm(predicted[:, None, :] - centroids[None, :, :], axis=2)
+        gated = np.where(cost <= self.config.association_gate_m, cost, UNMATCHABLE)
+        rows, cols = linear_sum_assignment(gated)
+        return [(int(r), int(c)) for r, c in zip(rows, cols) if gated[r, c] < UNMATCHABLE]
+
+    def _update(self, track: Track, t_s: float, detection: Detection) -> TrackOutput:
+        estimate = self.filter.update(track.estimate, t_s, detection.centroid).estimate
+        held = _held(track.polygon, detection, self.config.hold_tolerance_m)
+        polygon = track.polygon if held else detection.polygon
+        self._tracks[track.obstacle_id] = replace(track, estimate=estimate, polygon=polygon, misses=0,
+                                                  hits=track.hits + 1)
+        event = TrackEvent.HELD if held else TrackEvent.MOVED
+        return TrackOutput(track.obstacle_id, event, polygon, estimate.velocity.copy())
+
+    def _miss(self, track: Track) -> TrackOutput | None:
+        if track.misses + 1 > self.config.max_misses:
+            del self._tracks[track.obstacle_id]
+            return TrackOutput(track.obstacle_id, TrackEvent.DELETED, np.empty((0, 2)), np.zeros(2))
+        self._tracks[track.obstacle_id] = replace(track, misses=track.misses + 1)
+        return None
+
+    def _start(self, t_s: float, detection: Detection) -> TrackOutput:
+        obstacle_id, self._next_id = self._next_id, self._next_id + 1
+        estimate = self.filter.start(t_s, detection.centroid)
+        self._tracks[obstacle_id] = Track(obstacle_id, estimate, detection.polygon)
+        return TrackOutput(obstacle_id, TrackEvent.NEW, detection.polygon, estimate.velocity.copy())
+
+    def clear(self) -> tuple[TrackOutput, ...]:
+        """Delete every track (e.g. when odometry restarted): their empty polygons."""
+        outputs = tuple(TrackOutput(i, TrackEvent.DELETED, np.empty((0, 2)), np.zeros(2)) for i in sorted(self._tracks))
+        self._tracks.clear()
+        return outputs

@@ -41,6 +41,7 @@ setup(
             "bomp = bomp_core.cli.main:main",
             "planner = bomp_ros.planner_node:main",
             "sim = sim.sim_node:main",
+            "scan_obstacles = bomp_ros.perception.node:main",
         ],
     },
 )

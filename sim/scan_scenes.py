@@ -76,9 +76,8 @@ class ScanWorld:
         seen = (true >= spec.range_min_m) & (true <= spec.range_max_m)
         angles = robot.theta + spec.angles_rad[seen]
         points = origin + true[seen, None] * np.column_stack([np.cos(angles), np.sin(angles)])
-        polygons = [b.polygon() for b in self.boxes]
-        hit_box = np.array([int(np.argmin([poly.exterior.distance(shapely.Point(p)) for poly in polygons]))
-                            for p in points], dtype=int)
+        outlines = np.array([b.polygon().exterior for b in self.boxes])
+        hit_box = np.argmin(shapely.distance(shapely.points(points)[:, None], outlines[None, :]), axis=1).reshape(-1)
         return SceneScan(scan, points, hit_box)
 
     def close(self) -> None:

@@ -35,6 +35,7 @@ MARKS: dict[str, tuple[str, ...]] = {
     "test_node_replan": (ROS,),
     "test_node_safety": (ROS,),
     "test_sim_node": (ROS,),
+    "test_scan_obstacles_node": (ROS,),
     "test_bag": (ROS,),
     "test_install": (SLOW,),
     "test_planner": (SLOW,),

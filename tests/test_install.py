@@ -86,7 +86,7 @@ def test_the_install_carries_the_data_files(installed):
     for name in ("package.xml", "config/burger.yaml", "launch/sim.launch.py"):
         assert (share / name).is_file(), name
     assert (python.parents[1] / "share/ament_index/resource_index/packages/bomp_ros").is_file()
-    for script in ("bomp", "planner", "sim"):
+    for script in ("bomp", "planner", "sim", "scan_obstacles"):
         assert (python.parent / script).is_file(), script
 
 

@@ -37,14 +37,16 @@ def gap_clusters(points: np.ndarray, ranges_m: np.ndarray, gap_m: float, gap_rat
     return [g for g in groups if len(g) >= min_points]
 
 
-def merge_close(groups: list[np.ndarray], polygons: list[np.ndarray], gap_m: float) -> list[np.ndarray]:
-    """Groups whose polygons lie within gap_m of each other joined (in beam order): at a grazing
-    angle the beams on one face fall farther apart than the gap rule allows, and the face would
-    otherwise come out in fragments, each its own obstacle."""
+def merge_close(points: np.ndarray, groups: list[np.ndarray], gap_m: float) -> list[np.ndarray]:
+    """Groups whose points come within gap_m of each other joined: at a grazing angle the beams on
+    one face fall farther apart than the gap rule allows, and the face would otherwise come out in
+    fragments, each its own obstacle. (The distance is between the groups' convex hulls, all of
+    them in one vectorised shapely call.)"""
     if len(groups) < 2:
         return groups
-    shapes = np.array([shapely.Polygon(p) for p in polygons])
-    close = shapely.distance(shapes[:, None], shapes[None, :]) <= gap_m
+    owner = np.concatenate([np.full(len(g), k) for k, g in enumerate(groups)])
+    hulls = shapely.convex_hull(shapely.multipoints(points[np.concatenate(groups)], indices=owner))
+    close = shapely.distance(hulls[:, None], hulls[None, :]) <= gap_m
     _, labels = connected_components(csr_matrix(close), directed=False)
     return [np.concatenate([g for g, label in zip(groups, labels) if label == k]) for k in range(labels.max() + 1)]
 

@@ -60,8 +60,9 @@ class ScanObstaclesConfig:
     cluster_gap_m: float = _param(0.1, "Neighbouring points closer than cluster_gap_m + cluster_gap_ratio * "
                                   "range are one object, m.", 0.01, 2.0)
     cluster_gap_ratio: float = _param(0.00628, "Range-proportional part of the cluster gap.", 0.0, 0.5)
-    merge_gap_m: float = _param(0.1, "Groups whose polygons come closer than this are one object (a face seen "
-                                "at a grazing angle), m.", 0.0, 2.0)
+    merge_gap_m: float = _param(0.2, "Groups whose points come closer than this are one object (a face seen "
+                                "at a grazing angle); a burger does not pass such a gap once both sides have "
+                                "their margins, m.", 0.0, 2.0)
     max_object_m: float = _param(1.0, "Groups wider than this are split where they bend (a wall's corner), m.",
                                  0.1, 100.0)
     split_tolerance_m: float = _param(0.05, "A group is straight (not split) when no point lies farther than "
@@ -174,7 +175,7 @@ class ScanObstacles:
         on_map = self.map_filter.on_map(beams.points) if self.map_filter else np.zeros(len(beams), dtype=bool)
         rest = beams.subset(~on_map)
         groups = gap_clusters(rest.points, rest.ranges_m, c.cluster_gap_m, c.cluster_gap_ratio, wraps=scan.full_circle)
-        groups = merge_close(groups, [self._cover(rest, g) for g in groups], c.merge_gap_m)
+        groups = merge_close(rest.points, groups, c.merge_gap_m)
         pieces = [piece for g in groups if len(g) >= c.min_cluster_points
                   for piece in split_large(rest.points, g, c.max_object_m, c.split_tolerance_m)]
         detections = tuple(Detection(rest.points[g].mean(axis=0), self._cover(rest, g), rest.points[g]) for g in pieces)

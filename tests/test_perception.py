@@ -222,3 +222,23 @@ def test_every_parameter_is_described_with_a_range_and_checked() -> None:
         config_from_values({"min_depth_m": 1.0, "max_depth_m": 0.2})
     with pytest.raises(ConfigError, match="unknown"):
         config_from_values({"scan_topic": "x"})
+
+
+def test_a_driving_robot_keeps_ids_and_covers_what_it_sees() -> None:
+    """The robot drives 1 m at 0.2 m/s past still boxes, its pose known only from odometry."""
+    boxes = [Box((1.0, 0.8), (0.15, 0.2), 0.4), Box((1.6, -0.7), (0.2, 0.1)), Box((2.4, 0.3), (0.1, 0.1))]
+    pipeline = ScanObstacles(config_from_values({"odom_history_s": 60.0}))
+    for t in np.arange(0.0, 6.0, 0.02):
+        pipeline.add_odometry(float(t), 0.2 * t, 0.05 * math.sin(t), 0.1 * math.sin(t))
+    ids = None
+    with ScanWorld(boxes, seed=17) as world:
+        for k in range(25):
+            t = k * PERIOD_S
+            seen = world.scan(Pose(0.2 * t, 0.05 * math.sin(t), 0.1 * math.sin(t)), t)
+            result = pipeline.process(seen.scan)
+            ids = ids or {o.obstacle_id for o in result.outputs}
+            assert {o.obstacle_id for o in result.outputs} == ids, f"scan {k}"
+            assert covered([t.polygon for t in pipeline.tracker.tracks], seen.true_points).all(), f"scan {k}"
+    assert len(ids) == 3
+    for track in pipeline.tracker.tracks:
+        assert np.hypot(*track.estimate.velocity) < 0.1, "boxes the robot drives past stay (nearly) still"

@@ -79,7 +79,8 @@ class ScanObstaclesConfig:
     max_misses: int = _param(5, "Scans in a row without a detection after which an id is deleted (empty "
                              "polygon).", 1, 1000)
     hold_tolerance_m: float = _param(0.05, "An id's polygon is republished unchanged while it still holds the "
-                                     "lit points and is within this of the new one, m.", 0.0, 0.5)
+                                     "lit points and is within this of the new one, or grown to hold them "
+                                     "while that is within this of the new one, m.", 0.0, 0.5)
     position_std_m: float = _param(0.04, "Velocity filter: noise of a detection's centroid (the mean of "
                                    "its lit points, which shifts with the beams that hit and the faces that show), m.", 0.001, 1.0)
     accel_std_mps2: float = _param(0.3, "Velocity filter: white-noise acceleration of objects, m/s^2.",

@@ -9,8 +9,9 @@ for more than max_misses scans in a row is deleted, which is published as an emp
 
 Polygons are held: while a track's previous polygon still contains every lit point and lies
 within hold_tolerance_m (Hausdorff) of the new one, the previous polygon is published again, so
-that noise alone never changes an obstacle's geometry (the planner then sees it refreshed, not
-moved, and does not re-check its plan against it).
+that noise alone rarely changes an obstacle's geometry (the planner then sees it refreshed, not
+moved, and does not re-check its plan against it); when a reading falls outside it, the hull of the
+previous and the new polygon is published while it is within hold_tolerance_m of the new one.
 
 ROS-free: times are seconds.
 """
@@ -23,10 +24,12 @@ from enum import Enum
 import numpy as np
 import shapely
 from scipy.optimize import linear_sum_assignment
+from shapely.geometry.polygon import orient
 
 from bomp_ros.perception.cv_filter import ConstantVelocityFilter, CvEstimate, CvFilterConfig
 
 UNMATCHABLE = 1e9  # cost of a pair beyond the gate: the assignment never needs it
+MAX_GROWN_VERTICES = 16  # a polygon grown by hulls keeps at most this many vertices
 
 
 @dataclass(frozen=True)
@@ -71,11 +74,20 @@ class TrackOutput:
     velocity_mps: np.ndarray  # (2,)
 
 
-def _held(previous: np.ndarray, detection: Detection, tolerance_m: float) -> bool:
+def _kept(previous: np.ndarray, detection: Detection, tolerance_m: float) -> np.ndarray | None:
+    """The polygon to publish instead of the detection's, if any: the previous one while it holds
+    every lit point, else the hull of both, as long as either lies within tolerance_m of the new one.
+    So a still object's polygon only grows (when a reading falls outside it) and never jitters
+    towards the robot and back; a moving one's soon differs by more than the tolerance."""
     old, new = shapely.Polygon(previous), shapely.Polygon(detection.polygon)
-    if old.hausdorff_distance(new) > tolerance_m:
-        return False
-    return bool(np.all(shapely.contains_xy(old, detection.points[:, 0], detection.points[:, 1])))
+    if old.hausdorff_distance(new) <= tolerance_m and np.all(
+            shapely.contains_xy(old, detection.points[:, 0], detection.points[:, 1])):
+        return previous
+    both = shapely.MultiPoint(np.vstack([previous, detection.polygon])).convex_hull
+    ring = np.asarray(orient(both, 1.0).exterior.coords)[:-1]
+    if len(ring) <= MAX_GROWN_VERTICES and both.hausdorff_distance(new) <= tolerance_m:
+        return ring
+    return None
 
 
 class Tracker:
@@ -119,11 +131,11 @@ class Tracker:
 
     def _update(self, track: Track, t_s: float, detection: Detection) -> TrackOutput:
         estimate = self.filter.update(track.estimate, t_s, detection.centroid).estimate
-        held = _held(track.polygon, detection, self.config.hold_tolerance_m)
-        polygon = track.polygon if held else detection.polygon
+        kept = _kept(track.polygon, detection, self.config.hold_tolerance_m)
+        polygon = detection.polygon if kept is None else kept
         self._tracks[track.obstacle_id] = replace(track, estimate=estimate, polygon=polygon, misses=0,
                                                   hits=track.hits + 1)
-        event = TrackEvent.HELD if held else TrackEvent.MOVED
+        event = TrackEvent.HELD if polygon is track.polygon else TrackEvent.MOVED
         return TrackOutput(track.obstacle_id, event, polygon, estimate.velocity.copy())
 
     def _miss(self, track: Track) -> TrackOutput | None:

@@ -11,6 +11,7 @@ import shapely
 
 from bomp_core.geometry.gridmap import OccupancyGrid
 from bomp_core.model.problem import Pose
+from bomp_ros.obstacles import ObstacleStore, to_pieces
 from bomp_ros.params import ConfigError
 from bomp_ros.perception.beams import PoseHistory, Scan, ScanError, SensorMount, beam_points
 from bomp_ros.perception.clustering import gap_clusters
@@ -242,3 +243,21 @@ def test_a_driving_robot_keeps_ids_and_covers_what_it_sees() -> None:
     assert len(ids) == 3
     for track in pipeline.tracker.tracks:
         assert np.hypot(*track.estimate.velocity) < 0.1, "boxes the robot drives past stay (nearly) still"
+
+
+def test_published_polygons_are_convex_as_the_planner_reads_them() -> None:
+    """Point32 carries float32: each polygon, read back so, is one convex piece for the obstacle store."""
+    boxes = random_boxes(23, 6)
+    robot = Pose(0.0, 0.0, 0.0)
+    pipeline = pipeline_at(robot)
+    store = ObstacleStore()
+    with ScanWorld(boxes, seed=23) as world:
+        for k in range(30):
+            for output in pipeline.process(world.scan(robot, k * PERIOD_S).scan).outputs:
+                wire = output.polygon.astype(np.float32).astype(float)
+                np.testing.assert_array_equal(wire, output.polygon)
+                if len(wire):
+                    pieces, note = to_pieces(wire, f"obstacle id {output.obstacle_id}")
+                    assert len(pieces) == 1 and note == "", note
+                store.update(output.obstacle_id, wire, k * PERIOD_S)
+    assert store.rejected_count == 0 and len(store) >= 3

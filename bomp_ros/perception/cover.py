@@ -60,5 +60,15 @@ def cover_polygon(points: np.ndarray, origins: np.ndarray, config: CoverConfig) 
     if config.simplify_m > 0 and isinstance(hull, shapely.Polygon):
         hull = hull.simplify(config.simplify_m, preserve_topology=False)
     grown = hull.buffer(config.noise_margin_m + config.simplify_m, join_style="mitre", mitre_limit=MITRE_LIMIT)
-    ring = np.asarray(orient(grown, 1.0).exterior.coords)[:-1]
-    return ring
+    return float32_hull(np.asarray(grown.exterior.coords)[:-1])
+
+
+def float32_hull(points: np.ndarray) -> np.ndarray:
+    """CCW convex hull of the points rounded to float32, as geometry_msgs/Point32 carries them.
+
+    Its vertices are float32 values already, so the polygon the planner reads back is exactly
+    this one and exactly convex; rounding a hull's own vertices instead can turn a nearly straight
+    corner inwards, and the planner would then split the obstacle into pieces."""
+    rounded = np.asarray(points, dtype=np.float32).astype(float)
+    hull = shapely.MultiPoint(rounded).convex_hull
+    return np.asarray(orient(hull, 1.0).exterior.coords)[:-1]

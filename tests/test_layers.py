@@ -39,10 +39,6 @@ ROS_LAYERS = (
     ("bomp_ros.decisions",),
     ("bomp_ros.ros", "bomp_ros.perception"),
 )
-# Perception (sensors to obstacles) sits beside the node, but may import only these of bomp_ros.
-PERCEPTION = "bomp_ros.perception"
-PERCEPTION_MAY_IMPORT = ("bomp_ros.params", "bomp_ros.status", "bomp_ros.world", "bomp_ros.ros.conversions",
-                         "bomp_ros.ros.markers")
 ROS_ADAPTER_HELPERS = ("bomp_ros.ros.conversions", "bomp_ros.ros.markers")
 # What the library (bomp_core outside its applications) must never import.
 APPLICATIONS = ("bomp_core.cli", "bomp_core.bench")
@@ -50,6 +46,13 @@ HARNESS_AND_ROS = ("bomp_ros", "sim")
 # The distribution an import name comes from, where the two differ.
 DISTRIBUTION = {"yaml": "pyyaml", "pybullet_utils": "pybullet"}
 ROS_MODULES = frozenset({"rclpy", "rcl_interfaces", "builtin_interfaces", "ament_index_python", "launch", "launch_ros"})
+# The lidar perception (sensors to obstacles): pure library modules beside a thin node, beside the
+# planner node; it builds on bomp_core, the world and the node's message helpers, never on the
+# planner node, its decisions or its planning.
+PERCEPTION = "bomp_ros.perception"
+PERCEPTION_MAY_IMPORT = ("bomp_core", PERCEPTION, "bomp_ros.params", "bomp_ros.status", "bomp_ros.world",
+                         "bomp_ros.ros.conversions", "bomp_ros.ros.markers")
+PERCEPTION_ROS = ("bomp_ros.perception.node", "bomp_ros.perception.messages")
 # Which of setup.py's extras each part of the project may import besides install_requires.
 EXTRAS_OF = (
     (APPLICATIONS, ("plot", "bench")),
@@ -212,6 +215,18 @@ def test_the_ros_node_imports_no_sim_code():
     assert not bad, "bomp_ros imports the simulator:\n" + "\n".join(map(str, bad))
 
 
+def test_perception_imports_only_bomp_core_and_the_adapters():
+    bad = [i for i in all_imports() if _within(i.source, (PERCEPTION,)) and not _within(i.target, PERCEPTION_MAY_IMPORT)]
+    assert not bad, "perception imports what it must not:\n" + "\n".join(map(str, bad))
+
+
+def test_perception_library_modules_are_free_of_ros():
+    pure = [m for m in modules() if _within(m, (PERCEPTION,)) and not _within(m, PERCEPTION_ROS)]
+    assert len(pure) >= 5
+    bad = [f"{m}: {name}" for m in pure for name in sorted(third_party_of(m)) if distribution_of(name) == "ros"]
+    assert not bad, "ROS in perception's library modules:\n" + "\n".join(bad)
+
+
 def test_every_bomp_core_module_has_a_layer():
     unplaced = [m for m in modules() if m.startswith("bomp_core.") and layer_of(m) is None]
     assert not unplaced, f"modules outside every layer of LAYERS: {unplaced}"
@@ -253,12 +268,14 @@ def test_bomp_ros_parts_import_only_downwards():
 
 def test_perception_and_the_adapter_helpers_stay_below_the_node():
     """Perception may use the world and the message helpers, not the node, its decisions or its
-    planning; those helpers import nothing of the node either, and only the node uses perception."""
+    planning; those helpers import nothing of the node either, and within bomp_ros only the node
+    uses perception (the simulator's benches and scenes may)."""
     ours = [i for i in all_imports() if i.target.startswith("bomp_ros")]
     bad = [i for i in ours if _within(i.source, (PERCEPTION,)) and not _within(i.target, (PERCEPTION,) + PERCEPTION_MAY_IMPORT)]
     bad += [i for i in ours if _within(i.source, ROS_ADAPTER_HELPERS)
             and not _within(i.target, ("bomp_ros.params", "bomp_ros.status") + ROS_ADAPTER_HELPERS)]
-    bad += [i for i in ours if _within(i.target, (PERCEPTION,)) and not _within(i.source, (PERCEPTION, "bomp_ros.ros"))]
+    bad += [i for i in ours if _within(i.target, (PERCEPTION,)) and _within(i.source, ("bomp_ros",))
+            and not _within(i.source, (PERCEPTION, "bomp_ros.ros"))]
     assert not bad, "imports across perception's bounds:\n" + "\n".join(map(str, bad))
 
 

@@ -91,6 +91,19 @@ class NodeConfig:
     odom_timeout_s: float = _param(0.5, "Odometry older than this stops the robot and fails the goal.", 0.01, 60.0)
     obstacle_timeout_s: float = _param(0.0, "Drop obstacles not refreshed within this time; 0 keeps them.",
                                        0.0, 3600.0)
+    obstacle_velocity_window_s: float = _param(1.0, "Each obstacle id's velocity is estimated from its polygons "
+                                               "stamped within this many seconds (a constant-velocity filter "
+                                               "on the polygon's centroid); slower than 0.05 m/s it counts "
+                                               "as still.", 0.2, 10.0)
+    obstacle_max_speed_mps: float = _param(3.0, "Largest believable obstacle speed: a faster estimate is a jump "
+                                           "(a new object under an old id), and its track starts again.",
+                                           0.1, 20.0)
+    obstacle_prediction_horizon_s: float = _param(5.0, "A moving obstacle is predicted at constant velocity this "
+                                                  "far ahead; the plan check ignores its contacts beyond.",
+                                                  0.5, 60.0)
+    obstacle_deviation_tolerance_m: float = _param(0.1, "A moving obstacle seen farther than this from where it "
+                                                   "was predicted renews the prediction, and the plan is "
+                                                   "checked (and replanned in motion) against it.", 0.01, 2.0)
     obstacles_transient_local: bool = _param(False, "Subscribe to obstacles with transient-local durability "
                                              "(for latched publishers; then volatile publishers do not match).",
                                              read_only=True)

@@ -31,8 +31,10 @@ from bomp_core.model.vehicles import BURGER, UnicycleModel
 from bomp_ros.execution import spinup
 from bomp_ros.ros.conversions import quaternion_from_yaw, status_values
 from sim.kinematics import spin_up_step
+from sim.moving_obstacles import MovingObstacle
 from sim.odometry import OdometryErrors, WheelOdometry
 
+PUBLISH_RATE_HZ = 10.0  # a tracker's rate
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
@@ -196,3 +198,36 @@ class RobotThread:
         self._thread.join(timeout=5.0)
         self._executor.shutdown()
         sys.setswitchinterval(self._interval)
+
+
+def polygon_message(obstacle_id: int, polygon: np.ndarray, stamp_ns: int, frame_id: str) -> PolygonInstanceStamped:
+    msg = PolygonInstanceStamped()
+    msg.header.frame_id = frame_id
+    msg.header.stamp.sec, msg.header.stamp.nanosec = stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000
+    msg.polygon.id = int(obstacle_id)
+    msg.polygon.polygon.points = [Point32(x=float(x), y=float(y), z=0.0) for x, y in polygon]
+    return msg
+
+
+class MovingObstaclePublisher(Node):
+    """Publishes each `sim.moving_obstacles.MovingObstacle`'s true polygon, stamped now, at
+    PUBLISH_RATE_HZ."""
+
+    def __init__(self, context: Context, obstacles: Sequence[MovingObstacle] = (), frame_id: str = "odom",
+                 sim_time: bool = False, name: str = "moving_obstacles") -> None:
+        super().__init__(name, context=context, parameter_overrides=[Parameter("use_sim_time", value=sim_time)])
+        self.obstacles = list(obstacles)
+        self.frame_id = frame_id
+        self.publisher = self.create_publisher(PolygonInstanceStamped, "obstacles", 1000)
+        self.create_timer(1.0 / PUBLISH_RATE_HZ, self._publish)
+
+    def now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _publish(self) -> None:
+        stamp_ns = self.get_clock().now().nanoseconds
+        for obstacle in list(self.obstacles):
+            self.publisher.publish(polygon_message(obstacle.obstacle_id, obstacle.at(stamp_ns * 1e-9), stamp_ns,
+                                                   self.frame_id))
+
+

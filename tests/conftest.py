@@ -39,6 +39,7 @@ MARKS: dict[str, tuple[str, ...]] = {
     "test_node_params": (ROS,),
     "test_node_replan": (ROS,),
     "test_node_safety": (ROS,),
+    "test_node_moving": (ROS,),
     "test_sim_node": (ROS,),
     "test_scan_obstacles_node": (ROS,),
     "test_bag": (ROS,),

@@ -23,6 +23,8 @@ from rosgraph_msgs.msg import Clock
 from bomp_ros.ros.conversions import to_ns, yaw_and_tilt
 from bomp_ros.ros.planner_node import PlannerNode
 from sim.kinematic_robot import KinematicRobot, RobotThread
+from sim.kinematic_robot import MovingObstaclePublisher
+from sim.moving_obstacles import MovingObstacle
 from sim.kinematics import integrate_commands
 from spinning import spin_until
 
@@ -61,12 +63,15 @@ class Harness:
         self.planner: PlannerNode | None = None
         self.robot: KinematicRobot | None = None
         self.clock: SimClock | None = None
+        self.moving: MovingObstaclePublisher | None = None
         self._robot_thread: RobotThread | None = None
 
     def start(self, start_pose: tuple[float, float, float], stamped: bool = True,
-              sim_time_offset_s: float | None = None, speed_error: float = 0.0, **params) -> KinematicRobot:
+              sim_time_offset_s: float | None = None, speed_error: float = 0.0,
+              moving: tuple[MovingObstacle, ...] | None = None, **params) -> KinematicRobot:
         """Planner and robot (driving speed_error slow); with sim_time_offset_s both run on a
-        /clock that starts there."""
+        /clock that starts there; with moving, their true polygons published at 10 Hz beside the
+        robot (`self.moving.obstacles` can change meanwhile)."""
         sim_time = sim_time_offset_s is not None
         if sim_time:
             self.clock = SimClock(self.context, sim_time_offset_s)
@@ -80,7 +85,10 @@ class Harness:
         self.planner = PlannerNode(context=self.context, parameter_overrides=overrides)
         self.robot = KinematicRobot(self.context, start_pose, stamped, sim_time=sim_time, speed_error=speed_error)
         self.executor.add_node(self.planner)
-        self._robot_thread = RobotThread(self.context, *(n for n in (self.robot, self.clock) if n is not None))
+        if moving is not None:
+            self.moving = MovingObstaclePublisher(self.context, moving, sim_time=sim_time)
+        self._robot_thread = RobotThread(self.context, *(n for n in (self.robot, self.clock, self.moving)
+                                                         if n is not None))
         self.spin_until(lambda: self.robot.goal_pub.get_subscription_count() > 0
                         and self.robot.obstacle_pub.get_subscription_count() > 0
                         and self.robot.statuses, 10.0, "discovery")
@@ -121,7 +129,7 @@ class Harness:
         if self._robot_thread is not None:
             self._robot_thread.close()
         self.executor.shutdown()
-        for node in (self.planner, self.robot, self.clock):
+        for node in (self.planner, self.robot, self.clock, self.moving):
             if node is not None:
                 node.destroy_node()
         rclpy.shutdown(context=self.context)

@@ -133,9 +133,9 @@ def test_a_burst_of_200_obstacle_messages_is_checked_once_by_the_next_control_ti
         events.append(("tick", now_s, 0))
         return tick(now_s, odom)
 
-    def on_check(obstacles, version, now_s, odom):
+    def on_check(obstacles, version, now_s, odom, *prediction):
         events.append(("check", now_s, len({i for i, _ in obstacles})))
-        return check(obstacles, version, now_s, odom)
+        return check(obstacles, version, now_s, odom, *prediction)
 
     def on_update(obstacle_id, points, stamp_s):
         events.append(("message", stamp_s, obstacle_id))

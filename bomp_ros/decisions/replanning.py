@@ -7,33 +7,24 @@ inputs and the execution; this is the part that decides where a plan starts from
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 from bomp_core.model.problem import Goal, PlanningProblem, Start, endpoint_collision
 from bomp_core.ocp.rollout import Motion
 from bomp_core.planner import PlanStatus
 from bomp_ros.decisions.effects import ZERO, Effects
 from bomp_ros.execution.follower import Follower, lead_in
-from bomp_ros.execution.handover import Handover, LatencyEstimate, Pace, SpeedRatio
+from bomp_ros.decisions.contacts import Contacts, InMotion
+from bomp_ros.execution.handover import Handover, LatencyEstimate, SpeedRatio
 from bomp_ros.world.odometry import Odometry, odometry_problem
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.world.plan_check import ObstaclesInForce
 from bomp_ros.planning.requests import Deferred, PlanCause, PlanOutcome, PlanRequest, Requests, planning_goal
 from bomp_ros.status import Severity, State, format_pose
-from bomp_ros.decisions.transitions import (Ask, Event, Move, NoHandover, NoHandoverWhy, Phase, decide, in_time,
-                                  next_phase)
+from bomp_ros.decisions.transitions import (Ask, Event, Move, NoHandover, NoHandoverWhy, Phase, decide,
+                                            next_phase)
 
 
-
-@dataclass(frozen=True)
-class InMotion:
-    """A replan that can go in motion: its handover, and the problem from the handover's state."""
-
-    handover: Handover
-    problem: PlanningProblem
-
-
-class Replanning:
+class Replanning(Contacts):
     """Planning requests and their outcomes, for `bomp_ros.decisions.supervisor.Supervisor`."""
 
     def __init__(self, config: ExecutionConfig) -> None:
@@ -69,6 +60,11 @@ class Replanning:
     @property
     def phase(self) -> Phase:
         return self._phase
+
+    @property
+    def obstacles(self) -> ObstaclesInForce:
+        """The obstacles in force: plans are made and checked against them."""
+        return self._obstacles
 
     def _enter(self, event: Event, reason: str | None = None) -> None:
         """The one place the phase changes: by `bomp_ros.decisions.transitions.TABLE`."""
@@ -162,15 +158,21 @@ class Replanning:
             return fx
         return self._start_planning(fx, now_s, odom, deferred)
 
-    def _problem(self, start: Start, cause: PlanCause) -> PlanningProblem:
+    def _problem(self, start: Start, cause: PlanCause, start_s: float) -> PlanningProblem:
+        """The problem of a plan that starts at node time start_s: the moving obstacles where
+        they will be then."""
         cfg = self.config
-        return PlanningProblem(cfg.vehicle, start, planning_goal(self.goal), self._obstacles.polygons,
-                               cfg.safety_margin, cfg.beta, name=f"goal{self.goal_count}-{cause.value.replace(' ', '_')}")
+        polygons, motions = self._obstacles.at(start_s)
+        return PlanningProblem(cfg.vehicle, start, planning_goal(self.goal), polygons, cfg.safety_margin, cfg.beta,
+                               name=f"goal{self.goal_count}-{cause.value.replace(' ', '_')}", motions=motions)
 
     def _start_planning(self, fx: Effects, now_s: float, odom: Odometry, deferred: Deferred) -> Effects:
         cause = deferred.cause
         try:
-            problem = self._problem(Start(odom.pose, deferred.steer_rad), cause)
+            # From rest, the plan starts when it is ready: the search's path at once.
+            lead_s = self.config.control_period_s if self.config.quick_start else self._latency.lead_s(False)
+            start_s = now_s + lead_s
+            problem = self._problem(Start(odom.pose, deferred.steer_rad), cause, start_s)
         except ValueError as exc:
             return self._fail(fx, now_s, f"cannot build the planning problem: {exc}")
         blocked = endpoint_collision(problem)
@@ -188,85 +190,6 @@ class Replanning:
         fx.request = request
         fx.status_changed = True
         return fx
-
-    def _driven_from_s(self, odom: Odometry, t_odom_s: float) -> float:
-        """The plan time from which the robot will still drive the plan's commands. A robot at the
-        commanded speed (`SpeedRatio` 1) that lags its commands still drives those it is behind
-        on: from where it is on the plan (`Follower.tracking`), if it is on it. A slow one has
-        driven them, slowly, and one off the plan (pushed, slipped) was moved, not delayed: from
-        the odometry's time."""
-        if self._ratios() != (1.0, 1.0):
-            return t_odom_s
-        cfg = self.config
-        t_on_plan, pos_err, head_err = self._follower.tracking(odom, min(t_odom_s, self._follower.plan.t_final_s), cfg)
-        on_plan = pos_err <= cfg.replan_position_tolerance_m and head_err <= cfg.replan_heading_tolerance_rad
-        return t_on_plan if on_plan else t_odom_s
-
-    def _ratios(self) -> tuple[float, float]:
-        """The robot's `SpeedRatio` on the running plan's clock (`Pace.residual`)."""
-        return self._follower.pace.residual(self._speed.ratios())
-
-    def _pace(self) -> Pace:
-        """The pace of a plan that starts now, for the robot's `SpeedRatio` as known now."""
-        return Pace.for_ratios(self._speed.ratios(), self.config.vehicle.is_car)
-
-    def _driven_from_odometry_s(self, odom: Odometry) -> float:
-        """`_driven_from_s` at odometry's stamp, within the running plan."""
-        end_s = self._follower.plan.t_final_s
-        t_odom_s = min(max(self._follower.plan_time(odom.stamp_s), -self._follower.lead_s), end_s)
-        return min(self._driven_from_s(odom, t_odom_s), end_s)
-
-    def _driven_contact_s(self, odom: Odometry | None, horizon_s: float = math.inf) -> float:
-        """Plan time at which the rest of the plan (its next horizon_s), driven from where odometry puts
-        the robot (at its speed ratio), first overlaps an obstacle; inf when it does not (or nothing is driven)."""
-        follower = self._follower
-        if not self._driving or odom is None or follower is None or math.isnan(follower.start_s):
-            return math.inf
-        t_from = self._driven_from_odometry_s(odom)
-        rest = follower.driven_rest(odom, t_from, self.config.vehicle, self._ratios(), t_from + horizon_s)
-        hit = self._obstacles.first_collision(rest, self.config.vehicle)
-        return math.inf if hit is None else t_from + hit[1]
-
-    def _handover_time_s(self, now_s: float, guided: bool) -> float:
-        """The plan time at which a replan asked for now could take over (guided: with a guess)."""
-        return self._follower.elapsed(now_s) + self._latency.lead_s(guided) * self._follower.pace.rate
-
-    def _ends_before_handover(self, now_s: float, guided: bool) -> bool:
-        """The plan being driven comes to rest before a replan asked for now could take over."""
-        follower = self._follower
-        return (self._driving and follower is not None
-                and self._handover_time_s(now_s, guided) > follower.plan.t_final_s - self.config.control_period_s)
-
-    def _motion_start(self, now_s: float, odom: Odometry | None, cause: PlanCause, guided: bool,
-                      contact_s: float = math.inf) -> InMotion | NoHandover:
-        """The handover of a replan started now while the robot drives on, and its problem; or why
-        there is none: it must come a control period before the plan ends, `in_time` for contact_s
-        (plan time), and from a state that can be planned from."""
-        follower = self._follower
-        if not self._driving or odom is None or follower is None or math.isnan(follower.start_s):
-            return NoHandover(NoHandoverWhy.NOT_DRIVING, "no plan being driven", self._ends_before_handover(now_s, guided))
-        if self._requests.hold:
-            return NoHandover(NoHandoverWhy.HELD, f"planning waits for {self._requests.hold}",
-                              self._ends_before_handover(now_s, guided))
-        if self._ends_before_handover(now_s, guided):
-            return NoHandover(NoHandoverWhy.ENDS_FIRST, "the plan ends before a new one could take over", True)
-        t_h, driven_to = follower.handover_at(self._handover_time_s(now_s, guided), self.config)
-        if not in_time(t_h, contact_s):
-            return NoHandover(NoHandoverWhy.CONTACT_FIRST, f"the rest of the plan meets an obstacle at "
-                                                           f"t={contact_s:.2f} s, before a handover could come")
-        t_from = self._driven_from_odometry_s(odom)
-        driven_to = max(driven_to, t_from)
-        start = follower.predicted_start(odom, t_from, driven_to, self.config.vehicle, self._ratios())
-        handover = Handover(t_h, follower.node_time(t_h), start, now_s, guided, driven_to)
-        try:
-            problem = self._problem(handover.start, cause)
-        except ValueError as exc:
-            return NoHandover(NoHandoverWhy.BAD_START, f"cannot plan from the state predicted at the handover: {exc}")
-        blocked = endpoint_collision(problem)
-        if blocked:
-            return NoHandover(NoHandoverWhy.BAD_START,
-                              f"at the state predicted at the handover the {self._obstacles.blocked_label(blocked)}")
-        return InMotion(handover, problem)
 
     def _request_in_motion(self, fx: Effects, now_s: float, cause: PlanCause, guess: Motion | None,
                            start: InMotion) -> None:
@@ -318,7 +241,7 @@ class Replanning:
         self._latency.record(now_s - handover.requested_s, handover.guided)  # at least this long
         guide = self._follower.guide(0.0)
         if cause.optional:  # no failure: the running plan drives on meanwhile
-            return self._replan(fx, now_s, odom, cause, "the optimum was not ready at its handover time", guide)
+            return self._replan(fx, now_s, odom, cause, f"the {cause} plan was not ready at its handover time", guide)
         self.failures_in_row += 1
         detail = f"the new plan was not ready at its handover time ({self.failures_in_row} in a row)"
         if self.failures_in_row >= self.config.max_replans:

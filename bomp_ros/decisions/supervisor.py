@@ -40,7 +40,6 @@ from bomp_ros.params import ExecutionConfig
 from bomp_ros.world.plan_check import ObstaclesInForce
 from bomp_ros.planning.requests import REST_TIMEOUT_S, PlanCause, PlanOutcome
 from bomp_ros.decisions.effects import ZERO, Effects
-from bomp_ros.execution.handover import STOP_MARGIN_S
 from bomp_ros.decisions.replanning import Replanning
 from bomp_ros.status import ACTIVE, Severity, format_number, format_pose
 from bomp_ros.decisions.transitions import Ask, Event, Move, NoHandover, Phase, decide, in_time
@@ -117,19 +116,29 @@ class Supervisor(Replanning):
         return self._fail(fx, now_s, f"goal rejected: {reason}")
 
     def set_obstacles(self, obstacles: tuple[tuple[int, np.ndarray], ...], version: int, now_s: float,
-                      odom: Odometry | None) -> Effects:
-        """New obstacle set; replan when the rest of the current plan would now collide."""
-        self._obstacles = ObstaclesInForce(obstacles, version)
+                      odom: Odometry | None, velocities: tuple[tuple[float, float], ...] = (),
+                      horizon_s: float = math.inf, deviated: bool = False) -> Effects:
+        """New obstacle set (their polygons at now_s, moving ones at velocities, predicted for
+        horizon_s); replan when the rest of the current plan would now collide, or, in motion
+        only, when a moving obstacle left its prediction (deviated) though the plan still clears it."""
+        self._obstacles = ObstaclesInForce(obstacles, version, velocities, now_s, horizon_s)
         fx = Effects(status_changed=True)
         if not self._driving:
             return fx  # a plan in flight is re-checked against this set when it arrives
+        return self._check_plan(fx, now_s, odom, deviated)
+
+    def _check_plan(self, fx: Effects, now_s: float, odom: Odometry | None, deviated: bool = False) -> Effects:
+        """Replan when the rest of the current plan (or the one waiting to take over) meets the
+        obstacles in force, at the same instants."""
         detail = "the plan about to take over meets the new obstacles"
-        waiting_plan_hit = self._next is not None and self._obstacles.first_collision(self._next.plan,
-                                                                                      self.config.vehicle)
+        nxt = self._next
+        waiting_plan_hit = nxt is not None and self._obstacles.first_collision(nxt.plan, self.config.vehicle,
+                                                                               nxt.start_s, nxt.pace.rate)
         if waiting_plan_hit:
             self._stop_replan_in_flight()
         elapsed = self._follower.elapsed(now_s)
-        hit = self._obstacles.first_collision(self.plan.remainder(elapsed), self.config.vehicle)
+        hit = self._obstacles.first_collision(self.plan.remainder(elapsed), self.config.vehicle, now_s,
+                                              self._follower.pace.rate)
         contact_s = elapsed + hit[1] if hit is not None else math.inf
         if hit is not None:
             detail = f"the remaining plan now overlaps {obstacle_label(hit[0])} at t={contact_s:.2f} s"
@@ -141,6 +150,9 @@ class Supervisor(Replanning):
             # obstacle: an obstacle replan, whose lateness stops the robot, instead.)
             self._stop_replan_in_flight()
         elif hit is None and not waiting_plan_hit:
+            if deviated and self._next is None:
+                return self._replan(fx, now_s, odom, PlanCause.PREDICTION,
+                                    "a moving obstacle left the prediction the plan was made around", None)
             return fx
         return self._replan(fx, now_s, odom, PlanCause.OBSTACLE, detail, None, contact_s=contact_s)
 
@@ -169,6 +181,8 @@ class Supervisor(Replanning):
             problem = self._odom_problem(now_s, odom)
             if problem:
                 return self._fail(fx, now_s, f"stopped: {problem}")
+        if self._driving and self._obstacles.motions:
+            self._check_plan(fx, now_s, odom)  # what moves comes nearer the plan tick by tick
         if self._driving:
             self._execute(fx, now_s, odom)
         elif self.state in ACTIVE:
@@ -216,8 +230,10 @@ class Supervisor(Replanning):
         if not outcome.ok:
             return self._plan_failed(fx, now_s, odom, outcome)
         traj = outcome.result.trajectory
-        if request.obstacles_version != self._obstacles.version:
-            hit = self._obstacles.first_collision(traj, self.config.vehicle)
+        # Checked again when the obstacles changed meanwhile, or move: planned from rest, it starts now.
+        if request.obstacles_version != self._obstacles.version or self._obstacles.motions:
+            start_s = handover.at_s if handover is not None else now_s
+            hit = self._obstacles.first_collision(traj, self.config.vehicle, start_s, self._pace().rate)
             if hit is not None:
                 detail = f"obstacles changed while planning; the new plan overlaps {obstacle_label(hit[0])}"
                 return self._replan(fx, now_s, odom, PlanCause.OBSTACLE, detail, None)
@@ -273,29 +289,6 @@ class Supervisor(Replanning):
         else:
             fx.command = ZERO
             self._requests.stopped(now_s)
-
-    def _stop_due(self, now_s: float, odom: Odometry, in_flight: bool) -> tuple[PlanCause, str] | None:
-        """(cause, detail) when the robot must stop now to plan from rest: the stop it drives on to
-        is due, or, while the drift check is off (that stop ahead, or a replan on its way), the rest
-        of the plan comes near an obstacle (`_contact_near`)."""
-        stop_for = self._follower.stop_for
-        if stop_for is None and not in_flight:
-            return None
-        if stop_for is not None and self._follower.plan_time(now_s) >= stop_for[2] or self._contact_near(now_s, odom):
-            return stop_for[:2] if stop_for is not None else (self.last_requested_cause, "a replan is on its way")
-        return None
-
-    def _contact_near(self, now_s: float, odom: Odometry) -> bool:
-        """The plan driven on from where odometry puts the robot meets an obstacle within
-        STOP_MARGIN_S of the next tick, and no handover comes STOP_MARGIN_S before that (the
-        condition a replan in motion was asked for under). Checked on every tick where the drift
-        check is off (a replan on its way, or driving on to a stop): drift that keeps growing
-        meanwhile (late control ticks on a loaded machine, a robot that turns short) brings the
-        contact nearer than predicted."""
-        horizon_s = STOP_MARGIN_S + max(now_s - odom.stamp_s, 0.0) + self.config.control_period_s
-        contact_s = self._driven_contact_s(odom, horizon_s)
-        handover = self._handover
-        return math.isfinite(contact_s) and (handover is None or not in_time(handover.plan_time_s, contact_s))
 
     def _check_odometry(self, fx: Effects, now_s: float, odom: Odometry, t_s: float, error: list[float]) -> bool:
         """Replan when odometry is off the plan (closest at plan time t_s, `Follower.tracking`) by

@@ -42,6 +42,8 @@ class PlanCause(StrEnum):
     GOAL_NOT_REACHED = "goal not reached"
     RETRY = "retry"
     OPTIMISE = "optimise"  # the optimum of a quick plan being driven (`BompPlanner.plan_quick`)
+    # A moving obstacle left the prediction the running plan was made around, which still clears it.
+    PREDICTION = "prediction"
 
     @property
     def is_replan(self) -> bool:
@@ -54,7 +56,7 @@ class PlanCause(StrEnum):
         """The running plan stays valid without it: if it fails, comes late or finds no time,
         the running plan drives on (no retry count, no stop); drift or an obstacle on the running
         plan supersede it."""
-        return self is PlanCause.OPTIMISE
+        return self in (PlanCause.OPTIMISE, PlanCause.PREDICTION)
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,9 @@
 
 Namespaces: "obstacles" (one LINE_STRIP per convex piece of the `obstacles` topic, id = message id
 mod 2^31), "map_polygons" (one LINE_LIST with the outlines of all convex pieces of the `map`),
-"path", "footprints", "goal"."""
+"path", "footprints", "goal"; for moving obstacles, "obstacle_velocities" (an ARROW per id: where it
+will be in VELOCITY_ARROW_S) and "predicted_obstacles" (one LINE_LIST: each moving obstacle where it
+is predicted at the times of the footprints drawn along the plan)."""
 
 from __future__ import annotations
 
@@ -24,6 +26,9 @@ MAP_RGBA = (0.55, 0.3, 0.75, 1.0)
 PATH_RGBA = (0.1, 0.4, 0.9, 1.0)
 FOOTPRINT_RGBA = (0.1, 0.4, 0.9, 0.5)
 GOAL_RGBA = (0.1, 0.7, 0.2, 1.0)
+PREDICTED_RGBA = (0.85, 0.2, 0.2, 0.4)
+VELOCITY_ARROW_S = 1.0
+ARROW_SHAFT_M = 0.02
 
 
 def _marker(ns: int | str, marker_id: int, kind: int, rgba: tuple, frame_id: str, stamp_ns: int) -> Marker:
@@ -61,10 +66,22 @@ def map_marker(pieces: tuple[tuple[int, np.ndarray], ...], frame_id: str, stamp_
     return m
 
 
+def _velocity_marker(obstacle_id: int, polygon: np.ndarray, velocity: tuple[float, float], frame_id: str,
+                     stamp_ns: int) -> Marker:
+    m = _marker("obstacle_velocities", int(obstacle_id) % 2**31, Marker.ARROW, OBSTACLE_RGBA, frame_id, stamp_ns)
+    c = polygon.mean(axis=0)
+    tip = c + np.asarray(velocity) * VELOCITY_ARROW_S
+    m.points = [Point(x=float(c[0]), y=float(c[1])), Point(x=float(tip[0]), y=float(tip[1]))]
+    m.scale.x, m.scale.y, m.scale.z = ARROW_SHAFT_M, 2 * ARROW_SHAFT_M, 2 * ARROW_SHAFT_M
+    return m
+
+
 def plan_markers(obstacles: tuple[tuple[int, np.ndarray], ...], plan: Motion | None, goal: Pose | None,
                  vehicle: VehicleModel, frame_id: str, stamp_ns: int,
-                 map_polygons: Marker | None = None) -> MarkerArray:
-    """Everything at once, after a DELETEALL, so stale markers never linger in rviz2."""
+                 map_polygons: Marker | None = None,
+                 moving: tuple[tuple[int, np.ndarray, tuple[float, float]], ...] = ()) -> MarkerArray:
+    """Everything at once, after a DELETEALL, so stale markers never linger in rviz2. moving:
+    (id, polygon where it is at the plan's time 0, velocity) of each moving obstacle's piece."""
     markers = [Marker(action=Marker.DELETEALL)]
     for obstacle_id, polygon in obstacles:
         m = _marker("obstacles", int(obstacle_id) % 2**31, Marker.LINE_STRIP, OBSTACLE_RGBA, frame_id, stamp_ns)
@@ -83,6 +100,13 @@ def plan_markers(obstacles: tuple[tuple[int, np.ndarray], ...], plan: Motion | N
         feet = _marker("footprints", 0, Marker.LINE_LIST, FOOTPRINT_RGBA, frame_id, stamp_ns)
         feet.points = _segments(footprints_at(foot, picked.T))
         markers += [path, feet]
+        if moving:
+            picked_t = np.append(times[::every], times[-1:])
+            ahead = _marker("predicted_obstacles", 0, Marker.LINE_LIST, PREDICTED_RGBA, frame_id, stamp_ns)
+            ahead.points = [p for _, polygon, v in moving
+                            for p in _segments(polygon[None] + picked_t[:, None, None] * np.asarray(v)[None, None])]
+            markers.append(ahead)
+    markers += [_velocity_marker(i, polygon, v, frame_id, stamp_ns) for i, polygon, v in moving]
     if goal is not None:
         g = _marker("goal", 0, Marker.LINE_STRIP, GOAL_RGBA, frame_id, stamp_ns)
         g.points = _closed_loop(footprints_at(foot, goal.as_array()[None, :])[0])

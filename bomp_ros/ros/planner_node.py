@@ -29,7 +29,8 @@ published
               poses are due: a plan is published once its clock starts (from rest: at its first
               control tick); an empty path is published when a plan is dropped (goal failed/preempted).
   plan_markers  visualization_msgs/msg/MarkerArray, transient local, depth 1: obstacles, map polygons
-              ("map_polygons"), path, footprints every 0.5 s along it, goal footprint (rviz/bomp.rviz).
+              ("map_polygons"), path, footprints every 0.5 s along it, goal footprint, moving obstacles'
+              velocities and predicted polygons at the footprints' times (rviz/bomp.rviz).
   bomp/status diagnostic_msgs/msg/DiagnosticArray, reliable, depth 10, at status_rate_hz and on every
               change. One DiagnosticStatus: name = node's fully qualified name, hardware_id = robot
               model, level OK / WARN (odometry missing or stale) / ERROR (state failed), message =
@@ -48,7 +49,7 @@ published
                 failures_in_row       consecutive planning failures (goal fails at max_replans)
                 last_plan_time_s      wall-clock seconds the last planner call took
                 last_plan_stamp_s     node-clock time the last plan was published
-                last_plan_cause       goal | drift | obstacle | goal not reached | retry
+                last_plan_cause       goal | drift | obstacle | prediction | goal not reached | retry | optimise
                 last_plan_status      success | partial | failed: bomp_core's status of the last
                                       planner result (success and partial plans are executed)
                 last_replan_latency_s node-clock seconds from a replan's trigger to its plan driving
@@ -85,7 +86,9 @@ from bomp_ros.ros.conversions import (MAX_GOAL_TILT_RAD, MessageError, check_fra
                                   grid_from_message, path_message, planar_pose, polygon_points, to_ns, twist_message)
 from bomp_ros.world.maps import MapLayer, MapResult
 from bomp_ros.ros.markers import map_marker, plan_markers
-from bomp_ros.world.obstacles import ObstacleStore, obstacle_stamp_s
+from bomp_ros.world.obstacles import ObstacleStore, UpdateKind, obstacle_stamp_s
+from bomp_ros.world.plan_check import renews
+from bomp_ros.world.tracks import TrackingConfig
 from bomp_ros.world.odometry import Odometry, odometry_sample
 from bomp_ros.params import SPEC_BY_NAME, SPECS, ConfigError, NodeConfig, config_from_values, execution_config
 from bomp_ros.planning.requests import PlanOutcome
@@ -106,13 +109,14 @@ class PlannerNode(Node):
     def __init__(self, **node_kwargs) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
         self._config = self._declare_parameters()
-        self._store = ObstacleStore()
+        self._store = ObstacleStore(_tracking(self._config))
         self._supervisor = Supervisor(execution_config(self._config))
         self._odom: Odometry | None = None
         self._plan_due = False  # a new plan (or none) to publish once its clock has started
         # Obstacle messages changed the store since the plan was last checked against it: a scan's
         # burst of polygons is checked once, on the next control tick, not once per message.
         self._obstacles_due = False
+        self._deviated = False  # and a moving one among them left its prediction
         self._warned_child_frame = False
         self._outcomes: queue.SimpleQueue[PlanOutcome] = queue.SimpleQueue()
         # Planner results arrive on the worker thread; the guard condition hands them to the executor.
@@ -208,9 +212,12 @@ class PlannerNode(Node):
         update = self._store.update(msg.polygon.id, polygon_points(msg.polygon.polygon.points), stamp_s)
         if update.warning:
             self.get_logger().warning(update.warning)
-        if update.changed:
+        due, deviated = renews(self._supervisor.obstacles, update, self._store.track(update.obstacle_id),
+                               self._store.pieces(update.obstacle_id), stamp_s,
+                               self._config.obstacle_deviation_tolerance_m)
+        if update.kind in (UpdateKind.ADDED, UpdateKind.REMOVED):
             self.get_logger().info(f"obstacle id {update.obstacle_id} {update.kind.value}; {len(self._store)} held")
-            self._obstacles_due = True  # checked once per batch, on the next control tick
+        self._obstacles_due, self._deviated = self._obstacles_due or due, self._deviated or deviated  # once per batch
 
     def _on_map(self, msg: OccupancyGridMsg) -> None:
         try:
@@ -288,6 +295,7 @@ class PlannerNode(Node):
             return
         old, self._config = self._config, config_from_values(self._current_values())
         self._supervisor.configure(execution_config(self._config))
+        self._store.tracking = _tracking(self._config)
         names = ", ".join(f"{p.name}={p.value!r}" for p in params if p.name in SPEC_BY_NAME)
         self.get_logger().info(f"parameters changed ({names}); they apply from the next plan")
         if self._map.grid is not None and old.grid_conversion != self._config.grid_conversion:
@@ -331,10 +339,11 @@ class PlannerNode(Node):
         self._publish_markers()
 
     def _publish_markers(self) -> None:
-        goal = self._supervisor.goal
+        goal, in_force = self._supervisor.goal, self._supervisor.obstacles
+        moving = in_force.moving_at((self._supervisor.plan_clock or (self._now_s(), 1.0))[0])
         self._marker_pub.publish(plan_markers(self._store.items(), self._supervisor.plan,
                                               goal.pose if goal else None, self._config.vehicle,
-                                              self._config.frame_id, self._now_ns(), self._map_marker))
+                                              self._config.frame_id, self._now_ns(), self._map_marker, moving))
 
     def _publish_status(self) -> None:
         now_s = self._now_s()
@@ -358,11 +367,15 @@ class PlannerNode(Node):
         return f"{last.conversion_s:.4f}" if last is not None else ""
 
     def _obstacles_changed(self) -> None:
-        self._obstacles_due = False
+        deviated, self._obstacles_due, self._deviated = self._deviated, False, False
+        now_s = self._now_s()
+        predicted = self._store.predicted(now_s)
+        obstacles = tuple((p.obstacle_id, p.polygon) for p in predicted) + self._map.pieces
+        velocities = tuple(p.velocity_mps for p in predicted) + ((0.0, 0.0),) * len(self._map.pieces)
         # Both versions only grow, so their sum changes whenever either set does.
-        obstacles = self._store.items() + self._map.pieces
-        self._apply(self._supervisor.set_obstacles(obstacles, self._store.version + self._map.version,
-                                                   self._now_s(), self._odom))
+        self._apply(self._supervisor.set_obstacles(obstacles, self._store.version + self._map.version, now_s,
+                                                   self._odom, velocities, self._config.obstacle_prediction_horizon_s,
+                                                   deviated))
         self._publish_markers()
 
     # ------------------------------------------------------------------ helpers
@@ -380,3 +393,7 @@ class PlannerNode(Node):
         acked = self._cmd_pub.wait_for_all_acked(Duration(seconds=STOP_ACK_TIMEOUT_S))
         self._map.shutdown()
         self.get_logger().info("stopped: zero velocity sent" + ("" if acked else ", not acknowledged"))
+
+
+def _tracking(cfg: NodeConfig) -> TrackingConfig:
+    return TrackingConfig(cfg.obstacle_velocity_window_s, cfg.obstacle_max_speed_mps)

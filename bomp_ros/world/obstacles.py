@@ -7,8 +7,9 @@ would be the unsafe choice. The planner needs convex obstacles; a simple non-con
 split into convex pieces (bomp_core.geometry.decompose), which all carry the message's id.
 
 Each polygon is dated by its message's header stamp (`obstacle_stamp_s`), so that its timeout
-counts from when it was seen, not from when it arrived. ROS-free: times are plain seconds of the
-node clock.
+counts from when it was seen, not from when it arrived, and each id's stamped polygons give its
+velocity (`bomp_ros.world.tracks`): `predicted` is every obstacle where it will be at a given time,
+with its velocity. ROS-free: times are plain seconds of the node clock.
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ import shapely
 
 from bomp_core.geometry.decompose import decompose
 from bomp_core.geometry.polygons import PolygonError, simple_polygon
+from bomp_ros.world.cv_filter import ConstantVelocityFilter
+from bomp_ros.world.tracks import Track, TrackingConfig, centroid, tracked
 
 
 class UpdateKind(Enum):
@@ -48,6 +51,17 @@ class ObstacleUpdate:
 class _Entry:
     pieces: tuple[np.ndarray, ...]  # convex, CCW, as the planner takes them
     stamp_s: float
+    track: Track
+
+
+@dataclass(frozen=True, eq=False)
+class Predicted:
+    """One convex piece of an obstacle where it will be at some time, and its velocity ((0, 0):
+    counted as still)."""
+
+    obstacle_id: int
+    polygon: np.ndarray
+    velocity_mps: tuple[float, float]
 
 
 def obstacle_stamp_s(header_stamp_s: float, received_s: float) -> tuple[float, bool]:
@@ -80,10 +94,12 @@ def _same(a: tuple[np.ndarray, ...], b: tuple[np.ndarray, ...], tol_m2: float = 
 class ObstacleStore:
     """Current obstacles by id. `version` increases whenever the geometry set changes."""
 
-    def __init__(self) -> None:
+    def __init__(self, tracking: TrackingConfig = TrackingConfig()) -> None:
         self._entries: dict[int, _Entry] = {}
         self.version = 0
         self.rejected_count = 0
+        self.tracking = tracking
+        self._cv = ConstantVelocityFilter()
 
     def __len__(self) -> int:
         return len(self._entries)
@@ -100,7 +116,8 @@ class ObstacleStore:
             kept = " (its previous polygon is kept)" if obstacle_id in self._entries else ""
             return ObstacleUpdate(UpdateKind.REJECTED, obstacle_id, f"dropped {exc}{kept}")
         old = self._entries.get(obstacle_id)
-        self._entries[obstacle_id] = _Entry(pieces, stamp_s)
+        track = tracked(old.track if old is not None else None, stamp_s, centroid(pieces), self.tracking, self._cv)
+        self._entries[obstacle_id] = _Entry(pieces, stamp_s, track)
         if old is not None and _same(old.pieces, pieces):
             return ObstacleUpdate(UpdateKind.REFRESHED, obstacle_id)
         self.version += 1
@@ -124,6 +141,25 @@ class ObstacleStore:
         if stale:
             self.version += 1
         return stale
+
+    def track(self, obstacle_id: int) -> Track | None:
+        entry = self._entries.get(obstacle_id)
+        return entry.track if entry is not None else None
+
+    def pieces(self, obstacle_id: int) -> tuple[np.ndarray, ...]:
+        entry = self._entries.get(obstacle_id)
+        return entry.pieces if entry is not None else ()
+
+    def predicted(self, t_s: float) -> tuple[Predicted, ...]:
+        """Every piece where it will be at t_s (a moving id's latest polygon translated at its
+        velocity from its stamp), sorted by id like `items`."""
+        out = []
+        for i in sorted(self._entries):
+            entry = self._entries[i]
+            v = entry.track.velocity_mps
+            shift = np.array(v) * (t_s - entry.stamp_s)
+            out += [Predicted(i, piece + shift if entry.track.moving else piece, v) for piece in entry.pieces]
+        return tuple(out)
 
     def items(self) -> tuple[tuple[int, np.ndarray], ...]:
         """(id, convex piece) pairs sorted by id, so problems are built in a stable order; a

@@ -1,6 +1,7 @@
 """`make demo`: the sim and the planner headless on the TurtleBot3 experiment, a report, two figures.
 
     python -m sim.demo --out out [--robot burger|waffle_pi] [--no-odom-errors] [--real-time-factor 1.0] [--no-bag]
+    python -m sim.demo --scenario crossing[:SEED] --out out   # among moving obstacles
 
 One process, its own ROS domain (80-99, from the PID) on localhost only: the pybullet sim and the
 `bomp_planner` node run one episode (`sim.episode_runner.run_episode`): obstacles from the sim, the
@@ -11,7 +12,10 @@ from the ground truth and the run shows replanning. The report judges the ground
 replan points), `<out>/demo_states.png` (states and controls over time, planned vs driven) and
 `<out>/demo_bag/` (the episode as a ROS 2 bag, rosbag2 with MCAP storage: odom, ground truth,
 cmd_vel, plan, plan_markers, obstacles, bomp/status, goal_pose, sim/contacts; `sim.recorder`),
-which `ros2 bag info`/`ros2 bag play` and Foxglove open.
+which `ros2 bag info`/`ros2 bag play` and Foxglove open. With `--scenario` (a family of
+`sim.moving_episodes`, crossing, head_on, two_crossing or overtaking, with a seed, or a scenario
+file) the episode is that scene, without odometry errors, and `<out>/demo_moving.png` shows the
+planned footprints and the moving obstacles at the same instants, coloured by time.
 Exit status 0 only when the robot reached the goal (5 cm, 0.1 rad of ground truth) without contact.
 
 The figures are drawn from the ROS-free `EpisodeResult`; nothing below `write_figures` uses ROS.
@@ -38,6 +42,8 @@ from bomp_core.model.vehicles import preset  # noqa: E402
 from sim.episode import (DEMO_ODOMETRY_ERRORS, DEMO_PLANNER_PARAMETERS, GOAL_HEADING_TOLERANCE_RAD,  # noqa: E402
                          GOAL_POSITION_TOLERANCE_M, EpisodeConfig, EpisodeResult, experiment_scenario)
 from sim.episode_runner import run_episode  # noqa: E402
+from sim.moving_episodes import FAMILIES, write_scene  # noqa: E402
+from sim.moving_figure import draw_moving_figure  # noqa: E402
 from sim.odometry import OdometryErrors  # noqa: E402
 from sim.recorder import BagTopicCount, bag_contents  # noqa: E402
 
@@ -62,12 +68,19 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                         help="sim seconds per wall second; 0 = as fast as possible (default 1)")
     parser.add_argument("--bag", action=argparse.BooleanOptionalAction, default=True,
                         help=f"record the episode as a ROS 2 bag in <out>/{BAG_DIR} (replaced); default on")
+    parser.add_argument("--scenario", default="", help="FAMILY[:SEED] of sim.moving_episodes, or a scenario "
+                        "file: the episode among moving obstacles (default: the experiment)")
     parser.add_argument("--domain-id", type=int, default=DOMAIN_IDS.start + os.getpid() % len(DOMAIN_IDS),
                         help="ROS domain for this run (default: 80-99 from the PID)")
     return parser.parse_args(argv)
 
 
 def episode_config(args: argparse.Namespace) -> EpisodeConfig:
+    if args.scenario:
+        return EpisodeConfig(domain_id=args.domain_id, scenario_path=moving_scenario(args.scenario, args.out),
+                             robot_model=args.robot, real_time_factor=float(args.real_time_factor),
+                             sim_time_limit_s=SIM_TIME_LIMIT_S, wall_time_limit_s=WALL_TIME_LIMIT_S,
+                             bag_path=args.out / BAG_DIR if args.bag else None)
     return EpisodeConfig(
         domain_id=args.domain_id, scenario_path=experiment_scenario(args.robot, args.out), robot_model=args.robot,
         real_time_factor=float(args.real_time_factor),
@@ -75,6 +88,17 @@ def episode_config(args: argparse.Namespace) -> EpisodeConfig:
         sim_time_limit_s=SIM_TIME_LIMIT_S, wall_time_limit_s=WALL_TIME_LIMIT_S,
         planner_parameters=DEMO_PLANNER_PARAMETERS if args.odom_errors else EpisodeConfig.planner_parameters,
         bag_path=args.out / BAG_DIR if args.bag else None)
+
+
+def moving_scenario(text: str, out_dir: Path) -> Path:
+    """A family of sim.moving_episodes with an optional seed ('crossing:3'), or a scenario file."""
+    family, _, seed = text.partition(":")
+    if family in FAMILIES:
+        return write_scene(family, int(seed or 0), out_dir)
+    path = Path(text)
+    if not path.is_file():
+        raise SystemExit(f"--scenario: {text!r} is neither a family ({', '.join(FAMILIES)}) nor a file")
+    return path
 
 
 def remove_previous_bag(path: Path) -> None:
@@ -255,6 +279,10 @@ def write_figures(result: EpisodeResult, out_dir: Path) -> list[Path]:
     scene, states = out_dir / "demo.png", out_dir / "demo_states.png"
     draw_scene_figure(result, scene)
     draw_states_figure(result, states)
+    if load_scenario(result.config.scenario_path).is_dynamic:
+        moving = out_dir / "demo_moving.png"
+        draw_moving_figure(result, moving)
+        return [scene, states, moving]
     return [scene, states]
 
 

@@ -2,6 +2,7 @@
 
 Subscribes
   cmd_vel              geometry_msgs/TwistStamped (Twist when cmd_vel_stamped is false)
+  goal_pose            geometry_msgs/PoseStamped: only when the first arrives (moving obstacles start)
 Publishes
   odom                 nav_msgs/Odometry, frame `odom`, child `base_footprint`, from the encoders
   ground_truth/odom    nav_msgs/Odometry, frame `ground_truth_frame_id` (map), child
@@ -9,6 +10,11 @@ Publishes
   obstacles            geometry_msgs/PolygonInstanceStamped, frame `obstacles_frame_id` (odom), once per second of
                        sim time: one message per obstacle, all with the same stamp;
                        polygon.id = 1 + the obstacle's index in the scenario file (0 = unset);
+                       a moving one (the scenario's velocity_mps or poses; kinematic bodies, which
+                       `loop_tracks` repeats) at 10 Hz, its true polygon stamped when it was there,
+                       as a tracker would publish it; their motions start (the scenario's t = 0)
+                       when the first goal_pose arrives, so that the scene's meetings are timed
+                       from the goal;
                        none with publish_obstacles false, so that the lidar is the only source
   scan                 sensor_msgs/LaserScan, frame `base_scan`, at the lidar's rate (5 Hz), sensor-data
                        QoS as the TurtleBot3 drivers publish it (`lidar`: LDS-01, LDS-02 or none;
@@ -33,9 +39,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point32, PolygonInstanceStamped, Twist, TwistStamped
+from geometry_msgs.msg import Point32, PolygonInstanceStamped, PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
@@ -47,14 +54,17 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import UInt32
 
+from bomp_core.geometry.motion import PoseTrack
 from bomp_core.model.problem import PlanningProblem, Pose
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_core.model.vehicles import preset
 from sim.lidar import LidarSpec, lidar_spec
+from sim.moving_obstacles import MovingObstacle
 from sim.odometry import OdometryErrors
 from sim.turtlebot import SimConfig, TurtleBotSim
 
 OBSTACLES_PERIOD_S = 1.0
+MOVING_PERIOD_S = 0.1
 
 
 def _range(low: float, high: float) -> list[FloatingPointRange]:
@@ -84,6 +94,7 @@ PARAMETERS: dict[str, tuple[object, str, list | None]] = {
     "lidar": ("LDS-01", "the lidar on scan: LDS-01 (0.12-3.5 m), LDS-02 (0.16-8 m) or none", None),
     "lidar_noise_std_m": (0.01, "Gaussian noise of each range reading, m", _range(0.0, 0.5)),
     "lidar_seed": (0, "seed of the lidar noise", None),
+    "loop_tracks": (False, "obstacles on poses walk them over and over (a looping waypoint path)", None),
 }
 NO_LIDAR = "none"
 
@@ -98,8 +109,14 @@ class SimNode(Node):
             self.declare_parameter(name, default, descriptor)
         self._steps_per_tick = self._steps_per_odom()
         problem = load_scenario(self._param("scenario"))
-        self._obstacle_msgs = [self._polygon_msg(i, o) for i, o in enumerate(problem.obstacles)]
-        self.sim = self._build_sim(problem)
+        still = [j for j in range(len(problem.obstacles)) if problem.motion(j).is_static]
+        self._moving = tuple(_moving(problem, j, self._param("loop_tracks")) for j in range(len(problem.obstacles))
+                             if j not in still)
+        # Contact events number the sim's bodies: the still ones first, then the moving ones.
+        self._body_ids = [j + 1 for j in still] + [m.obstacle_id for m in self._moving]
+        self._obstacle_msgs = [self._polygon_msg(j, problem.obstacles[j]) for j in still]
+        self.sim = self._build_sim(problem, [problem.obstacles[j] for j in still])
+        self._next_moving_s = 0.0
         self._truth_frame = self._param("ground_truth_frame_id")
         self._next_obstacles_s = 0.0
         self._next_scan_s = self.sim.lidar.spec.scan_time_s if self.sim.lidar is not None else math.inf
@@ -116,15 +133,15 @@ class SimNode(Node):
     def _param(self, name: str) -> object:
         return self.get_parameter(name).value
 
-    def _build_sim(self, problem: PlanningProblem) -> TurtleBotSim:
+    def _build_sim(self, problem: PlanningProblem, still: list) -> TurtleBotSim:
         model = preset(self._param("robot_model"))
         if model.is_car:
             raise ValueError(f"robot_model must be burger or waffle_pi, got {model.name!r}")
         config = SimConfig(
             physics_rate_hz=self._param("physics_rate_hz"), cmd_timeout_s=self._param("cmd_vel_timeout_s")
         )
-        return TurtleBotSim(model, problem.obstacles, self._start(problem.start.pose), config, self._odometry_errors(),
-                            self._lidar_spec(), self._param("lidar_seed"))
+        return TurtleBotSim(model, still, self._start(problem.start.pose), config, self._odometry_errors(),
+                            self._lidar_spec(), self._param("lidar_seed"), self._moving)
 
     def _lidar_spec(self) -> LidarSpec | None:
         name = self._param("lidar")
@@ -160,12 +177,19 @@ class SimNode(Node):
         self._clock_pub = self.create_publisher(ClockMsg, "/clock", 10)
         self._odom_pub = self.create_publisher(Odometry, "odom", 10)
         self._truth_pub = self.create_publisher(Odometry, "ground_truth/odom", 10)
-        depth = max(10, len(self._obstacle_msgs))  # a whole burst fits the history
+        depth = max(10, len(self._obstacle_msgs) + len(self._moving))  # a whole burst fits the history
         self._obstacles_pub = self.create_publisher(PolygonInstanceStamped, "obstacles", depth)
         self._contacts_pub = self.create_publisher(UInt32, "sim/contacts", latched)
         self._scan_pub = self.create_publisher(LaserScan, "scan", qos_profile_sensor_data)
         stamped = self._param("cmd_vel_stamped")
         self.create_subscription(TwistStamped if stamped else Twist, "cmd_vel", self._on_cmd_vel, 10)
+        self._goal_seen = False
+        self.create_subscription(PoseStamped, "goal_pose", self._on_goal, 10)
+
+    def _on_goal(self, _msg: PoseStamped) -> None:
+        if not self._goal_seen:
+            self._goal_seen = True
+            self.sim.motion_start_s = self.sim.time_s
 
     def _on_cmd_vel(self, msg: TwistStamped | Twist) -> None:
         twist = msg.twist if isinstance(msg, TwistStamped) else msg
@@ -182,7 +206,8 @@ class SimNode(Node):
         for event in events:
             x, y = event.point_m
             self.get_logger().warn(
-                f"contact with obstacle id {event.obstacle_index + 1} at t={event.time_s:.3f} s, ({x:.3f}, {y:.3f}) m"
+                f"contact with obstacle id {self._body_ids[event.obstacle_index]} at t={event.time_s:.3f} s, "
+                f"({x:.3f}, {y:.3f}) m"
             )
         if events:
             self._contacts_pub.publish(UInt32(data=self.sim.contact_count))
@@ -192,6 +217,17 @@ class SimNode(Node):
         if self.sim.time_s >= self._next_obstacles_s - 1e-9:
             self._next_obstacles_s += OBSTACLES_PERIOD_S
             self._publish_world(stamp)
+        if self._moving and self.sim.time_s >= self._next_moving_s - 1e-9:
+            self._next_moving_s += MOVING_PERIOD_S
+            self._publish_moving(stamp)
+
+    def _publish_moving(self, stamp: Time) -> None:
+        if not self._param("publish_obstacles"):
+            return
+        for obstacle, polygon in zip(self._moving, self.sim.moving_polygons()):
+            msg = self._polygon_msg(obstacle.obstacle_id - 1, polygon)
+            msg.header.stamp = stamp
+            self._obstacles_pub.publish(msg)
 
     def _publish_world(self, stamp: Time) -> None:
         for msg in self._obstacle_msgs if self._param("publish_obstacles") else ():
@@ -209,6 +245,15 @@ class SimNode(Node):
     def destroy_node(self) -> None:
         self.sim.close()
         super().destroy_node()
+
+
+def _moving(problem: PlanningProblem, j: int, loop: bool) -> MovingObstacle:
+    """Obstacle j of the scenario as a kinematic body: from its polygon at t = 0 (sim start)."""
+    motion = problem.motion(j)
+    loop_s = math.inf
+    if loop and isinstance(motion, PoseTrack):
+        loop_s = float(motion.poses[-1, 0])
+    return MovingObstacle(j + 1, np.asarray(problem.obstacles[j], dtype=float), motion, 0.0, loop_s)
 
 
 def sim_time_msg(time_s: float) -> Time:

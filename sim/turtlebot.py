@@ -5,7 +5,9 @@ fixed time step and never real time, so runs are reproducible and as fast as the
 Commands are (v, ω) like cmd_vel and go through what the real robot does with them: clamp to the
 robot's speed limits, split into wheel speeds (v ∓ ω L/2)/r, clamp to the firmware's wheel-speed
 limit, and drive velocity-controlled wheels with the motors' stall torque. No command for
-`cmd_timeout_s` of sim time stops the wheels, as turtlebot3_node does.
+`cmd_timeout_s` of sim time stops the wheels, as turtlebot3_node does. Moving obstacles
+(`sim.moving_obstacles.MovingObstacle`) are kinematic bodies: each step puts them where their
+motion says (pushed by nothing, pushing the robot), and the contact watch covers them too.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from pybullet_utils.bullet_client import BulletClient
 from bomp_core.model.problem import Pose
 from bomp_core.model.vehicles import UnicycleModel
 from sim.lidar import Lidar, LidarSpec
+from sim.moving_obstacles import MovingObstacle
 from sim.odometry import OdometryErrors, OdometryState, WheelOdometry
 from sim.urdf import RobotGeometry, robot_geometry, write_urdf
 
@@ -100,6 +103,7 @@ class TurtleBotSim:
         odometry_errors: OdometryErrors = OdometryErrors(),
         lidar: LidarSpec | None = None,
         lidar_seed: int = 0,
+        moving: Sequence[MovingObstacle] = (),
     ) -> None:
         self.model = model
         self.config = config
@@ -110,6 +114,11 @@ class TurtleBotSim:
         self._joints = self._joint_indices()
         self._set_robot_dynamics()
         self._obstacles = [self._add_obstacle(np.asarray(o, dtype=float)) for o in obstacles]
+        # Indices after the static ones; each body's frame sits on its polygon's vertex mean at start_s.
+        self.moving = tuple(moving)
+        self.motion_start_s = 0.0  # sim time of the moving obstacles' t = 0 (`sim.sim_node`: the first goal)
+        self._moving_bodies = [self._add_obstacle(np.asarray(m.polygon, dtype=float)) for m in self.moving]
+        self._obstacles += self._moving_bodies
         self.lidar = Lidar(self._client, lidar, lidar_seed, excluded_bodies=(self._robot,)) if lidar else None
         self._odometry = WheelOdometry(model.wheel_radius_m, model.wheel_separation_m, start, odometry_errors)
         self._steps = 0
@@ -228,10 +237,25 @@ class TurtleBotSim:
             v, omega = (0.0, 0.0) if self.stopped_by_timeout else self._cmd
             limit = self.model.wheel_speed_max_radps  # the limit the planner plans with
             self._apply_wheels(*self._ramped(wheel_speeds(v, omega, self.model, limit)))
+            self._move_obstacles(self.time_s + self.config.time_step_s)
             self._client.stepSimulation()
             self._steps += 1
             events.extend(self._new_contacts())
         return events
+
+    def _move_obstacles(self, t_s: float) -> None:
+        for obstacle, body in zip(self.moving, self._moving_bodies):
+            if not obstacle.moves:
+                continue
+            dx, dy, phi = obstacle.transform(t_s - self.motion_start_s)
+            cx, cy = np.asarray(obstacle.polygon, dtype=float).mean(axis=0)
+            c, s = math.cos(phi), math.sin(phi)
+            position = (c * cx - s * cy + dx, s * cx + c * cy + dy, 0.0)
+            self._client.resetBasePositionAndOrientation(body, position, (0.0, 0.0, math.sin(phi / 2), math.cos(phi / 2)))
+
+    def moving_polygons(self) -> list[np.ndarray]:
+        """Where each moving obstacle is now."""
+        return [m.at(self.time_s - self.motion_start_s) for m in self.moving]
 
     @property
     def stopped_by_timeout(self) -> bool:

@@ -84,7 +84,7 @@ def test_the_plan_check_meets_a_moving_obstacle_where_it_is_at_the_same_instant(
     assert hit is not None and hit[0] == 3
     assert 4.0 < hit[1] < 6.0
     assert in_force.first_collision(plan, vehicle, start_s=13.0) is None, "a later start: it has passed"
-    short = ObstaclesInForce(in_force.items, 1, in_force.velocities, 10.0, horizon_s=3.0)
+    short = ObstaclesInForce(in_force.items, 1, in_force.velocities, 10.0, horizon_s=3.0)  # of the plan
     assert short.first_collision(plan, vehicle, start_s=10.0) is None, "not believed beyond the horizon"
     polygons, motions = in_force.at(15.0)
     assert np.allclose(polygons[0].mean(axis=0), (1.0, 0.0)) and motions == in_force.motions

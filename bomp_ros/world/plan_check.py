@@ -4,7 +4,7 @@ Obstacles are (id, convex polygon) pairs; ids name them in logs (`bomp_ros.world
 message ids, or "map piece k" for pieces of the occupancy map). Moving ones carry a
 `ConstantVelocity` motion from `t0_s` (node time: where their polygons are), and a plan is
 checked against each where it is when the footprint gets there (`TimedObstacles`, the footprint
-test at the same instant), within `horizon_s` of t0_s: a prediction is not believed farther.
+test at the same instant), for `horizon_s` of the plan: a prediction is not believed farther.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ class ObstaclesInForce:
     # Per item, (vx, vy) in m/s; empty: all still.
     velocities: tuple[tuple[float, float], ...] = ()
     t0_s: float = 0.0  # node time at which the items' polygons are where they are
-    horizon_s: float = math.inf  # moving obstacles' contacts later than t0_s + this do not count
+    horizon_s: float = math.inf  # moving obstacles' contacts later than this into a plan do not count
     # The set prepared for footprint tests, per vehicle (built on first use: a map brings many pieces).
     _prepared: dict[VehicleModel, TimedObstacles] = field(init=False, repr=False, default_factory=dict)
 
@@ -111,7 +111,7 @@ class ObstaclesInForce:
         samples, pieces = prepared.overlap_pairs(swept.poses, times_s)  # by sample, then obstacle index
         if len(samples) and len(prepared.moving_idx):
             moving = np.isin(pieces, prepared.moving_idx)
-            believed = ~moving | (times_s[samples] <= self.horizon_s)
+            believed = ~moving | (swept.times_s[samples] / rate <= self.horizon_s)
             samples, pieces = samples[believed], pieces[believed]
         if len(samples):
             # An escape (a plan that starts in contact) may touch what it leaves, as validation

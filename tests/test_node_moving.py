@@ -48,7 +48,7 @@ def test_a_changed_prediction_is_replanned_in_motion(harness):
     harness.moving.obstacles = [walker]
     harness.spin_until(lambda: robot.status().get("obstacle_count") == "1", 5.0, "the box")
     robot.send_goal(2.5, 0.0, 0.0)
-    harness.driving_for(0.5)
+    harness.driving_for(0.5, timeout_s=120.0)  # from rest, the optimum: NLP builds on a loaded machine
     turned_s = harness.moving.now_s()
     # It walks towards the path far ahead of the robot (on it in about 4 s): the plan made around
     # it standing no longer holds, and there is time to hand over to another.

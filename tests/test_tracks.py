@@ -50,6 +50,13 @@ def test_a_jittering_box_stays_still() -> None:
     assert store.predicted(200.0)[0].velocity_mps == (0.0, 0.0)
 
 
+def test_a_slow_walker_moves() -> None:
+    store = ObstacleStore()
+    feed(store, (0.1, 0.0), seed=5)
+    assert store.track(7).moving
+    assert abs(store.track(7).velocity_mps[0] - 0.1) < 0.03
+
+
 def test_an_unbelievable_speed_is_a_jump_not_a_motion() -> None:
     store = ObstacleStore(TrackingConfig(window_s=1.0, max_speed_mps=1.0))
     feed(store, (2.0, 0.0), seconds=1.0)

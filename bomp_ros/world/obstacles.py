@@ -23,8 +23,14 @@ import shapely
 
 from bomp_core.geometry.decompose import decompose
 from bomp_core.geometry.polygons import PolygonError, simple_polygon
-from bomp_ros.world.cv_filter import ConstantVelocityFilter
+from bomp_ros.world.cv_filter import ConstantVelocityFilter, CvFilterConfig
 from bomp_ros.world.tracks import Track, TrackingConfig, centroid, tracked
+
+
+# A tracker's polygons: centroids within a few centimetres, objects that keep their pace (a person,
+# a cart). With the scan tracker's looser model a 0.1 m/s walker's velocity stays within twice its
+# uncertainty over a second, and it would count as still.
+TRACK_FILTER = CvFilterConfig(position_std_m=0.02, accel_std_mps2=0.1)
 
 
 class UpdateKind(Enum):
@@ -99,7 +105,7 @@ class ObstacleStore:
         self.version = 0
         self.rejected_count = 0
         self.tracking = tracking
-        self._cv = ConstantVelocityFilter()
+        self._cv = ConstantVelocityFilter(TRACK_FILTER)
 
     def __len__(self) -> int:
         return len(self._entries)

@@ -116,6 +116,7 @@ class SimNode(Node):
         self._body_ids = [j + 1 for j in still] + [m.obstacle_id for m in self._moving]
         self._obstacle_msgs = [self._polygon_msg(j, problem.obstacles[j]) for j in still]
         self.sim = self._build_sim(problem, [problem.obstacles[j] for j in still])
+        self.sim.motion_start_s = math.inf  # they stand where the scenario puts them until the first goal
         self._next_moving_s = 0.0
         self._truth_frame = self._param("ground_truth_frame_id")
         self._next_obstacles_s = 0.0

@@ -116,7 +116,9 @@ class TurtleBotSim:
         self._obstacles = [self._add_obstacle(np.asarray(o, dtype=float)) for o in obstacles]
         # Indices after the static ones; each body's frame sits on its polygon's vertex mean at start_s.
         self.moving = tuple(moving)
-        self.motion_start_s = 0.0  # sim time of the moving obstacles' t = 0 (`sim.sim_node`: the first goal)
+        # Sim time of the moving obstacles' t = 0 (inf: they stand at their t = 0 polygons; `sim.sim_node`
+        # starts them with the first goal).
+        self.motion_start_s = 0.0
         self._moving_bodies = [self._add_obstacle(np.asarray(m.polygon, dtype=float)) for m in self.moving]
         self._obstacles += self._moving_bodies
         self.lidar = Lidar(self._client, lidar, lidar_seed, excluded_bodies=(self._robot,)) if lidar else None

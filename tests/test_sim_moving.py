@@ -39,6 +39,10 @@ def domain(_domain_pool: Iterator[int], claim_domain) -> int:
 def test_the_sim_moves_a_box_and_its_contact_counts() -> None:
     walker = MovingObstacle(1, BOX + (0.0, -1.0), ConstantVelocity((0.0, 0.5)))
     with TurtleBotSim(BURGER, [], Pose(0.0, 0.0, 0.0), moving=[walker]) as sim:
+        sim.motion_start_s = float("inf")  # as the sim node holds them until the first goal
+        sim.step(int(1.0 * sim.config.physics_rate_hz))
+        assert np.allclose(sim.moving_polygons()[0].mean(axis=0), (0.0, -1.0), atol=1e-6), "it waits"
+        sim.motion_start_s = sim.time_s
         sim.step(int(1.0 * sim.config.physics_rate_hz))
         assert np.allclose(sim.moving_polygons()[0].mean(axis=0), (0.0, -0.5), atol=1e-6)
         assert sim.contact_count == 0

@@ -4,30 +4,33 @@ Methods, each judged by the one validation against the obstacles' true motion:
 - `bomp`: the planner with the motions (vertices in t_f, the space-time warm start);
 - `frozen`: the same planner on the snapshot at t = 0 (every obstacle frozen where it was last
   seen, as a planner without predictions plans), then validated against the true motion;
-- `search`: the search's path among the static obstacles, driven exactly, started after the
-  shortest wait (0.25 s steps) that the true motion lets it drive through: the search alone.
+- `search`: the search alone: its path among the static obstacles, driven exactly and timed to
+  yield (slowing and waiting anywhere, stepping aside from a head-on meeting), what BOMP's stage 2
+  starts from (`bomp_core.search.spacetime`).
 """
 
 from __future__ import annotations
 
+import json
 import math
 import statistics
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
-import numpy as np
+import yaml
 
 from bomp_core.bench.moving_scenes import family_of, moving_set
 from bomp_core.model.problem import PlanningProblem
-from bomp_core.ocp.rollout import Motion, joined, rollout
+from bomp_core.model.scenario import scenario_to_dict
+from bomp_core.ocp.rollout import Motion
 from bomp_core.planner.core import BompPlanner
 from bomp_core.planner.quick import search_plan
-from bomp_core.planner.result import PlanStatus
+from bomp_core.planner.result import PlanResult, PlanStatus
+from bomp_core.report import result_to_dict
 from bomp_core.validation import validate
 
 METHODS = ("bomp", "frozen", "search")
-WAIT_STEP_S = 0.25
-MAX_WAIT_S = 30.0
 
 
 @dataclass(frozen=True)
@@ -42,72 +45,77 @@ class MovingRow:
     reason: str
 
 
-def _row(problem: PlanningProblem, method: str, motion: Motion | None, plan_s: float, why: str) -> MovingRow:
+@dataclass(frozen=True)
+class Judged:
+    """A method's row and the motion it would drive (None: no plan)."""
+
+    row: MovingRow
+    motion: Motion | None
+
+
+def _row(problem: PlanningProblem, method: str, motion: Motion | None, plan_s: float, why: str) -> Judged:
     if motion is None:
-        return MovingRow(problem.name, family_of(problem.name), method, False, math.nan, math.nan, plan_s, why)
+        return Judged(MovingRow(problem.name, family_of(problem.name), method, False, math.nan, math.nan, plan_s, why),
+                      None)
     report = validate(problem, motion)
     reason = "; ".join(report.reasons)
-    return MovingRow(problem.name, family_of(problem.name), method, report.ok, motion.t_final_s,
-                     report.min_clearance_moving_m, plan_s, reason)
+    return Judged(MovingRow(problem.name, family_of(problem.name), method, report.ok, motion.t_final_s,
+                            report.min_clearance_moving_m, plan_s, reason), motion)
 
 
-def run_bomp(planner: BompPlanner, problem: PlanningProblem, time_limit_s: float) -> MovingRow:
+def run_bomp(planner: BompPlanner, problem: PlanningProblem, time_limit_s: float) -> Judged:
     t = time.perf_counter()
     result = planner.plan(problem, time_limit_s=time_limit_s)
     return _row(problem, "bomp", result.trajectory if result.ok else None, time.perf_counter() - t, result.reason)
 
 
-def run_frozen(planner: BompPlanner, problem: PlanningProblem, time_limit_s: float) -> MovingRow:
+def run_frozen(planner: BompPlanner, problem: PlanningProblem, time_limit_s: float) -> Judged:
     t = time.perf_counter()
     result = planner.plan(problem.frozen_at(0.0), time_limit_s=time_limit_s)
     return _row(problem, "frozen", result.trajectory if result.ok else None, time.perf_counter() - t, result.reason)
 
 
-def waited(motion: Motion, wait_s: float) -> Motion:
-    """The motion started after wait_s at rest."""
-    if wait_s <= 0.0:
-        return motion
-    hold = np.repeat(motion.commanded[:, :1], 2, axis=1)  # at rest, the steering (or ω = 0) as it starts
-    hold[0] = 0.0
-    rest = rollout(motion.vehicle, np.array([0.0, wait_s]), motion.states[:3, 0], hold)
-    return joined(rest, motion)
-
-
-def run_search(problem: PlanningProblem) -> MovingRow:
+def run_search(problem: PlanningProblem) -> Judged:
+    """The search alone: its path among the static obstacles driven exactly and timed to yield
+    (`bomp_core.planner.quick.search_plan`), what BOMP starts from."""
     t = time.perf_counter()
-    quick = search_plan(problem.static_part())
-    if quick.status is not PlanStatus.SUCCESS:
-        return _row(problem, "search", None, time.perf_counter() - t, quick.reason)
-    motion = quick.trajectory
-    timed = problem.timed_obstacles()
-    times = motion.times_s
-    states, _ = motion.at(times)
-    for wait in np.arange(0.0, MAX_WAIT_S + 1e-9, WAIT_STEP_S):
-        if timed.overlaps(states[:3].T, times + wait).any():
-            continue  # a cheap test at the samples first; the full validation below decides
-        candidate = waited(motion, float(wait))
-        if validate(problem, candidate, clearance=False).ok:
-            return _row(problem, "search", candidate, time.perf_counter() - t, "")
-    return _row(problem, "search", None, time.perf_counter() - t, f"no wait up to {MAX_WAIT_S:g} s lets it through")
+    quick = search_plan(problem)
+    motion = quick.trajectory if quick.status is PlanStatus.SUCCESS else None
+    return _row(problem, "search", motion, time.perf_counter() - t, quick.reason)
 
 
 def run_moving(methods: tuple[str, ...] = METHODS, time_limit_s: float = 30.0, seeds: int = 5,
-               car_seeds: int = 20, planner: BompPlanner | None = None) -> list[MovingRow]:
+               car_seeds: int = 20, planner: BompPlanner | None = None, plans: Path | None = None) -> list[MovingRow]:
+    """Every method on every scene; with plans, also DIR/CASE.yaml and DIR/CASE.METHOD.json (the
+    TRAJ.json of the motion each method would drive, for an independent re-check)."""
     planner = planner or BompPlanner()
     rows = []
     for problem in moving_set(seeds, car_seeds):
         for method in methods:
             if method == "bomp":
-                row = run_bomp(planner, problem, time_limit_s)
+                judged = run_bomp(planner, problem, time_limit_s)
             elif method == "frozen":
-                row = run_frozen(planner, problem, time_limit_s)
+                judged = run_frozen(planner, problem, time_limit_s)
             else:
-                row = run_search(problem)
+                judged = run_search(problem)
+            row = judged.row
+            _write(plans, problem, judged)
             rows.append(row)
             status = "valid" if row.ok else f"✗ {row.reason[:90]}"
             print(f"  {row.case:<16} {row.method:<7} T {row.plan_s:6.2f} s  t_f {row.t_final_s:6.2f} s  "
                   f"clear {row.clearance_moving_m:6.3f} m  {status}", flush=True)
     return rows
+
+
+def _write(plans: Path | None, problem: PlanningProblem, judged: Judged) -> None:
+    if plans is None:
+        return
+    plans.mkdir(parents=True, exist_ok=True)
+    scenario = json.loads(json.dumps(scenario_to_dict(problem), default=float))
+    (plans / f"{problem.name}.yaml").write_text(yaml.safe_dump(scenario, sort_keys=False))
+    status = PlanStatus.SUCCESS if judged.row.ok else PlanStatus.FAILED
+    result = PlanResult(status, judged.row.reason or "validated", problem, judged.motion if judged.row.ok else None)
+    (plans / f"{problem.name}.{judged.row.method}.json").write_text(json.dumps(result_to_dict(result), indent=1))
 
 
 def _median(values: list[float]) -> float:

@@ -80,6 +80,6 @@ def _run_moving(args: argparse.Namespace, cases: tuple[str, ...]) -> int:
     if cases != ("moving",) or unknown:
         print(f"bomp bench: --cases moving runs alone, with methods from {list(METHODS)}")
         return 2
-    rows = run_moving(methods, args.time_limit, args.moving_seeds, 4 * args.moving_seeds)
+    rows = run_moving(methods, args.time_limit, args.moving_seeds, 4 * args.moving_seeds, plans=_path(args.plans))
     print_moving_table(rows)
     return 0 if all(r.ok for r in rows if r.method == "bomp") else 1

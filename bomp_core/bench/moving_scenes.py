@@ -44,7 +44,10 @@ def _walls(gaps: list[tuple[float, float]]) -> list[np.ndarray]:
     return out
 
 
-def _corridor(name: str, walls: list[np.ndarray], movers: list[tuple[np.ndarray, tuple[float, float]]]) -> PlanningProblem:
+Mover = tuple[np.ndarray, tuple[float, float]]  # a polygon at t = 0 and its velocity
+
+
+def _corridor(name: str, walls: list[np.ndarray], movers: list[Mover]) -> PlanningProblem:
     obstacles = walls + [m for m, _ in movers]
     motions = [STATIC] * len(walls) + [ConstantVelocity(v) for _, v in movers]
     start = Start(Pose(START_X_M, 0.0, 0.0))
@@ -56,7 +59,7 @@ def _corridor(name: str, walls: list[np.ndarray], movers: list[tuple[np.ndarray,
     return problem
 
 
-def _crosser(rng: np.random.Generator, x_c: float, size_m: float) -> tuple[np.ndarray, tuple[float, float]]:
+def _crosser(rng: np.random.Generator, x_c: float, size_m: float) -> Mover:
     """A box crossing the corridor at x_c, at the centre line about when the robot gets there."""
     speed = rng.uniform(0.15, 0.3)
     meet = (x_c - START_X_M) / NOMINAL_SPEED_MPS + rng.uniform(-2.0, 2.0)

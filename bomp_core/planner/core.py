@@ -155,13 +155,16 @@ class BompPlanner:
                         budget: Budget) -> PlanResult | None:
         """Among moving obstacles, with no guess given: the search's path driven to yield to them
         (`search_plan`), when it validates; None otherwise."""
-        if initial_guess is not None or not problem.is_dynamic or self.config.initial_guess is not InitialGuess.SEARCH:
+        if initial_guess is not None or not problem.is_dynamic:
+            return None
+        if self.config.initial_guess is not InitialGuess.SEARCH:
             return None
         quick = self._search_plan(problem, budget.left_s())
         return quick if quick.status is PlanStatus.SUCCESS else None
 
     def _instead_of_failure(self, problem: PlanningProblem, local: PlanningProblem, shift: tuple[float, float],
-                            failed: PlanResult, budget: Budget, t0: float, quick: PlanResult | None = None) -> PlanResult:
+                            failed: PlanResult, budget: Budget, t0: float,
+                            quick: PlanResult | None = None) -> PlanResult:
         """Where Algorithm 1 from the search's path failed: the same on `stage1_retry_nodes`
         stage-1 nodes if that validates, else the search's path driven exactly (PARTIAL) if that
         does, else the failure. quick: that driven path, when already planned."""
@@ -193,11 +196,11 @@ class BompPlanner:
                                t0: float, quick: PlanResult | None = None) -> PlanResult:
         """Where the optimisation of the search's path did not validate, that path driven
         exactly, if it validates: PARTIAL, a plan the robot can drive rather than none."""
-        searched = () if quick is not None else None
+        fresh = quick is None  # a quick plan given is already among the failed plan's stages
         quick = quick or self._search_plan(problem, budget.left_s())
         if quick.status is not PlanStatus.SUCCESS:
             return failed
-        return replace(quick, status=PlanStatus.PARTIAL, stages=failed.stages + (searched or quick.stages),
+        return replace(quick, status=PlanStatus.PARTIAL, stages=failed.stages + (quick.stages if fresh else ()),
                        total_s=time.perf_counter() - t0, unvalidated=failed.unvalidated,
                        reason=f"{failed.reason}; returning the search's path, driven exactly (not optimised)")
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -25,6 +23,7 @@ from bomp_ros.ros.conversions import grid_message, to_ns
 from bomp_ros.params import ConfigError
 from bomp_ros.perception.node import ScanObstaclesNode
 from sim.sim_node import SimNode
+from spinning import spin_until
 
 DOMAIN_IDS = range(120, 140)
 SCENARIO = load_scenario(SCENARIO_DIR / "tb3_experiment.yaml")
@@ -50,15 +49,6 @@ def context(ros_domain: int):
     rclpy.try_shutdown(context=ctx)
 
 
-def spin_until(executor: SingleThreadedExecutor, done: Callable[[], bool], timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.005)
-        if done():
-            return True
-    return False
-
-
 def test_obstacles_come_from_the_scan_and_the_map_takes_them_away(context: Context) -> None:
     sim = SimNode(context=context, parameter_overrides=[Parameter("real_time_factor", value=4.0),
                                                         Parameter("publish_obstacles", value=False)])
@@ -75,11 +65,11 @@ def test_obstacles_come_from_the_scan_and_the_map_takes_them_away(context: Conte
     for node in (sim, perception, probe):
         executor.add_node(node)
     try:
-        assert spin_until(executor, lambda: perception.processed_scans >= 10, 30.0)
+        spin_until(executor, lambda: perception.processed_scans >= 10, 30.0, "10 scans")
         before_map = list(obstacles)
         map_pub.publish(grid_message(scenario_grid(), "odom", 0))
         processed = perception.processed_scans
-        assert spin_until(executor, lambda: perception.processed_scans >= processed + 10, 30.0)
+        spin_until(executor, lambda: perception.processed_scans >= processed + 10, 30.0, "10 more scans")
     finally:
         executor.shutdown()
         for node in (sim, perception, probe):

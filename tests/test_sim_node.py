@@ -131,8 +131,8 @@ def test_node_in_process_drives_publishes_and_counts_contacts(ros_context: Conte
     check_streams(probe)
 
 
-def test_node_scans_with_the_lds_02_and_can_leave_the_polygons_out(ros_context: Callable[[int], Context]) -> None:
-    context = ros_context(44)
+def test_node_scans_with_the_lds_02_and_can_leave_the_polygons_out(ros_context: Context) -> None:
+    context = ros_context
     overrides = [Parameter("real_time_factor", value=4.0), Parameter("start_theta", value=math.pi / 2),
                  Parameter("lidar", value="LDS-02"), Parameter("publish_obstacles", value=False)]
     sim = SimNode(context=context, parameter_overrides=overrides)
@@ -141,7 +141,7 @@ def test_node_scans_with_the_lds_02_and_can_leave_the_polygons_out(ros_context: 
     executor.add_node(sim)
     executor.add_node(probe.node)
     try:
-        assert spin_until(executor, lambda: len(probe.scans) >= 8 and probe.sim_time_s() > 2.0, 20.0)
+        spin_until(executor, lambda: len(probe.scans) >= 8 and probe.sim_time_s() > 2.0, 20.0, "8 scans")
     finally:
         executor.shutdown()
         sim.destroy_node()

@@ -50,10 +50,28 @@ class _Info:
     read_only: bool
 
 
-def _param(default: bool | int | float | str, description: str, min_value: float | None = None,
-           max_value: float | None = None, read_only: bool = False) -> Any:
-    """A NodeConfig field that is a ROS parameter; its default's type is the parameter's type."""
+def parameter(default: bool | int | float | str, description: str, min_value: float | None = None,
+              max_value: float | None = None, read_only: bool = False) -> Any:
+    """A config field that is a ROS parameter (of this node's or another's: the same table form,
+    `specs_of`); its default's type is the parameter's type."""
     return field(default=default, metadata={_SPEC: _Info(description, min_value, max_value, read_only)})
+
+
+_param = parameter
+
+
+def specs_of(config_class: type) -> tuple[ParamSpec, ...]:
+    """The parameter table of a config dataclass: one spec per `parameter` field."""
+    return tuple(ParamSpec(f.name, f.default, info.description, info.min_value, info.max_value, info.read_only)
+                 for f in fields(config_class) if (info := f.metadata.get(_SPEC)) is not None)
+
+
+def checked_values(specs: Mapping[str, ParamSpec], values: Mapping[str, Any]) -> dict[str, Any]:
+    """values by name, each checked against its spec (type and range); an unknown name is refused."""
+    unknown = set(values) - set(specs)
+    if unknown:
+        raise ConfigError(f"unknown parameters: {sorted(unknown)}")
+    return {name: _checked(specs[name], value) for name, value in values.items()}
 
 
 @dataclass(frozen=True)
@@ -143,9 +161,7 @@ class NodeConfig:
                               inflation_m=self.map_inflation_m)
 
 
-SPECS: tuple[ParamSpec, ...] = tuple(
-    ParamSpec(f.name, f.default, info.description, info.min_value, info.max_value, info.read_only)
-    for f in fields(NodeConfig) if (info := f.metadata.get(_SPEC)) is not None)
+SPECS: tuple[ParamSpec, ...] = specs_of(NodeConfig)
 
 SPEC_BY_NAME: dict[str, ParamSpec] = {s.name: s for s in SPECS}
 _DEFAULT = NodeConfig()
@@ -184,11 +200,7 @@ def defaults() -> dict[str, Any]:
 
 def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
     """Validate parameter values (missing names take their defaults) and build the config."""
-    unknown = set(values) - set(SPEC_BY_NAME)
-    if unknown:
-        raise ConfigError(f"unknown parameters: {sorted(unknown)}")
-    merged = defaults() | dict(values)
-    checked = {name: _checked(SPEC_BY_NAME[name], value) for name, value in merged.items()}
+    checked = checked_values(SPEC_BY_NAME, defaults() | dict(values))
     for name in ("frame_id", "base_frame_id"):
         if not checked[name] or checked[name].startswith("/"):
             raise ConfigError(f"{name}: must be a non-empty frame name without a leading '/' (REP 105), "

@@ -4,7 +4,7 @@
     pipeline.add_odometry(t_s, x_m, y_m, theta_rad)    # every odometry message
     result = pipeline.process(scan)                    # once odometry covers the scan
 
-`ScanObstaclesConfig`'s fields declared with `_param` are the node's ROS parameters: default,
+`ScanObstaclesConfig`'s fields declared with `parameter` are the node's ROS parameters: default,
 description and range written once, there (as `bomp_ros.params.NodeConfig` does for the planner).
 
 ROS-free.
@@ -13,13 +13,13 @@ ROS-free.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
 
 from bomp_core.geometry.gridmap import OccupancyGrid
-from bomp_ros.params import ConfigError, ParamSpec
+from bomp_ros.params import ConfigError, ParamSpec, checked_values, parameter, specs_of
 from bomp_ros.perception.beams import BeamPoints, PoseHistory, Scan, SensorMount, beam_points
 from bomp_ros.perception.clustering import gap_clusters, merge_close, split_large
 from bomp_ros.perception.cover import CoverConfig, cover_polygon
@@ -27,70 +27,57 @@ from bomp_ros.world.cv_filter import CvFilterConfig
 from bomp_ros.perception.map_filter import MapFilter
 from bomp_ros.perception.tracker import Detection, Tracker, TrackerConfig, TrackOutput
 
-_SPEC = "bomp_ros.perception.param"
 INT64_MAX = 2**63 - 1
 
 
 @dataclass(frozen=True)
-class _Info:
-    description: str
-    min_value: float | None
-    max_value: float | None
-    read_only: bool
-
-
-def _param(default: bool | int | float | str, description: str, min_value: float | None = None,
-           max_value: float | None = None, read_only: bool = True) -> Any:
-    return field(default=default, metadata={_SPEC: _Info(description, min_value, max_value, read_only)})
-
-
-@dataclass(frozen=True)
 class ScanObstaclesConfig:
-    frame_id: str = _param("odom", "Odometry frame: points, polygons and the map are in it (REP 105; no tf2).")
-    sensor_x_m: float = _param(-0.032, "Scanner frame (the scan's frame_id) in base_footprint: x, m (burger "
+    frame_id: str = parameter("odom", "Odometry frame: points, polygons and the map are in it (REP 105; no tf2).")
+    sensor_x_m: float = parameter(-0.032, "Scanner frame (the scan's frame_id) in base_footprint: x, m (burger "
                                "base_scan; waffle_pi -0.064).", -2.0, 2.0)
-    sensor_y_m: float = _param(0.0, "Scanner frame in base_footprint: y, m.", -2.0, 2.0)
-    sensor_yaw_rad: float = _param(0.0, "Scanner frame in base_footprint: yaw, rad.", -math.pi, math.pi)
-    max_range_m: float = _param(3.5, "Readings farther than this are ignored (LDS-01: 3.5; LDS-02: 8).", 0.1, 100.0)
-    odom_history_s: float = _param(2.0, "Odometry kept for interpolating the pose at each beam's time, s.",
+    sensor_y_m: float = parameter(0.0, "Scanner frame in base_footprint: y, m.", -2.0, 2.0)
+    sensor_yaw_rad: float = parameter(0.0, "Scanner frame in base_footprint: yaw, rad.", -math.pi, math.pi)
+    max_range_m: float = parameter(3.5, "Readings farther than this are ignored (LDS-01: 3.5; LDS-02: 8).", 0.1, 100.0)
+    odom_history_s: float = parameter(2.0, "Odometry kept for interpolating the pose at each beam's time, s.",
                                    0.2, 60.0)
-    map_tolerance_m: float = _param(0.1, "Points within this of an occupied map cell are the map's and "
+    map_tolerance_m: float = parameter(0.1, "Points within this of an occupied map cell are the map's and "
                                     "dropped (lidar noise plus odometry drift against the map), m.", 0.0, 1.0)
-    map_occupied_threshold: int = _param(65, "Map cells with occupancy >= this (0..100) are occupied.", 1, 100)
-    cluster_gap_m: float = _param(0.1, "Neighbouring points closer than cluster_gap_m + cluster_gap_ratio * "
+    map_occupied_threshold: int = parameter(65, "Map cells with occupancy >= this (0..100) are occupied.", 1, 100)
+    cluster_gap_m: float = parameter(0.1, "Neighbouring points closer than cluster_gap_m + cluster_gap_ratio * "
                                   "range are one object, m.", 0.01, 2.0)
-    cluster_gap_ratio: float = _param(0.00628, "Range-proportional part of the cluster gap.", 0.0, 0.5)
-    merge_gap_m: float = _param(0.2, "Groups whose points come closer than this are one object (a face seen "
+    cluster_gap_ratio: float = parameter(0.00628, "Range-proportional part of the cluster gap.", 0.0, 0.5)
+    merge_gap_m: float = parameter(0.2, "Groups whose points come closer than this are one object (a face seen "
                                 "at a grazing angle); a burger does not pass such a gap once both sides have "
                                 "their margins, m.", 0.0, 2.0)
-    max_object_m: float = _param(1.0, "Groups wider than this are split where they bend (a wall's corner), m.",
+    max_object_m: float = parameter(1.0, "Groups wider than this are split where they bend (a wall's corner), m.",
                                  0.1, 100.0)
-    split_tolerance_m: float = _param(0.05, "A group is straight (not split) when no point lies farther than "
+    split_tolerance_m: float = parameter(0.05, "A group is straight (not split) when no point lies farther than "
                                       "this from its end-to-end chord, m.", 0.005, 1.0)
-    min_cluster_points: int = _param(2, "Groups of fewer points are dropped as noise.", 1, 1000)
-    noise_margin_m: float = _param(0.03, "Each polygon is grown by this for range noise (3 sigma of the "
+    min_cluster_points: int = parameter(2, "Groups of fewer points are dropped as noise.", 1, 1000)
+    noise_margin_m: float = parameter(0.03, "Each polygon is grown by this for range noise (3 sigma of the "
                                    "LDS-01's 0.01 m), m.", 0.0, 0.5)
-    min_depth_m: float = _param(0.1, "Least depth assumed behind an object's lit side, m.", 0.0, 5.0)
-    max_depth_m: float = _param(0.5, "Largest depth assumed behind an object's lit side (the object is "
+    min_depth_m: float = parameter(0.1, "Least depth assumed behind an object's lit side, m.", 0.0, 5.0)
+    max_depth_m: float = parameter(0.5, "Largest depth assumed behind an object's lit side (the object is "
                                 "assumed as deep as it is wide, within these bounds), m.", 0.0, 5.0)
-    simplify_m: float = _param(0.01, "Polygon simplification tolerance (given back as margin), m.", 0.0, 0.2)
-    association_gate_m: float = _param(0.5, "Largest distance between a track's predicted position and a "
+    simplify_m: float = parameter(0.01, "Polygon simplification tolerance (given back as margin), m.", 0.0, 0.2)
+    association_gate_m: float = parameter(0.5, "Largest distance between a track's predicted position and a "
                                        "detection matched to it, m.", 0.01, 10.0)
-    max_misses: int = _param(5, "Scans in a row without a detection after which an id is deleted (empty "
+    max_misses: int = parameter(5, "Scans in a row without a detection after which an id is deleted (empty "
                              "polygon).", 1, 1000)
-    hold_tolerance_m: float = _param(0.05, "An id's polygon is republished unchanged while it still holds the "
+    hold_tolerance_m: float = parameter(0.05, "An id's polygon is republished unchanged while it still holds the "
                                      "lit points and is within this of the new one, or grown to hold them "
                                      "while that is within this of the new one, m.", 0.0, 0.5)
-    position_std_m: float = _param(0.04, "Velocity filter: noise of a detection's centroid (the mean of "
-                                   "its lit points, which shifts with the beams that hit and the faces that show), m.", 0.001, 1.0)
-    accel_std_mps2: float = _param(0.3, "Velocity filter: white-noise acceleration of objects, m/s^2.",
+    position_std_m: float = parameter(0.04, "Velocity filter: noise of a detection's centroid (the mean of "
+                                      "its lit points, which shifts with the beams that hit and the faces "
+                                      "that show), m.", 0.001, 1.0)
+    accel_std_mps2: float = parameter(0.3, "Velocity filter: white-noise acceleration of objects, m/s^2.",
                                    0.001, 20.0)
-    gate_sigma: float = _param(4.0, "Velocity filter: centroids farther than this many standard deviations "
+    gate_sigma: float = parameter(4.0, "Velocity filter: centroids farther than this many standard deviations "
                                "from the prediction are outliers.", 1.0, 100.0)
-    max_rejections: int = _param(3, "Velocity filter: outliers in a row after which it restarts.", 1, 100)
-    first_id: int = _param(1000, "Id of the first obstacle; later ones count up (keep clear of other "
+    max_rejections: int = parameter(3, "Velocity filter: outliers in a row after which it restarts.", 1, 100)
+    first_id: int = parameter(1000, "Id of the first obstacle; later ones count up (keep clear of other "
                            "publishers' ids on obstacles).", 1, INT64_MAX)
-    publish_markers: bool = _param(True, "Publish scan_obstacles/markers (polygons, ids, velocities).")
+    publish_markers: bool = parameter(True, "Publish scan_obstacles/markers (polygons, ids, velocities).")
 
     def __post_init__(self) -> None:
         if self.min_depth_m > self.max_depth_m:
@@ -115,25 +102,13 @@ class ScanObstaclesConfig:
         return TrackerConfig(self.association_gate_m, self.max_misses, self.hold_tolerance_m, self.first_id, cv)
 
 
-SPECS: tuple[ParamSpec, ...] = tuple(
-    ParamSpec(f.name, f.default, info.description, info.min_value, info.max_value, info.read_only)
-    for f in fields(ScanObstaclesConfig) if (info := f.metadata.get(_SPEC)) is not None)
+SPECS: tuple[ParamSpec, ...] = specs_of(ScanObstaclesConfig)
 SPEC_BY_NAME = {s.name: s for s in SPECS}
 
 
 def config_from_values(values: Mapping[str, Any]) -> ScanObstaclesConfig:
     """Check parameter values (missing ones take their defaults) and build the config."""
-    unknown = set(values) - set(SPEC_BY_NAME)
-    if unknown:
-        raise ConfigError(f"unknown parameters: {sorted(unknown)}")
-    for name, value in values.items():
-        spec = SPEC_BY_NAME[name]
-        if type(value) is not type(spec.default):
-            raise ConfigError(f"{name}: expected {type(spec.default).__name__}, got {type(value).__name__} {value!r}")
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            if not math.isfinite(value) or not spec.min_value <= value <= spec.max_value:
-                raise ConfigError(f"{name}: {value} outside [{spec.min_value}, {spec.max_value}]")
-    return ScanObstaclesConfig(**values)
+    return ScanObstaclesConfig(**checked_values(SPEC_BY_NAME, values))
 
 
 @dataclass(frozen=True, eq=False)

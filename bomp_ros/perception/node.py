@@ -25,7 +25,6 @@ import rclpy
 from geometry_msgs.msg import PolygonInstanceStamped
 from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
 from nav_msgs.msg import Odometry
-from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.logging import get_logger
 from rclpy.node import Node
@@ -33,7 +32,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profi
 from sensor_msgs.msg import LaserScan
 from visualization_msgs.msg import MarkerArray
 
-from bomp_ros.ros.conversions import MessageError, check_frame, descriptor, grid_from_message, planar_pose, to_ns
+from bomp_ros.ros.conversions import MessageError, check_frame, declared_values, grid_from_message, planar_pose, to_ns
 from bomp_ros.params import ConfigError
 from bomp_ros.perception.beams import Scan, ScanError
 from bomp_ros.perception.messages import obstacle_message, scan_from_message, track_markers
@@ -64,13 +63,7 @@ class ScanObstaclesNode(Node):
                                f"({c.sensor_x_m}, {c.sensor_y_m}, {c.sensor_yaw_rad}) on base_footprint")
 
     def _declare_parameters(self) -> ScanObstaclesConfig:
-        values = {}
-        for spec in SPECS:
-            try:
-                values[spec.name] = self.declare_parameter(spec.name, spec.default, descriptor(spec)).value
-            except ParameterException as exc:
-                raise ConfigError(f"{spec.name}: {exc}") from None
-        return config_from_values(values)
+        return config_from_values(declared_values(self, SPECS))
 
     def _warn(self, text: str) -> None:
         self.get_logger().warning(text, throttle_duration_sec=WARN_THROTTLE_S)

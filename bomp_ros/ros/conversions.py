@@ -17,11 +17,13 @@ from geometry_msgs.msg import PoseStamped, Quaternion, Twist, TwistStamped
 from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.exceptions import ParameterException
+from rclpy.node import Node
 
 from bomp_core.geometry.gridmap import OccupancyGrid
 from bomp_core.model.problem import Pose
 from bomp_core.ocp.rollout import Motion
-from bomp_ros.params import ParamSpec
+from bomp_ros.params import ConfigError, ParamSpec
 
 # A goal must be a rotation about z; rviz2 and hand-typed quaternions are well within this.
 MAX_GOAL_TILT_RAD = 0.02
@@ -182,3 +184,15 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     elif isinstance(spec.default, int) and not isinstance(spec.default, bool):
         desc.integer_range = [IntegerRange(from_value=int(spec.min_value), to_value=int(spec.max_value), step=1)]
     return desc
+
+
+def declared_values(node: Node, specs: Sequence[ParamSpec]) -> dict[str, object]:
+    """Every spec declared as a parameter of node, with its descriptor; the values it then has
+    (a launch file's or the defaults). A value rclpy refuses is a ConfigError naming it."""
+    values = {}
+    for spec in specs:
+        try:
+            values[spec.name] = node.declare_parameter(spec.name, spec.default, descriptor(spec)).value
+        except ParameterException as exc:
+            raise ConfigError(f"{spec.name}: {exc}") from None
+    return values

@@ -75,14 +75,14 @@ from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
-from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from visualization_msgs.msg import Marker, MarkerArray
 
 from bomp_core.geometry.gridmap import OccupancyGrid
-from bomp_ros.ros.conversions import (MAX_GOAL_TILT_RAD, MessageError, check_frame, descriptor, diagnostics_message,
-                                  grid_from_message, path_message, planar_pose, polygon_points, to_ns, twist_message)
+from bomp_ros.ros.conversions import (MAX_GOAL_TILT_RAD, MessageError, check_frame, declared_values,
+                                      diagnostics_message, grid_from_message, path_message, planar_pose,
+                                      polygon_points, to_ns, twist_message)
 from bomp_ros.world.maps import MapLayer, MapResult
 from bomp_ros.ros.markers import map_marker, plan_markers
 from bomp_ros.world.obstacles import ObstacleStore, obstacle_stamp_s
@@ -142,13 +142,7 @@ class PlannerNode(Node):
 
     # ------------------------------------------------------------------ set-up
     def _declare_parameters(self) -> NodeConfig:
-        values = {}
-        for spec in SPECS:
-            try:
-                values[spec.name] = self.declare_parameter(spec.name, spec.default, descriptor(spec)).value
-            except ParameterException as exc:
-                raise ConfigError(f"{spec.name}: {exc}") from None
-        return config_from_values(values)
+        return config_from_values(declared_values(self, SPECS))
 
     def _create_interfaces(self, cfg: NodeConfig) -> None:
         self._cmd_pub = self.create_publisher(TwistStamped if cfg.cmd_vel_stamped else Twist, "cmd_vel", 10)

@@ -89,6 +89,10 @@ def test_the_cover_of_a_lit_face_covers_the_box_behind_it() -> None:
     assert shapely.Polygon(found.detections[0].polygon).exterior.is_ccw
     single = cover_polygon(np.array([[1.0, 0.0]]), np.array([[0.0, 0.0]]), CoverConfig())
     assert shapely.Polygon(single).area > 0
+    # A sliver along the line of sight (a wall seen end on), thinner than the simplification.
+    sliver = np.array([[1.0, 0.0], [1.2, 0.001], [1.4, 0.0025]])
+    polygon = shapely.Polygon(cover_polygon(sliver, np.zeros((3, 2)), CoverConfig()))
+    assert polygon.area > 0 and polygon.covers(shapely.MultiPoint(sliver))
 
 
 # --- seeded scenes ----------------------------------------------------------------------------

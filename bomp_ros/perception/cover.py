@@ -58,7 +58,9 @@ def cover_polygon(points: np.ndarray, origins: np.ndarray, config: CoverConfig) 
     behind = points + rays / np.maximum(lengths, 1e-9) * assumed_depth_m(points, origins, config)
     hull = shapely.MultiPoint(np.vstack([points, behind])).convex_hull
     if config.simplify_m > 0 and isinstance(hull, shapely.Polygon):
-        hull = hull.simplify(config.simplify_m, preserve_topology=False)
+        simplified = hull.simplify(config.simplify_m, preserve_topology=False)
+        # A sliver thinner than the tolerance simplifies to nothing: then the hull stays as it is.
+        hull = simplified if isinstance(simplified, shapely.Polygon) and not simplified.is_empty else hull
     grown = hull.buffer(config.noise_margin_m + config.simplify_m, join_style="mitre", mitre_limit=MITRE_LIMIT)
     return float32_hull(np.asarray(grown.exterior.coords)[:-1])
 

@@ -64,6 +64,11 @@ class EpisodeConfig:
     planner_parameters: tuple[tuple[str, object], ...] = (("goal_position_tolerance_m", 0.03),)
     # Record the episode's topics as a ROS 2 bag in this new directory (sim.recorder); None: no bag.
     bag_path: Path | None = None
+    # The planner sees the sim's lidar through scan_obstacles instead of the scenario's polygons.
+    lidar_only: bool = False
+    # Scenario obstacles (indices) drawn into a `map` for the planner and scan_obstacles; None: no map.
+    map_obstacles: tuple[int, ...] | None = None
+    lidar_seed: int = 0
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,9 @@ One episode = the pybullet sim node in a child process, and here one private rcl
 goal and records what both publish. Discovery must stay on this machine: the caller sets
 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST before calling (rmw reads it at init), and `run_episode`
 refuses to run otherwise. Planner and recorder spin on executors of their own on background threads
-(the planner plans in its planning process).
+(the planner plans in its planning process). With `EpisodeConfig.lidar_only` the sim publishes no
+polygons and a `scan_obstacles` node joins them, so that the planner sees the lidar's obstacles only;
+with `map_obstacles` the recorder publishes those scenario obstacles as the `map`.
 
 The episode waits for discovery and for the planner to hold every obstacle of the scenario (it
 learns them only from the sim's `obstacles` topic), sends the goal on `goal_pose`, waits until
@@ -33,6 +35,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
+from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
 from nav_msgs.msg import Odometry
 from nav_msgs.msg import Path as PathMsg
 from rclpy.context import Context
@@ -42,13 +45,16 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import UInt32
 
+from bomp_core.geometry.gridmap import OccupancyGrid
 from bomp_core.model.problem import Pose
 from bomp_core.model.scenario import load_scenario
-from bomp_ros.conversions import quaternion_from_yaw, status_values, to_ns, yaw_and_tilt
+from bomp_ros.conversions import grid_message, quaternion_from_yaw, status_values, to_ns, yaw_and_tilt
 from bomp_ros.params import NodeConfig
+from bomp_ros.perception.node import ScanObstaclesNode
 from bomp_ros.planner_node import PlannerNode
 from bomp_ros.status import TERMINAL
 from sim.episode import EpisodeConfig, EpisodeResult, PlanEvent, PlanPath, StatusChange
+from sim.lidar_episodes import scenario_map
 from sim.recorder import BagRecorder
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -122,6 +128,11 @@ class Recorder(Node):
     def sim_time_s(self) -> float:
         return self.truth[-1][0] if self.truth else 0.0
 
+    def publish_map(self, grid: OccupancyGrid) -> None:
+        """The episode's map, latched as map_server publishes it."""
+        self._map_pub = self.create_publisher(OccupancyGridMsg, "map", LATCHED)
+        self._map_pub.publish(grid_message(grid, "odom", 0))
+
     def send_goal(self, goal: Pose) -> float:
         msg = PoseStamped()
         msg.header.frame_id = "odom"
@@ -140,7 +151,8 @@ def sim_parameters(config: EpisodeConfig) -> list[Parameter]:
               "odom_wheel_separation_error_m": float(e.wheel_separation_error_m),
               "odom_encoder_noise_std_rad": float(e.encoder_noise_std_rad),
               "odom_heading_random_walk_rad_per_sqrt_m": float(e.heading_random_walk_rad_per_sqrt_m),
-              "odom_seed": int(e.seed)}
+              "odom_seed": int(e.seed), "publish_obstacles": not config.lidar_only,
+              "lidar_seed": int(config.lidar_seed)}
     return [Parameter(k, value=v) for k, v in values.items()]
 
 
@@ -241,15 +253,18 @@ def _run_in_context(context: Context, config: EpisodeConfig) -> EpisodeResult:
     try:
         planner = PlannerNode(context=context, parameter_overrides=planner_parameters(config))
         recorder = Recorder(context, config.bag_path)
-        spinner = _Spinner((planner, recorder), context)
+        perception = (ScanObstaclesNode(context=context, parameter_overrides=[Parameter("use_sim_time", value=True)])
+                      if config.lidar_only else None)
+        nodes = (planner, recorder) + ((perception,) if perception else ())
+        spinner = _Spinner(nodes, context)
         try:
-            return _drive(config, recorder, spinner)
+            return _drive(config, recorder, spinner, perception)
         finally:
             planner.stop()
             spinner.stop()
             if recorder.bag is not None:
                 recorder.bag.close()  # after the executor, so the planner's final zero command is in it
-            for node in (planner, recorder):
+            for node in nodes:
                 node.destroy_node()
     finally:
         _stop_process(sim)
@@ -284,11 +299,14 @@ def _stop_process(proc: subprocess.Popen) -> None:
             proc.wait()
 
 
-def _drive(config: EpisodeConfig, recorder: Recorder, spinner: _Spinner) -> EpisodeResult:
+def _drive(config: EpisodeConfig, recorder: Recorder, spinner: _Spinner,
+           perception: ScanObstaclesNode | None) -> EpisodeResult:
     problem = load_scenario(config.scenario_path)
     goal = config.goal or problem.goal.pose
     wall0 = time.monotonic()
-    _wait_ready(recorder, spinner, len(problem.obstacles), wall0)
+    if config.map_obstacles is not None:
+        recorder.publish_map(scenario_map(problem, config.map_obstacles))
+    _wait_ready(recorder, spinner, _obstacles_ready(len(problem.obstacles), perception, config.map_obstacles), wall0)
     goal_sent_s = recorder.send_goal(goal)
     wall_deadline = wall0 + config.wall_time_limit_s
     timed_out = _wait(recorder, spinner, lambda: _terminal(recorder),
@@ -301,14 +319,28 @@ def _drive(config: EpisodeConfig, recorder: Recorder, spinner: _Spinner) -> Epis
                    time.monotonic() - wall0, problem.obstacles)
 
 
-def _wait_ready(recorder: Recorder, spinner: _Spinner, n_obstacles: int, wall0: float) -> None:
-    """Discovery done, the planner holds all obstacles and has built its NLPs, and the sim's
+def _obstacles_ready(n_obstacles: int, perception: ScanObstaclesNode | None,
+                     map_obstacles: tuple[int, ...] | None) -> Callable[[dict[str, str]], bool]:
+    """Whether the planner holds the obstacles: all the scenario's, or those scan_obstacles tracks
+    after a few scans (and the map's pieces when there is a map)."""
+    def ready(status: dict[str, str]) -> bool:
+        if map_obstacles is not None and status.get("map_piece_count", "0") == "0":
+            return False
+        if perception is None:
+            return status.get("obstacle_count") == str(n_obstacles)
+        return (perception.processed_scans >= 5
+                and status.get("obstacle_count") == str(len(perception.pipeline.tracker.tracks)))
+    return ready
+
+
+def _wait_ready(recorder: Recorder, spinner: _Spinner, obstacles_ready: Callable[[dict[str, str]], bool],
+                wall0: float) -> None:
+    """Discovery done, the planner holds the obstacles and has built its NLPs, and the sim's
     odometry flows: a user who starts the nodes and then sends a goal."""
     def ready() -> bool:
         status = recorder.status()
         return (recorder.goal_pub.get_subscription_count() > 0 and len(recorder.truth) > 0
-                and status.get("obstacle_count") == str(n_obstacles)
-                and status.get("planner_nlps") in ("built", "off"))
+                and obstacles_ready(status) and status.get("planner_nlps") in ("built", "off"))
 
     if _wait(recorder, spinner, ready, _Limits(wall0 + DISCOVERY_TIMEOUT_S)):
         raise EpisodeError(f"not ready after {DISCOVERY_TIMEOUT_S} s: goal subscribers "

@@ -28,6 +28,7 @@ UNIT, ROS, E2E, SLOW = "unit", "ros", "e2e", "slow"
 # Test module (or module::test function) -> its markers; UNIT for everything not named here.
 MARKS: dict[str, tuple[str, ...]] = {
     "test_e2e_sim": (ROS, E2E, SLOW),
+    "test_e2e_lidar": (ROS, E2E, SLOW),
     "test_ros2_run_layout": (ROS, SLOW),
     "test_node_goal": (ROS,),
     "test_node_map": (ROS,),

@@ -1,0 +1,67 @@
+"""End to end on the lidar alone: the planner plans on scan_obstacles' polygons, never the scenario's.
+
+Each test runs one episode (`sim.episode_runner.run_episode` with `lidar_only`): the sim publishes
+`scan` and no polygons, `scan_obstacles` turns the scans into obstacles, the planner drives on
+them. Judged on the sim's ground truth: the goal reached, no contact. About one episode in ten
+fails to plan within the time limit from where the robot stopped (`python -m sim.bench_lidar`), so
+each test gives the goal a second run, with the next lidar seed, when the first did not reach it
+without a contact; a contact in either fails the test.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+import pytest
+
+from sim.episode import EpisodeConfig, EpisodeResult
+from sim.episode_runner import run_episode
+from sim.lidar_episodes import WITHOUT_BOX_A, lidar_scenario
+
+DOMAIN_IDS = range(140, 160)
+WALL_LIMIT_S = 150.0
+PLANNER = (("prebuild_nlps", False), ("goal_position_tolerance_m", 0.03))
+
+
+@pytest.fixture(scope="module")
+def _domain_pool() -> Iterator[int]:
+    first = os.getpid() % len(DOMAIN_IDS)
+    return iter([DOMAIN_IDS[(first + k) % len(DOMAIN_IDS)] for k in range(len(DOMAIN_IDS))])
+
+
+@pytest.fixture
+def domain(_domain_pool: Iterator[int], claim_domain) -> int:
+    return claim_domain(_domain_pool, DOMAIN_IDS)
+
+
+def why(r: EpisodeResult) -> str:
+    return (f"{r.final_state} {r.timed_out} ({r.reason}); {r.position_error_m:.3f} m / {r.heading_error_rad:.3f} rad "
+            f"from the goal, {r.contacts} contacts, {r.replan_count} replans, {r.wall_s:.1f} s wall")
+
+
+def reach_on_lidar(domain: int, tmp_path: Path, seed: int, **overrides) -> EpisodeResult:
+    """The episode's result that reached the goal (of at most two runs); never one with a contact."""
+    runs = []
+    for attempt in range(2):
+        config = EpisodeConfig(domain_id=domain, scenario_path=lidar_scenario(tmp_path), real_time_factor=1.0,
+                               wall_time_limit_s=WALL_LIMIT_S, planner_parameters=PLANNER, lidar_only=True,
+                               lidar_seed=seed + attempt, **overrides)
+        runs.append(run_episode(config))
+        assert runs[-1].contacts == 0, why(runs[-1])
+        if runs[-1].reached():
+            return runs[-1]
+    pytest.fail("; ".join(why(r) for r in runs))
+
+
+def test_no_map_at_all(domain: int, tmp_path: Path) -> None:
+    r = reach_on_lidar(domain, tmp_path, seed=1)
+    # Box A stands between start and goal: the lidar's polygon of it made the planner go round.
+    assert any(np.abs(p.poses[:, 2] - 0.5).max() > 0.25 for p in r.plans)
+
+
+def test_a_box_the_map_lacks(domain: int, tmp_path: Path) -> None:
+    r = reach_on_lidar(domain, tmp_path, seed=3, map_obstacles=WITHOUT_BOX_A)
+    assert any(np.abs(p.poses[:, 2] - 0.5).max() > 0.25 for p in r.plans), "it went round box A, which only the lidar saw"

@@ -152,7 +152,7 @@ def sim_parameters(config: EpisodeConfig) -> list[Parameter]:
               "odom_encoder_noise_std_rad": float(e.encoder_noise_std_rad),
               "odom_heading_random_walk_rad_per_sqrt_m": float(e.heading_random_walk_rad_per_sqrt_m),
               "odom_seed": int(e.seed), "publish_obstacles": not config.lidar_only,
-              "lidar_seed": int(config.lidar_seed)}
+              "lidar": "LDS-01" if config.lidar_only else "none", "lidar_seed": int(config.lidar_seed)}
     return [Parameter(k, value=v) for k, v in values.items()]
 
 

@@ -63,16 +63,19 @@ def _row(problem: PlanningProblem, method: str, motion: Motion | None, plan_s: f
                             report.min_clearance_moving_m, plan_s, reason), motion)
 
 
+def _plan_s(result: PlanResult) -> float:
+    """The planner's own time, NLP builds excluded (as in every `bomp bench` table)."""
+    return result.total_s - sum(s.build_s for s in result.stages)
+
+
 def run_bomp(planner: BompPlanner, problem: PlanningProblem, time_limit_s: float) -> Judged:
-    t = time.perf_counter()
     result = planner.plan(problem, time_limit_s=time_limit_s)
-    return _row(problem, "bomp", result.trajectory if result.ok else None, time.perf_counter() - t, result.reason)
+    return _row(problem, "bomp", result.trajectory if result.ok else None, _plan_s(result), result.reason)
 
 
 def run_frozen(planner: BompPlanner, problem: PlanningProblem, time_limit_s: float) -> Judged:
-    t = time.perf_counter()
     result = planner.plan(problem.frozen_at(0.0), time_limit_s=time_limit_s)
-    return _row(problem, "frozen", result.trajectory if result.ok else None, time.perf_counter() - t, result.reason)
+    return _row(problem, "frozen", result.trajectory if result.ok else None, _plan_s(result), result.reason)
 
 
 def run_search(problem: PlanningProblem) -> Judged:
@@ -124,8 +127,9 @@ def _median(values: list[float]) -> float:
 
 def print_moving_table(rows: list[MovingRow]) -> None:
     """Per family and method: valid against the true motion, t_f, clearance to moving obstacles
-    and plan time (medians over the valid plans; T over all)."""
-    print("\nmoving obstacles (valid: against the true motion; t_f, clearance: over valid plans; T: all plans)")
+    and plan time (medians over the valid plans; T over all, NLP builds excluded)."""
+    print("\nmoving obstacles (valid: against the true motion; t_f, clearance: over valid plans; "
+          "T: all plans, builds excluded)")
     print(f"{'family':<7}{'method':<8}{'valid':>8}{'med t_f':>9}{'min clr':>9}{'med clr':>9}{'med T':>8}{'max T':>8}")
     for family in sorted({r.family for r in rows}, reverse=True):
         for method in dict.fromkeys(r.method for r in rows):

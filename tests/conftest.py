@@ -21,6 +21,7 @@ blocks of the README and the docs). Test modules import those, never this file.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Callable, Iterator
 
@@ -111,7 +112,14 @@ def ros_domain(request: pytest.FixtureRequest, _domain_pools: dict[range, Iterat
                claim_domain: Callable[[Iterator[int], range], int]) -> int:
     """This test's ROS domain, from its module's DOMAIN_IDS (or DEFAULT_DOMAIN_IDS)."""
     ids = getattr(request.module, "DOMAIN_IDS", DEFAULT_DOMAIN_IDS)
-    return claim_domain(_domain_pools.setdefault(ids, iter(ids)), ids)
+    return claim_domain(_domain_pools.setdefault(ids, _rotated(ids)), ids)
+
+
+def _rotated(ids: range) -> Iterator[int]:
+    """The range from a place set by the PID, so that a concurrent `make demo` (which picks its
+    domain in 80-99 by PID as well) is unlikely to share one."""
+    first = os.getpid() % len(ids)
+    return iter([ids[(first + k) % len(ids)] for k in range(len(ids))])
 
 
 @pytest.fixture

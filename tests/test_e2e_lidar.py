@@ -10,9 +10,7 @@ stopped, which a test cannot assert away.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 import pytest
@@ -26,15 +24,6 @@ WALL_LIMIT_S = 150.0
 PLANNER = (("prebuild_nlps", False), ("goal_position_tolerance_m", 0.03))
 
 
-@pytest.fixture(scope="module")
-def _domain_pool() -> Iterator[int]:
-    first = os.getpid() % len(DOMAIN_IDS)
-    return iter([DOMAIN_IDS[(first + k) % len(DOMAIN_IDS)] for k in range(len(DOMAIN_IDS))])
-
-
-@pytest.fixture
-def domain(_domain_pool: Iterator[int], claim_domain) -> int:
-    return claim_domain(_domain_pool, DOMAIN_IDS)
 
 
 def why(r: EpisodeResult) -> str:
@@ -42,9 +31,9 @@ def why(r: EpisodeResult) -> str:
             f"from the goal, {r.contacts} contacts, {r.replan_count} replans, {r.wall_s:.1f} s wall")
 
 
-def on_lidar(domain: int, tmp_path: Path, seed: int, **overrides) -> EpisodeResult:
+def on_lidar(ros_domain: int, tmp_path: Path, seed: int, **overrides) -> EpisodeResult:
     """One episode on the lidar alone; it must never touch anything, and must have planned."""
-    config = EpisodeConfig(domain_id=domain, scenario_path=lidar_scenario(tmp_path), real_time_factor=1.0,
+    config = EpisodeConfig(domain_id=ros_domain, scenario_path=lidar_scenario(tmp_path), real_time_factor=1.0,
                            wall_time_limit_s=WALL_LIMIT_S, planner_parameters=PLANNER, lidar_only=True,
                            lidar_seed=seed, **overrides)
     result = run_episode(config)
@@ -53,12 +42,12 @@ def on_lidar(domain: int, tmp_path: Path, seed: int, **overrides) -> EpisodeResu
     return result
 
 
-def test_no_map_at_all(domain: int, tmp_path: Path) -> None:
-    r = on_lidar(domain, tmp_path, seed=1)
+def test_no_map_at_all(ros_domain: int, tmp_path: Path) -> None:
+    r = on_lidar(ros_domain, tmp_path, seed=1)
     # Box A stands between start and goal: the lidar's polygon of it made the planner go round.
     assert any(np.abs(p.poses[:, 2] - 0.5).max() > 0.25 for p in r.plans), why(r)
 
 
-def test_a_box_the_map_lacks(domain: int, tmp_path: Path) -> None:
-    r = on_lidar(domain, tmp_path, seed=3, map_obstacles=WITHOUT_BOX_A)
+def test_a_box_the_map_lacks(ros_domain: int, tmp_path: Path) -> None:
+    r = on_lidar(ros_domain, tmp_path, seed=3, map_obstacles=WITHOUT_BOX_A)
     assert any(np.abs(p.poses[:, 2] - 0.5).max() > 0.25 for p in r.plans), "it went round box A, which only the lidar saw"

@@ -9,9 +9,7 @@ The sim runs at REAL_TIME_FACTOR; each episode is bounded in wall and sim time.
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 import pytest
@@ -31,16 +29,6 @@ REST_SPEED_MPS = 0.005
 REST_YAW_RATE_RADPS = 0.02
 
 
-@pytest.fixture(scope="module")
-def _domain_pool() -> Iterator[int]:
-    # Start from the PID so a concurrent `make demo` (80-99 by PID as well) is unlikely to share a domain.
-    first = os.getpid() % len(DOMAIN_IDS)
-    return iter([DOMAIN_IDS[(first + k) % len(DOMAIN_IDS)] for k in range(len(DOMAIN_IDS))])
-
-
-@pytest.fixture
-def domain(_domain_pool: Iterator[int], claim_domain) -> int:
-    return claim_domain(_domain_pool, DOMAIN_IDS)
 
 
 def summary(r: EpisodeResult) -> str:
@@ -67,14 +55,14 @@ def assert_arrived(r: EpisodeResult) -> None:
 NO_PREBUILD = (("prebuild_nlps", False),)
 
 
-def episode(domain: int, **overrides) -> EpisodeResult:
-    config = EpisodeConfig(domain_id=domain, real_time_factor=REAL_TIME_FACTOR, wall_time_limit_s=WALL_LIMIT_S,
+def episode(ros_domain: int, **overrides) -> EpisodeResult:
+    config = EpisodeConfig(domain_id=ros_domain, real_time_factor=REAL_TIME_FACTOR, wall_time_limit_s=WALL_LIMIT_S,
                            **overrides)
     return run_episode(config)
 
 
-def test_burger_reaches_the_experiment_goal(domain: int) -> None:
-    r = episode(domain, planner_parameters=NO_PREBUILD)
+def test_burger_reaches_the_experiment_goal(ros_domain: int) -> None:
+    r = episode(ros_domain, planner_parameters=NO_PREBUILD)
     assert_arrived(r)
     # Error-free encoders: the odometry the planner used agrees with the truth to a few millimetres.
     assert r.odometry_drift_m < 0.01, summary(r)
@@ -84,12 +72,12 @@ def test_burger_reaches_the_experiment_goal(domain: int) -> None:
     assert r.plans and np.abs(r.commands[:, 1]).max() > 0.1, summary(r)
 
 
-def test_with_odometry_errors_the_robot_still_arrives(domain: int) -> None:
+def test_with_odometry_errors_the_robot_still_arrives(ros_domain: int) -> None:
     """The demo's odometry errors: the robot arrives (judged on the ground truth), and whatever
     replans it needs come from what the errors do, drift off the plan or arriving off the goal.
     (The errors scale travel by about 2 %, which the drift check's time window mostly absorbs as
     being early on the plan; whether a replan follows depends on the run.)"""
-    r = episode(domain, odometry_errors=DEMO_ODOMETRY_ERRORS, planner_parameters=DEMO_PLANNER_PARAMETERS)
+    r = episode(ros_domain, odometry_errors=DEMO_ODOMETRY_ERRORS, planner_parameters=DEMO_PLANNER_PARAMETERS)
     assert_arrived(r)
     assert all("(drift)" in c.reason or "(goal not reached)" in c.reason for c in r.replan_triggers), summary(r)
     # The errors were in effect: on the way the odometry wandered measurably off the ground truth
@@ -113,10 +101,10 @@ def boxed_goal_scenario(path: Path) -> Path:
     return path
 
 
-def test_goal_behind_walls_fails_with_the_robot_stopped_and_no_contact(domain: int, tmp_path: Path) -> None:
+def test_goal_behind_walls_fails_with_the_robot_stopped_and_no_contact(ros_domain: int, tmp_path: Path) -> None:
     # The planner cannot prove the box closed; it fails after max_replans (3) calls that each use
     # up the time budget. A 3 s budget keeps that at about 10 s of wall time.
-    r = episode(domain, scenario_path=boxed_goal_scenario(tmp_path / "boxed_goal.yaml"),
+    r = episode(ros_domain, scenario_path=boxed_goal_scenario(tmp_path / "boxed_goal.yaml"),
                 planner_parameters=(("planning_timeout_s", 3.0),) + NO_PREBUILD)
     why = summary(r)
     assert not r.timed_out, why
@@ -129,11 +117,11 @@ def test_goal_behind_walls_fails_with_the_robot_stopped_and_no_contact(domain: i
     assert len(after) > 0 and not after[:, 1:].any(), why
 
 
-def test_waffle_pi_reaches_the_experiment_goal(domain: int, tmp_path: Path) -> None:
+def test_waffle_pi_reaches_the_experiment_goal(ros_domain: int, tmp_path: Path) -> None:
     # The waffle_pi does not fit the burger scene's gaps; experiment_scenario scales the scene for it.
     # Quick start: the search's path spins the wheels up at 0.7 of their limit, and the exact
     # odometry agrees with the truth (it did not while the sim's contact solver crept: 5.5–12.8 mm).
-    r = episode(domain, robot_model="waffle_pi", scenario_path=experiment_scenario("waffle_pi", tmp_path),
+    r = episode(ros_domain, robot_model="waffle_pi", scenario_path=experiment_scenario("waffle_pi", tmp_path),
                 planner_parameters=NO_PREBUILD)
     assert_arrived(r)
     assert r.odometry_drift_m < 0.01, summary(r)
@@ -166,7 +154,7 @@ print("stopped")
 """
 
 
-def test_no_node_callback_runs_after_the_episode_spinner_stops(domain):
+def test_no_node_callback_runs_after_the_episode_spinner_stops(ros_domain: int):
     """The episode destroys its nodes right after `_Spinner.stop`. On one MultiThreadedExecutor
     (whose shutdown does not wait for the callbacks its pool has queued), queued callbacks then
     ran on destroyed nodes and raised; "The following exception was never retrieved: cannot use

@@ -5,9 +5,7 @@ contact watch. Also: the sim moves a box at its scenario velocity and counts its
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 import pytest
@@ -25,15 +23,6 @@ DOMAIN_IDS = range(80, 100)
 BOX = np.array([[-0.15, -0.15], [0.15, -0.15], [0.15, 0.15], [-0.15, 0.15]])
 
 
-@pytest.fixture(scope="module")
-def _domain_pool() -> Iterator[int]:
-    first = os.getpid() % len(DOMAIN_IDS)
-    return iter([DOMAIN_IDS[(first + k) % len(DOMAIN_IDS)] for k in range(len(DOMAIN_IDS))])
-
-
-@pytest.fixture
-def domain(_domain_pool: Iterator[int], claim_domain) -> int:
-    return claim_domain(_domain_pool, DOMAIN_IDS)
 
 
 def test_the_sim_moves_a_box_and_its_contact_counts() -> None:
@@ -50,9 +39,9 @@ def test_the_sim_moves_a_box_and_its_contact_counts() -> None:
         assert sim.contact_count == 1, "it walked into the robot standing in its way"
 
 
-def test_a_person_crossing_is_let_through_and_the_goal_reached(domain: int, tmp_path: Path) -> None:
+def test_a_person_crossing_is_let_through_and_the_goal_reached(ros_domain: int, tmp_path: Path) -> None:
     scene = write_scene("crossing", 0, tmp_path)
-    result = run_episode(EpisodeConfig(domain_id=domain, scenario_path=scene, real_time_factor=1.0,
+    result = run_episode(EpisodeConfig(domain_id=ros_domain, scenario_path=scene, real_time_factor=1.0,
                                        sim_time_limit_s=90.0, wall_time_limit_s=240.0))
     outcome = judge(result)
     why = f"{outcome}; {result.final_state} ({result.reason}); plans {[e.cause for e in result.plan_events]}"

@@ -132,7 +132,7 @@ def main(args: list[str] | None = None) -> int:
         node = ScanObstaclesNode()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        pass  # Ctrl-C or context shutdown is a normal stop
     except ConfigError as exc:
         get_logger(NODE_NAME).fatal(f"invalid parameters: {exc}")
         code = 1

@@ -121,8 +121,10 @@ def test_waffle_pi_reaches_the_experiment_goal(ros_domain: int, tmp_path: Path) 
     # The waffle_pi does not fit the burger scene's gaps; experiment_scenario scales the scene for it.
     # Quick start: the search's path spins the wheels up at 0.7 of their limit, and the exact
     # odometry agrees with the truth (it did not while the sim's contact solver crept: 5.5–12.8 mm).
+    # NLPs prebuilt, as the node does by default: built at the goal, the optimum came too late to
+    # take over in motion in about one run in five.
     r = episode(ros_domain, robot_model="waffle_pi", scenario_path=experiment_scenario("waffle_pi", tmp_path),
-                planner_parameters=NO_PREBUILD)
+                planner_parameters=())
     assert_arrived(r)
     assert r.odometry_drift_m < 0.01, summary(r)
     # It started on the search's path and the optimum took over in motion.

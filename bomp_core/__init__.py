@@ -50,6 +50,14 @@ _EXPORTS: dict[str, str] = {
     # the planner and what it answers
     "BompPlanner": "bomp_core.planner",
     "PlannerConfig": "bomp_core.planner",
+    "Stage1Config": "bomp_core.planner",
+    "Stage2Config": "bomp_core.planner",
+    "HpMeshConfig": "bomp_core.planner",
+    "ConstraintConfig": "bomp_core.planner",
+    "MovingConfig": "bomp_core.planner",
+    "SearchConfig": "bomp_core.search.config",
+    "config_from_mapping": "bomp_core.planner",
+    "ConfigError": "bomp_core.planner",
     "InitialGuess": "bomp_core.planner",
     "MeshChoice": "bomp_core.planner",
     "PlanResult": "bomp_core.planner",
@@ -76,8 +84,10 @@ if TYPE_CHECKING:  # what a type checker and a reader see; at run time __getattr
                                           VehicleKind, VehicleModel, preset)
     from bomp_core.ocp.nlp_store import NlpStore
     from bomp_core.ocp.rollout import Motion
-    from bomp_core.planner import (BompPlanner, InitialGuess, MeshChoice, PlannerConfig, PlanResult, PlanStatus,
-                                   StageStats)
+    from bomp_core.planner import (BompPlanner, ConfigError, ConstraintConfig, HpMeshConfig, InitialGuess,
+                                   MeshChoice, MovingConfig, PlannerConfig, PlanResult, PlanStatus, Stage1Config,
+                                   Stage2Config, StageStats, config_from_mapping)
+    from bomp_core.search.config import SearchConfig
     from bomp_core.report import result_to_dict, write_trajectory
     from bomp_core.validation import ValidationReport, validate
 

@@ -22,6 +22,8 @@ import yaml
 from bomp_core.geometry.gridmap import GridConversion
 from bomp_core.geometry.polygons import PolygonError, convex_polygon, simple_polygon
 from bomp_core.model.vehicles import PRESETS, UnicycleModel, VehicleModel, preset
+from bomp_core.planner import ConfigError as PlannerConfigError
+from bomp_core.planner import PlannerConfig, config_from_mapping
 
 CUSTOM_UNICYCLE = "unicycle"
 ROBOT_MODELS = tuple(sorted(PRESETS)) + (CUSTOM_UNICYCLE,)
@@ -153,14 +155,18 @@ class NodeConfig:
                                 "them instead of building them (about 3x faster); \"\" = $BOMP_NLP_CACHE_DIR, "
                                 "else ~/.cache/bomp/nlp (shared with the bomp CLI); \"none\" = no disk cache.",
                                 read_only=True)
+    planner_config: str = _param("", "The planner's settings as a YAML mapping, the same keys as a scenario file's "
+                                 "'planner:' section (bomp_core.PlannerConfig, e.g. '{stage2: {slots: 3}}'); "
+                                 "\"\" = the defaults. The time budget is planning_timeout_s.", read_only=True)
     map_occupied_threshold: int = _param(65, "Map cells with occupancy >= this (0..100) are obstacles.", 1, 100)
     map_include_unknown: bool = _param(False, "Treat unknown map cells (-1) as obstacles too.")
     map_simplify_m: float = _param(0.03, "Map outline simplification tolerance in metres; the simplified "
                                    "outline is grown by the same amount, so it still covers every occupied "
                                    "cell.", 0.0, 1.0)
     map_inflation_m: float = _param(0.0, "Extra margin in metres grown around the map's obstacles.", 0.0, 1.0)
-    # Built from the fields above by config_from_values; not a parameter.
+    # Built from the fields above by config_from_values; not parameters.
     vehicle: VehicleModel | None = None
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
 
     @property
     def control_period_s(self) -> float:
@@ -220,7 +226,19 @@ def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
                               f"got {checked[name]!r}")
     vehicle = build_vehicle(checked["robot_model"], checked["footprint"], checked["v_max_mps"],
                             checked["omega_max_radps"])
-    return NodeConfig(**checked, vehicle=vehicle)
+    return NodeConfig(**checked, vehicle=vehicle, planner=parse_planner_config(checked["planner_config"]))
+
+
+def parse_planner_config(text: str) -> PlannerConfig:
+    """The planner_config parameter: a YAML mapping read as a scenario's `planner:` section."""
+    try:
+        data = yaml.safe_load(text) if text.strip() else None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"planner_config: not YAML ({exc})") from None
+    try:
+        return config_from_mapping(data, "planner_config")
+    except PlannerConfigError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def _checked(spec: ParamSpec, value: Any) -> Any:

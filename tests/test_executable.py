@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from bomp_core.planner import BompPlanner, PlannerConfig
+from bomp_core.planner import BompPlanner, HpMeshConfig, PlannerConfig
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.model.scenario import load_scenario
 from bomp_core.segments import trajectory_segments
@@ -87,14 +87,14 @@ def test_mesh_refinement_brings_the_integration_error_under_the_tolerance():
     """From a mesh far too coarse (6 segments of two Radau points for an 8.5 s parking), the
     segment errors refine the mesh until the commanded motion stays within 1 cm of the
     collocated one."""
-    coarse = PlannerConfig(hp_sizes=(6, 20, 32), hp_segment_s=100.0, hp_nodes_per_segment=3)
+    coarse = PlannerConfig(hp=HpMeshConfig(sizes=(6, 20, 32), segment_s=100.0, nodes_per_segment=3))
     result = BompPlanner(coarse).plan(load_scenario(SCENARIOS / "S2C1.yaml"))
     names = [s.name for s in result.stages]
     assert any(n.startswith("stage2-mesh") for n in names), names
     first = next(s for s in result.stages if s.name == "stage2")
     assert first.nodes == 6 * 2 + 1
     assert result.ok, result.reason
-    assert result.validation.integration_error_m <= coarse.integration_tolerance_m
+    assert result.validation.integration_error_m <= coarse.hp.integration_tolerance_m
     assert replay_drift_m(result.trajectory, result.problem.vehicle) < 0.01
     assert result.collocated.mesh.n_nodes > first.nodes
 

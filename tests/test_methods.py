@@ -27,7 +27,7 @@ from bomp_core.bench.methods import (
     triangle_fan_ratio,
 )
 from bomp_core.ocp.nlp import NlpBuilder
-from bomp_core.planner import BompPlanner, PlannerConfig
+from bomp_core.planner import BompPlanner, PlannerConfig, Stage1Config
 from bomp_core.bench.scaling import COUNTS, appendix_stage1_variables, corridor_scene, growth_exponent, lane_clearance_m
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_core.validation import validate
@@ -185,9 +185,9 @@ def test_stage1_variables_match_the_appendix():
     which IPOPT takes here as variable bounds, and ours adds the state bounds between nodes.
     The count is the paper's when every point carries every obstacle (slot filter off); by
     default a point carries only the obstacles near it, which is never more."""
-    everything = BompPlanner(PlannerConfig(slot_horizon=math.inf, slot_window=1.0))
+    everything = BompPlanner(PlannerConfig(stage1=Stage1Config(slot_horizon=math.inf, slot_window=1.0)))
     planner = BompPlanner()
-    assert everything.config.stage1_between == 0 and everything.config.stage1_nodes == 15
+    assert everything.config.stage1.between == 0 and everything.config.stage1.nodes == 15
     for problem in (load_scenario(SCENARIO_DIR / "S4C1.yaml"), corridor_scene(2)):
         n = len(problem.obstacles)
         stage1 = next(s for s in everything.plan(problem).stages if s.name == "stage1")
@@ -195,7 +195,7 @@ def test_stage1_variables_match_the_appendix():
         filtered = next(s for s in planner.plan(problem).stages if s.name == "stage1")
         assert filtered.n_variables <= stage1.n_variables
         k = 15
-        between_bounds = planner.config.bound_between * (k - 1)  # the steering angle only
+        between_bounds = planner.config.constraints.bound_between * (k - 1)  # the steering angle only
         assert stage1.n_constraints == 4 * k + 2 + between_bounds + 6 * n * k
     assert appendix_stage1_variables(4) == 1231  # the paper's scenario-4 example
 

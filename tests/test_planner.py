@@ -13,7 +13,7 @@ from bomp_core.cli.main import main as bomp_main
 from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.ocp.mesh import Scheme
 from bomp_core.planner.result import StageKind
-from bomp_core.planner import BompPlanner, PlannerConfig
+from bomp_core.planner import BompPlanner, PlannerConfig, Stage1Config, Stage2Config
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.model.scenario import SCENARIO_DIR, bundled_scenarios, load_scenario
 from bomp_core.validation import BOUND_REL_TOL, validate
@@ -156,7 +156,7 @@ def test_validated_stage1_is_returned_as_partial_when_stage2_cannot_run():
     """Stage 1's commands, integrated, validate on a plain drive (on the paper's scenes its
     15-node polynomial strays too far from what its commands drive: the next test)."""
     problem = PlanningProblem(BURGER, Start(Pose(0.0, 0.0, 0.0)), Goal(Pose(1.0, 0.0, 0.0), 0.1, 0.17))
-    result = BompPlanner(PlannerConfig(stage2_between=())).plan(problem)
+    result = BompPlanner(PlannerConfig(stage2=Stage2Config(between=()))).plan(problem)
     assert result.status == "partial" and not result.ok
     assert result.trajectory is not None and result.collocated.n_nodes == 15
     assert validate(problem, result.trajectory).ok
@@ -167,13 +167,13 @@ def test_the_searchs_path_driven_exactly_is_returned_when_nothing_optimised_vali
     without stage 2 nothing optimised validates: the plan is then the search's path, driven
     exactly and validated (PARTIAL), and the reason says why; from another guess, nothing."""
     scene = load_scenario(bundled_scenarios("S2C3")[0])
-    result = BompPlanner(PlannerConfig(stage2_between=(), stage1_retry_nodes=0)).plan(scene)
+    result = BompPlanner(PlannerConfig(stage1=Stage1Config(retry_nodes=0), stage2=Stage2Config(between=()))).plan(scene)
     assert result.status == "partial" and result.collocated is None
     assert "returning the search's path, driven exactly" in result.reason
     assert [s.name for s in result.stages][-2:] == ["search", "drive+validate"]
     assert validate(scene, result.trajectory).ok
     assert replay_drift_m(result.trajectory, scene.vehicle) < 1e-3
-    line = BompPlanner(PlannerConfig(stage2_between=(), initial_guess="line")).plan(scene)
+    line = BompPlanner(PlannerConfig(initial_guess="line", stage2=Stage2Config(between=()))).plan(scene)
     assert line.status == "failed" and line.trajectory is None
 
 
@@ -182,13 +182,13 @@ def test_a_stage_1_too_coarse_for_the_path_is_solved_again_on_more_nodes():
     stage-1 nodes (a long path through clutter is more than the paper's 15 can follow; 4 nodes
     stand in for too few here): the plan validates and says how; without the retry it does not."""
     scene = load_scenario(bundled_scenarios("tb3_experiment")[0])
-    coarse = PlannerConfig(stage1_nodes=4, stage1_retry_nodes=15)
+    coarse = PlannerConfig(stage1=Stage1Config(nodes=4, retry_nodes=15))
     result = BompPlanner(coarse).plan(scene)
     assert result.status == "success" and "with stage 1 on 15 nodes (on 4: " in result.reason
     assert {s.nodes for s in result.stages if s.kind is StageKind.STAGE1} == {4, 15}
     assert validate(scene, result.trajectory).ok
     assert replay_drift_m(result.trajectory, scene.vehicle) < 0.01
-    without = BompPlanner(dataclasses.replace(coarse, stage1_retry_nodes=0)).plan(scene)
+    without = BompPlanner(dataclasses.replace(coarse, stage1=Stage1Config(nodes=4, retry_nodes=0))).plan(scene)
     assert without.status != "success"
 
 
@@ -255,7 +255,7 @@ def test_refinement_rounds_are_local_and_validate_a_turn_round_parking():
     # The base round's NLP plus the pool: per free point its states and 4 APMJ weights per slot
     # (3 points in every interval instead would add 58 points, 696 variables).
     cfg = PlannerConfig()
-    pool = cfg.refine_pool * (len(problem.vehicle.state_names) + 4 * cfg.stage2_slots)
+    pool = cfg.stage2.refine_pool * (len(problem.vehicle.state_names) + 4 * cfg.stage2.slots)
     assert all(s.n_variables == first.n_variables + pool for s in refine), [s.n_variables for s in refine]
 
 

@@ -28,10 +28,10 @@ def _stage2_call(vehicle, goal: Pose, segments: int, free_taus: np.ndarray | Non
     cfg = PlannerConfig()
     cache = RecordingCache()
     ctx = Context(problem)
-    seed = simple_guess(problem, InitialGuess.LINE, cfg.stage1_nodes).on_mesh(Mesh.uniform(segments, cfg.hp_nodes_per_segment))
-    traj, out = Stage2(cfg, cache).solve(ctx, seed, cfg.stage2_between[0], "stage2", free_taus)
+    seed = simple_guess(problem, InitialGuess.LINE, cfg.stage1.nodes).on_mesh(Mesh.uniform(segments, cfg.hp.nodes_per_segment))
+    traj, out = Stage2(cfg, cache).solve(ctx, seed, cfg.stage2.between[0], "stage2", free_taus)
     nlp, call = cache.calls[-1]
-    options = dict(cfg.solver_options) | dict(cfg.stage2_solver_options)
+    options = dict(cfg.solver_options) | dict(cfg.stage2.solver_options)
     return ctx, seed.mesh, nlp, call, out, fatrop_options(options)
 
 

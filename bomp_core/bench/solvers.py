@@ -97,19 +97,19 @@ def capture(problem: PlanningProblem, cfg: PlannerConfig) -> tuple[list[Captured
         return [], None
     ctx = Context(_near_obstacles(local, guess, cfg))
     cache = RecordingCache()
-    first = Stage1(cfg, cache).run(ctx, anchored(as_trajectory(guess), ctx.problem), cfg.stage1_between, "stage1")
+    first = Stage1(cfg, cache).run(ctx, anchored(as_trajectory(guess), ctx.problem), cfg.stage1.between, "stage1")
     stage2 = Stage2(cfg, cache)
     seed2 = None
     if first.traj is not None:
         seed2 = first.traj.on_mesh(stage2.first_mesh(first.traj))
-        stage2.solve(ctx, seed2, cfg.stage2_between[0], "stage2")
+        stage2.solve(ctx, seed2, cfg.stage2.between[0], "stage2")
     base = dict(cfg.solver_options)
     out = []
     for nlp, call in cache.calls:
         stage1 = nlp.key[0] == "stage1"
         kind = StageKind.STAGE1 if stage1 else StageKind.STAGE2
-        mesh = Mesh.single(cfg.stage1_nodes) if stage1 else seed2.mesh
-        extra = cfg.stage1_solver_options if stage1 else cfg.stage2_solver_options
+        mesh = Mesh.single(cfg.stage1.nodes) if stage1 else seed2.mesh
+        extra = cfg.stage1.solver_options if stage1 else cfg.stage2.solver_options
         out.append(Captured(problem.name, kind, nlp, call, mesh, base | dict(extra)))
     return out, ctx
 

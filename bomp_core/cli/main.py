@@ -6,14 +6,21 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
+
+import yaml
 
 from bomp_core.cli.bench import add_bench_parser
 from bomp_core.ocp.nlp_store import ENV_DIR, NlpStore, default_directory
-from bomp_core.planner import BompPlanner, PlanStatus
+from bomp_core.planner import BompPlanner, ConfigError, PlannerConfig, PlanStatus, config_from_mapping
 from bomp_core import __version__
 from bomp_core.report import write_trajectory
 from bomp_core.model.scenario import ScenarioError, load_scenario
+
+# `bomp plan`'s budget when neither the command line nor the scenario gives one: enough for the
+# slowest scene the benchmarks hold, and an end for the ones no budget would save.
+DEFAULT_TIME_LIMIT_S = 30.0
 
 
 def nlp_store(args: argparse.Namespace) -> NlpStore | None:
@@ -27,15 +34,29 @@ def _add_cache_flag(parser: argparse.ArgumentParser) -> None:
                              f"${ENV_DIR}, else $XDG_CACHE_HOME/bomp/nlp, and save the ones it builds there)")
 
 
+def planner_config(path: str | Path, time_limit_s: float | None) -> PlannerConfig:
+    """The scenario file's `planner:` section, with the command line's budget (0: none) over the
+    file's, and DEFAULT_TIME_LIMIT_S where neither gives one."""
+    data = yaml.safe_load(Path(path).read_text())
+    try:
+        config = config_from_mapping(data.get("planner") if isinstance(data, dict) else None)
+    except ConfigError as exc:
+        raise ScenarioError(f"{path}: {exc}") from None
+    if time_limit_s is not None:
+        return replace(config, time_limit_s=time_limit_s or None)
+    return config if config.time_limit_s is not None else replace(config, time_limit_s=DEFAULT_TIME_LIMIT_S)
+
+
 def _plan(args: argparse.Namespace) -> int:
     try:
         problem = load_scenario(args.scenario)
+        config = planner_config(args.scenario, args.time_limit)
     except ScenarioError as exc:
         print(f"bomp plan: invalid scenario: {exc}", file=sys.stderr)
         return 2
     store = nlp_store(args)
-    planner = BompPlanner(store=store)
-    result = planner.plan(problem, time_limit_s=args.time_limit)
+    planner = BompPlanner(config, store=store)
+    result = planner.plan(problem)
     if args.output:
         write_trajectory(result, args.output)
     if args.verbose:
@@ -65,6 +86,16 @@ def _plan(args: argparse.Namespace) -> int:
         return 0
     print(f"bomp plan: {problem.name}: {result.status}: {result.reason}", file=sys.stderr)
     return 3 if result.status is PlanStatus.PARTIAL else 1
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number of seconds: {text!r}") from None
+    if not (value >= 0.0 and value != float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a finite number of seconds >= 0, got {text!r}")
+    return value
 
 
 def _plot(args: argparse.Namespace) -> int:
@@ -99,7 +130,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("scenario")
     p.add_argument("-o", "--output", help="write TRAJ.json here")
     p.add_argument("-v", "--verbose", action="store_true", help="print the stage timings")
-    p.add_argument("--time-limit", type=float, metavar="S", help="wall-clock budget in seconds")
+    p.add_argument("--time-limit", type=_seconds, metavar="S",
+                   help=f"wall-clock budget in seconds, 0 for none (default: the scenario's planner.time_limit_s, "
+                        f"else {DEFAULT_TIME_LIMIT_S:g})")
     _add_cache_flag(p)
     p.set_defaults(func=_plan)
     q = sub.add_parser("plot", help="draw a TRAJ.json over its scenario")

@@ -22,7 +22,7 @@ _BICYCLE_LIMITS = ("v_max_mps", "steer_max_rad", "steer_rate_max_radps")
 _UNICYCLE_LIMITS = ("v_max_mps", "omega_max_radps")
 _WHEEL_KEYS = ("wheel_radius_m", "wheel_separation_m", "wheel_speed_max_radps", "wheel_accel_max_radps2")
 _TOP_KEYS = ("name", "vehicle", "limits", "start", "goal", "obstacles", "map", "map_conversion", "safety_margin",
-             "beta")
+             "beta", "planner")  # planner: the planner's settings (bomp_core.planner.config_from_mapping)
 _VEHICLE_KEYS = ("model", "preset", "footprint", "name", "wheelbase_m", *_WHEEL_KEYS)
 _START_KEYS = ("x", "y", "theta", "steer")
 _GOAL_KEYS = ("x", "y", "theta", "position_tolerance_m", "heading_tolerance_rad")

@@ -1,6 +1,6 @@
 """The two-stage BOMP algorithm (Algorithm 1), with every result validated as it is driven.
 
-Stage 1 solves the ε-MAKKT problem (eq. 20) on `stage1_nodes` LGL nodes for a decreasing ε
+Stage 1 solves the ε-MAKKT problem (eq. 20) on `stage1.nodes` LGL nodes for a decreasing ε
 sequence until the trajectory is collision-free at its nodes (the paper's rule); each node
 carries only the obstacles near the guess around it (fixed-structure slots). Stage 2 puts it on
 its mesh (hp Radau segments with a break at every gear change, or the paper's 30 LGL nodes),
@@ -9,10 +9,10 @@ solves the APMJ problem (eq. 22) on their active points. The commands of the res
 integrated (`bomp_core.ocp.rollout`) and that motion is validated. Where it strays from the
 collocated one, the mesh is refined by the segment errors (`bomp_core.ocp.refinement`); where it
 touches an obstacle, stage 2 is solved again with denser constraint points in the node
-intervals that touch (`local_refinement`; `stage2_between`, one entry per round). If that quick
+intervals that touch (`local_refinement`; `stage2.between`, one entry per round). If that quick
 path does not validate, stage 1 is solved again from the initial guess with constraint points
 between its nodes, and stage 2 starts again from it. If that fails too, the whole algorithm runs
-once more on `stage1_retry_nodes` stage-1 nodes. Only a validated motion is reported as a success.
+once more on `stage1.retry_nodes` stage-1 nodes. Only a validated motion is reported as a success.
 
 The stages live in `stage1` and `stage2`, the initial guesses in `guesses`; this module holds the
 orchestration: the local frame, the obstacles that matter, and the order of the paths.
@@ -41,7 +41,6 @@ from bomp_core.planner.guesses import anchored, as_trajectory, default_guess
 from bomp_core.planner.result import PlanResult, PlanStatus, StageStats, blocked_result
 from bomp_core.planner.stage1 import Stage1
 from bomp_core.planner.stage2 import Stage2
-from bomp_core.search.config import SearchConfig
 from bomp_core.validation import validate
 
 GUESS_SAMPLES = 60
@@ -50,22 +49,16 @@ PREBUILT_SLOTS = (0, 2, 4)  # footprints along a guess from which the relevant o
 
 
 def relevant_obstacles(problem: PlanningProblem, guess: Trajectory | Motion, config: PlannerConfig) -> set[int]:
-    """Obstacles within `obstacle_horizon` footprint radii of the guessed footprints: the ones a
-    plan from this guess starts with."""
+    """Obstacles within `constraints.obstacle_horizon` footprint radii of the guessed footprints:
+    the ones a plan from this guess starts with."""
     if not problem.obstacles:
         return set()
-    radii = config.moving_obstacle_horizon if problem.is_dynamic else config.obstacle_horizon
+    radii = config.moving.obstacle_horizon if problem.is_dynamic else config.constraints.obstacle_horizon
     horizon = radii * footprint_radius(problem.vehicle)
     times = np.linspace(0.0, guess.t_final_s, GUESS_SAMPLES)
     states, _ = guess.at(times)
     near = problem.timed_obstacles().distances(states[:3].T, times).min(axis=0) <= horizon
     return set(np.flatnonzero(near).tolist())
-
-
-def nlp_context(config: PlannerConfig) -> str:
-    """What the planner's NLP builds depend on besides their keys, for the names of stored
-    entries: the configuration, without the search's (the warm start builds no NLP)."""
-    return repr(replace(config, search=SearchConfig()))
 
 
 class BompPlanner:
@@ -74,11 +67,11 @@ class BompPlanner:
 
     def __init__(self, config: PlannerConfig | None = None, store: NlpStore | None = None) -> None:
         self.config = config or PlannerConfig()
-        self.cache = NlpCache(store, nlp_context(self.config))
+        self.cache = NlpCache(store, self.config.nlp_context())
         self._stage1 = Stage1(self.config, self.cache)
         self._stage2 = Stage2(self.config, self.cache)
-        retry = replace(self.config, stage1_nodes=self.config.stage1_retry_nodes)
-        self._retry_stage1 = Stage1(retry, self.cache) if retry.stage1_nodes > self.config.stage1_nodes else None
+        retry = replace(self.config, stage1=replace(self.config.stage1, nodes=self.config.stage1.retry_nodes))
+        self._retry_stage1 = Stage1(retry, self.cache) if retry.stage1.nodes > self.config.stage1.nodes else None
 
     def prebuild_steps(self, vehicle: VehicleModel, beta: float = 0.5,
                        slot_counts: tuple[int, ...] = PREBUILT_SLOTS, vertices: int = 4) -> list[Callable[[], object]]:
@@ -107,8 +100,9 @@ class BompPlanner:
         failed, and `trajectory` is an earlier result that did validate) or FAILED.
         initial_guess: e.g. the rest of the plan being driven; it goes straight to stage 2.
         cancelled: polled while planning; once true the plan ends as if its time limit had come
-        (`Budget`)."""
+        (`Budget`). time_limit_s: None takes the config's."""
         t0 = time.perf_counter()
+        time_limit_s = self.config.time_limit_s if time_limit_s is None else time_limit_s
         budget = Budget(t0 + time_limit_s if time_limit_s is not None else math.inf, cancelled)
         blocked = blocked_result(problem)
         if blocked is not None:
@@ -132,7 +126,7 @@ class BompPlanner:
             return PlanResult(PlanStatus.FAILED, reason, problem, stages=tuple(stages), total_s=time.perf_counter() - t0,
                               infeasible=True)
         given = initial_guess is not None or quick is not None
-        direct = given and self.config.direct_stage2
+        direct = given and self.config.stage2.direct
         solved = self._solve_relevant(local, guess, stages, budget, direct)
         if given and solved.status is PlanStatus.FAILED and not budget.spent():
             # Stage 2 from the caller's guess (the rest of a plan, from a pose it no longer starts
@@ -165,7 +159,7 @@ class BompPlanner:
     def _instead_of_failure(self, problem: PlanningProblem, local: PlanningProblem, shift: tuple[float, float],
                             failed: PlanResult, budget: Budget, t0: float,
                             quick: PlanResult | None = None) -> PlanResult:
-        """Where Algorithm 1 from the search's path failed: the same on `stage1_retry_nodes`
+        """Where Algorithm 1 from the search's path failed: the same on `stage1.retry_nodes`
         stage-1 nodes if that validates, else the search's path driven exactly (PARTIAL) if that
         does, else the failure. quick: that driven path, when already planned."""
         fallback = self._driven_search_instead(problem, failed, budget, t0, quick)
@@ -173,14 +167,14 @@ class BompPlanner:
         if finer is None:
             return fallback
         if finer.status is PlanStatus.SUCCESS:
-            reason = (f"validated with stage 1 on {self.config.stage1_retry_nodes} nodes "
-                      f"(on {self.config.stage1_nodes}: {failed.reason})")
+            reason = (f"validated with stage 1 on {self.config.stage1.retry_nodes} nodes "
+                      f"(on {self.config.stage1.nodes}: {failed.reason})")
             return replace(finer, stages=fallback.stages + finer.stages, reason=reason)
         return replace(fallback, stages=fallback.stages + finer.stages, total_s=time.perf_counter() - t0)
 
     def _with_finer_stage1(self, problem: PlanningProblem, local: PlanningProblem, shift: tuple[float, float],
                            budget: Budget, t0: float) -> PlanResult | None:
-        """Algorithm 1 once more with `stage1_retry_nodes` stage-1 nodes, from the search's path
+        """Algorithm 1 once more with `stage1.retry_nodes` stage-1 nodes, from the search's path
         timed on them; None when there are no more nodes to try or no time left."""
         retry = self._retry_stage1
         if retry is None or budget.spent():
@@ -206,9 +200,7 @@ class BompPlanner:
 
     def _search_plan(self, problem: PlanningProblem, time_limit_s: float | None) -> PlanResult:
         """The search's path driven and validated, with the clearance the safety margin keeps."""
-        search = replace(self.config.search, clearance_m=margin_clearance_m(problem))
-        if time_limit_s is not None:
-            search = replace(search, time_limit_s=min(search.time_limit_s, time_limit_s))
+        search = self.config.search.with_clearance(margin_clearance_m(problem)).within(time_limit_s)
         return search_plan(problem, replace(self.config, search=search))
 
     def plan_quick(self, problem: PlanningProblem, time_limit_s: float | None = None,
@@ -279,21 +271,21 @@ class BompPlanner:
         cfg = self.config
         stage1, stage2 = stage1 or self._stage1, self._stage2
         guess = anchored(as_trajectory(guess), ctx.problem)
-        if direct and cfg.stage2_between:
-            rounds = cfg.stage2_between if ctx.problem.is_dynamic else cfg.stage2_between[:1]
+        if direct and cfg.stage2.between:
+            rounds = cfg.stage2.between if ctx.problem.is_dynamic else cfg.stage2.between[:1]
             best, reason = stage2.rounds(ctx, guess.on_mesh(stage2.first_mesh(guess)), rounds, "stage2-direct")
             if best is not None and best.ok:
                 return Solved(best, None, PlanStatus.SUCCESS, "validated")
             return Solved(best, None, PlanStatus.FAILED, reason)  # the caller falls back to its own guess
         # Algorithm 1 as the paper states it: stage 1 stops at the first ε whose trajectory is
         # collision-free at its constraint points; stage 2 and its first refinement rounds follow.
-        first = stage1.run(ctx, guess, cfg.stage1_between, "stage1")
+        first = stage1.run(ctx, guess, cfg.stage1.between, "stage1")
         if first.traj is None:
             out1 = first.out
             why = "time limit reached" if ctx.out_of_time() else f"stage 1 solver failed ({out1.status if out1 else 'not run'})"
             return Solved(None, None, PlanStatus.FAILED, why)
         seed = first.traj.on_mesh(stage2.first_mesh(first.traj))
-        best, reason = stage2.rounds(ctx, seed, cfg.stage2_between)
+        best, reason = stage2.rounds(ctx, seed, cfg.stage2.between)
         if best is not None and best.ok:
             return Solved(best, first.traj, PlanStatus.SUCCESS, "validated")
         # Otherwise the thorough path: a stage 1 that still cuts an obstacle between its points is
@@ -303,7 +295,7 @@ class BompPlanner:
         if not ctx.out_of_time() and first.collides(ctx):
             traj1 = stage1.thorough(ctx, guess, first)
             seed = traj1.on_mesh(stage2.first_mesh(traj1))
-            best, reason = stage2.rounds(ctx, seed, cfg.stage2_between, "stage2-thorough", widen=True)
+            best, reason = stage2.rounds(ctx, seed, cfg.stage2.between, "stage2-thorough", widen=True)
         if best is not None and best.ok:
             return Solved(best, traj1, PlanStatus.SUCCESS, "validated")
         fallback = ctx.fallback()

@@ -36,22 +36,19 @@ def default_guess(
     kind = config.initial_guess
     if kind is InitialGuess.SEARCH:
         t = time.perf_counter()
-        search = config.search
-        left = budget.left_s()
-        if left is not None:  # the search shares the plan's time budget
-            search = replace(search, time_limit_s=min(search.time_limit_s, left))
+        search = config.search.within(budget.left_s())  # the search shares the plan's time budget
         guess = spacetime_guess if problem.is_dynamic else search_guess
-        found = guess(problem, config.stage1_nodes, search)
+        found = guess(problem, config.stage1.nodes, search)
         status = "found" if found else "no path (straight-line guess instead)"
         its = found[1].expansions if found else 0
-        stages.append(StageStats("search", None, config.stage1_nodes, its, status,
+        stages.append(StageStats("search", None, config.stage1.nodes, its, status,
                                  time.perf_counter() - t, 0.0, 0, 0, StageKind.SEARCH))
         if found is not None:
             return found[0]
         if goal_unreachable(problem, config.search):
             return None
         kind = InitialGuess.LINE
-    return simple_guess(problem, kind, config.stage1_nodes, config.t_final_guess_s)
+    return simple_guess(problem, kind, config.stage1.nodes, config.t_final_guess_s)
 
 
 def simple_guess(problem: PlanningProblem, kind: InitialGuess, n: int, t_final_s: float | None = None) -> Trajectory:

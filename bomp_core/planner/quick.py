@@ -87,7 +87,7 @@ def search_plan(problem: PlanningProblem, config: PlannerConfig = PlannerConfig(
     if local.is_dynamic:
         result = _yielding_search_plan(local, config, t0)
     else:
-        found = search_guess(local, config.stage1_nodes, config.search)
+        found = search_guess(local, config.stage1.nodes, config.search)
         stages = [_search_stage(found, t0)]
         result = (drive_and_validate(local, path_pieces(_geometric(found[1])), stages, t0) if found is not None
                   else _no_path(local, stages, t0))
@@ -107,7 +107,7 @@ def _yielding_search_plan(local: PlanningProblem, config: PlannerConfig, t0: flo
             return None, None
         return _poses_of(motion), motion
 
-    found, motion, warp = yielding_search(local, config.stage1_nodes, config.search, TimingConfig(), YieldConfig(),
+    found, motion, warp = yielding_search(local, config.stage1.nodes, config.search, TimingConfig(), YieldConfig(),
                                           timed)
     stages = [_search_stage(found, t0)]
     if found is None or motion is None:

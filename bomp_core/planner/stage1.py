@@ -48,14 +48,14 @@ class Stage1:
         self._cache = cache
 
     def thorough(self, ctx: Context, guess: Trajectory, first: Stage1Pass) -> Trajectory:
-        """Stage 1 once more from the initial guess, with `stage1_dense_between` MAKKT points inside
+        """Stage 1 once more from the initial guess, with `stage1.dense_between` MAKKT points inside
         every node interval, down the ε sequence to the first result free at all its points; the
         first pass's result when that fails. Not from the first pass's result: it cuts obstacles
         between nodes, and an ε continuation from it stays in its homotopy."""
         cfg = self.config
-        if cfg.stage1_dense_between <= cfg.stage1_between:
+        if cfg.stage1.dense_between <= cfg.stage1.between:
             return first.traj
-        dense = self.run(ctx, guess, cfg.stage1_dense_between, "stage1-dense")
+        dense = self.run(ctx, guess, cfg.stage1.dense_between, "stage1-dense")
         return dense.traj if dense.traj is not None else first.traj
 
     def run(self, ctx: Context, guess: Trajectory, between: int, name: str) -> Stage1Pass:
@@ -65,22 +65,22 @@ class Stage1:
         When a result comes close to an obstacle its point does not carry, the slots are
         recomputed from that result and the same ε is solved again."""
         cfg = self.config
-        mesh = Mesh.single(cfg.stage1_nodes)
+        mesh = Mesh.single(cfg.stage1.nodes)
         taus = Pseudospectral(mesh).constraint_taus(between)
         seed = guess.on_mesh(mesh)
         layout = self.slot_layout(ctx, seed, taus)
         prev = None
         result = Stage1Pass(None, None)
         repairs, i = 0, 0
-        while i < len(cfg.epsilons):
-            eps = cfg.epsilons[i]
+        while i < len(cfg.stage1.epsilons):
+            eps = cfg.stage1.epsilons[i]
             out = self._solve(ctx, mesh, taus, between, layout, eps, prev, seed, name)
             if not out.converged:
                 # keep the previous ε's trajectory, if any
                 return result if result.traj is not None else replace(result, out=out)
             traj = trajectory_of(ctx.problem.vehicle, out, mesh)
             wider = self.slot_layout(ctx, traj, taus, layout, close_only=True)
-            if wider is not None and repairs < cfg.slot_repairs and not ctx.out_of_time():
+            if wider is not None and repairs < cfg.stage1.slot_repairs and not ctx.out_of_time():
                 layout, seed, prev, repairs = wider, traj, None, repairs + 1
                 continue  # the same ε again, with the slots this result needs
             prev = out
@@ -102,14 +102,14 @@ class Stage1:
         t_ref = seed.t_final_s if prev is None else float(prev.value("tf")[0, 0])
         times = PointTimes(0.5 * (taus + 1.0), t_ref) if problem.is_dynamic else None
         formulation.fill(call, layout, len(ctx.footprint_c), problem, times)
-        formulation.set_bounds(call, layout, eps, ctx.margins(taus, eps, self.config.end_ramp, self.config.moving_margin))
+        formulation.set_bounds(call, layout, eps, ctx.margins(taus, eps, self.config.constraints.end_ramp, self.config.moving.margin))
         if prev is None:
             self._seed(call, ctx, seed, taus, layout)
         else:
             call.x0[:] = prev.x
         t = time.perf_counter()
         out = call.run(ctx.budget.deadline_s, ctx.budget.cancelled)
-        ctx.record(name, StageKind.STAGE1, eps, self.config.stage1_nodes, out, time.perf_counter() - t, build_s)
+        ctx.record(name, StageKind.STAGE1, eps, self.config.stage1.nodes, out, time.perf_counter() - t, build_s)
         return out
 
     def slot_layout(
@@ -128,9 +128,9 @@ class Stage1:
         frac = np.linspace(0.0, 1.0, SLOT_SAMPLES)
         states, _ = traj.at(frac * traj.t_final_s)
         dist = ctx.obstacles.distances(states[:3].T, frac * traj.t_final_s)  # (samples, obstacles)
-        window = np.abs(frac[None, :] - 0.5 * (taus[:, None] + 1.0)) <= cfg.slot_window
+        window = np.abs(frac[None, :] - 0.5 * (taus[:, None] + 1.0)) <= cfg.stage1.slot_window
         near = np.where(window[:, :, None], dist[None, :, :], np.inf).min(axis=1)  # (points, obstacles)
-        horizon = cfg.slot_horizon * footprint_radius(ctx.problem.vehicle)
+        horizon = cfg.stage1.slot_horizon * footprint_radius(ctx.problem.vehicle)
         chosen = near <= horizon
         had = np.zeros_like(chosen)
         if previous is not None:
@@ -159,25 +159,25 @@ class Stage1:
 
     def prebuild_steps(self, ctx: Context, slot_counts: tuple[int, ...], vertices: int) -> list[Callable[[], object]]:
         """One build each: the first pass's NLP for these slot counts, obstacles of up to `vertices`."""
-        between = self.config.stage1_between
+        between = self.config.stage1.between
         return [partial(self._nlp, ctx, between, MakktJ2(slots, max(4, vertices))) for slots in slot_counts]
 
     def _nlp(self, ctx: Context, between: int, formulation: MakktJ2) -> tuple[BuiltNlp, float]:
         cfg = self.config
         moving = ctx.problem.is_dynamic
-        key = ("stage1", ctx.problem.vehicle, ctx.problem.beta, cfg.stage1_nodes, between, formulation)
+        key = ("stage1", ctx.problem.vehicle, ctx.problem.beta, cfg.stage1.nodes, between, formulation)
         key += ("moving",) if moving else ()
         return self._cache.get(key, lambda: self._build(ctx, between, formulation, moving))
 
     def _build(self, ctx: Context, between: int, formulation: MakktJ2, moving: bool) -> BuiltNlp:
         cfg = self.config
-        draft = declare_ocp(ctx.problem.vehicle, Mesh.single(cfg.stage1_nodes))
+        draft = declare_ocp(ctx.problem.vehicle, Mesh.single(cfg.stage1.nodes))
         b, ps = draft.builder, draft.transcription
         if formulation.slots:
             poses = ps.states_at(draft.syms, ps.constraint_taus(between), b)[:3, :]
             formulation.declare(b, poses, ctx.footprint_c, ctx.center_b, draft.syms.t_final if moving else None)
-        options = dict(cfg.solver_options) | dict(cfg.stage1_solver_options)
-        return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.bound_between)
+        options = dict(cfg.solver_options) | dict(cfg.stage1.solver_options)
+        return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.constraints.bound_between)
 
     @staticmethod
     def _seed(call: NlpCall, ctx: Context, seed: Trajectory, taus: np.ndarray, layout: SlotLayout) -> None:

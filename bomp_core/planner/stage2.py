@@ -4,7 +4,7 @@ constraints that stage 1's trajectory (or the plan being replaced) makes active.
 After every solve the commands are integrated and validated. Where the motion strays from the
 collocated one, the mesh is refined by its segment errors (`bomp_core.ocp.refinement`); where it
 touches an obstacle, the next round has denser constraint points in the node intervals that
-touch (`local_refinement`; `stage2_between`, one entry per round).
+touch (`local_refinement`; `stage2.between`, one entry per round).
 """
 
 from __future__ import annotations
@@ -46,12 +46,12 @@ class Stage2:
 
     def first_mesh(self, seed: Trajectory) -> Mesh:
         """Stage 2's first mesh: the paper's single segment, or hp segments of at most
-        `hp_segment_s` (as far as the sizes reach) with a break at every gear change of the seed."""
+        `hp.segment_s` (as far as the sizes reach) with a break at every gear change of the seed."""
         cfg = self.config
         if cfg.mesh is MeshChoice.PAPER:
-            return Mesh.single(cfg.paper_nodes)
-        size = structure_size(seed.t_final_s, cfg.hp_segment_s, cfg.hp_sizes)
-        return initial_mesh(Mesh.uniform(size, cfg.hp_nodes_per_segment), seed)
+            return Mesh.single(cfg.hp.paper_nodes)
+        size = structure_size(seed.t_final_s, cfg.hp.segment_s, cfg.hp.sizes)
+        return initial_mesh(Mesh.uniform(size, cfg.hp.nodes_per_segment), seed)
 
     def rounds(
         self, ctx: Context, seed: Trajectory, rounds: tuple[int, ...], name: str = "stage2", widen: bool = False
@@ -107,20 +107,20 @@ class Stage2:
         structure size; None when the mesh is fine, or may not change."""
         cfg = self.config
         mesh = cand.traj.mesh
-        if mesh.scheme is not Scheme.LGR or rounds_done >= cfg.mesh_rounds:
+        if mesh.scheme is not Scheme.LGR or rounds_done >= cfg.hp.rounds:
             return None
-        if not cand.report.integration_error_m > cfg.integration_tolerance_m:
+        if not cand.report.integration_error_m > cfg.hp.integration_tolerance_m:
             return None
         if swept_contacts(ctx.problem, cand.traj):
             return None  # the solution itself is in contact: constraint points, not the mesh, are wanting
         errors = segment_errors(cand.traj, ctx.problem.vehicle, footprint_radius(ctx.problem.vehicle),
-                                cfg.segment_tolerance_m)
+                                cfg.hp.segment_tolerance_m)
         if errors.ok:
             errors = MeshErrors(errors.per_segment_m, 0.5 * errors.max_m)  # the sum is what strays
         order = method_order(mesh)
         finer = redistributed(mesh, errors, gear_changes(cand.traj), order)
         if finer is None:
-            bigger = grown(mesh, errors, cfg.hp_sizes, order)
+            bigger = grown(mesh, errors, cfg.hp.sizes, order)
             finer = initial_mesh(bigger, cand.traj) if bigger is not None else None
         return finer
 
@@ -133,7 +133,7 @@ class Stage2:
         round adds free points where the report asks (`local_refinement`) or, once they do not
         fit the pool and only with widen, `density` in every interval."""
         cfg = self.config
-        base = cfg.stage2_between[0]
+        base = cfg.stage2.between[0]
         if report is None:
             return density, np.empty(0)
         # contact, and state bounds exceeded between nodes
@@ -141,12 +141,12 @@ class Stage2:
         if not times:
             return None  # denser points cannot fix the goal or a node
         if between in (None, base):  # no round in every interval denser than the first yet
-            previous = cfg.stage2_between[attempt - 1] if attempt > 0 else base
+            previous = cfg.stage2.between[attempt - 1] if attempt > 0 else base
             hits = 2.0 * np.array(times) / last.t_final_s - 1.0
-            free = local_refinement(last.tau, hits, levels, density, previous, base, cfg.refine_pool)
+            free = local_refinement(last.tau, hits, levels, density, previous, base, cfg.stage2.refine_pool)
             if free is not None:
                 return base, free
-        if not widen or density > cfg.global_between_max:
+        if not widen or density > cfg.stage2.global_between_max:
             return None
         return density, np.empty(0)
 
@@ -159,13 +159,13 @@ class Stage2:
         cfg = self.config
         problem = ctx.problem
         free_taus = np.empty(0) if free_taus is None else free_taus
-        pool = cfg.refine_pool if len(free_taus) else 0
+        pool = cfg.stage2.refine_pool if len(free_taus) else 0
         nlp, build_s = self._nlp(ctx, seed.mesh, between, pool)
         fixed = Pseudospectral(seed.mesh).constraint_taus(between)
         unused = np.full(pool - len(free_taus), -1.0)
         taus = np.concatenate([fixed, free_taus, unused])
         active = self._active_constraints(ctx, seed, taus[: len(taus) - len(unused)]) + [[] for _ in unused]
-        margins = ctx.margins(taus, 0.0, cfg.end_ramp, cfg.moving_margin)
+        margins = ctx.margins(taus, 0.0, cfg.constraints.end_ramp, cfg.moving.margin)
         call = nlp.new_call()
         # Stage 1 (or the plan being replaced) chose how far to turn; stage 2 refines, so it stays
         # on that terminal-heading branch (no extra turn in place, see set_ocp_bounds).
@@ -198,10 +198,10 @@ class Stage2:
         problem = ctx.problem
         for j in sorted({int(j) for row in candidates for j in row}):
             points = np.array([k for k, row in enumerate(candidates) if j in row])
-            polygon, threshold = problem.obstacles[j], self.config.active_threshold
+            polygon, threshold = problem.obstacles[j], self.config.stage2.active_threshold
             if not problem.motion(j).is_static:
                 polygon = polygons_at(polygon, problem.motion(j), times[points])
-                threshold = self.config.moving_active_threshold
+                threshold = self.config.moving.active_threshold
             b_pts = to_vehicle_frames(polygon, poses[points], ctx.center_b)
             for k, b_k, ev in zip(points.tolist(), b_pts, mj_eval_many(ctx.footprint_c, b_pts)):
                 if ev.active_a and ev.value <= threshold:
@@ -218,7 +218,7 @@ class Stage2:
         if not ctx.problem.obstacles:
             return [np.empty(0, dtype=int)] * poses.shape[1]
         cfg = self.config
-        loosest = max(cfg.active_threshold, cfg.moving_active_threshold if ctx.problem.is_dynamic else 0.0)
+        loosest = max(cfg.stage2.active_threshold, cfg.moving.active_threshold if ctx.problem.is_dynamic else 0.0)
         reach = np.max(np.linalg.norm(ctx.footprint_c, axis=1)) / max(1.0 - loosest, 1e-6)
         c, s = np.cos(poses[2]), np.sin(poses[2])
         cx = poses[0] + c * ctx.center_b[0] - s * ctx.center_b[1]
@@ -228,19 +228,19 @@ class Stage2:
 
     # ------------------------------------------------------------------ NLP
     def _slots(self, problem: PlanningProblem) -> int:
-        return self.config.moving_stage2_slots if problem.is_dynamic else self.config.stage2_slots
+        return self.config.moving.stage2_slots if problem.is_dynamic else self.config.stage2.slots
 
     def prebuild_steps(self, ctx: Context) -> list[Callable[[], object]]:
         """One build each: the first round's NLP for every mesh size, smallest first (a round's
         structure depends on nothing else)."""
         cfg = self.config
-        if not cfg.stage2_between:
+        if not cfg.stage2.between:
             return []
         if cfg.mesh is MeshChoice.PAPER:
-            meshes = [Mesh.single(cfg.paper_nodes)]
+            meshes = [Mesh.single(cfg.hp.paper_nodes)]
         else:
-            meshes = [Mesh.uniform(size, cfg.hp_nodes_per_segment) for size in sorted(cfg.hp_sizes)]
-        return [partial(self._nlp, ctx, mesh, cfg.stage2_between[0], 0) for mesh in meshes]
+            meshes = [Mesh.uniform(size, cfg.hp.nodes_per_segment) for size in sorted(cfg.hp.sizes)]
+        return [partial(self._nlp, ctx, mesh, cfg.stage2.between[0], 0) for mesh in meshes]
 
     def _nlp(self, ctx: Context, mesh: Mesh, between: int, pool: int) -> tuple[BuiltNlp, float]:
         cfg = self.config
@@ -257,8 +257,8 @@ class Stage2:
         if pool:
             poses = ca.horzcat(poses, ps.states_at_free(draft.syms, draft.builder, pool)[:3, :])
         Apmj(self._slots(ctx.problem)).declare(draft.builder, poses, ctx.center_b, draft.syms.t_final if moving else None)
-        options = dict(cfg.solver_options) | dict(cfg.stage2_solver_options)
-        return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.bound_between)
+        options = dict(cfg.solver_options) | dict(cfg.stage2.solver_options)
+        return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.constraints.bound_between)
 
 
 def local_refinement(

@@ -1,45 +1,93 @@
-"""Hybrid A* settings (`bomp_core.search.hybrid_astar`)."""
+"""Hybrid A* settings (`bomp_core.search.hybrid_astar`).
+
+`SearchConfig`'s own fields are what a user tunes (the budget, how greedy, one tree or two); its
+groups hold the expert's details. Lengths given as None are derived from the footprint (see
+`bomp_core.search.scales`), so one configuration serves a 4.7 m car and an 18 cm TurtleBot.
+"""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 
 @dataclass(frozen=True)
-class SearchConfig:
-    """Hybrid A* settings. Lengths given as None are derived from the footprint (see `bomp_core.search.scales`),
-    so one configuration serves a 4.7 m car and an 18 cm TurtleBot."""
+class ClearanceConfig:
+    """The gap the search keeps from obstacles (the planner sets `m` from the safety margin)."""
 
-    clearance_m: float | None = None  # None: clearance_fraction × sqrt(footprint area)
-    clearance_fraction: float = 0.03
+    m: float | None = None  # None: fraction × sqrt(footprint area)
+    fraction: float = 0.03
     # A start or goal closer to an obstacle than the clearance would make the search fail at once,
     # so the clearance shrinks to this fraction of the smaller end gap when needed.
-    end_clearance_fraction: float = 0.5
-    check_step_m: float = 0.05  # upper bound on vertex motion between checked poses
+    end_fraction: float = 0.5
+
+
+@dataclass(frozen=True)
+class GridConfig:
+    """The lattice the search's closed set is kept on."""
+
     xy_cell_m: float | None = None  # None: footprint length / cells_per_length (below)
     # A car threads narrow passages only on a fine grid; a differential drive turns in place, so
     # half the resolution finds its paths with a quarter of the cells.
     cells_per_length: float = 10.0
     cells_per_length_unicycle: float = 5.0
     heading_bins: int = 72
+    region_pad_m: float | None = None  # around start, goal and obstacles; None: derived
+
+
+@dataclass(frozen=True)
+class PrimitiveConfig:
+    """The motion primitives the search expands with, and how finely they are checked."""
+
     step_m: float | None = None  # primitive length; None: 1.5 × cell diagonal (leaves the cell)
     # The search turns at most this fraction of the steering limit, which leaves the optimizer room
     # under the steer-rate limit (a path cannot switch curvature instantly) and off the bound.
     steer_fraction: float = 0.95
     steer_levels: tuple[float, ...] = (-1.0, -0.5, 0.0, 0.5, 1.0)  # × steer_fraction × steer_max
     unicycle_turn_step_rad: float = math.pi / 8  # in-place turn primitive, and arc heading change
+    check_step_m: float = 0.05  # upper bound on vertex motion between checked poses
+
+
+@dataclass(frozen=True)
+class CostConfig:
+    """The path cost the search minimises (metres of travel, plus penalties)."""
+
     reverse_cost_factor: float = 1.0  # the objective does not care which way the wheels turn
     gear_change_cost_m: float | None = None  # None: footprint length / 2 (a stop and restart)
     steer_change_cost_m: float | None = None  # per unit of steer level change; None: step / 10
-    heuristic_weight: float = 2.5  # inflated A*: a first good path fast, not the optimal one
+
+
+@dataclass(frozen=True)
+class GoalConfig:
+    """How the search reaches the goal: Reeds–Shepp shots and the heuristic near it."""
+
     reeds_shepp_heuristic_range_m: float | None = None  # RS lower bound only this near the goal
     shot_candidates: int = 4  # Reeds–Shepp candidates tried per analytic expansion
     shot_every: int = 5  # far from the goal, try a shot only every n-th expansion
     internal_tolerance_fraction: float = 0.3  # of the goal tolerances, for a primitive's end
-    region_pad_m: float | None = None  # around start, goal and obstacles; None: derived
-    bidirectional: bool = True  # also grow a tree from the goal (see hybrid_astar)
-    polish_fraction: float = 0.25  # after the first solution, search this fraction longer for a better one
+    # After the first solution, search this fraction longer (at least polish_min_expansions) for a
+    # better one.
+    polish_fraction: float = 0.25
     polish_min_expansions: int = 30
-    max_expansions: int = 20000
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    """Hybrid A* settings; every default is what the planner uses."""
+
     time_limit_s: float = 3.0
+    max_expansions: int = 20000
+    heuristic_weight: float = 2.5  # inflated A*: a first good path fast, not the optimal one
+    bidirectional: bool = True  # also grow a tree from the goal (see hybrid_astar)
+    clearance: ClearanceConfig = field(default_factory=ClearanceConfig)
+    grid: GridConfig = field(default_factory=GridConfig)
+    primitives: PrimitiveConfig = field(default_factory=PrimitiveConfig)
+    costs: CostConfig = field(default_factory=CostConfig)
+    goal: GoalConfig = field(default_factory=GoalConfig)
+
+    def with_clearance(self, clearance_m: float) -> SearchConfig:
+        return replace(self, clearance=replace(self.clearance, m=clearance_m))
+
+    def within(self, time_limit_s: float | None) -> SearchConfig:
+        """This search with at most time_limit_s of budget (None: as it is)."""
+        return self if time_limit_s is None else replace(self, time_limit_s=min(self.time_limit_s, time_limit_s))

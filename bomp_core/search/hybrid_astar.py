@@ -43,7 +43,7 @@ def hybrid_astar(problem: PlanningProblem, config: SearchConfig | None = None) -
     ctx = Context(problem.static_part(), config)
     if ctx.obstacles.overlaps(np.vstack([ctx.start, ctx.goal])).any():
         return None  # the inflated footprint touches an obstacle at an end
-    tol = config.internal_tolerance_fraction
+    tol = config.goal.internal_tolerance_fraction
     goal_tol = (tol * problem.goal.position_tolerance_m, tol * problem.goal.heading_tolerance_rad)
     trees = [Tree(ctx, ctx.start, ctx.goal, goal_tol)]
     if trees[0].unreachable:
@@ -60,7 +60,7 @@ def hybrid_astar(problem: PlanningProblem, config: SearchConfig | None = None) -
         total = sum(t.expansions for t in trees)
         if first is None and any(t.solutions for t in trees):
             first = total
-        if first is not None and total >= first + max(config.polish_min_expansions, config.polish_fraction * first):
+        if first is not None and total >= first + max(config.goal.polish_min_expansions, config.goal.polish_fraction * first):
             break
     return _best_path(ctx, trees, sum(t.expansions for t in trees), time.perf_counter() - t0)
 

@@ -82,7 +82,7 @@ def primitives(model: MotionModel, config: SearchConfig, step_m: float, radius_m
     out = []
     levels = model.steer_levels(config)
     for direction in (1, -1):
-        factor = 1.0 if direction > 0 else config.reverse_cost_factor
+        factor = 1.0 if direction > 0 else config.costs.reverse_cost_factor
         for i, level in enumerate(levels):
             out.append(Primitive(Piece(level / radius_m, direction * step_m), step_m * factor, i))
     return out + model.turn_primitives(config, len(levels) // 2)
@@ -101,13 +101,13 @@ class CarMotion:
         return 0.0
 
     def steer_levels(self, config: SearchConfig) -> tuple[float, ...]:
-        return config.steer_levels
+        return config.primitives.steer_levels
 
     def cells_per_length(self, config: SearchConfig) -> float:
-        return config.cells_per_length
+        return config.grid.cells_per_length
 
     def turning_radius_m(self, config: SearchConfig, step_m: float) -> float:
-        return self.vehicle.wheelbase_m / math.tan(config.steer_fraction * self.vehicle.steer_max_rad)
+        return self.vehicle.wheelbase_m / math.tan(config.primitives.steer_fraction * self.vehicle.steer_max_rad)
 
     def turn_primitives(self, config: SearchConfig, level: int) -> list[Primitive]:
         return []
@@ -152,13 +152,13 @@ class DiffDriveMotion:
         return (-1.0, 0.0, 1.0)
 
     def cells_per_length(self, config: SearchConfig) -> float:
-        return config.cells_per_length_unicycle
+        return config.grid.cells_per_length_unicycle
 
     def turning_radius_m(self, config: SearchConfig, step_m: float) -> float:
-        return step_m / config.unicycle_turn_step_rad
+        return step_m / config.primitives.unicycle_turn_step_rad
 
     def turn_primitives(self, config: SearchConfig, level: int) -> list[Primitive]:
-        turn = config.unicycle_turn_step_rad
+        turn = config.primitives.unicycle_turn_step_rad
         return [Primitive(Piece(0.0, 0.0, sign * turn), turn * self.turn_cost_per_rad, level) for sign in (1, -1)]
 
     def shots(self, pose: np.ndarray, target: np.ndarray, radius_m: float, count: int) -> list[tuple[Piece, ...]]:

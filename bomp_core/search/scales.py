@@ -37,15 +37,15 @@ def scales(footprint: np.ndarray, model: MotionModel, config: SearchConfig, end_
     extent = footprint.max(axis=0) - footprint.min(axis=0)
     length = float(max(extent))
     area = float(shapely.Polygon(footprint).area)
-    clearance = config.clearance_m if config.clearance_m is not None else config.clearance_fraction * math.sqrt(area)
-    clearance = min(clearance, config.end_clearance_fraction * end_gap_m)
+    clearance = config.clearance.m if config.clearance.m is not None else config.clearance.fraction * math.sqrt(area)
+    clearance = min(clearance, config.clearance.end_fraction * end_gap_m)
     # Continuous safety: when no vertex moves more than 2 × clearance between consecutive checked
     # poses, every point of the true footprint in between lies within clearance of its place at one
     # of the two checked poses (point speed is a convex function of the body point, so vertices
     # move most), hence inside an inflated footprint that was found free.
-    check_step = min(config.check_step_m, 2.0 * clearance) if clearance > 0 else config.check_step_m
-    cell = config.xy_cell_m or length / model.cells_per_length(config)
-    step = config.step_m or 1.5 * math.sqrt(2.0) * cell
+    check_step = min(config.primitives.check_step_m, 2.0 * clearance) if clearance > 0 else config.primitives.check_step_m
+    cell = config.grid.xy_cell_m or length / model.cells_per_length(config)
+    step = config.primitives.step_m or 1.5 * math.sqrt(2.0) * cell
     radius = model.turning_radius_m(config, step)
     inflated = inflate_convex(footprint, clearance)
     n, h = halfplanes(inflated)
@@ -56,10 +56,10 @@ def scales(footprint: np.ndarray, model: MotionModel, config: SearchConfig, end_
         cell=cell,
         step=step,
         radius=radius,
-        gear_change_cost=config.gear_change_cost_m if config.gear_change_cost_m is not None else 0.5 * length,
-        steer_change_cost=config.steer_change_cost_m if config.steer_change_cost_m is not None else 0.1 * step,
+        gear_change_cost=config.costs.gear_change_cost_m if config.costs.gear_change_cost_m is not None else 0.5 * length,
+        steer_change_cost=config.costs.steer_change_cost_m if config.costs.steer_change_cost_m is not None else 0.1 * step,
         turn_cost_per_rad=model.turn_cost_per_rad,
-        rs_range=config.reeds_shepp_heuristic_range_m or 2.0 * radius + length,
-        pad=config.region_pad_m if config.region_pad_m is not None else 2.0 * radius + length,
+        rs_range=config.goal.reeds_shepp_heuristic_range_m or 2.0 * radius + length,
+        pad=config.grid.region_pad_m if config.grid.region_pad_m is not None else 2.0 * radius + length,
         inradius=inradius,
     )

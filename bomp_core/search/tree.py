@@ -72,13 +72,13 @@ class Context:
 
     def keys(self, poses: np.ndarray) -> list[tuple[int, int, int]]:
         """`key` of each of (m, 3) poses."""
-        b = self.config.heading_bins
+        b = self.config.grid.heading_bins
         ix = np.floor((poses[:, :2] - self.start[:2]) / self.sc.cell).astype(int)
         ih = np.floor((poses[:, 2] % (2 * math.pi)) / (2 * math.pi) * b).astype(int) % b
         return list(zip(ix[:, 0].tolist(), ix[:, 1].tolist(), ih.tolist()))
 
     def shots(self, pose: np.ndarray, target: np.ndarray) -> list[tuple[Piece, ...]]:
-        return self.model.shots(pose, target, self.sc.radius, self.config.shot_candidates)
+        return self.model.shots(pose, target, self.sc.radius, self.config.goal.shot_candidates)
 
     def pieces_cost(self, pieces: tuple[Piece, ...], direction: int) -> float:
         """Cost of driving pieces after arriving with direction (0 at the root: free start)."""
@@ -87,7 +87,7 @@ class Context:
             if piece.turn_rad:
                 cost += abs(piece.turn_rad) * self.sc.turn_cost_per_rad
             else:
-                cost += abs(piece.length_m) * (self.config.reverse_cost_factor if piece.length_m < 0 else 1.0)
+                cost += abs(piece.length_m) * (self.config.costs.reverse_cost_factor if piece.length_m < 0 else 1.0)
             if direction != 0 and piece.direction != direction:
                 cost += self.sc.gear_change_cost
             direction = piece.direction
@@ -141,7 +141,7 @@ class Tree:
         self.expansions += 1
         h = (f - node.g) / self.ctx.config.heuristic_weight
         near = h < self.ctx.sc.rs_range
-        if (self.expansions == 1 or near or self.expansions % self.ctx.config.shot_every == 0) and node.g + h < bound:
+        if (self.expansions == 1 or near or self.expansions % self.ctx.config.goal.shot_every == 0) and node.g + h < bound:
             self._shoot(idx)
         self._expand(idx)
 

@@ -31,7 +31,7 @@ from bomp_core.model.vehicles import VehicleModel
 from bomp_core.ocp.nlp import never
 from bomp_core.ocp.nlp_store import NlpStore
 from bomp_core.ocp.rollout import Motion
-from bomp_core.planner import BompPlanner, PlanResult
+from bomp_core.planner import BompPlanner, PlannerConfig, PlanResult
 
 # How often the node's side looks whether the call it waits for has been cancelled.
 CANCEL_POLL_S = 0.01
@@ -55,7 +55,7 @@ class PlannerProcessError(RuntimeError):
     """The planning process died or could not be reached."""
 
 
-def _serve(conn: Any, store_dir: str | None, cancelled_upto: Any) -> None:
+def _serve(conn: Any, store_dir: str | None, config: PlannerConfig, cancelled_upto: Any) -> None:
     """The child: one BompPlanner, answering (Call, args, number) requests until the pipe closes; a
     failure is answered with the PlannerProcessError that the parent raises. A plan whose number
     the parent has put in cancelled_upto (a shared counter) gives up as at its time limit."""
@@ -65,7 +65,7 @@ def _serve(conn: Any, store_dir: str | None, cancelled_upto: Any) -> None:
         os.nice(PLANNING_NICENESS)
     except OSError:
         pass  # planning at the node's priority
-    planner = BompPlanner(store=NlpStore(Path(store_dir)) if store_dir else None)
+    planner = BompPlanner(config, NlpStore(Path(store_dir)) if store_dir else None)
     steps: dict[tuple[VehicleModel, float], list[Callable[[], object]]] = {}
     while True:
         try:
@@ -107,8 +107,9 @@ def _answer(planner: BompPlanner, steps: dict, call: Call, args: tuple, cancelle
 class ProcessPlanner:
     """BompPlanner's interface, served by a child process (see the module docstring)."""
 
-    def __init__(self, store_dir: Path | None) -> None:
+    def __init__(self, store_dir: Path | None, config: PlannerConfig | None = None) -> None:
         self._store_dir = str(store_dir) if store_dir is not None else None
+        self._config = config or PlannerConfig()
         self._context = multiprocessing.get_context("spawn")
         self._lock = threading.Lock()
         self._conn: Any = None
@@ -121,7 +122,7 @@ class ProcessPlanner:
     def _start(self) -> None:
         parent, child = self._context.Pipe()
         self._cancelled_upto = self._context.Value("q", self._calls, lock=False)
-        self._process = self._context.Process(target=_serve, args=(child, self._store_dir, self._cancelled_upto),
+        self._process = self._context.Process(target=_serve, args=(child, self._store_dir, self._config, self._cancelled_upto),
                                               name="bomp_planning", daemon=True)
         self._process.start()
         child.close()

@@ -48,10 +48,10 @@ class MethodConfig:
     initial_nodes: int = 15
     final_nodes: int = 30
     # Constraint points inside each node interval, per round: the paper's nodes-only round, then
-    # BOMP's refinement rounds (PlannerConfig.stage2_between).
+    # BOMP's refinement rounds (PlannerConfig.stage2.between).
     refine_between: tuple[int, ...] = (0, 1, 3, 7)
     active_threshold: float = 0.3  # MJAC's J_a, as BOMP's
-    bound_between: int = 4  # as PlannerConfig.bound_between
+    bound_between: int = 4  # as PlannerConfig.constraints.bound_between
     t_final_bounds_s: tuple[float, float] = (0.1, 600.0)
     solver_options: tuple[tuple[str, Any], ...] = DEFAULT_IPOPT
     max_solve_s: float | None = None  # IPOPT wall-time cap per NLP (None: only max_iter)
@@ -220,8 +220,8 @@ class MjacMethod(CollocationMethod):
                  store: NlpStore | None = None) -> None:
         super().__init__(config, store)
         # No stage-2 rounds: the planner stops after stage 1 and reports its trajectory.
-        self._stage1 = BompPlanner(dataclasses.replace(planner_config or PlannerConfig(initial_guess="line"), stage2_between=()),
-                                   store)
+        base = planner_config or PlannerConfig(initial_guess="line")
+        self._stage1 = BompPlanner(dataclasses.replace(base, stage2=dataclasses.replace(base.stage2, between=())), store)
 
     def _run(self, local: _Local, stages: list[StageStats]) -> _Outcome:
         # Its own stage-1 run rather than BOMP's from the same bench row, so that MJAC's time is

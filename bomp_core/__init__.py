@@ -65,6 +65,9 @@ _EXPORTS: dict[str, str] = {
     "StageStats": "bomp_core.planner",
     "Motion": "bomp_core.ocp.rollout",
     "NlpStore": "bomp_core.ocp.nlp_store",
+    # the plan library
+    "PlanLibrary": "bomp_core.library",
+    "plan_with_library": "bomp_core.library",
     # validation and TRAJ.json
     "validate": "bomp_core.validation",
     "ValidationReport": "bomp_core.validation",
@@ -82,6 +85,7 @@ if TYPE_CHECKING:  # what a type checker and a reader see; at run time __getattr
                                           parse_scenario, scenario_to_dict)
     from bomp_core.model.vehicles import (BURGER, PAPER_CAR, PRESETS, WAFFLE_PI, BicycleModel, UnicycleModel,
                                           VehicleKind, VehicleModel, preset)
+    from bomp_core.library import PlanLibrary, plan_with_library
     from bomp_core.ocp.nlp_store import NlpStore
     from bomp_core.ocp.rollout import Motion
     from bomp_core.planner import (BompPlanner, ConfigError, ConstraintConfig, HpMeshConfig, InitialGuess,

@@ -158,6 +158,10 @@ class NodeConfig:
     planner_config: str = _param("", "The planner's settings as a YAML mapping, the same keys as a scenario file's "
                                  "'planner:' section (bomp_core.PlannerConfig, e.g. '{stage2: {slots: 3}}'); "
                                  "\"\" = the defaults. The time budget is planning_timeout_s.", read_only=True)
+    plan_library: str = _param("", "Plan library file (SQLite, shared with `bomp plan --library`): a goal from rest "
+                               "starts from the closest solved plan of the same scene, and optima planned from rest "
+                               "are kept; \"\" = off; \"default\" = $BOMP_PLAN_LIBRARY, else "
+                               "~/.cache/bomp/plans.sqlite.", read_only=True)
     map_occupied_threshold: int = _param(65, "Map cells with occupancy >= this (0..100) are obstacles.", 1, 100)
     map_include_unknown: bool = _param(False, "Treat unknown map cells (-1) as obstacles too.")
     map_simplify_m: float = _param(0.03, "Map outline simplification tolerance in metres; the simplified "

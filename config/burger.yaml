@@ -35,6 +35,7 @@
     prebuild_nlps: true               # build the NLPs at start (seconds, on the planning thread): goals are planned warm
     nlp_cache_dir: ""                 # built NLPs on disk: "" = $BOMP_NLP_CACHE_DIR or ~/.cache/bomp/nlp; "none" = off
     planner_config: ""                # planner settings, as a scenario's planner: section, e.g. "{stage2: {slots: 3}}"
+    plan_library: ""                  # solved plans that start new ones (SQLite file); "" = off, "default" = ~/.cache/bomp/plans.sqlite
     map_occupied_threshold: 65        # map cells >= this are obstacles (map_server's occupied_thresh 0.65)
     map_include_unknown: false        # true: unexplored (-1) cells are obstacles too
     map_simplify_m: 0.03              # outline simplification, grown back so every occupied cell stays covered

@@ -26,7 +26,7 @@ LAYERS = (
     ("bomp_core.validation",),
     ("bomp_core.search",),
     ("bomp_core.planner",),
-    ("bomp_core.report", "bomp_core.segments"),
+    ("bomp_core.report", "bomp_core.segments", "bomp_core.library"),
     ("bomp_core.cli", "bomp_core.bench"),
 )
 # bomp_ros's parts, lowest first: a part imports only from its own layer or lower ones (each

@@ -12,6 +12,8 @@ from pathlib import Path
 import yaml
 
 from bomp_core.cli.bench import add_bench_parser
+from bomp_core.cli.library import add_library_option, add_library_parser, library_of
+from bomp_core.library import plan_with_library
 from bomp_core.ocp.nlp_store import ENV_DIR, NlpStore, default_directory
 from bomp_core.planner import BompPlanner, ConfigError, PlannerConfig, PlanStatus, config_from_mapping
 from bomp_core import __version__
@@ -56,12 +58,16 @@ def _plan(args: argparse.Namespace) -> int:
         return 2
     store = nlp_store(args)
     planner = BompPlanner(config, store=store)
-    result = planner.plan(problem)
+    library = library_of(args)
+    result, hit = plan_with_library(planner, library, problem) if library is not None else (planner.plan(problem), None)
     if args.output:
         write_trajectory(result, args.output)
     if args.verbose:
         cache = planner.cache
         where = f"from {store.directory}" if store is not None else "(no on-disk cache)"
+        if library is not None:
+            print(f"  library: {library.path}, {len(library)} plans; "
+                  + (f"started from entry {hit.entry_id} (ends {hit.end_shift_m:.3f} m away)" if hit else "no close entry"))
         print(f"  NLPs: {cache.loaded} loaded in {cache.loaded_s:.2f} s, {cache.built} built in {cache.built_s:.2f} s "
               f"{where}")
         for s in result.stages:
@@ -134,6 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"wall-clock budget in seconds, 0 for none (default: the scenario's planner.time_limit_s, "
                         f"else {DEFAULT_TIME_LIMIT_S:g})")
     _add_cache_flag(p)
+    add_library_option(p)
     p.set_defaults(func=_plan)
     q = sub.add_parser("plot", help="draw a TRAJ.json over its scenario")
     q.add_argument("trajectory")
@@ -141,6 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("-o", "--output", required=True)
     q.set_defaults(func=_plot)
     add_bench_parser(sub)
+    add_library_parser(sub)
     d = sub.add_parser("demo", help="plan the TurtleBot3 scene and a parking case, write figures")
     d.add_argument("--out", default="out")
     _add_cache_flag(d)

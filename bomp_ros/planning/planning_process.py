@@ -31,6 +31,7 @@ from bomp_core.model.vehicles import VehicleModel
 from bomp_core.ocp.nlp import never
 from bomp_core.ocp.nlp_store import NlpStore
 from bomp_core.ocp.rollout import Motion
+from bomp_core.library import PlanLibrary, default_library_path, plan_with_library
 from bomp_core.planner import BompPlanner, PlannerConfig, PlanResult
 
 # How often the node's side looks whether the call it waits for has been cancelled.
@@ -39,6 +40,7 @@ CANCEL_POLL_S = 0.01
 # robot's drivers must keep their CPU while a plan is computed, or odometry goes stale and the
 # robot stops (seen in the end-to-end runs with the simulator on the same 2 cores).
 PLANNING_NICENESS = 10
+DEFAULT_LIBRARY = "default"  # the plan_library parameter's word for the default path
 
 
 class Call(Enum):
@@ -55,7 +57,7 @@ class PlannerProcessError(RuntimeError):
     """The planning process died or could not be reached."""
 
 
-def _serve(conn: Any, store_dir: str | None, config: PlannerConfig, cancelled_upto: Any) -> None:
+def _serve(conn: Any, store_dir: str | None, config: PlannerConfig, library_path: str, cancelled_upto: Any) -> None:
     """The child: one BompPlanner, answering (Call, args, number) requests until the pipe closes; a
     failure is answered with the PlannerProcessError that the parent raises. A plan whose number
     the parent has put in cancelled_upto (a shared counter) gives up as at its time limit."""
@@ -66,6 +68,7 @@ def _serve(conn: Any, store_dir: str | None, config: PlannerConfig, cancelled_up
     except OSError:
         pass  # planning at the node's priority
     planner = BompPlanner(config, NlpStore(Path(store_dir)) if store_dir else None)
+    library = _library(library_path)
     steps: dict[tuple[VehicleModel, float], list[Callable[[], object]]] = {}
     while True:
         try:
@@ -73,7 +76,7 @@ def _serve(conn: Any, store_dir: str | None, config: PlannerConfig, cancelled_up
         except (EOFError, OSError):
             return
         try:
-            conn.send(_answer(planner, steps, call, args, lambda: cancelled_upto.value >= number))
+            conn.send(_answer(planner, library, steps, call, args, lambda: cancelled_upto.value >= number))
         except Exception as exc:  # noqa: BLE001 - the parent turns it into a failed plan
             conn.send(PlannerProcessError(f"{type(exc).__name__}: {exc} ({_where(exc)})"))
 
@@ -85,12 +88,26 @@ def _where(exc: BaseException, frames: int = 3) -> str:
     return "raised at " + " < ".join(f"{Path(f.filename).name}:{f.lineno} {f.name}" for f in reversed(stack))
 
 
-def _answer(planner: BompPlanner, steps: dict, call: Call, args: tuple, cancelled: Callable[[], bool]) -> Any:
+def _library(path: str) -> PlanLibrary | None:
+    if not path:
+        return None
+    return PlanLibrary(default_library_path() if path == DEFAULT_LIBRARY else Path(path))
+
+
+def _answer(planner: BompPlanner, library: PlanLibrary | None, steps: dict, call: Call, args: tuple,
+            cancelled: Callable[[], bool]) -> Any:
     if call is Call.PLAN:
         problem, guess, limit = args
+        if library is not None and guess is None:
+            return plan_with_library(planner, library, problem, limit, cancelled)[0]
         return planner.plan(problem, guess, time_limit_s=limit, cancelled=cancelled)
     if call is Call.PLAN_QUICK:
         problem, limit = args
+        if library is not None and (hit := library.lookup(problem)) is not None:
+            # A solved plan of this scene: its optimum at once, rather than the search's path first.
+            result = planner.plan(problem, hit.guess, time_limit_s=limit, cancelled=cancelled)
+            if result.ok:
+                return result
         return planner.plan_quick(problem, time_limit_s=limit, cancelled=cancelled)
     if call in (Call.PREBUILD_COUNT, Call.PREBUILD_STEP):
         vehicle, beta, *index = args
@@ -107,9 +124,10 @@ def _answer(planner: BompPlanner, steps: dict, call: Call, args: tuple, cancelle
 class ProcessPlanner:
     """BompPlanner's interface, served by a child process (see the module docstring)."""
 
-    def __init__(self, store_dir: Path | None, config: PlannerConfig | None = None) -> None:
+    def __init__(self, store_dir: Path | None, config: PlannerConfig | None = None, library: str = "") -> None:
         self._store_dir = str(store_dir) if store_dir is not None else None
         self._config = config or PlannerConfig()
+        self._library = library  # a path, DEFAULT_LIBRARY or "" (none)
         self._context = multiprocessing.get_context("spawn")
         self._lock = threading.Lock()
         self._conn: Any = None
@@ -122,7 +140,7 @@ class ProcessPlanner:
     def _start(self) -> None:
         parent, child = self._context.Pipe()
         self._cancelled_upto = self._context.Value("q", self._calls, lock=False)
-        self._process = self._context.Process(target=_serve, args=(child, self._store_dir, self._config, self._cancelled_upto),
+        self._process = self._context.Process(target=_serve, args=(child, self._store_dir, self._config, self._library, self._cancelled_upto),
                                               name="bomp_planning", daemon=True)
         self._process.start()
         child.close()

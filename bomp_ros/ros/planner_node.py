@@ -122,7 +122,7 @@ class PlannerNode(Node):
         # Planner results arrive on the worker thread; the guard condition hands them to the executor.
         self._outcome_ready = self.create_guard_condition(self._drain_outcomes)
         self._nlp_dir = nlp_cache_directory(self._config.nlp_cache_dir)
-        self._planner = ProcessPlanner(self._nlp_dir, self._config.planner)
+        self._planner = ProcessPlanner(self._nlp_dir, self._config.planner, self._config.plan_library)
         self._clock_rate = ClockRate()
         self._worker = PlanWorker(TimeLimitedPlanner(self._planner, lambda: self._config.planning_timeout_s,
                                                      self._clock_rate.rate),

@@ -1,0 +1,103 @@
+"""The plan library: a close entry starts the plan, a far or mismatched one does not, a corrupt
+store is ignored with a warning, the store stays bounded, and every plan is validated as without it."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from bomp_core.cli.main import main as bomp
+from bomp_core.geometry.motion import ConstantVelocity
+from bomp_core.library import PlanLibrary, plan_with_library
+from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
+from bomp_core.model.vehicles import BURGER, WAFFLE_PI
+from bomp_core.planner import BompPlanner
+from bomp_core.validation import validate
+
+BOX = np.array([[0.4, -0.1], [0.6, -0.1], [0.6, 0.1], [0.4, 0.1]])
+
+
+def scene(start=(0.0, 0.0), goal=(1.0, 0.3), box=BOX, vehicle=BURGER) -> PlanningProblem:
+    return PlanningProblem(vehicle, Start(Pose(*start, 0.0)), Goal(Pose(*goal, 0.0)), [box])
+
+
+@pytest.fixture(scope="module")
+def planner() -> BompPlanner:
+    return BompPlanner()
+
+
+@pytest.fixture
+def library(tmp_path, planner) -> PlanLibrary:
+    lib = PlanLibrary(tmp_path / "plans.sqlite")
+    result, hit = plan_with_library(planner, lib, scene())
+    assert result.ok and hit is None and len(lib) == 1
+    return lib
+
+
+def test_a_close_entry_starts_the_plan_and_the_plan_is_validated(library, planner):
+    moved = scene(start=(0.03, -0.04), goal=(0.98, 0.35))
+    result, hit = plan_with_library(planner, library, moved)
+    assert hit is not None and hit.end_shift_m == pytest.approx(0.05 + np.hypot(0.02, 0.05))
+    assert result.ok and validate(moved, result.trajectory).ok
+    assert not any(s.name == "search" for s in result.stages)  # stage 2 from the entry: no search, no stage 1
+    without = planner.plan(moved)
+    assert result.trajectory.t_final_s <= 1.02 * without.trajectory.t_final_s
+    assert len(library) == 2  # the new optimum is kept too
+
+
+@pytest.mark.parametrize("other", [
+    scene(start=(0.3, 0.0)),  # start moved by 30 % of the distance
+    scene(goal=(1.0, 0.6)),
+    scene(box=BOX + [0.05, 0.0]),  # the box moved by 5 cm
+    scene(vehicle=WAFFLE_PI),
+    replace(scene(), safety_margin=0.2),
+    replace(scene(), start=Start(Pose(0.0, 0.0, 1.2))),  # turned
+])
+def test_a_far_or_mismatched_entry_is_not_used(library, other):
+    assert library.lookup(other) is None
+
+
+def test_moving_scenes_and_starts_in_motion_are_neither_kept_nor_looked_up(library):
+    dynamic = replace(scene(), motions=(ConstantVelocity((0.0, 0.1)),))
+    in_motion = replace(scene(), start=Start(Pose(0.0, 0.0, 0.0), v_mps=0.1))
+    for problem in (dynamic, in_motion):
+        assert library.lookup(problem) is None
+        library.add(problem, library.lookup(scene()).guess)
+    assert len(library) == 1
+
+
+def test_a_corrupt_store_is_ignored_with_a_warning(tmp_path, planner):
+    path = tmp_path / "plans.sqlite"
+    path.write_bytes(b"this is not a database" * 100)
+    with pytest.warns(RuntimeWarning, match="plan library"):
+        lib = PlanLibrary(path)
+        result, hit = plan_with_library(planner, lib, scene())
+    assert result.ok and hit is None and len(lib) == 0
+
+
+def test_a_row_that_does_not_decode_is_skipped_with_a_warning(library):
+    library._execute("UPDATE plans SET trajectory = ?", ("{not json",))
+    with pytest.warns(RuntimeWarning, match="skipped"):
+        assert library.lookup(scene(start=(0.01, 0.0))) is None
+
+
+def test_the_store_is_bounded_least_recently_used_first(tmp_path, library):
+    small = PlanLibrary(tmp_path / "small.sqlite", max_entries=3)
+    guess = library.lookup(scene()).guess
+    for k in range(5):
+        small.add(scene(goal=(1.0 + 0.01 * k, 0.3)), guess)
+    assert len(small) == 3
+    assert small.lookup(scene(goal=(1.0, 0.3))).end_shift_m == pytest.approx(0.02)  # the two oldest are gone
+
+
+def test_the_cli_builds_the_library_and_plans_from_it(tmp_path, capsys):
+    from bomp_core.model.scenario import bundled_scenarios
+
+    path = str(tmp_path / "plans.sqlite")
+    case = str(bundled_scenarios("S1C1")[0])
+    assert bomp(["library", "build", case, "--library", path]) == 0
+    assert "1 plans" in capsys.readouterr().out
+    assert bomp(["plan", case, "--library", path, "--verbose"]) == 0
+    assert "started from entry 1" in capsys.readouterr().out

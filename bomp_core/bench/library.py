@@ -16,6 +16,7 @@ from bomp_core.library import PlanLibrary, plan_with_library
 from bomp_core.model.problem import PlanningProblem, Pose
 from bomp_core.model.scenario import bundled_scenarios, load_scenario
 from bomp_core.planner import BompPlanner, PlanResult
+from bomp_core.planner.result import blocked_result
 from bomp_core.validation import validate
 
 
@@ -32,16 +33,21 @@ class LibraryRow:
     hit: bool
 
 
-def moved(problem: PlanningProblem, rng: np.random.Generator, fraction: float) -> PlanningProblem:
-    """The problem with its start and goal each moved by up to `fraction` of their distance."""
+def moved(problem: PlanningProblem, rng: np.random.Generator, fraction: float, tries: int = 100) -> PlanningProblem:
+    """The problem with its start and goal each moved by up to `fraction` of their distance, to
+    places where the footprint is clear of the obstacles (a draw that is not is drawn again)."""
     span = math.hypot(problem.goal.pose.x - problem.start.pose.x, problem.goal.pose.y - problem.start.pose.y)
 
     def shifted(pose: Pose) -> Pose:
         r, a = fraction * span * math.sqrt(rng.uniform()), rng.uniform(0.0, 2.0 * math.pi)
         return Pose(pose.x + r * math.cos(a), pose.y + r * math.sin(a), pose.theta)
 
-    return replace(problem, start=replace(problem.start, pose=shifted(problem.start.pose)),
-                   goal=replace(problem.goal, pose=shifted(problem.goal.pose)))
+    for _ in range(tries):
+        candidate = replace(problem, start=replace(problem.start, pose=shifted(problem.start.pose)),
+                            goal=replace(problem.goal, pose=shifted(problem.goal.pose)))
+        if blocked_result(candidate) is None:
+            return candidate
+    raise ValueError(f"{problem.name}: no clear start and goal within {fraction:.0%} of the originals")
 
 
 def _valid(problem: PlanningProblem, result: PlanResult) -> bool:

@@ -14,6 +14,7 @@ from bomp_core.search.pieces import Piece, sample_pieces, sample_pieces_every
 from bomp_core.search.reeds_shepp import end_pose, reeds_shepp_length, reeds_shepp_paths
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
 from bomp_core.geometry.footprint import ObstacleSet, inflate_convex
+from bomp_core.bench.scenes import tb3_room
 from bomp_core.search.config import SearchConfig
 from bomp_core.search.grid import HeuristicGrid
 from bomp_core.search.tree import Context as SearchContext
@@ -279,3 +280,20 @@ def test_cruise_speed_minimizes_the_objective():
     v = cruise_speed_mps(PAPER_CAR, beta)
     cost = lambda s: beta * d / s + (1 - beta) * s * d  # noqa: E731
     assert cost(v) <= min(cost(v * 0.9), cost(v * 1.1))
+
+
+def test_a_search_out_of_budget_in_a_dense_room_finds_its_path_on_a_coarser_lattice():
+    """The burger turned away from its goal in a room of 20 boxes: the default lattice needs
+    about 13 000 expansions, the coarser one about 1 600 (budgets in expansions, not seconds, so
+    that the outcome does not depend on the machine)."""
+    room = tb3_room(20, 0, turn_round=True)
+    budget = SearchConfig(time_limit_s=math.inf, coarse_time_limit_s=math.inf, max_expansions=2500)
+    assert search_guess(room, 15, dataclasses.replace(budget, coarse_factor=0.0)) is None
+    found = search_guess(room, 15, budget)
+    assert found is not None
+    path = found[1]
+    assert path.expansions <= budget.max_expansions
+    assert np.allclose(path.poses[0], room.start.pose.as_array())
+    end = path.poses[-1]
+    assert np.hypot(*(end[:2] - room.goal.pose.as_array()[:2])) <= room.goal.position_tolerance_m
+    assert_footprint_clear(room, path.poses)

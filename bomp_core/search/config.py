@@ -77,6 +77,11 @@ class SearchConfig:
 
     time_limit_s: float = 3.0
     max_expansions: int = 20000
+    # A search that spends its budget without a path (and without proving there is none) is run
+    # once more on a lattice this much coarser, for at most coarse_time_limit_s: in a dense room it
+    # finds a path in a tenth of the expansions, which the optimizer then shortens (0: no retry).
+    coarse_factor: float = 2.0
+    coarse_time_limit_s: float = 1.5
     heuristic_weight: float = 2.5  # inflated A*: a first good path fast, not the optimal one
     bidirectional: bool = True  # also grow a tree from the goal (see hybrid_astar)
     clearance: ClearanceConfig = field(default_factory=ClearanceConfig)
@@ -89,5 +94,17 @@ class SearchConfig:
         return replace(self, clearance=replace(self.clearance, m=clearance_m))
 
     def within(self, time_limit_s: float | None) -> SearchConfig:
-        """This search with at most time_limit_s of budget (None: as it is)."""
-        return self if time_limit_s is None else replace(self, time_limit_s=min(self.time_limit_s, time_limit_s))
+        """This search, its retry too, with at most time_limit_s of budget each (None: as it is)."""
+        if time_limit_s is None:
+            return self
+        return replace(self, time_limit_s=min(self.time_limit_s, time_limit_s),
+                       coarse_time_limit_s=min(self.coarse_time_limit_s, time_limit_s))
+
+    def coarser(self) -> SearchConfig:
+        """The retry's search: cells and heading bins coarse_factor times larger, its own budget."""
+        k, grid = self.coarse_factor, self.grid
+        coarse = replace(grid, xy_cell_m=grid.xy_cell_m * k if grid.xy_cell_m else None,
+                         cells_per_length=grid.cells_per_length / k,
+                         cells_per_length_unicycle=grid.cells_per_length_unicycle / k,
+                         heading_bins=max(8, round(grid.heading_bins / k)))
+        return replace(self, grid=coarse, time_limit_s=self.coarse_time_limit_s, coarse_factor=0.0)

@@ -19,7 +19,7 @@ from bomp_core.model.problem import PlanningProblem
 from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.model.vehicles import VehicleModel
 from bomp_core.search.config import SearchConfig
-from bomp_core.search.hybrid_astar import hybrid_astar
+from bomp_core.search.hybrid_astar import goal_unreachable, hybrid_astar
 from bomp_core.search.motion import motion_model
 from bomp_core.search.pieces import GeometricPath
 
@@ -242,9 +242,12 @@ def assemble_guess(vehicle: VehicleModel, poses: np.ndarray, speed: np.ndarray, 
 def search_guess(problem: PlanningProblem, n_nodes: int = 15, config: SearchConfig = SearchConfig(),
                  timing: TimingConfig = TimingConfig()) -> tuple[Trajectory, SearchResult] | None:
     """A collision-free path to the goal and its timed guess on n_nodes LGL nodes, or None when the
-    search proves the goal unreachable or spends its budget (config.max_expansions, time_limit_s)."""
+    search proves the goal unreachable or spends its budget (config.max_expansions, time_limit_s)
+    and that of its coarser retry (`SearchConfig.coarser`)."""
     t0 = time.perf_counter()
     path = hybrid_astar(problem, config)
+    if path is None and config.coarse_factor > 1.0 and not goal_unreachable(problem, config):
+        path = hybrid_astar(problem, config.coarser())
     if path is None:
         return None
     segments = time_segments(path, problem.vehicle, problem.beta, timing)

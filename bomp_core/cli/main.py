@@ -90,8 +90,12 @@ def _plan(args: argparse.Namespace) -> int:
             f"v* = {result.v_star:.2f}, solved in {result.total_s:.2f} s"
         )
         return 0
+    if result.status is PlanStatus.PARTIAL:  # worded as the node words it
+        print(f"bomp plan: {problem.name}: partial (validated, not fully optimised), "
+              f"t_f = {result.trajectory.t_final_s:.2f} s: {result.reason}", file=sys.stderr)
+        return 3
     print(f"bomp plan: {problem.name}: {result.status}: {result.reason}", file=sys.stderr)
-    return 3 if result.status is PlanStatus.PARTIAL else 1
+    return 1
 
 
 def _seconds(text: str) -> float:

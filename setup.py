@@ -8,10 +8,11 @@ LIBRARY = ["numpy", "scipy", "shapely", "casadi", "pyyaml"]
 # What only some entry points import: `bomp plot`, `bomp demo` and `bomp bench --plot` draw
 # (plot); the `sim` node runs pybullet (sim); the `planner` and `sim` nodes need ROS 2 Jazzy,
 # which a ROS machine has from apt and a plain venv from the ros-jazzy-* wheels (requirements.txt);
-# `bomp bench --methods ompl-...` runs OMPL's planners (bench).
+# `bomp bench --methods ompl-...` runs OMPL's planners, `bomp bench --workers N` runs the cases
+# on Dask with a tqdm progress bar (bench).
 EXTRAS = {
     "plot": ["matplotlib"],
-    "bench": ["ompl"],
+    "bench": ["ompl", "dask", "distributed", "tqdm"],
     "sim": ["pybullet", "rosbags"],
     "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
     "test": ["pytest", "hypothesis"],

@@ -55,6 +55,7 @@ MARKS: dict[str, tuple[str, ...]] = {
     "test_methods": (SLOW,),
     "test_ompl": (SLOW,),
     "test_bench_drift": (SLOW,),
+    "test_bench_dask": (SLOW,),
     "test_readme::test_the_bomp_commands_run_in_order": (SLOW,),
     "test_gridmap::test_plan_on_sample_map_is_free_of_raw_cells": (SLOW,),
     "test_j2::test_lp_agrees_with_closed_form_and_shapely_on_random_pairs": (SLOW,),

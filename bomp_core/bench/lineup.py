@@ -1,5 +1,5 @@
-"""The methods of one `bomp bench` run: one instance per method (each with its NLP cache), all
-with the same IPOPT settings, started from the straight line (the paper's cases) or from the
+"""The methods of one `bomp bench` run: one instance per method (each with its NLP cache, also on
+disk with a store), all with the same IPOPT settings, started from the straight line (the paper's cases) or from the
 planner's warm-start search (the hard set)."""
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ from bomp_core.bench.methods import (
     BompMethod, Method, MjacMethod, SingleStageMethod, expand_method_names, line_guess, make_method,
 )
 from bomp_core.bench.methods.runner import MethodConfig, all_pairs
+from bomp_core.ocp.nlp_store import NlpStore
 from bomp_core.planner import DEFAULT_IPOPT, MeshChoice, PlannerConfig, StageKind, StageStats
 from bomp_core.search.warmstart import search_guess
 
@@ -21,10 +22,11 @@ def _configs(max_solve_s: float | None, mesh: MeshChoice) -> tuple[MethodConfig,
     return config, PlannerConfig(solver_options=options, mesh=mesh)
 
 
-def make_methods(names: tuple[str, ...], max_solve_s: float | None, mesh: MeshChoice = MeshChoice.HP) -> dict[str, Method]:
+def make_methods(names: tuple[str, ...], max_solve_s: float | None, mesh: MeshChoice = MeshChoice.HP,
+                 store: NlpStore | None = None) -> dict[str, Method]:
     """The methods for scenario files: every one from the straight line."""
     config, planner = _configs(max_solve_s, mesh)
-    return {n: make_method(n, config, planner) for n in names}
+    return {n: make_method(n, config, planner, store) for n in names}
 
 
 class SearchGuessSingleStage(SingleStageMethod):
@@ -45,7 +47,7 @@ class SearchGuessSingleStage(SingleStageMethod):
 
 
 def make_warm_methods(names: tuple[str, ...], max_solve_s: float | None,
-                      mesh: MeshChoice = MeshChoice.HP) -> dict[str, Method]:
+                      mesh: MeshChoice = MeshChoice.HP, store: NlpStore | None = None) -> dict[str, Method]:
     """The methods for the hard set: BOMP and MJAC's stage 1 with the planner's default warm start
     ("search"), OBCA and circles from the same search; AC keeps the straight line (its stages
     live in bomp_core.bench.methods and take no guess)."""
@@ -53,14 +55,14 @@ def make_warm_methods(names: tuple[str, ...], max_solve_s: float | None,
     methods: dict[str, Method] = {}
     for n in names:
         if n == "bomp":
-            methods[n] = BompMethod(planner)
+            methods[n] = BompMethod(planner, store)
         elif n == "mjac":
-            methods[n] = MjacMethod(config, planner)
+            methods[n] = MjacMethod(config, planner, store)
         elif n == "ac":
-            methods[n] = make_method(n, config, planner)
+            methods[n] = make_method(n, config, planner, store)
         else:
             peer = make_method(n, config, planner)
-            methods[n] = SearchGuessSingleStage(peer.name, peer.formulation, peer.nodes, config)
+            methods[n] = SearchGuessSingleStage(peer.name, peer.formulation, peer.nodes, config, store)
     return methods
 
 

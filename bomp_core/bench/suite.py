@@ -1,10 +1,11 @@
 """One `bomp bench` run: the paper's comparison table, measured here for BOMP and its peers side
 by side, with the paper's own numbers beside.
 
-Every method runs on every case in one process, on the same OCP, guess and IPOPT settings, and
-every result is validated with the dense check of `bomp plan`; a cell counts as solved only when
-it validates. Times are wall-clock seconds. NLP construction (once per problem structure, then
-cached) is reported apart as "build"; "T" is planning time without it, what a long-running
+Every method runs on every case in one process (or, with `workers` or `scheduler`, each case in a
+Dask worker process, every worker with methods of its own: the same rows in the same order), on
+the same OCP, guess and IPOPT settings, and every result is validated with the dense check of
+`bomp plan`; a cell counts as solved only when it validates. Times are wall-clock seconds. NLP
+construction (once per problem structure and process, then cached) is reported apart as "build"; "T" is planning time without it, what a long-running
 planner pays per plan; I and F split T's solver time into initial and final stages.
 
 The case selector "hard" runs the seeded scene families of `bomp_core.bench.scenes.hard_set`
@@ -21,10 +22,12 @@ import math
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import yaml
 
+from bomp_core.bench.engine import Case, Progress, serial_outputs
 from bomp_core.bench.lineup import make_methods, make_warm_methods
 from bomp_core.bench.methods import Method
 from bomp_core.bench.peers import PeerRun, family_of, make_peers, print_peer_table, print_peer_targets, quality
@@ -32,6 +35,7 @@ from bomp_core.bench.scenes import hard_set
 from bomp_core.bench.table import print_hard_summary, print_line, print_machine, print_summary, print_table
 from bomp_core.model.problem import PlanningProblem
 from bomp_core.model.scenario import ScenarioError, bundled_scenarios, load_scenario, scenario_to_dict
+from bomp_core.ocp.nlp_store import NlpStore, default_directory
 from bomp_core.planner import MeshChoice, PlanResult, StageKind
 from bomp_core.report import result_to_dict
 from bomp_core.search.warmstart import search_guess
@@ -54,6 +58,10 @@ class BenchOptions:
     ompl_budgets_s: tuple[float, ...] = (1.0,)  # one run per budget and seed for every OMPL planner
     ompl_seeds: tuple[int, ...] = (1, 2, 3)
     warm_start: bool = False  # scenario cases from the planner's own warm start (the search), as the hard set
+    workers: int = 1  # 1: every case in this process, in order; more: on a Dask LocalCluster of that many processes
+    scheduler: str | None = None  # an existing Dask cluster's scheduler address (then workers does not count)
+    disk_cache: bool = False  # the methods' NLPs also in the on-disk store (`NlpStore`) of each process
+    progress: bool = True  # a progress bar on stderr when it is a terminal
 
 
 def case_paths(selectors: list[str]) -> list[Path]:
@@ -179,31 +187,45 @@ def write_csv(path: Path, rows: list[dict]) -> None:
         writer.writerows(rows)
 
 
+class Lineup:
+    """The methods and peers of one process of a run, kept across the cases it runs (their NLP
+    caches with them): the whole run's when serial, one worker's on Dask. A plan depends on its
+    case alone, not on what the process planned before, so the rows do not depend on which
+    process runs which case."""
+
+    def __init__(self, options: BenchOptions) -> None:
+        self.options = options
+        self.store = NlpStore(default_directory()) if options.disk_cache else None
+        make = make_warm_methods if options.warm_start else make_methods
+        self.methods = make(options.methods, options.max_solve_s, options.mesh, self.store)
+        self.peers = make_peers(options.peers, options.ompl_budgets_s, options.ompl_seeds)
+        self._warm: dict[str, Method] = {}
+
+    def run(self, problem: PlanningProblem, hard: bool) -> list[dict]:
+        """Every method and peer on one case, its progress lines printed."""
+        o = self.options
+        if hard:
+            self._warm = self._warm or make_warm_methods(o.methods, o.max_solve_s, o.mesh, self.store)
+            rows = run_hard_case(problem, self._warm, o.repeat, o.plans_dir)
+            fields = {"hard": True, "n_obstacles": len(problem.obstacles)}
+        else:
+            rows = run_case(problem, self.methods, o.repeat, o.plans_dir)
+            fields = {}
+        return rows + run_peers(problem, hard, self.peers, o.plans_dir, fields)
+
+
 def run_suite(options: BenchOptions) -> int:
     """Run, print, write; 0 when BOMP validates every scenario case and meets the hard set's
     validation target, 1 otherwise, 2 without cases."""
     names = options.methods
-    make = make_warm_methods if options.warm_start else make_methods
-    methods = make(names, options.max_solve_s, options.mesh)
-    peers = make_peers(options.peers, options.ompl_budgets_s, options.ompl_seeds)
-    warm: dict[str, Method] = {}
     print_machine()
-    rows: list[dict] = []
-    for problem, hard in load_cases(options.cases):
-        if hard:
-            warm = warm or make_warm_methods(names, options.max_solve_s, options.mesh)
-            rows += run_hard_case(problem, warm, options.repeat, options.plans_dir)
-            fields = {"hard": True, "n_obstacles": len(problem.obstacles)}
-        else:
-            rows += run_case(problem, methods, options.repeat, options.plans_dir)
-            fields = {}
-        rows += run_peers(problem, hard, peers, options.plans_dir, fields)
+    rows = run_cases(options, list(load_cases(options.cases)))
     if not rows:
         print("bomp bench: no cases")
         return 2
     own = [r for r in rows if r["method"] in names]
     hard_ok = _print_own(own, names)
-    if peers:
+    if options.peers:
         print_peer_table(rows)
         print_peer_targets(rows)
     if options.csv_path:
@@ -214,12 +236,36 @@ def run_suite(options: BenchOptions) -> int:
         if own:
             plot_totals(own, names, options.plot_path)
             print(f"wrote {options.plot_path}")
-        if peers:
+        if options.peers:
             path = options.plot_path.with_name(options.plot_path.stem + "_peers" + options.plot_path.suffix)
             plot_peers(rows, path)
             print(f"wrote {path}")
     bomp = [r for r in own if r["method"] == "bomp" and not r.get("hard")]
     return 0 if all(r["ok"] for r in bomp) and hard_ok else 1
+
+
+def run_cases(options: BenchOptions, cases: list[Case]) -> list[dict]:
+    """Every case's rows in case order, each case's lines printed in that order as well (on Dask
+    too, where they come back out of order), with the progress bar beside."""
+    if not cases:
+        return []
+    factory = partial(Lineup, options)
+    progress = Progress(len(cases), options.progress)
+    if options.workers > 1 or options.scheduler is not None:
+        from bomp_core.bench.dask_engine import dask_outputs, describe  # dask (the bench extra) only for these
+
+        print(describe(options.workers, options.scheduler), flush=True)
+        outputs = dask_outputs(factory, cases, progress.done, options.workers, options.scheduler)
+    else:
+        outputs = serial_outputs(factory, cases, progress.done)
+    rows: list[dict] = []
+    try:
+        for output in outputs:
+            progress.write(output.text)
+            rows += output.rows
+    finally:
+        progress.close()
+    return rows
 
 
 def _print_own(rows: list[dict], names: tuple[str, ...]) -> bool:

@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import argparse
+import importlib.util
 from pathlib import Path
 
 from bomp_core.planner import MeshChoice
@@ -38,7 +39,28 @@ def add_bench_parser(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--warm-start", action="store_true",
                    help="scenario cases from the planner's own warm start (the search), as `bomp plan` and the "
                         "hard set do; by default every method starts from the same straight line")
+    engine = b.add_mutually_exclusive_group()
+    engine.add_argument("--workers", type=_count, default=1, metavar="N",
+                        help="run the cases on a Dask LocalCluster of N worker processes, 1 thread each (the bench "
+                             "extra); the same rows as serial, in the same order (default 1: serial, in this process)")
+    engine.add_argument("--scheduler", metavar="ADDRESS",
+                        help="run the cases on the existing Dask cluster at ADDRESS (e.g. tcp://host:8786; its "
+                             "workers need this bomp_ros installed, best with --nthreads 1)")
+    b.add_argument("--no-nlp-cache", action="store_true",
+                   help="on Dask: every worker builds its own NLPs (default: the workers share the on-disk NLP "
+                        "cache of `bomp plan`, so that one loads what another built)")
+    b.add_argument("--quiet", action="store_true", help="no progress bar (there is none when stderr is not a terminal)")
     b.set_defaults(func=run_bench)
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
 
 
 def _path(value: str | None) -> Path | None:
@@ -47,6 +69,7 @@ def _path(value: str | None) -> Path | None:
 
 def run_bench(args: argparse.Namespace) -> int:
     # The bench's modules (and its peers' scipy.optimize) load for this command only, not for every `bomp plan`.
+    from bomp_core.bench.engine import EngineError
     from bomp_core.bench.lineup import split_method_names
     from bomp_core.bench.peers import PEER_NAMES
     from bomp_core.bench.scaling import ScalingOptions, run_scaling_report
@@ -60,15 +83,32 @@ def run_bench(args: argparse.Namespace) -> int:
         print(f"bomp bench: {exc}")
         return 2
     cases = tuple(c for arg in args.cases for c in arg.split(",") if c)
+    parallel = args.workers > 1 or args.scheduler is not None
+    if parallel and ("moving" in cases or args.scaling):
+        print("bomp bench: --workers and --scheduler run the case table only, not --cases moving or --scaling")
+        return 2
+    if parallel and not _has_dask():
+        print("bomp bench: --workers and --scheduler need dask.distributed (the bench extra: pip install .[bench])")
+        return 2
     if "moving" in cases:
         return _run_moving(args, cases)
     if args.scaling:
         return run_scaling_report(ScalingOptions(
             names, args.scaling_max, args.max_solve_s or ScalingOptions.max_solve_s, _path(args.csv)))
-    return run_suite(BenchOptions(
+    options = BenchOptions(
         cases, names, args.repeat, args.max_solve_s,
         MeshChoice(args.mesh),
-        _path(args.plans), _path(args.csv), _path(args.plot), peers, budgets, seeds, args.warm_start))
+        _path(args.plans), _path(args.csv), _path(args.plot), peers, budgets, seeds, args.warm_start,
+        args.workers, args.scheduler, parallel and not args.no_nlp_cache, not args.quiet)
+    try:
+        return run_suite(options)
+    except EngineError as exc:
+        print(f"bomp bench: {exc}")
+        return 2
+
+
+def _has_dask() -> bool:
+    return importlib.util.find_spec("distributed") is not None
 
 
 def _run_moving(args: argparse.Namespace, cases: tuple[str, ...]) -> int:

@@ -30,6 +30,7 @@ from bomp_core.bench.methods.runner import (
     SingleStageMethod,
     line_guess,
 )
+from bomp_core.ocp.nlp_store import NlpStore
 from bomp_core.planner import PlannerConfig
 
 METHOD_NAMES = ("bomp", "mjac", "ac", "obca15", "obca30", "circles")
@@ -51,22 +52,23 @@ def expand_method_names(spec: str) -> tuple[str, ...]:
     return tuple(names)
 
 
-def make_method(name: str, config: MethodConfig | None = None, planner_config: PlannerConfig | None = None) -> Method:
-    """A fresh method (with its own NLP cache) by bench name. BOMP and MJAC's stage 1 get the
-    straight-line guess whatever the planner's default, so that every method starts from the
-    same τ₀ (line_guess)."""
+def make_method(name: str, config: MethodConfig | None = None, planner_config: PlannerConfig | None = None,
+                store: NlpStore | None = None) -> Method:
+    """A fresh method (with its own NLP cache, also on disk with a store) by bench name. BOMP and
+    MJAC's stage 1 get the straight-line guess whatever the planner's default, so that every
+    method starts from the same τ₀ (line_guess)."""
     planner_config = dataclasses.replace(planner_config or PlannerConfig(), initial_guess="line")
     if name == "bomp":
-        return BompMethod(planner_config)
+        return BompMethod(planner_config, store)
     if name == "mjac":
-        return MjacMethod(config, planner_config)
+        return MjacMethod(config, planner_config, store)
     if name == "ac":
-        return AcMethod(config)
+        return AcMethod(config, store)
     if name in ("obca15", "obca30"):
-        return SingleStageMethod(name, Obca(), int(name[4:]), config)
+        return SingleStageMethod(name, Obca(), int(name[4:]), config, store)
     if name == "circles":
         cfg = config or MethodConfig()
-        return SingleStageMethod(name, Circles(), cfg.final_nodes, config)
+        return SingleStageMethod(name, Circles(), cfg.final_nodes, config, store)
     raise ValueError(f"unknown method {name!r}; known: {', '.join(METHOD_NAMES)}")
 
 

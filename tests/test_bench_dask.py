@@ -1,6 +1,10 @@
 """`bomp bench` on Dask: the same rows as a serial run, in the same order, on a LocalCluster of
 worker processes (`--workers`) and on an existing cluster (`--scheduler`); the serial run never
-loads Dask. Each run is a `bomp` process of its own, as a user starts it."""
+loads Dask. Each run is a `bomp` process of its own, as a user starts it.
+
+The cases share no NLP structure: a built solver reused for another case can carry its history
+into that case's plan (docs/benchmarks.md, the bench on Dask), so cases that share one may differ
+by the order they ran in, in a serial run as well."""
 
 from __future__ import annotations
 
@@ -18,7 +22,8 @@ from bomp_core.model.scenario import SCENARIO_DIR
 ROOT = Path(__file__).resolve().parents[1]
 # The slowest of the few first, so that on two workers a later case ends before it: the rows must
 # still come back in case order. OBCA-15 fails on S1C1 (a row with a reason).
-CASES = ",".join(str(SCENARIO_DIR / f"{name}.yaml") for name in ("S1C1", "S2C1", "S4C1"))
+NAMES = ("S1C1", "S4C1", "tb3_experiment")
+CASES = ",".join(str(SCENARIO_DIR / f"{name}.yaml") for name in NAMES)
 METHODS = "bomp,obca15"
 EXACT = ("case", "method", "ok", "solved", "reason", "iterations", "rounds", "n_variables", "n_constraints")
 CLOSE = ("t_final_s", "v_star")
@@ -60,7 +65,7 @@ def serial(tmp_path_factory: pytest.TempPathFactory) -> tuple[list[dict], str]:
 def test_the_serial_run_plans_every_case_without_dask(serial):
     rows, stdout = serial
     assert [(r["case"], r["method"]) for r in rows] == [
-        (c, m) for c in ("S1C1", "S2C1", "S4C1") for m in METHODS.split(",")]
+        (c, m) for c in NAMES for m in METHODS.split(",")]
     assert all(r["ok"] == "True" for r in rows if r["method"] == "bomp")
     assert any(r["ok"] == "False" and r["reason"] for r in rows)  # a failure, compared by its reason too
     assert "dask loaded: []" in stdout
@@ -71,7 +76,7 @@ def test_two_workers_give_the_serial_rows_in_the_serial_order(serial, tmp_path):
     rows, stdout = bench(tmp_path / "rows.csv", "--workers", "2")
     assert "a Dask LocalCluster of 2 worker processes" in stdout
     assert_same_rows(rows, serial[0])
-    lines = [line.split()[:2] for line in stdout.splitlines() if line.startswith("  S")]
+    lines = [line.split()[:2] for line in stdout.splitlines() if line.startswith("  ") and line.split()[0] in NAMES]
     assert lines == [[r["case"], r["method"]] for r in serial[0]]  # each case's progress lines, in case order
 
 

@@ -189,9 +189,10 @@ def write_csv(path: Path, rows: list[dict]) -> None:
 
 class Lineup:
     """The methods and peers of one process of a run, kept across the cases it runs (their NLP
-    caches with them): the whole run's when serial, one worker's on Dask. A plan depends on its
-    case alone, not on what the process planned before, so the rows do not depend on which
-    process runs which case."""
+    caches with them): the whole run's when serial, one worker's on Dask. A built solver reused
+    for a later case of the same NLP structure may carry what it solved before into that plan
+    (a few IPOPT iterations, t_f in its 6th digit), so such rows can depend on which process ran
+    which case before: the serial run is the reference."""
 
     def __init__(self, options: BenchOptions) -> None:
         self.options = options

@@ -64,7 +64,7 @@ def test_moving_scenes_and_starts_in_motion_are_neither_kept_nor_looked_up(libra
     in_motion = replace(scene(), start=Start(Pose(0.0, 0.0, 0.0), v_mps=0.1))
     for problem in (dynamic, in_motion):
         assert library.lookup(problem) is None
-        library.add(problem, library.lookup(scene()).guess)
+        library.add(problem, library.lookup(scene()).guess, 1.0)
     assert len(library) == 1
 
 
@@ -87,7 +87,7 @@ def test_the_store_is_bounded_least_recently_used_first(tmp_path, library):
     small = PlanLibrary(tmp_path / "small.sqlite", max_entries=3)
     guess = library.lookup(scene()).guess
     for k in range(5):
-        small.add(scene(goal=(1.0 + 0.01 * k, 0.3)), guess)
+        small.add(scene(goal=(1.0 + 0.01 * k, 0.3)), guess, 1.0)
     assert len(small) == 3
     assert small.lookup(scene(goal=(1.0, 0.3))).end_shift_m == pytest.approx(0.02)  # the two oldest are gone
 
@@ -101,3 +101,18 @@ def test_the_cli_builds_the_library_and_plans_from_it(tmp_path, capsys):
     assert "1 plans" in capsys.readouterr().out
     assert bomp(["plan", case, "--library", path, "--verbose"]) == 0
     assert "started from entry 1" in capsys.readouterr().out
+
+
+def test_an_entry_that_leads_nowhere_costs_no_plan(tmp_path, planner, library):
+    """A stored plan driven through the box and back: its stage 2 may fail, the plan never does."""
+    bad = library.lookup(scene()).guess
+    states = bad.states.copy()
+    states[1] = 0.0  # straight through the box
+    states[0] = np.linspace(0.0, 1.0, states.shape[1]) * (1.0 - np.abs(np.linspace(-1.0, 1.0, states.shape[1])))
+    stale = PlanLibrary(tmp_path / "stale.sqlite")
+    stale.add(scene(), replace(bad, states=states), 0.5)
+    moved = scene(start=(0.02, 0.0))
+    result, hit = plan_with_library(planner, stale, moved)
+    assert result.ok and validate(moved, result.trajectory).ok
+    if hit is None:  # the entry did not validate: the plan came from the planner's own guess
+        assert any(s.name == "search" for s in result.stages)

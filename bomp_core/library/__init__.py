@@ -5,13 +5,21 @@ planner runs Algorithm 1 from its own guess, so an entry never makes a plan wors
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
+from dataclasses import replace
 
 from bomp_core.library.match import MatchConfig
 from bomp_core.library.store import DEFAULT_MAX_ENTRIES, ENV_LIBRARY, LibraryHit, PlanLibrary, default_library_path
 from bomp_core.ocp.nlp import never
 from bomp_core.planner import BompPlanner, PlanResult, PlanStatus
 from bomp_core.model.problem import PlanningProblem
+
+# An entry's attempt may take as long as its own plan took without the library (at least
+# MIN_ATTEMPT_S, which covers loading an NLP the entry's mesh needs): beyond that it is not saving
+# time, and the plan without it follows, so an entry costs at most one plan's time more.
+ATTEMPT_SHARE = 1.0
+MIN_ATTEMPT_S = 1.0
 
 __all__ = ["DEFAULT_MAX_ENTRIES", "ENV_LIBRARY", "LibraryHit", "MatchConfig", "PlanLibrary", "default_library_path",
            "plan_with_library"]
@@ -20,13 +28,30 @@ __all__ = ["DEFAULT_MAX_ENTRIES", "ENV_LIBRARY", "LibraryHit", "MatchConfig", "P
 def plan_with_library(planner: BompPlanner, library: PlanLibrary, problem: PlanningProblem,
                       time_limit_s: float | None = None,
                       cancelled: Callable[[], bool] = never) -> tuple[PlanResult, LibraryHit | None]:
-    """Plan from the library's closest entry when there is one (else as without a library), and
-    keep the optimum in the library."""
+    """Plan from the library's closest entry when there is one, else (or when that does not
+    validate in time) as without a library; keep the optimum in the library. The hit returned is
+    the entry the plan came from, None when it came from the planner's own guess."""
+    t0 = time.perf_counter()
     hit = library.lookup(problem)
-    result = planner.plan(problem, hit.guess if hit is not None else None, time_limit_s, cancelled)
+    attempt = _from_entry(planner, problem, hit, time_limit_s, cancelled) if hit is not None else None
+    if attempt is not None and attempt.status is PlanStatus.SUCCESS:
+        result, plan_s = attempt, hit.stored_plan_s  # the time a plan of this scene takes without it
+    else:
+        left = None if time_limit_s is None else max(time_limit_s - (time.perf_counter() - t0), 1e-3)
+        fresh = planner.plan(problem, None, left, cancelled)
+        tried = attempt.stages if attempt is not None else ()
+        result = replace(fresh, stages=tried + fresh.stages, total_s=time.perf_counter() - t0)
+        hit, plan_s = None, fresh.total_s
     # The collocated optimum, on its own mesh, is what seeds stage 2 best; an escape's is the plan
     # from its end, another problem.
     keep = result.status is PlanStatus.SUCCESS and result.collocated is not None and result.escape is None
     if keep and not (hit is not None and hit.end_shift_m == 0.0):
-        library.add(problem, result.collocated)
+        library.add(problem, result.collocated, plan_s)
     return result, hit
+
+
+def _from_entry(planner: BompPlanner, problem: PlanningProblem, hit: LibraryHit, time_limit_s: float | None,
+                cancelled: Callable[[], bool]) -> PlanResult:
+    """Stage 2 from the entry, within the time its own plan took (`ATTEMPT_SHARE`)."""
+    budget = max(MIN_ATTEMPT_S, ATTEMPT_SHARE * hit.stored_plan_s)
+    return planner.plan(problem, hit.guess, budget if time_limit_s is None else min(budget, time_limit_s), cancelled)

@@ -24,7 +24,8 @@ from bomp_core.ocp.trajectory import Trajectory
 
 SCHEMA = """CREATE TABLE IF NOT EXISTS plans (
     id INTEGER PRIMARY KEY, scene TEXT NOT NULL, start TEXT NOT NULL, goal TEXT NOT NULL,
-    obstacles TEXT NOT NULL, trajectory TEXT NOT NULL, t_final_s REAL NOT NULL, used REAL NOT NULL);
+    obstacles TEXT NOT NULL, trajectory TEXT NOT NULL, t_final_s REAL NOT NULL, plan_s REAL NOT NULL,
+    used REAL NOT NULL);
 CREATE INDEX IF NOT EXISTS plans_scene ON plans (scene);"""
 DEFAULT_MAX_ENTRIES = 2000
 ENV_LIBRARY = "BOMP_PLAN_LIBRARY"
@@ -46,6 +47,7 @@ class LibraryHit:
     guess: Trajectory
     end_shift_m: float  # start + goal, from the stored ones
     stored_t_final_s: float
+    stored_plan_s: float  # how long the stored plan took to plan without the library
 
 
 class PlanLibrary:
@@ -75,9 +77,9 @@ class PlanLibrary:
         """The closest stored plan that may start this problem, bent to its ends; None if none."""
         if not storable(problem):
             return None
-        best: tuple[float, int, dict, Pose, Pose, float] | None = None
-        for entry_id, start, goal, obstacles, trajectory, t_final in self._query(
-                "SELECT id, start, goal, obstacles, trajectory, t_final_s FROM plans WHERE scene = ?",
+        best: tuple[float, int, dict, Pose, Pose, float, float] | None = None
+        for entry_id, start, goal, obstacles, trajectory, t_final, plan_s in self._query(
+                "SELECT id, start, goal, obstacles, trajectory, t_final_s, plan_s FROM plans WHERE scene = ?",
                 (scene_key(problem),)):
             try:
                 s0, g0 = Pose(*json.loads(start)), Pose(*json.loads(goal))
@@ -86,28 +88,29 @@ class PlanLibrary:
                     continue
                 stored = [np.array(o, dtype=float) for o in json.loads(obstacles)]
                 if same_obstacles(stored, list(problem.obstacles), self.match.obstacle_tolerance_m):
-                    best = (shift, entry_id, json.loads(trajectory), s0, g0, t_final)
+                    best = (shift, entry_id, json.loads(trajectory), s0, g0, t_final, plan_s)
             except (ValueError, TypeError, KeyError) as exc:
                 warnings.warn(f"plan library {self.path}: entry {entry_id} skipped ({exc})", RuntimeWarning, stacklevel=2)
         if best is None:
             return None
-        shift, entry_id, doc, s0, g0, t_final = best
+        shift, entry_id, doc, s0, g0, t_final, plan_s = best
         try:
             traj = _trajectory(doc)
         except (ValueError, TypeError, KeyError) as exc:
             warnings.warn(f"plan library {self.path}: entry {entry_id} skipped ({exc})", RuntimeWarning, stacklevel=2)
             return None
         self._execute("UPDATE plans SET used = ? WHERE id = ?", (time.time(), entry_id))
-        return LibraryHit(entry_id, adapted(traj, s0, g0, problem), shift, t_final)
+        return LibraryHit(entry_id, adapted(traj, s0, g0, problem), shift, t_final, plan_s)
 
-    def add(self, problem: PlanningProblem, traj: Trajectory) -> None:
-        """Keep a validated plan (static problems only); the least recently used go past the bound."""
+    def add(self, problem: PlanningProblem, traj: Trajectory, plan_s: float) -> None:
+        """Keep a validated plan (static problems from rest) and how long it took to plan; the
+        least recently used go past the bound."""
         if not storable(problem):
             return
         row = (scene_key(problem), json.dumps(_pose(problem.start.pose)), json.dumps(_pose(problem.goal.pose)),
-               json.dumps([o.tolist() for o in problem.obstacles]), json.dumps(_doc(traj)), traj.t_final_s, time.time())
-        self._execute("INSERT INTO plans (scene, start, goal, obstacles, trajectory, t_final_s, used) "
-                      "VALUES (?, ?, ?, ?, ?, ?, ?)", row)
+               json.dumps([o.tolist() for o in problem.obstacles]), json.dumps(_doc(traj)), traj.t_final_s, plan_s, time.time())
+        self._execute("INSERT INTO plans (scene, start, goal, obstacles, trajectory, t_final_s, plan_s, used) "
+                      "VALUES (?, ?, ?, ?, ?, ?, ?, ?)", row)
         self._execute("DELETE FROM plans WHERE id NOT IN (SELECT id FROM plans ORDER BY used DESC LIMIT ?)",
                       (self.max_entries,))
 

@@ -188,12 +188,24 @@ def _shutdown(sup: Recorded, now: float) -> None:
     sup.shutdown(now + 0.05)
 
 
+def _evade(sup: Recorded, now: float) -> None:
+    """A box running at the robot at 0.4 m/s, 0.3 m off its front: stopped where it is, the robot
+    would be hit while it plans."""
+    t = now + 0.05
+    odom = moving(t - 0.1) if sup.phase.driving else at_rest(0.05 if sup.phase is not Phase.PLANNING else 0.0, t)
+    x = odom.pose.x + 0.34
+    box = np.array([(x, -0.1), (x + 0.2, -0.1), (x + 0.2, 0.1), (x, 0.1)])
+    sup.set_obstacles(((7, box),), 11, t, odom, velocities=((-0.4, 0.0),), horizon_s=5.0)
+    if not sup.phase.driving:
+        sup.tick(t + 0.05, at_rest(odom.pose.x, t + 0.05))
+
+
 CAUSE: dict[Event, Callable[[Recorded, float], None]] = {
     Event.GOAL_FROM_REST: _goal_from_rest, Event.STOP_TO_REPLAN: _stop_to_replan,
     Event.REQUEST_FROM_REST: _request_from_rest, Event.REQUEST_IN_MOTION: _request_in_motion,
     Event.REPLAN_ENDED: _replan_ended, Event.PLAN_ACCEPTED: _plan_accepted,
     Event.PLAN_READY_IN_MOTION: _plan_ready_in_motion, Event.TAKE_OVER: _take_over,
-    Event.GOAL_REACHED: _goal_reached, Event.FAILURE: _failure, Event.SHUTDOWN: _shutdown,
+    Event.GOAL_REACHED: _goal_reached, Event.FAILURE: _failure, Event.SHUTDOWN: _shutdown, Event.EVADE: _evade,
 }
 
 

@@ -11,10 +11,15 @@ import math
 from dataclasses import dataclass
 
 from bomp_core.model.problem import PlanningProblem, endpoint_collision
+from bomp_ros.execution.evasion import Evasion, stopped, way_out
 from bomp_ros.execution.handover import STOP_MARGIN_S, Handover, Pace
 from bomp_ros.planning.requests import PlanCause
 from bomp_ros.world.odometry import Odometry
 from bomp_ros.decisions.transitions import NoHandover, NoHandoverWhy, in_time
+
+
+# A robot standing to plan from rest is checked against what moves this often (a tracker's rate).
+REST_CHECK_PERIOD_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -67,6 +72,45 @@ class Contacts:
         rest = follower.driven_rest(odom, t_from, self.config.vehicle, self._ratios(), t_from + horizon_s)
         hit = self._obstacles.first_collision(rest, self.config.vehicle, follower.node_time(t_from), follower.pace.rate)
         return math.inf if hit is None else t_from + hit[1]
+
+    def _lookahead_s(self) -> float:
+        """How far into the rest of the plan a moving obstacle's contact asks for a replan: the
+        prediction horizon and the lead of a replan from scratch on top, so that the replan can
+        still come in motion when the contact enters the horizon."""
+        return self._obstacles.horizon_s + self._latency.lead_s(guided=False)
+
+    def _stand_s(self) -> float:
+        """How long a robot that stops now stands before a plan from rest takes it on: the lead of
+        a plan from scratch, and the margin to stop short of a contact. Checked again on every
+        tick it stands (`Supervisor.tick`), so the window slides."""
+        return self._latency.lead_s(guided=False) + STOP_MARGIN_S
+
+    def _twist(self, now_s: float, odom: Odometry) -> tuple[float, float]:
+        """(v, ω) from odometry; a car's steering angle is the plan's (its wheels keep it)."""
+        if not self.config.vehicle.is_car:
+            return odom.v_mps, odom.omega_radps
+        steer = self._follower.steer_at(self._follower.elapsed(now_s)) if self._follower is not None else 0.0
+        return odom.v_mps, steer
+
+    def _rest_clear(self, now_s: float, odom: Odometry | None) -> bool:
+        """Whether the robot, stopped now where it is, stays clear of every moving obstacle's
+        prediction while it stands (`bomp_ros.execution.evasion.stopped`)."""
+        if odom is None or not self._obstacles.motions:
+            return True
+        return stopped(self._obstacles, self.config.vehicle, odom.pose.as_array(), self._twist(now_s, odom), now_s,
+                       self._stand_s()).clear
+
+    def _standing_clear(self, now_s: float, odom: Odometry | None) -> bool:
+        """`_rest_clear` for a robot standing to plan from rest, once every REST_CHECK_PERIOD_S."""
+        if now_s - self._rest_checked_s < REST_CHECK_PERIOD_S:
+            return True
+        self._rest_checked_s = now_s
+        return self._rest_clear(now_s, odom)
+
+    def _way_out(self, now_s: float, odom: Odometry) -> Evasion:
+        """The stop where it stays clear of what moves, else the motion out of its way (`way_out`)."""
+        return way_out(self._obstacles, self.config.vehicle, odom.pose.as_array(), self._twist(now_s, odom), now_s,
+                       self._stand_s())
 
     def _stop_due(self, now_s: float, odom: Odometry, in_flight: bool) -> tuple[PlanCause, str] | None:
         """(cause, detail) when the robot must stop now to plan from rest: the stop it drives on to

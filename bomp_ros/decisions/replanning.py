@@ -21,7 +21,7 @@ from bomp_ros.world.plan_check import ObstaclesInForce
 from bomp_ros.planning.requests import Deferred, PlanCause, PlanOutcome, PlanRequest, Requests, planning_goal
 from bomp_ros.status import Severity, State, format_pose
 from bomp_ros.decisions.transitions import (Ask, Event, Move, NoHandover, NoHandoverWhy, Phase, decide,
-                                            next_phase)
+                                            next_phase, stop_or_evade)
 
 
 class Replanning(Contacts):
@@ -51,6 +51,7 @@ class Replanning(Contacts):
         self._handover: Handover | None = None  # of the replan in flight while the robot drives on
         self._next: Follower | None = None  # a replan accepted in motion, waiting for its handover
         self._optimise_due = False  # a quick plan was accepted: its optimum is asked for on its first tick
+        self._rest_checked_s = -math.inf  # when a robot standing to plan was last checked against what moves
 
     @property
     def state(self) -> State:
@@ -96,7 +97,8 @@ class Replanning(Contacts):
         start = self._motion_start(now_s, odom, cause, guess is not None, contact_s)
         no_handover = start if isinstance(start, NoHandover) else None
         elapsed_s = self._follower.elapsed(now_s) if self._follower is not None else 0.0
-        decision = decide(self._phase, Ask(cause), no_handover, contact_s, elapsed_s, self.config.control_period_s)
+        decision = decide(self._phase, Ask(cause), no_handover, contact_s, elapsed_s, self.config.control_period_s,
+                          no_handover is None or self._rest_clear(now_s, odom))
         if decision.move is Move.IN_MOTION:
             motion_guess = self.plan.remainder(start.handover.driven_to_s) if guess is not None else None
             self._request_in_motion(fx, now_s, cause, motion_guess, start)
@@ -120,7 +122,42 @@ class Replanning(Contacts):
             fx.logs.append((Severity.WARN, f"replanning ({cause}): {detail}; not in motion: {why}; driving on, "
                                            f"to stop and plan from rest at t={decision.stop_at_s:.2f} s"))
             return fx
+        if decision.move is Move.EVADE:
+            return self._evade(fx, now_s, odom, cause, f"{detail}; not in motion: {why}", guess, t_s)
         return self._stop_to_plan(fx, now_s, odom, cause, f"{detail}; not in motion: {why}", guess, t_s)
+
+    def _stop_or_evade(self, fx: Effects, now_s: float, odom: Odometry | None, cause: PlanCause, detail: str,
+                       guess: Motion | None, t_s: float | None = None) -> Effects:
+        """Stop and plan from rest, out of a moving obstacle's way first where standing here would meet it."""
+        if stop_or_evade(self._rest_clear(now_s, odom)).move is Move.EVADE:
+            return self._evade(fx, now_s, odom, cause, detail, guess, t_s)
+        return self._stop_to_plan(fx, now_s, odom, cause, detail, guess, t_s)
+
+    def _evade(self, fx: Effects, now_s: float, odom: Odometry, cause: PlanCause, detail: str,
+               guess: Motion | None, t_s: float | None = None) -> Effects:
+        """Drive out of the way of a moving obstacle that would meet the robot stopped where it is,
+        to the end of the motion (`bomp_ros.execution.evasion.way_out`), and stop there to plan
+        from rest (`Follower.stop_for`); a stop here when no motion is clearer."""
+        out = self._way_out(now_s, odom)
+        if out.stop:
+            return self._stop_to_plan(fx, now_s, odom, cause, detail, guess, t_s)
+        if self._phase in (Phase.REPLANNING_IN_MOTION, Phase.HANDING_OVER):
+            self._stop_replan_in_flight()
+        self._requests.cancel()  # a plan from rest here would start where the robot will not be
+        self._optimise_due = False
+        follower = Follower(out.motion, pace=self._pace())
+        follower.stop_for = (cause, f"{detail}; out of a moving obstacle's way ({out.description})",
+                             max(out.motion.t_final_s - self.config.control_period_s, 0.0))
+        follower.start(now_s)
+        self._follower = follower
+        clear = "clear of every prediction" if out.clear else f"its first predicted contact in {out.contact_s:.2f} s"
+        self._enter(Event.EVADE, f"out of a moving obstacle's way ({cause}): {out.description}, then planning from rest")
+        fx.logs.append((Severity.WARN, f"replanning ({cause}): {detail}; stopped here, a moving obstacle would run "
+                                       f"into the robot: {out.description} first ({clear}), then planning from rest"))
+        fx.plan = out.motion
+        fx.command = follower.command(0.0, self.config)
+        fx.status_changed = True
+        return fx
 
     def _stop_to_plan(self, fx: Effects, now_s: float, odom: Odometry | None, cause: PlanCause, detail: str,
                       guess: Motion | None, t_s: float | None = None) -> Effects:

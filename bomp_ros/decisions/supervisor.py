@@ -138,7 +138,7 @@ class Supervisor(Replanning):
             self._stop_replan_in_flight()
         elapsed = self._follower.elapsed(now_s)
         hit = self._obstacles.first_collision(self.plan.remainder(elapsed), self.config.vehicle, now_s,
-                                              self._follower.pace.rate)
+                                              self._follower.pace.rate, self._lookahead_s())
         contact_s = elapsed + hit[1] if hit is not None else math.inf
         if hit is not None:
             detail = f"the remaining plan now overlaps {obstacle_label(hit[0])} at t={contact_s:.2f} s"
@@ -187,6 +187,10 @@ class Supervisor(Replanning):
             self._execute(fx, now_s, odom)
         elif self.state in ACTIVE:
             fx.command = ZERO
+            if not self._standing_clear(now_s, odom):
+                deferred = self._requests.deferred
+                cause = deferred.cause if deferred is not None else self.last_requested_cause
+                return self._evade(fx, now_s, odom, cause, "standing to plan from rest", None)
             self._maybe_start(fx, now_s, odom)
         elif now_s - self._stopped_s <= self.config.stop_publish_s:
             fx.command = ZERO
@@ -273,8 +277,8 @@ class Supervisor(Replanning):
         if stop is not None:
             cause, detail = stop
             self._stop_replan_in_flight()
-            self._stop_to_plan(fx, now_s, odom, cause, f"{detail}; the predicted contact is near", None,
-                               max(t_odom, 0.0))
+            self._stop_or_evade(fx, now_s, odom, cause, f"{detail}; the predicted contact is near", None,
+                                max(t_odom, 0.0))
             return
         if t_odom >= 0.0 and not in_flight and not follower.settling and follower.stop_for is None:
             t_on_plan, *error = follower.tracking(odom, min(t_odom, plan.t_final_s), self.config)

@@ -7,7 +7,7 @@ illegal, and `next_phase` refuses it (`IllegalTransition`): the supervisor never
     phase                  state        what it means
     idle                   idle         no goal (or shut down)
     planning               planning     a goal's first plan from rest: waiting for rest, or in flight
-    executing              executing    driving a plan
+    executing              executing    driving a plan (or an evasive motion out of a moving obstacle's way)
     replanning in motion   replanning   a replan in flight; the running plan drives on
     handing over           replanning   the replan is ready; it takes over at its handover time
     stopping               stopping     stopped to plan from rest; waiting for odometry to show rest
@@ -16,8 +16,9 @@ illegal, and `next_phase` refuses it (`IllegalTransition`): the supervisor never
 
 Whether a replan goes in motion or the robot stops for it is decided once, by `decide`: a pure
 function of the phase, why the plan is asked for, the handover it could have (or why it has none)
-and the predicted contact of the rest of the plan. `in_time` is the one test of a handover
-against that contact.
+and the predicted contact of the rest of the plan; where it comes to a stop, `stop_or_evade`
+drives out of a moving obstacle's way first when standing there would meet it. `in_time` is the
+one test of a handover against that contact.
 """
 
 from __future__ import annotations
@@ -75,6 +76,7 @@ class Event(Enum):
     GOAL_REACHED = "the robot rests on the goal"
     FAILURE = "the goal fails"
     SHUTDOWN = "the node shuts down"
+    EVADE = "stopped, the robot would stand in a moving obstacle's way: it drives out of it, to stop there"
 
 
 _ALL = tuple(Phase)
@@ -104,6 +106,9 @@ TABLE: dict[tuple[Phase, Event], Phase] = {
     **_rows(Event.PLAN_READY_IN_MOTION, (Phase.EXECUTING,), Phase.HANDING_OVER),
     **_rows(Event.TAKE_OVER, (Phase.HANDING_OVER,), Phase.EXECUTING),
     **_rows(Event.GOAL_REACHED, (Phase.EXECUTING,), Phase.SUCCEEDED),
+    # Out of the way: the evasive motion is driven as a plan, to its end, where the robot stops (a
+    # replan in flight is forgotten first: REPLAN_ENDED).
+    **_rows(Event.EVADE, (Phase.EXECUTING, Phase.STOPPING) + _PLANNING_FROM_REST, Phase.EXECUTING),
 }
 
 
@@ -150,6 +155,7 @@ class Move(Enum):
     SETTLE = "settle"  # none now: the plan is driven to its end and judged where the robot rests
     STOP_AHEAD = "stop ahead"  # drive on, then stop to plan from rest STOP_MARGIN_S before the contact
     STOP_NOW = "stop now"  # stop, and plan from rest
+    EVADE = "evade"  # a stop here would stand in a moving obstacle's way: out of it first, then STOP_NOW
 
 
 @dataclass(frozen=True)
@@ -167,16 +173,23 @@ class Ask:
     new_goal: bool = False
 
 
+def stop_or_evade(rest_clear: bool) -> Decision:
+    """Where the robot must plan from rest: a stop, unless the robot stopped where it is would
+    stand in a moving obstacle's way (rest_clear False) while it plans."""
+    return Decision(Move.STOP_NOW if rest_clear else Move.EVADE)
+
+
 def decide(phase: Phase, ask: Ask, no_handover: NoHandover | None, contact_s: float, elapsed_s: float,
-           control_period_s: float) -> Decision:
+           control_period_s: float, rest_clear: bool = True) -> Decision:
     """Replan in motion, or how else: no_handover is None when a handover can come (in time for
     contact_s, the plan time at which the rest of the plan as driven first meets an obstacle; inf
     when it does not), else why not; elapsed_s is the running plan's time now. Not driving, or
-    for a new goal without a handover, the plan is made from rest."""
+    for a new goal without a handover, the plan is made from rest (`stop_or_evade`: rest_clear
+    says whether the robot stopped where it is stays clear of every moving obstacle meanwhile)."""
     if no_handover is None and phase.driving:
         return Decision(Move.IN_MOTION)
     if ask.new_goal or not phase.driving:
-        return Decision(Move.STOP_NOW)
+        return stop_or_evade(rest_clear)
     if ask.cause.optional:
         return Decision(Move.DRIVE_ON)
     if math.isinf(contact_s) and no_handover.ends_first:
@@ -188,4 +201,4 @@ def decide(phase: Phase, ask: Ask, no_handover: NoHandover | None, contact_s: fl
     if (ask.cause is not PlanCause.OBSTACLE and math.isfinite(contact_s)
             and stop_s - elapsed_s > 2.0 * control_period_s):
         return Decision(Move.STOP_AHEAD, stop_s)
-    return Decision(Move.STOP_NOW)
+    return stop_or_evade(rest_clear)

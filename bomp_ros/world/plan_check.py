@@ -91,27 +91,50 @@ class ObstaclesInForce:
         """A start or goal footprint's overlap, in the user's names of obstacles."""
         return f"{blocked.end} footprint overlaps {self.label(blocked.obstacle)}"
 
+    def moving_only(self) -> ObstaclesInForce:
+        """The moving items alone (their velocities, t0_s and horizon), as a set of their own."""
+        keep = [k for k, v in enumerate(self.velocities) if v != (0.0, 0.0)]
+        return ObstaclesInForce(tuple(self.items[k] for k in keep), self.version,
+                                tuple(self.velocities[k] for k in keep), self.t0_s, self.horizon_s)
+
+    def _timed(self, vehicle: VehicleModel) -> TimedObstacles:
+        if vehicle not in self._prepared:
+            self._prepared[vehicle] = TimedObstacles(footprint_array(vehicle), self.polygons,
+                                                     self.motions or (STATIC,) * len(self.items))
+        return self._prepared[vehicle]
+
+    def rest_contact_s(self, vehicle: VehicleModel, pose: np.ndarray, start_s: float, duration_s: float) -> float:
+        """Seconds after node time start_s at which the footprint at rest at pose first overlaps
+        a moving obstacle where it is then, within duration_s (and the prediction horizon, counted
+        from start_s); inf when none does."""
+        duration_s = min(duration_s, self.horizon_s)
+        if not self.items or not self.motions or not duration_s > 0.0:
+            return math.inf
+        prepared = self._timed(vehicle)
+        swept = prepared.rest_sweep(np.asarray(pose, dtype=float), start_s - self.t0_s, VALIDATION_STEP_M, duration_s)
+        samples, pieces = prepared.overlap_pairs(swept.poses, swept.times_s)
+        hits = samples[np.isin(pieces, prepared.moving_idx)]
+        return float(swept.times_s[hits[0]] - swept.times_s[0]) if len(hits) else math.inf
+
     def first_collision(self, traj: Motion, vehicle: VehicleModel, start_s: float | None = None,
-                        rate: float = 1.0) -> tuple[int, float] | None:
+                        rate: float = 1.0, horizon_s: float | None = None) -> tuple[int, float] | None:
         """(obstacle id, time on traj) of the first overlap of traj with the obstacles, or None;
         traj's time 0 is node time start_s (t0_s when None), and its clock runs rate times the
-        node's. Overlaps of a departure from a still obstacle traj starts in
+        node's; moving obstacles count for horizon_s of it (None: the set's horizon_s). Overlaps of a departure from a still obstacle traj starts in
         (`bomp_core.geometry.departure`) do not count.
 
         The footprint is sampled exactly as bomp_core's validation samples it, and tested with the
         footprint test every check of the project uses (`bomp_core.geometry.spacetime`)."""
         if not self.items:
             return None
-        if vehicle not in self._prepared:
-            self._prepared[vehicle] = TimedObstacles(footprint_array(vehicle), self.polygons,
-                                                     self.motions or (STATIC,) * len(self.items))
-        prepared = self._prepared[vehicle]
+        prepared = self._timed(vehicle)
         swept = sweep(traj, footprint_array(vehicle), VALIDATION_STEP_M, VALIDATION_STEP_RAD)
         times_s = (self.t0_s if start_s is None else start_s) - self.t0_s + swept.times_s / rate
         samples, pieces = prepared.overlap_pairs(swept.poses, times_s)  # by sample, then obstacle index
         if len(samples) and len(prepared.moving_idx):
             moving = np.isin(pieces, prepared.moving_idx)
-            believed = ~moving | (swept.times_s[samples] / rate <= self.horizon_s)
+            limit_s = self.horizon_s if horizon_s is None else horizon_s
+            believed = ~moving | (swept.times_s[samples] / rate <= limit_s)
             samples, pieces = samples[believed], pieces[believed]
         if len(samples):
             # An escape (a plan that starts in contact) may touch what it leaves, as validation

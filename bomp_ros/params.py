@@ -113,7 +113,7 @@ class NodeConfig:
                                        0.0, 3600.0)
     obstacle_velocity_window_s: float = _param(1.0, "Each obstacle id's velocity is estimated from its polygons "
                                                "stamped within this many seconds (a constant-velocity filter "
-                                               "on the polygon's centroid); slower than 0.05 m/s it counts "
+                                               "on the polygon's centroid); slower than 0.02 m/s it counts "
                                                "as still.", 0.2, 10.0)
     obstacle_max_speed_mps: float = _param(3.0, "Largest believable obstacle speed: a faster estimate is a jump "
                                            "(a new object under an old id), and its track starts again.",

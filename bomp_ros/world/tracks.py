@@ -21,8 +21,9 @@ import shapely
 
 from bomp_ros.world.cv_filter import ConstantVelocityFilter, CvEstimate
 
-# Slower than this, an obstacle is planned around where it stands.
-STILL_SPEED_MPS = 0.05
+# Slower than this, an obstacle is planned around where it stands. A box overtaken at 5 cm/s moves
+# several centimetres while the robot passes it: it must be predicted where it will be then.
+STILL_SPEED_MPS = 0.02
 # Polygons seen before a velocity is believed at all.
 MIN_SAMPLES = 3
 MOVING_SIGMAS = 2.0

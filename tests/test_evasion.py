@@ -67,6 +67,11 @@ def test_the_decision_to_stop_is_to_evade_where_standing_would_meet_a_mover():
     assert decide(Phase.EXECUTING, Ask(PlanCause.OBSTACLE), contact, 1.2, 1.0, 0.05) == Decision(Move.STOP_NOW)
     not_driving = NoHandover(NoHandoverWhy.NOT_DRIVING, "")
     assert decide(Phase.PLANNING, Ask(PlanCause.GOAL), not_driving, math.inf, 0.0, 0.05, False) == Decision(Move.EVADE)
+    # Drift before a contact 3 s on drives on to stop before it, unless it would stand there in a
+    # moving obstacle's way: then it stops (or gets out of the way) now.
+    assert decide(Phase.EXECUTING, Ask(PlanCause.DRIFT), contact, 4.0, 1.0, 0.05) == Decision(Move.STOP_AHEAD, 3.5)
+    assert decide(Phase.EXECUTING, Ask(PlanCause.DRIFT), contact, 4.0, 1.0, 0.05, True, False) == Decision(Move.STOP_NOW)
+    assert decide(Phase.EXECUTING, Ask(PlanCause.DRIFT), contact, 4.0, 1.0, 0.05, False, False) == Decision(Move.EVADE)
     # A handover in time needs no stop at all, whatever standing would meet.
     assert decide(Phase.EXECUTING, Ask(PlanCause.DRIFT), None, math.inf, 1.0, 0.05, False) == Decision(Move.IN_MOTION)
 

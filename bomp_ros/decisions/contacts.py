@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from bomp_core.model.problem import PlanningProblem, endpoint_collision
 from bomp_ros.execution.evasion import Evasion, stopped, way_out
 from bomp_ros.execution.handover import STOP_MARGIN_S, Handover, Pace
@@ -98,6 +100,17 @@ class Contacts:
         if odom is None or not self._obstacles.motions:
             return True
         return stopped(self._obstacles, self.config.vehicle, odom.pose.as_array(), self._twist(now_s, odom), now_s,
+                       self._stand_s()).clear
+
+    def _rest_clear_ahead(self, plan_time_s: float) -> bool:
+        """`_rest_clear` of the robot stopped at plan time plan_time_s of the running plan."""
+        follower = self._follower
+        if (not self._obstacles.motions or follower is None or math.isnan(follower.start_s)
+                or not math.isfinite(plan_time_s)):
+            return True
+        t_s = min(max(plan_time_s, 0.0), follower.plan.t_final_s)
+        pose = follower.plan.at(np.array([t_s]))[0][:3, 0]
+        return stopped(self._obstacles, self.config.vehicle, pose, (0.0, 0.0), follower.node_time(t_s),
                        self._stand_s()).clear
 
     def _standing_clear(self, now_s: float, odom: Odometry | None) -> bool:

@@ -21,7 +21,7 @@ from bomp_ros.world.plan_check import ObstaclesInForce
 from bomp_ros.planning.requests import Deferred, PlanCause, PlanOutcome, PlanRequest, Requests, planning_goal
 from bomp_ros.status import Severity, State, format_pose
 from bomp_ros.decisions.transitions import (Ask, Event, Move, NoHandover, NoHandoverWhy, Phase, decide,
-                                            next_phase, stop_or_evade)
+                                            next_phase, stop_ahead_s, stop_or_evade)
 
 
 class Replanning(Contacts):
@@ -98,7 +98,8 @@ class Replanning(Contacts):
         no_handover = start if isinstance(start, NoHandover) else None
         elapsed_s = self._follower.elapsed(now_s) if self._follower is not None else 0.0
         decision = decide(self._phase, Ask(cause), no_handover, contact_s, elapsed_s, self.config.control_period_s,
-                          no_handover is None or self._rest_clear(now_s, odom))
+                          no_handover is None or self._rest_clear(now_s, odom),
+                          no_handover is None or self._rest_clear_ahead(stop_ahead_s(contact_s)))
         if decision.move is Move.IN_MOTION:
             motion_guess = self.plan.remainder(start.handover.driven_to_s) if guess is not None else None
             self._request_in_motion(fx, now_s, cause, motion_guess, start)
@@ -139,6 +140,8 @@ class Replanning(Contacts):
         to the end of the motion (`bomp_ros.execution.evasion.way_out`), and stop there to plan
         from rest (`Follower.stop_for`); a stop here when no motion is clearer."""
         out = self._way_out(now_s, odom)
+        if out.stop and not self._driving:
+            return fx  # standing already: no motion is clearer
         if out.stop:
             return self._stop_to_plan(fx, now_s, odom, cause, detail, guess, t_s)
         if self._phase in (Phase.REPLANNING_IN_MOTION, Phase.HANDING_OVER):

@@ -179,13 +179,19 @@ def stop_or_evade(rest_clear: bool) -> Decision:
     return Decision(Move.STOP_NOW if rest_clear else Move.EVADE)
 
 
+def stop_ahead_s(contact_s: float) -> float:
+    """The plan time of a stop ahead of a contact at plan time contact_s."""
+    return contact_s - STOP_MARGIN_S
+
+
 def decide(phase: Phase, ask: Ask, no_handover: NoHandover | None, contact_s: float, elapsed_s: float,
-           control_period_s: float, rest_clear: bool = True) -> Decision:
+           control_period_s: float, rest_clear: bool = True, ahead_clear: bool = True) -> Decision:
     """Replan in motion, or how else: no_handover is None when a handover can come (in time for
     contact_s, the plan time at which the rest of the plan as driven first meets an obstacle; inf
     when it does not), else why not; elapsed_s is the running plan's time now. Not driving, or
     for a new goal without a handover, the plan is made from rest (`stop_or_evade`: rest_clear
-    says whether the robot stopped where it is stays clear of every moving obstacle meanwhile)."""
+    says whether the robot stopped where it is stays clear of every moving obstacle meanwhile,
+    ahead_clear the same of it stopped ahead, at `stop_ahead_s`)."""
     if no_handover is None and phase.driving:
         return Decision(Move.IN_MOTION)
     if ask.new_goal or not phase.driving:
@@ -195,10 +201,11 @@ def decide(phase: Phase, ask: Ask, no_handover: NoHandover | None, contact_s: fl
     if math.isinf(contact_s) and no_handover.ends_first:
         # A plan taking over at a predicted rest pose would start off a robot still settling.
         return Decision(Move.SETTLE)
-    stop_s = contact_s - STOP_MARGIN_S
+    stop_s = stop_ahead_s(contact_s)
     # Stopping now would plan from where the robot stands, as the plan did (at its start, the same
-    # plan again): for anything but an obstacle it drives on and stops when the contact comes near.
+    # plan again): for anything but an obstacle it drives on and stops when the contact comes near,
+    # unless it would stand there in a moving obstacle's way.
     if (ask.cause is not PlanCause.OBSTACLE and math.isfinite(contact_s)
-            and stop_s - elapsed_s > 2.0 * control_period_s):
+            and stop_s - elapsed_s > 2.0 * control_period_s and ahead_clear):
         return Decision(Move.STOP_AHEAD, stop_s)
     return stop_or_evade(rest_clear)

@@ -22,6 +22,9 @@ from bomp_ros.decisions.transitions import NoHandover, NoHandoverWhy, in_time
 
 # A robot standing to plan from rest is checked against what moves this often (a tracker's rate).
 REST_CHECK_PERIOD_S = 0.1
+# A robot standing to plan gets out of a moving obstacle's way once its contact is this near: a
+# step aside takes a TurtleBot3 about two seconds.
+STANDING_S = 2.5
 
 
 @dataclass(frozen=True)
@@ -114,11 +117,15 @@ class Contacts:
                        self._stand_s()).clear
 
     def _standing_clear(self, now_s: float, odom: Odometry | None) -> bool:
-        """`_rest_clear` for a robot standing to plan from rest, once every REST_CHECK_PERIOD_S."""
-        if now_s - self._rest_checked_s < REST_CHECK_PERIOD_S:
+        """Whether a robot standing to plan from rest stays clear of what moves for STANDING_S
+        more, checked once every REST_CHECK_PERIOD_S: it gets out of the way only when a contact
+        comes that near, so that an evasion does not cancel the plan from rest that would step
+        aside from a box still far off."""
+        if odom is None or not self._obstacles.motions or now_s - self._rest_checked_s < REST_CHECK_PERIOD_S:
             return True
         self._rest_checked_s = now_s
-        return self._rest_clear(now_s, odom)
+        return stopped(self._obstacles, self.config.vehicle, odom.pose.as_array(), self._twist(now_s, odom), now_s,
+                       STANDING_S).clear
 
     def _way_out(self, now_s: float, odom: Odometry) -> Evasion:
         """The stop where it stays clear of what moves, else the motion out of its way (`way_out`)."""

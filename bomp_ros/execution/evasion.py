@@ -8,8 +8,10 @@ driving on, and (a differential drive) a turn in place of 45° or 90° either wa
 wheels' acceleration limit and held within every bound, that ends at rest. Each is checked with
 the plan check (`ObstaclesInForce.first_collision`): against everything with the footprint as it
 is, against the moving obstacles with the footprint grown by CLEARANCE_M, and then at rest at its
-end for the rest of the time it must stand. The first candidate that stays clear is chosen (the
-stop first, then the shortest); when none does, the one whose first contact comes latest.
+end for the rest of the time it must stand. The stop is chosen where it stays clear; else the
+shortest candidate that stays clear and ENOUGH_M from every moving obstacle over the prediction,
+else the clear one kept farthest from them; when none stays clear, the one whose first contact
+comes latest.
 """
 
 from __future__ import annotations
@@ -35,6 +37,9 @@ CAR_RAMP_S = 1.0
 # Shares of the limits the candidates drive at (the rest is headroom for the follower's catch-up).
 SPEED_SHARE = 0.9
 CRUISE_S = (1.0, 2.0, 3.0)
+# A clear candidate kept this far from every moving obstacle over the prediction is taken at once;
+# else, of the clear ones, the one kept farthest.
+ENOUGH_M = 0.25
 
 STOP_DESCRIPTION = "stop where it is"
 Segment = tuple[float, float, float]  # (v m/s, ω rad/s or steering angle rad, seconds held)
@@ -143,12 +148,17 @@ def way_out(obstacles: ObstaclesInForce, vehicle: VehicleModel, pose: np.ndarray
     twist = _clipped(vehicle, twist)
     moving = obstacles.moving_only()
     segments = _car_segments(vehicle, twist[1]) if vehicle.is_car else _unicycle_segments(vehicle)
+    clear: list[tuple[float, Evasion]] = []
     for description, segs in segments:
         # Over the whole prediction: a motion that only puts the contact off is the last resort.
         found = checked(obstacles, moving, vehicle, description, candidate_motion(vehicle, pose, twist, segs),
                         start_s, math.inf)
         if found.clear:
-            return found
-        if found.contact_s > best.contact_s:
+            distance_m = moving.least_distance_m(vehicle, found.motion, start_s, math.inf)
+            if distance_m >= ENOUGH_M:
+                return found
+            clear.append((distance_m, found))
+        elif found.contact_s > best.contact_s:
             best = found
-    return best
+    # Backing off before a box that comes on only puts it off: the one kept farthest from them all.
+    return max(clear, key=lambda c: c[0])[1] if clear else best

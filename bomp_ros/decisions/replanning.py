@@ -52,6 +52,7 @@ class Replanning(Contacts):
         self._next: Follower | None = None  # a replan accepted in motion, waiting for its handover
         self._optimise_due = False  # a quick plan was accepted: its optimum is asked for on its first tick
         self._rest_checked_s = -math.inf  # when a robot standing to plan was last checked against what moves
+        self._rest_start_s = -math.inf  # the start a plan from rest among moving obstacles is planned for
 
     @property
     def state(self) -> State:
@@ -209,9 +210,12 @@ class Replanning(Contacts):
     def _start_planning(self, fx: Effects, now_s: float, odom: Odometry, deferred: Deferred) -> Effects:
         cause = deferred.cause
         try:
-            # From rest, the plan starts when it is ready: the search's path at once.
-            lead_s = self.config.control_period_s if self.config.quick_start else self._latency.lead_s(False)
+            # From rest, the plan starts when it is ready: the search's path at once. Among moving
+            # obstacles it starts when they are where it was planned around (`_accept`): a lead on.
+            moving = bool(self._obstacles.motions)
+            lead_s = self.config.control_period_s if self.config.quick_start and not moving else self._latency.lead_s(False)
             start_s = now_s + lead_s
+            self._rest_start_s = start_s if moving else -math.inf
             problem = self._problem(Start(odom.pose, deferred.steer_rad), cause, start_s)
         except ValueError as exc:
             return self._fail(fx, now_s, f"cannot build the planning problem: {exc}")
@@ -295,7 +299,8 @@ class Replanning(Contacts):
         # Held at rest while planning, the robot starts the plan now; coasting shows as drift.
         escape = outcome.result.escape
         self._optimise_due = request.quick and outcome.status is PlanStatus.PARTIAL and escape is None
-        self._follower = Follower(traj, searched=self._optimise_due, pace=self._pace())
+        start_s = self._rest_start_s if self._handover is None and self._rest_start_s > now_s else math.nan
+        self._follower = Follower(traj, start_s, searched=self._optimise_due, pace=self._pace())
         self.last_plan_stamp_s = now_s
         self.failures_in_row = 0
         self._enter(Event.PLAN_ACCEPTED, f"executing plan ({request.cause})")

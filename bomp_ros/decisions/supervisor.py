@@ -137,8 +137,9 @@ class Supervisor(Replanning):
         if waiting_plan_hit:
             self._stop_replan_in_flight()
         elapsed = self._follower.elapsed(now_s)
-        hit = self._obstacles.first_collision(self.plan.remainder(elapsed), self.config.vehicle, now_s,
-                                              self._follower.pace.rate, self._lookahead_s())
+        hit = self._obstacles.first_collision(self.plan.remainder(elapsed), self.config.vehicle,
+                                              self._follower.node_time(elapsed), self._follower.pace.rate,
+                                              self._lookahead_s())
         contact_s = elapsed + hit[1] if hit is not None else math.inf
         if hit is not None:
             detail = f"the remaining plan now overlaps {obstacle_label(hit[0])} at t={contact_s:.2f} s"
@@ -236,7 +237,7 @@ class Supervisor(Replanning):
         traj = outcome.result.trajectory
         # Checked again when the obstacles changed meanwhile, or move: planned from rest, it starts now.
         if request.obstacles_version != self._obstacles.version or self._obstacles.motions:
-            start_s = handover.at_s if handover is not None else now_s
+            start_s = handover.at_s if handover is not None else max(now_s, self._rest_start_s)
             hit = self._obstacles.first_collision(traj, self.config.vehicle, start_s, self._pace().rate)
             if hit is not None:
                 detail = f"obstacles changed while planning; the new plan overlaps {obstacle_label(hit[0])}"
@@ -256,6 +257,9 @@ class Supervisor(Replanning):
     def _execute(self, fx: Effects, now_s: float, odom: Odometry) -> None:
         follower = self._follower
         follower.start(now_s)
+        if now_s < follower.start_s and follower.lead_in is None:
+            fx.command = ZERO  # a plan from rest waits for the moving obstacles to be where it was planned
+            return
         if self._next is not None and now_s >= self._next.start_s:
             self._take_over(fx, now_s)
         elif follower.plan_time(odom.stamp_s) >= follower.plan.t_final_s:

@@ -8,10 +8,10 @@ driving on, and (a differential drive) a turn in place of 45° or 90° either wa
 wheels' acceleration limit and held within every bound, that ends at rest. Each is checked with
 the plan check (`ObstaclesInForce.first_collision`): against everything with the footprint as it
 is, against the moving obstacles with the footprint grown by CLEARANCE_M, and then at rest at its
-end for the rest of the time it must stand. The stop is chosen where it stays clear; else the
-shortest candidate that stays clear and ENOUGH_M from every moving obstacle over the prediction,
-else the clear one kept farthest from them; when none stays clear, the one whose first contact
-comes latest.
+end for the rest of the time it must stand. The stop is chosen where it stays clear; else, of the
+candidates that stay clear over the prediction, the shortest that would stay clear for LASTING_S
+if the predictions held that long, else the one that would stay clear longest; when none stays
+clear, the one whose first contact comes latest.
 """
 
 from __future__ import annotations
@@ -37,9 +37,8 @@ CAR_RAMP_S = 1.0
 # Shares of the limits the candidates drive at (the rest is headroom for the follower's catch-up).
 SPEED_SHARE = 0.9
 CRUISE_S = (1.0, 2.0, 3.0)
-# A clear candidate kept this far from every moving obstacle over the prediction is taken at once;
-# else, of the clear ones, the one kept farthest.
-ENOUGH_M = 0.25
+# Clear candidates are ranked by how long they stay clear of the predictions, up to this.
+LASTING_S = 20.0
 
 STOP_DESCRIPTION = "stop where it is"
 Segment = tuple[float, float, float]  # (v m/s, ω rad/s or steering angle rad, seconds held)
@@ -148,17 +147,17 @@ def way_out(obstacles: ObstaclesInForce, vehicle: VehicleModel, pose: np.ndarray
     twist = _clipped(vehicle, twist)
     moving = obstacles.moving_only()
     segments = _car_segments(vehicle, twist[1]) if vehicle.is_car else _unicycle_segments(vehicle)
+    # Backing off before a box that comes on only puts it off: of the clear candidates, the first
+    # that stays clear of the predictions for LASTING_S, else the one that stays clear longest.
+    lasting = dataclasses.replace(moving, horizon_s=max(moving.horizon_s, LASTING_S))
     clear: list[tuple[float, Evasion]] = []
     for description, segs in segments:
-        # Over the whole prediction: a motion that only puts the contact off is the last resort.
-        found = checked(obstacles, moving, vehicle, description, candidate_motion(vehicle, pose, twist, segs),
+        found = checked(obstacles, lasting, vehicle, description, candidate_motion(vehicle, pose, twist, segs),
                         start_s, math.inf)
         if found.clear:
-            distance_m = moving.least_distance_m(vehicle, found.motion, start_s, math.inf)
-            if distance_m >= ENOUGH_M:
-                return found
-            clear.append((distance_m, found))
+            return found
+        if found.contact_s > found.motion.t_final_s + moving.horizon_s:  # clear over the prediction
+            clear.append((found.contact_s, dataclasses.replace(found, contact_s=math.inf)))
         elif found.contact_s > best.contact_s:
             best = found
-    # Backing off before a box that comes on only puts it off: the one kept farthest from them all.
     return max(clear, key=lambda c: c[0])[1] if clear else best

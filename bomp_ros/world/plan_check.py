@@ -28,8 +28,6 @@ from bomp_ros.world.tracks import Track, centroid
 # Footprint sampling of the remaining-plan collision check: bomp_core.validation.validate's defaults.
 VALIDATION_STEP_M = 0.01
 VALIDATION_STEP_RAD = 0.01
-# Samples of a footprint's distance to moving obstacles (`least_distance_m`).
-REST_SAMPLE_S = 0.05
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,20 +115,6 @@ class ObstaclesInForce:
         samples, pieces = prepared.overlap_pairs(swept.poses, swept.times_s)
         hits = samples[np.isin(pieces, prepared.moving_idx)]
         return float(swept.times_s[hits[0]] - swept.times_s[0]) if len(hits) else math.inf
-
-    def least_distance_m(self, vehicle: VehicleModel, traj: Motion, start_s: float, rest_s: float) -> float:
-        """The footprint's least distance to a moving obstacle where it is at the same instant,
-        along traj from node time start_s and then at rest at its end for rest_s (both within
-        the prediction horizon), sampled every REST_SAMPLE_S; inf when nothing moves."""
-        prepared = self._timed(vehicle)
-        if not len(prepared.moving_idx):
-            return math.inf
-        t_end_s = min(traj.t_final_s + max(rest_s, 0.0), self.horizon_s)
-        times_s = np.arange(0.0, t_end_s + 1e-9, REST_SAMPLE_S)
-        states, _ = traj.at(np.minimum(times_s, traj.t_final_s))
-        poses = np.ascontiguousarray(states[:3].T)
-        distances = prepared.distances(poses, start_s - self.t0_s + times_s)
-        return float(np.min(distances[:, prepared.moving_idx]))
 
     def first_collision(self, traj: Motion, vehicle: VehicleModel, start_s: float | None = None,
                         rate: float = 1.0, horizon_s: float | None = None) -> tuple[int, float] | None:

@@ -22,6 +22,7 @@ from sim.episode import EpisodeResult  # noqa: E402
 from sim.moving_episodes import judge, movers  # noqa: E402
 
 EVERY_S = 0.5
+VIEW_MARGIN_M = 0.8
 
 
 def _driven_plan(result: EpisodeResult) -> np.ndarray:
@@ -59,13 +60,16 @@ def draw_moving_figure(result: EpisodeResult, path: Path) -> None:
     ax.plot(truth[:, 1], truth[:, 2], "-", color="k", lw=1.0, label="driven (ground truth)")
     ax.plot(result.goal.x, result.goal.y, "*", color="k", ms=11, label="goal")
     outcome = judge(result)
-    ax.set_title(f"{result.config.scenario_path.stem}: {result.final_state}; planned footprints (outlines) and "
-                 f"moving obstacles (filled) every {EVERY_S} s, coloured by time\n{outcome.contacts} contacts, "
-                 f"clearance to moving obstacles {100 * outcome.clearance_m:.1f} cm, {outcome.stops} stops",
-                 fontsize=9)
+    ax.set_title(f"{result.config.scenario_path.stem}: {result.final_state}, {outcome.contacts} contacts, clearance "
+                 f"to moving obstacles {100 * outcome.clearance_m:.1f} cm, {outcome.stops} stops\nplanned footprints "
+                 f"(outlines) and moving obstacles (filled) every {EVERY_S} s, coloured by time", fontsize=9)
     fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, label="seconds after the goal")
     ax.set_aspect("equal")
-    ax.autoscale_view()
+    # The scene, not wherever the moving obstacles walk off to after the meeting.
+    scene = np.vstack(still + [truth[:, 1:3], np.array([[result.goal.x, result.goal.y]])])
+    low, high = scene.min(axis=0) - VIEW_MARGIN_M, scene.max(axis=0) + VIEW_MARGIN_M
+    ax.set_xlim(low[0], high[0])
+    ax.set_ylim(low[1], high[1])
     ax.legend(loc="lower left", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -102,8 +102,8 @@ class Contacts:
         prediction while it stands (`bomp_ros.execution.evasion.stopped`)."""
         if odom is None or not self._obstacles.motions:
             return True
-        return stopped(self._obstacles, self.config.vehicle, odom.pose.as_array(), self._twist(now_s, odom), now_s,
-                       self._stand_s()).clear
+        return stopped(self._obstacles, self.config.vehicle, odom.pose.as_array(), self._twist(now_s, odom),
+                       odom.stamp_s, self._stand_s() + now_s - odom.stamp_s).clear
 
     def _rest_clear_ahead(self, plan_time_s: float) -> bool:
         """`_rest_clear` of the robot stopped at plan time plan_time_s of the running plan."""
@@ -124,13 +124,13 @@ class Contacts:
         if odom is None or not self._obstacles.motions or now_s - self._rest_checked_s < REST_CHECK_PERIOD_S:
             return True
         self._rest_checked_s = now_s
-        return stopped(self._obstacles, self.config.vehicle, odom.pose.as_array(), self._twist(now_s, odom), now_s,
-                       STANDING_S).clear
+        return stopped(self._obstacles, self.config.vehicle, odom.pose.as_array(), self._twist(now_s, odom),
+                       odom.stamp_s, STANDING_S + now_s - odom.stamp_s).clear
 
     def _way_out(self, now_s: float, odom: Odometry) -> Evasion:
         """The stop where it stays clear of what moves, else the motion out of its way (`way_out`)."""
-        return way_out(self._obstacles, self.config.vehicle, odom.pose.as_array(), self._twist(now_s, odom), now_s,
-                       self._stand_s())
+        return way_out(self._obstacles, self.config.vehicle, odom.pose.as_array(), self._twist(now_s, odom),
+                       odom.stamp_s, self._stand_s() + now_s - odom.stamp_s)
 
     def _stop_due(self, now_s: float, odom: Odometry, in_flight: bool) -> tuple[PlanCause, str] | None:
         """(cause, detail) when the robot must stop now to plan from rest: the stop it drives on to

@@ -149,17 +149,17 @@ class Replanning(Contacts):
             self._stop_replan_in_flight()
         self._requests.cancel()  # a plan from rest here would start where the robot will not be
         self._optimise_due = False
-        follower = Follower(out.motion, pace=self._pace())
+        # Its time 0 is odometry's stamp: the robot has held its twist since (`evasion.HOLD_S`).
+        follower = Follower(out.motion, start_s=odom.stamp_s, pace=self._pace())
         follower.stop_for = (cause, f"{detail}; out of a moving obstacle's way ({out.description})",
                              max(out.motion.t_final_s - self.config.control_period_s, 0.0))
-        follower.start(now_s)
         self._follower = follower
         clear = "clear of every prediction" if out.clear else f"its first predicted contact in {out.contact_s:.2f} s"
         self._enter(Event.EVADE, f"out of a moving obstacle's way ({cause}): {out.description}, then planning from rest")
         fx.logs.append((Severity.WARN, f"replanning ({cause}): {detail}; stopped here, a moving obstacle would run "
                                        f"into the robot: {out.description} first ({clear}), then planning from rest"))
         fx.plan = out.motion
-        fx.command = follower.command(0.0, self.config)
+        fx.command = follower.command(follower.elapsed(now_s), self.config)
         fx.status_changed = True
         return fx
 

@@ -34,6 +34,10 @@ CLEARANCE_M = 0.05
 # way and a turn, a TurtleBot3's wheels stay within 2.5 m/s² (their limit); a car's, over CAR_RAMP_S.
 RAMP_S = 0.3
 CAR_RAMP_S = 1.0
+# Each candidate starts at odometry's stamp with the robot holding its twist this long: odometry's
+# age, the candidates' checks (tenths of a second on a loaded machine) and a control period go by
+# before its first command is sent, and the robot drives on meanwhile.
+HOLD_S = 0.3
 # Shares of the limits the candidates drive at (the rest is headroom for the follower's catch-up).
 SPEED_SHARE = 0.9
 CRUISE_S = (1.0, 2.0, 3.0)
@@ -85,11 +89,12 @@ def _car_segments(vehicle: VehicleModel, steer_rad: float) -> list[tuple[str, tu
 
 def candidate_motion(vehicle: VehicleModel, pose: np.ndarray, twist: tuple[float, float],
                      segments: tuple[Segment, ...]) -> Motion:
-    """The motion from pose (x, y, θ) and twist (v, ω; for a car v and the steering angle) through
-    each segment's commands in turn, ramped between them, then ramped to rest. A car's steering
-    angle stays where it is (it is not ramped to rest)."""
+    """The motion from pose (x, y, θ) and twist (v, ω; for a car v and the steering angle): the
+    twist held for HOLD_S, then each segment's commands in turn, ramped between them, then ramped
+    to rest. A car's steering angle stays where it is (it is not ramped to rest)."""
     ramp_s = CAR_RAMP_S if vehicle.is_car else RAMP_S
-    knots_t, knots_u = [0.0], [np.asarray(twist, dtype=float)]
+    # The robot holds its twist until the motion's first command goes out (`HOLD_S`).
+    knots_t, knots_u = [0.0, HOLD_S], [np.asarray(twist, dtype=float)] * 2
     for v, u, held_s in segments:
         knots_t += [knots_t[-1] + ramp_s, knots_t[-1] + ramp_s + held_s]
         knots_u += [np.array([v, u])] * 2

@@ -78,6 +78,12 @@ class Contacts:
         hit = self._obstacles.first_collision(rest, self.config.vehicle, follower.node_time(t_from), follower.pace.rate)
         return math.inf if hit is None else t_from + hit[1]
 
+    def _clock_s(self, now_s: float, elapsed_s: float) -> float:
+        """The node time of the running plan's time elapsed_s; before its clock starts, when it
+        will start (now at the earliest: a plan from rest among moving obstacles waits for its start)."""
+        follower = self._follower
+        return max(now_s, self._rest_start_s) if math.isnan(follower.start_s) else follower.node_time(elapsed_s)
+
     def _lookahead_s(self) -> float:
         """How far into the rest of the plan a moving obstacle's contact asks for a replan: the
         prediction horizon and the lead of a replan from scratch on top, so that the replan can

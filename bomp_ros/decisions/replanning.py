@@ -299,8 +299,7 @@ class Replanning(Contacts):
         # Held at rest while planning, the robot starts the plan now; coasting shows as drift.
         escape = outcome.result.escape
         self._optimise_due = request.quick and outcome.status is PlanStatus.PARTIAL and escape is None
-        start_s = self._rest_start_s if self._handover is None and self._rest_start_s > now_s else math.nan
-        self._follower = Follower(traj, start_s, searched=self._optimise_due, pace=self._pace())
+        self._follower = Follower(traj, searched=self._optimise_due, pace=self._pace())
         self.last_plan_stamp_s = now_s
         self.failures_in_row = 0
         self._enter(Event.PLAN_ACCEPTED, f"executing plan ({request.cause})")

@@ -138,7 +138,7 @@ class Supervisor(Replanning):
             self._stop_replan_in_flight()
         elapsed = self._follower.elapsed(now_s)
         hit = self._obstacles.first_collision(self.plan.remainder(elapsed), self.config.vehicle,
-                                              self._follower.node_time(elapsed), self._follower.pace.rate,
+                                              self._clock_s(now_s, elapsed), self._follower.pace.rate,
                                               self._lookahead_s())
         contact_s = elapsed + hit[1] if hit is not None else math.inf
         if hit is not None:
@@ -256,10 +256,10 @@ class Supervisor(Replanning):
     # ------------------------------------------------------------------ execution
     def _execute(self, fx: Effects, now_s: float, odom: Odometry) -> None:
         follower = self._follower
-        follower.start(now_s)
-        if now_s < follower.start_s and follower.lead_in is None:
+        if math.isnan(follower.start_s) and now_s < self._rest_start_s:
             fx.command = ZERO  # a plan from rest waits for the moving obstacles to be where it was planned
             return
+        follower.start(now_s)
         if self._next is not None and now_s >= self._next.start_s:
             self._take_over(fx, now_s)
         elif follower.plan_time(odom.stamp_s) >= follower.plan.t_final_s:

@@ -10,11 +10,21 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from bomp_core.model.problem import PlanningProblem, endpoint_collision
+from bomp_ros.execution.evasion import Evasion, stopped, way_out
 from bomp_ros.execution.handover import STOP_MARGIN_S, Handover, Pace
 from bomp_ros.planning.requests import PlanCause
 from bomp_ros.world.odometry import Odometry
 from bomp_ros.decisions.transitions import NoHandover, NoHandoverWhy, in_time
+
+
+# A robot standing to plan from rest is checked against what moves this often (a tracker's rate).
+REST_CHECK_PERIOD_S = 0.1
+# A robot standing to plan gets out of a moving obstacle's way once its contact is this near: a
+# step aside takes a TurtleBot3 about two seconds.
+STANDING_S = 2.5
 
 
 @dataclass(frozen=True)
@@ -67,6 +77,66 @@ class Contacts:
         rest = follower.driven_rest(odom, t_from, self.config.vehicle, self._ratios(), t_from + horizon_s)
         hit = self._obstacles.first_collision(rest, self.config.vehicle, follower.node_time(t_from), follower.pace.rate)
         return math.inf if hit is None else t_from + hit[1]
+
+    def _clock_s(self, now_s: float, elapsed_s: float) -> float:
+        """The node time of the running plan's time elapsed_s; before its clock starts, when it
+        will start (now at the earliest: a plan from rest among moving obstacles waits for its start)."""
+        follower = self._follower
+        return max(now_s, self._rest_start_s) if math.isnan(follower.start_s) else follower.node_time(elapsed_s)
+
+    def _lookahead_s(self) -> float:
+        """How far into the rest of the plan a moving obstacle's contact asks for a replan: the
+        prediction horizon and the lead of a replan from scratch on top, so that the replan can
+        still come in motion when the contact enters the horizon."""
+        return self._obstacles.horizon_s + self._latency.lead_s(guided=False)
+
+    def _stand_s(self) -> float:
+        """How long a robot that stops now stands before a plan from rest takes it on: the lead of
+        a plan from scratch, and the margin to stop short of a contact. Checked again on every
+        tick it stands (`Supervisor.tick`), so the window slides."""
+        return self._latency.lead_s(guided=False) + STOP_MARGIN_S
+
+    def _twist(self, now_s: float, odom: Odometry) -> tuple[float, float]:
+        """(v, ω) from odometry; a car's steering angle is the plan's (its wheels keep it)."""
+        if not self.config.vehicle.is_car:
+            return odom.v_mps, odom.omega_radps
+        steer = self._follower.steer_at(self._follower.elapsed(now_s)) if self._follower is not None else 0.0
+        return odom.v_mps, steer
+
+    def _rest_clear(self, now_s: float, odom: Odometry | None) -> bool:
+        """Whether the robot, stopped now where it is, stays clear of every moving obstacle's
+        prediction while it stands (`bomp_ros.execution.evasion.stopped`)."""
+        if odom is None or not self._obstacles.motions:
+            return True
+        return stopped(self._obstacles, self.config.vehicle, odom.pose.as_array(), self._twist(now_s, odom),
+                       odom.stamp_s, self._stand_s() + now_s - odom.stamp_s).clear
+
+    def _rest_clear_ahead(self, plan_time_s: float) -> bool:
+        """`_rest_clear` of the robot stopped at plan time plan_time_s of the running plan."""
+        follower = self._follower
+        if (not self._obstacles.motions or follower is None or math.isnan(follower.start_s)
+                or not math.isfinite(plan_time_s)):
+            return True
+        t_s = min(max(plan_time_s, 0.0), follower.plan.t_final_s)
+        pose = follower.plan.at(np.array([t_s]))[0][:3, 0]
+        return stopped(self._obstacles, self.config.vehicle, pose, (0.0, 0.0), follower.node_time(t_s),
+                       self._stand_s()).clear
+
+    def _standing_clear(self, now_s: float, odom: Odometry | None) -> bool:
+        """Whether a robot standing to plan from rest stays clear of what moves for STANDING_S
+        more, checked once every REST_CHECK_PERIOD_S: it gets out of the way only when a contact
+        comes that near, so that an evasion does not cancel the plan from rest that would step
+        aside from a box still far off."""
+        if odom is None or not self._obstacles.motions or now_s - self._rest_checked_s < REST_CHECK_PERIOD_S:
+            return True
+        self._rest_checked_s = now_s
+        return stopped(self._obstacles, self.config.vehicle, odom.pose.as_array(), self._twist(now_s, odom),
+                       odom.stamp_s, STANDING_S + now_s - odom.stamp_s).clear
+
+    def _way_out(self, now_s: float, odom: Odometry) -> Evasion:
+        """The stop where it stays clear of what moves, else the motion out of its way (`way_out`)."""
+        return way_out(self._obstacles, self.config.vehicle, odom.pose.as_array(), self._twist(now_s, odom),
+                       odom.stamp_s, self._stand_s() + now_s - odom.stamp_s)
 
     def _stop_due(self, now_s: float, odom: Odometry, in_flight: bool) -> tuple[PlanCause, str] | None:
         """(cause, detail) when the robot must stop now to plan from rest: the stop it drives on to

@@ -137,8 +137,9 @@ class Supervisor(Replanning):
         if waiting_plan_hit:
             self._stop_replan_in_flight()
         elapsed = self._follower.elapsed(now_s)
-        hit = self._obstacles.first_collision(self.plan.remainder(elapsed), self.config.vehicle, now_s,
-                                              self._follower.pace.rate)
+        hit = self._obstacles.first_collision(self.plan.remainder(elapsed), self.config.vehicle,
+                                              self._clock_s(now_s, elapsed), self._follower.pace.rate,
+                                              self._lookahead_s())
         contact_s = elapsed + hit[1] if hit is not None else math.inf
         if hit is not None:
             detail = f"the remaining plan now overlaps {obstacle_label(hit[0])} at t={contact_s:.2f} s"
@@ -187,6 +188,10 @@ class Supervisor(Replanning):
             self._execute(fx, now_s, odom)
         elif self.state in ACTIVE:
             fx.command = ZERO
+            if not self._standing_clear(now_s, odom):
+                deferred = self._requests.deferred
+                cause = deferred.cause if deferred is not None else self.last_requested_cause
+                return self._evade(fx, now_s, odom, cause, "standing to plan from rest", None)
             self._maybe_start(fx, now_s, odom)
         elif now_s - self._stopped_s <= self.config.stop_publish_s:
             fx.command = ZERO
@@ -232,7 +237,7 @@ class Supervisor(Replanning):
         traj = outcome.result.trajectory
         # Checked again when the obstacles changed meanwhile, or move: planned from rest, it starts now.
         if request.obstacles_version != self._obstacles.version or self._obstacles.motions:
-            start_s = handover.at_s if handover is not None else now_s
+            start_s = handover.at_s if handover is not None else max(now_s, self._rest_start_s)
             hit = self._obstacles.first_collision(traj, self.config.vehicle, start_s, self._pace().rate)
             if hit is not None:
                 detail = f"obstacles changed while planning; the new plan overlaps {obstacle_label(hit[0])}"
@@ -251,6 +256,9 @@ class Supervisor(Replanning):
     # ------------------------------------------------------------------ execution
     def _execute(self, fx: Effects, now_s: float, odom: Odometry) -> None:
         follower = self._follower
+        if math.isnan(follower.start_s) and now_s < self._rest_start_s:
+            fx.command = ZERO  # a plan from rest waits for the moving obstacles to be where it was planned
+            return
         follower.start(now_s)
         if self._next is not None and now_s >= self._next.start_s:
             self._take_over(fx, now_s)
@@ -273,8 +281,8 @@ class Supervisor(Replanning):
         if stop is not None:
             cause, detail = stop
             self._stop_replan_in_flight()
-            self._stop_to_plan(fx, now_s, odom, cause, f"{detail}; the predicted contact is near", None,
-                               max(t_odom, 0.0))
+            self._stop_or_evade(fx, now_s, odom, cause, f"{detail}; the predicted contact is near", None,
+                                max(t_odom, 0.0))
             return
         if t_odom >= 0.0 and not in_flight and not follower.settling and follower.stop_for is None:
             t_on_plan, *error = follower.tracking(odom, min(t_odom, plan.t_final_s), self.config)

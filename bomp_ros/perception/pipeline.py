@@ -19,15 +19,18 @@ from typing import Any, Mapping
 import numpy as np
 
 from bomp_core.geometry.gridmap import OccupancyGrid
-from bomp_ros.params import ConfigError, ParamSpec, checked_values, parameter, specs_of
+from bomp_core.model.vehicles import PRESETS
+from bomp_ros.params import ConfigError, ParamSpec, checked_values, parameter, parse_footprint, specs_of
 from bomp_ros.perception.beams import BeamPoints, PoseHistory, Scan, SensorMount, beam_points
 from bomp_ros.perception.clustering import gap_clusters, merge_close, split_large
 from bomp_ros.perception.cover import CoverConfig, cover_polygon
+from bomp_ros.perception.keep_out import KeepOut, clear_of, robot_keep_out
 from bomp_ros.world.cv_filter import CvFilterConfig
 from bomp_ros.perception.map_filter import MapFilter
 from bomp_ros.perception.tracker import Detection, Tracker, TrackerConfig, TrackOutput
 
 INT64_MAX = 2**63 - 1
+KEEP_OUT_POSES = 3  # the footprint at the scan's first, middle and last beam
 
 
 @dataclass(frozen=True)
@@ -78,18 +81,32 @@ class ScanObstaclesConfig:
     first_id: int = parameter(1000, "Id of the first obstacle; later ones count up (keep clear of other "
                            "publishers' ids on obstacles).", 1, INT64_MAX)
     publish_markers: bool = parameter(True, "Publish scan_obstacles/markers (polygons, ids, velocities).")
+    robot_model: str = parameter("burger", "Robot whose footprint no polygon may reach into (as the planner's "
+                                 f"robot_model); one of: {', '.join(sorted(PRESETS))}.")
+    footprint: str = parameter("", "Body-frame footprint '[[x, y], ...]' (as the planner's footprint); empty "
+                               "keeps robot_model's.")
+    footprint_clearance_m: float = parameter(0.05, "Polygons are cut back to this far from the robot's footprint "
+                                             "over the scan (but never past a lit point), m.", 0.0, 1.0)
 
     def __post_init__(self) -> None:
         if self.min_depth_m > self.max_depth_m:
             raise ConfigError(f"min_depth_m: {self.min_depth_m} exceeds max_depth_m {self.max_depth_m}")
         if self.noise_margin_m + self.simplify_m <= 0:
             raise ConfigError("noise_margin_m: noise_margin_m + simplify_m must be positive")
+        if self.robot_model not in PRESETS:
+            raise ConfigError(f"robot_model: unknown {self.robot_model!r}; known: {', '.join(sorted(PRESETS))}")
+        parse_footprint(self.footprint)  # a ConfigError naming footprint
         if not self.frame_id or self.frame_id.startswith("/"):
             raise ConfigError(f"frame_id: must be a frame name without a leading '/', got {self.frame_id!r}")
 
     @property
     def mount(self) -> SensorMount:
         return SensorMount(self.sensor_x_m, self.sensor_y_m, self.sensor_yaw_rad)
+
+    @property
+    def footprint_m(self) -> np.ndarray:
+        """The robot's body-frame footprint (n, 2)."""
+        return np.array(parse_footprint(self.footprint) or PRESETS[self.robot_model].footprint, dtype=float)
 
     @property
     def cover(self) -> CoverConfig:
@@ -118,6 +135,7 @@ class ScanDetections:
     beams: BeamPoints
     on_map: np.ndarray  # (n,) bool
     detections: tuple[Detection, ...]
+    keep_out: KeepOut
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,6 +151,7 @@ class ScanObstacles:
         self.poses = PoseHistory(config.odom_history_s)
         self.tracker = Tracker(config.tracker)
         self.map_filter: MapFilter | None = None
+        self._footprint = config.footprint_m
 
     def set_map(self, grid: OccupancyGrid | None) -> None:
         c = self.config
@@ -145,21 +164,33 @@ class ScanObstacles:
         """Odometry covers every beam's time."""
         return self.poses.covers(scan.stamp_s, scan.end_s)
 
+    def keep_out(self, scan: Scan) -> KeepOut:
+        """The robot's footprint over the scan's time, and the clearance round it."""
+        times = np.linspace(scan.stamp_s, scan.end_s, KEEP_OUT_POSES)
+        return robot_keep_out(self._footprint, self.poses.at(times), self.config.footprint_clearance_m)
+
     def detect(self, scan: Scan) -> ScanDetections:
         c = self.config
+        keep_out = self.keep_out(scan)
         beams = beam_points(scan, c.mount, self.poses, c.max_range_m)
         on_map = self.map_filter.on_map(beams.points) if self.map_filter else np.zeros(len(beams), dtype=bool)
-        rest = beams.subset(~on_map)
+        rest = beams.subset(~on_map & ~keep_out.inside_body(beams.points))
         groups = gap_clusters(rest.points, rest.ranges_m, c.cluster_gap_m, c.cluster_gap_ratio, wraps=scan.full_circle)
         groups = merge_close(rest.points, groups, c.merge_gap_m)
-        pieces = [piece for g in groups if len(g) >= c.min_cluster_points
-                  for piece in split_large(rest.points, g, c.max_object_m, c.split_tolerance_m)]
-        detections = tuple(Detection(rest.points[g].mean(axis=0), self._cover(rest, g), rest.points[g]) for g in pieces)
-        return ScanDetections(beams, on_map, detections)
+        pieces = [run for g in groups if len(g) >= c.min_cluster_points
+                  for piece in split_large(rest.points, g, c.max_object_m, c.split_tolerance_m)
+                  for run in keep_out.clear_runs(rest.points, piece)]
+        covers = [(g, self._cover(rest, g, keep_out)) for g in pieces]
+        detections = tuple(Detection(rest.points[g].mean(axis=0), polygon, rest.points[g])
+                           for g, polygon in covers if len(polygon))
+        return ScanDetections(beams, on_map, detections, keep_out)
 
-    def _cover(self, beams: BeamPoints, group: np.ndarray) -> np.ndarray:
-        return cover_polygon(beams.points[group], beams.origins[group], self.config.cover)
+    def _cover(self, beams: BeamPoints, group: np.ndarray, keep_out: KeepOut) -> np.ndarray:
+        """The group's cover, cut back from the keep-out ((0, 2) in the rare case no cut keeps the
+        lit points: the group is then left out this scan)."""
+        polygon = cover_polygon(beams.points[group], beams.origins[group], self.config.cover)
+        return clear_of(keep_out, polygon, beams.points[group])
 
     def process(self, scan: Scan) -> ScanResult:
         found = self.detect(scan)
-        return ScanResult(scan.stamp_s, found, self.tracker.step(scan.stamp_s, list(found.detections)))
+        return ScanResult(scan.stamp_s, found, self.tracker.step(scan.stamp_s, list(found.detections), found.keep_out))

@@ -26,6 +26,7 @@ import shapely
 from scipy.optimize import linear_sum_assignment
 from shapely.geometry.polygon import orient
 
+from bomp_ros.perception.keep_out import KeepOut, clear_of
 from bomp_ros.world.cv_filter import ConstantVelocityFilter, CvEstimate, CvFilterConfig
 
 UNMATCHABLE = 1e9  # cost of a pair beyond the gate: the assignment never needs it
@@ -53,6 +54,7 @@ class Track:
     obstacle_id: int
     estimate: CvEstimate
     polygon: np.ndarray
+    points: np.ndarray  # the lit points last matched to it
     misses: int = 0
     hits: int = 1
 
@@ -101,16 +103,18 @@ class Tracker:
     def tracks(self) -> tuple[Track, ...]:
         return tuple(self._tracks[i] for i in sorted(self._tracks))
 
-    def step(self, t_s: float, detections: list[Detection]) -> tuple[TrackOutput, ...]:
+    def step(self, t_s: float, detections: list[Detection], keep_out: KeepOut | None = None) -> tuple[TrackOutput, ...]:
+        """This scan's outputs; with `keep_out`, no polygon published or held reaches into it (a
+        held polygon the robot has come to is cut back, seen this scan or not)."""
         tracks = self.tracks
         pairs = self._associate(t_s, tracks, detections)
         outputs = []
         matched_tracks = {ti for ti, _ in pairs}
         for ti, di in pairs:
-            outputs.append(self._update(tracks[ti], t_s, detections[di]))
+            outputs.append(self._update(tracks[ti], t_s, detections[di], keep_out))
         for ti, track in enumerate(tracks):
             if ti not in matched_tracks:
-                out = self._miss(track)
+                out = self._miss(track, keep_out)
                 if out is not None:
                     outputs.append(out)
         matched_detections = {di for _, di in pairs}
@@ -129,26 +133,31 @@ class Tracker:
         rows, cols = linear_sum_assignment(gated)
         return [(int(r), int(c)) for r, c in zip(rows, cols) if gated[r, c] < UNMATCHABLE]
 
-    def _update(self, track: Track, t_s: float, detection: Detection) -> TrackOutput:
+    def _update(self, track: Track, t_s: float, detection: Detection, keep_out: KeepOut | None) -> TrackOutput:
         estimate = self.filter.update(track.estimate, t_s, detection.centroid).estimate
         kept = _kept(track.polygon, detection, self.config.hold_tolerance_m)
-        polygon = detection.polygon if kept is None else kept
-        self._tracks[track.obstacle_id] = replace(track, estimate=estimate, polygon=polygon, misses=0,
-                                                  hits=track.hits + 1)
+        if kept is not None and keep_out is not None:
+            kept = clear_of(keep_out, kept, detection.points)
+        polygon = detection.polygon if kept is None or not len(kept) else kept
+        self._tracks[track.obstacle_id] = replace(track, estimate=estimate, polygon=polygon, points=detection.points,
+                                                  misses=0, hits=track.hits + 1)
         event = TrackEvent.HELD if polygon is track.polygon else TrackEvent.MOVED
         return TrackOutput(track.obstacle_id, event, polygon, estimate.velocity.copy())
 
-    def _miss(self, track: Track) -> TrackOutput | None:
-        if track.misses + 1 > self.config.max_misses:
+    def _miss(self, track: Track, keep_out: KeepOut | None) -> TrackOutput | None:
+        polygon = track.polygon if keep_out is None else clear_of(keep_out, track.polygon, track.points)
+        if track.misses + 1 > self.config.max_misses or not len(polygon):
             del self._tracks[track.obstacle_id]
             return TrackOutput(track.obstacle_id, TrackEvent.DELETED, np.empty((0, 2)), np.zeros(2))
-        self._tracks[track.obstacle_id] = replace(track, misses=track.misses + 1)
-        return None
+        self._tracks[track.obstacle_id] = replace(track, polygon=polygon, misses=track.misses + 1)
+        if polygon is track.polygon:
+            return None
+        return TrackOutput(track.obstacle_id, TrackEvent.MOVED, polygon, track.estimate.velocity.copy())
 
     def _start(self, t_s: float, detection: Detection) -> TrackOutput:
         obstacle_id, self._next_id = self._next_id, self._next_id + 1
         estimate = self.filter.start(t_s, detection.centroid)
-        self._tracks[obstacle_id] = Track(obstacle_id, estimate, detection.polygon)
+        self._tracks[obstacle_id] = Track(obstacle_id, estimate, detection.polygon, detection.points)
         return TrackOutput(obstacle_id, TrackEvent.NEW, detection.polygon, estimate.velocity.copy())
 
     def clear(self) -> tuple[TrackOutput, ...]:

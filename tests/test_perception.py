@@ -13,7 +13,8 @@ from bomp_core.geometry.gridmap import OccupancyGrid
 from bomp_core.model.problem import Pose
 from bomp_ros.world.obstacles import ObstacleStore, to_pieces
 from bomp_ros.params import ConfigError
-from bomp_ros.perception.beams import PoseHistory, Scan, ScanError, SensorMount, beam_points
+from bomp_ros.perception.beams import Scan, ScanError, SensorMount, beam_points
+from bomp_ros.world.odometry import OdometryError, PoseHistory
 from bomp_ros.perception.clustering import gap_clusters
 from bomp_ros.perception.cover import CoverConfig, cover_polygon
 from bomp_ros.perception.pipeline import SPECS, ScanObstacles, config_from_values
@@ -55,7 +56,7 @@ def test_beams_become_odometry_points_at_their_own_time_with_the_mount() -> None
     sensor = np.array([1.2 - 0.1 * math.cos(heading), -0.1 * math.sin(heading)])
     np.testing.assert_allclose(points.points[1], sensor + 0.5 * np.array([math.cos(heading + math.pi),
                                                                           math.sin(heading + math.pi)]), atol=1e-12)
-    with pytest.raises(ScanError, match="no odometry"):
+    with pytest.raises(OdometryError, match="no odometry"):
         beam_points(Scan(0.95, 0.0, math.pi / 2, 0.1, 0.12, 3.5, ranges), SensorMount(), poses)
     with pytest.raises(ScanError, match="angle_increment"):
         Scan(0.0, 0.0, 0.0, 0.0, 0.12, 3.5, ranges)

@@ -3,7 +3,8 @@
 A LaserScan's beam i points at angle_min + i·angle_increment in the sensor frame (REP 103,
 counter-clockwise) and was measured at stamp + i·time_increment. The robot moves meanwhile (a
 TurtleBot3's LDS turns in 0.2 s), so each beam gets the odometry pose at its own time, interpolated
-between odometry samples, and the sensor's planar mount on base_footprint (`SensorMount`, no tf2).
+between odometry samples (`bomp_ros.world.odometry.PoseHistory`), and the sensor's planar mount on
+base_footprint (`SensorMount`, no tf2).
 Valid ranges are finite and within [range_min, range_max] (REP 117: -inf too close, +inf no return,
 NaN invalid; drivers that write 0 for no return are caught by range_min).
 
@@ -13,10 +14,11 @@ ROS-free: times are seconds of the node clock.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+
+from bomp_ros.world.odometry import PoseHistory
 
 
 class ScanError(ValueError):
@@ -76,48 +78,6 @@ class SensorMount:
     yaw_rad: float = 0.0
 
 
-class PoseHistory:
-    """Recent odometry poses (x, y, θ) by time, for the pose at any time between two of them."""
-
-    def __init__(self, keep_s: float = 2.0) -> None:
-        self.keep_s = keep_s
-        self._samples: deque[tuple[float, float, float, float]] = deque()
-
-    def add(self, t_s: float, x_m: float, y_m: float, theta_rad: float) -> None:
-        values = (t_s, x_m, y_m, theta_rad)
-        if not all(math.isfinite(v) for v in values):
-            raise ScanError(f"odometry sample is not finite: {values}")
-        if self._samples and t_s <= self._samples[-1][0]:
-            if t_s == self._samples[-1][0]:
-                return  # a repeated stamp: the first sample stays
-            self._samples.clear()  # time went back (a restarted bag or sim): start again
-        self._samples.append(values)
-        while self._samples and self._samples[0][0] < t_s - self.keep_s:
-            self._samples.popleft()
-
-    @property
-    def span_s(self) -> tuple[float, float]:
-        """(oldest, newest) sample time; (inf, -inf) when empty."""
-        if not self._samples:
-            return math.inf, -math.inf
-        return self._samples[0][0], self._samples[-1][0]
-
-    def covers(self, start_s: float, end_s: float) -> bool:
-        first, last = self.span_s
-        return first <= start_s and end_s <= last
-
-    def at(self, times_s: np.ndarray) -> np.ndarray:
-        """Poses (n, 3) at times within the span, linearly interpolated (headings unwrapped)."""
-        data = np.array(self._samples)
-        if not len(data) or not self.covers(float(np.min(times_s)), float(np.max(times_s))):
-            raise ScanError(f"no odometry around t = {np.min(times_s):.3f}..{np.max(times_s):.3f} s "
-                            f"(held: {self.span_s[0]:.3f}..{self.span_s[1]:.3f} s)")
-        t = data[:, 0]
-        heading = np.unwrap(data[:, 3])
-        return np.column_stack([np.interp(times_s, t, data[:, 1]), np.interp(times_s, t, data[:, 2]),
-                                np.interp(times_s, t, heading)])
-
-
 @dataclass(frozen=True, eq=False)
 class BeamPoints:
     """The valid beams of one scan, in the odometry frame: hit points, sensor positions, ranges."""
@@ -135,7 +95,7 @@ class BeamPoints:
 
 
 def beam_points(scan: Scan, mount: SensorMount, poses: PoseHistory, max_range_m: float = math.inf) -> BeamPoints:
-    """Valid beams of `scan` as odometry-frame points; ScanError if odometry does not cover the scan."""
+    """Valid beams of `scan` as odometry-frame points; OdometryError if odometry does not cover the scan."""
     beams = np.flatnonzero(scan.valid(max_range_m))
     ranges = scan.ranges_m[beams].astype(float)
     times = scan.stamp_s + max(0.0, scan.time_increment_s) * beams

@@ -35,6 +35,7 @@ from visualization_msgs.msg import MarkerArray
 from bomp_ros.ros.conversions import MessageError, check_frame, declared_values, grid_from_message, planar_pose, to_ns
 from bomp_ros.params import ConfigError
 from bomp_ros.perception.beams import Scan, ScanError
+from bomp_ros.world.odometry import OdometryError
 from bomp_ros.perception.messages import obstacle_message, scan_from_message, track_markers
 from bomp_ros.perception.pipeline import SPECS, ScanObstacles, ScanObstaclesConfig, config_from_values
 
@@ -73,7 +74,7 @@ class ScanObstaclesNode(Node):
             check_frame(msg.header.frame_id, self.config.frame_id, "odom")
             pose = planar_pose(msg.pose.pose, "odom")
             self.pipeline.add_odometry(to_ns(msg.header.stamp) * 1e-9, pose.x, pose.y, pose.theta)
-        except (MessageError, ScanError) as exc:
+        except (MessageError, OdometryError) as exc:
             self._warn(f"odometry dropped: {exc}")
             return
         if self._pending is not None and self.pipeline.ready(self._pending):
@@ -101,7 +102,7 @@ class ScanObstaclesNode(Node):
         start = time.perf_counter()
         try:
             result = self.pipeline.process(scan)
-        except ScanError as exc:
+        except (ScanError, OdometryError) as exc:
             self._warn(f"scan dropped: {exc}")
             return
         stamp_ns = round(scan.stamp_s * 1e9)

@@ -21,7 +21,8 @@ import numpy as np
 from bomp_core.geometry.gridmap import OccupancyGrid
 from bomp_core.model.vehicles import PRESETS
 from bomp_ros.params import ConfigError, ParamSpec, checked_values, parameter, parse_footprint, specs_of
-from bomp_ros.perception.beams import BeamPoints, PoseHistory, Scan, SensorMount, beam_points
+from bomp_ros.perception.beams import BeamPoints, Scan, SensorMount, beam_points
+from bomp_ros.world.odometry import PoseHistory
 from bomp_ros.perception.clustering import gap_clusters, merge_close, split_large
 from bomp_ros.perception.cover import CoverConfig, cover_polygon
 from bomp_ros.perception.keep_out import KeepOut, clear_of, robot_keep_out

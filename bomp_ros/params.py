@@ -164,6 +164,14 @@ class NodeConfig:
                                    "outline is grown by the same amount, so it still covers every occupied "
                                    "cell.", 0.0, 1.0)
     map_inflation_m: float = _param(0.0, "Extra margin in metres grown around the map's obstacles.", 0.0, 1.0)
+    localization_pose_topic: str = _param("", "geometry_msgs/PoseWithCovarianceStamped topic of the robot's pose in "
+                                          "frame_id from a localiser (e.g. amcl_pose, with frame_id map); odometry is "
+                                          "then in odom_frame_id, map -> odom is composed from both at the pose's "
+                                          "stamp, goals and obstacles may be in either frame, and a correction beyond "
+                                          "the replan tolerances replans. Empty: everything in frame_id.",
+                                          read_only=True)
+    odom_frame_id: str = _param("odom", "Odometry's frame when localization_pose_topic is set (REP 105).",
+                                read_only=True)
     # Built from the fields above by config_from_values; not parameters.
     vehicle: VehicleModel | None = None
     planner: PlannerConfig = field(default_factory=PlannerConfig)
@@ -220,10 +228,13 @@ def defaults() -> dict[str, Any]:
 def config_from_values(values: Mapping[str, Any]) -> NodeConfig:
     """Validate parameter values (missing names take their defaults) and build the config."""
     checked = checked_values(SPEC_BY_NAME, defaults() | dict(values))
-    for name in ("frame_id", "base_frame_id"):
+    for name in ("frame_id", "base_frame_id", "odom_frame_id"):
         if not checked[name] or checked[name].startswith("/"):
             raise ConfigError(f"{name}: must be a non-empty frame name without a leading '/' (REP 105), "
                               f"got {checked[name]!r}")
+    if checked["localization_pose_topic"] and checked["odom_frame_id"] == checked["frame_id"]:
+        raise ConfigError(f"odom_frame_id: must differ from frame_id ({checked['frame_id']!r}) when "
+                          "localization_pose_topic is set (odometry in odom, the plan in map)")
     vehicle = build_vehicle(checked["robot_model"], checked["footprint"], checked["v_max_mps"],
                             checked["omega_max_radps"])
     return NodeConfig(**checked, vehicle=vehicle, planner=parse_planner_config(checked["planner_config"]))

@@ -39,3 +39,5 @@
     map_include_unknown: false        # true: unexplored (-1) cells are obstacles too
     map_simplify_m: 0.03              # outline simplification, grown back so every occupied cell stays covered
     map_inflation_m: 0.0              # extra margin around map obstacles (the MJ safety_margin already applies)
+    localization_pose_topic: ""       # e.g. amcl_pose (with frame_id map): odometry in odom_frame_id, map -> odom from both
+    odom_frame_id: odom               # odometry's frame when localization_pose_topic is set

@@ -35,6 +35,7 @@ UNIT, ROS, E2E, SLOW = "unit", "ros", "e2e", "slow"
 MARKS: dict[str, tuple[str, ...]] = {
     "test_e2e_sim": (ROS, E2E, SLOW),
     "test_e2e_lidar": (ROS, E2E, SLOW),
+    "test_e2e_localization": (ROS, E2E, SLOW),
     "test_sim_moving": (ROS, E2E, SLOW),
     "test_sim_moving::test_the_sim_moves_a_box_and_its_contact_counts": (UNIT,),
     "test_ros2_run_layout": (ROS, SLOW),

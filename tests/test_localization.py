@@ -41,7 +41,7 @@ def test_map_odom_comes_from_the_localisation_pose_and_the_odometry_at_its_stamp
     # AMCL's pose is stamped with its scan's time, between two odometry samples.
     stamp = 1.234
     correction = frames.add_localization(stamp, compose(MAP_ODOM, odom_at(stamp)))
-    assert correction is not None and correction.shift_m == 0.0
+    assert correction is not None and correction.first and correction.shift_m == 0.0
     # Odometry is linear between samples; the curve is not, so the interpolation costs a little.
     assert close(frames.map_odom, MAP_ODOM, 1e-3)
 
@@ -56,7 +56,7 @@ def test_a_correction_says_how_far_it_moved_the_robot_and_a_later_stamp_waits_fo
     assert frames.add_localization(1.1, compose(jumped, odom_at(1.1))) is None
     assert frames.add_odometry(1.0, odom_at(1.0)) is None
     correction = frames.add_odometry(1.12, odom_at(1.12))
-    assert correction is not None and correction.shift_m == pytest.approx(0.05, abs=2e-3)
+    assert correction is not None and not correction.first and correction.shift_m == pytest.approx(0.05, abs=2e-3)
     assert correction.turn_rad == pytest.approx(0.0, abs=1e-3)
     assert close(frames.map_odom, jumped, 2e-3)
     with pytest.raises(FrameError, match="older than the odometry"):
@@ -66,7 +66,7 @@ def test_a_correction_says_how_far_it_moved_the_robot_and_a_later_stamp_waits_fo
 def test_without_localisation_everything_must_be_in_the_planning_frame_as_before() -> None:
     frames = Frames("odom", "odom", localized=False)
     pose = Pose(1.0, 2.0, 0.3)
-    assert frames.odometry("odom", 0.0, pose) == (pose, None)
+    assert frames.odometry("odom", 0.0, pose) == pose
     assert frames.into_plan("odom", "goal_pose") == IDENTITY
     with pytest.raises(FrameError, match="goal_pose is in frame 'map', not the planning frame 'odom'"):
         frames.into_plan("map", "goal_pose")
@@ -76,13 +76,13 @@ def test_without_localisation_everything_must_be_in_the_planning_frame_as_before
 
 def test_with_localisation_odometry_becomes_a_map_pose_and_odom_inputs_come_along() -> None:
     frames = Frames("map", "odom", localized=True)
-    assert frames.odometry("odom", 0.0, odom_at(0.0)) == (None, None), "not localised yet"
+    assert frames.odometry("odom", 0.0, odom_at(0.0)) is None, "not localised yet"
     with pytest.raises(FrameError, match="no localisation yet"):
         frames.into_plan("odom", "obstacles")
     for t in np.arange(0.02, 1.0, 0.02):
         frames.odometry("odom", float(t), odom_at(float(t)))
     frames.localization("map", 0.6, compose(MAP_ODOM, odom_at(0.6)))
-    pose, _ = frames.odometry("odom", 1.0, odom_at(1.0))
+    pose = frames.odometry("odom", 1.0, odom_at(1.0))
     assert close(pose, compose(MAP_ODOM, odom_at(1.0)), 2e-3)
     assert frames.into_plan("map", "goal_pose") == IDENTITY
     assert close(frames.into_plan("odom", "obstacles"), MAP_ODOM, 2e-3)

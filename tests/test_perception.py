@@ -14,6 +14,7 @@ from bomp_core.model.problem import Pose
 from bomp_ros.world.obstacles import ObstacleStore, to_pieces
 from bomp_ros.params import ConfigError
 from bomp_ros.perception.beams import Scan, ScanError, SensorMount, beam_points
+from bomp_ros.world.localization import compose, inverse
 from bomp_ros.world.odometry import OdometryError, PoseHistory
 from bomp_ros.perception.clustering import gap_clusters
 from bomp_ros.perception.cover import CoverConfig, cover_polygon
@@ -208,6 +209,26 @@ def test_map_points_are_dropped_and_what_the_map_lacks_is_kept() -> None:
         assert len(found.detections) == 1, "the chair, and no wall again"
     chair_points = scans[-1].true_points[scans[-1].hit_box == 4]
     assert covered([t.polygon for t in pipeline.tracker.tracks], chair_points).all()
+
+
+def test_a_map_in_the_map_frame_is_placed_by_the_localisation_pose() -> None:
+    """Odometry in odom, the map and the localisation pose in map: the walls are the map's once the
+    robot is localised, and only then."""
+    r = 0.05
+    walls = [Box((0.0, -2.0 + r / 2), (2.0, r / 2)), Box((0.0, 2.0 - r / 2), (2.0, r / 2)),
+             Box((-2.0 + r / 2, 0.0), (r / 2, 2.0)), Box((2.0 - r / 2, 0.0), (r / 2, 2.0))]
+    robot = Pose(-0.5, -0.3, 0.2)  # in map
+    map_odom = Pose(0.4, -0.2, 0.5)
+    in_odom = compose(inverse(map_odom), robot)
+    with ScanWorld(walls, seed=13) as world:
+        seen = world.scan(robot, 1.0)
+    pipeline = pipeline_at(in_odom, localization_pose_topic="amcl_pose")
+    pipeline.set_map(room_grid(r))
+    assert not pipeline.detect(seen.scan).on_map.any(), "not localised: the map cannot be placed"
+    assert pipeline.add_localization(0.9, robot) is not None
+    found = pipeline.detect(seen.scan)
+    np.testing.assert_array_equal(found.on_map, seen.hit_box < 4)
+    assert found.detections == ()
 
 
 # --- parameters -------------------------------------------------------------------------------

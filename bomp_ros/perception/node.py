@@ -4,8 +4,11 @@ Topics (all relative, so namespaces and remapping work)
   Subscribes
     scan                   sensor_msgs/LaserScan, sensor-data QoS (best effort matches every driver)
     odom                   nav_msgs/Odometry in `frame_id` (odom): the robot's pose at each beam's time
-    map                    nav_msgs/OccupancyGrid in `frame_id`, transient local: its occupied cells'
+    map                    nav_msgs/OccupancyGrid in `frame_id` (in `map_frame_id` with a localisation
+                           pose topic), transient local: its occupied cells'
                            points are dropped (optional)
+    `localization_pose_topic` geometry_msgs/PoseWithCovarianceStamped in `map_frame_id` (e.g. amcl_pose),
+                           reliable: places odom, and so the scan's points, in the map (optional)
   Publishes
     obstacles              geometry_msgs/PolygonInstanceStamped in `frame_id`, reliable, depth 100:
                            one message per tracked id each scan it is seen, stamped with the scan's
@@ -22,7 +25,7 @@ from __future__ import annotations
 import time
 
 import rclpy
-from geometry_msgs.msg import PolygonInstanceStamped
+from geometry_msgs.msg import PolygonInstanceStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
 from nav_msgs.msg import Odometry
 from rclpy.executors import ExternalShutdownException
@@ -35,6 +38,7 @@ from visualization_msgs.msg import MarkerArray
 from bomp_ros.ros.conversions import MessageError, check_frame, declared_values, grid_from_message, planar_pose, to_ns
 from bomp_ros.params import ConfigError
 from bomp_ros.perception.beams import Scan, ScanError
+from bomp_ros.world.localization import FrameError
 from bomp_ros.world.odometry import OdometryError
 from bomp_ros.perception.messages import obstacle_message, scan_from_message, track_markers
 from bomp_ros.perception.pipeline import SPECS, ScanObstacles, ScanObstaclesConfig, config_from_values
@@ -42,6 +46,7 @@ from bomp_ros.perception.pipeline import SPECS, ScanObstacles, ScanObstaclesConf
 NODE_NAME = "scan_obstacles"
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 OBSTACLES_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+LOCALIZATION_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)  # AMCL's and slam_toolbox's alike
 WARN_THROTTLE_S = 5.0
 
 
@@ -59,6 +64,9 @@ class ScanObstaclesNode(Node):
         self.create_subscription(LaserScan, "scan", self._on_scan, qos_profile_sensor_data)
         self.create_subscription(Odometry, "odom", self._on_odom, 50)
         self.create_subscription(OccupancyGridMsg, "map", self._on_map, LATCHED)
+        if self.config.localization_pose_topic:
+            self.create_subscription(PoseWithCovarianceStamped, self.config.localization_pose_topic,
+                                     self._on_localization, LOCALIZATION_QOS)
         c = self.config
         self.get_logger().info(f"ready: obstacles in '{c.frame_id}' from ids {c.first_id}, sensor at "
                                f"({c.sensor_x_m}, {c.sensor_y_m}, {c.sensor_yaw_rad}) on base_footprint")
@@ -113,9 +121,18 @@ class ScanObstaclesNode(Node):
         self.processed_scans += 1
         self.last_compute_s = time.perf_counter() - start
 
-    def _on_map(self, msg: OccupancyGridMsg) -> None:
+    def _on_localization(self, msg: PoseWithCovarianceStamped) -> None:
         try:
-            check_frame(msg.header.frame_id, self.config.frame_id, "map")
+            check_frame(msg.header.frame_id, self.config.map_frame_id, self.config.localization_pose_topic)
+            pose = planar_pose(msg.pose.pose, self.config.localization_pose_topic)
+            self.pipeline.add_localization(to_ns(msg.header.stamp) * 1e-9, pose)
+        except (MessageError, FrameError) as exc:
+            self._warn(f"localisation pose dropped: {exc}")
+
+    def _on_map(self, msg: OccupancyGridMsg) -> None:
+        c = self.config
+        try:
+            check_frame(msg.header.frame_id, c.map_frame_id if c.localization_pose_topic else c.frame_id, "map")
             grid = grid_from_message(msg)
         except MessageError as exc:
             self._warn(f"map rejected: {exc}")

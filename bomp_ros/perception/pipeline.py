@@ -19,10 +19,11 @@ from typing import Any, Mapping
 import numpy as np
 
 from bomp_core.geometry.gridmap import OccupancyGrid
+from bomp_core.model.problem import Pose
 from bomp_core.model.vehicles import PRESETS
 from bomp_ros.params import ConfigError, ParamSpec, checked_values, parameter, parse_footprint, specs_of
 from bomp_ros.perception.beams import BeamPoints, Scan, SensorMount, beam_points
-from bomp_ros.world.odometry import PoseHistory
+from bomp_ros.world.localization import Correction, MapOdom, transform_points
 from bomp_ros.perception.clustering import gap_clusters, merge_close, split_large
 from bomp_ros.perception.cover import CoverConfig, cover_polygon
 from bomp_ros.perception.keep_out import KeepOut, clear_of, robot_keep_out
@@ -88,6 +89,13 @@ class ScanObstaclesConfig:
                                "keeps robot_model's.")
     footprint_clearance_m: float = parameter(0.05, "Polygons are cut back to this far from the robot's footprint "
                                              "over the scan (but never past a lit point), m.", 0.0, 1.0)
+    localization_pose_topic: str = parameter("", "geometry_msgs/PoseWithCovarianceStamped topic of the robot's "
+                                             "pose in map_frame_id (e.g. amcl_pose): `map` is then taken in "
+                                             "map_frame_id and scan points are placed in it by map -> odom, "
+                                             "composed from that pose and odometry at its stamp. Empty: `map` "
+                                             "must be in frame_id.")
+    map_frame_id: str = parameter("map", "Frame of `map` and of the localisation pose when "
+                                  "localization_pose_topic is set.")
 
     def __post_init__(self) -> None:
         if self.min_depth_m > self.max_depth_m:
@@ -97,8 +105,10 @@ class ScanObstaclesConfig:
         if self.robot_model not in PRESETS:
             raise ConfigError(f"robot_model: unknown {self.robot_model!r}; known: {', '.join(sorted(PRESETS))}")
         parse_footprint(self.footprint)  # a ConfigError naming footprint
-        if not self.frame_id or self.frame_id.startswith("/"):
-            raise ConfigError(f"frame_id: must be a frame name without a leading '/', got {self.frame_id!r}")
+        for name in ("frame_id", "map_frame_id"):
+            frame = getattr(self, name)
+            if not frame or frame.startswith("/"):
+                raise ConfigError(f"{name}: must be a frame name without a leading '/', got {frame!r}")
 
     @property
     def mount(self) -> SensorMount:
@@ -149,7 +159,8 @@ class ScanResult:
 class ScanObstacles:
     def __init__(self, config: ScanObstaclesConfig = ScanObstaclesConfig()) -> None:
         self.config = config
-        self.poses = PoseHistory(config.odom_history_s)
+        self.map_odom = MapOdom(config.odom_history_s)
+        self.poses = self.map_odom.odometry
         self.tracker = Tracker(config.tracker)
         self.map_filter: MapFilter | None = None
         self._footprint = config.footprint_m
@@ -159,7 +170,23 @@ class ScanObstacles:
         self.map_filter = None if grid is None else MapFilter(grid, c.map_tolerance_m, c.map_occupied_threshold)
 
     def add_odometry(self, t_s: float, x_m: float, y_m: float, theta_rad: float) -> None:
-        self.poses.add(t_s, x_m, y_m, theta_rad)
+        self.map_odom.add_odometry(t_s, Pose(x_m, y_m, theta_rad))
+
+    def add_localization(self, t_s: float, pose: Pose) -> Correction | None:
+        """The robot's pose in map_frame_id (localization_pose_topic): where the map's points are."""
+        return self.map_odom.add_localization(t_s, pose)
+
+    def _on_map(self, points: np.ndarray) -> np.ndarray:
+        """Which points lie on the map's occupied cells; none while the map cannot be placed (no map,
+        or a map in map_frame_id before the first localisation pose)."""
+        none = np.zeros(len(points), dtype=bool)
+        if self.map_filter is None or not len(points):
+            return none
+        if not self.config.localization_pose_topic:
+            return self.map_filter.on_map(points)
+        if self.map_odom.map_odom is None:
+            return none
+        return self.map_filter.on_map(np.array(transform_points(self.map_odom.map_odom, points.tolist())))
 
     def ready(self, scan: Scan) -> bool:
         """Odometry covers every beam's time."""
@@ -174,7 +201,7 @@ class ScanObstacles:
         c = self.config
         keep_out = self.keep_out(scan)
         beams = beam_points(scan, c.mount, self.poses, c.max_range_m)
-        on_map = self.map_filter.on_map(beams.points) if self.map_filter else np.zeros(len(beams), dtype=bool)
+        on_map = self._on_map(beams.points)
         rest = beams.subset(~on_map & ~keep_out.inside_body(beams.points))
         groups = gap_clusters(rest.points, rest.ranges_m, c.cluster_gap_m, c.cluster_gap_ratio, wraps=scan.full_circle)
         groups = merge_close(rest.points, groups, c.merge_gap_m)

@@ -63,7 +63,7 @@ published
                 planner_nlps          building (at start, between goals) | built | off (prebuild_nlps)
 Obstacles from the map are "map piece k" in status reasons and log lines, those from `obstacles`
 "obstacle id <polygon.id>". Behaviour: `bomp_ros.decisions.supervisor`; parameters: `bomp_ros.params.NodeConfig`.
-Timing uses the node clock (`use_sim_time:=true` works). Frames: all stamped in `frame_id` (no tf2)."""
+Timing uses the node clock (`use_sim_time:=true` works). Frames: `frame_id` (no tf2; localisation: world.localization)."""
 
 from __future__ import annotations
 
@@ -90,6 +90,8 @@ from bomp_ros.world.obstacles import ObstacleStore, UpdateKind, obstacle_stamp_s
 from bomp_ros.world.plan_check import renews
 from bomp_ros.world.tracks import TrackingConfig
 from bomp_ros.world.odometry import Odometry, odometry_sample
+from bomp_ros.world.localization import FrameError, compose, transform_points
+from bomp_ros.ros.localization_input import localization_frames
 from bomp_ros.params import SPEC_BY_NAME, SPECS, ConfigError, NodeConfig, config_from_values, execution_config
 from bomp_ros.planning.requests import PlanOutcome
 from bomp_ros.status import ACTIVE, Severity, State
@@ -159,6 +161,7 @@ class PlannerNode(Node):
         self.create_subscription(OdometryMsg, "odom", self._on_odom, qos_profile_sensor_data)
         self.create_subscription(PolygonInstanceStamped, "obstacles", self._on_obstacle, obstacle_qos)
         self.create_subscription(OccupancyGridMsg, "map", self._on_map, LATCHED)
+        self._frames = localization_frames(self, cfg)  # and the localisation pose's subscription, if any
         self.create_timer(cfg.control_period_s, self._on_control_tick)
         self.create_timer(1.0 / cfg.status_rate_hz, self._publish_status)
 
@@ -167,9 +170,9 @@ class PlannerNode(Node):
         if self._obstacles_due:
             self._obstacles_changed()  # the goal is planned against every obstacle received so far
         try:
-            check_frame(msg.header.frame_id, self._config.frame_id, "goal_pose")
-            pose = planar_pose(msg.pose, "goal_pose", MAX_GOAL_TILT_RAD)
-        except MessageError as exc:
+            to_plan = self._frames.into_plan(msg.header.frame_id, "goal_pose")
+            pose = compose(to_plan, planar_pose(msg.pose, "goal_pose", MAX_GOAL_TILT_RAD))
+        except (MessageError, FrameError) as exc:
             self.get_logger().warning(f"goal rejected: {exc}")
             self._apply(self._supervisor.reject_goal(self._now_s(), str(exc)))
             return
@@ -177,11 +180,13 @@ class PlannerNode(Node):
 
     def _on_odom(self, msg: OdometryMsg) -> None:
         try:
-            check_frame(msg.header.frame_id, self._config.frame_id, "odom")
             pose = planar_pose(msg.pose.pose, "odom")
-        except MessageError as exc:
+            pose = self._frames.odometry(msg.header.frame_id, to_ns(msg.header.stamp) * 1e-9, pose)
+        except (MessageError, FrameError) as exc:
             self.get_logger().warning(f"odometry dropped: {exc}", throttle_duration_sec=WARN_THROTTLE_S)
             return
+        if pose is None:
+            return  # not localised yet: where the robot is in the planning frame is not known
         if msg.child_frame_id != self._config.base_frame_id and not self._warned_child_frame:
             self._warned_child_frame = True
             self.get_logger().warning(f"odometry child_frame_id '{msg.child_frame_id}' is not base_frame_id "
@@ -194,8 +199,8 @@ class PlannerNode(Node):
 
     def _on_obstacle(self, msg: PolygonInstanceStamped) -> None:
         try:
-            check_frame(msg.header.frame_id, self._config.frame_id, "obstacles")
-        except MessageError as exc:
+            to_plan = self._frames.into_plan(msg.header.frame_id, "obstacles")
+        except FrameError as exc:
             self.get_logger().warning(f"obstacle id {msg.polygon.id} dropped: {exc}",
                                       throttle_duration_sec=WARN_THROTTLE_S)
             return
@@ -203,7 +208,8 @@ class PlannerNode(Node):
         if unstamped:
             self.get_logger().warning(f"obstacle id {msg.polygon.id} has a zero header stamp: dated by its arrival "
                                       "instead", throttle_duration_sec=WARN_THROTTLE_S)
-        update = self._store.update(msg.polygon.id, polygon_points(msg.polygon.polygon.points), stamp_s)
+        points = transform_points(to_plan, polygon_points(msg.polygon.polygon.points))
+        update = self._store.update(msg.polygon.id, points, stamp_s)
         if update.warning:
             self.get_logger().warning(update.warning)
         due, deviated = renews(self._supervisor.obstacles, update, self._store.track(update.obstacle_id),

@@ -57,8 +57,9 @@ class Correction:
 
     map_odom: Pose
     stamp_s: float
-    shift_m: float = 0.0  # 0 for the first
+    shift_m: float = 0.0
     turn_rad: float = 0.0
+    first: bool = False  # the first map -> odom: nothing moved
 
 
 class MapOdom:
@@ -97,7 +98,7 @@ class MapOdom:
         new = compose(located, inverse(odom_pose))
         old, self.map_odom = self.map_odom, new
         if old is None:
-            return Correction(new, t_s)
+            return Correction(new, t_s, first=True)
         before, after = compose(old, odom_pose), located
         return Correction(new, t_s, math.hypot(after.x - before.x, after.y - before.y),
                           abs(float(wrap_angle(after.theta - before.theta))))
@@ -116,18 +117,18 @@ class Frames:
         self.localized = localized
         self.map_odom = MapOdom(history_s)
 
-    def odometry(self, frame_id: str, stamp_s: float, pose: Pose) -> tuple[Pose | None, Correction | None]:
-        """The robot's planning-frame pose (None until the first localisation) and any correction."""
+    def odometry(self, frame_id: str, stamp_s: float, pose: Pose) -> Pose | None:
+        """The robot's planning-frame pose; None until the first localisation."""
         if not self.localized:
             self._check(frame_id, self.planning_frame, "odom")
-            return pose, None
+            return pose
         self._check(frame_id, self.odom_frame, "odom")
         try:
-            correction = self.map_odom.add_odometry(stamp_s, pose)
+            self.map_odom.add_odometry(stamp_s, pose)
         except OdometryError as exc:
             raise FrameError(f"odom: {exc}") from None
         transform = self.map_odom.map_odom
-        return (None if transform is None else compose(transform, pose)), correction
+        return None if transform is None else compose(transform, pose)
 
     def localization(self, frame_id: str, stamp_s: float, pose: Pose) -> Correction | None:
         self._check(frame_id, self.planning_frame, "localization pose")

@@ -125,3 +125,17 @@ def test_points_inside_the_footprint_are_the_robots_own_and_dropped() -> None:
     assert inside.sum() == 3
     for d in found.detections:
         assert not shapely.Polygon(d.polygon).intersects(found.keep_out.body)
+
+
+def test_the_keep_out_reaches_where_the_moving_robot_will_be() -> None:
+    pipeline = ScanObstacles(config_from_values({"odom_history_s": 60.0, "footprint_lookahead_s": 0.5}))
+    for tick in np.arange(0.0, 1.0, 0.02):
+        pipeline.add_odometry(float(tick), 0.2 * tick, 0.0, 0.0)  # 0.2 m/s along x
+    scan = Scan(0.8, 0.0, 2 * math.pi / 360, 0.0, 0.12, 3.5, np.full(360, np.inf))
+    zone = pipeline.keep_out(scan).zone
+    # At 0.8 s the front is at 0.16 + 0.04; 0.5 s later 0.1 m farther, and the clearance beyond.
+    assert math.isclose(zone.bounds[2], 0.2 * 0.8 + 0.04 + 0.1 + CLEARANCE_M, abs_tol=1e-6)
+    still = ScanObstacles(config_from_values({"odom_history_s": 60.0}))
+    for tick in np.arange(0.0, 1.0, 0.02):
+        still.add_odometry(float(tick), 0.16, 0.0, 0.0)
+    assert math.isclose(still.keep_out(scan).zone.bounds[2], 0.16 + 0.04 + CLEARANCE_M, abs_tol=1e-6)

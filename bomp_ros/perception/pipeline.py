@@ -32,7 +32,8 @@ from bomp_ros.perception.map_filter import MapFilter
 from bomp_ros.perception.tracker import Detection, Tracker, TrackerConfig, TrackOutput
 
 INT64_MAX = 2**63 - 1
-KEEP_OUT_POSES = 3  # the footprint at the scan's first, middle and last beam
+KEEP_OUT_POSES = 3  # the footprint at the scan's first, middle and last beam (and as many ahead)
+VELOCITY_BASE_S = 0.1  # the robot's velocity for the lookahead: over this much odometry before the scan's end
 
 
 @dataclass(frozen=True)
@@ -89,6 +90,9 @@ class ScanObstaclesConfig:
                                "keeps robot_model's.")
     footprint_clearance_m: float = parameter(0.05, "Polygons are cut back to this far from the robot's footprint "
                                              "over the scan (but never past a lit point), m.", 0.0, 1.0)
+    footprint_lookahead_s: float = parameter(0.5, "The footprint kept clear covers where the robot will be this "
+                                             "long after the scan at its present speed (the planner stops or "
+                                             "replans there, after the scan's latency), s.", 0.0, 5.0)
     localization_pose_topic: str = parameter("", "geometry_msgs/PoseWithCovarianceStamped topic of the robot's "
                                              "pose in map_frame_id (e.g. amcl_pose): `map` is then taken in "
                                              "map_frame_id and scan points are placed in it by map -> odom, "
@@ -193,9 +197,18 @@ class ScanObstacles:
         return self.poses.covers(scan.stamp_s, scan.end_s)
 
     def keep_out(self, scan: Scan) -> KeepOut:
-        """The robot's footprint over the scan's time, and the clearance round it."""
-        times = np.linspace(scan.stamp_s, scan.end_s, KEEP_OUT_POSES)
-        return robot_keep_out(self._footprint, self.poses.at(times), self.config.footprint_clearance_m)
+        """The robot's footprint over the scan's time and the lookahead after it, and the clearance
+        round it."""
+        c = self.config
+        poses = self.poses.at(np.linspace(scan.stamp_s, scan.end_s, KEEP_OUT_POSES))
+        if c.footprint_lookahead_s > 0:
+            before_s = max(self.poses.span_s[0], scan.end_s - VELOCITY_BASE_S)
+            if before_s < scan.end_s:
+                before, end = self.poses.at(np.array([before_s, scan.end_s]))
+                rate = (end - before) / (scan.end_s - before_s)
+                ahead = np.linspace(0.0, c.footprint_lookahead_s, KEEP_OUT_POSES)[1:]
+                poses = np.vstack([poses, end + ahead[:, None] * rate])
+        return robot_keep_out(self._footprint, poses, c.footprint_clearance_m)
 
     def detect(self, scan: Scan) -> ScanDetections:
         c = self.config

@@ -287,3 +287,26 @@ def test_published_polygons_are_convex_as_the_planner_reads_them() -> None:
                     assert len(pieces) == 1 and note == "", note
                 store.update(output.obstacle_id, wire, k * PERIOD_S)
     assert store.rejected_count == 0 and len(store) >= 3
+
+
+def test_a_still_box_driven_past_keeps_what_every_view_saw_and_changes_seldom() -> None:
+    """The robot drives past still boxes: each polygon holds every point the lidar saw of its box
+    from every viewpoint so far, and changes only when a reading falls outside it."""
+    boxes = [Box((1.0, 0.5), (0.15, 0.2), 0.4), Box((1.6, -0.6), (0.2, 0.1))]
+    pipeline = ScanObstacles(config_from_values({"odom_history_s": 60.0}))
+    for t in np.arange(0.0, 12.0, 0.02):
+        pipeline.add_odometry(float(t), 0.2 * t, 0.0, 0.0)
+    seen: dict[int, list[np.ndarray]] = {}
+    changes = scans = 0
+    with ScanWorld(boxes, seed=29) as world:
+        for k in range(50):
+            t = k * PERIOD_S
+            result = pipeline.process(world.scan(Pose(0.2 * t, 0.0, 0.0), t).scan)
+            changes += sum(o.event is TrackEvent.MOVED for o in result.outputs)
+            scans += len(result.outputs)
+            for track in pipeline.tracker.tracks:
+                seen.setdefault(track.obstacle_id, []).append(track.points)
+                everything = np.vstack(seen[track.obstacle_id])
+                assert covered([track.polygon], everything).all(), f"scan {k}, id {track.obstacle_id}"
+    assert len(seen) == 2
+    assert changes < 0.3 * scans, f"{changes} changes in {scans} polygons published"

@@ -4,9 +4,11 @@ A lidar sees the faces of an object that turn towards it; the planner needs the 
 
 1. Depth. Behind its lit side an object is assumed as deep as it is wide across the line of sight
    (a box seen face on is taken for a square, a corner seen head on for the box behind it), within
-   [min_depth_m, max_depth_m]: each lit point is repeated that far behind itself, along its beam,
-   away from the sensor. A thin pole still gets min_depth_m; a long sofa seen face on gets
-   max_depth_m, and more of it shows as the robot moves.
+   [min_depth_m, max_depth_m]: each lit point is repeated that far behind itself, along the mean
+   line of sight, away from the sensor (along each point's own beam, the beams that graze a face
+   seen from close by would carry the repeats sideways, past the object's ends). A thin pole still
+   gets min_depth_m; a long sofa seen face on gets max_depth_m, and more of it shows as the robot
+   moves.
 2. Hull. The convex hull of the lit points and their repeats, simplified by simplify_m (fewer
    vertices for the planner), which may cut corners by up to simplify_m.
 3. Margin. The hull grown by noise_margin_m + simplify_m (mitred joins, bevelled at sharp
@@ -53,9 +55,8 @@ def assumed_depth_m(points: np.ndarray, origins: np.ndarray, config: CoverConfig
 
 def cover_polygon(points: np.ndarray, origins: np.ndarray, config: CoverConfig) -> np.ndarray:
     """CCW vertices (m, 2) of a convex polygon covering the object behind `points` (seen from `origins`)."""
-    rays = points - origins
-    lengths = np.linalg.norm(rays, axis=1, keepdims=True)
-    behind = points + rays / np.maximum(lengths, 1e-9) * assumed_depth_m(points, origins, config)
+    view = (points - origins).mean(axis=0)
+    behind = points + view / max(float(np.hypot(*view)), 1e-9) * assumed_depth_m(points, origins, config)
     hull = shapely.MultiPoint(np.vstack([points, behind])).convex_hull
     if config.simplify_m > 0 and isinstance(hull, shapely.Polygon):
         simplified = hull.simplify(config.simplify_m, preserve_topology=False)

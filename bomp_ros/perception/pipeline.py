@@ -131,7 +131,8 @@ class ScanObstaclesConfig:
     def tracker(self) -> TrackerConfig:
         cv = CvFilterConfig(position_std_m=self.position_std_m, accel_std_mps2=self.accel_std_mps2,
                             gate_sigma=self.gate_sigma, max_rejections=self.max_rejections)
-        return TrackerConfig(self.association_gate_m, self.max_misses, self.hold_tolerance_m, self.first_id, cv)
+        return TrackerConfig(self.association_gate_m, self.max_misses, self.hold_tolerance_m, self.first_id, cv,
+                             margin_m=self.noise_margin_m + self.simplify_m)
 
 
 SPECS: tuple[ParamSpec, ...] = specs_of(ScanObstaclesConfig)

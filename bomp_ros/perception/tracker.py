@@ -7,11 +7,15 @@ A matched track takes the detection's polygon and feeds its centroid to the trac
 constant-velocity filter; an unmatched detection starts a track with the next id; a track unmatched
 for more than max_misses scans in a row is deleted, which is published as an empty polygon.
 
-Polygons are held: while a track's previous polygon still contains every lit point and lies
-within hold_tolerance_m (Hausdorff) of the new one, the previous polygon is published again, so
-that noise alone rarely changes an obstacle's geometry (the planner then sees it refreshed, not
-moved, and does not re-check its plan against it); when a reading falls outside it, the hull of the
-previous and the new polygon is published while it is within hold_tolerance_m of the new one.
+Polygons are held. A track that stands still (its filter's speed within still_speed_mps, or
+within twice its own uncertainty) keeps its previous polygon while that contains every lit point;
+when a reading falls outside it, the detection's cover joined with the hull of every point the
+lidar saw of it before (grown by the covers' margin) replaces it: what any view saw is kept, the
+hidden side is the latest view's guess, and noise alone rarely changes the geometry (the planner
+then sees it refreshed, not moved, and does not re-check its plan against it). A track that moves
+keeps its previous polygon while that holds the lit points and lies within hold_tolerance_m
+(Hausdorff) of the new one, else the hull of both while that is within hold_tolerance_m of the new
+one, else the new one: its polygon follows the object.
 
 ROS-free: times are seconds.
 """
@@ -26,11 +30,13 @@ import shapely
 from scipy.optimize import linear_sum_assignment
 from shapely.geometry.polygon import orient
 
+from bomp_ros.perception.cover import MITRE_LIMIT, float32_hull
 from bomp_ros.perception.keep_out import KeepOut, clear_of
 from bomp_ros.world.cv_filter import ConstantVelocityFilter, CvEstimate, CvFilterConfig
 
 UNMATCHABLE = 1e9  # cost of a pair beyond the gate: the assignment never needs it
 MAX_GROWN_VERTICES = 16  # a polygon grown by hulls keeps at most this many vertices
+STILL_SIGMAS = 2.0  # a speed within this many standard deviations of 0 is no motion
 
 
 @dataclass(frozen=True)
@@ -40,6 +46,8 @@ class TrackerConfig:
     hold_tolerance_m: float = 0.05
     first_id: int = 1000
     filter: CvFilterConfig = field(default_factory=CvFilterConfig)
+    still_speed_mps: float = 0.05
+    margin_m: float = 0.04  # the covers' margin round the lit points (noise_margin_m + simplify_m)
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,6 +63,7 @@ class Track:
     estimate: CvEstimate
     polygon: np.ndarray
     points: np.ndarray  # the lit points last matched to it
+    seen: np.ndarray  # the hull's vertices of every lit point matched to it while it stood still
     misses: int = 0
     hits: int = 1
 
@@ -77,10 +86,10 @@ class TrackOutput:
 
 
 def _kept(previous: np.ndarray, detection: Detection, tolerance_m: float) -> np.ndarray | None:
-    """The polygon to publish instead of the detection's, if any: the previous one while it holds
-    every lit point, else the hull of both, as long as either lies within tolerance_m of the new one.
-    So a still object's polygon only grows (when a reading falls outside it) and never jitters
-    towards the robot and back; a moving one's soon differs by more than the tolerance."""
+    """The polygon to publish instead of `new`, if any: the previous one while it holds every lit
+    point, else the hull of both, as long as either lies within tolerance_m of the new one. So a
+    still object's polygon rarely jitters towards the robot and back; a moving one's soon differs by
+    more than the tolerance."""
     old, new = shapely.Polygon(previous), shapely.Polygon(detection.polygon)
     if old.hausdorff_distance(new) <= tolerance_m and np.all(
             shapely.contains_xy(old, detection.points[:, 0], detection.points[:, 1])):
@@ -90,6 +99,29 @@ def _kept(previous: np.ndarray, detection: Detection, tolerance_m: float) -> np.
     if len(ring) <= MAX_GROWN_VERTICES and both.hausdorff_distance(new) <= tolerance_m:
         return ring
     return None
+
+
+def _held(previous: np.ndarray, detection: Detection) -> np.ndarray | None:
+    """A still object's previous polygon, while it holds every lit point."""
+    inside = shapely.contains_xy(shapely.Polygon(previous), detection.points[:, 0], detection.points[:, 1])
+    return previous if np.all(inside) else None
+
+
+def hull_vertices(points: np.ndarray) -> np.ndarray:
+    hull = shapely.MultiPoint(points).convex_hull
+    if isinstance(hull, shapely.Polygon):
+        return np.asarray(hull.exterior.coords)[:-1]
+    return np.asarray(shapely.get_coordinates(hull))
+
+
+def with_seen(detection: Detection, seen: np.ndarray, margin_m: float) -> Detection:
+    """The detection's cover joined with what the lidar saw of the object before (the hull of its
+    earlier lit points, grown by the covers' margin): a still object seen from a new side keeps the
+    sides it showed, while its hidden side is the latest view's guess only (earlier guesses, from
+    other sides, are not kept: joined, they would make it larger than any view)."""
+    before = shapely.MultiPoint(seen).convex_hull.buffer(margin_m, join_style="mitre", mitre_limit=MITRE_LIMIT)
+    joined = shapely.union_all([before, shapely.Polygon(detection.polygon)]).convex_hull
+    return Detection(detection.centroid, float32_hull(np.asarray(joined.exterior.coords)[:-1]), detection.points)
 
 
 class Tracker:
@@ -135,14 +167,26 @@ class Tracker:
 
     def _update(self, track: Track, t_s: float, detection: Detection, keep_out: KeepOut | None) -> TrackOutput:
         estimate = self.filter.update(track.estimate, t_s, detection.centroid).estimate
-        kept = _kept(track.polygon, detection, self.config.hold_tolerance_m)
+        still = self._still(estimate) and shapely.Polygon(track.polygon).intersects(shapely.Polygon(detection.polygon))
+        seen = hull_vertices(np.vstack([track.seen, detection.points])) if still else hull_vertices(detection.points)
+        if still:
+            detection = with_seen(detection, seen, self.config.margin_m)
+            if keep_out is not None:
+                cut = clear_of(keep_out, detection.polygon, detection.points)
+                detection = detection if not len(cut) else Detection(detection.centroid, cut, detection.points)
+        kept = _held(track.polygon, detection) if still else _kept(track.polygon, detection, self.config.hold_tolerance_m)
         if kept is not None and keep_out is not None:
             kept = clear_of(keep_out, kept, detection.points)
         polygon = detection.polygon if kept is None or not len(kept) else kept
         self._tracks[track.obstacle_id] = replace(track, estimate=estimate, polygon=polygon, points=detection.points,
-                                                  misses=0, hits=track.hits + 1)
+                                                  seen=seen, misses=0, hits=track.hits + 1)
         event = TrackEvent.HELD if polygon is track.polygon else TrackEvent.MOVED
         return TrackOutput(track.obstacle_id, event, polygon, estimate.velocity.copy())
+
+    def _still(self, estimate: CvEstimate) -> bool:
+        """Slower than still_speed_mps, or than twice the estimate's own uncertainty."""
+        speed = float(np.hypot(*estimate.velocity))
+        return speed <= max(self.config.still_speed_mps, STILL_SIGMAS * estimate.velocity_std_mps)
 
     def _miss(self, track: Track, keep_out: KeepOut | None) -> TrackOutput | None:
         polygon = track.polygon if keep_out is None else clear_of(keep_out, track.polygon, track.points)
@@ -157,7 +201,8 @@ class Tracker:
     def _start(self, t_s: float, detection: Detection) -> TrackOutput:
         obstacle_id, self._next_id = self._next_id, self._next_id + 1
         estimate = self.filter.start(t_s, detection.centroid)
-        self._tracks[obstacle_id] = Track(obstacle_id, estimate, detection.polygon, detection.points)
+        self._tracks[obstacle_id] = Track(obstacle_id, estimate, detection.polygon, detection.points,
+                                          hull_vertices(detection.points))
         return TrackOutput(obstacle_id, TrackEvent.NEW, detection.polygon, estimate.velocity.copy())
 
     def clear(self) -> tuple[TrackOutput, ...]:

@@ -40,9 +40,9 @@ def drive(pipeline: ScanObstacles, world: ScanWorld, poses: list[Pose], scans_ea
 
 
 def test_a_box_beside_the_robot_gives_a_polygon_clear_of_its_footprint_that_covers_the_seen_points() -> None:
-    # A box's face 8.5 cm beside the burger's flank: the cover's 4 cm margin alone reaches the clearance.
+    # A box's face 4.5 cm beside the burger's flank: the cover's 4 cm margin reaches within 1 cm.
     robot = Pose(0.0, 0.0, 0.0)
-    box = Box((-0.03, 0.09 + 0.085 + 0.1), (0.3, 0.1))
+    box = Box((-0.03, 0.09 + 0.045 + 0.1), (0.3, 0.1))
     with ScanWorld([box], seed=3) as world:
         pipeline = ScanObstacles(config_from_values({"odom_history_s": 60.0}))
         unclipped = ScanObstacles(config_from_values({"odom_history_s": 60.0, "footprint_clearance_m": 0.0,
@@ -54,7 +54,7 @@ def test_a_box_beside_the_robot_gives_a_polygon_clear_of_its_footprint_that_cove
         before = unclipped.process(seen.scan).outputs
         outputs = pipeline.process(seen.scan).outputs
     zone = zone_at(robot)
-    assert len(before) == 1 and shapely.Polygon(before[0].polygon).intersects(zone), "the case needs a cut"
+    assert len(before) == 1 and shapely.Polygon(before[0].polygon).intersects(zone_at(robot, 0.01)), "a cut"
     assert len(outputs) == 1
     polygon = shapely.Polygon(outputs[0].polygon)
     assert polygon.is_valid and shapely.Polygon(outputs[0].polygon).convex_hull.equals_exact(polygon.convex_hull, 1e-9)
@@ -62,7 +62,7 @@ def test_a_box_beside_the_robot_gives_a_polygon_clear_of_its_footprint_that_cove
     body = zone_at(robot, 0.0)
     nearest_m = float(np.min(shapely.distance(body, shapely.points(lit))))
     assert polygon.distance(body) >= min(CLEARANCE_M, nearest_m) - 0.005, "clear, but where the lidar saw"
-    assert polygon.distance(body) > 0.04 and not polygon.intersects(zone_at(robot, 0.04))
+    assert not polygon.intersects(zone_at(robot, 0.01))
     points = seen.true_points
     assert len(points) > 20
     assert shapely.intersects_xy(polygon.buffer(0.03), points[:, 0], points[:, 1]).all()
@@ -92,13 +92,17 @@ def test_the_robot_standing_where_a_held_polygon_assumed_depth_gets_it_cut_back(
 
 def test_a_cut_keeps_every_lit_point_and_the_most_of_the_polygon() -> None:
     keep_out = robot_keep_out(FOOTPRINT, np.array([[0.0, 0.0, 0.0]]), CLEARANCE_M)
-    square = np.array([[-0.3, 0.1], [0.3, 0.1], [0.3, 0.6], [-0.3, 0.6]])
+    square = np.array([[-0.3, 0.095], [0.3, 0.095], [0.3, 0.6], [-0.3, 0.6]])  # 5 mm from the footprint
     lit = np.array([[-0.2, 0.2], [0.0, 0.2], [0.2, 0.2]])
     cut = shapely.Polygon(keep_out.cut(square, lit))
     assert not cut.intersects(keep_out.zone)
     assert shapely.intersects_xy(cut, lit[:, 0], lit[:, 1]).all()
     # The best cut is the zone's top edge, y = 0.09 + 0.05 (+ the 1 mm gap).
     assert math.isclose(cut.bounds[1], 0.141, abs_tol=2e-3) and math.isclose(cut.area, 0.6 * (0.6 - 0.141), rel_tol=0.01)
+    # One 2.5 cm from the footprint is left as it is: cut only when it comes within 1 cm, so that a
+    # robot driving past does not cut it anew on every scan.
+    near_enough = square + [0.0, 0.02]
+    assert keep_out.cut(near_enough, lit + [0.0, 0.02]) is near_enough
     # A point within the clearance is real: the cut passes just behind it, not through it.
     near = np.vstack([lit, [[0.0, 0.12]]])
     cut = shapely.Polygon(keep_out.cut(square, near))

@@ -1,4 +1,5 @@
-"""The robot's own room: no published polygon reaches into its footprint, plus a clearance.
+"""The robot's own room: no published polygon reaches within 1 cm of its footprint, and one cut back
+leaves it a clearance.
 
 A cover polygon is a guess behind what the lidar lit (an assumed depth, a noise margin, a polygon
 grown over scans and held while the robot drives round it), and a guess may reach back to the
@@ -10,9 +11,9 @@ cut back from the keep-out, the robot's footprint at the scan's poses grown by a
    dropped.
 2. A group whose points, as one hull, reach into the footprint (a group that wraps round a corner
    of the robot) is split, in beam order, into runs whose hulls are clear of it.
-3. Each polygon that meets the keep-out is cut by one straight line: the half-plane that keeps
-   every lit point and the most of the polygon, among lines parallel to the keep-out's own edges,
-   facing each lit point and a fan of directions. The line lies on the keep-out's edge; where
+3. Each polygon that comes within TRIGGER_M (1 cm) of the footprint is cut back to the clearance
+   by one straight line: the half-plane that keeps every lit point and the most of the polygon,
+   among lines parallel to the keep-out's own edges, facing each lit point and a fan of directions. The line lies on the keep-out's edge; where
    something really stands within the clearance, the clearance shrinks to the nearest lit point's
    distance from the footprint. What remains is convex (a polygon cut by a half-plane), clear of the
    footprint, and still holds every lit point.
@@ -36,6 +37,11 @@ FAN_DIRECTIONS = 72  # candidate cut directions beyond the keep-out's edge norma
 CUT_GAP_M = 1e-3  # a cut stays this clear of the keep-out (the footprint test counts touching as overlap)
 # and of the lit points it passes (float32 rounding of the published vertices must not leave them out)
 FAR_M = 1e3  # half-planes are drawn as boxes this large
+# A polygon is cut when it comes this close to the footprint, and then back to the clearance: a robot
+# driving past a polygon cut once cuts it again only when it comes this close again, instead of on
+# every scan (each cut is a new polygon for the planner to check its plan against, and a centroid
+# that shifts scan after scan looks to its velocity estimate like motion).
+TRIGGER_M = 0.01
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,8 +59,14 @@ class KeepOut:
     def inside_body(self, points: np.ndarray) -> np.ndarray:
         return shapely.intersects_xy(self.body, points[:, 0], points[:, 1]) if len(points) else np.zeros(0, bool)
 
+    @cached_property
+    def trigger(self) -> shapely.Polygon:
+        """The body grown by TRIGGER_M (at most the clearance): a polygon that reaches into it is cut."""
+        reach_m = min(TRIGGER_M, self.clearance_m)
+        return self.body.buffer(reach_m, quad_segs=2) if reach_m > 0 else self.body
+
     def meets(self, polygon: np.ndarray) -> bool:
-        return len(polygon) >= 3 and shapely.Polygon(polygon).intersects(self.zone)
+        return len(polygon) >= 3 and shapely.Polygon(polygon).intersects(self.trigger)
 
     def clear_runs(self, points: np.ndarray, group: np.ndarray) -> list[np.ndarray]:
         """`group` (indices in beam order) split into runs whose points' hull is clear of the body."""

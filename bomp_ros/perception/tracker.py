@@ -169,14 +169,14 @@ class Tracker:
         estimate = self.filter.update(track.estimate, t_s, detection.centroid).estimate
         still = self._still(estimate) and shapely.Polygon(track.polygon).intersects(shapely.Polygon(detection.polygon))
         seen = hull_vertices(np.vstack([track.seen, detection.points])) if still else hull_vertices(detection.points)
-        if still:
+        kept = _held(track.polygon, detection) if still else _kept(track.polygon, detection, self.config.hold_tolerance_m)
+        if kept is not None and keep_out is not None:
+            kept = clear_of(keep_out, kept, detection.points)
+        if still and (kept is None or not len(kept)):  # joined with what was seen only when not held
             detection = with_seen(detection, seen, self.config.margin_m)
             if keep_out is not None:
                 cut = clear_of(keep_out, detection.polygon, detection.points)
                 detection = detection if not len(cut) else Detection(detection.centroid, cut, detection.points)
-        kept = _held(track.polygon, detection) if still else _kept(track.polygon, detection, self.config.hold_tolerance_m)
-        if kept is not None and keep_out is not None:
-            kept = clear_of(keep_out, kept, detection.points)
         polygon = detection.polygon if kept is None or not len(kept) else kept
         self._tracks[track.obstacle_id] = replace(track, estimate=estimate, polygon=polygon, points=detection.points,
                                                   seen=seen, misses=0, hits=track.hits + 1)

@@ -13,7 +13,9 @@ from bomp_core.geometry.gridmap import OccupancyGrid
 from bomp_core.model.problem import Pose
 from bomp_ros.world.obstacles import ObstacleStore, to_pieces
 from bomp_ros.params import ConfigError
-from bomp_ros.perception.beams import PoseHistory, Scan, ScanError, SensorMount, beam_points
+from bomp_ros.perception.beams import Scan, ScanError, SensorMount, beam_points
+from bomp_ros.world.localization import compose, inverse
+from bomp_ros.world.odometry import OdometryError, PoseHistory
 from bomp_ros.perception.clustering import gap_clusters
 from bomp_ros.perception.cover import CoverConfig, cover_polygon
 from bomp_ros.perception.pipeline import SPECS, ScanObstacles, config_from_values
@@ -55,7 +57,7 @@ def test_beams_become_odometry_points_at_their_own_time_with_the_mount() -> None
     sensor = np.array([1.2 - 0.1 * math.cos(heading), -0.1 * math.sin(heading)])
     np.testing.assert_allclose(points.points[1], sensor + 0.5 * np.array([math.cos(heading + math.pi),
                                                                           math.sin(heading + math.pi)]), atol=1e-12)
-    with pytest.raises(ScanError, match="no odometry"):
+    with pytest.raises(OdometryError, match="no odometry"):
         beam_points(Scan(0.95, 0.0, math.pi / 2, 0.1, 0.12, 3.5, ranges), SensorMount(), poses)
     with pytest.raises(ScanError, match="angle_increment"):
         Scan(0.0, 0.0, 0.0, 0.0, 0.12, 3.5, ranges)
@@ -209,6 +211,26 @@ def test_map_points_are_dropped_and_what_the_map_lacks_is_kept() -> None:
     assert covered([t.polygon for t in pipeline.tracker.tracks], chair_points).all()
 
 
+def test_a_map_in_the_map_frame_is_placed_by_the_localisation_pose() -> None:
+    """Odometry in odom, the map and the localisation pose in map: the walls are the map's once the
+    robot is localised, and only then."""
+    r = 0.05
+    walls = [Box((0.0, -2.0 + r / 2), (2.0, r / 2)), Box((0.0, 2.0 - r / 2), (2.0, r / 2)),
+             Box((-2.0 + r / 2, 0.0), (r / 2, 2.0)), Box((2.0 - r / 2, 0.0), (r / 2, 2.0))]
+    robot = Pose(-0.5, -0.3, 0.2)  # in map
+    map_odom = Pose(0.4, -0.2, 0.5)
+    in_odom = compose(inverse(map_odom), robot)
+    with ScanWorld(walls, seed=13) as world:
+        seen = world.scan(robot, 1.0)
+    pipeline = pipeline_at(in_odom, localization_pose_topic="amcl_pose")
+    pipeline.set_map(room_grid(r))
+    assert not pipeline.detect(seen.scan).on_map.any(), "not localised: the map cannot be placed"
+    assert pipeline.add_localization(0.9, robot) is not None
+    found = pipeline.detect(seen.scan)
+    np.testing.assert_array_equal(found.on_map, seen.hit_box < 4)
+    assert found.detections == ()
+
+
 # --- parameters -------------------------------------------------------------------------------
 
 
@@ -265,3 +287,26 @@ def test_published_polygons_are_convex_as_the_planner_reads_them() -> None:
                     assert len(pieces) == 1 and note == "", note
                 store.update(output.obstacle_id, wire, k * PERIOD_S)
     assert store.rejected_count == 0 and len(store) >= 3
+
+
+def test_a_still_box_driven_past_keeps_what_every_view_saw_and_changes_seldom() -> None:
+    """The robot drives past still boxes: each polygon holds every point the lidar saw of its box
+    from every viewpoint so far, and changes only when a reading falls outside it."""
+    boxes = [Box((1.0, 0.5), (0.15, 0.2), 0.4), Box((1.6, -0.6), (0.2, 0.1))]
+    pipeline = ScanObstacles(config_from_values({"odom_history_s": 60.0}))
+    for t in np.arange(0.0, 12.0, 0.02):
+        pipeline.add_odometry(float(t), 0.2 * t, 0.0, 0.0)
+    seen: dict[int, list[np.ndarray]] = {}
+    changes = scans = 0
+    with ScanWorld(boxes, seed=29) as world:
+        for k in range(50):
+            t = k * PERIOD_S
+            result = pipeline.process(world.scan(Pose(0.2 * t, 0.0, 0.0), t).scan)
+            changes += sum(o.event is TrackEvent.MOVED for o in result.outputs)
+            scans += len(result.outputs)
+            for track in pipeline.tracker.tracks:
+                seen.setdefault(track.obstacle_id, []).append(track.points)
+                everything = np.vstack(seen[track.obstacle_id])
+                assert covered([track.polygon], everything).all(), f"scan {k}, id {track.obstacle_id}"
+    assert len(seen) == 2
+    assert changes < 0.3 * scans, f"{changes} changes in {scans} polygons published"

@@ -41,8 +41,9 @@ def _build(args: argparse.Namespace) -> int:
             print(f"bomp library build: invalid scenario: {exc}", file=sys.stderr)
             failures += 1
             continue
+        before = len(library)
         result, hit = plan_with_library(planner, library, problem, args.time_limit)
-        kept = "kept" if result.ok and not problem.is_dynamic else "not kept"
+        kept = "kept" if len(library) > before else "not kept"
         print(f"{problem.name}: {result.status.value}, {kept}" + (f" (from entry {hit.entry_id})" if hit else ""))
         failures += not result.ok
     print(f"{library.path}: {len(library)} plans")

@@ -1,7 +1,8 @@
 """The plan library (the paper's database of solved cases): a new problem starts from the closest
 solved one when it is close enough (`match`), kept on disk (`store`). A stored plan is only a
-guess: every plan is validated as any other, and where stage 2 from it does not validate the
-planner runs Algorithm 1 from its own guess, so an entry never makes a plan worse than none."""
+guess: every plan is validated as any other, and where stage 2 from it does not validate within
+the time the entry's own plan took, the plan is made as without a library, so an entry never
+costs a plan and costs at most one plan's time."""
 
 from __future__ import annotations
 

@@ -6,7 +6,7 @@ takes more than a few seconds (planning many scenes, installing, building); ever
 `unit`, which is what `make test-fast` runs.
 
 Each test that touches DDS gets its own ROS_DOMAIN_ID with discovery restricted to localhost. A
-module's ids come from its DOMAIN_IDS (default DEFAULT_DOMAIN_IDS: 60–79; other developers use
+module's ids come from its DOMAIN_IDS (default DEFAULT_DOMAIN_IDS: 160–219; other developers use
 other ranges on this machine at the same time), one range per module that runs DDS next to other
 processes, so that modules (and a concurrent `make demo`) never share a domain; the ranges may
 not overlap (`check_domain_ranges`, at collection). Every DDS test takes its domain from the

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-DEFAULT_DOMAIN_IDS = range(60, 80)
+DEFAULT_DOMAIN_IDS = range(160, 220)  # the node and harness tests: more than 20 of them
 
 
 def check_domain_ranges(ranges: dict[str, range]) -> None:

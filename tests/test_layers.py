@@ -296,6 +296,6 @@ def test_overlapping_ros_domain_ranges_are_refused():
     import pytest
     from domains import DEFAULT_DOMAIN_IDS, check_domain_ranges
 
-    check_domain_ranges({"a": range(200, 210), "b": range(210, 220), "c": DEFAULT_DOMAIN_IDS})
+    check_domain_ranges({"a": range(0, 10), "b": range(10, 20), "c": DEFAULT_DOMAIN_IDS})
     with pytest.raises(pytest.UsageError, match="overlap"):
-        check_domain_ranges({"a": range(200, 210), "b": range(205, 215)})
+        check_domain_ranges({"a": range(0, 10), "b": range(5, 15)})

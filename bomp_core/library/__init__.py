@@ -23,7 +23,7 @@ ATTEMPT_SHARE = 1.0
 MIN_ATTEMPT_S = 1.0
 
 __all__ = ["DEFAULT_MAX_ENTRIES", "ENV_LIBRARY", "LibraryHit", "MatchConfig", "PlanLibrary", "default_library_path",
-           "plan_with_library"]
+           "plan_from_entry", "plan_with_library"]
 
 
 def plan_with_library(planner: BompPlanner, library: PlanLibrary, problem: PlanningProblem,
@@ -33,8 +33,7 @@ def plan_with_library(planner: BompPlanner, library: PlanLibrary, problem: Plann
     validate in time) as without a library; keep the optimum in the library. The hit returned is
     the entry the plan came from, None when it came from the planner's own guess."""
     t0 = time.perf_counter()
-    hit = library.lookup(problem)
-    attempt = _from_entry(planner, problem, hit, time_limit_s, cancelled) if hit is not None else None
+    hit, attempt = plan_from_entry(planner, library, problem, time_limit_s, cancelled)
     if attempt is not None and attempt.status is PlanStatus.SUCCESS:
         result, plan_s = attempt, hit.stored_plan_s  # the time a plan of this scene takes without it
     else:
@@ -51,8 +50,14 @@ def plan_with_library(planner: BompPlanner, library: PlanLibrary, problem: Plann
     return result, hit
 
 
-def _from_entry(planner: BompPlanner, problem: PlanningProblem, hit: LibraryHit, time_limit_s: float | None,
-                cancelled: Callable[[], bool]) -> PlanResult:
-    """Stage 2 from the entry, within the time its own plan took (`ATTEMPT_SHARE`)."""
+def plan_from_entry(planner: BompPlanner, library: PlanLibrary, problem: PlanningProblem,
+                    time_limit_s: float | None = None, cancelled: Callable[[], bool] = never,
+                    ) -> tuple[LibraryHit | None, PlanResult | None]:
+    """The closest entry and the plan from it, within the time its own plan took
+    (`ATTEMPT_SHARE`); (None, None) when no entry is close enough. Nothing is kept."""
+    hit = library.lookup(problem)
+    if hit is None:
+        return None, None
     budget = max(MIN_ATTEMPT_S, ATTEMPT_SHARE * hit.stored_plan_s)
-    return planner.plan(problem, hit.guess, budget if time_limit_s is None else min(budget, time_limit_s), cancelled)
+    limit = budget if time_limit_s is None else min(budget, time_limit_s)
+    return hit, planner.plan(problem, hit.guess, limit, cancelled)

@@ -8,7 +8,6 @@ a row that does not decode is skipped.
 from __future__ import annotations
 
 import json
-import os
 import sqlite3
 import time
 import warnings
@@ -20,6 +19,7 @@ import numpy as np
 from bomp_core.library.match import MatchConfig, adapted, end_shift_m, same_obstacles, scene_key, storable
 from bomp_core.model.problem import PlanningProblem, Pose
 from bomp_core.ocp.mesh import Mesh, Scheme
+from bomp_core.ocp.nlp_store import cache_path
 from bomp_core.ocp.trajectory import Trajectory
 
 SCHEMA = """CREATE TABLE IF NOT EXISTS plans (
@@ -33,10 +33,7 @@ ENV_LIBRARY = "BOMP_PLAN_LIBRARY"
 
 def default_library_path() -> Path:
     """$BOMP_PLAN_LIBRARY if set, else $XDG_CACHE_HOME/bomp/plans.sqlite (~/.cache/bomp/plans.sqlite)."""
-    if os.environ.get(ENV_LIBRARY):
-        return Path(os.environ[ENV_LIBRARY])
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "bomp" / "plans.sqlite"
+    return cache_path(ENV_LIBRARY, "plans.sqlite")
 
 
 @dataclass(frozen=True)

@@ -50,12 +50,18 @@ def source_digest(root: Path | None = None) -> str:
     return h.hexdigest()
 
 
+def cache_path(env_var: str, name: str) -> Path:
+    """$env_var if set, else $XDG_CACHE_HOME/bomp/name (~/.cache/bomp/name): where bomp keeps what
+    it saves between processes."""
+    if os.environ.get(env_var):
+        return Path(os.environ[env_var])
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "bomp" / name
+
+
 def default_directory() -> Path:
     """$BOMP_NLP_CACHE_DIR if set, else $XDG_CACHE_HOME/bomp/nlp (~/.cache/bomp/nlp)."""
-    if os.environ.get(ENV_DIR):
-        return Path(os.environ[ENV_DIR])
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "bomp" / "nlp"
+    return cache_path(ENV_DIR, "nlp")
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ from bomp_core.model.vehicles import VehicleModel
 from bomp_core.ocp.nlp import never
 from bomp_core.ocp.nlp_store import NlpStore
 from bomp_core.ocp.rollout import Motion
-from bomp_core.library import PlanLibrary, default_library_path, plan_with_library
+from bomp_core.library import PlanLibrary, default_library_path, plan_from_entry, plan_with_library
 from bomp_core.planner import BompPlanner, PlannerConfig, PlanResult
 
 # How often the node's side looks whether the call it waits for has been cancelled.
@@ -103,10 +103,10 @@ def _answer(planner: BompPlanner, library: PlanLibrary | None, steps: dict, call
         return planner.plan(problem, guess, time_limit_s=limit, cancelled=cancelled)
     if call is Call.PLAN_QUICK:
         problem, limit = args
-        if library is not None and (hit := library.lookup(problem)) is not None:
+        if library is not None:
             # A solved plan of this scene: its optimum at once, rather than the search's path first.
-            result = planner.plan(problem, hit.guess, time_limit_s=limit, cancelled=cancelled)
-            if result.ok:
+            _, result = plan_from_entry(planner, library, problem, limit, cancelled)
+            if result is not None and result.ok:
                 return result
         return planner.plan_quick(problem, time_limit_s=limit, cancelled=cancelled)
     if call in (Call.PREBUILD_COUNT, Call.PREBUILD_STEP):

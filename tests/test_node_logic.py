@@ -755,6 +755,23 @@ def test_a_slow_robot_is_predicted_where_it_will_be():
     assert slow.v_mps == exact.v_mps == pytest.approx(0.0, abs=1e-9)
 
 
+@pytest.mark.parametrize("span_s", [0.0, 5e-10, 2e-9])
+def test_the_driven_rest_of_a_vanishing_span_is_a_finite_motion_that_sweeps(span_s):
+    # A robot a hair short of its plan's end, checked to a horizon that ends there too: one sample
+    # would give an integration grid of one time, whose rates are not finite.
+    from bomp_core.geometry.footprint import sweep
+    from bomp_core.model.vehicles import footprint_array
+    from bomp_ros.execution.handover import driven_rest
+
+    plan = drive(BURGER, np.zeros(3), [Piece(0.0, 0.9)])
+    odom = Odometry(Pose(0.9, 0.0, 0.0), 0.0, 0.0)
+    t_from = plan.t_final_s - span_s
+    rest = driven_rest(plan, odom, t_from, BURGER, until_s=plan.t_final_s)
+    assert rest.times_s[0] == 0.0 and len(rest.times_s) >= 2
+    swept = sweep(rest, footprint_array(BURGER))
+    assert np.all(np.isfinite(swept.poses)) and np.allclose(swept.poses[:, :2], [0.9, 0.0], atol=1e-6)
+
+
 def test_a_goal_from_rest_drives_the_quick_plan_at_once_and_its_optimum_takes_over_in_motion():
     quick = line(lambda t: 0.1 + 0.0 * t, t_final=6.0, n=31)
     sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=True))

@@ -187,7 +187,8 @@ def driven_rest(plan: Motion, odom: Odometry, t_odom_s: float, vehicle: VehicleM
     Its time axis starts at 0 (plan time t_odom_s)."""
     rest = plan.remainder(t_odom_s)
     span = max((plan.t_final_s if until_s is None else until_s) - t_odom_s, 0.0)
-    times = np.append(rest.times_s[rest.times_s < span - 1e-9], span) if span > 0.0 else np.array([0.0, 1e-9])
+    # A span within the sampling tolerance is no motion: one sample would give a grid of one time.
+    times = np.append(rest.times_s[rest.times_s < span - 1e-9], span) if span > 1e-9 else np.array([0.0, 1e-9])
     signals = np.array([np.interp(times, rest.times_s, row) for row in rest.commanded])
     scale = np.array([ratios[0], 1.0 if vehicle.is_car else ratios[1]])
     return rollout(vehicle, times, np.array(odom.pose.as_array(), dtype=float), signals * scale[:, None])

@@ -74,6 +74,35 @@ def test_a_motion_older_than_the_window_is_forgotten() -> None:
     assert not store.track(7).moving
 
 
+WALL = np.array([[-1.0, -0.05], [1.0, -0.05], [1.0, 0.05], [-1.0, 0.05]])  # 2 m by 10 cm
+
+
+def feed_wall(store: ObstacleStore, slide_mps, grow_mps: float = 0.0, seed: int = 6) -> None:
+    """A wall piece along x at 10 Hz for 2 s: translated by slide_mps (x, y), its far end growing
+    at grow_mps (the lit extent a driving lidar sees), every vertex noisy."""
+    rng = np.random.default_rng(seed)
+    for k in range(20):
+        dt = 0.1 * k
+        wall = WALL + np.array([0.5, 1.0]) + np.asarray(slide_mps) * dt
+        wall[[1, 2], 0] += grow_mps * dt
+        store.update(9, (wall + rng.normal(0.0, NOISE_M, wall.shape)).tolist(), 100.0 + dt)
+
+
+@pytest.mark.parametrize("slide, grow", [((0.25, 0.0), 0.0), ((0.0, 0.0), 0.4), ((-0.2, 0.0), 0.2)])
+def test_a_wall_piece_that_slides_or_grows_along_itself_stays_still(slide, grow) -> None:
+    store = ObstacleStore()
+    feed_wall(store, slide, grow)
+    assert not store.track(9).moving, "motion along an elongated polygon is not seen"
+
+
+def test_an_elongated_obstacle_moving_across_itself_keeps_that_motion() -> None:
+    store = ObstacleStore()
+    feed_wall(store, (0.3, 0.2))
+    track = store.track(9)
+    assert track.moving
+    assert abs(track.velocity_mps[0]) < 0.05 and abs(track.velocity_mps[1] - 0.2) < 0.05
+
+
 def crossing() -> ObstaclesInForce:
     """A box 1 m ahead of a robot at the origin, 2.5 m to its right, walking left at 0.5 m/s: on
     the path at 5 s."""

@@ -24,7 +24,7 @@ import shapely
 from bomp_core.geometry.decompose import decompose
 from bomp_core.geometry.polygons import PolygonError, simple_polygon
 from bomp_ros.world.cv_filter import ConstantVelocityFilter, CvFilterConfig
-from bomp_ros.world.tracks import Track, TrackingConfig, centroid, tracked
+from bomp_ros.world.tracks import Track, TrackingConfig, seen, tracked
 
 
 # A tracker's polygons: centroids within a few centimetres, objects that keep their pace (a person,
@@ -122,7 +122,7 @@ class ObstacleStore:
             kept = " (its previous polygon is kept)" if obstacle_id in self._entries else ""
             return ObstacleUpdate(UpdateKind.REJECTED, obstacle_id, f"dropped {exc}{kept}")
         old = self._entries.get(obstacle_id)
-        track = tracked(old.track if old is not None else None, stamp_s, centroid(pieces), self.tracking, self._cv)
+        track = tracked(old.track if old is not None else None, stamp_s, seen(pieces), self.tracking, self._cv)
         self._entries[obstacle_id] = _Entry(pieces, stamp_s, track)
         if old is not None and _same(old.pieces, pieces):
             return ObstacleUpdate(UpdateKind.REFRESHED, obstacle_id)

@@ -8,6 +8,10 @@ above the estimate's own uncertainty (two standard deviations): noise on a still
 set it moving. A speed above the largest believable one is a jump, not a motion (a tracker that
 gave an old id to a new object): the track starts again from the latest polygon.
 
+An elongated polygon (a wall piece, a long side seen edge-on) cannot show its motion along its
+length: what a lidar sees of it slides with the viewpoint and the range limit, and its centroid
+with it (the aperture problem). Only the motion across its long axis counts.
+
 Pure and immutable; times are seconds of the node clock (header stamps).
 """
 
@@ -27,6 +31,8 @@ STILL_SPEED_MPS = 0.02
 # Polygons seen before a velocity is believed at all.
 MIN_SAMPLES = 3
 MOVING_SIGMAS = 2.0
+# Longer than wide by this ratio, a polygon's motion along its length is not seen.
+ELONGATION_RATIO = 3.0
 
 
 @dataclass(frozen=True)
@@ -61,11 +67,36 @@ class Track:
         return math.hypot(*self.velocity_mps)
 
 
+@dataclass(frozen=True, eq=False)
+class Seen:
+    """What one polygon says of an obstacle's pose: its centroid, and the unit direction along
+    which its motion is not seen (None unless it is elongated)."""
+
+    position: np.ndarray
+    blind_axis: np.ndarray | None = None
+
+
+def _union(pieces: tuple[np.ndarray, ...]) -> shapely.Geometry:
+    return shapely.union_all([shapely.Polygon(p) for p in pieces])
+
+
 def centroid(pieces: tuple[np.ndarray, ...]) -> np.ndarray:
     """The pose of an obstacle's polygon: the centroid of its convex pieces' union."""
-    union = shapely.union_all([shapely.Polygon(p) for p in pieces])
-    c = union.centroid
+    c = _union(pieces).centroid
     return np.array([c.x, c.y])
+
+
+def seen(pieces: tuple[np.ndarray, ...]) -> Seen:
+    """The centroid of the pieces' union, and its long axis when it is ELONGATION_RATIO times
+    longer than wide (sides of its minimum rotated rectangle)."""
+    union = _union(pieces)
+    c = union.centroid
+    box = np.asarray(shapely.minimum_rotated_rectangle(union).exterior.coords)[:3]
+    sides = np.diff(box, axis=0)
+    lengths = np.linalg.norm(sides, axis=1)
+    k = int(np.argmax(lengths))
+    elongated = lengths[k] > ELONGATION_RATIO * max(lengths[1 - k], 1e-9)
+    return Seen(np.array([c.x, c.y]), sides[k] / lengths[k] if elongated else None)
 
 
 def _estimate(samples: tuple[tuple[float, float, float], ...], cv: ConstantVelocityFilter) -> CvEstimate:
@@ -75,10 +106,11 @@ def _estimate(samples: tuple[tuple[float, float, float], ...], cv: ConstantVeloc
     return estimate
 
 
-def tracked(track: Track | None, t_s: float, position: np.ndarray, config: TrackingConfig,
+def tracked(track: Track | None, t_s: float, observed: Seen, config: TrackingConfig,
             cv: ConstantVelocityFilter) -> Track:
-    """The track with one more polygon's centroid at t_s (a stale stamp changes nothing)."""
-    sample = (float(t_s), float(position[0]), float(position[1]))
+    """The track with one more polygon's centroid at t_s (a stale stamp changes nothing); of an
+    elongated polygon, only the velocity across its long axis."""
+    sample = (float(t_s), float(observed.position[0]), float(observed.position[1]))
     if track is None:
         return Track((sample,))
     if t_s <= track.stamp_s:
@@ -87,9 +119,12 @@ def tracked(track: Track | None, t_s: float, position: np.ndarray, config: Track
     if len(samples) < MIN_SAMPLES:
         return Track(samples)
     estimate = _estimate(samples, cv)
-    speed = float(np.hypot(*estimate.velocity))
-    if speed > config.max_speed_mps:
+    if float(np.hypot(*estimate.velocity)) > config.max_speed_mps:
         return Track((sample,))
+    velocity = np.asarray(estimate.velocity, dtype=float)
+    if observed.blind_axis is not None:
+        velocity = velocity - float(velocity @ observed.blind_axis) * observed.blind_axis
+    speed = float(np.hypot(*velocity))
     if estimate.updates < MIN_SAMPLES or speed <= max(STILL_SPEED_MPS, MOVING_SIGMAS * estimate.velocity_std_mps):
         return Track(samples)
-    return Track(samples, (float(estimate.velocity[0]), float(estimate.velocity[1])))
+    return Track(samples, (float(velocity[0]), float(velocity[1])))

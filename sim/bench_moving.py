@@ -47,13 +47,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--runs", type=int, default=20)
     parser.add_argument("--rtf", type=float, default=1.0, help="the sim's real_time_factor")
     parser.add_argument("--families", default=",".join(FAMILIES), help="comma-separated, of: " + ", ".join(FAMILIES))
+    parser.add_argument("--first-seed", type=int, default=0, help="the seed of the first lap")
     args = parser.parse_args(argv)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # read by rmw at init: keep the episodes private
     families = [f for f in args.families.split(",") if f]
     rows = []
     with tempfile.TemporaryDirectory(prefix="bomp_moving_") as folder:
         for i in range(args.runs):
-            family, seed = families[i % len(families)], i // len(families)
+            family, seed = families[i % len(families)], args.first_seed + i // len(families)
             scene = write_scene(family, seed, Path(folder))
             config = EpisodeConfig(domain_id=DOMAIN_ID, scenario_path=scene, real_time_factor=args.rtf,
                                    sim_time_limit_s=90.0, wall_time_limit_s=240.0)

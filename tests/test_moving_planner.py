@@ -4,14 +4,18 @@ plan exactly as they did before obstacles could move."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from bomp_core.bench.moving_scenes import corridor_crossing, corridor_goal_crossing, corridor_head_on
+from bomp_core.bench.moving_scenes import corridor_crossing, corridor_goal_crossing, corridor_head_on, parking_pedestrian
 from bomp_core.geometry.motion import polygons_at
+from bomp_core.model.problem import Pose, Start
 from bomp_core.model.scenario import load_scenario, SCENARIO_DIR
 from bomp_core.ocp.nlp_store import NlpStore, default_directory
 from bomp_core.planner.core import BompPlanner
+from bomp_core.planner.quick import search_plan
 from bomp_core.validation import validate
 from test_moving import shapely_hits
 
@@ -81,3 +85,45 @@ def test_static_scenes_keep_their_plans(planner, name, t_final_s):
     """The t_f these scenes had before obstacles could move (the same NLPs, the same iterates)."""
     result = planner.plan(load_scenario(SCENARIO_DIR / f"{name}.yaml"))
     assert result.ok and result.trajectory.t_final_s == pytest.approx(t_final_s, rel=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_the_search_plan_from_a_start_in_motion_brakes_then_yields(seed):
+    # A replan that takes over from a running plan starts at its commands: the search's plan,
+    # the fallback when the optimum does not come in time, brakes to rest first, then yields.
+    problem = corridor_crossing(seed)
+    moving = dataclasses.replace(problem, start=Start(Pose(0.6, 0.0, 0.0), v_mps=0.22, omega_radps=0.1))
+    result = search_plan(moving)
+    assert result.ok, result.reason
+    motion = result.trajectory
+    assert np.allclose(motion.commanded[:, 0], [0.22, 0.1])
+    assert validate(moving, motion).ok and shapely_hits(moving, motion) == 0
+    v = motion.commanded[0]
+    stop = int(np.argmax(np.abs(v) < 1e-12))
+    assert 0 < stop and np.all(np.diff(v[:stop + 1]) < 0), "it brakes to rest first"
+    assert search_plan(dataclasses.replace(moving, start=Start(moving.start.pose))).ok
+
+
+def test_a_car_in_motion_brakes_with_its_steering_held_before_the_search_plan():
+    problem = parking_pedestrian(0)
+    start = problem.start
+    moving = dataclasses.replace(problem, start=Start(start.pose, 0.1, v_mps=0.8))
+    result = search_plan(moving)
+    assert result.ok, result.reason
+    motion = result.trajectory
+    assert motion.commanded[0, 0] == pytest.approx(0.8) and motion.states[3, 0] == pytest.approx(0.1)
+    assert validate(moving, motion).ok and shapely_hits(moving, motion) == 0
+
+
+def test_a_replan_in_motion_out_of_time_among_moving_obstacles_answers_with_the_braking_search_plan(planner):
+    # Given the rest of a running plan, with no time for stage 2 (the caller gives up right
+    # after the search): what it hands over is the search's plan, braking first, validated.
+    problem = corridor_crossing(3)
+    moving = dataclasses.replace(problem, start=Start(Pose(0.7, 0.0, 0.0), v_mps=0.22))
+    guess = search_plan(dataclasses.replace(moving, start=Start(moving.start.pose))).trajectory
+    polls = iter([False])
+    result = planner.plan(moving, guess, cancelled=lambda: next(polls, True))
+    assert result.status.value == "partial", result.reason
+    motion = result.trajectory
+    assert motion.commanded[0, 0] == pytest.approx(0.22)
+    assert validate(moving, motion).ok and shapely_hits(moving, motion) == 0

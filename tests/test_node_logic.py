@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import shapely
 
-from bomp_core.planner import PlanResult
+from bomp_core.planner import PlanResult, PlanStatus
 from bomp_core.model.problem import Pose
 from bomp_core.ocp.rollout import Motion, rollout
 from bomp_core.search.drive import DriveConfig, drive
@@ -948,3 +948,58 @@ def test_budgets_and_leads_are_node_time():
     outcome = dataclasses.replace(outcome_for(request, traj), compute_s=0.3, node_compute_s=1.2)
     sup.plan_finished(outcome, 6.0, at_rest(0.0, 6.0))
     assert sup._latency.lead_s(guided=False) == pytest.approx(2.0 * (1.2 + sup.config.control_period_s))
+
+
+def test_a_partial_plan_in_motion_takes_over_and_its_optimum_is_asked_for_then():
+    """A replan in motion that answers in time with a partial plan (the search's, braking first,
+    when the optimum did not come): it takes over as planned, and its optimum follows, planned
+    by the whole algorithm (no guess from a rest-to-rest path)."""
+    traj = line(lambda t: 0.1 + 0.0 * t, t_final=6.0, n=31)
+    sup, now = executing(traj)
+    sup.tick(now, at_rest(0.0, now))
+    t = 1.0
+    planned, _ = traj.at(np.array([t]))
+    pose = Pose(float(planned[0, 0]), 0.05, 0.0)
+    odom = Odometry(pose, now + t, now + t, 0.1, 0.0)
+    fx = sup.tick(now + t, odom)
+    assert sup.state is State.REPLANNING and fx.request is not None
+    new_plan = in_motion_plan(fx.request)
+    partial = dataclasses.replace(accepted(fx.request, new_plan), result=dataclasses.replace(
+        accepted(fx.request, new_plan).result, status=PlanStatus.PARTIAL,
+        reason="time limit reached; returning the search's path, driven exactly (not optimised)"))
+    fx = sup.plan_finished(partial, now + t + 0.2, odom)
+    assert any("partial" in m for _, m in fx.logs), fx.logs
+    takeover = sup._next.start_s
+    tick_s = now + t + 0.2
+    while True:
+        tick_s += 0.05
+        fx = sup.tick(tick_s, Odometry(pose, odom.stamp_s, tick_s, 0.1, 0.0))
+        after = sup.after_command(tick_s, Odometry(pose, odom.stamp_s, tick_s, 0.1, 0.0))
+        if tick_s >= takeover:
+            break
+        assert after.request is None
+    assert fx.plan is new_plan and sup.state is State.REPLANNING
+    assert after.request is not None and after.request.cause == "optimise"
+    assert after.request.initial_guess is None
+
+
+def test_a_partial_answer_to_a_prediction_replan_leaves_the_running_plan_to_drive_on():
+    """A prediction replan is asked for while the running plan still clears what moved: a
+    partial answer (braking, then the search's path) would only be slower, and is not taken."""
+    from bomp_ros.decisions.effects import Effects
+    from bomp_ros.planning.requests import PlanCause
+
+    traj = line(lambda t: 0.1 + 0.0 * t, t_final=6.0, n=31)
+    sup, now = executing(traj)
+    sup.tick(now, at_rest(0.0, now))
+    odom = drifted(traj, now, 1.0, 0.0)
+    sup.tick(now + 1.0, odom)
+    fx = sup._replan(Effects(), now + 1.0, odom, PlanCause.PREDICTION, "a moving obstacle left the prediction",
+                     sup._follower.guide(0.0))
+    assert fx.request is not None and fx.request.cause == "prediction" and sup.state is State.REPLANNING
+    answer = accepted(fx.request, in_motion_plan(fx.request))
+    partial = dataclasses.replace(answer, result=dataclasses.replace(answer.result, status=PlanStatus.PARTIAL))
+    fx = sup.plan_finished(partial, now + 1.2, odom)
+    assert sup.state is State.EXECUTING and sup._next is None and fx.plan is None
+    assert any("driving it on" in m for _, m in fx.logs), fx.logs
+    assert sup.tick(now + 1.25, odom).command[0] > 0.05

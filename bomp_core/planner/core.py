@@ -113,12 +113,12 @@ class BompPlanner:
         dx, dy = -problem.start.pose.x, -problem.start.pose.y
         local = problem.translated(dx, dy)
         stages: list[StageStats] = []
-        quick = self._yielding_start(problem, initial_guess, budget)
-        if quick is not None:  # stage 2 from a drive that already yields, as from a plan being driven
-            stages += quick.stages
-            guess = quick.trajectory.translated(dx, dy)
-        elif initial_guess is not None:
+        quick = self._yielding_start(problem, budget)
+        stages += quick.stages if quick is not None else ()
+        if initial_guess is not None:
             guess = initial_guess.translated(dx, dy)
+        elif quick is not None:  # stage 2 from a drive that already yields, as from a plan being driven
+            guess = quick.trajectory.translated(dx, dy)
         else:
             guess = default_guess(self.config, local, stages, budget)
         if guess is None:
@@ -143,13 +143,16 @@ class BompPlanner:
         elif (result.status is PlanStatus.FAILED and initial_guess is None
               and self.config.initial_guess is InitialGuess.SEARCH):
             result = self._instead_of_failure(problem, local, (dx, dy), result, budget, t0, quick)
+        elif result.status is PlanStatus.FAILED and quick is not None:
+            result = self._driven_search_instead(problem, result, budget, t0, quick)
         return result
 
-    def _yielding_start(self, problem: PlanningProblem, initial_guess: Trajectory | Motion | None,
-                        budget: Budget) -> PlanResult | None:
-        """Among moving obstacles, with no guess given: the search's path driven to yield to them
-        (`search_plan`), when it validates; None otherwise."""
-        if initial_guess is not None or not problem.is_dynamic:
+    def _yielding_start(self, problem: PlanningProblem, budget: Budget) -> PlanResult | None:
+        """Among moving obstacles: the search's path driven to yield to them (`search_plan`),
+        when it validates; None otherwise. It is stage 2's seed when no guess is given, and
+        what is driven if nothing better validates in time (a replan in motion that runs out of
+        its time then still has a plan to hand over)."""
+        if not problem.is_dynamic:
             return None
         if self.config.initial_guess is not InitialGuess.SEARCH:
             return None

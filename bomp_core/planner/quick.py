@@ -7,22 +7,27 @@ method, and `BompPlanner.plan_quick`: the node's first motion towards a goal fro
 while the optimised plan (seeded with its rest) is computed, which then takes over in motion; for
 that the search keeps the clearance the safety margin gives the optimised plans
 (`margin_clearance_m`). `drive_and_validate` is the same for any geometric path (the OMPL peers').
+
+A start in motion (a replan that takes over from a running plan) first brakes to rest under the
+limits the path is driven at (`bomp_core.search.drive.braking`); the search plans from where that
+stops, with moving obstacles where they will be then, and the two are validated as one motion.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 
 import numpy as np
 
 from bomp_core.geometry.polygons import halfplanes
-from bomp_core.model.problem import PlanningProblem
+from bomp_core.model.problem import PlanningProblem, Pose, Start
 from bomp_core.model.vehicles import footprint_array, footprint_center
-from bomp_core.ocp.rollout import Motion
+from bomp_core.ocp.rollout import Motion, joined
 from bomp_core.planner.config import PlannerConfig
 from bomp_core.planner.result import PlanResult, PlanStatus, StageKind, StageStats, blocked_result
-from bomp_core.search.drive import UndrivablePath, drive, path_pieces
+from bomp_core.search.drive import UndrivablePath, braking, drive, path_pieces
 from bomp_core.search.pieces import GeometricPath, Piece
 from bomp_core.search.spacetime import YieldConfig, warped_motion, yield_timing, yielding_search
 from bomp_core.search.warmstart import TimingConfig
@@ -82,6 +87,9 @@ def search_plan(problem: PlanningProblem, config: PlannerConfig = PlannerConfig(
     blocked = blocked_result(problem)
     if blocked is not None:
         return blocked
+    brake = _braking(problem)
+    if brake is not None:
+        return _after_braking(problem, brake, config, t0)
     dx, dy = -problem.start.pose.x, -problem.start.pose.y
     local = problem.translated(dx, dy)
     if local.is_dynamic:
@@ -94,6 +102,25 @@ def search_plan(problem: PlanningProblem, config: PlannerConfig = PlannerConfig(
     move = (lambda m: m.translated(-dx, -dy) if m is not None else None)
     return PlanResult(result.status, result.reason, problem, move(result.trajectory), stages=result.stages,
                       total_s=result.total_s, validation=result.validation, unvalidated=move(result.unvalidated))
+
+
+def _braking(problem: PlanningProblem) -> Motion | None:
+    start, vehicle = problem.start, problem.vehicle
+    second = (start.steer_rad or 0.0) if vehicle.is_car else start.omega_radps
+    return braking(vehicle, start.pose.as_array(), start.v_mps, second)
+
+
+def _after_braking(problem: PlanningProblem, brake: Motion, config: PlannerConfig, t0: float) -> PlanResult:
+    """The start in motion braked to rest, then the search's plan from there (module docstring)."""
+    end = brake.states[:, -1]
+    steer = float(end[3]) if problem.vehicle.is_car else None
+    at_rest = dataclasses.replace(problem, start=Start(Pose(*map(float, end[:3])), steer)).advanced(brake.t_final_s)
+    then = search_plan(at_rest, config)
+    stages = list(then.stages)
+    if then.trajectory is None:
+        return PlanResult(then.status, f"after braking to rest: {then.reason}", problem, stages=tuple(stages),
+                          total_s=time.perf_counter() - t0, validation=then.validation)
+    return _validated(problem, joined(brake, then.trajectory), stages, time.perf_counter(), t0)
 
 
 def _yielding_search_plan(local: PlanningProblem, config: PlannerConfig, t0: float) -> PlanResult:

@@ -174,6 +174,33 @@ def drive(vehicle: VehicleModel, start: np.ndarray, pieces: list[Piece] | tuple[
     return rollout(vehicle, np.concatenate(times), np.asarray(start, dtype=float)[:3], signals)
 
 
+def braking(vehicle: VehicleModel, start: np.ndarray, v_mps: float, second: float,
+            config: DriveConfig = DriveConfig()) -> Motion | None:
+    """From commands in force (v, and ω or the car's steer), to rest: both ramped linearly to zero
+    (the car's steer held) as fast as the limits a path is driven at allow; None at rest. What a
+    start in motion is driven by before a path that starts at rest."""
+    if vehicle.is_car:
+        if abs(v_mps) < 1e-9:
+            return None
+        cruise = cruise_speed_mps(vehicle, 0.5, config.cruise_cap_fraction)
+        duration = abs(v_mps) / _translation_limits(vehicle, 0.0, cruise, config)[1]
+        end = second
+    else:
+        if abs(v_mps) < 1e-9 and abs(second) < 1e-9:
+            return None
+        half = 0.5 * vehicle.wheel_separation_m
+        rims = (abs(v_mps - half * second), abs(v_mps + half * second))
+        if math.isfinite(vehicle.wheel_accel_max_radps2):
+            duration = max(rims) / (config.accel_fraction * vehicle.wheel_radius_m * vehicle.wheel_accel_max_radps2)
+        else:
+            duration = config.ramp_s
+        end = 0.0
+    t = _dense(np.array([0.0, max(duration, config.step_s)]), config.step_s)
+    fade = 1.0 - t / t[-1]
+    signals = np.vstack([v_mps * fade, end + (second - end) * fade])
+    return rollout(vehicle, t, np.asarray(start, dtype=float)[:3], signals)
+
+
 def path_pieces(path: GeometricPath) -> list[Piece]:
     """The pieces of a searched path: runs of one direction and steering curvature, each from the
     pose before the run to its last pose (arc length from the heading change on arcs)."""

@@ -255,18 +255,31 @@ class Replanning(Contacts):
 
     def _accept_in_motion(self, fx: Effects, now_s: float, request: PlanRequest, traj: Motion,
                           outcome: PlanOutcome, handover: Handover) -> Effects:
-        self._next = Follower(traj, start_s=handover.at_s, lead_in=lead_in(
+        # A partial plan (the search's, braking first, when the optimum did not come in time) is
+        # driven, as a quick plan is, until its optimum, asked for once it has taken over.
+        partial = outcome.status is PlanStatus.PARTIAL and request.cause is not PlanCause.OPTIMISE
+        if partial and request.cause is PlanCause.PREDICTION:
+            # The running plan still clears what moved: one that brakes for it would only be slower.
+            self._stop_replan_in_flight()
+            fx.logs.append((Severity.INFO, f"no prediction plan better than the running one ({outcome.reason}); "
+                                           "driving it on"))
+            return fx
+        self._next = Follower(traj, start_s=handover.at_s, searched=partial, lead_in=lead_in(
             self._follower.plan, handover.driven_to_s, self.config.replan_time_tolerance_s, traj), pace=self._pace())
         self._handover = handover
         self._enter(Event.PLAN_READY_IN_MOTION, f"new plan ({request.cause}) takes over in {handover.at_s - now_s:.2f} s")
         fx.logs.append((Severity.INFO, f"plan ready ({request.cause}): duration {traj.t_final_s:.2f} s, computed "
                                        f"in {outcome.compute_s:.3f} s, takes over in motion in "
                                        f"{handover.at_s - now_s:.3f} s"))
+        if partial:
+            fx.logs.append((Severity.WARN, f"the plan is partial (validated, not fully optimised): {outcome.reason}; "
+                                           "its optimum is planned once it has taken over"))
         return fx
 
     def _take_over(self, fx: Effects, now_s: float) -> None:
         handover = self._handover
         self._follower, self._next, self._handover = self._next, None, None
+        self._optimise_due = self._follower.searched
         self.last_plan_stamp_s = now_s
         self.failures_in_row = 0
         cause = self.last_requested_cause
@@ -278,16 +291,19 @@ class Replanning(Contacts):
         fx.logs.append((Severity.INFO, f"the new plan ({cause}) took over in motion at "
                                        f"{format_pose(handover.start.pose)}"))
 
-    def _late(self, fx: Effects, now_s: float, odom: Odometry | None, cause: PlanCause, handover: Handover) -> Effects:
+    def _late(self, fx: Effects, now_s: float, odom: Odometry | None, cause: PlanCause, handover: Handover,
+              outcome: PlanOutcome | None = None) -> Effects:
         """The replan was not ready at its handover time: its start is behind the robot. Try again
-        in motion with a longer lead, or stop when contact is near or tries run out."""
+        in motion with a longer lead, or stop when contact is near or tries run out. outcome: what
+        the planner answered, if it did."""
         self._stop_replan_in_flight()
         self._latency.record(now_s - handover.requested_s, handover.guided)  # at least this long
         guide = self._follower.guide(0.0)
+        said = f" ({outcome.status.value} after {outcome.compute_s:.2f} s: {outcome.reason})" if outcome else ""
         if cause.optional:  # no failure: the running plan drives on meanwhile
-            return self._replan(fx, now_s, odom, cause, f"the {cause} plan was not ready at its handover time", guide)
+            return self._replan(fx, now_s, odom, cause, f"the {cause} plan was not ready at its handover time{said}", guide)
         self.failures_in_row += 1
-        detail = f"the new plan was not ready at its handover time ({self.failures_in_row} in a row)"
+        detail = f"the new plan was not ready at its handover time{said} ({self.failures_in_row} in a row)"
         if self.failures_in_row >= self.config.max_replans:
             fx.logs.append((Severity.WARN, f"replanning ({cause}): {detail}"))
             return self._request(fx, now_s, odom, cause, None)

@@ -231,7 +231,7 @@ class Supervisor(Replanning):
             self._latency.record(_latency_without_builds(own_s, outcome), request.initial_guess is not None)
         # A replan in motion that ran out of its time (until its handover) is late, not failed.
         if handover is not None and (now_s >= handover.at_s if outcome.ok else outcome.out_of_time):
-            return self._late(fx, now_s, odom, request.cause, handover)
+            return self._late(fx, now_s, odom, request.cause, handover, outcome)
         if not outcome.ok:
             return self._plan_failed(fx, now_s, odom, outcome)
         traj = outcome.result.trajectory

@@ -127,3 +127,16 @@ def test_a_replan_in_motion_out_of_time_among_moving_obstacles_answers_with_the_
     motion = result.trajectory
     assert motion.commanded[0, 0] == pytest.approx(0.22)
     assert validate(moving, motion).ok and shapely_hits(moving, motion) == 0
+
+
+def test_a_replan_with_no_time_to_load_its_nlps_hands_over_the_braking_search_plan(tmp_path):
+    # A fresh planner (nothing in memory, nothing stored) with 2 s: building a moving NLP would
+    # take longer, so none is built; what is handed over in time is the search's plan, braking
+    # first, and the NLPs it wanted are there for the caller's idle time.
+    fresh = BompPlanner(store=NlpStore(tmp_path))
+    problem = corridor_crossing(2)
+    moving = dataclasses.replace(problem, start=Start(Pose(0.7, 0.0, 0.0), v_mps=0.22))
+    result = fresh.plan(moving, time_limit_s=2.0)
+    assert result.status.value == "partial", result.reason
+    assert fresh.cache.built == 0 and fresh.cache.wanted
+    assert validate(moving, result.trajectory).ok and shapely_hits(moving, result.trajectory) == 0

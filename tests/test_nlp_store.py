@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from bomp_core.cli.main import main as bomp_main
-from bomp_core.ocp.nlp import BuiltNlp, NlpBuilder, NlpCache, NlpOutcome, load_nlp
+from bomp_core.ocp.nlp import (BUILD_GUESS_S, LOAD_BYTES_PER_S, BuiltNlp, NlpBuilder, NlpCache, NlpOutcome,
+                             NlpUnaffordable, load_nlp)
 from bomp_core.ocp import nlp_store
 from bomp_core.ocp.nlp_store import ENV_DIR, SUFFIX, NlpStore, default_directory, source_digest
 from bomp_core.planner.config import DEFAULT_IPOPT
@@ -241,3 +242,22 @@ def test_saving_prunes_other_versions_and_abandoned_files_once_they_are_old(tmp_
     assert not other_old.exists() and not tmp_old.exists()
     assert other_new.exists() and ours_old.exists() and tmp_new.exists() and unrelated.exists()
     assert len([p for p in entries(tmp_path) if p.name.startswith(store.stamp)]) == 2
+
+
+def test_an_nlp_that_would_not_be_ready_in_the_time_left_is_not_loaded_but_wanted(tmp_path):
+    store = NlpStore(tmp_path)
+    NlpCache(store, "context").get(KEY, toy_nlp)  # stored by another process
+    cache = NlpCache(store, "context")
+    size = store.path_for(f"{'context'!r}|{KEY!r}").stat().st_size
+    assert cache.cost_s(KEY) == pytest.approx(size / LOAD_BYTES_PER_S)
+    with pytest.raises(NlpUnaffordable):
+        cache.get(KEY, no_build, affordable_s=0.5 * cache.cost_s(KEY))
+    assert (cache.loaded, cache.built) == (0, 0) and list(cache.wanted) == [KEY]
+    for step in cache.wanted_steps():  # the caller's idle time
+        step()
+    assert cache.loaded == 1 and not cache.wanted and cache.cost_s(KEY) == 0.0
+    assert cache.get(KEY, no_build, affordable_s=0.0)[1] == 0.0  # in memory: always affordable
+    other = ("toy", 4)
+    assert cache.cost_s(other) == BUILD_GUESS_S  # nothing stored, nothing built yet
+    with pytest.raises(NlpUnaffordable):
+        cache.get(other, toy_nlp, affordable_s=1.0)

@@ -1003,3 +1003,48 @@ def test_a_partial_answer_to_a_prediction_replan_leaves_the_running_plan_to_driv
     assert sup.state is State.EXECUTING and sup._next is None and fx.plan is None
     assert any("driving it on" in m for _, m in fx.logs), fx.logs
     assert sup.tick(now + 1.25, odom).command[0] > 0.05
+
+
+def test_the_worker_makes_ready_what_a_plan_could_not_wait_for_once_idle():
+    """NLPs that a plan in a tight budget could not afford to load (`NlpCache.wanted`) are loaded
+    between goals, never while one is active."""
+    import queue
+    import threading
+
+    from bomp_ros.planning.worker import PlanWorker
+
+    loaded = threading.Event()
+
+    class Wanting:
+        """A planner whose every plan leaves one NLP wanted."""
+
+        def __init__(self) -> None:
+            self.wanted: list = []
+
+        def prebuild_steps(self, vehicle, beta):
+            return []
+
+        def wanted_steps(self):
+            return [lambda: (self.wanted.clear(), loaded.set())] if self.wanted else []
+
+        def plan(self, problem, initial_guess=None, time_limit_s=None, cancelled=None):
+            self.wanted.append("stage2")
+            return PlanResult("failed", "time limit reached", problem, out_of_time=True)
+
+    events: queue.SimpleQueue = queue.SimpleQueue()
+    goal_active = threading.Event()
+    goal_active.set()
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=False))
+    request = sup.new_goal(Pose(0.5, 0.2, 0.0), 0.0, at_rest(0.0, 0.0)).request
+    planner = Wanting()
+    worker = PlanWorker(planner, events.put, lambda seq: True)
+    try:
+        worker.prebuild(BURGER, 0.5, lambda s, error: None, lambda: not goal_active.is_set())
+        worker.submit(request)
+        events.get(timeout=10.0)
+        assert not loaded.wait(0.5) and planner.wanted == ["stage2"], "not while a goal is active"
+        goal_active.clear()
+        worker.resume_prebuild()  # the node, once idle
+        assert loaded.wait(10.0) and planner.wanted == []
+    finally:
+        worker.shutdown()

@@ -87,11 +87,13 @@ def test_a_cancelled_call_is_given_up_in_the_child_and_the_next_one_runs_in_full
         return True  # superseded as soon as it was sent
 
     try:
+        counts = planner.cache_counts()
         given_up = planner.plan(scene, None, None, cancelled=cancelled)
         assert asked and given_up.status is PlanStatus.FAILED and given_up.out_of_time
-        # At most the search (not cancellable) ran in full; any solve stopped at once.
-        solves = [s for s in given_up.stages if s.kind is not StageKind.SEARCH]
-        assert solves and all(s.status == "User_Requested_Stop" and s.iterations <= 3 for s in solves), solves
+        # At most the search (not cancellable) ran in full: with no time left, no NLP was even
+        # loaded for it, so no solve ran.
+        assert planner.cache_counts() == counts
+        assert not [s for s in given_up.stages if s.kind is not StageKind.SEARCH], given_up.stages
         assert planner.plan(scene, None, None).status is PlanStatus.SUCCESS  # the counter cancels only that call
     finally:
         planner.close()

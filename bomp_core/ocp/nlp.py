@@ -285,6 +285,16 @@ def load_nlp(store: NlpStore, key_text: str) -> BuiltNlp | None:
         return None
 
 
+# What making an NLP ready costs before this process has measured it: loading a stored entry
+# (CasADi's deserialization and IPOPT's set-up, about 20 MB/s here) or building one.
+LOAD_BYTES_PER_S = 20e6
+BUILD_GUESS_S = 3.0
+
+
+class NlpUnaffordable(RuntimeError):
+    """An NLP that is not in memory, and would take longer to load or build than the time left."""
+
+
 @dataclass
 class NlpCache:
     """Built NLPs by problem structure: a CasADi build (symbolic graph, IPOPT's sparsity analysis)
@@ -302,17 +312,29 @@ class NlpCache:
     loaded_s: float = 0.0
     built: int = 0  # NLPs this cache built, and the seconds that took (with saving them)
     built_s: float = 0.0
+    loaded_bytes: int = 0
+    # Keys a call could not afford, and their builds: what `wanted_steps` makes ready later.
+    wanted: dict[Hashable, Callable[[], BuiltNlp]] = field(default_factory=dict)
 
-    def get(self, key: Hashable, build: Callable[[], BuiltNlp]) -> tuple[BuiltNlp, float]:
-        """The NLP for key and the seconds spent building or loading it now (0 when it was in memory)."""
+    def get(self, key: Hashable, build: Callable[[], BuiltNlp],
+            affordable_s: float | None = None) -> tuple[BuiltNlp, float]:
+        """The NLP for key and the seconds spent building or loading it now (0 when it was in
+        memory). affordable_s: the time there is for that (None: any); an NLP whose estimated
+        cost (`cost_s`) exceeds it raises `NlpUnaffordable` and is kept in `wanted`."""
         if key in self._built:
             return self._built[key], 0.0
+        if affordable_s is not None and self.cost_s(key) > affordable_s:
+            self.wanted[key] = build
+            raise NlpUnaffordable(f"making an NLP ready would take about {self.cost_s(key):.1f} s, "
+                                  f"{affordable_s:.2f} s were left")
         t = time.perf_counter()
-        key_text = f"{self.context!r}|{key!r}"
+        key_text = self._key_text(key)
         nlp = load_nlp(self.store, key_text) if self.store is not None else None
+        self.wanted.pop(key, None)
         if nlp is not None:
             self.loaded += 1
             self.loaded_s += time.perf_counter() - t
+            self.loaded_bytes += self._stored_bytes(key_text) or 0
         else:
             nlp = build()
             if self.store is not None:
@@ -321,6 +343,30 @@ class NlpCache:
             self.built_s += time.perf_counter() - t
         self._built[key] = nlp
         return nlp, time.perf_counter() - t
+
+    def cost_s(self, key: Hashable) -> float:
+        """Estimated seconds to make key's NLP ready: 0 in memory; a stored entry's size at this
+        process's measured load rate; else the mean of its builds so far."""
+        if key in self._built:
+            return 0.0
+        size = self._stored_bytes(self._key_text(key)) if self.store is not None else None
+        if size is not None:
+            rate = self.loaded_bytes / self.loaded_s if self.loaded and self.loaded_s > 0 else LOAD_BYTES_PER_S
+            return size / rate
+        return self.built_s / self.built if self.built else BUILD_GUESS_S
+
+    def wanted_steps(self) -> list[Callable[[], object]]:
+        """One call each that makes a wanted NLP ready (for a caller's idle time)."""
+        return [lambda key=key, build=build: self.get(key, build) for key, build in list(self.wanted.items())]
+
+    def _key_text(self, key: Hashable) -> str:
+        return f"{self.context!r}|{key!r}"
+
+    def _stored_bytes(self, key_text: str) -> int | None:
+        try:
+            return self.store.path_for(key_text).stat().st_size
+        except OSError:
+            return None
 
     def __len__(self) -> int:
         return len(self._built)

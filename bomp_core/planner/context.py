@@ -48,6 +48,7 @@ class Solved:
     stage1: Trajectory | None
     status: PlanStatus
     reason: str
+    out_of_time: bool = False  # an NLP it needed would not have been ready within the time left
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ import numpy as np
 
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.model.vehicles import VehicleModel, footprint_radius
-from bomp_core.ocp.nlp import NlpCache, never
+from bomp_core.ocp.nlp import NlpCache, NlpUnaffordable, never
 from bomp_core.ocp.nlp_store import NlpStore
 from bomp_core.ocp.rollout import Motion
 from bomp_core.ocp.trajectory import Trajectory
@@ -85,6 +85,11 @@ class BompPlanner:
         stage2 = self._stage2.prebuild_steps(ctx)
         return stage1[:2] + stage2[:2] + stage1[2:] + stage2[2:]
 
+    def wanted_steps(self) -> list[Callable[[], object]]:
+        """The NLPs that a plan could not wait for in its time (`NlpCache.wanted`), one call each
+        that makes one ready: for a caller's idle time."""
+        return self.cache.wanted_steps()
+
     def prebuild(self, vehicle: VehicleModel, beta: float = 0.5) -> float:
         """Run every `prebuild_steps` build now; the seconds spent."""
         t = time.perf_counter()
@@ -128,7 +133,7 @@ class BompPlanner:
         given = initial_guess is not None or quick is not None
         direct = given and self.config.stage2.direct
         solved = self._solve_relevant(local, guess, stages, budget, direct)
-        if given and solved.status is PlanStatus.FAILED and not budget.spent():
+        if given and solved.status is PlanStatus.FAILED and not (budget.spent() or solved.out_of_time):
             # Stage 2 from the caller's guess (the rest of a plan, from a pose it no longer starts
             # at) did not validate: the whole algorithm from the planner's own guess, as for a new
             # goal (a collision-free search path from where the robot is, not the old plan's).
@@ -136,7 +141,7 @@ class BompPlanner:
             if own is not None:
                 solved = self._solve_relevant(local, own, stages, budget, False)
         result = self._result(problem, solved, (dx, dy), stages, t0)
-        if result.status is PlanStatus.FAILED and budget.spent():
+        if result.status is PlanStatus.FAILED and (budget.spent() or solved.out_of_time):
             result = replace(result, out_of_time=True)
             if quick is not None:  # the yielding drive validated: drive that rather than nothing
                 result = self._driven_search_instead(problem, result, budget, t0, quick)
@@ -248,7 +253,10 @@ class BompPlanner:
             order = sorted(included)
             sub = local.subset(order)
             ctx = Context(sub, stages, budget)
-            solved = self._solve(ctx, guess, direct, stage1)
+            try:
+                solved = self._solve(ctx, guess, direct, stage1)
+            except NlpUnaffordable as exc:  # a budget overrun that no solver iteration could stop
+                return Solved(None, None, PlanStatus.FAILED, f"time limit reached: {exc}", out_of_time=True)
             if solved.best is None or ctx.out_of_time() or order == list(range(len(local.obstacles))):
                 return solved  # numbering already the caller's when every obstacle was included
             best = solved.best

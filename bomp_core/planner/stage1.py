@@ -167,7 +167,7 @@ class Stage1:
         moving = ctx.problem.is_dynamic
         key = ("stage1", ctx.problem.vehicle, ctx.problem.beta, cfg.stage1.nodes, between, formulation)
         key += ("moving",) if moving else ()
-        return self._cache.get(key, lambda: self._build(ctx, between, formulation, moving))
+        return self._cache.get(key, lambda: self._build(ctx, between, formulation, moving), ctx.budget.left_s())
 
     def _build(self, ctx: Context, between: int, formulation: MakktJ2, moving: bool) -> BuiltNlp:
         cfg = self.config

@@ -247,7 +247,7 @@ class Stage2:
         moving = ctx.problem.is_dynamic
         key = ("stage2", ctx.problem.vehicle, ctx.problem.beta, mesh.structure, between, pool, self._slots(ctx.problem))
         key += ("moving",) if moving else ()
-        return self._cache.get(key, lambda: self._build(ctx, mesh, between, pool, moving))
+        return self._cache.get(key, lambda: self._build(ctx, mesh, between, pool, moving), ctx.budget.left_s())
 
     def _build(self, ctx: Context, mesh: Mesh, between: int, pool: int, moving: bool) -> BuiltNlp:
         cfg = self.config

@@ -51,6 +51,8 @@ class Call(Enum):
     PREBUILD_COUNT = "prebuild_count"
     PREBUILD_STEP = "prebuild_step"
     CACHE_COUNTS = "cache_counts"
+    WANTED_COUNT = "wanted_count"
+    WANTED_STEP = "wanted_step"
 
 
 class PlannerProcessError(RuntimeError):
@@ -117,8 +119,14 @@ def _answer(planner: BompPlanner, library: PlanLibrary | None, steps: dict, call
             return len(steps[(vehicle, beta)])
         steps[(vehicle, beta)][index[0]]()
         return None
-    cache = planner.cache  # Call.CACHE_COUNTS
-    return cache.loaded, cache.built
+    cache = planner.cache
+    if call is Call.WANTED_COUNT:
+        return len(cache.wanted)
+    if call is Call.WANTED_STEP:
+        for step in cache.wanted_steps()[:1]:
+            step()
+        return None
+    return cache.loaded, cache.built  # Call.CACHE_COUNTS
 
 
 class ProcessPlanner:
@@ -188,6 +196,10 @@ class ProcessPlanner:
         """The child's builds, one call each."""
         count = self._call(Call.PREBUILD_COUNT, vehicle, beta)
         return [lambda i=i: self._call(Call.PREBUILD_STEP, vehicle, beta, i) for i in range(count)]
+
+    def wanted_steps(self) -> list[Callable[[], object]]:
+        """The child's NLPs that a plan could not wait for (`NlpCache.wanted`), one call each."""
+        return [lambda: self._call(Call.WANTED_STEP) for _ in range(self._call(Call.WANTED_COUNT))]
 
     @property
     def pid(self) -> int:

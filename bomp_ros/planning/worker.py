@@ -113,6 +113,9 @@ class TimeLimitedPlanner:
     def prebuild_steps(self, vehicle: VehicleModel, beta: float) -> list[Callable[[], object]]:
         return self._planner.prebuild_steps(vehicle, beta)
 
+    def wanted_steps(self) -> list[Callable[[], object]]:
+        return self._planner.wanted_steps()
+
 
 def _lower_priority() -> None:
     """Run the calling thread at PLANNING_NICENESS, or lower if it already is (Linux: per-thread
@@ -138,6 +141,7 @@ class PlanWorker:
         self._steps: deque[Callable[[], object]] = deque()  # NLP builds still to do (`prebuild`)
         self._prebuilt: Callable[[float, str], None] = lambda seconds, error: None
         self._may_build: Callable[[], bool] = lambda: True
+        self._idle_loads = False  # with prebuilds on: also what plans wanted, while idle
         self._build_s = 0.0
         self._reported = False
         self._closed = False
@@ -161,17 +165,23 @@ class PlanWorker:
         self._steps = deque(self._planner.prebuild_steps(vehicle, beta))
         self._prebuilt = on_done
         self._may_build = may_build
+        self._idle_loads = True
         self.resume_prebuild()
 
     def resume_prebuild(self) -> None:
-        """Go on building, if builds remain (the node calls this when it becomes idle)."""
-        if self._steps and not self._closed:
+        """Go on building (the node calls this when it becomes idle): the builds left, then the
+        NLPs that a plan could not wait for in its time (`NlpCache.wanted`)."""
+        if (self._steps or self._idle_loads) and not self._closed:
             self._pool.submit(self._prebuild)
 
     def _prebuild(self) -> None:
         t0 = time.perf_counter()
         try:
-            while self._steps and not self._waiting and not self._closed and self._may_build():
+            while not self._waiting and not self._closed and self._may_build():
+                if not self._steps:
+                    self._steps.extend(self._planner.wanted_steps() if self._idle_loads else ())
+                    if not self._steps:
+                        break
                 self._steps.popleft()()
         except Exception as exc:  # noqa: BLE001 - planning still works without prebuilt NLPs
             self._steps.clear()

@@ -257,11 +257,12 @@ class Replanning(Contacts):
                           outcome: PlanOutcome, handover: Handover) -> Effects:
         # A partial plan (the search's, braking first, when the optimum did not come in time) is
         # driven, as a quick plan is, until its optimum, asked for once it has taken over.
-        partial = outcome.status is PlanStatus.PARTIAL and request.cause is not PlanCause.OPTIMISE
-        if partial and request.cause is PlanCause.PREDICTION:
-            # The running plan still clears what moved: one that brakes for it would only be slower.
+        partial = outcome.status is PlanStatus.PARTIAL
+        if partial and request.cause.optional:
+            # The running plan still serves (an optimum it was asked for, or a prediction it still
+            # clears): another plan that is not the optimum would only be slower.
             self._stop_replan_in_flight()
-            fx.logs.append((Severity.INFO, f"no prediction plan better than the running one ({outcome.reason}); "
+            fx.logs.append((Severity.INFO, f"no {request.cause} plan better than the running one ({outcome.reason}); "
                                            "driving it on"))
             return fx
         self._next = Follower(traj, start_s=handover.at_s, searched=partial, lead_in=lead_in(

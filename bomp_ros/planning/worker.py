@@ -185,7 +185,8 @@ class PlanWorker:
                 self._steps.popleft()()
         except Exception as exc:  # noqa: BLE001 - planning still works without prebuilt NLPs
             self._steps.clear()
-            self._prebuilt(self._build_s + time.perf_counter() - t0, f"{type(exc).__name__}: {exc}")
+            if not self._closed:  # a build that shutdown cut short is no failure
+                self._prebuilt(self._build_s + time.perf_counter() - t0, f"{type(exc).__name__}: {exc}")
             return
         self._build_s += time.perf_counter() - t0
         if not self._steps and not self._reported and not self._closed:

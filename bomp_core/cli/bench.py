@@ -15,14 +15,15 @@ def add_bench_parser(sub: argparse._SubParsersAction) -> None:
     b = sub.add_parser("bench", help="BOMP and its peers on the paper's 12 cases, the paper's numbers beside")
     b.add_argument("--cases", nargs="+", default=["paper"], help="paper, tb3, all, hard (seeded scene families, bomp_core.bench.scenes.hard_set), or scenario paths; "
                         "space- or comma-separated; or moving alone (seeded scenes with moving obstacles, "
-                        "bomp_core.bench.moving_scenes: methods bomp, frozen, search)")
+                        "bomp_core.bench.moving_scenes: methods bomp, frozen, search, ompl-st)")
     b.add_argument("--moving-seeds", type=int, default=5,
                    help="--cases moving: seeds per TurtleBot3 family (4 families); the car gets 4 × as many")
     b.add_argument("--time-limit", type=float, default=30.0, help="--cases moving: seconds per plan")
     b.add_argument("--methods", default="bomp,mjac,ac,obca,circles",
                    help="comma-separated: bomp, mjac, ac, obca (= obca15,obca30), obca15, obca30, circles; "
                         "third-party peers: search (the Hybrid A* warm start alone), ompl-bitstar, ompl-rrtconnect, "
-                        "ompl-aorrtc, ompl-rrtstar (the `bench` extra)")
+                        "ompl-aorrtc, ompl-rrtstar (the `bench` extra); --cases moving: bomp, frozen, search, ompl-st "
+                        "(OMPL in space-time, the `bench` extra)")
     b.add_argument("--ompl-budget-s", default="1", help="comma-separated planning budgets (s) per OMPL run")
     b.add_argument("--ompl-seeds", default="1,2,3", help="comma-separated seeds; one OMPL run per budget and seed")
     b.add_argument("--repeat", type=int, default=1, help="median of N runs per case and method")
@@ -75,23 +76,22 @@ def run_bench(args: argparse.Namespace) -> int:
     from bomp_core.bench.scaling import ScalingOptions, run_scaling_report
     from bomp_core.bench.suite import BenchOptions, run_suite
 
-    try:
-        names, peers = split_method_names(args.methods, PEER_NAMES)
-        budgets = tuple(float(b) for b in args.ompl_budget_s.split(",") if b.strip())
-        seeds = tuple(int(s) for s in args.ompl_seeds.split(",") if s.strip())
-    except ValueError as exc:
-        print(f"bomp bench: {exc}")
-        return 2
     cases = tuple(c for arg in args.cases for c in arg.split(",") if c)
     parallel = args.workers > 1 or args.scheduler is not None
     if parallel and ("moving" in cases or args.scaling):
         print("bomp bench: --workers and --scheduler run the case table only, not --cases moving or --scaling")
         return 2
+    try:
+        budgets, seeds = _ompl_runs(args)
+        if "moving" in cases:  # its methods are its own (frozen, ompl-st), not the case table's
+            return _run_moving(args, cases, budgets, seeds)
+        names, peers = split_method_names(args.methods, PEER_NAMES)
+    except ValueError as exc:
+        print(f"bomp bench: {exc}")
+        return 2
     if parallel and not _has_dask():
         print("bomp bench: --workers and --scheduler need dask.distributed (the bench extra: pip install .[bench])")
         return 2
-    if "moving" in cases:
-        return _run_moving(args, cases)
     if args.scaling:
         return run_scaling_report(ScalingOptions(
             names, args.scaling_max, args.max_solve_s or ScalingOptions.max_solve_s, _path(args.csv)))
@@ -107,19 +107,35 @@ def run_bench(args: argparse.Namespace) -> int:
         return 2
 
 
+def _ompl_runs(args: argparse.Namespace) -> tuple[tuple[float, ...], tuple[int, ...]]:
+    """--ompl-budget-s and --ompl-seeds; ValueError naming the option."""
+    try:
+        budgets = tuple(float(b) for b in args.ompl_budget_s.split(",") if b.strip())
+    except ValueError:
+        raise ValueError(f"--ompl-budget-s: not a list of seconds: {args.ompl_budget_s!r}") from None
+    try:
+        seeds = tuple(int(s) for s in args.ompl_seeds.split(",") if s.strip())
+    except ValueError:
+        raise ValueError(f"--ompl-seeds: not a list of whole numbers: {args.ompl_seeds!r}") from None
+    return budgets, seeds
+
+
 def _has_dask() -> bool:
     return importlib.util.find_spec("distributed") is not None
 
 
-def _run_moving(args: argparse.Namespace, cases: tuple[str, ...]) -> int:
+def _run_moving(args: argparse.Namespace, cases: tuple[str, ...], budgets: tuple[float, ...],
+                seeds: tuple[int, ...]) -> int:
     """0 when every BOMP plan validates against the true motion, 1 otherwise, 2 on bad options."""
-    from bomp_core.bench.moving import METHODS, print_moving_table, run_moving
+    from bomp_core.bench.moving import DEFAULT_METHODS, METHODS, OmplRuns, print_moving_table, run_moving
 
-    methods = tuple(m for m in args.methods.split(",") if m) if args.methods != "bomp,mjac,ac,obca,circles" else METHODS
+    default = args.methods == "bomp,mjac,ac,obca,circles"
+    methods = tuple(m for m in args.methods.split(",") if m) if not default else DEFAULT_METHODS
     unknown = [m for m in methods if m not in METHODS]
     if cases != ("moving",) or unknown:
         print(f"bomp bench: --cases moving runs alone, with methods from {list(METHODS)}")
         return 2
-    rows = run_moving(methods, args.time_limit, args.moving_seeds, 4 * args.moving_seeds, plans=_path(args.plans))
+    rows = run_moving(methods, args.time_limit, args.moving_seeds, 4 * args.moving_seeds, plans=_path(args.plans),
+                      ompl=OmplRuns(budgets, seeds))
     print_moving_table(rows)
     return 0 if all(r.ok for r in rows if r.method == "bomp") else 1

@@ -61,6 +61,7 @@ MARKS: dict[str, tuple[str, ...]] = {
     "test_bench_moving_ompl::test_an_edge_is_checked_where_the_person_is_when_the_robot_gets_there": (UNIT,),
     "test_bench_moving_ompl::test_the_driven_motion_keeps_to_the_times_that_were_checked": (UNIT,),
     "test_bench_moving_ompl::test_the_moving_bench_names_an_unknown_method": (UNIT,),
+    "test_bench_moving_ompl::test_the_moving_table_leaves_out_a_family_a_method_does_not_run_on": (UNIT,),
     "test_bench_drift": (SLOW,),
     "test_bench_dask": (SLOW,),
     "test_readme::test_the_bomp_commands_run_in_order": (SLOW,),

@@ -11,7 +11,7 @@ import pytest
 from bomp_core.bench.methods.ompl import Budget
 from bomp_core.bench.methods.ompl_spacetime import SpaceTimeMethod, solve_fresh
 from bomp_core.bench.methods.spacetime_edges import Checker, edge_pieces, space_time, timed_motion
-from bomp_core.bench.moving import OmplRuns, print_moving_table, run_moving
+from bomp_core.bench.moving import MovingRow, OmplRuns, print_moving_table, run_moving
 from bomp_core.bench.moving_scenes import corridor_crossing
 from bomp_core.cli.main import main
 from bomp_core.model.problem import PlanningProblem
@@ -107,3 +107,11 @@ def test_the_moving_bench_prints_the_space_time_rows(capsys):
 def test_the_moving_bench_names_an_unknown_method():
     assert main(["bench", "--cases", "moving", "--methods", "frozen,ompl-bogus"]) == 2
     assert main(["bench", "--cases", "moving", "--methods", "ompl-st", "--ompl-seeds", "one"]) == 2
+
+
+def test_the_moving_table_leaves_out_a_family_a_method_does_not_run_on(capsys):
+    tb3 = MovingRow("corr_cross_0", "tb3", "ompl-st@2s", True, 20.0, 0.3, 1.0, "")
+    car = MovingRow("park_ped_0", "car", "search", True, 25.0, 1.0, 0.3, "")
+    print_moving_table([tb3, car])
+    table = capsys.readouterr().out.split("\n")
+    assert [line.split()[:2] for line in table[3:] if line.strip()] == [["tb3", "ompl-st@2s"], ["car", "search"]]

@@ -169,6 +169,8 @@ def print_moving_table(rows: list[MovingRow]) -> None:
     for family in sorted({r.family for r in rows}, reverse=True):
         for method in dict.fromkeys(r.method for r in rows):
             mine = [r for r in rows if r.family == family and r.method == method]
+            if not mine:  # a method left out of this family
+                continue
             good = [r for r in mine if r.ok]
             clear = [r.clearance_moving_m for r in good]
             times = [r.plan_s for r in mine]

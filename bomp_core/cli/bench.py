@@ -83,12 +83,13 @@ def run_bench(args: argparse.Namespace) -> int:
         return 2
     try:
         budgets, seeds = _ompl_runs(args)
-        if "moving" in cases:  # its methods are its own (frozen, ompl-st), not the case table's
-            return _run_moving(args, cases, budgets, seeds)
-        names, peers = split_method_names(args.methods, PEER_NAMES)
+        # The moving bench's methods are its own (frozen, ompl-st), not the case table's.
+        names, peers = split_method_names(args.methods, PEER_NAMES) if "moving" not in cases else ((), ())
     except ValueError as exc:
         print(f"bomp bench: {exc}")
         return 2
+    if "moving" in cases:
+        return _run_moving(args, cases, budgets, seeds)
     if parallel and not _has_dask():
         print("bomp bench: --workers and --scheduler need dask.distributed (the bench extra: pip install .[bench])")
         return 2

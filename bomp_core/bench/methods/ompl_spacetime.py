@@ -51,7 +51,7 @@ from enum import StrEnum
 import numpy as np
 
 from bomp_core.bench.methods.ompl import SOLVE_SHARE, Budget
-from bomp_core.bench.methods.spacetime_edges import SpaceTime, Checker, space_time, timed_motion
+from bomp_core.bench.methods.spacetime_edges import Checker, SpaceTime, space_time, timed_motion
 from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.model.problem import PlanningProblem
 from bomp_core.planner import PlanResult, PlanStatus, StageKind, StageStats
@@ -59,7 +59,7 @@ from bomp_core.planner.result import blocked_result
 from bomp_core.validation import validate
 
 METHOD_NAME = "ompl-st"
-# Attempts (see solve_here): the first time bound is the earliest arrival times FIRST_BOUND_FACTOR
+# Attempts (see solve_here): the first time bound is FIRST_BOUND_FACTOR × the earliest arrival
 # plus FIRST_BOUND_EXTRA_S, grown by BOUND_GROWTH after an attempt that found nothing within its
 # ATTEMPT_SHARE of the budget; after a plan, the next attempt must arrive IMPROVE_S sooner.
 FIRST_BOUND_FACTOR = 1.2
@@ -67,7 +67,7 @@ FIRST_BOUND_EXTRA_S = 5.0
 BOUND_GROWTH = 1.5
 ATTEMPT_SHARE = 0.25
 IMPROVE_S = 1.0
-RANGE_FRACTION = 0.1  # RRTConnect's extension, of the space-time extent
+RANGE_FRACTION = 0.1  # the planner's extension step, of the space-time extent
 
 
 @dataclass(frozen=True)

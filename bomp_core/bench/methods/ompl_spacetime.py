@@ -226,8 +226,6 @@ def solve_here(problem: PlanningProblem, budget: Budget, seed: int,
             best, bound = found, float(found[-1, 3]) - IMPROVE_S
         elif best is None:
             bound = min(BOUND_GROWTH * bound, st.t_max_s)
-        else:
-            break
     t2 = time.perf_counter()
     status = (f"{attempts} attempts, arrival {best[-1, 3]:.2f} s" if best is not None else
               f"no plan in {attempts} attempts" if len(arrivals) else "no arrival at the goal stays clear")

@@ -18,6 +18,7 @@ import pytest
 from sim.episode import EpisodeConfig, EpisodeResult
 from sim.episode_runner import run_episode
 from sim.lidar_episodes import WITHOUT_BOX_A, lidar_scenario
+from sim.moving_episodes import write_scene
 
 DOMAIN_IDS = range(140, 160)
 WALL_LIMIT_S = 150.0
@@ -31,9 +32,10 @@ def why(r: EpisodeResult) -> str:
             f"from the goal, {r.contacts} contacts, {r.replan_count} replans, {r.wall_s:.1f} s wall")
 
 
-def on_lidar(ros_domain: int, tmp_path: Path, seed: int, **overrides) -> EpisodeResult:
+def on_lidar(ros_domain: int, tmp_path: Path, seed: int, scenario: Path | None = None, **overrides) -> EpisodeResult:
     """One episode on the lidar alone; it must never touch anything, and must have planned."""
-    config = EpisodeConfig(domain_id=ros_domain, scenario_path=lidar_scenario(tmp_path), real_time_factor=1.0,
+    scenario = scenario or lidar_scenario(tmp_path)
+    config = EpisodeConfig(domain_id=ros_domain, scenario_path=scenario, real_time_factor=1.0,
                            wall_time_limit_s=WALL_LIMIT_S, planner_parameters=PLANNER, lidar_only=True,
                            lidar_seed=seed, **overrides)
     result = run_episode(config)
@@ -51,3 +53,10 @@ def test_no_map_at_all(ros_domain: int, tmp_path: Path) -> None:
 def test_a_box_the_map_lacks(ros_domain: int, tmp_path: Path) -> None:
     r = on_lidar(ros_domain, tmp_path, seed=3, map_obstacles=WITHOUT_BOX_A)
     assert any(np.abs(p.poses[:, 2] - 0.5).max() > 0.25 for p in r.plans), "it went round box A, which only the lidar saw"
+
+
+def test_a_person_crossing_the_corridor_seen_by_the_lidar_alone(ros_domain: int, tmp_path: Path) -> None:
+    # The person is a kinematic body the rays hit: scan_obstacles tracks it, the planner's tracks
+    # see it move, and the robot lets it pass.
+    r = on_lidar(ros_domain, tmp_path, seed=1, scenario=write_scene("crossing", 1, tmp_path))
+    assert r.reached(), why(r)

@@ -1048,3 +1048,26 @@ def test_the_worker_makes_ready_what_a_plan_could_not_wait_for_once_idle():
         assert loaded.wait(10.0) and planner.wanted == []
     finally:
         worker.shutdown()
+
+
+def test_an_optional_replan_the_planner_could_not_plan_in_its_time_is_not_asked_again_at_once():
+    """The planner answers out of time well within the lead (an NLP it could not load in it):
+    asking again at once would loop on the same answer; the running plan drives on."""
+    from bomp_ros.decisions.effects import Effects
+    from bomp_ros.planning.requests import PlanCause
+
+    traj = line(lambda t: 0.1 + 0.0 * t, t_final=6.0, n=31)
+    sup, now = executing(traj)
+    sup.tick(now, at_rest(0.0, now))
+    odom = drifted(traj, now, 1.0, 0.0)
+    sup.tick(now + 1.0, odom)
+    fx = sup._replan(Effects(), now + 1.0, odom, PlanCause.PREDICTION, "a moving obstacle left the prediction",
+                     sup._follower.guide(0.0))
+    request = fx.request
+    unaffordable = PlanOutcome(request, PlanResult("failed", "time limit reached: making an NLP ready would take "
+                                                   "about 3.0 s, 0.40 s were left", request.problem, out_of_time=True),
+                               compute_s=0.05)
+    fx = sup.plan_finished(unaffordable, now + 1.05, odom)
+    assert fx.request is None and sup.state is State.EXECUTING and sup.failures_in_row == 0
+    assert any("driving the running plan on" in m for _, m in fx.logs), fx.logs
+    assert sup.tick(now + 1.1, odom).command[0] > 0.05

@@ -107,7 +107,7 @@ def search_plan(problem: PlanningProblem, config: PlannerConfig = PlannerConfig(
 def _braking(problem: PlanningProblem) -> Motion | None:
     start, vehicle = problem.start, problem.vehicle
     second = (start.steer_rad or 0.0) if vehicle.is_car else start.omega_radps
-    return braking(vehicle, start.pose.as_array(), start.v_mps, second)
+    return braking(vehicle, start.pose.as_array(), start.v_mps, second, problem.beta)
 
 
 def _after_braking(problem: PlanningProblem, brake: Motion, config: PlannerConfig, t0: float) -> PlanResult:

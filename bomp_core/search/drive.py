@@ -174,7 +174,7 @@ def drive(vehicle: VehicleModel, start: np.ndarray, pieces: list[Piece] | tuple[
     return rollout(vehicle, np.concatenate(times), np.asarray(start, dtype=float)[:3], signals)
 
 
-def braking(vehicle: VehicleModel, start: np.ndarray, v_mps: float, second: float,
+def braking(vehicle: VehicleModel, start: np.ndarray, v_mps: float, second: float, beta: float = 0.5,
             config: DriveConfig = DriveConfig()) -> Motion | None:
     """From commands in force (v, and ω or the car's steer), to rest: both ramped linearly to zero
     (the car's steer held) as fast as the limits a path is driven at allow; None at rest. What a
@@ -182,7 +182,7 @@ def braking(vehicle: VehicleModel, start: np.ndarray, v_mps: float, second: floa
     if vehicle.is_car:
         if abs(v_mps) < 1e-9:
             return None
-        cruise = cruise_speed_mps(vehicle, 0.5, config.cruise_cap_fraction)
+        cruise = cruise_speed_mps(vehicle, beta, config.cruise_cap_fraction)
         duration = abs(v_mps) / _translation_limits(vehicle, 0.0, cruise, config)[1]
         end = second
     else:

@@ -301,6 +301,11 @@ class Replanning(Contacts):
         self._latency.record(now_s - handover.requested_s, handover.guided)  # at least this long
         guide = self._follower.guide(0.0)
         said = f" ({outcome.status.value} after {outcome.compute_s:.2f} s: {outcome.reason})" if outcome else ""
+        if cause.optional and outcome is not None and not outcome.ok:
+            # The planner answered that it could not plan in the time there was (an NLP it could
+            # not load in a handover's lead): asked again at once, it would answer the same.
+            fx.logs.append((Severity.INFO, f"no {cause} plan{said}; driving the running plan on"))
+            return fx
         if cause.optional:  # no failure: the running plan drives on meanwhile
             return self._replan(fx, now_s, odom, cause, f"the {cause} plan was not ready at its handover time{said}", guide)
         self.failures_in_row += 1

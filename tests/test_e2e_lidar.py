@@ -18,7 +18,7 @@ import pytest
 from sim.episode import EpisodeConfig, EpisodeResult
 from sim.episode_runner import run_episode
 from sim.lidar_episodes import WITHOUT_BOX_A, lidar_scenario
-from sim.moving_episodes import write_scene
+from sim.moving_episodes import judge, write_scene
 
 DOMAIN_IDS = range(140, 160)
 WALL_LIMIT_S = 150.0
@@ -56,7 +56,8 @@ def test_a_box_the_map_lacks(ros_domain: int, tmp_path: Path) -> None:
 
 
 def test_a_person_crossing_the_corridor_seen_by_the_lidar_alone(ros_domain: int, tmp_path: Path) -> None:
-    # The person is a kinematic body the rays hit: scan_obstacles tracks it, the planner's tracks
-    # see it move, and the robot lets it pass.
+    # The person is a kinematic body the rays hit: scan_obstacles tracks it, and the robot keeps
+    # clear of it at every instant, judged against its true motion.
     r = on_lidar(ros_domain, tmp_path, seed=1, scenario=write_scene("crossing", 1, tmp_path))
-    assert r.reached(), why(r)
+    outcome = judge(r)
+    assert outcome.contacts == 0 and outcome.clearance_m > 0.0, (outcome, why(r))

@@ -66,8 +66,9 @@ class RecordingCache(NlpCache):
         super().__init__()
         self.calls: list[tuple[_RecordingNlp, NlpCall]] = []
 
-    def get(self, key: Hashable, build: Callable[[], BuiltNlp]) -> tuple[BuiltNlp, float]:
-        return super().get(key, lambda: _RecordingNlp(**vars(build()), key=key, log=self.calls))
+    def get(self, key: Hashable, build: Callable[[], BuiltNlp],
+            affordable_s: float | None = None) -> tuple[BuiltNlp, float]:
+        return super().get(key, lambda: _RecordingNlp(**vars(build()), key=key, log=self.calls), affordable_s)
 
 
 @dataclass(frozen=True)

@@ -983,9 +983,8 @@ def test_a_partial_plan_in_motion_takes_over_and_its_optimum_is_asked_for_then()
     assert after.request.initial_guess is None
 
 
-def test_a_partial_answer_to_a_prediction_replan_leaves_the_running_plan_to_drive_on():
-    """A prediction replan is asked for while the running plan still clears what moved: a
-    partial answer (braking, then the search's path) would only be slower, and is not taken."""
+def asking_for_a_prediction_plan():
+    """A supervisor driving a line 1 s in, asking for a prediction replan: (it, t0, odometry, effects)."""
     from bomp_ros.decisions.effects import Effects
     from bomp_ros.planning.requests import PlanCause
 
@@ -996,6 +995,13 @@ def test_a_partial_answer_to_a_prediction_replan_leaves_the_running_plan_to_driv
     sup.tick(now + 1.0, odom)
     fx = sup._replan(Effects(), now + 1.0, odom, PlanCause.PREDICTION, "a moving obstacle left the prediction",
                      sup._follower.guide(0.0))
+    return sup, now, odom, fx
+
+
+def test_a_partial_answer_to_a_prediction_replan_leaves_the_running_plan_to_drive_on():
+    """A prediction replan is asked for while the running plan still clears what moved: a
+    partial answer (braking, then the search's path) would only be slower, and is not taken."""
+    sup, now, odom, fx = asking_for_a_prediction_plan()
     assert fx.request is not None and fx.request.cause == "prediction" and sup.state is State.REPLANNING
     answer = accepted(fx.request, in_motion_plan(fx.request))
     partial = dataclasses.replace(answer, result=dataclasses.replace(answer.result, status=PlanStatus.PARTIAL))
@@ -1053,16 +1059,7 @@ def test_the_worker_makes_ready_what_a_plan_could_not_wait_for_once_idle():
 def test_an_optional_replan_the_planner_could_not_plan_in_its_time_is_not_asked_again_at_once():
     """The planner answers out of time well within the lead (an NLP it could not load in it):
     asking again at once would loop on the same answer; the running plan drives on."""
-    from bomp_ros.decisions.effects import Effects
-    from bomp_ros.planning.requests import PlanCause
-
-    traj = line(lambda t: 0.1 + 0.0 * t, t_final=6.0, n=31)
-    sup, now = executing(traj)
-    sup.tick(now, at_rest(0.0, now))
-    odom = drifted(traj, now, 1.0, 0.0)
-    sup.tick(now + 1.0, odom)
-    fx = sup._replan(Effects(), now + 1.0, odom, PlanCause.PREDICTION, "a moving obstacle left the prediction",
-                     sup._follower.guide(0.0))
+    sup, now, odom, fx = asking_for_a_prediction_plan()
     request = fx.request
     unaffordable = PlanOutcome(request, PlanResult("failed", "time limit reached: making an NLP ready would take "
                                                    "about 3.0 s, 0.40 s were left", request.problem, out_of_time=True),

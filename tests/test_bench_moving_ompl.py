@@ -93,7 +93,7 @@ def test_a_seed_reproduces_the_space_time_path():
     problem = corridor_crossing(CROSSING_SEED)
     first, second = (solve_fresh(problem, CHECKS, 3) for _ in range(2))
     assert first.exact and second.exact
-    assert np.array_equal(first.states, second.states)
+    assert np.array_equal(first.poses, second.poses)
 
 
 def test_the_moving_bench_prints_the_space_time_rows(capsys):

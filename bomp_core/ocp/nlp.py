@@ -323,10 +323,10 @@ class NlpCache:
         cost (`cost_s`) exceeds it raises `NlpUnaffordable` and is kept in `wanted`."""
         if key in self._built:
             return self._built[key], 0.0
-        if affordable_s is not None and self.cost_s(key) > affordable_s:
+        cost_s = self.cost_s(key) if affordable_s is not None else 0.0
+        if affordable_s is not None and cost_s > affordable_s:
             self.wanted[key] = build
-            raise NlpUnaffordable(f"making an NLP ready would take about {self.cost_s(key):.1f} s, "
-                                  f"{affordable_s:.2f} s were left")
+            raise NlpUnaffordable(f"making an NLP ready would take about {cost_s:.1f} s, {affordable_s:.2f} s were left")
         t = time.perf_counter()
         key_text = self._key_text(key)
         nlp = load_nlp(self.store, key_text) if self.store is not None else None

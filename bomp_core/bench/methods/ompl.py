@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 import multiprocessing
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -129,8 +130,9 @@ def setting(problem: PlanningProblem, config: SearchConfig = SearchConfig()) -> 
 
 @dataclass(frozen=True)
 class Found:
-    """What a solve in the child process returns: the path's states (m, 3), the planner's status,
-    the seconds it spent and the validity checks it made (states and motions)."""
+    """What a solve in the child process returns: the path's states (m, 3; in space-time m, 4 with
+    the time last), whether it reaches the goal, the planner's status, the seconds it spent and the
+    validity checks it made (states and motions)."""
 
     poses: np.ndarray
     exact: bool
@@ -295,6 +297,24 @@ def rebuilt_pieces(found: Found, radius_m: float) -> list[Piece]:
     return pieces
 
 
+def exact_solve(problem: PlanningProblem, name: str, budget: Budget, solve: Callable[[], Found],
+                t0: float) -> tuple[Found, list[StageStats]] | PlanResult:
+    """A solve in a fresh process as one bench stage (its build_s the process's cost): the exact
+    path found and its stage, or the failed result (the process lost, or no exact solution
+    within the budget)."""
+    try:
+        found = solve()
+    except RuntimeError as exc:
+        return PlanResult(PlanStatus.FAILED, str(exc), problem, total_s=time.perf_counter() - t0)
+    spawn_s = max(time.perf_counter() - t0 - found.planning_s, 0.0)
+    stages = [StageStats(name, None, len(found.poses), found.checks, found.status, found.planning_s, spawn_s,
+                         0, 0, StageKind.SEARCH)]
+    if not found.exact:
+        return PlanResult(PlanStatus.FAILED, f"no exact solution within {budget.label} ({found.status})", problem,
+                          stages=tuple(stages), total_s=time.perf_counter() - t0)
+    return found, stages
+
+
 class OmplMethod:
     """One OMPL planner with a fixed budget and seed, as a bench method."""
 
@@ -307,16 +327,11 @@ class OmplMethod:
         blocked = blocked_result(problem)
         if blocked is not None:
             return blocked
-        try:
-            found = solve_fresh(problem, self.planner, self.budget, self.seed)
-        except RuntimeError as exc:
-            return PlanResult(PlanStatus.FAILED, str(exc), problem, total_s=time.perf_counter() - t0)
-        spawn_s = time.perf_counter() - t0 - found.planning_s
-        stages = [StageStats(self.planner.bench_name, None, len(found.poses), found.checks, found.status, found.planning_s,
-                             max(spawn_s, 0.0), 0, 0, StageKind.SEARCH)]
-        if not found.exact:
-            return PlanResult(PlanStatus.FAILED, f"no exact solution within {self.budget.label} ({found.status})",
-                              problem, stages=tuple(stages), total_s=time.perf_counter() - t0)
+        solved = exact_solve(problem, self.planner.bench_name, self.budget,
+                             lambda: solve_fresh(problem, self.planner, self.budget, self.seed), t0)
+        if isinstance(solved, PlanResult):
+            return solved
+        found, stages = solved
         miss = float(np.hypot(*(found.poses[-1, :2] - problem.goal.pose.as_array()[:2])))
         if miss > problem.goal.position_tolerance_m:
             return PlanResult(PlanStatus.FAILED, f"OMPL's exact solution ends {miss:.3f} m from the goal", problem,

@@ -50,11 +50,11 @@ from enum import StrEnum
 
 import numpy as np
 
-from bomp_core.bench.methods.ompl import SOLVE_SHARE, Budget
+from bomp_core.bench.methods.ompl import SOLVE_SHARE, Budget, Found, exact_solve
 from bomp_core.bench.methods.spacetime_edges import Checker, SpaceTime, space_time, timed_motion
 from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.model.problem import PlanningProblem
-from bomp_core.planner import PlanResult, PlanStatus, StageKind, StageStats
+from bomp_core.planner import PlanResult, PlanStatus
 from bomp_core.planner.result import blocked_result
 from bomp_core.validation import validate
 
@@ -68,24 +68,6 @@ BOUND_GROWTH = 1.5
 ATTEMPT_SHARE = 0.25
 IMPROVE_S = 1.0
 RANGE_FRACTION = 0.1  # the planner's extension step, of the space-time extent
-
-
-@dataclass(frozen=True)
-class Found:
-    """A solve's path states (m, 4: x, y, θ, t), whether it reaches the goal, the planner's
-    status, its seconds and the validity checks it made."""
-
-    states: np.ndarray
-    exact: bool
-    status: str
-    setup_s: float
-    solve_s: float
-    simplify_s: float
-    checks: int
-
-    @property
-    def planning_s(self) -> float:
-        return self.setup_s + self.solve_s + self.simplify_s
 
 
 def _put(state, pose: np.ndarray, t_s: float) -> None:
@@ -298,21 +280,16 @@ class SpaceTimeMethod:
         blocked = blocked_result(problem)
         if blocked is not None:
             return blocked
-        try:
-            found = solve_fresh(problem, self.budget, self.seed, self.planner)
-        except RuntimeError as exc:
-            return PlanResult(PlanStatus.FAILED, str(exc), problem, total_s=time.perf_counter() - t0)
-        spawn_s = max(time.perf_counter() - t0 - found.planning_s, 0.0)
-        stages = (StageStats(METHOD_NAME, None, len(found.states), found.checks, found.status, found.planning_s,
-                             spawn_s, 0, 0, StageKind.SEARCH),)
-        if not found.exact:
-            return PlanResult(PlanStatus.FAILED, f"no exact solution within {self.budget.label} ({found.status})",
-                              problem, stages=stages, total_s=time.perf_counter() - t0)
-        motion = timed_motion(Checker(problem, space_time(problem)), found.states)
+        solved = exact_solve(problem, METHOD_NAME, self.budget,
+                             lambda: solve_fresh(problem, self.budget, self.seed, self.planner), t0)
+        if isinstance(solved, PlanResult):
+            return solved
+        found, stages = solved
+        motion = timed_motion(Checker(problem, space_time(problem)), found.poses)
         report = validate(problem, motion)
         total = time.perf_counter() - t0
         if report.ok:
-            return PlanResult(PlanStatus.SUCCESS, "validated", problem, motion, stages=stages, total_s=total,
+            return PlanResult(PlanStatus.SUCCESS, "validated", problem, motion, stages=tuple(stages), total_s=total,
                               validation=report)
         return PlanResult(PlanStatus.FAILED, "validation failed: " + "; ".join(report.reasons), problem,
-                          stages=stages, total_s=total, validation=report, unvalidated=motion)
+                          stages=tuple(stages), total_s=total, validation=report, unvalidated=motion)

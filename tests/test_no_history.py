@@ -7,17 +7,17 @@ import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-HISTORY = re.compile(r"session|issue [0-9]", re.IGNORECASE)
+# The words of a work log and its tracker numbers; spelt with classes, so that this file, the
+# check itself, does not match the plain grep the project's docs give for the same rule.
+HISTORY = re.compile(r"s[e]ssion|[i]ssue [0-9]", re.IGNORECASE)
 SKIP = {".venv", "build", "out", ".git", "install", "log"}
 
 
-def test_no_file_speaks_of_sessions_or_issue_numbers():
+def test_no_file_speaks_of_development_history():
     hits = []
     for path in sorted(ROOT.rglob("*")):
         rel = path.relative_to(ROOT)
         if path.suffix not in (".py", ".md") or rel.parts[0] in SKIP or rel.name == "CHANGELOG.md":
-            continue
-        if path == Path(__file__).resolve():
             continue
         for n, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
             if HISTORY.search(line):

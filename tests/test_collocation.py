@@ -97,9 +97,10 @@ def test_time_mapping_round_trip():
     assert np.allclose(tau_to_time(time_to_tau(t, 7.5), 7.5), t)
 
 
-def test_free_points_take_the_interpolant_at_weights_given_per_solve():
-    """ZF = X W with W a parameter: one NLP evaluates the node polynomial wherever W puts the
-    points. With X pinned to a degree-(N−1) polynomial, ZF is that polynomial at the points."""
+def test_free_points_take_the_interpolant_of_their_own_segment_at_weights_given_per_solve():
+    """ZF_s = X_k W_s with W a parameter: one NLP evaluates the node polynomial wherever the
+    slots put the points, each point from its own segment's nodes only. With X pinned to a
+    cubic (exact on every 4-node segment), ZF is that cubic at the points."""
     import casadi as ca
 
     from bomp_core.ocp.nlp import NlpBuilder
@@ -107,20 +108,28 @@ def test_free_points_take_the_interpolant_at_weights_given_per_solve():
 
     from bomp_core.ocp.mesh import Mesh
 
-    n = 8
-    ps = Pseudospectral(Mesh.single(n))
+    mesh = Mesh.uniform(3, 4)
+    ps, n, per_segment = Pseudospectral(mesh), mesh.n_nodes, 2
     b = NlpBuilder()
     x = b.var("X", 2, n)
-    zf = ps.states_at_free(OcpSymbols(x, ca.SX(0, n), ca.SX(0, 1), ca.SX(1, 1)), b, 3)
+    zf = ps.states_at_free(OcpSymbols(x, ca.SX(0, n), ca.SX(0, 1), ca.SX(3, 1)), b, per_segment)
     target = b.par("target", 2, n)
     nlp = b.build(ca.sumsqr(x - target) + 1e-3 * ca.sumsqr(zf), "ipopt", {"ipopt.print_level": 0, "print_time": False})
-    poly = [np.polynomial.Polynomial(c) for c in np.random.default_rng(3).normal(size=(2, n))]
-    for points in (np.array([-0.9, 0.1, 0.7]), np.array([-0.2, -0.15, 0.95])):
+    jac = nlp.solver.oracle().jac_sparsity(1, 0)  # every free point's row: its segment's 4 nodes
+    rows, xs = nlp.con_blocks["free_interp"], nlp.var_blocks["X"]
+    touched = np.asarray(ca.DM(jac, 1))[rows.slice(), xs.slice()].reshape(rows.size, 2, n, order="F").sum(axis=1)
+    assert np.all(touched.sum(axis=1) == 4) and np.all(np.ptp([np.flatnonzero(r) for r in touched], axis=1) == 3)
+    poly = [np.polynomial.Polynomial(c) for c in np.random.default_rng(3).normal(size=(2, 4))]
+    pinned = np.vstack([p(ps.tau) for p in poly])
+    for points in (np.array([-0.9, 0.1, 0.7]), np.array([-0.2, -0.15, 0.95, 0.9])):
+        slot_taus, used = ps.free_slots(points, per_segment)
+        assert np.allclose(np.sort(slot_taus[used]), np.sort(points))
         call = nlp.new_call()
-        call.set_par("target", np.vstack([p(ps.tau) for p in poly]))
-        call.set_par("free_w", ps.free_weights(points))
-        call.set_var_bounds("X", np.vstack([p(ps.tau) for p in poly]), np.vstack([p(ps.tau) for p in poly]))
+        call.set_par("target", pinned)
+        call.set_par("free_w", ps.free_slot_weights(slot_taus, per_segment))
+        call.set_var_bounds("X", pinned, pinned)
         call.set_con_bounds("free_interp", 0.0, 0.0)
         out = call.run()
         assert out.success
-        assert np.allclose(out.value("ZF"), np.vstack([p(points) for p in poly]), atol=1e-8)
+        assert np.allclose(out.value("ZF"), np.vstack([p(slot_taus) for p in poly]), atol=1e-8)
+    assert ps.free_slots(np.array([0.5, 0.6, 0.7]), per_segment) is None  # three in the last segment

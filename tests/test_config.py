@@ -28,7 +28,7 @@ def test_nested_entries_land_in_their_groups_and_the_rest_keeps_its_defaults():
     default = PlannerConfig()
     assert config.time_limit_s == 5.0 and config.mesh == "paper"
     assert config.stage2.slots == 3 and config.stage2.between == (1, 3)
-    assert config.stage2.refine_pool == default.stage2.refine_pool
+    assert config.stage2.refine_per_segment == default.stage2.refine_per_segment
     assert config.search.grid.heading_bins == 36 and config.search.time_limit_s == 1.0
     assert config.search.primitives == default.search.primitives and config.stage1 == default.stage1
 

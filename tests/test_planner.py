@@ -240,6 +240,22 @@ def test_local_refinement_puts_points_only_around_the_contact():
     assert local_refinement(tau, spread, {}, density=15, previous=7, base=1, pool=48) is None
 
 
+def test_an_overlap_covers_a_constraint_point_only_where_its_samples_do():
+    """Stage 2 stops refining where a moving obstacle overlaps the motion at one of its own
+    constraint points; a contact between two points is for denser points."""
+    from bomp_core.planner.stage2 import _overlaps_at
+
+    t_final, n_samples = 10.0, 10_001  # a sample every millisecond
+    run = np.arange(4.000, 4.300, 0.001)  # one overlap from 4.0 s to 4.3 s
+    at = lambda *times_s: 2.0 * np.array(times_s) / t_final - 1.0  # noqa: E731
+    assert _overlaps_at(at(3.0, 4.15, 6.0), t_final, run, n_samples)  # a point inside the run
+    assert _overlaps_at(at(3.9995), t_final, run, n_samples)  # a point at its edge
+    assert not _overlaps_at(at(3.9, 4.4), t_final, run, n_samples)  # the run between two points
+    split = np.concatenate([np.arange(4.0, 4.1, 0.001), np.arange(4.2, 4.3, 0.001)])
+    assert not _overlaps_at(at(4.15), t_final, split, n_samples)  # a point in the gap of two runs
+    assert not _overlaps_at(at(4.15), t_final, np.empty(0), n_samples)
+
+
 def test_refinement_rounds_are_local_and_validate_a_turn_round_parking():
     """The 4-car turn-round perpendicular parking needs refinement rounds; they run on the small
     free-point NLP (not points in every interval) and the result validates."""
@@ -252,11 +268,12 @@ def test_refinement_rounds_are_local_and_validate_a_turn_round_parking():
     first = next(s for s in result.stages if s.name == "stage2")
     refine = [s for s in result.stages if "refine" in s.name]
     assert refine, [s.name for s in result.stages]
-    # The base round's NLP plus the pool: per free point its states and 4 APMJ weights per slot
-    # (3 points in every interval instead would add 58 points, 696 variables).
+    # The base round's NLP plus the free points of every segment: per point its states and 4
+    # APMJ weights per slot.
     cfg = PlannerConfig()
-    pool = cfg.stage2.refine_pool * (len(problem.vehicle.state_names) + 4 * cfg.stage2.slots)
-    assert all(s.n_variables == first.n_variables + pool for s in refine), [s.n_variables for s in refine]
+    per_point = len(problem.vehicle.state_names) + 4 * cfg.stage2.slots
+    pools = {cfg.stage2.refine_per_segment * size * per_point for size in cfg.hp.sizes}
+    assert all(s.n_variables - first.n_variables in pools for s in refine), [s.n_variables for s in refine]
 
 
 def test_prebuilt_nlps_serve_the_first_plan_without_a_build():

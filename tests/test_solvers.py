@@ -11,7 +11,7 @@ from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.model.vehicles import BURGER, PAPER_CAR
 from bomp_core.ocp.mesh import Mesh
 from bomp_core.ocp.shared import trajectory_of
-from bomp_core.ocp.staged import StagedNlp, StructureError, fatrop_options
+from bomp_core.ocp.staged import StagedNlp, fatrop_options
 from bomp_core.planner.config import InitialGuess, PlannerConfig
 from bomp_core.planner.context import Context
 from bomp_core.planner.guesses import simple_guess
@@ -82,8 +82,9 @@ def test_a_car_on_a_mesh_reorders_too():
     assert f_err < 1e-12 and g_err < 1e-12
 
 
-def test_free_constraint_points_have_no_stage_structure():
-    # their interpolation weights are a dense parameter: each free point touches every node
+def test_free_constraint_points_keep_the_stage_structure():
+    # each free point touches its own segment's nodes only, so it belongs to that stage
     _, mesh, nlp, _, _, options = _stage2_call(BURGER, Pose(1.1, 0.6, 0.0), 3, free_taus=np.array([-0.3, 0.2]))
-    with pytest.raises(StructureError):
-        StagedNlp(nlp, mesh, options)
+    staged = StagedNlp(nlp, mesh, options)
+    f_err, g_err = staged.check(np.random.default_rng(6))
+    assert f_err < 1e-12 and g_err < 1e-12

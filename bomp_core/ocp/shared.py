@@ -165,11 +165,11 @@ def seed_ocp(call: NlpCall, seed: Trajectory, taus: np.ndarray | None = None) ->
         call.set_x0("Z", states)
 
 
-def place_free_points(call: NlpCall, seed: Trajectory, free_taus: np.ndarray) -> None:
-    """Put the NLP's free constraint points (`Pseudospectral.states_at_free`) at free_taus and
-    seed their states from seed."""
-    call.set_par("free_w", Pseudospectral(seed.mesh).free_weights(free_taus))
-    states, _ = seed.at(0.5 * seed.t_final_s * (np.asarray(free_taus) + 1.0))
+def place_free_points(call: NlpCall, seed: Trajectory, slot_taus: np.ndarray, per_segment: int) -> None:
+    """Put the NLP's free constraint points (`Pseudospectral.states_at_free`, per_segment in
+    every segment) at slot_taus (`Pseudospectral.free_slots`) and seed their states from seed."""
+    call.set_par("free_w", Pseudospectral(seed.mesh).free_slot_weights(slot_taus, per_segment))
+    states, _ = seed.at(0.5 * seed.t_final_s * (np.asarray(slot_taus) + 1.0))
     call.set_x0("ZF", states)
 
 

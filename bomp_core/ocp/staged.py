@@ -19,8 +19,8 @@ So the staged NLP is the original one with each break node and t_f duplicated an
 by equalities: its solutions map one to one onto the original's (`StagedNlp.check` proves the
 mapping on a random point). Rows are assigned to segments from the Jacobian's sparsity; an
 auxiliary variable takes the segment of the rows that touch it, and a variable or row that would
-couple two segments (a global polynomial, the free constraint points whose weights are a dense
-parameter) raises `StructureError`: that NLP has no stage structure.
+couple two segments (a global polynomial) raises `StructureError`: that NLP has no stage
+structure.
 
 The objective is split the same way: f = f(t_f, nothing else) + Σ_k [f(t_f,k, stage k's own
 variables) − f(t_f,k, nothing else)], exact for β t_f + t_f Σ_k (quadrature of segment k).

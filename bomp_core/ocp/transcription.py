@@ -100,14 +100,53 @@ class Pseudospectral:
             cols.append(syms.states[:, k] if abs(self.tau[k] - t) <= SAME_TAU else z[:, _nearest(inner, t)])
         return ca.horzcat(*cols)
 
-    def states_at_free(self, syms: OcpSymbols, builder: NlpBuilder, n_points: int) -> ca.SX:
-        """States at n_points points placed anew at every solve: variables ZF tied to the nodes by
-        ZF = X W, with W_kj = L_k(τ_j) (the mesh's basis at the points) the parameter "free_w"
-        (N × n_points). One build then serves any placement of the points (`free_weights`)."""
-        zf = builder.var("ZF", syms.states.shape[0], n_points)
-        w = builder.par("free_w", self.mesh.n_nodes, n_points)
-        builder.con("free_interp", zf - ca.mtimes(syms.states, w))
+    def states_at_free(self, syms: OcpSymbols, builder: NlpBuilder, per_segment: int) -> ca.SX:
+        """States at per_segment points in every segment, placed anew at every solve: variables
+        ZF (segment-major columns) tied to their own segment's nodes by ZF_s = X_k W_s, with W_s
+        (a column of the parameter "free_w") the segment's basis at the point. One build then
+        serves any placement of the points (`free_slots`, `free_slot_weights`), and a point
+        touches only its segment's nodes: the Jacobian and the Hessian stay banded, as for the
+        fixed points (a point tied to every node made each iteration several times slower)."""
+        mesh = self.mesh
+        n_max = max(mesh.nodes_per_segment)
+        zf = builder.var("ZF", syms.states.shape[0], per_segment * mesh.n_segments)
+        w = builder.par("free_w", n_max, per_segment * mesh.n_segments)
+        rows = []
+        for k in range(mesh.n_segments):
+            first, n = int(mesh.first_node[k]), mesh.nodes_per_segment[k]
+            cols = slice(k * per_segment, (k + 1) * per_segment)
+            rows.append(zf[:, cols] - ca.mtimes(syms.states[:, first:first + n], w[:n, cols]))
+        builder.con("free_interp", ca.horzcat(*rows))
         return zf
+
+    def free_slots(self, tau_eval: np.ndarray, per_segment: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """The free points tau_eval in the slots of `states_at_free`: (τ of every slot, whether it
+        holds one of them). An empty slot sits at its segment's first node. None when a segment
+        holds more than per_segment of the points."""
+        mesh = self.mesh
+        tau_eval = np.sort(np.asarray(tau_eval, dtype=float))
+        seg = mesh.segment_of(0.5 * (tau_eval + 1.0))
+        slots = np.repeat(2.0 * np.asarray(mesh.breaks[:-1]) - 1.0, per_segment)
+        used = np.zeros(len(slots), dtype=bool)
+        for k in np.unique(seg):
+            points = tau_eval[seg == k]
+            if len(points) > per_segment:
+                return None
+            slots[k * per_segment:k * per_segment + len(points)] = points
+            used[k * per_segment:k * per_segment + len(points)] = True
+        return slots, used
+
+    def free_slot_weights(self, slot_taus: np.ndarray, per_segment: int) -> np.ndarray:
+        """The parameter "free_w" of `states_at_free` for points at slot_taus (one per slot, each
+        inside its slot's segment): per slot its segment's basis at the point."""
+        mesh = self.mesh
+        full = self._interpolation(slot_taus)
+        w = np.zeros((max(mesh.nodes_per_segment), len(slot_taus)))
+        for s in range(len(slot_taus)):
+            k = s // per_segment
+            first, n = int(mesh.first_node[k]), mesh.nodes_per_segment[k]
+            w[:n, s] = full[s, first:first + n]
+        return w
 
     def free_weights(self, tau_eval: np.ndarray) -> np.ndarray:
         """W of `states_at_free` for points at tau_eval: N × len(tau_eval)."""

@@ -89,11 +89,15 @@ class Stage2Config:
     # Candidate APMJ points inside each node interval, one entry per round: the first round puts
     # them in every interval; each refinement round raises the node intervals where validation
     # found contact (and, one level lower, their neighbours) to the next entry, with up to
-    # `refine_pool` points in all (`local_refinement`). Contact too widespread for that means the
-    # quick path's stage 2 is in the wrong place (the thorough path follows); on the thorough path
-    # it falls back to the next entries up to `global_between_max` in every interval.
+    # `refine_pool` points in all and `refine_per_segment` in any one mesh segment
+    # (`local_refinement`). Contact too widespread for that means the quick path's stage 2 is in
+    # the wrong place (the thorough path follows); on the thorough path it falls back to the
+    # next entries up to `global_between_max` in every interval. Six a segment hold the first
+    # refinement round wherever contact is (two points in each of a segment's three node
+    # intervals).
     between: tuple[int, ...] = (1, 3, 7, 15)
     refine_pool: int = 48
+    refine_per_segment: int = 6
     global_between_max: int = 7
     # A caller's initial guess (e.g. the rest of the plan being driven, when replanning) goes
     # straight to stage 2; stage 1 runs only if that does not validate.
@@ -138,9 +142,7 @@ class HpMeshConfig:
 class MovingConfig:
     """What changes where obstacles move (static scenes never read these)."""
 
-    # A point may meet a wall and a passer-by at once, and the solution shifts in time as well as
-    # in space, so more slots are kept, from farther away.
-    stage2_slots: int = 3
+    # The solution shifts in time as well as in space, so obstacles are kept from farther away.
     obstacle_horizon: float = 6.0
     # The MJ margin δ kept from moving obstacles (at least the problem's): a wider berth, since
     # between two constraint points the gap closes at the relative speed, not the robot's own.

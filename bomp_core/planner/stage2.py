@@ -19,7 +19,6 @@ import numpy as np
 from bomp_core.collision.j2 import mj_eval_many, to_vehicle_frames
 from bomp_core.collision.makkt import ActiveConstraint, Apmj, PointTimes
 from bomp_core.geometry.motion import polygons_at
-from bomp_core.model.problem import PlanningProblem
 from bomp_core.model.vehicles import footprint_radius
 from bomp_core.ocp.mesh import Mesh, Scheme
 from bomp_core.ocp.nlp import BuiltNlp, NlpCache, NlpOutcome
@@ -37,6 +36,8 @@ from bomp_core.validation import ValidationReport, swept_contacts
 # A refinement round whose t_f exceeds its seed's by more than this factor was pushed off the
 # seed's path (a detour, or a lost solve), which denser points only make costlier.
 LOST_T_FINAL_FACTOR = 1.5
+# Validation samples of an overlap with gaps below this many mean sample spacings are one contact.
+CONTACT_RUN_GAP = 4.0
 
 
 class Stage2:
@@ -97,9 +98,25 @@ class Stage2:
             reason = "validation failed: " + "; ".join(best.report.reasons)
             if lost:
                 return best, reason
+            if self._moving_overlap_at_points(ctx, traj, between, free, best.report):
+                return best, reason  # denser points cannot help
             seed, report = traj, best.report  # nearer the optimum than stage 1, and contact only in places
             attempt, label = attempt + 1, f"{name}-refine{attempt + 1}"
         return best, reason
+
+    @staticmethod
+    def _moving_overlap_at_points(ctx: Context, traj: Trajectory, between: int, free: np.ndarray,
+                                  report: ValidationReport) -> bool:
+        """Whether traj overlaps a moving obstacle at one of its own constraint points. The round's
+        active points there did not describe the contact: the obstacle came to points whose seed
+        was far from it, as a solution shifts in time. Denser points add more of the same; stage 1,
+        with every vertex of the obstacle, is the answer (the caller's next path)."""
+        if not ctx.problem.is_dynamic:
+            return False
+        hits = np.sort([c.time_s for c in report.collisions
+                        if c.overlap and not ctx.problem.motion(c.obstacle).is_static])
+        taus = np.concatenate([Pseudospectral(traj.mesh).constraint_taus(between), free])
+        return _overlaps_at(taus, traj.t_final_s, hits, report.n_samples)
 
     def _refined_mesh(self, ctx: Context, cand: Candidate, rounds_done: int) -> Mesh | None:
         """A finer mesh when the candidate's motion strays from its collocation by more than
@@ -144,7 +161,7 @@ class Stage2:
             previous = cfg.stage2.between[attempt - 1] if attempt > 0 else base
             hits = 2.0 * np.array(times) / last.t_final_s - 1.0
             free = local_refinement(last.tau, hits, levels, density, previous, base, cfg.stage2.refine_pool)
-            if free is not None:
+            if free is not None and Pseudospectral(last.mesh).free_slots(free, cfg.stage2.refine_per_segment) is not None:
                 return base, free
         if not widen or density > cfg.stage2.global_between_max:
             return None
@@ -154,30 +171,32 @@ class Stage2:
         self, ctx: Context, seed: Trajectory, between: int, name: str, free_taus: np.ndarray | None = None
     ) -> tuple[Trajectory | None, NlpOutcome]:
         """APMJ on the nodes, `between` points inside every node interval and the points
-        free_taus (on the NLP's pool of `refine_pool` free points; unused ones carry no
-        constraint)."""
+        free_taus (in the NLP's `refine_per_segment` free points of each segment; empty ones
+        carry no constraint; `Pseudospectral.free_slots` says whether they fit)."""
         cfg = self.config
         problem = ctx.problem
         free_taus = np.empty(0) if free_taus is None else free_taus
-        pool = cfg.stage2.refine_pool if len(free_taus) else 0
-        nlp, build_s = self._nlp(ctx, seed.mesh, between, pool)
-        fixed = Pseudospectral(seed.mesh).constraint_taus(between)
-        unused = np.full(pool - len(free_taus), -1.0)
-        taus = np.concatenate([fixed, free_taus, unused])
-        active = self._active_constraints(ctx, seed, taus[: len(taus) - len(unused)]) + [[] for _ in unused]
+        per_segment = cfg.stage2.refine_per_segment if len(free_taus) else 0
+        nlp, build_s = self._nlp(ctx, seed.mesh, between, per_segment)
+        ps = Pseudospectral(seed.mesh)
+        fixed = ps.constraint_taus(between)
+        slot_taus, used = ps.free_slots(free_taus, per_segment) if per_segment else (np.empty(0), np.empty(0, bool))
+        taus = np.concatenate([fixed, slot_taus])
+        found = iter(self._active_constraints(ctx, seed, np.concatenate([fixed, slot_taus[used]])))
+        active = [next(found) if point_used else [] for point_used in np.concatenate([np.ones(len(fixed), bool), used])]
         margins = ctx.margins(taus, 0.0, cfg.constraints.end_ramp, cfg.moving.margin)
         call = nlp.new_call()
         # Stage 1 (or the plan being replaced) chose how far to turn; stage 2 refines, so it stays
         # on that terminal-heading branch (no extra turn in place, see set_ocp_bounds).
         set_ocp_bounds(call, problem, seed.mesh, cfg.t_final_bounds_s, float(seed.states[2, -1]))
         times = PointTimes(0.5 * (taus + 1.0), seed.t_final_s) if problem.is_dynamic else None
-        Apmj(self._slots(problem)).fill(
+        Apmj(cfg.stage2.slots).fill(
             call, len(taus), active, ctx.footprint_c, problem,
             [[margins[a.obstacle, i] for a in acts] for i, acts in enumerate(active)], times,
         )
         seed_ocp(call, seed, fixed)
-        if pool:
-            place_free_points(call, seed, taus[len(fixed):])
+        if per_segment:
+            place_free_points(call, seed, slot_taus, per_segment)
         t = time.perf_counter()
         out = call.run(ctx.budget.deadline_s, ctx.budget.cancelled)
         ctx.record(name, StageKind.STAGE2, None, seed.mesh.n_nodes, out, time.perf_counter() - t, build_s)
@@ -227,9 +246,6 @@ class Stage2:
         return [np.flatnonzero(row <= reach * (1.0 + 1e-9)) for row in dist]
 
     # ------------------------------------------------------------------ NLP
-    def _slots(self, problem: PlanningProblem) -> int:
-        return self.config.moving.stage2_slots if problem.is_dynamic else self.config.stage2.slots
-
     def prebuild_steps(self, ctx: Context) -> list[Callable[[], object]]:
         """One build each: the first round's NLP for every mesh size, smallest first (a round's
         structure depends on nothing else)."""
@@ -242,21 +258,21 @@ class Stage2:
             meshes = [Mesh.uniform(size, cfg.hp.nodes_per_segment) for size in sorted(cfg.hp.sizes)]
         return [partial(self._nlp, ctx, mesh, cfg.stage2.between[0], 0) for mesh in meshes]
 
-    def _nlp(self, ctx: Context, mesh: Mesh, between: int, pool: int) -> tuple[BuiltNlp, float]:
+    def _nlp(self, ctx: Context, mesh: Mesh, between: int, per_segment: int) -> tuple[BuiltNlp, float]:
         cfg = self.config
         moving = ctx.problem.is_dynamic
-        key = ("stage2", ctx.problem.vehicle, ctx.problem.beta, mesh.structure, between, pool, self._slots(ctx.problem))
+        key = ("stage2", ctx.problem.vehicle, ctx.problem.beta, mesh.structure, between, per_segment, cfg.stage2.slots)
         key += ("moving",) if moving else ()
-        return self._cache.get(key, lambda: self._build(ctx, mesh, between, pool, moving), ctx.budget.left_s())
+        return self._cache.get(key, lambda: self._build(ctx, mesh, between, per_segment, moving), ctx.budget.left_s())
 
-    def _build(self, ctx: Context, mesh: Mesh, between: int, pool: int, moving: bool) -> BuiltNlp:
+    def _build(self, ctx: Context, mesh: Mesh, between: int, per_segment: int, moving: bool) -> BuiltNlp:
         cfg = self.config
         draft = declare_ocp(ctx.problem.vehicle, mesh)
         ps = draft.transcription
         poses = ps.states_at(draft.syms, ps.constraint_taus(between), draft.builder)[:3, :]
-        if pool:
-            poses = ca.horzcat(poses, ps.states_at_free(draft.syms, draft.builder, pool)[:3, :])
-        Apmj(self._slots(ctx.problem)).declare(draft.builder, poses, ctx.center_b, draft.syms.t_final if moving else None)
+        if per_segment:
+            poses = ca.horzcat(poses, ps.states_at_free(draft.syms, draft.builder, per_segment)[:3, :])
+        Apmj(cfg.stage2.slots).declare(draft.builder, poses, ctx.center_b, draft.syms.t_final if moving else None)
         options = dict(cfg.solver_options) | dict(cfg.stage2.solver_options)
         return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.constraints.bound_between)
 
@@ -282,6 +298,20 @@ def local_refinement(
         extra |= {round(float(t), 12) for t in tau[i] + frac * (tau[i + 1] - tau[i])}
     points = np.array(sorted(extra - have))
     return points if len(points) <= pool else None
+
+
+def _overlaps_at(taus: np.ndarray, t_final_s: float, hits_s: np.ndarray, n_samples: int) -> bool:
+    """Whether overlap samples at hits_s (s, sorted) cover one of the points taus: at a point, or
+    inside a run of samples whose gaps are below `CONTACT_RUN_GAP` mean sample spacings."""
+    if not len(hits_s):
+        return False
+    times = 0.5 * t_final_s * (taus + 1.0)
+    gap = CONTACT_RUN_GAP * t_final_s / max(n_samples - 1, 1)
+    i = np.searchsorted(hits_s, times)  # hits_s[i - 1] < time ≤ hits_s[i]
+    between_hits = (i > 0) & (i < len(hits_s))
+    spans = hits_s[np.minimum(i, len(hits_s) - 1)] - hits_s[np.maximum(i - 1, 0)]
+    near = np.min(np.abs(times[:, None] - hits_s[None, :]), axis=1) <= gap
+    return bool(np.any((between_hits & (spans <= gap)) | near))
 
 
 def _between(tau: np.ndarray, between: int) -> np.ndarray:

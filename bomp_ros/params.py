@@ -111,7 +111,7 @@ class NodeConfig:
     odom_timeout_s: float = _param(0.5, "Odometry older than this stops the robot and fails the goal.", 0.01, 60.0)
     obstacle_timeout_s: float = _param(0.0, "Drop obstacles not refreshed within this time; 0 keeps them.",
                                        0.0, 3600.0)
-    obstacle_velocity_window_s: float = _param(1.0, "Each obstacle id's velocity is estimated from its polygons "
+    obstacle_velocity_window_s: float = _param(1.5, "Each obstacle id's velocity is estimated from its polygons "
                                                "stamped within this many seconds (a constant-velocity filter "
                                                "on the polygon's centroid); slower than 0.02 m/s it counts "
                                                "as still.", 0.2, 10.0)

@@ -20,7 +20,7 @@
     max_replans: 3
     odom_timeout_s: 0.5               # turtlebot3_node publishes odom at 30 Hz (sim: 50 Hz)
     obstacle_timeout_s: 0.0           # keep obstacles until removed (the sim republishes at 1 Hz)
-    obstacle_velocity_window_s: 1.0   # velocities from the polygons stamped within the last second
+    obstacle_velocity_window_s: 1.5   # velocities from the polygons stamped within the last 1.5 s
     obstacle_max_speed_mps: 3.0       # faster is a jump (a new object under an old id), not a motion
     obstacle_prediction_horizon_s: 5.0
     obstacle_deviation_tolerance_m: 0.1

@@ -19,7 +19,7 @@ NOISE_M = 0.01
 
 
 def feed(store: ObstacleStore, velocity, seconds: float = 2.0, outlier_at: int | None = None, seed: int = 0,
-         obstacle_id: int = 7) -> None:
+         obstacle_id: int = 7, noise_m: float = NOISE_M) -> None:
     """A box at 10 Hz, its stamped polygons translated by velocity, every vertex noisy."""
     rng = np.random.default_rng(seed)
     for k in range(int(seconds * 10)):
@@ -27,7 +27,7 @@ def feed(store: ObstacleStore, velocity, seconds: float = 2.0, outlier_at: int |
         centre = np.array([1.0, 0.5]) + np.asarray(velocity) * (t - 100.0)
         if k == outlier_at:
             centre = centre + np.array([0.8, -0.6])
-        points = SQUARE + centre + rng.normal(0.0, NOISE_M, SQUARE.shape)
+        points = SQUARE + centre + rng.normal(0.0, noise_m, SQUARE.shape)
         store.update(obstacle_id, points.tolist(), t)
 
 
@@ -55,6 +55,15 @@ def test_a_slow_walker_moves() -> None:
     feed(store, (0.1, 0.0), seed=5)
     assert store.track(7).moving
     assert abs(store.track(7).velocity_mps[0] - 0.1) < 0.03
+
+
+def test_a_box_overtaken_at_five_centimetres_a_second_moves() -> None:
+    """Passed within centimetres, such a box moves into the robot unless it is predicted; seen
+    exactly (as the sim publishes it), only the filter's own uncertainty can hide its motion."""
+    store = ObstacleStore()
+    feed(store, (0.05, 0.0), noise_m=0.0)
+    assert store.track(7).moving
+    assert abs(store.track(7).velocity_mps[0] - 0.05) < 0.015
 
 
 def test_an_unbelievable_speed_is_a_jump_not_a_motion() -> None:

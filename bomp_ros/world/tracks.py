@@ -37,7 +37,9 @@ ELONGATION_RATIO = 3.0
 
 @dataclass(frozen=True)
 class TrackingConfig:
-    window_s: float = 1.0  # velocity estimation window
+    # Velocity estimation window: over 1.5 s a box overtaken at 5 cm/s stands out of the
+    # filter's uncertainty (over 1 s it stays within two of its standard deviations).
+    window_s: float = 1.5
     max_speed_mps: float = 3.0  # largest believable obstacle speed
 
     def __post_init__(self) -> None:

@@ -149,7 +149,8 @@ class Pseudospectral:
         return w
 
     def free_weights(self, tau_eval: np.ndarray) -> np.ndarray:
-        """W of `states_at_free` for points at tau_eval: N × len(tau_eval)."""
+        """The nodes' interpolation weights at tau_eval: N × len(tau_eval) (column j gives the
+        interpolant at tau_eval[j] as X W_j)."""
         return self._interpolation(np.asarray(tau_eval, dtype=float)).T
 
     def inner_taus(self, tau_eval: np.ndarray) -> np.ndarray:

@@ -180,7 +180,10 @@ class Stage2:
         nlp, build_s = self._nlp(ctx, seed.mesh, between, per_segment)
         ps = Pseudospectral(seed.mesh)
         fixed = ps.constraint_taus(between)
-        slot_taus, used = ps.free_slots(free_taus, per_segment) if per_segment else (np.empty(0), np.empty(0, bool))
+        slots = ps.free_slots(free_taus, per_segment) if per_segment else (np.empty(0), np.empty(0, bool))
+        if slots is None:
+            raise ValueError(f"free constraint points: more than stage2.refine_per_segment ({per_segment}) in a segment")
+        slot_taus, used = slots
         taus = np.concatenate([fixed, slot_taus])
         found = iter(self._active_constraints(ctx, seed, np.concatenate([fixed, slot_taus[used]])))
         active = [next(found) if point_used else [] for point_used in np.concatenate([np.ones(len(fixed), bool), used])]
@@ -308,10 +311,10 @@ def _overlaps_at(taus: np.ndarray, t_final_s: float, hits_s: np.ndarray, n_sampl
     times = 0.5 * t_final_s * (taus + 1.0)
     gap = CONTACT_RUN_GAP * t_final_s / max(n_samples - 1, 1)
     i = np.searchsorted(hits_s, times)  # hits_s[i - 1] < time ≤ hits_s[i]
-    between_hits = (i > 0) & (i < len(hits_s))
-    spans = hits_s[np.minimum(i, len(hits_s) - 1)] - hits_s[np.maximum(i - 1, 0)]
-    near = np.min(np.abs(times[:, None] - hits_s[None, :]), axis=1) <= gap
-    return bool(np.any((between_hits & (spans <= gap)) | near))
+    before, after = hits_s[np.maximum(i - 1, 0)], hits_s[np.minimum(i, len(hits_s) - 1)]
+    inside = (i > 0) & (i < len(hits_s)) & (after - before <= gap)
+    near = np.minimum(np.abs(times - before), np.abs(after - times)) <= gap
+    return bool(np.any(inside | near))
 
 
 def _between(tau: np.ndarray, between: int) -> np.ndarray:

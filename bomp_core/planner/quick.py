@@ -32,7 +32,7 @@ from bomp_core.search.pieces import GeometricPath, Piece
 from bomp_core.search.spacetime import YieldConfig, warped_motion, yield_timing, yielding_search
 from bomp_core.search.warmstart import TimingConfig
 from bomp_core.search.warmstart import search_guess
-from bomp_core.validation import validate
+from bomp_core.validation import ValidationReport, validate
 
 
 def drive_and_validate(problem: PlanningProblem, pieces: list[Piece], stages: list[StageStats],
@@ -63,6 +63,13 @@ def _validated(problem: PlanningProblem, motion: Motion, stages: list[StageStats
     report = validate(problem, motion)
     stages.append(StageStats("drive+validate", None, len(motion.times_s), 0, "validated" if report.ok else "failed",
                              time.perf_counter() - t, 0.0, 0, 0, StageKind.SEARCH))
+    return validated_plan(problem, motion, report, stages, t0)
+
+
+def validated_plan(problem: PlanningProblem, motion: Motion, report: ValidationReport, stages: list[StageStats],
+                   t0: float) -> PlanResult:
+    """A driven motion as a plan by its validation: SUCCESS when it holds, else FAILED with the
+    reasons and the motion kept as unvalidated; total_s counts from t0."""
     total = time.perf_counter() - t0
     if report.ok:
         return PlanResult(PlanStatus.SUCCESS, "validated", problem, motion, stages=tuple(stages), total_s=total,

@@ -271,20 +271,22 @@ def _poses(path) -> np.ndarray:
     return np.array([_pose(st) for st in states]).reshape(-1, 3)
 
 
-def _context() -> multiprocessing.context.BaseContext:
+def in_fresh_process(module: str, solve: Callable[..., Found], budget: Budget, *args: object) -> Found:
+    """solve(*args) in a fresh process forked from a server that has OMPL and module loaded (OMPL
+    seeds its generators once per process); RuntimeError when the process dies or overruns."""
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["ompl.geometric", "bomp_core.bench.methods.ompl"])
-    return ctx
+    ctx.set_forkserver_preload(["ompl.geometric", module])
+    with ProcessPoolExecutor(1, mp_context=ctx, max_tasks_per_child=1) as pool:
+        try:
+            future = pool.submit(solve, *args)
+            return future.result(timeout=3.0 * (budget.seconds or 60.0) + 60.0)
+        except (BrokenProcessPool, TimeoutError) as exc:
+            raise RuntimeError(f"OMPL process failed: {type(exc).__name__}") from exc
 
 
 def solve_fresh(problem: PlanningProblem, planner: OmplPlanner, budget: Budget, seed: int) -> Found:
     """solve_here in a fresh process; RuntimeError when the process dies or overruns."""
-    with ProcessPoolExecutor(1, mp_context=_context(), max_tasks_per_child=1) as pool:
-        try:
-            future = pool.submit(solve_here, problem, planner, budget, seed)
-            return future.result(timeout=3.0 * (budget.seconds or 60.0) + 60.0)
-        except (BrokenProcessPool, TimeoutError) as exc:
-            raise RuntimeError(f"OMPL process failed: {type(exc).__name__}") from exc
+    return in_fresh_process(__name__, solve_here, budget, problem, planner, budget, seed)
 
 
 def rebuilt_pieces(found: Found, radius_m: float) -> list[Piece]:

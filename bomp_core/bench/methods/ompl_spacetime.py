@@ -41,20 +41,18 @@ rate, as the static peers do. Each solve runs in a fresh process, so a seed repr
 from __future__ import annotations
 
 import math
-import multiprocessing
 import time
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from enum import StrEnum
 
 import numpy as np
 
-from bomp_core.bench.methods.ompl import SOLVE_SHARE, Budget, Found, exact_solve
+from bomp_core.bench.methods.ompl import SOLVE_SHARE, Budget, Found, exact_solve, in_fresh_process
 from bomp_core.bench.methods.spacetime_edges import Checker, SpaceTime, space_time, timed_motion
 from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.model.problem import PlanningProblem
-from bomp_core.planner import PlanResult, PlanStatus
+from bomp_core.planner import PlanResult
+from bomp_core.planner.quick import validated_plan
 from bomp_core.planner.result import blocked_result
 from bomp_core.validation import validate
 
@@ -244,21 +242,10 @@ def _states(path) -> np.ndarray:
     return np.array([_get(s) for s in states]).reshape(-1, 4)
 
 
-def _context() -> multiprocessing.context.BaseContext:
-    ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["ompl.geometric", "bomp_core.bench.methods.ompl_spacetime"])
-    return ctx
-
-
 def solve_fresh(problem: PlanningProblem, budget: Budget, seed: int,
                 planner: SpaceTimePlanner = SpaceTimePlanner.RRTCONNECT) -> Found:
     """solve_here in a fresh process; RuntimeError when the process dies or overruns."""
-    with ProcessPoolExecutor(1, mp_context=_context(), max_tasks_per_child=1) as pool:
-        try:
-            future = pool.submit(solve_here, problem, budget, seed, planner)
-            return future.result(timeout=3.0 * (budget.seconds or 60.0) + 60.0)
-        except (BrokenProcessPool, TimeoutError) as exc:
-            raise RuntimeError(f"OMPL process failed: {type(exc).__name__}") from exc
+    return in_fresh_process(__name__, solve_here, budget, problem, budget, seed, planner)
 
 
 def fits(problem: PlanningProblem) -> bool:
@@ -286,10 +273,4 @@ class SpaceTimeMethod:
             return solved
         found, stages = solved
         motion = timed_motion(Checker(problem, space_time(problem)), found.poses)
-        report = validate(problem, motion)
-        total = time.perf_counter() - t0
-        if report.ok:
-            return PlanResult(PlanStatus.SUCCESS, "validated", problem, motion, stages=tuple(stages), total_s=total,
-                              validation=report)
-        return PlanResult(PlanStatus.FAILED, "validation failed: " + "; ".join(report.reasons), problem,
-                          stages=tuple(stages), total_s=total, validation=report, unvalidated=motion)
+        return validated_plan(problem, motion, validate(problem, motion), stages, t0)

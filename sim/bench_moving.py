@@ -1,12 +1,14 @@
-"""The node in the sim among moving obstacles: the TurtleBot3 families of `sim.moving_episodes`
-in turn (a person crossing, one head-on, two crossing, overtaking a slow one), a new seed each lap.
+"""The node in the sim among moving obstacles: the families of `sim.moving_episodes` in turn (the
+TurtleBot3's person crossing, one head-on, two crossing, overtaking a slow one; the car parking
+while a pedestrian crosses the aisle), a new seed each lap.
 
     AMENT_PREFIX_PATH=.venv .venv/bin/python -m sim.bench_moving --runs 20 [--rtf 1.0]
 
-Per run: the scene, reached (succeeded within 5 cm / 0.1 rad by ground truth), contacts (the
-sim's contact watch), the least clearance to a moving obstacle at the same instants (ground
-truth), stops to plan from rest, goal → arrival (sim s); then the totals. Exact odometry, so that
-what it measures is the meeting, not drift. Not a test: it prints a table and exits 0.
+Per run: the scene, reached (succeeded within 5 cm / 0.1 rad by ground truth; a car within its
+slot's goal tolerance), contacts (the sim's contact watch), the least clearance to a moving
+obstacle at the same instants (ground truth), stops to plan from rest, goal → arrival (sim s);
+then the totals. Exact odometry, so that what it measures is the meeting, not drift. Not a
+test: it prints a table and exits 0.
 """
 
 from __future__ import annotations
@@ -18,9 +20,8 @@ import statistics
 import tempfile
 from pathlib import Path
 
-from sim.episode import EpisodeConfig
 from sim.episode_runner import run_episode
-from sim.moving_episodes import FAMILIES, MovingOutcome, judge, write_scene
+from sim.moving_episodes import FAMILIES, MovingOutcome, episode_config, judge
 
 DOMAIN_ID = 97
 
@@ -55,9 +56,8 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="bomp_moving_") as folder:
         for i in range(args.runs):
             family, seed = families[i % len(families)], args.first_seed + i // len(families)
-            scene = write_scene(family, seed, Path(folder))
-            config = EpisodeConfig(domain_id=DOMAIN_ID, scenario_path=scene, real_time_factor=args.rtf,
-                                   sim_time_limit_s=90.0, wall_time_limit_s=240.0)
+            config = episode_config(family, seed, Path(folder), domain_id=DOMAIN_ID, real_time_factor=args.rtf,
+                                    sim_time_limit_s=90.0, wall_time_limit_s=240.0)
             rows.append((f"{family} {seed}", judge(run_episode(config))))
             print(f"run {i}: {rows[-1][0]}: {rows[-1][1]}", flush=True)
     print(table(rows))

@@ -13,10 +13,11 @@ replan points), `<out>/demo_states.png` (states and controls over time, planned 
 `<out>/demo_bag/` (the episode as a ROS 2 bag, rosbag2 with MCAP storage: odom, ground truth,
 cmd_vel, plan, plan_markers, obstacles, bomp/status, goal_pose, sim/contacts; `sim.recorder`),
 which `ros2 bag info`/`ros2 bag play` and Foxglove open. With `--scenario` (a family of
-`sim.moving_episodes`, crossing, head_on, two_crossing or overtaking, with a seed, or a scenario
-file) the episode is that scene, without odometry errors, and `<out>/demo_moving.png` shows the
+`sim.moving_episodes`, crossing, head_on, two_crossing, overtaking or parking (the car), with a
+seed, or a scenario file) the episode is that scene, without odometry errors, and `<out>/demo_moving.png` shows the
 planned footprints and the moving obstacles at the same instants, coloured by time.
-Exit status 0 only when the robot reached the goal (5 cm, 0.1 rad of ground truth) without contact.
+Exit status 0 only when the robot reached the goal (5 cm, 0.1 rad of ground truth; a car its slot's
+tolerance) without contact.
 
 The figures are drawn from the ROS-free `EpisodeResult`; nothing below `write_figures` uses ROS.
 """
@@ -39,10 +40,11 @@ from bomp_core.cli.plot import draw_scene  # noqa: E402
 from bomp_core.model.problem import Goal, PlanningProblem  # noqa: E402
 from bomp_core.model.scenario import load_scenario  # noqa: E402
 from bomp_core.model.vehicles import preset  # noqa: E402
-from sim.episode import (DEMO_ODOMETRY_ERRORS, DEMO_PLANNER_PARAMETERS, GOAL_HEADING_TOLERANCE_RAD,  # noqa: E402
-                         GOAL_POSITION_TOLERANCE_M, EpisodeConfig, EpisodeResult, experiment_scenario)
+from sim.episode import (DEMO_ODOMETRY_ERRORS, DEMO_PLANNER_PARAMETERS, EpisodeConfig,  # noqa: E402
+                         EpisodeResult, experiment_scenario)
 from sim.episode_runner import run_episode  # noqa: E402
-from sim.moving_episodes import FAMILIES, write_scene  # noqa: E402
+from sim.moving_episodes import FAMILIES  # noqa: E402
+from sim.moving_episodes import episode_config as moving_episode  # noqa: E402
 from sim.moving_figure import draw_moving_figure  # noqa: E402
 from sim.odometry import OdometryErrors  # noqa: E402
 from sim.recorder import BagTopicCount, bag_contents  # noqa: E402
@@ -77,10 +79,16 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def episode_config(args: argparse.Namespace) -> EpisodeConfig:
     if args.scenario:
-        return EpisodeConfig(domain_id=args.domain_id, scenario_path=moving_scenario(args.scenario, args.out),
-                             robot_model=args.robot, real_time_factor=float(args.real_time_factor),
-                             sim_time_limit_s=SIM_TIME_LIMIT_S, wall_time_limit_s=WALL_TIME_LIMIT_S,
-                             bag_path=args.out / BAG_DIR if args.bag else None)
+        fields = dict(domain_id=args.domain_id, real_time_factor=float(args.real_time_factor),
+                      sim_time_limit_s=SIM_TIME_LIMIT_S, wall_time_limit_s=WALL_TIME_LIMIT_S,
+                      bag_path=args.out / BAG_DIR if args.bag else None)
+        family, _, seed = args.scenario.partition(":")
+        if family in FAMILIES:  # the family's robot, whatever --robot says
+            return moving_episode(family, int(seed or 0), args.out, **fields)
+        path = Path(args.scenario)
+        if not path.is_file():
+            raise SystemExit(f"--scenario: {args.scenario!r} is neither a family ({', '.join(FAMILIES)}) nor a file")
+        return EpisodeConfig(scenario_path=path, robot_model=args.robot, **fields)
     return EpisodeConfig(
         domain_id=args.domain_id, scenario_path=experiment_scenario(args.robot, args.out), robot_model=args.robot,
         real_time_factor=float(args.real_time_factor),
@@ -88,17 +96,6 @@ def episode_config(args: argparse.Namespace) -> EpisodeConfig:
         sim_time_limit_s=SIM_TIME_LIMIT_S, wall_time_limit_s=WALL_TIME_LIMIT_S,
         planner_parameters=DEMO_PLANNER_PARAMETERS if args.odom_errors else EpisodeConfig.planner_parameters,
         bag_path=args.out / BAG_DIR if args.bag else None)
-
-
-def moving_scenario(text: str, out_dir: Path) -> Path:
-    """A family of sim.moving_episodes with an optional seed ('crossing:3'), or a scenario file."""
-    family, _, seed = text.partition(":")
-    if family in FAMILIES:
-        return write_scene(family, int(seed or 0), out_dir)
-    path = Path(text)
-    if not path.is_file():
-        raise SystemExit(f"--scenario: {text!r} is neither a family ({', '.join(FAMILIES)}) nor a file")
-    return path
 
 
 def remove_previous_bag(path: Path) -> None:
@@ -145,7 +142,7 @@ def report(result: EpisodeResult, figures: list[Path], bag: tuple[BagTopicCount,
         f"  travel time       {result.travel_time_s:.2f} s sim (first command to {result.final_state}, "
         "stops to replan included)",
         f"  final error       {result.position_error_m * 100:.1f} cm, {result.heading_error_rad:.3f} rad against "
-        f"ground truth (limit {GOAL_POSITION_TOLERANCE_M * 100:.0f} cm, {GOAL_HEADING_TOLERANCE_RAD} rad)",
+        f"ground truth (limit {cfg.goal_position_tolerance_m * 100:.0f} cm, {cfg.goal_heading_tolerance_rad:g} rad)",
         f"  odometry vs truth {result.odometry_drift_m * 100:.1f} cm, {result.odometry_heading_drift_rad:.3f} rad "
         "at the end (the planner cannot see this part)",
         f"  final speed       {result.final_speed_mps * 100:.2f} cm/s (ground truth)",
@@ -163,7 +160,8 @@ def report(result: EpisodeResult, figures: list[Path], bag: tuple[BagTopicCount,
 def scene_problem(result: EpisodeResult) -> PlanningProblem:
     """The scenario as the robot of this episode sees it, for draw_scene."""
     problem = load_scenario(result.config.scenario_path)
-    goal = Goal(result.goal, GOAL_POSITION_TOLERANCE_M, GOAL_HEADING_TOLERANCE_RAD)
+    cfg = result.config
+    goal = Goal(result.goal, cfg.goal_position_tolerance_m, cfg.goal_heading_tolerance_rad)
     return dataclasses.replace(problem, vehicle=preset(result.config.robot_model), goal=goal)
 
 

@@ -70,6 +70,9 @@ class EpisodeConfig:
     # Scenario obstacles (indices) drawn into a `map` for the planner and scan_obstacles; None: no map.
     map_obstacles: tuple[int, ...] | None = None
     lidar_seed: int = 0
+    # What counts as reaching the goal, on ground truth (a car parks within its slot's tolerance).
+    goal_position_tolerance_m: float = GOAL_POSITION_TOLERANCE_M
+    goal_heading_tolerance_rad: float = GOAL_HEADING_TOLERANCE_RAD
 
 
 @dataclass(frozen=True)
@@ -193,9 +196,11 @@ class EpisodeResult:
         """The ground-truth row nearest to a sim time."""
         return self.truth[int(np.argmin(np.abs(self.truth[:, 0] - stamp_s)))]
 
-    def reached(self, position_tolerance_m: float = GOAL_POSITION_TOLERANCE_M,
-                heading_tolerance_rad: float = GOAL_HEADING_TOLERANCE_RAD) -> bool:
-        """Succeeded, within tolerance of the goal by ground truth, and never touched an obstacle."""
+    def reached(self, position_tolerance_m: float | None = None, heading_tolerance_rad: float | None = None) -> bool:
+        """Succeeded, within tolerance of the goal by ground truth (None: the config's), and never
+        touched an obstacle."""
+        position_tolerance_m = self.config.goal_position_tolerance_m if position_tolerance_m is None else position_tolerance_m
+        heading_tolerance_rad = self.config.goal_heading_tolerance_rad if heading_tolerance_rad is None else heading_tolerance_rad
         return (self.final_state == State.SUCCEEDED and self.contacts == 0
                 and self.position_error_m <= position_tolerance_m
                 and self.heading_error_rad <= heading_tolerance_rad)

@@ -1,4 +1,5 @@
 """ROS 2 node around `TurtleBotSim`: the topics of a real TurtleBot3, plus ground truth and /clock.
+With a car preset as `robot_model` it drives `sim.car.CarSim` instead, on the same topics (no scan).
 
 Subscribes
   cmd_vel              geometry_msgs/TwistStamped (Twist when cmd_vel_stamped is false)
@@ -61,6 +62,7 @@ from bomp_core.model.vehicles import preset
 from sim.lidar import LidarSpec, lidar_spec
 from sim.moving_obstacles import MovingObstacle
 from sim.odometry import OdometryErrors
+from sim.car import CarSim
 from sim.turtlebot import SimConfig, TurtleBotSim
 
 OBSTACLES_PERIOD_S = 1.0
@@ -74,7 +76,7 @@ def _range(low: float, high: float) -> list[FloatingPointRange]:
 # name → (default, description, allowed range or None). Read at start-up only.
 PARAMETERS: dict[str, tuple[object, str, list | None]] = {
     "scenario": (str(SCENARIO_DIR / "tb3_experiment.yaml"), "scenario YAML with start and obstacles", None),
-    "robot_model": ("burger", "burger or waffle_pi", None),
+    "robot_model": ("burger", "burger, waffle_pi, or a car preset (paper_car: a kinematic body, no lidar)", None),
     "physics_rate_hz": (200.0, "physics steps per second of sim time", _range(10.0, 10000.0)),
     "odom_rate_hz": (50.0, "odom, ground truth and /clock rate; must divide physics_rate_hz", _range(1.0, 1000.0)),
     "real_time_factor": (1.0, "sim seconds per wall second; 0 = as fast as possible", _range(0.0, 1000.0)),
@@ -134,14 +136,17 @@ class SimNode(Node):
     def _param(self, name: str) -> object:
         return self.get_parameter(name).value
 
-    def _build_sim(self, problem: PlanningProblem, still: list) -> TurtleBotSim:
+    def _build_sim(self, problem: PlanningProblem, still: list) -> TurtleBotSim | CarSim:
         model = preset(self._param("robot_model"))
-        if model.is_car:
-            raise ValueError(f"robot_model must be burger or waffle_pi, got {model.name!r}")
         config = SimConfig(
             physics_rate_hz=self._param("physics_rate_hz"), cmd_timeout_s=self._param("cmd_vel_timeout_s")
         )
-        return TurtleBotSim(model, still, self._start(problem.start.pose), config, self._odometry_errors(),
+        start = self._start(problem.start.pose)
+        if model.is_car:
+            if self._param("lidar") != NO_LIDAR:
+                self.get_logger().info(f"lidar {self._param('lidar')!r} ignored: the car in the sim has none")
+            return CarSim(model, still, start, config, self._moving)
+        return TurtleBotSim(model, still, start, config, self._odometry_errors(),
                             self._lidar_spec(), self._param("lidar_seed"), self._moving)
 
     def _lidar_spec(self) -> LidarSpec | None:

@@ -12,7 +12,6 @@ motion says (pushed by nothing, pushing the robot), and the contact watch covers
 
 from __future__ import annotations
 
-import logging
 import math
 import tempfile
 from collections.abc import Sequence
@@ -29,8 +28,7 @@ from sim.lidar import Lidar, LidarSpec
 from sim.moving_obstacles import MovingObstacle
 from sim.odometry import OdometryErrors, OdometryState, WheelOdometry
 from sim.urdf import RobotGeometry, robot_geometry, write_urdf
-
-LOG = logging.getLogger(__name__)
+from sim.world import ContactEvent, ContactWatch, add_prism, place_moving
 
 
 @dataclass(frozen=True)
@@ -67,15 +65,6 @@ class BodyState:
     pose: Pose
     v_mps: float
     omega_radps: float
-
-
-@dataclass(frozen=True)
-class ContactEvent:
-    """The robot touched obstacle `obstacle_index` (0-based, scenario order) at sim time `time_s`."""
-
-    time_s: float
-    obstacle_index: int
-    point_m: tuple[float, float]
 
 
 def wheel_speeds(
@@ -128,8 +117,7 @@ class TurtleBotSim:
         self._last_cmd_time_s = -math.inf
         self._cmd = (0.0, 0.0)
         self._wheel_targets = (0.0, 0.0)
-        self._touching: set[int] = set()
-        self.contact_events: list[ContactEvent] = []
+        self._contacts = ContactWatch(self._obstacles, self._touch_points)
         self._apply_wheels(0.0, 0.0)
         self.read_odometry()
 
@@ -188,17 +176,10 @@ class TurtleBotSim:
             c.changeDynamics(robot, index, linearDamping=0, angularDamping=0)
 
     def _add_obstacle(self, polygon: np.ndarray) -> int:
-        """A static convex prism: the polygon extruded from the floor to obstacle_height_m."""
-        c, h = self._client, self.config.obstacle_height_m
-        center = polygon.mean(axis=0)
-        local = polygon - center
-        vertices = [(x, y, z) for z in (0.0, h) for x, y in local]
-        shape = c.createCollisionShape(pybullet.GEOM_MESH, vertices=vertices)
-        body = c.createMultiBody(baseMass=0, baseCollisionShapeIndex=shape, basePosition=(*center, 0.0))
-        c.changeDynamics(body, -1, lateralFriction=self.config.obstacle_friction)
+        body = add_prism(self._client, polygon, self.config.obstacle_height_m, self.config.obstacle_friction)
         # The wheels' spheres are wider than the tyres; the wheel guards stand in for them here.
         for wheel in ("wheel_left_link", "wheel_right_link"):
-            c.setCollisionFilterPair(self._robot, body, self._joints[wheel], -1, enableCollision=0)
+            self._client.setCollisionFilterPair(self._robot, body, self._joints[wheel], -1, enableCollision=0)
         return body
 
     # --- drive -------------------------------------------------------------------------------
@@ -242,18 +223,11 @@ class TurtleBotSim:
             self._move_obstacles(self.time_s + self.config.time_step_s)
             self._client.stepSimulation()
             self._steps += 1
-            events.extend(self._new_contacts())
+            events.extend(self._contacts.update(self.time_s))
         return events
 
     def _move_obstacles(self, t_s: float) -> None:
-        for obstacle, body in zip(self.moving, self._moving_bodies):
-            if not obstacle.moves:
-                continue
-            dx, dy, phi = obstacle.transform(t_s - self.motion_start_s)
-            cx, cy = np.asarray(obstacle.polygon, dtype=float).mean(axis=0)
-            c, s = math.cos(phi), math.sin(phi)
-            position = (c * cx - s * cy + dx, s * cx + c * cy + dy, 0.0)
-            self._client.resetBasePositionAndOrientation(body, position, (0.0, 0.0, math.sin(phi / 2), math.cos(phi / 2)))
+        place_moving(self._client, self.moving, self._moving_bodies, t_s - self.motion_start_s)
 
     def moving_polygons(self) -> list[np.ndarray]:
         """Where each moving obstacle is now."""
@@ -265,27 +239,17 @@ class TurtleBotSim:
 
     # --- sensing -----------------------------------------------------------------------------
 
-    def _new_contacts(self) -> list[ContactEvent]:
-        """Contacts count once per touch: an obstacle that stays touched is not counted again."""
-        touching, events = set(), []
-        for index, body in enumerate(self._obstacles):
-            # Bullet keeps manifold points up to a small positive distance; only real touches count.
-            points = [p for p in self._client.getContactPoints(self._robot, body) if p[8] <= 0.0]
-            if not points:
-                continue
-            touching.add(index)
-            if index not in self._touching:
-                x, y, _ = points[0][5]
-                event = ContactEvent(self.time_s, index, (float(x), float(y)))
-                LOG.info("contact with obstacle %d at t=%.3f s, (%.3f, %.3f) m", index, event.time_s, x, y)
-                events.append(event)
-        self._touching = touching
-        self.contact_events.extend(events)
-        return events
+    def _touch_points(self, body: int) -> list[tuple[float, float, float]]:
+        # Bullet keeps manifold points up to a small positive distance; only real touches count.
+        return [p[5] for p in self._client.getContactPoints(self._robot, body) if p[8] <= 0.0]
+
+    @property
+    def contact_events(self) -> list[ContactEvent]:
+        return self._contacts.events
 
     @property
     def contact_count(self) -> int:
-        return len(self.contact_events)
+        return len(self._contacts.events)
 
     def _base_link(self) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
         """World position and orientation (x, y, z, w) of base_link."""

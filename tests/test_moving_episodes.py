@@ -11,7 +11,7 @@ import numpy as np
 from bomp_core.model.problem import Pose
 from bomp_core.model.scenario import load_scenario
 from sim.episode import EpisodeConfig, EpisodeResult, PlanPath
-from sim.moving_episodes import FAMILIES, judge, write_scene
+from sim.moving_episodes import FAMILIES, episode_config, judge, write_scene
 from sim.moving_figure import draw_moving_figure
 
 
@@ -40,3 +40,14 @@ def test_every_family_writes_a_scene_with_something_moving(tmp_path: Path) -> No
     for family in FAMILIES:
         problem = load_scenario(write_scene(family, 1, tmp_path))
         assert problem.is_dynamic, family
+
+
+def test_the_car_family_is_the_car_judged_by_its_slots_tolerance(tmp_path: Path) -> None:
+    config = episode_config("parking", 2, tmp_path, domain_id=1)
+    problem = load_scenario(config.scenario_path)
+    assert config.robot_model == "paper_car" and problem.is_dynamic
+    parameters = dict(config.planner_parameters)
+    assert parameters["goal_position_tolerance_m"] == problem.goal.position_tolerance_m == config.goal_position_tolerance_m
+    assert parameters["goal_heading_tolerance_rad"] == problem.goal.heading_tolerance_rad
+    crossing = episode_config("crossing", 2, tmp_path, domain_id=1)
+    assert crossing.robot_model == "burger" and crossing.goal_position_tolerance_m == 0.05

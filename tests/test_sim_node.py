@@ -24,6 +24,8 @@ from sensor_msgs.msg import LaserScan
 from std_msgs.msg import UInt32
 
 from bomp_core.model.scenario import SCENARIO_DIR, load_scenario
+from sim.car import CarSim
+from sim.moving_episodes import write_scene
 from sim.sim_node import SimNode
 from spinning import spin_until
 
@@ -233,10 +235,26 @@ def test_node_as_a_subprocess_with_plain_twist_and_waffle_pi(ros_context: Contex
 
 @pytest.mark.parametrize(
     ("name", "value", "message"),
-    [("odom_rate_hz", 30.0, "must divide"), ("robot_model", "paper_car", "burger or waffle_pi"),
-     ("robot_model", "tank", "unknown vehicle preset"), ("lidar", "hokuyo", "LDS-01, LDS-02")],
+    [("odom_rate_hz", 30.0, "must divide"), ("robot_model", "tank", "unknown vehicle preset"),
+     ("lidar", "hokuyo", "LDS-01, LDS-02")],
 )
 def test_node_rejects_bad_parameters(ros_context: Context, name: str, value: object, message: str) -> None:
     context = ros_context
     with pytest.raises(ValueError, match=message):
         SimNode(context=context, parameter_overrides=[Parameter(name, value=value)])
+
+
+def test_a_car_preset_drives_the_car_among_the_lots_moving_pedestrian(ros_context: Context, tmp_path: Path) -> None:
+    scene = write_scene("parking", 0, tmp_path)
+    node = SimNode(context=ros_context, parameter_overrides=[
+        Parameter("robot_model", value="paper_car"), Parameter("scenario", value=str(scene))])
+    try:
+        assert isinstance(node.sim, CarSim) and node.sim.lidar is None
+        assert len(node.sim.moving) == 1  # the pedestrian, a kinematic body
+        start = node.sim.ground_truth().pose
+        node.sim.command(1.0, 0.0)
+        node.sim.step(40)  # 0.2 s at 200 Hz
+        moved = node.sim.ground_truth().pose
+        assert math.hypot(moved.x - start.x, moved.y - start.y) == pytest.approx(0.2, abs=1e-6)
+    finally:
+        node.destroy_node()

@@ -261,3 +261,27 @@ def test_an_nlp_that_would_not_be_ready_in_the_time_left_is_not_loaded_but_wante
     assert cache.cost_s(other) == BUILD_GUESS_S  # nothing stored, nothing built yet
     with pytest.raises(NlpUnaffordable):
         cache.get(other, toy_nlp, affordable_s=1.0)
+
+
+def test_other_versions_go_oldest_first_while_the_directory_is_over_its_bound(tmp_path):
+    probe = NlpStore(tmp_path / "probe", code_digest="v1")
+    NlpCache(probe, "context").get(KEY, toy_nlp)
+    toy_bytes = sum(p.stat().st_size for p in entries(tmp_path / "probe"))
+    # Room for the new entry, our older one and one other version's.
+    store = NlpStore(tmp_path / "cache", code_digest="v1", max_bytes=toy_bytes + 2500)
+    store.directory.mkdir()
+    now = time.time()
+
+    def aged(name: str, age_s: float) -> Path:
+        path = tmp_path / "cache" / name
+        path.write_bytes(b"x" * 1000)
+        os.utime(path, (now - age_s, now - age_s))
+        return path
+
+    oldest = aged(f"{'0' * 16}-a{SUFFIX}", 300.0)
+    older = aged(f"{'1' * 16}-b{SUFFIX}", 200.0)
+    newest = aged(f"{'2' * 16}-c{SUFFIX}", 100.0)
+    ours = aged(f"{store.stamp}-ours{SUFFIX}", 400.0)  # the oldest, but this version's
+    NlpCache(store, "context").get(KEY, toy_nlp)  # a save, which prunes
+    assert not oldest.exists() and not older.exists()
+    assert newest.exists() and ours.exists()

@@ -13,6 +13,7 @@ import yaml
 
 from bomp_core.cli.bench import add_bench_parser
 from bomp_core.cli.library import add_library_option, add_library_parser, library_of
+from bomp_core.cli.nlp import add_nlp_parser
 from bomp_core.library import plan_with_library
 from bomp_core.ocp.nlp_store import ENV_DIR, NlpStore, default_directory
 from bomp_core.planner import BompPlanner, ConfigError, PlannerConfig, PlanStatus, config_from_mapping
@@ -68,7 +69,8 @@ def _plan(args: argparse.Namespace) -> int:
         if library is not None:
             print(f"  library: {library.path}, {len(library)} plans; "
                   + (f"started from entry {hit.entry_id} (ends {hit.end_shift_m:.3f} m away)" if hit else "no close entry"))
-        print(f"  NLPs: {cache.loaded} loaded in {cache.loaded_s:.2f} s, {cache.built} built in {cache.built_s:.2f} s "
+        print(f"  NLPs: {cache.loaded} loaded ({cache.compiled} compiled) in {cache.loaded_s:.2f} s, "
+              f"{cache.built} built in {cache.built_s:.2f} s "
               f"{where}")
         for s in result.stages:
             eps = "" if s.epsilon is None else f" eps={s.epsilon:g}"
@@ -153,6 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.set_defaults(func=_plot)
     add_bench_parser(sub)
     add_library_parser(sub)
+    add_nlp_parser(sub)
     d = sub.add_parser("demo", help="plan the TurtleBot3 scene and a parking case, write figures")
     d.add_argument("--out", default="out")
     _add_cache_flag(d)

@@ -286,9 +286,11 @@ def load_nlp(store: NlpStore, key_text: str) -> BuiltNlp | None:
 
 
 # What making an NLP ready costs before this process has measured it: loading a stored entry
-# (CasADi's deserialization and IPOPT's set-up, about 20 MB/s here) or building one.
+# (CasADi's deserialization and IPOPT's set-up, about 20 MB/s here), or its compiled library, or
+# building one.
 LOAD_BYTES_PER_S = 20e6
 BUILD_GUESS_S = 3.0
+COMPILED_LOAD_S = 0.05  # a compiled entry's library (`bomp_core.ocp.nlp_compiled`), with nlpsol's set-up
 
 
 class NlpUnaffordable(RuntimeError):
@@ -310,9 +312,11 @@ class NlpCache:
     _built: dict[Hashable, BuiltNlp] = field(default_factory=dict)
     loaded: int = 0  # NLPs this cache took from its store, and the seconds that took
     loaded_s: float = 0.0
+    compiled: int = 0  # those of them from their compiled library; the others' unpacking took:
+    unpacked_s: float = 0.0
     built: int = 0  # NLPs this cache built, and the seconds that took (with saving them)
     built_s: float = 0.0
-    loaded_bytes: int = 0
+    unpacked_bytes: int = 0
     # Keys a call could not afford, and their builds: what `wanted_steps` makes ready later.
     wanted: dict[Hashable, Callable[[], BuiltNlp]] = field(default_factory=dict)
 
@@ -329,12 +333,16 @@ class NlpCache:
             raise NlpUnaffordable(f"making an NLP ready would take about {cost_s:.1f} s, {affordable_s:.2f} s were left")
         t = time.perf_counter()
         key_text = self._key_text(key)
+        compiled = self.store is not None and self.store.compiled(key_text)
         nlp = load_nlp(self.store, key_text) if self.store is not None else None
         self.wanted.pop(key, None)
         if nlp is not None:
             self.loaded += 1
             self.loaded_s += time.perf_counter() - t
-            self.loaded_bytes += self._stored_bytes(key_text) or 0
+            self.compiled += compiled
+            if not compiled:  # the load rate of `cost_s` is the unpacking's
+                self.unpacked_s += time.perf_counter() - t
+                self.unpacked_bytes += self._stored_bytes(key_text) or 0
         else:
             nlp = build()
             if self.store is not None:
@@ -349,9 +357,12 @@ class NlpCache:
         process's measured load rate; else the mean of its builds so far."""
         if key in self._built:
             return 0.0
-        size = self._stored_bytes(self._key_text(key)) if self.store is not None else None
+        key_text = self._key_text(key)
+        size = self._stored_bytes(key_text) if self.store is not None else None
+        if size is not None and self.store.compiled(key_text):
+            return COMPILED_LOAD_S
         if size is not None:
-            rate = self.loaded_bytes / self.loaded_s if self.loaded and self.loaded_s > 0 else LOAD_BYTES_PER_S
+            rate = self.unpacked_bytes / self.unpacked_s if self.unpacked_s > 0 else LOAD_BYTES_PER_S
             return size / rate
         return self.built_s / self.built if self.built else BUILD_GUESS_S
 

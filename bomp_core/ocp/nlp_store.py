@@ -9,6 +9,8 @@ counts as missing: the caller builds again and overwrites it.
 
 Entry names hash everything a build depends on besides its key: the CasADi and numpy versions
 and the source of the packages that build NLPs, so that a code change never loads a stale NLP.
+An entry compiled by `bomp nlp compile` has its library beside it (`bomp_core.ocp.nlp_compiled`),
+which a load takes instead of the payload.
 """
 
 from __future__ import annotations
@@ -26,6 +28,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from bomp_core.ocp.nlp_compiled import LIBRARY_SUFFIX, compile_functions, library_path, load_library
+
 FORMAT = 1
 SUFFIX = ".nlp"
 ENV_DIR = "BOMP_NLP_CACHE_DIR"
@@ -33,8 +37,11 @@ ENV_DIR = "BOMP_NLP_CACHE_DIR"
 # the vehicle models and their footprints, the planner's stages, the bench methods' own builds).
 _NLP_PACKAGES = ("geometry", "model", "ocp", "collision", "planner", "bench/methods")
 # Entries of other code versions are removed once this old (a checkout shared by branches
-# rebuilds at most once a switch, and the directory does not grow without end).
+# rebuilds at most once a switch), or, oldest first, while the directory holds more than
+# MAX_BYTES: one version's whole set is under 1 GB, and a developer's every edit of the NLP
+# source is a new version.
 STALE_AFTER_S = 7 * 24 * 3600.0
+MAX_BYTES = 2 * 2**30
 
 
 def source_digest(root: Path | None = None) -> str:
@@ -48,6 +55,22 @@ def source_digest(root: Path | None = None) -> str:
             h.update(path.read_bytes())
             h.update(b"\0")
     return h.hexdigest()
+
+
+def _unpacked(header: dict[str, Any], payload: bytes) -> tuple[ca.Function, ...]:
+    """The functions of a payload that matches its header; ValueError otherwise."""
+    if len(payload) != header.get("length") or zlib.crc32(payload) != header.get("crc32"):
+        raise ValueError("the payload does not match its header")
+    unpacker = ca.StringDeserializer(payload.decode("ascii"))
+    functions = tuple(unpacker.unpack() for _ in range(int(header["functions"])))
+    if not all(isinstance(fn, ca.Function) for fn in functions):
+        raise ValueError("the payload holds something else than functions")
+    return functions
+
+
+def _entry_of(library: Path) -> Path:
+    """The entry a compiled library was built from (its name without the CRC)."""
+    return library.with_name(library.stem.rsplit("-", 1)[0] + SUFFIX)
 
 
 def cache_path(env_var: str, name: str) -> Path:
@@ -72,10 +95,12 @@ class StoredEntry:
 
 @dataclass(frozen=True)
 class NlpStore:
-    """A directory of entries. code_digest defaults to `source_digest()` of this checkout."""
+    """A directory of entries. code_digest defaults to `source_digest()` of this checkout;
+    max_bytes bounds what other code versions may keep there (`MAX_BYTES`)."""
 
     directory: Path
     code_digest: str = field(default_factory=source_digest)
+    max_bytes: int = MAX_BYTES
 
     @property
     def stamp(self) -> str:
@@ -88,21 +113,53 @@ class NlpStore:
         return Path(self.directory) / f"{self.stamp}-{digest}{SUFFIX}"
 
     def load(self, key_text: str) -> StoredEntry | None:
-        """The entry for key_text, or None when there is none or it does not read back whole."""
+        """The entry for key_text, or None when there is none or it does not read back whole. Its
+        compiled library (`bomp_core.ocp.nlp_compiled`), when there is one, instead of its payload."""
+        path = self.path_for(key_text)
         try:
-            with open(self.path_for(key_text), "rb") as f:
+            with open(path, "rb") as f:
                 header = json.loads(f.readline())
+                if not isinstance(header, dict) or header.get("format") != FORMAT or header.get("key") != key_text:
+                    return None
+                compiled = load_library(library_path(path, int(header["crc32"])), header.get("names") or [])
+                if compiled is not None and len(compiled) == int(header["functions"]):
+                    return StoredEntry(header, compiled)
                 payload = f.read()
-            if (not isinstance(header, dict) or header.get("format") != FORMAT or header.get("key") != key_text
-                    or len(payload) != header.get("length") or zlib.crc32(payload) != header.get("crc32")):
-                return None
-            unpacker = ca.StringDeserializer(payload.decode("ascii"))
-            functions = tuple(unpacker.unpack() for _ in range(int(header["functions"])))
+            return StoredEntry(header, _unpacked(header, payload))
         except (OSError, ValueError, KeyError, TypeError, RuntimeError):
             return None
-        if not all(isinstance(fn, ca.Function) for fn in functions):
-            return None
-        return StoredEntry(header, functions)
+
+    def compiled(self, key_text: str) -> bool:
+        """Whether the entry for key_text has its compiled library (loads in milliseconds)."""
+        path = self.path_for(key_text)
+        try:
+            with open(path, "rb") as f:
+                header = json.loads(f.readline())
+            return library_path(path, int(header["crc32"])).is_file()
+        except (OSError, ValueError, KeyError, TypeError):
+            return False
+
+    def compile(self, path: Path) -> Path:
+        """Compile one entry of this store to its library (`bomp_core.ocp.nlp_compiled`); raises
+        CompileError, or ValueError for an entry that does not read back whole."""
+        with open(path, "rb") as f:
+            header = json.loads(f.readline())
+            payload = f.read()
+        functions = _unpacked(header, payload)
+        return compile_functions(functions, library_path(path, int(header["crc32"])))
+
+    def uncompiled(self) -> list[Path]:
+        """This code version's entries without a library yet, largest first."""
+        found = []
+        for path in Path(self.directory).glob(f"{self.stamp}-*{SUFFIX}"):
+            try:
+                with open(path, "rb") as f:
+                    header = json.loads(f.readline())
+                if not library_path(path, int(header["crc32"])).is_file():
+                    found.append((path.stat().st_size, path))
+            except (OSError, ValueError, KeyError, TypeError):
+                continue
+        return [path for _, path in sorted(found, reverse=True)]
 
     def save(self, key_text: str, header: dict[str, Any], functions: tuple[ca.Function, ...]) -> bool:
         """Write the entry atomically; False (and nothing written) when the directory refuses it."""
@@ -111,7 +168,7 @@ class NlpStore:
             packer.pack(fn)
         payload = packer.encode().encode("ascii")
         head = dict(header, format=FORMAT, key=key_text, functions=len(functions), length=len(payload),
-                    crc32=zlib.crc32(payload))
+                    crc32=zlib.crc32(payload), names=[fn.name() for fn in functions])
         target = self.path_for(key_text)
         tmp = None
         try:
@@ -122,6 +179,8 @@ class NlpStore:
                 f.write(line)
                 f.write(payload)
             os.replace(tmp, target)
+            for library in target.parent.glob(f"{target.stem}-*{LIBRARY_SUFFIX}"):
+                library.unlink(missing_ok=True)  # a library of the entry this one replaces
         except (OSError, TypeError, ValueError):
             if tmp is not None:
                 Path(tmp).unlink(missing_ok=True)
@@ -130,14 +189,29 @@ class NlpStore:
         return True
 
     def _prune(self) -> None:
-        """Remove other code versions' entries and abandoned temporary files, once old enough."""
+        """Remove abandoned temporary files, and other code versions' entries once old enough or
+        while the directory holds more than `max_bytes` (oldest first). This version's entries stay."""
         now = time.time()
+        others: list[tuple[float, int, Path]] = []
+        total = 0
+        kept = (SUFFIX, LIBRARY_SUFFIX)
         for path in Path(self.directory).iterdir():
-            ours = path.name.startswith(self.stamp + "-") and path.suffix == SUFFIX
-            if ours or not (path.suffix in (SUFFIX, ".tmp")):
+            if path.suffix not in (*kept, ".tmp"):
                 continue
             try:
-                if now - path.stat().st_mtime > (STALE_AFTER_S if path.suffix == SUFFIX else 3600.0):
-                    path.unlink()
+                stat = path.stat()
             except OSError:
-                pass  # another process pruned or replaced it first; nothing left to do
+                continue  # another process pruned or replaced it first
+            ours = path.name.startswith(self.stamp + "-") and path.suffix in kept
+            orphan = path.suffix == LIBRARY_SUFFIX and not _entry_of(path).exists()
+            if orphan or (not ours and now - stat.st_mtime > (STALE_AFTER_S if path.suffix in kept else 3600.0)):
+                path.unlink(missing_ok=True)
+                continue
+            total += stat.st_size
+            if not ours and path.suffix in kept:
+                others.append((stat.st_mtime, stat.st_size, path))
+        for _, size, path in sorted(others):
+            if total <= self.max_bytes:
+                break
+            path.unlink(missing_ok=True)
+            total -= size

@@ -150,6 +150,12 @@ class MovingConfig:
     # J_a for moving obstacles: a solution shifts in time too, so a point meets one that was far
     # from the seed's point at the seed's time.
     active_threshold: float = 0.7
+    # Stage 2's IPOPT options on top of `stage2.solver_options`. Its seed (the yielding drive, or
+    # stage 1's result) is near the solution, and where a contact is at a vertex its APMJ weights
+    # (x, y ≥ 0) sit on their bound 0; IPOPT's default push (1e-2) moves every such start off its
+    # bound, and the solve then spends iterations coming back (docs/decisions.md, "Stage 2's bound
+    # push among moving obstacles").
+    stage2_solver_options: tuple[tuple[str, Any], ...] = (("ipopt.bound_push", 1e-4), ("ipopt.bound_frac", 1e-4))
 
 
 @dataclass(frozen=True)

@@ -277,6 +277,7 @@ class Stage2:
             poses = ca.horzcat(poses, ps.states_at_free(draft.syms, draft.builder, per_segment)[:3, :])
         Apmj(cfg.stage2.slots).declare(draft.builder, poses, ctx.center_b, draft.syms.t_final if moving else None)
         options = dict(cfg.solver_options) | dict(cfg.stage2.solver_options)
+        options |= dict(cfg.moving.stage2_solver_options) if moving else {}
         return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.constraints.bound_between)
 
 

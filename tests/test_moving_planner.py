@@ -14,6 +14,7 @@ from bomp_core.geometry.motion import polygons_at
 from bomp_core.model.problem import Pose, Start
 from bomp_core.model.scenario import load_scenario, SCENARIO_DIR
 from bomp_core.ocp.nlp_store import NlpStore, default_directory
+from bomp_core.planner import core
 from bomp_core.planner.core import BompPlanner
 from bomp_core.planner.quick import search_plan
 from bomp_core.validation import validate
@@ -115,14 +116,23 @@ def test_a_car_in_motion_brakes_with_its_steering_held_before_the_search_plan():
     assert validate(moving, motion).ok and shapely_hits(moving, motion) == 0
 
 
-def test_a_replan_in_motion_out_of_time_among_moving_obstacles_answers_with_the_braking_search_plan(planner):
+def test_a_replan_in_motion_out_of_time_among_moving_obstacles_answers_with_the_braking_search_plan(
+        planner, monkeypatch):
     # Given the rest of a running plan, with no time for stage 2 (the caller gives up right
     # after the search): what it hands over is the search's plan, braking first, validated.
     problem = corridor_crossing(3)
     moving = dataclasses.replace(problem, start=Start(Pose(0.7, 0.0, 0.0), v_mps=0.22))
     guess = search_plan(dataclasses.replace(moving, start=Start(moving.start.pose))).trajectory
-    polls = iter([False])
-    result = planner.plan(moving, guess, cancelled=lambda: next(polls, True))
+    searched = []
+
+    def search_then_give_up(*args, **kwargs):
+        result = search_plan(*args, **kwargs)
+        searched.append(result)
+        return result
+
+    monkeypatch.setattr(core, "search_plan", search_then_give_up)
+    result = planner.plan(moving, guess, cancelled=lambda: bool(searched))
+    assert len(searched) == 1
     assert result.status.value == "partial", result.reason
     motion = result.trajectory
     assert motion.commanded[0, 0] == pytest.approx(0.22)

@@ -17,6 +17,7 @@ from bomp_core.geometry.footprint import ObstacleSet, inflate_convex
 from bomp_core.bench.scenes import tb3_room
 from bomp_core.search.config import SearchConfig
 from bomp_core.search.grid import HeuristicGrid
+from bomp_core.search.hybrid_astar import hybrid_astar
 from bomp_core.search.tree import Context as SearchContext
 from bomp_core.model.vehicles import BURGER, PAPER_CAR, footprint_array
 from bomp_core.search.warmstart import cruise_speed_mps, search_guess, timed_guess
@@ -297,3 +298,22 @@ def test_a_search_out_of_budget_in_a_dense_room_finds_its_path_on_a_coarser_latt
     end = path.poses[-1]
     assert np.hypot(*(end[:2] - room.goal.pose.as_array()[:2])) <= room.goal.position_tolerance_m
     assert_footprint_clear(room, path.poses)
+
+
+def test_a_search_told_to_stop_ends_at_its_next_expansion_and_tries_no_coarser_retry():
+    problem = load_scenario(SCENARIO_DIR / "tb3_experiment.yaml")
+    full = hybrid_astar(problem)
+    assert full is not None and full.expansions > 40
+    polls = []
+
+    def stop_after(n):
+        def stop():
+            polls.append(1)
+            return len(polls) > n
+        return stop
+
+    early = hybrid_astar(problem, stop=stop_after(10))
+    assert early is None or early.expansions <= 2 * 10  # both trees grow once a poll
+    polls.clear()
+    assert search_guess(problem, stop=stop_after(0)) is None
+    assert len(polls) == 2  # the search's first poll, and the check before a coarser retry

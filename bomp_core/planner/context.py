@@ -55,8 +55,7 @@ class Solved:
 class Budget:
     """When a plan call gives up: at time.perf_counter() `deadline_s`, or as soon as `cancelled()`
     (the caller no longer wants the plan: a superseded request), whichever comes first. Every
-    stage checks it between solves and IPOPT at every iteration; the search only by its own time
-    limit, set from deadline_s."""
+    stage checks it between solves, IPOPT at every iteration and the search at every expansion."""
 
     deadline_s: float = math.inf
     cancelled: Callable[[], bool] = never

@@ -161,7 +161,7 @@ class BompPlanner:
             return None
         if self.config.initial_guess is not InitialGuess.SEARCH:
             return None
-        quick = self._search_plan(problem, budget.left_s())
+        quick = self._search_plan(problem, budget)
         return quick if quick.status is PlanStatus.SUCCESS else None
 
     def _instead_of_failure(self, problem: PlanningProblem, local: PlanningProblem, shift: tuple[float, float],
@@ -199,17 +199,18 @@ class BompPlanner:
         """Where the optimisation of the search's path did not validate, that path driven
         exactly, if it validates: PARTIAL, a plan the robot can drive rather than none."""
         fresh = quick is None  # a quick plan given is already among the failed plan's stages
-        quick = quick or self._search_plan(problem, budget.left_s())
+        quick = quick or self._search_plan(problem, budget)
         if quick.status is not PlanStatus.SUCCESS:
             return failed
         return replace(quick, status=PlanStatus.PARTIAL, stages=failed.stages + (quick.stages if fresh else ()),
                        total_s=time.perf_counter() - t0, unvalidated=failed.unvalidated,
                        reason=f"{failed.reason}; returning the search's path, driven exactly (not optimised)")
 
-    def _search_plan(self, problem: PlanningProblem, time_limit_s: float | None) -> PlanResult:
-        """The search's path driven and validated, with the clearance the safety margin keeps."""
-        search = self.config.search.with_clearance(margin_clearance_m(problem)).within(time_limit_s)
-        return search_plan(problem, replace(self.config, search=search))
+    def _search_plan(self, problem: PlanningProblem, budget: Budget) -> PlanResult:
+        """The search's path driven and validated, with the clearance the safety margin keeps;
+        the search ends with the budget (its deadline, or a caller that cancels)."""
+        search = self.config.search.with_clearance(margin_clearance_m(problem)).within(budget.left_s())
+        return search_plan(problem, replace(self.config, search=search), budget.spent)
 
     def plan_quick(self, problem: PlanningProblem, time_limit_s: float | None = None,
                    cancelled: Callable[[], bool] = never) -> PlanResult:
@@ -218,7 +219,8 @@ class BompPlanner:
         follow from its rest as the initial guess. Where there is no such path (the search fails,
         the start needs an escape) the whole algorithm answers instead."""
         if blocked_result(problem) is None:
-            quick = self._search_plan(problem, time_limit_s)
+            deadline_s = time.perf_counter() + time_limit_s if time_limit_s is not None else math.inf
+            quick = self._search_plan(problem, Budget(deadline_s, cancelled))
             if quick.status is PlanStatus.SUCCESS:
                 return replace(quick, status=PlanStatus.PARTIAL,
                                reason="the search's path, driven exactly (not optimised)")

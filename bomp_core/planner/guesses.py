@@ -38,7 +38,7 @@ def default_guess(
         t = time.perf_counter()
         search = config.search.within(budget.left_s())  # the search shares the plan's time budget
         guess = spacetime_guess if problem.is_dynamic else search_guess
-        found = guess(problem, config.stage1.nodes, search)
+        found = guess(problem, config.stage1.nodes, search, stop=budget.spent)
         status = "found" if found else "no path (straight-line guess instead)"
         its = found[1].expansions if found else 0
         stages.append(StageStats("search", None, config.stage1.nodes, its, status,

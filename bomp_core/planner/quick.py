@@ -88,21 +88,23 @@ def margin_clearance_m(problem: PlanningProblem) -> float:
     return float(delta / (1.0 - delta) * np.max(h))
 
 
-def search_plan(problem: PlanningProblem, config: PlannerConfig = PlannerConfig()) -> PlanResult:
-    """The search's path, driven and validated (SUCCESS: of this method; see the module docstring)."""
+def search_plan(problem: PlanningProblem, config: PlannerConfig = PlannerConfig(),
+                stop: Callable[[], bool] | None = None) -> PlanResult:
+    """The search's path, driven and validated (SUCCESS: of this method; see the module docstring).
+    stop: polled by the search (`hybrid_astar`), e.g. a plan's deadline or cancellation."""
     t0 = time.perf_counter()
     blocked = blocked_result(problem)
     if blocked is not None:
         return blocked
     brake = _braking(problem)
     if brake is not None:
-        return _after_braking(problem, brake, config, t0)
+        return _after_braking(problem, brake, config, t0, stop)
     dx, dy = -problem.start.pose.x, -problem.start.pose.y
     local = problem.translated(dx, dy)
     if local.is_dynamic:
-        result = _yielding_search_plan(local, config, t0)
+        result = _yielding_search_plan(local, config, t0, stop)
     else:
-        found = search_guess(local, config.stage1.nodes, config.search)
+        found = search_guess(local, config.stage1.nodes, config.search, stop=stop)
         stages = [_search_stage(found, t0)]
         result = (drive_and_validate(local, path_pieces(_geometric(found[1])), stages, t0) if found is not None
                   else _no_path(local, stages, t0))
@@ -117,12 +119,13 @@ def _braking(problem: PlanningProblem) -> Motion | None:
     return braking(vehicle, start.pose.as_array(), start.v_mps, second, problem.beta)
 
 
-def _after_braking(problem: PlanningProblem, brake: Motion, config: PlannerConfig, t0: float) -> PlanResult:
+def _after_braking(problem: PlanningProblem, brake: Motion, config: PlannerConfig, t0: float,
+                   stop: Callable[[], bool] | None) -> PlanResult:
     """The start in motion braked to rest, then the search's plan from there (module docstring)."""
     end = brake.states[:, -1]
     steer = float(end[3]) if problem.vehicle.is_car else None
     at_rest = dataclasses.replace(problem, start=Start(Pose(*map(float, end[:3])), steer)).advanced(brake.t_final_s)
-    then = search_plan(at_rest, config)
+    then = search_plan(at_rest, config, stop)
     stages = list(then.stages)
     if then.trajectory is None:
         return PlanResult(then.status, f"after braking to rest: {then.reason}", problem, stages=tuple(stages),
@@ -130,7 +133,8 @@ def _after_braking(problem: PlanningProblem, brake: Motion, config: PlannerConfi
     return _validated(problem, joined(brake, then.trajectory), stages, time.perf_counter(), t0)
 
 
-def _yielding_search_plan(local: PlanningProblem, config: PlannerConfig, t0: float) -> PlanResult:
+def _yielding_search_plan(local: PlanningProblem, config: PlannerConfig, t0: float,
+                          stop: Callable[[], bool] | None) -> PlanResult:
     """Among moving obstacles: the search's path driven, timed to yield, searched again around a
     meeting that no timing avoids (`bomp_core.search.spacetime.yielding_search`)."""
 
@@ -142,7 +146,7 @@ def _yielding_search_plan(local: PlanningProblem, config: PlannerConfig, t0: flo
         return _poses_of(motion), motion
 
     found, motion, warp = yielding_search(local, config.stage1.nodes, config.search, TimingConfig(), YieldConfig(),
-                                          timed)
+                                          timed, stop)
     stages = [_search_stage(found, t0)]
     if found is None or motion is None:
         return _no_path(local, stages, t0)

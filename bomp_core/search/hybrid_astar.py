@@ -18,6 +18,7 @@ heuristic), `tree` (one search direction); this module drives the two trees.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -28,9 +29,12 @@ from bomp_core.search.pieces import GeometricPath, assemble, reversed_chunk
 from bomp_core.search.tree import Context, Tree
 
 
-def hybrid_astar(problem: PlanningProblem, config: SearchConfig | None = None) -> GeometricPath | None:
+def hybrid_astar(problem: PlanningProblem, config: SearchConfig | None = None,
+                 stop: Callable[[], bool] | None = None) -> GeometricPath | None:
     """A collision-free path from the start to the goal, or None when there is none (proved by the
-    2-D grid) or the budget (max_expansions, time_limit_s) ran out.
+    2-D grid) or the budget (max_expansions, time_limit_s) ran out. stop: polled at every
+    expansion; once true the search ends as at its time limit (a plan's deadline, or a caller
+    that no longer wants the plan).
 
     Two trees grow in turn, from the start and (config.bidirectional) from the goal: the second
     wins when the goal sits in a tight spot, from which getting out is easier than getting in.
@@ -51,7 +55,10 @@ def hybrid_astar(problem: PlanningProblem, config: SearchConfig | None = None) -
     if config.bidirectional:
         trees.append(Tree(ctx, ctx.goal, ctx.start, (0.0, 0.0)))  # the start must be met exactly
     first = None
+    stop = stop or _never
     while sum(t.expansions for t in trees) < config.max_expansions and time.perf_counter() - t0 < config.time_limit_s:
+        if stop():
+            break
         active = [t for t in trees if not t.exhausted]
         if not active:
             break
@@ -63,6 +70,10 @@ def hybrid_astar(problem: PlanningProblem, config: SearchConfig | None = None) -
         if first is not None and total >= first + max(config.goal.polish_min_expansions, config.goal.polish_fraction * first):
             break
     return _best_path(ctx, trees, sum(t.expansions for t in trees), time.perf_counter() - t0)
+
+
+def _never() -> bool:
+    return False
 
 
 def _best_path(ctx: Context, trees: list[Tree], expansions: int, seconds: float) -> GeometricPath | None:

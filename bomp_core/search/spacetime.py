@@ -72,31 +72,35 @@ class Meeting:
 
 
 def spacetime_guess(problem: PlanningProblem, n_nodes: int, config: SearchConfig = SearchConfig(),
-                    timing: TimingConfig = TimingConfig(),
-                    yielding: YieldConfig = YieldConfig()) -> tuple[Trajectory, SearchResult] | None:
+                    timing: TimingConfig = TimingConfig(), yielding: YieldConfig = YieldConfig(),
+                    stop: Callable[[], bool] | None = None) -> tuple[Trajectory, SearchResult] | None:
     """A path among the static obstacles timed to yield to the moving ones, on n_nodes LGL nodes;
-    the nominal timing of the last path when no yielding timing is found; None without a path."""
+    the nominal timing of the last path when no yielding timing is found; None without a path
+    (stop: as for `search_guess`)."""
 
     def timed(found: tuple[Trajectory, SearchResult]) -> TimedPath:
         return TimedPath.of(found[1], problem.vehicle, problem.beta, timing)
 
     found, path, warp = yielding_search(problem, n_nodes, config, timing, yielding,
-                                        lambda f: (lambda t, p=timed(f): p.at(t)[0], timed(f)))
+                                        lambda f: (lambda t, p=timed(f): p.at(t)[0], timed(f)), stop)
     if found is None or warp is None:
         return found
     return warped_guess(problem, path, warp, n_nodes), found[1]
 
 
 def yielding_search(problem: PlanningProblem, n_nodes: int, config: SearchConfig, timing: TimingConfig,
-                    yielding: YieldConfig, timed: Callable[[tuple[Trajectory, SearchResult]], tuple]):
+                    yielding: YieldConfig, timed: Callable[[tuple[Trajectory, SearchResult]], tuple],
+                    stop: Callable[[], bool] | None = None):
     """The search, and its path timed (timed(found) → (poses at nominal times, the timed path
-    with its t_final_s)) and warped to yield; searched again around a meeting no warp avoids.
-    (found, timed path, warp): the warp None when none was found (found the last path), found
-    None without a path."""
+    with its t_final_s)) and warped to yield; searched again around a meeting no warp avoids,
+    until stop() (`search_guess`). (found, timed path, warp): the warp None when none was found
+    (found the last path), found None without a path."""
     searched = problem.static_part()
     last = (None, None, None)
     for _ in range(yielding.detours + 1):
-        found = search_guess(searched, n_nodes, config, timing)
+        if stop is not None and stop() and last[0] is not None:
+            break
+        found = search_guess(searched, n_nodes, config, timing, stop)
         if found is None:
             break
         poses_at, path = timed(found)

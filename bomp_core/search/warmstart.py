@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -240,14 +241,15 @@ def assemble_guess(vehicle: VehicleModel, poses: np.ndarray, speed: np.ndarray, 
 
 # ---------------------------------------------------------------------------- entry point
 def search_guess(problem: PlanningProblem, n_nodes: int = 15, config: SearchConfig = SearchConfig(),
-                 timing: TimingConfig = TimingConfig()) -> tuple[Trajectory, SearchResult] | None:
+                 timing: TimingConfig = TimingConfig(),
+                 stop: Callable[[], bool] | None = None) -> tuple[Trajectory, SearchResult] | None:
     """A collision-free path to the goal and its timed guess on n_nodes LGL nodes, or None when the
     search proves the goal unreachable or spends its budget (config.max_expansions, time_limit_s)
-    and that of its coarser retry (`SearchConfig.coarser`)."""
+    and that of its coarser retry (`SearchConfig.coarser`), or stop() (`hybrid_astar`) says so."""
     t0 = time.perf_counter()
-    path = hybrid_astar(problem, config)
-    if path is None and config.coarse_factor > 1.0 and not goal_unreachable(problem, config):
-        path = hybrid_astar(problem, config.coarser())
+    path = hybrid_astar(problem, config, stop)
+    if path is None and config.coarse_factor > 1.0 and not (stop and stop()) and not goal_unreachable(problem, config):
+        path = hybrid_astar(problem, config.coarser(), stop)
     if path is None:
         return None
     segments = time_segments(path, problem.vehicle, problem.beta, timing)

@@ -4,8 +4,8 @@ One planner lives as long as the worker (the node's: a `ProcessPlanner`, whose c
 holds the BompPlanner): it caches its CasADi NLPs per problem structure, so only the first plan
 of a structure pays for building them. It is called from the worker thread only (the cache is
 not thread-safe). A request superseded while it runs is cancelled: the planner gives it up at its
-next solver iteration (`bomp_core.planner.context.Budget`; the search runs on to its own time
-limit), and the caller ignores its outcome. Requests still queued when superseded are skipped.
+next solver iteration or search expansion (`bomp_core.planner.context.Budget`), and the caller
+ignores its outcome. Requests still queued when superseded are skipped.
 """
 
 from __future__ import annotations

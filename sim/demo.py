@@ -14,8 +14,9 @@ replan points), `<out>/demo_states.png` (states and controls over time, planned 
 cmd_vel, plan, plan_markers, obstacles, bomp/status, goal_pose, sim/contacts; `sim.recorder`),
 which `ros2 bag info`/`ros2 bag play` and Foxglove open. With `--scenario` (a family of
 `sim.moving_episodes`, crossing, head_on, two_crossing, overtaking or parking (the car), with a
-seed, or a scenario file) the episode is that scene, without odometry errors, and `<out>/demo_moving.png` shows the
-planned footprints and the moving obstacles at the same instants, coloured by time.
+seed, or a scenario file) the episode is that scene, without odometry errors, and
+`<out>/demo_moving.png` shows the planned footprints and the moving obstacles at the same
+instants, coloured by time.
 Exit status 0 only when the robot reached the goal (5 cm, 0.1 rad of ground truth; a car its slot's
 tolerance) without contact.
 

@@ -199,11 +199,11 @@ class EpisodeResult:
     def reached(self, position_tolerance_m: float | None = None, heading_tolerance_rad: float | None = None) -> bool:
         """Succeeded, within tolerance of the goal by ground truth (None: the config's), and never
         touched an obstacle."""
-        position_tolerance_m = self.config.goal_position_tolerance_m if position_tolerance_m is None else position_tolerance_m
-        heading_tolerance_rad = self.config.goal_heading_tolerance_rad if heading_tolerance_rad is None else heading_tolerance_rad
+        cfg = self.config
+        position_m = cfg.goal_position_tolerance_m if position_tolerance_m is None else position_tolerance_m
+        heading_rad = cfg.goal_heading_tolerance_rad if heading_tolerance_rad is None else heading_tolerance_rad
         return (self.final_state == State.SUCCEEDED and self.contacts == 0
-                and self.position_error_m <= position_tolerance_m
-                and self.heading_error_rad <= heading_tolerance_rad)
+                and self.position_error_m <= position_m and self.heading_error_rad <= heading_rad)
 
 
 def scaled_scenario(source: Path, factor: float, out_path: Path) -> Path:

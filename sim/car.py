@@ -25,7 +25,7 @@ from sim.kinematics import unicycle_step
 from sim.moving_obstacles import MovingObstacle
 from sim.odometry import OdometryState
 from sim.turtlebot import BodyState, SimConfig
-from sim.world import ContactEvent, ContactWatch, add_prism, place_moving
+from sim.world import ContactEvent, ContactWatch, SimRobot, add_prism, place_moving
 
 CAR_HEIGHT_M = 1.5
 # Below this speed a yaw rate implies no steering angle: the wheels keep theirs.
@@ -39,7 +39,7 @@ def car_yaw_rate(v_mps: float, omega_radps: float, model: BicycleModel) -> float
     return float(np.clip(omega_radps, -limit, limit))
 
 
-class CarSim:
+class CarSim(SimRobot):
     """The car, the ground and the obstacles in one private pybullet world (`TurtleBotSim`'s
     interface: command, step, odometry, ground truth, contacts; no lidar)."""
 
@@ -63,24 +63,8 @@ class CarSim:
         self._moving_bodies = [add_prism(self._client, np.asarray(m.polygon, dtype=float), height, friction)
                                for m in self.moving]
         self._contacts = ContactWatch(bodies + self._moving_bodies, self._touch_points)
-        self._steps = 0
-        self._cmd = (0.0, 0.0)
         self._twist = (0.0, 0.0)
-        self._last_cmd_time_s = -math.inf
         self._place_robot()
-
-    @property
-    def time_s(self) -> float:
-        return self._steps * self.config.time_step_s
-
-    def command(self, v_mps: float, omega_radps: float) -> None:
-        """A cmd_vel arrives now (sim time); it holds until the next one or the timeout."""
-        self._cmd = (float(v_mps), float(omega_radps))
-        self._last_cmd_time_s = self.time_s
-
-    @property
-    def stopped_by_timeout(self) -> bool:
-        return self.time_s - self._last_cmd_time_s > self.config.cmd_timeout_s
 
     def step(self, steps: int = 1) -> list[ContactEvent]:
         """Advance `steps` physics steps; returns the contact events that began meanwhile."""
@@ -109,18 +93,6 @@ class CarSim:
     def _touch_points(self, body: int) -> list[tuple[float, float, float]]:
         return [p[5] for p in self._client.getClosestPoints(self._robot, body, 0.0) if p[8] <= 0.0]
 
-    def moving_polygons(self) -> list[np.ndarray]:
-        """Where each moving obstacle is now."""
-        return [m.at(self.time_s - self.motion_start_s) for m in self.moving]
-
-    @property
-    def contact_events(self) -> list[ContactEvent]:
-        return self._contacts.events
-
-    @property
-    def contact_count(self) -> int:
-        return len(self._contacts.events)
-
     def ground_truth(self) -> BodyState:
         x, y, theta = self._pose
         return BodyState(Pose(float(x), float(y), float(theta)), *self._twist)
@@ -131,14 +103,3 @@ class CarSim:
 
     def scan(self) -> np.ndarray:
         raise RuntimeError("the car in the sim has no lidar")
-
-    def close(self) -> None:
-        if self._client is not None:
-            self._client.disconnect()
-            self._client = None
-
-    def __enter__(self) -> CarSim:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()

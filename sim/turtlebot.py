@@ -28,7 +28,7 @@ from sim.lidar import Lidar, LidarSpec
 from sim.moving_obstacles import MovingObstacle
 from sim.odometry import OdometryErrors, OdometryState, WheelOdometry
 from sim.urdf import RobotGeometry, robot_geometry, write_urdf
-from sim.world import ContactEvent, ContactWatch, add_prism, place_moving
+from sim.world import ContactEvent, ContactWatch, SimRobot, add_prism, place_moving
 
 
 @dataclass(frozen=True)
@@ -80,7 +80,7 @@ def wheel_speeds(
     return float(left), float(right)
 
 
-class TurtleBotSim:
+class TurtleBotSim(SimRobot):
     """The robot, the ground and the obstacles in one private pybullet world."""
 
     def __init__(
@@ -112,10 +112,7 @@ class TurtleBotSim:
         self._obstacles += self._moving_bodies
         self.lidar = Lidar(self._client, lidar, lidar_seed, excluded_bodies=(self._robot,)) if lidar else None
         self._odometry = WheelOdometry(model.wheel_radius_m, model.wheel_separation_m, start, odometry_errors)
-        self._steps = 0
         self._odom_time_s = 0.0
-        self._last_cmd_time_s = -math.inf
-        self._cmd = (0.0, 0.0)
         self._wheel_targets = (0.0, 0.0)
         self._contacts = ContactWatch(self._obstacles, self._touch_points)
         self._apply_wheels(0.0, 0.0)
@@ -184,15 +181,6 @@ class TurtleBotSim:
 
     # --- drive -------------------------------------------------------------------------------
 
-    @property
-    def time_s(self) -> float:
-        return self._steps * self.config.time_step_s
-
-    def command(self, v_mps: float, omega_radps: float) -> None:
-        """A cmd_vel arrives now (sim time); it holds until the next one or the timeout."""
-        self._cmd = (float(v_mps), float(omega_radps))
-        self._last_cmd_time_s = self.time_s
-
     def _apply_wheels(self, left_radps: float, right_radps: float) -> None:
         torque = self.geometry.hardware.max_wheel_torque_nm
         self._client.setJointMotorControlArray(
@@ -229,27 +217,11 @@ class TurtleBotSim:
     def _move_obstacles(self, t_s: float) -> None:
         place_moving(self._client, self.moving, self._moving_bodies, t_s - self.motion_start_s)
 
-    def moving_polygons(self) -> list[np.ndarray]:
-        """Where each moving obstacle is now."""
-        return [m.at(self.time_s - self.motion_start_s) for m in self.moving]
-
-    @property
-    def stopped_by_timeout(self) -> bool:
-        return self.time_s - self._last_cmd_time_s > self.config.cmd_timeout_s
-
     # --- sensing -----------------------------------------------------------------------------
 
     def _touch_points(self, body: int) -> list[tuple[float, float, float]]:
         # Bullet keeps manifold points up to a small positive distance; only real touches count.
         return [p[5] for p in self._client.getContactPoints(self._robot, body) if p[8] <= 0.0]
-
-    @property
-    def contact_events(self) -> list[ContactEvent]:
-        return self._contacts.events
-
-    @property
-    def contact_count(self) -> int:
-        return len(self._contacts.events)
 
     def _base_link(self) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
         """World position and orientation (x, y, z, w) of base_link."""
@@ -281,16 +253,3 @@ class TurtleBotSim:
         dt = self.time_s - self._odom_time_s
         self._odom_time_s = self.time_s
         return self._odometry.update(*self.wheel_angles_rad(), dt)
-
-    # --- lifetime ----------------------------------------------------------------------------
-
-    def close(self) -> None:
-        if self._client is not None:
-            self._client.disconnect()
-            self._client = None
-
-    def __enter__(self) -> TurtleBotSim:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()

@@ -1,5 +1,6 @@
 """What the pybullet robots share: the scenario's obstacles as prisms, the moving ones put where
-their motion says each step, and the contact watch that counts each touch once."""
+their motion says each step, the contact watch that counts each touch once, and `SimRobot`, the
+drive-independent half of a robot in the sim."""
 
 from __future__ import annotations
 
@@ -76,3 +77,54 @@ class ContactWatch:
         self._touching = touching
         self.events.extend(events)
         return events
+
+
+class SimRobot:
+    """What both pybullet robots (`sim.turtlebot.TurtleBotSim`, `sim.car.CarSim`) do alike: sim
+    time by fixed steps, the held cmd_vel and its timeout, the moving obstacles' polygons now,
+    the contact watch, and their private pybullet connection. A subclass sets `_client`, `config`
+    (time_step_s, cmd_timeout_s), `moving`, `motion_start_s` and `_contacts`."""
+
+    _client: BulletClient | None
+    moving: tuple[MovingObstacle, ...]
+    motion_start_s: float
+    _contacts: ContactWatch
+    _steps: int = 0
+    _cmd: tuple[float, float] = (0.0, 0.0)
+    _last_cmd_time_s: float = -math.inf
+
+    @property
+    def time_s(self) -> float:
+        return self._steps * self.config.time_step_s
+
+    def command(self, v_mps: float, omega_radps: float) -> None:
+        """A cmd_vel arrives now (sim time); it holds until the next one or the timeout."""
+        self._cmd = (float(v_mps), float(omega_radps))
+        self._last_cmd_time_s = self.time_s
+
+    @property
+    def stopped_by_timeout(self) -> bool:
+        return self.time_s - self._last_cmd_time_s > self.config.cmd_timeout_s
+
+    def moving_polygons(self) -> list[np.ndarray]:
+        """Where each moving obstacle is now."""
+        return [m.at(self.time_s - self.motion_start_s) for m in self.moving]
+
+    @property
+    def contact_events(self) -> list[ContactEvent]:
+        return self._contacts.events
+
+    @property
+    def contact_count(self) -> int:
+        return len(self._contacts.events)
+
+    def close(self) -> None:
+        if self._client is not None:
+            self._client.disconnect()
+            self._client = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -20,6 +20,7 @@ from bomp_ros.planning.requests import PlanCause
 from bomp_ros.world.odometry import Odometry
 from bomp_ros.world.plan_check import ObstaclesInForce
 from sim.moving_obstacles import MovingObstacle, clearance
+from plans import at_rest, executing, line
 
 FOOT = footprint_array(BURGER)
 BOX = np.array([[-0.15, -0.15], [0.15, -0.15], [0.15, 0.15], [-0.15, 0.15]])
@@ -105,3 +106,32 @@ def test_a_robot_planning_from_rest_gets_out_of_a_movers_way_untouched():
     assert judged.contacts == 0 and judged.min_m > 0.0
     assert np.max(np.abs(truth[:, 2])) > 0.2, "it stepped aside"
     assert sup.phase is Phase.STOPPING or sup.phase is Phase.REPLANNING_AT_REST, sup.phase
+
+
+def test_a_late_replan_stops_while_stopping_is_safe_rather_than_drive_on_toward_a_mover():
+    # A box crosses the robot's line about when the robot gets there. The obstacle replan in
+    # motion comes late; the next try would be known late only with the robot in the box's way,
+    # so it stops now, where the box passes ahead of it.
+    traj = line(lambda t: 0.2 + 0.0 * t, t_final=10.0, n=31)
+    sup, now = executing(traj)
+    sup.tick(now, at_rest(0.0, now))
+    sup._latency.record(2.0, guided=False)  # a lead of 4 s
+    crossing, t = (0.0, 0.3), now + 0.5
+    box = BOX + (1.6, -2.55)  # on the line in 8.5 s
+    horizon_s = 12.0
+    fx = sup.set_obstacles(((9, box),), 1, t, odometry_on(traj, now, t), (crossing,), horizon_s)
+    assert fx.request is not None and fx.request.cause == "obstacle" and sup.phase is Phase.REPLANNING_IN_MOTION
+    late = sup._handover.at_s + 0.05
+    odom = odometry_on(traj, now, late)
+    fx = sup.tick(late, odom)
+    assert fx.command == (0.0, 0.0) and sup.phase is not Phase.REPLANNING_IN_MOTION, fx.logs
+    assert any("stopping while standing here is safe" in line for _, line in fx.logs), fx.logs
+    mover = MovingObstacle(9, box - np.array(crossing) * t, ConstantVelocity(crossing))  # at time 0
+    standing = np.array([(late + s, odom.pose.x, 0.0, 0.0) for s in np.arange(0.0, horizon_s, 0.02)])
+    assert clearance(standing, FOOT, [mover]).contacts == 0
+    assert clearance(truth_of(traj, now, late + horizon_s), FOOT, [mover]).contacts > 0  # driven on
+
+
+def odometry_on(traj, start_s: float, t_s: float) -> Odometry:
+    x = float(traj.at(np.array([t_s - start_s]))[0][0, 0])
+    return Odometry(Pose(x, 0.0, 0.0), t_s, t_s, 0.2, 0.0)

@@ -5,6 +5,7 @@ plan exactly as they did before obstacles could move."""
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import numpy as np
 import pytest
@@ -15,7 +16,11 @@ from bomp_core.model.problem import Pose, Start
 from bomp_core.model.scenario import load_scenario, SCENARIO_DIR
 from bomp_core.ocp.nlp_store import NlpStore, default_directory
 from bomp_core.planner import core
+from bomp_core.ocp.mesh import Mesh
+from bomp_core.ocp.transcription import Pseudospectral
+from bomp_core.planner.context import Budget, Context
 from bomp_core.planner.core import BompPlanner
+from bomp_core.planner.guesses import as_trajectory, default_guess
 from bomp_core.planner.quick import search_plan
 from bomp_core.validation import validate
 from test_moving import shapely_hits
@@ -150,3 +155,30 @@ def test_a_replan_with_no_time_to_load_its_nlps_hands_over_the_braking_search_pl
     assert result.status.value == "partial", result.reason
     assert fresh.cache.built == 0 and fresh.cache.wanted
     assert validate(moving, result.trajectory).ok and shapely_hits(moving, result.trajectory) == 0
+
+
+def test_stage1_with_no_time_for_its_slot_count_pads_a_wider_nlp_in_memory(monkeypatch):
+    # Only the widest prebuilt moving stage-1 NLP in memory, and no time to make the one of the
+    # scene's own slot count ready: stage 1 solves on the wider one, its extra slots empty, and
+    # finds the optimum the exact NLP finds.
+    problem = corridor_crossing(2)
+    planner = BompPlanner(store=NlpStore(default_directory()))
+    stage1 = planner._stage1
+    guess = as_trajectory(default_guess(planner.config, problem, []))
+    between = planner.config.stage1.between
+    exact = stage1.run(Context(problem), guess, between, "stage1")
+    needed = exact.out.nlp.nx
+    assert len(planner.cache) == 1
+
+    wide = BompPlanner(store=NlpStore(default_directory()))
+    wide.prebuild_steps(problem.vehicle, problem.beta, slot_counts=(8,))[-6]()  # the moving stage 1
+    (key,) = wide.cache.keys()
+    assert key[5].slots == 8 and key[-1] == "moving"
+    monkeypatch.setattr(wide.cache, "cost_s", lambda k: 0.0 if k == key else 99.0)
+    padded = wide._stage1.run(Context(problem, budget=Budget(time.perf_counter() + 60.0)), guess, between, "stage1")
+    assert wide.cache.keys() == [key] and padded.out.nlp.nx > needed
+    assert padded.traj.t_final_s == pytest.approx(exact.traj.t_final_s, rel=1e-4)
+    times = 0.5 * padded.traj.t_final_s * (Pseudospectral(Mesh.single(planner.config.stage1.nodes))
+                                           .constraint_taus(between) + 1.0)
+    states, _ = padded.traj.at(times)
+    assert problem.timed_obstacles().first_overlap(states[:3].T, times) is None

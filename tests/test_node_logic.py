@@ -19,7 +19,7 @@ from bomp_core.search.pieces import Piece
 from bomp_core.model.vehicles import BURGER
 from bomp_ros.execution import spinup
 from bomp_ros.execution.follower import REST_HANDOVER_WAIT_S, Follower
-from bomp_ros.execution.handover import DEFAULT_GUIDED_LEAD_S, DEFAULT_SCRATCH_LEAD_S, STOP_MARGIN_S, LatencyEstimate, Pace
+from bomp_ros.execution.handover import ANSWER_RESERVE_S, DEFAULT_GUIDED_LEAD_S, DEFAULT_SCRATCH_LEAD_S, STOP_MARGIN_S, LatencyEstimate, Pace
 from bomp_ros.world.odometry import Odometry, odometry_sample
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.planning.requests import PlanOutcome
@@ -442,7 +442,7 @@ def test_a_replan_in_motion_gets_until_its_handover_to_plan():
     t = now + 1.0
     fx = sup.tick(t, drifted(traj, now, 1.0, 0.05))
     assert fx.request is not None and sup.state is State.REPLANNING
-    assert fx.request.time_limit_s == pytest.approx(sup._handover.at_s - t - sup.config.control_period_s)
+    assert fx.request.time_limit_s == pytest.approx(sup._handover.at_s - t - sup.config.control_period_s - ANSWER_RESERVE_S)
     from bomp_ros.planning.worker import TimeLimitedPlanner
 
     class Limits:

@@ -75,6 +75,11 @@ class SlotLayout:
         """Slot columns in NLP order (point-major)."""
         return self.obstacle.ravel()
 
+    def padded(self, slots: int) -> SlotLayout:
+        """The same layout with empty slots added up to `slots`."""
+        extra = np.full((self.obstacle.shape[0], slots - self.slots), -1, dtype=self.obstacle.dtype)
+        return SlotLayout(np.hstack([self.obstacle, extra]))
+
 
 @dataclass(frozen=True)
 class MakktJ2:

@@ -366,6 +366,10 @@ class NlpCache:
             return size / rate
         return self.built_s / self.built if self.built else BUILD_GUESS_S
 
+    def keys(self) -> list[Hashable]:
+        """The keys of the NLPs in memory."""
+        return list(self._built)
+
     def wanted_steps(self) -> list[Callable[[], object]]:
         """One call each that makes a wanted NLP ready (for a caller's idle time)."""
         return [lambda key=key, build=build: self.get(key, build) for key, build in list(self.wanted.items())]

@@ -27,6 +27,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from bomp_core.geometry.motion import ConstantVelocity
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.model.vehicles import VehicleModel, footprint_radius
 from bomp_core.ocp.nlp import NlpCache, NlpUnaffordable, never
@@ -44,8 +45,11 @@ from bomp_core.planner.stage2 import Stage2
 from bomp_core.validation import validate
 
 GUESS_SAMPLES = 60
-# Obstacle slots per stage-1 constraint point in the scenes this planner meets most (even counts only).
-PREBUILT_SLOTS = (0, 2, 4)  # footprints along a guess from which the relevant obstacles are chosen
+AT_ORIGIN = Start(Pose(0.0, 0.0, 0.0))
+# Obstacle slots per stage-1 constraint point in the scenes this planner meets most (even counts
+# only): 8 is a car in a parking row, its long footprint near every car beside it. A scene that
+# needs more slots than are in memory and has no time to build them pads a wider NLP.
+PREBUILT_SLOTS = (0, 2, 4, 8)
 
 
 def relevant_obstacles(problem: PlanningProblem, guess: Trajectory | Motion, config: PlannerConfig) -> set[int]:
@@ -74,13 +78,27 @@ class BompPlanner:
         self._retry_stage1 = Stage1(retry, self.cache) if retry.stage1.nodes > self.config.stage1.nodes else None
 
     def prebuild_steps(self, vehicle: VehicleModel, beta: float = 0.5,
-                       slot_counts: tuple[int, ...] = PREBUILT_SLOTS, vertices: int = 4) -> list[Callable[[], object]]:
+                       slot_counts: tuple[int, ...] = PREBUILT_SLOTS, vertices: int = 4,
+                       moving: bool = True) -> list[Callable[[], object]]:
         """The builds of the NLPs a plan for this vehicle is most likely to need, most likely
         first, one callable each: stage 2's first round on every mesh size, stage 1 with these
-        slot counts for obstacles of up to `vertices` vertices. A caller may run them between
-        plans (the node does); a plan that needs one not yet built builds it itself."""
-        at_origin = Start(Pose(0.0, 0.0, 0.0))
-        ctx = Context(PlanningProblem(vehicle, at_origin, Goal(Pose(1.0, 0.0, 0.0)), beta=beta))
+        slot counts for obstacles of up to `vertices` vertices; then, with `moving`, the same
+        among moving obstacles (whose NLPs take the vertices as functions of t_f). A caller may
+        run them between plans (the node does); a plan that needs one not yet built builds it
+        itself, or waits for it (`NlpCache.wanted`) when it has no time to."""
+        steps = self._prebuild_steps(PlanningProblem(vehicle, AT_ORIGIN, Goal(Pose(1.0, 0.0, 0.0)), beta=beta),
+                                     slot_counts, vertices)
+        if moving:
+            # One box far away walking slowly: a problem with the moving NLPs' keys.
+            box = np.array([[50.0, 50.0], [51.0, 50.0], [51.0, 51.0], [50.0, 51.0]])
+            dynamic = PlanningProblem(vehicle, AT_ORIGIN, Goal(Pose(1.0, 0.0, 0.0)), obstacles=(box,),
+                                      motions=(ConstantVelocity((0.1, 0.0)),), beta=beta)
+            steps += self._prebuild_steps(dynamic, slot_counts, vertices)
+        return steps
+
+    def _prebuild_steps(self, problem: PlanningProblem, slot_counts: tuple[int, ...],
+                        vertices: int) -> list[Callable[[], object]]:
+        ctx = Context(problem)
         stage1 = self._stage1.prebuild_steps(ctx, slot_counts, vertices)
         stage2 = self._stage2.prebuild_steps(ctx)
         return stage1[:2] + stage2[:2] + stage1[2:] + stage2[2:]

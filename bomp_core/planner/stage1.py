@@ -95,7 +95,7 @@ class Stage1:
                prev: NlpOutcome | None, seed: Trajectory, name: str) -> NlpOutcome:
         """One ε: from the previous ε's solution, or from seed when there is none."""
         problem = ctx.problem
-        formulation = MakktJ2(layout.slots, max_vertices(problem))
+        layout, formulation = self._fitted(ctx, between, layout)
         nlp, build_s = self._nlp(ctx, between, formulation)
         call = nlp.new_call()
         set_ocp_bounds(call, problem, mesh, self.config.t_final_bounds_s)
@@ -158,16 +158,38 @@ class Stage1:
         return ctx.obstacles.first_overlap(states[:3].T, times) is not None
 
     def prebuild_steps(self, ctx: Context, slot_counts: tuple[int, ...], vertices: int) -> list[Callable[[], object]]:
-        """One build each: the first pass's NLP for these slot counts, obstacles of up to `vertices`."""
+        """One build each: the first pass's NLP for these slot counts, obstacles of up to `vertices`
+        (among moving obstacles: those with slots only, the others are the static ones)."""
         between = self.config.stage1.between
-        return [partial(self._nlp, ctx, between, MakktJ2(slots, max(4, vertices))) for slots in slot_counts]
+        counts = [slots for slots in slot_counts if slots or not ctx.problem.is_dynamic]
+        return [partial(self._nlp, ctx, between, MakktJ2(slots, max(4, vertices))) for slots in counts]
+
+    def _key(self, ctx: Context, between: int, formulation: MakktJ2) -> tuple:
+        key = ("stage1", ctx.problem.vehicle, ctx.problem.beta, self.config.stage1.nodes, between, formulation)
+        # Without slots no obstacle enters the NLP, moving or not.
+        return key + ("moving",) if ctx.problem.is_dynamic and formulation.slots else key
 
     def _nlp(self, ctx: Context, between: int, formulation: MakktJ2) -> tuple[BuiltNlp, float]:
-        cfg = self.config
-        moving = ctx.problem.is_dynamic
-        key = ("stage1", ctx.problem.vehicle, ctx.problem.beta, cfg.stage1.nodes, between, formulation)
-        key += ("moving",) if moving else ()
-        return self._cache.get(key, lambda: self._build(ctx, between, formulation, moving), ctx.budget.left_s())
+        moving = ctx.problem.is_dynamic and formulation.slots > 0
+        build = partial(self._build, ctx, between, formulation, moving)
+        return self._cache.get(self._key(ctx, between, formulation), build, ctx.budget.left_s())
+
+    def _fitted(self, ctx: Context, between: int, layout: SlotLayout) -> tuple[SlotLayout, MakktJ2]:
+        """The layout and its formulation; but when that NLP is not in memory and making it ready
+        would not fit in the time left, the narrowest wider one in memory (a scene with more
+        obstacles near the path than the prebuilt NLPs carry), the layout padded with empty slots."""
+        exact = MakktJ2(layout.slots, max_vertices(ctx.problem))
+        key, left_s = self._key(ctx, between, exact), ctx.budget.left_s()
+        if left_s is None or self._cache.cost_s(key) <= left_s:
+            return layout, exact
+        in_memory = set(self._cache.keys())
+        stage1 = [k[5] for k in in_memory if isinstance(k, tuple) and k[:1] == ("stage1",)]
+        wider = [f for f in stage1 if f.slots >= exact.slots and f.max_vertices >= exact.max_vertices
+                 and self._key(ctx, between, f) in in_memory]
+        if not wider:
+            return layout, exact
+        chosen = min(wider, key=lambda f: (f.slots, f.max_vertices))
+        return layout.padded(chosen.slots), chosen
 
     def _build(self, ctx: Context, between: int, formulation: MakktJ2, moving: bool) -> BuiltNlp:
         cfg = self.config

@@ -14,7 +14,7 @@ from bomp_core.planner import PlanStatus
 from bomp_ros.decisions.effects import ZERO, Effects
 from bomp_ros.execution.follower import Follower, lead_in
 from bomp_ros.decisions.contacts import Contacts, InMotion
-from bomp_ros.execution.handover import Handover, LatencyEstimate, SpeedRatio
+from bomp_ros.execution.handover import ANSWER_RESERVE_S, Handover, LatencyEstimate, SpeedRatio
 from bomp_ros.world.odometry import Odometry, odometry_problem
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.world.plan_check import ObstaclesInForce
@@ -239,8 +239,10 @@ class Replanning(Contacts):
                            start: InMotion) -> None:
         """Ask for a plan from the handover's predicted state."""
         handover = start.handover
-        # It must be ready a control period before the handover, when the tick that takes it over runs.
-        limit = max(handover.at_s - now_s - self.config.control_period_s, self.config.control_period_s)
+        # It must be ready a control period before the handover, when the tick that takes it over
+        # runs, and its answer must have arrived by then.
+        period = self.config.control_period_s
+        limit = max(handover.at_s - now_s - period - ANSWER_RESERVE_S, period)
         request = self._requests.issue(start.problem, Deferred(cause, guess, handover.start.steer_rad, now_s),
                                        self._obstacles.version, time_limit_s=limit)
         self._handover, self._next = handover, None
@@ -313,8 +315,21 @@ class Replanning(Contacts):
         if self.failures_in_row >= self.config.max_replans:
             fx.logs.append((Severity.WARN, f"replanning ({cause}): {detail}"))
             return self._request(fx, now_s, odom, cause, None)
+        if cause is PlanCause.OBSTACLE and self._retry_would_lose_a_safe_stop(now_s, odom):
+            return self._stop_to_plan(fx, now_s, odom, cause, f"{detail}; stopping while standing here is safe "
+                                      "(another late plan would leave the robot where a moving obstacle meets it)", None)
         # From scratch for an obstacle (the rest of the plan crosses it); `_replan` checks contact.
         return self._replan(fx, now_s, odom, cause, detail, guide if cause is PlanCause.DRIFT else None)
+
+    def _retry_would_lose_a_safe_stop(self, now_s: float, odom: Odometry | None) -> bool:
+        """Among moving obstacles, after a replan that came late: whether the robot stopped now
+        stays clear of every prediction, but stopped where the next try would be known late (its
+        handover, a lead further on) would not. Trying again in motion then stakes the safe stop
+        on a planner that has just missed."""
+        if not self._obstacles.motions or not self._driving or self._follower is None:
+            return False
+        next_late_s = self._follower.elapsed(now_s) + self._latency.lead_s(guided=False)
+        return self._rest_clear(now_s, odom) and not self._rest_clear_ahead(next_late_s)
 
     def _accept(self, fx: Effects, now_s: float, request: PlanRequest, traj: Motion,
                 outcome: PlanOutcome) -> Effects:

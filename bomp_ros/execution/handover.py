@@ -32,6 +32,10 @@ LEAD_FACTOR = 2.0  # margin over the slowest recent latency (solve times vary by
 MIN_LEAD_S = 0.5
 MAX_LEAD_S = 4.0
 LATENCY_HISTORY = 5
+# What a planner's answer may take past its time limit: its last solver iteration (a car's stage 2
+# iterates in 15-20 ms) and the result's way through the pipe to the node. Without it a replan
+# stopped at its limit answered a few hundredths of a second after the tick that needed it.
+ANSWER_RESERVE_S = 0.15
 # A plan that must stop before an obstacle keeps this much time between the handover and the
 # first contact of its rest: enough to brake from full speed within the wheels' acceleration
 # limit (a TurtleBot3: 0.26 m/s at 2.5 m/s² is 0.1 s) plus a few control periods.

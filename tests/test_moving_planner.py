@@ -9,9 +9,13 @@ import time
 
 import numpy as np
 import pytest
+import shapely
 
 from bomp_core.bench.moving_scenes import corridor_crossing, corridor_goal_crossing, corridor_head_on, parking_pedestrian
+from bomp_core.collision.j2 import mj_eval
 from bomp_core.geometry.motion import polygons_at
+from bomp_core.geometry.polygons import footprints_at, halfplanes
+from bomp_core.model.vehicles import footprint_array
 from bomp_core.model.problem import Pose, Start
 from bomp_core.model.scenario import load_scenario, SCENARIO_DIR
 from bomp_core.ocp.nlp_store import NlpStore, default_directory
@@ -19,6 +23,7 @@ from bomp_core.planner import core
 from bomp_core.ocp.mesh import Mesh
 from bomp_core.ocp.transcription import Pseudospectral
 from bomp_core.planner.context import Budget, Context
+from bomp_core.planner.config import PlannerConfig
 from bomp_core.planner.core import BompPlanner
 from bomp_core.planner.guesses import as_trajectory, default_guess
 from bomp_core.planner.quick import search_plan
@@ -182,3 +187,30 @@ def test_stage1_with_no_time_for_its_slot_count_pads_a_wider_nlp_in_memory(monke
                                            .constraint_taus(between) + 1.0)
     states, _ = padded.traj.at(times)
     assert problem.timed_obstacles().first_overlap(states[:3].T, times) is None
+
+
+def test_the_margin_from_moving_obstacles_keeps_its_clearance_in_metres():
+    # δ for 5 cm: a box 5 cm beyond the footprint's nearest side has exactly that MJ.
+    problem = corridor_head_on(1)
+    ctx = Context(problem)
+    delta = ctx.clearance_delta(0.05)
+    normals, h = halfplanes(ctx.footprint_c)
+    k = int(np.argmin(h))
+    side = normals[k] * (h[k] + 0.05)
+    along = np.array([-normals[k][1], normals[k][0]]) * 0.01
+    box = np.array([side - along, side + normals[k] * 0.2 - along, side + normals[k] * 0.2 + along, side + along])
+    box = box[np.argsort(np.arctan2(*(box - box.mean(axis=0)).T[::-1]))]  # counter-clockwise
+    assert mj_eval(ctx.footprint_c, box).value == pytest.approx(delta, abs=1e-9)
+    assert delta > PlannerConfig().moving.margin  # for a burger, 0.2 alone would be 2 cm
+
+
+def test_a_plan_keeps_its_berth_from_a_box_coming_head_on(planner):
+    problem = corridor_head_on(1)
+    motion = planned(planner, problem)
+    times = np.linspace(0.0, motion.t_final_s, 4000)
+    states, _ = motion.at(times)
+    feet = shapely.polygons(footprints_at(footprint_array(problem.vehicle), states[:3].T))
+    mover = problem.moving_indices[0]
+    places = shapely.polygons(polygons_at(problem.obstacles[mover], problem.motion(mover), times))
+    # 5 cm at the constraint points; between them the gap closes at the relative speed.
+    assert shapely.distance(feet, places).min() >= 0.04

@@ -147,6 +147,10 @@ class MovingConfig:
     # The MJ margin δ kept from moving obstacles (at least the problem's): a wider berth, since
     # between two constraint points the gap closes at the relative speed, not the robot's own.
     margin: float = 0.2
+    # And at least this many metres: δ in MJ is relative to the footprint's size (0.2 keeps a car
+    # half a metre off, a TurtleBot3 2 cm), and a small robot needs a berth that covers what a
+    # tracker's prediction and open-loop driving miss by.
+    clearance_m: float = 0.05
     # J_a for moving obstacles: a solution shifts in time too, so a point meets one that was far
     # from the seed's point at the seed's time.
     active_threshold: float = 0.7

@@ -12,6 +12,7 @@ from functools import cached_property
 import numpy as np
 
 from bomp_core.collision.j2 import mj_values, to_vehicle_frame
+from bomp_core.geometry.polygons import halfplanes
 from bomp_core.model.problem import PlanningProblem
 from bomp_core.model.vehicles import footprint_array, footprint_center
 from bomp_core.ocp.nlp import NlpOutcome, never
@@ -105,15 +106,17 @@ class Context:
         self.stages.append(StageStats(name, eps, nodes, out.iterations, out.status, solve_s, build_s,
                                       out.nlp.nx, out.nlp.ng, kind))
 
-    def margins(self, taus: np.ndarray, epsilon: float, end_ramp: float, moving_margin: float = 0.0) -> np.ndarray:
+    def margins(self, taus: np.ndarray, epsilon: float, end_ramp: float, moving_margin: float = 0.0,
+                moving_clearance_m: float = 0.0) -> np.ndarray:
         """Lower bounds on MJ − ε per (obstacle, τ): δ, except near a start or goal pose that
         itself clears an obstacle by less than ε + δ. There the bound ramps linearly from 90 % of
         that end's own value to ε + δ over the first (last) `end_ramp` of the time span, so a
         robot that starts close to a wall may still leave it. Moving obstacles get δ of at least
-        moving_margin."""
+        moving_margin, and at least what keeps moving_clearance_m at every side."""
         problem = self.problem
         delta = np.full(len(problem.obstacles), problem.safety_margin)
-        delta[list(problem.moving_indices)] = max(problem.safety_margin, moving_margin)
+        delta[list(problem.moving_indices)] = max(problem.safety_margin, moving_margin,
+                                                  self.clearance_delta(moving_clearance_m))
         s = 0.5 * (np.asarray(taus) + 1.0)
         out = np.repeat(delta[:, None], len(s), axis=1)
         for j_end, dist in ((self._end_mj[0], s), (self._end_mj[1], 1.0 - s)):
@@ -123,6 +126,14 @@ class Context:
                 low = END_MARGIN_FRACTION * j_end[j]
                 out[j] = np.minimum(out[j], low + w * (target - low) - epsilon)
         return out
+
+    def clearance_delta(self, clearance_m: float) -> float:
+        """The MJ margin that keeps clearance_m at every side of the footprint: J ≥ δ keeps the
+        footprint scaled by 1/(1 − δ) about its centre off the obstacle (`bomp_core.collision.j2`),
+        which moves an edge at distance h from the centre out by h δ/(1 − δ); the nearest edge
+        sets it."""
+        h_min = float(np.min(halfplanes(self.footprint_c)[1]))
+        return clearance_m / (h_min + clearance_m) if clearance_m > 0.0 else 0.0
 
     @cached_property
     def _end_mj(self) -> np.ndarray:

@@ -102,7 +102,8 @@ class Stage1:
         t_ref = seed.t_final_s if prev is None else float(prev.value("tf")[0, 0])
         times = PointTimes(0.5 * (taus + 1.0), t_ref) if problem.is_dynamic else None
         formulation.fill(call, layout, len(ctx.footprint_c), problem, times)
-        formulation.set_bounds(call, layout, eps, ctx.margins(taus, eps, self.config.constraints.end_ramp, self.config.moving.margin))
+        formulation.set_bounds(call, layout, eps, ctx.margins(taus, eps, self.config.constraints.end_ramp,
+                                                           self.config.moving.margin, self.config.moving.clearance_m))
         if prev is None:
             self._seed(call, ctx, seed, taus, layout)
         else:

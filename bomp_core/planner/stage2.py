@@ -187,7 +187,7 @@ class Stage2:
         taus = np.concatenate([fixed, slot_taus])
         found = iter(self._active_constraints(ctx, seed, np.concatenate([fixed, slot_taus[used]])))
         active = [next(found) if point_used else [] for point_used in np.concatenate([np.ones(len(fixed), bool), used])]
-        margins = ctx.margins(taus, 0.0, cfg.constraints.end_ramp, cfg.moving.margin)
+        margins = ctx.margins(taus, 0.0, cfg.constraints.end_ramp, cfg.moving.margin, cfg.moving.clearance_m)
         call = nlp.new_call()
         # Stage 1 (or the plan being replaced) chose how far to turn; stage 2 refines, so it stays
         # on that terminal-heading branch (no extra turn in place, see set_ocp_bounds).

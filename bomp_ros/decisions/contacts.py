@@ -122,6 +122,16 @@ class Contacts:
         return stopped(self._obstacles, self.config.vehicle, pose, (0.0, 0.0), follower.node_time(t_s),
                        self._stand_s()).clear
 
+    def _retry_would_lose_a_safe_stop(self, now_s: float, odom: Odometry | None) -> bool:
+        """Among moving obstacles, after a replan that came late: whether the robot stopped now
+        stays clear of every prediction, but stopped where the next try would be known late (its
+        handover, a lead further on) would not. Trying again in motion then stakes the safe stop
+        on a planner that has just missed."""
+        if not self._obstacles.motions or not self._driving or self._follower is None:
+            return False
+        next_late_s = self._follower.elapsed(now_s) + self._latency.lead_s(guided=False)
+        return self._rest_clear(now_s, odom) and not self._rest_clear_ahead(next_late_s)
+
     def _standing_clear(self, now_s: float, odom: Odometry | None) -> bool:
         """Whether a robot standing to plan from rest stays clear of what moves for STANDING_S
         more, checked once every REST_CHECK_PERIOD_S: it gets out of the way only when a contact

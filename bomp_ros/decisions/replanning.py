@@ -321,16 +321,6 @@ class Replanning(Contacts):
         # From scratch for an obstacle (the rest of the plan crosses it); `_replan` checks contact.
         return self._replan(fx, now_s, odom, cause, detail, guide if cause is PlanCause.DRIFT else None)
 
-    def _retry_would_lose_a_safe_stop(self, now_s: float, odom: Odometry | None) -> bool:
-        """Among moving obstacles, after a replan that came late: whether the robot stopped now
-        stays clear of every prediction, but stopped where the next try would be known late (its
-        handover, a lead further on) would not. Trying again in motion then stakes the safe stop
-        on a planner that has just missed."""
-        if not self._obstacles.motions or not self._driving or self._follower is None:
-            return False
-        next_late_s = self._follower.elapsed(now_s) + self._latency.lead_s(guided=False)
-        return self._rest_clear(now_s, odom) and not self._rest_clear_ahead(next_late_s)
-
     def _accept(self, fx: Effects, now_s: float, request: PlanRequest, traj: Motion,
                 outcome: PlanOutcome) -> Effects:
         # Held at rest while planning, the robot starts the plan now; coasting shows as drift.

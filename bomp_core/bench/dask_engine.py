@@ -4,7 +4,7 @@ of N worker processes of one thread each, or on an existing cluster.
 Each worker process makes its own runner (the bench's methods, their NLP caches) with the run's
 factory, given to it as a worker plugin, and keeps it for the cases it runs; a plugin runs one
 case at a time, also on a worker of several threads (the NLP caches are not thread-safe).
-The results come back in case order (`bomp_core.bench.engine`).
+The results come back in case order (`bomp_core.bench.engine`), whatever order they ran in.
 """
 
 from __future__ import annotations
@@ -68,6 +68,12 @@ def describe(workers: int, scheduler: str | None) -> str:
     return f"engine: a Dask LocalCluster of {workers} worker processes, 1 thread each"
 
 
+def _priority(problem: PlanningProblem, hard: bool) -> int:
+    """Dask starts higher first: the cases likeliest to be long (the hard set, then the most
+    obstacles), so that no long case starts last while the other workers have run dry."""
+    return 10_000 * hard + len(problem.obstacles)
+
+
 def dask_outputs(factory: Callable[[], CaseRunner], cases: list[Case], done: Callable[[], None],
                  workers: int, scheduler: str | None) -> Iterator[CaseOutput]:
     """Every case as a task; done() as each ends, the outputs in case order."""
@@ -75,8 +81,8 @@ def dask_outputs(factory: Callable[[], CaseRunner], cases: list[Case], done: Cal
         name = f"bomp-bench-{uuid.uuid4().hex}"  # runs sharing a cluster keep their own runners
         client.register_plugin(RunnerPlugin(factory), name=name)
         try:
-            futures = client.map(_run_case, [name] * len(cases), [p for p, _ in cases], [h for _, h in cases],
-                                 pure=False)
+            futures = [client.submit(_run_case, name, problem, hard, pure=False, priority=_priority(problem, hard))
+                       for problem, hard in cases]
             position = {f.key: i for i, f in enumerate(futures)}
             ready: dict[int, CaseOutput] = {}
             following = 0

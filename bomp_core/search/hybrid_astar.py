@@ -24,6 +24,7 @@ import numpy as np
 
 from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.model.problem import PlanningProblem
+from bomp_core.ocp.nlp import never
 from bomp_core.search.config import SearchConfig
 from bomp_core.search.pieces import GeometricPath, assemble, reversed_chunk
 from bomp_core.search.tree import Context, Tree
@@ -55,7 +56,7 @@ def hybrid_astar(problem: PlanningProblem, config: SearchConfig | None = None,
     if config.bidirectional:
         trees.append(Tree(ctx, ctx.goal, ctx.start, (0.0, 0.0)))  # the start must be met exactly
     first = None
-    stop = stop or _never
+    stop = stop or never
     while sum(t.expansions for t in trees) < config.max_expansions and time.perf_counter() - t0 < config.time_limit_s:
         if stop():
             break
@@ -70,10 +71,6 @@ def hybrid_astar(problem: PlanningProblem, config: SearchConfig | None = None,
         if first is not None and total >= first + max(config.goal.polish_min_expansions, config.goal.polish_fraction * first):
             break
     return _best_path(ctx, trees, sum(t.expansions for t in trees), time.perf_counter() - t0)
-
-
-def _never() -> bool:
-    return False
 
 
 def _best_path(ctx: Context, trees: list[Tree], expansions: int, seconds: float) -> GeometricPath | None:

@@ -120,3 +120,47 @@ def test_unreadable_file(tmp_path):
     bad.write_text("start: [unclosed")
     with pytest.raises(ScenarioError, match="cannot read"):
         load_scenario(bad)
+
+
+# A TPCAP case row: start, goal, 2 obstacles of 3 and 6 vertices (the second an L, not convex).
+TPCAP_TRIANGLE = [(4.0, 3.0), (6.0, 3.0), (5.0, 4.5)]
+TPCAP_L = [(-4.0, 4.0), (0.0, 4.0), (0.0, 5.0), (-3.0, 5.0), (-3.0, 8.0), (-4.0, 8.0)]
+
+
+def _tpcap_row(triangle=TPCAP_TRIANGLE, ell=TPCAP_L) -> str:
+    coords = [c for vertex in (*triangle, *ell) for c in vertex]
+    return ",".join(str(v) for v in [0.0, -2.0, 0.1, 9.0, 1.0, 1.5708, 2, len(triangle), len(ell), *coords]) + "\n"
+
+
+def test_a_tpcap_case_loads_as_the_paper_car_among_its_polygons(tmp_path):
+    path = tmp_path / "Case7.csv"
+    path.write_text(_tpcap_row())
+    problem = load_scenario(path)
+    assert problem.name == "Case7" and problem.vehicle.name == "paper_car"
+    assert (problem.start.pose.x, problem.start.pose.y, problem.start.pose.theta) == (0.0, -2.0, 0.1)
+    assert (problem.goal.pose.x, problem.goal.pose.y, problem.goal.pose.theta) == (9.0, 1.0, 1.5708)
+    union = shapely.union_all([shapely.Polygon(p) for p in problem.obstacles])
+    expected = shapely.union_all([shapely.Polygon(TPCAP_TRIANGLE), shapely.Polygon(TPCAP_L)])
+    assert len(problem.obstacles) >= 3  # the L comes in convex pieces
+    assert union.symmetric_difference(expected).area < 1e-9
+
+
+@pytest.mark.parametrize("text, message", [
+    ("0,0,0,9,1,0,1,3,4,3,6,3\n", r"the vertex counts \[3\] need 6 coordinates, got 4"),
+    ("0,0,0,9,1,0,2,3\n", "2 obstacles need 2 vertex counts"),
+    ("0,0,0,9,1,0,1,2.5,4,3,6,3,5,4\n", "vertex count of obstacle 0: must be a whole number"),
+    ("0,0,0,9,x,0,0\n", "number 5: not a number"),
+    ("0,0,0,9\n", "expected at least 7 numbers"),
+])
+def test_a_malformed_tpcap_case_is_an_error_naming_what_is_wrong(tmp_path, text, message):
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    with pytest.raises(ScenarioError, match=f"bad.csv: not a TPCAP case: {message}"):
+        load_scenario(path)
+
+
+def test_a_tpcap_start_inside_an_obstacle_is_refused(tmp_path):
+    path = tmp_path / "blocked.csv"
+    path.write_text(_tpcap_row(triangle=[(-1.0, -4.0), (3.0, -4.0), (1.0, 0.0)]))
+    with pytest.raises(ScenarioError, match="start"):
+        load_scenario(path)

@@ -40,7 +40,8 @@ def _add_cache_flag(parser: argparse.ArgumentParser) -> None:
 def planner_config(path: str | Path, time_limit_s: float | None) -> PlannerConfig:
     """The scenario file's `planner:` section, with the command line's budget (0: none) over the
     file's, and DEFAULT_TIME_LIMIT_S where neither gives one."""
-    data = yaml.safe_load(Path(path).read_text())
+    path = Path(path)
+    data = None if path.suffix.lower() == ".csv" else yaml.safe_load(path.read_text())  # a TPCAP case has no settings
     try:
         config = config_from_mapping(data.get("planner") if isinstance(data, dict) else None)
     except ConfigError as exc:
@@ -94,9 +95,9 @@ def _plan(args: argparse.Namespace) -> int:
         return 0
     if result.status is PlanStatus.PARTIAL:  # worded as the node words it
         print(f"bomp plan: {problem.name}: partial (validated, not fully optimised), "
-              f"t_f = {result.trajectory.t_final_s:.2f} s: {result.reason}", file=sys.stderr)
+              f"t_f = {result.trajectory.t_final_s:.2f} s, in {result.total_s:.2f} s: {result.reason}", file=sys.stderr)
         return 3
-    print(f"bomp plan: {problem.name}: {result.status}: {result.reason}", file=sys.stderr)
+    print(f"bomp plan: {problem.name}: {result.status} in {result.total_s:.2f} s: {result.reason}", file=sys.stderr)
     return 1
 
 

@@ -14,6 +14,7 @@ from bomp_core.geometry.motion import STATIC, ConstantVelocity, ObstacleMotion, 
 from bomp_core.geometry.polygons import PolygonError, convex_polygon
 from bomp_core.geometry.gridmap import GridConversion, grid_to_polygons, load_map_yaml
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start, endpoint_collision
+from bomp_core.model.tpcap import tpcap_mapping
 from bomp_core.model.vehicles import BicycleModel, UnicycleModel, VehicleModel, preset
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"  # bomp_core/scenarios
@@ -36,11 +37,14 @@ class ScenarioError(ValueError):
 
 
 def load_scenario(path: str | Path) -> PlanningProblem:
+    """A scenario file: YAML, or a ``.csv`` case of the TPCAP parking benchmark (bomp_core.model.tpcap)."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = tpcap_mapping(path) if path.suffix.lower() == ".csv" else yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as exc:
         raise ScenarioError(f"{path}: cannot read scenario ({exc})") from None
+    except ValueError as exc:
+        raise ScenarioError(f"{path}: not a TPCAP case: {exc}") from None
     try:
         return parse_scenario(data, default_name=path.stem, base_dir=path.parent)
     except ScenarioError as exc:

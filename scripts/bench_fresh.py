@@ -1,0 +1,111 @@
+"""`bomp plan` from a fresh process on whole scene sets: what a new user meets, one process a scene.
+
+Run: .venv/bin/python scripts/bench_fresh.py --sets paper,rooms,parking,tpcap=DIR [--passes 2]
+
+Sets: `paper` (the 12 bundled cases), `rooms` (20 TurtleBot3 rooms, `tb3_room` with 10–50 boxes,
+seeds 0–3), `parking` (the hard set's 16 perpendicular and parallel rows and its far copies of two),
+`tpcap=DIR` (the public TPCAP cases DIR/Case*.csv), or any directory of scenario files. Every pass
+runs every scene once; the table is of the last pass, so with `--passes 2` the NLPs come from the
+on-disk cache as they do for a user's second plan. A scene counts as valid only when `bomp plan`
+exits 0 (a validated plan); "solved in" is the planner's own time, the wall time the process's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import yaml
+
+from bomp_core.bench.scenes import hard_set, far_copy, tb3_room
+from bomp_core.model.scenario import bundled_scenarios, scenario_to_dict
+
+BOMP = Path(sys.executable).with_name("bomp")
+SOLVED = re.compile(r"(?:solved )?in (\d+\.\d+) s")
+ROOM_BOXES = (10, 20, 30, 40, 50)
+
+
+@dataclass(frozen=True)
+class Run:
+    scene: str
+    valid: bool
+    solved_s: float
+    wall_s: float
+    line: str
+
+
+def _write(problems, directory: Path) -> list[Path]:
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for problem in problems:
+        path = directory / f"{problem.name}.yaml"
+        data = json.loads(json.dumps(scenario_to_dict(problem), default=float))  # numpy numbers as floats
+        path.write_text(yaml.safe_dump(data, sort_keys=False))
+        paths.append(path)
+    return paths
+
+
+def scene_set(name: str, workdir: Path) -> list[Path]:
+    if name == "paper":
+        return bundled_scenarios("S")
+    if name == "rooms":
+        rooms = [replace(tb3_room(n, seed=[s, n]), name=f"tb3room{n:02d}_{s}") for n in ROOM_BOXES for s in range(4)]
+        return _write(rooms, workdir / "rooms")
+    if name == "parking":
+        rows = [p for p in hard_set() if p.name.startswith(("perp", "para")) and not p.name.endswith("_far")]
+        return _write(rows + [far_copy(rows[1]), far_copy(rows[9])], workdir / "parking")
+    directory = Path(name.split("=", 1)[-1])
+    found = [p for p in directory.iterdir() if p.suffix in (".yaml", ".csv")]
+    return sorted(found, key=lambda p: [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", p.stem)])
+
+
+def run_one(path: Path, out: Path, extra: list[str]) -> Run:
+    start = time.perf_counter()
+    proc = subprocess.run([str(BOMP), "plan", str(path), "-o", str(out), *extra], capture_output=True, text=True)
+    wall = time.perf_counter() - start
+    line = (proc.stdout + proc.stderr).strip().splitlines()[-1] if (proc.stdout + proc.stderr).strip() else ""
+    found = SOLVED.search(line)
+    return Run(path.stem, proc.returncode == 0, float(found.group(1)) if found else float("nan"), wall, line)
+
+
+def _row(name: str, runs: list[Run]) -> str:
+    solved = [r for r in runs if r.solved_s == r.solved_s]
+    worst = max(solved, key=lambda r: r.solved_s) if solved else None
+    med = statistics.median(r.solved_s for r in solved) if solved else float("nan")
+    wall = statistics.median(r.wall_s for r in runs)
+    worst_text = f"{worst.solved_s:.2f} s ({worst.scene})" if worst else "-"
+    return f"| {name} | {sum(r.valid for r in runs)}/{len(runs)} | {med:.2f} s | {worst_text} | {wall:.2f} s |"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sets", default="paper,rooms,parking", help="comma-separated sets (see the module doc)")
+    parser.add_argument("--passes", type=int, default=2, help="passes over every set; the last is reported")
+    parser.add_argument("--plan-args", default="", help="extra `bomp plan` arguments, e.g. '--time-limit 0'")
+    args = parser.parse_args(argv)
+    extra = args.plan_args.split()
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        sets = {name: scene_set(name, work) for name in args.sets.split(",") if name}
+        runs: dict[str, list[Run]] = {}
+        for _ in range(args.passes):
+            runs = {name: [run_one(p, work / "plan.json", extra) for p in paths] for name, paths in sets.items()}
+    for name, set_runs in runs.items():
+        for r in set_runs:
+            print(f"{name:<10} {r.scene:<22} wall {r.wall_s:6.2f} s  {r.line}")
+    print("\n| set | valid | median \"solved in\" | max | process wall median |\n| --- | --- | --- | --- | --- |")
+    for name, set_runs in runs.items():
+        print(_row(name.split("=")[0], set_runs))
+    return 0 if all(r.valid for rs in runs.values() for r in rs) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -91,7 +92,8 @@ def test_an_existing_cluster_gives_the_serial_rows(serial, tmp_path):
 
 def test_no_scheduler_at_the_address_is_a_message(tmp_path):
     done = subprocess.run([sys.executable, "-m", "bomp_core.cli.main", "bench", "--cases", CASES, "--scheduler",
-                           "tcp://127.0.0.1:9"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+                           "tcp://127.0.0.1:9"], cwd=ROOT, capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "1s"})
     assert done.returncode == 2, done.stdout + done.stderr
     assert "bomp bench: no Dask scheduler at 'tcp://127.0.0.1:9'" in done.stdout
     assert "Traceback" not in done.stderr

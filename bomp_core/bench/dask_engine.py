@@ -19,9 +19,6 @@ from distributed import Client, LocalCluster, WorkerPlugin, as_completed, get_wo
 from bomp_core.bench.engine import Case, CaseOutput, CaseRunner, EngineError, run_captured
 from bomp_core.model.problem import PlanningProblem
 
-CONNECT_TIMEOUT_S = 10.0
-
-
 class RunnerPlugin(WorkerPlugin):
     """The run's factory on a worker, and the runner it makes there at the first case."""
 
@@ -50,7 +47,7 @@ def _run_case(plugin_name: str, problem: PlanningProblem, hard: bool) -> CaseOut
 def _client(workers: int, scheduler: str | None) -> Iterator[Client]:
     if scheduler is not None:
         try:
-            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+            client = Client(scheduler)  # waits Dask's distributed.comm.timeouts.connect
         except (OSError, ValueError) as exc:  # refused, timed out (TimeoutError is an OSError), or not an address
             raise EngineError(f"no Dask scheduler at {scheduler!r}: {exc}") from None
         with client:

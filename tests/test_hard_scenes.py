@@ -12,6 +12,7 @@ from bomp_core.cli.main import main as bomp_main
 from bomp_core.ocp.collocation import lgl_nodes
 from bomp_core.geometry.decompose import obstacle_pieces
 from bomp_core.planner import BompPlanner
+from bomp_core.planner.stage2 import Stage2
 from bomp_core.model.problem import endpoint_collision
 from bomp_core.model.scenario import bundled_scenarios
 from bomp_core.bench.scenes import (
@@ -213,3 +214,22 @@ def test_l_corner_that_needs_the_thorough_path_is_planned_and_validated(planner)
     assert any(s.name == "stage1-dense" for s in result.stages)
     report = validate(problem, result.trajectory, max_step_m=0.005, max_heading_step_rad=0.005)
     assert report.ok and not report.collisions, report.reasons
+
+
+def test_a_failed_thorough_solve_is_not_retried_on_denser_points(planner, monkeypatch):
+    """Denser constraint points after a solve that failed double the NLP and did not converge on
+    any scene set: the planner goes on to its next path (more stage-1 nodes, the driven search)."""
+    real_solve, labels = Stage2.solve, []
+
+    def thorough_fails(self, ctx, seed, between, name, free_taus=None):
+        traj, out = real_solve(self, ctx, seed, between, name, free_taus)
+        labels.append(name)
+        return (None, out) if name.startswith("stage2-thorough") else (traj, out)
+
+    monkeypatch.setattr(Stage2, "solve", thorough_fails)
+    problem = next(p for p in hard_set() if p.name == "lcorner_paper_car_25")
+    result = planner.plan(problem)
+    thorough = [name for name in labels if name.startswith("stage2-thorough")]
+    assert thorough and set(thorough) == {"stage2-thorough"}, labels
+    assert "validated with stage 1 on" in result.reason, result.reason  # the next path, in its time
+    assert validate(problem, result.trajectory).ok

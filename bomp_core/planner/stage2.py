@@ -64,9 +64,8 @@ class Stage2:
         `integration_tolerance_m`), the mesh is refined and the round repeated on it. Where the
         motion touches an obstacle, the next round adds denser constraint points there (the first
         round has rounds[0] points in every node interval). widen: when contact is too widespread
-        for that, refine in every interval instead of giving up (and after a failed first solve,
-        try the next round). Refinement stops once a round's solve fails or its result is lost
-        (`LOST_T_FINAL_FACTOR`)."""
+        for that, refine in every interval instead of giving up. Refinement stops once a round's
+        solve fails or its result is lost (`LOST_T_FINAL_FACTOR`)."""
         best: Candidate | None = None
         report: ValidationReport | None = None  # what the next constraint layout answers to
         reason = "stage 2 not run"
@@ -81,10 +80,9 @@ class Stage2:
             between, free = layout
             traj, out = self.solve(ctx, seed, between, label, free)
             if traj is None:
+                # No retry with denser points: each doubles the NLP, and on the scene sets none
+                # converged where the round before had failed.
                 reason = "time limit reached" if ctx.out_of_time() else f"stage 2 solver failed ({out.status})"
-                if best is None and widen:
-                    attempt, label = attempt + 1, f"{name}-refine{attempt + 1}"
-                    continue  # the last resort: denser points everywhere may still converge
                 return best, reason
             lost = traj.t_final_s > LOST_T_FINAL_FACTOR * seed.t_final_s
             best = ctx.check(traj)

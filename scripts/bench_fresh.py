@@ -1,6 +1,7 @@
 """`bomp plan` from a fresh process on whole scene sets: what a new user meets, one process a scene.
 
 Run: .venv/bin/python scripts/bench_fresh.py --sets paper,rooms,parking,tpcap=DIR [--passes 2]
+         [--plans OUT] [--checker ../shared/tools/check_plan.py]
 
 Sets: `paper` (the 12 bundled cases), `rooms` (20 TurtleBot3 rooms, `tb3_room` with 10–50 boxes,
 seeds 0–3), `parking` (the hard set's 16 perpendicular and parallel rows and its far copies of two),
@@ -8,6 +9,9 @@ seeds 0–3), `parking` (the hard set's 16 perpendicular and parallel rows and i
 runs every scene once; the table is of the last pass, so with `--passes 2` the NLPs come from the
 on-disk cache as they do for a user's second plan. A scene counts as valid only when `bomp plan`
 exits 0 (a validated plan); "solved in" is the planner's own time, the wall time the process's.
+`--plans OUT` keeps each plan and its scene as YAML (OUT/SET/SCENE.json, .yaml; a TPCAP case
+converted); `--checker` runs an independent checker (`CHECKER SCENE.yaml PLAN.json`, exit 0: the
+plan holds) on every plan of the last pass and counts what it accepts.
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ from pathlib import Path
 import yaml
 
 from bomp_core.bench.scenes import hard_set, far_copy, tb3_room
-from bomp_core.model.scenario import bundled_scenarios, scenario_to_dict
+from bomp_core.model.scenario import bundled_scenarios, load_scenario, scenario_to_dict
 
 BOMP = Path(sys.executable).with_name("bomp")
 SOLVED = re.compile(r"(?:solved )?in (\d+\.\d+) s")
@@ -40,17 +44,18 @@ class Run:
     solved_s: float
     wall_s: float
     line: str
+    checked: bool | None = None  # the independent checker's verdict, when it ran
 
 
 def _write(problems, directory: Path) -> list[Path]:
     directory.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for problem in problems:
-        path = directory / f"{problem.name}.yaml"
-        data = json.loads(json.dumps(scenario_to_dict(problem), default=float))  # numpy numbers as floats
-        path.write_text(yaml.safe_dump(data, sort_keys=False))
-        paths.append(path)
-    return paths
+    return [_write_one(problem, directory / f"{problem.name}.yaml") for problem in problems]
+
+
+def _write_one(problem, path: Path) -> Path:
+    data = json.loads(json.dumps(scenario_to_dict(problem), default=float))  # numpy numbers as floats
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
 
 
 def scene_set(name: str, workdir: Path) -> list[Path]:
@@ -76,13 +81,36 @@ def run_one(path: Path, out: Path, extra: list[str]) -> Run:
     return Run(path.stem, proc.returncode == 0, float(found.group(1)) if found else float("nan"), wall, line)
 
 
+def checked(run: Run, scene: Path, plan: Path, keep: Path, checker: Path | None) -> Run:
+    """The run with its plan and scene kept in `keep`, and the checker's verdict on a valid one."""
+    keep.mkdir(parents=True, exist_ok=True)
+    if not run.valid:
+        return run
+    kept_plan = keep / f"{scene.stem}.json"
+    plan.replace(kept_plan)
+    kept_scene = _write_one(load_scenario(scene), keep / f"{scene.stem}.yaml")
+    if checker is None:
+        return run
+    proc = subprocess.run([sys.executable, str(checker), str(kept_scene), str(kept_plan)], capture_output=True)
+    return replace(run, checked=proc.returncode == 0)
+
+
+def _run(scene: Path, work: Path, keep: Path, extra: list[str], args: argparse.Namespace, last: bool) -> Run:
+    run = run_one(scene, work / "plan.json", extra)
+    if last and (args.plans or args.checker):
+        return checked(run, scene, work / "plan.json", keep, args.checker)
+    return run
+
+
 def _row(name: str, runs: list[Run]) -> str:
     solved = [r for r in runs if r.solved_s == r.solved_s]
     worst = max(solved, key=lambda r: r.solved_s) if solved else None
     med = statistics.median(r.solved_s for r in solved) if solved else float("nan")
     wall = statistics.median(r.wall_s for r in runs)
     worst_text = f"{worst.solved_s:.2f} s ({worst.scene})" if worst else "-"
-    return f"| {name} | {sum(r.valid for r in runs)}/{len(runs)} | {med:.2f} s | {worst_text} | {wall:.2f} s |"
+    verdicts = [r.checked for r in runs if r.checked is not None]
+    check = f" {sum(verdicts)}/{len(verdicts)} |" if verdicts else ""
+    return f"| {name} | {sum(r.valid for r in runs)}/{len(runs)} | {med:.2f} s | {worst_text} | {wall:.2f} s |{check}"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -90,18 +118,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sets", default="paper,rooms,parking", help="comma-separated sets (see the module doc)")
     parser.add_argument("--passes", type=int, default=2, help="passes over every set; the last is reported")
     parser.add_argument("--plan-args", default="", help="extra `bomp plan` arguments, e.g. '--time-limit 0'")
+    parser.add_argument("--plans", type=Path, help="keep the last pass's plans and scenes here")
+    parser.add_argument("--checker", type=Path, help="an independent plan checker: CHECKER SCENE.yaml PLAN.json")
     args = parser.parse_args(argv)
     extra = args.plan_args.split()
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
+        keep = args.plans or work / "plans"
         sets = {name: scene_set(name, work) for name in args.sets.split(",") if name}
         runs: dict[str, list[Run]] = {}
-        for _ in range(args.passes):
-            runs = {name: [run_one(p, work / "plan.json", extra) for p in paths] for name, paths in sets.items()}
+        for left in range(args.passes, 0, -1):
+            runs = {name: [_run(p, work, keep / name.split("=")[0], extra, args, left == 1) for p in paths]
+                    for name, paths in sets.items()}
     for name, set_runs in runs.items():
         for r in set_runs:
-            print(f"{name:<10} {r.scene:<22} wall {r.wall_s:6.2f} s  {r.line}")
-    print("\n| set | valid | median \"solved in\" | max | process wall median |\n| --- | --- | --- | --- | --- |")
+            verdict = {None: "", True: "  [checker: holds]", False: "  [checker: REJECTED]"}[r.checked]
+            print(f"{name.split('=')[0]:<8} {r.scene:<22} wall {r.wall_s:6.2f} s  {r.line}{verdict}")
+    header = "| set | valid | median \"solved in\" | max | process wall median |" + (" checker accepts |" if args.checker else "")
+    print(f"\n{header}\n" + "| --- " * (header.count("|") - 1) + "|")
     for name, set_runs in runs.items():
         print(_row(name.split("=")[0], set_runs))
     return 0 if all(r.valid for rs in runs.values() for r in rs) else 1

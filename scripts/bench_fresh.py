@@ -17,7 +17,6 @@ plan holds) on every plan of the last pass and counts what it accepts.
 from __future__ import annotations
 
 import argparse
-import json
 import re
 import statistics
 import subprocess
@@ -27,10 +26,8 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-import yaml
-
 from bomp_core.bench.scenes import hard_set, far_copy, tb3_room
-from bomp_core.model.scenario import bundled_scenarios, load_scenario, scenario_to_dict
+from bomp_core.model.scenario import bundled_scenarios, load_scenario, save_scenario
 
 BOMP = Path(sys.executable).with_name("bomp")
 SOLVED = re.compile(r"(?:solved )?in (\d+\.\d+) s")
@@ -49,13 +46,7 @@ class Run:
 
 def _write(problems, directory: Path) -> list[Path]:
     directory.mkdir(parents=True, exist_ok=True)
-    return [_write_one(problem, directory / f"{problem.name}.yaml") for problem in problems]
-
-
-def _write_one(problem, path: Path) -> Path:
-    data = json.loads(json.dumps(scenario_to_dict(problem), default=float))  # numpy numbers as floats
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    return path
+    return [save_scenario(problem, directory / f"{problem.name}.yaml") for problem in problems]
 
 
 def scene_set(name: str, workdir: Path) -> list[Path]:
@@ -88,7 +79,7 @@ def checked(run: Run, scene: Path, plan: Path, keep: Path, checker: Path | None)
         return run
     kept_plan = keep / f"{scene.stem}.json"
     plan.replace(kept_plan)
-    kept_scene = _write_one(load_scenario(scene), keep / f"{scene.stem}.yaml")
+    kept_scene = save_scenario(load_scenario(scene), keep / f"{scene.stem}.yaml")
     if checker is None:
         return run
     proc = subprocess.run([sys.executable, str(checker), str(kept_scene), str(kept_plan)], capture_output=True)

@@ -21,13 +21,11 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
-
 from bomp_core.bench.methods.ompl import Budget
 from bomp_core.bench.methods.ompl_spacetime import METHOD_NAME as OMPL_ST, SpaceTimeMethod, fits
 from bomp_core.bench.moving_scenes import family_of, moving_set
 from bomp_core.model.problem import PlanningProblem
-from bomp_core.model.scenario import scenario_to_dict
+from bomp_core.model.scenario import save_scenario
 from bomp_core.ocp.rollout import Motion
 from bomp_core.planner.core import BompPlanner
 from bomp_core.planner.quick import search_plan
@@ -149,8 +147,7 @@ def _write(plans: Path | None, problem: PlanningProblem, judged: Judged, label: 
     if plans is None:
         return
     plans.mkdir(parents=True, exist_ok=True)
-    scenario = json.loads(json.dumps(scenario_to_dict(problem), default=float))
-    (plans / f"{problem.name}.yaml").write_text(yaml.safe_dump(scenario, sort_keys=False))
+    save_scenario(problem, plans / f"{problem.name}.yaml")
     status = PlanStatus.SUCCESS if judged.row.ok else PlanStatus.FAILED
     result = PlanResult(status, judged.row.reason or "validated", problem, judged.motion if judged.row.ok else None)
     (plans / f"{problem.name}.{label}.json").write_text(json.dumps(result_to_dict(result), indent=1))

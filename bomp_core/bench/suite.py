@@ -25,8 +25,6 @@ from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
 
-import yaml
-
 from bomp_core.bench.engine import Case, Progress, serial_outputs
 from bomp_core.bench.lineup import make_methods, make_warm_methods
 from bomp_core.bench.methods import Method
@@ -34,7 +32,7 @@ from bomp_core.bench.peers import PeerRun, family_of, make_peers, print_peer_tab
 from bomp_core.bench.scenes import hard_set
 from bomp_core.bench.table import print_hard_summary, print_line, print_machine, print_summary, print_table
 from bomp_core.model.problem import PlanningProblem
-from bomp_core.model.scenario import ScenarioError, bundled_scenarios, load_scenario, scenario_to_dict
+from bomp_core.model.scenario import ScenarioError, bundled_scenarios, load_scenario, save_scenario
 from bomp_core.ocp.nlp_store import NlpStore, default_directory
 from bomp_core.planner import MeshChoice, PlanResult, StageKind
 from bomp_core.report import result_to_dict
@@ -174,8 +172,7 @@ def write_plan(plans: Path | None, problem: PlanningProblem, method: str, result
     if plans is None:
         return
     plans.mkdir(parents=True, exist_ok=True)
-    scenario = json.loads(json.dumps(scenario_to_dict(problem), default=float))  # numpy numbers as floats
-    (plans / f"{problem.name}.yaml").write_text(yaml.safe_dump(scenario, sort_keys=False))
+    save_scenario(problem, plans / f"{problem.name}.yaml")
     (plans / f"{problem.name}.{method}.json").write_text(json.dumps(result_to_dict(result), indent=1))
 
 

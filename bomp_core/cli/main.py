@@ -9,8 +9,6 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-import yaml
-
 from bomp_core.cli.bench import add_bench_parser
 from bomp_core.cli.library import add_library_option, add_library_parser, library_of
 from bomp_core.cli.nlp import add_nlp_parser
@@ -19,7 +17,7 @@ from bomp_core.ocp.nlp_store import ENV_DIR, NlpStore, default_directory
 from bomp_core.planner import BompPlanner, ConfigError, PlannerConfig, PlanStatus, config_from_mapping
 from bomp_core import __version__
 from bomp_core.report import write_trajectory
-from bomp_core.model.scenario import ScenarioError, load_scenario
+from bomp_core.model.scenario import ScenarioError, load_scenario, scenario_mapping
 
 # `bomp plan`'s budget when neither the command line nor the scenario gives one: enough for the
 # slowest scene the benchmarks hold, and an end for the ones no budget would save.
@@ -40,8 +38,7 @@ def _add_cache_flag(parser: argparse.ArgumentParser) -> None:
 def planner_config(path: str | Path, time_limit_s: float | None) -> PlannerConfig:
     """The scenario file's `planner:` section, with the command line's budget (0: none) over the
     file's, and DEFAULT_TIME_LIMIT_S where neither gives one."""
-    path = Path(path)
-    data = None if path.suffix.lower() == ".csv" else yaml.safe_load(path.read_text())  # a TPCAP case has no settings
+    data = scenario_mapping(path)
     try:
         config = config_from_mapping(data.get("planner") if isinstance(data, dict) else None)
     except ConfigError as exc:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -36,15 +37,21 @@ class ScenarioError(ValueError):
     """A scenario that cannot be planned; the message names the field."""
 
 
-def load_scenario(path: str | Path) -> PlanningProblem:
-    """A scenario file: YAML, or a ``.csv`` case of the TPCAP parking benchmark (bomp_core.model.tpcap)."""
+def scenario_mapping(path: str | Path) -> Any:
+    """A scenario file's contents: YAML, or a ``.csv`` case of the TPCAP parking benchmark
+    (bomp_core.model.tpcap) as the mapping a YAML file would hold."""
     path = Path(path)
     try:
-        data = tpcap_mapping(path) if path.suffix.lower() == ".csv" else yaml.safe_load(path.read_text())
+        return tpcap_mapping(path) if path.suffix.lower() == ".csv" else yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as exc:
         raise ScenarioError(f"{path}: cannot read scenario ({exc})") from None
     except ValueError as exc:
         raise ScenarioError(f"{path}: not a TPCAP case: {exc}") from None
+
+
+def load_scenario(path: str | Path) -> PlanningProblem:
+    path = Path(path)
+    data = scenario_mapping(path)
     try:
         return parse_scenario(data, default_name=path.stem, base_dir=path.parent)
     except ScenarioError as exc:
@@ -256,6 +263,13 @@ def _vehicle(spec: Any, limits: Any) -> VehicleModel:
         if isinstance(exc, ScenarioError):
             raise
         raise ScenarioError(f"vehicle: {exc}") from None
+
+
+def save_scenario(problem: PlanningProblem, path: Path) -> Path:
+    """The problem as a scenario YAML file at path (`scenario_to_dict`, numbers as plain floats)."""
+    data = json.loads(json.dumps(scenario_to_dict(problem), default=float))
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
 
 
 def scenario_to_dict(problem: PlanningProblem) -> dict[str, Any]:

@@ -102,14 +102,17 @@ def test_a_damaged_entry_is_rebuilt_and_replaced(tmp_path, damage):
     NlpCache(store, "context").get(KEY, toy_nlp)
     (path,) = entries(tmp_path)
     data = bytearray(path.read_bytes())
+    trailer = nlp_store.TRAILER_DIGITS + 1
+    header_at = int(data[-trailer:])
     if damage == "truncate":
         data = data[: len(data) // 2]
-    elif damage == "flip":
-        data[-100] = ord("a") if data[-100] != ord("a") else ord("b")
+    elif damage == "flip":  # a byte of the payload
+        i = header_at // 2
+        data[i] = ord("a") if data[i] != ord("a") else ord("b")
     elif damage == "header":
-        data[:10] = b"\x00garbage\xff!"
+        data[header_at : header_at + 10] = b"\x00garbage\xff!"
     elif damage == "not-an-object":
-        data = bytearray(b"[1, 2]\n") + data[data.index(b"\n") + 1:]
+        data = data[:header_at] + b"[1, 2]\n" + b"%0*d\n" % (trailer - 1, header_at)
     else:
         data = bytearray()
     path.write_bytes(bytes(data))

@@ -1,11 +1,13 @@
 """CasADi functions on disk, one entry per built NLP, so that a fresh process loads what an
 earlier one built (`bomp_core.ocp.nlp.NlpCache` decides what goes in).
 
-An entry is one file: a JSON header line (what the entry is for, its payload's length and CRC)
-and the payload, CasADi's serialization of the functions. It is written to a temporary file in
-the same directory and renamed into place, so a reader (another process, e.g. parallel test
-nodes) sees a whole entry or none. A file that does not read back whole, for whatever reason,
-counts as missing: the caller builds again and overwrites it.
+An entry is one file: the payload (CasADi's serialization of the functions), a JSON header line
+(what the entry is for, its payload's length and CRC), and a fixed-width trailer with the
+header's offset. The payload comes first so that CasADi's file deserializer reads it in place,
+about a fifth faster than from a Python string. It is written to a temporary file in the same
+directory and renamed into place, so a reader (another process, e.g. parallel test nodes) sees a
+whole entry or none. A file that does not read back whole, for whatever reason, counts as
+missing: the caller builds again and overwrites it.
 
 Entry names hash everything a build depends on besides its key: the CasADi and numpy versions
 and the source of the packages that build NLPs, so that a code change never loads a stale NLP.
@@ -23,15 +25,17 @@ import time
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import casadi as ca
 import numpy as np
 
 from bomp_core.ocp.nlp_compiled import LIBRARY_SUFFIX, compile_functions, library_path, load_library
 
-FORMAT = 1
+FORMAT = 2
 SUFFIX = ".nlp"
+# The trailer: the header's byte offset in the file, as this many ASCII digits and a newline.
+TRAILER_DIGITS = 19
 ENV_DIR = "BOMP_NLP_CACHE_DIR"
 # The bomp_core packages whose source shapes a built NLP (symbols, transcription, formulations,
 # the vehicle models and their footprints, the planner's stages, the bench methods' own builds).
@@ -57,11 +61,31 @@ def source_digest(root: Path | None = None) -> str:
     return h.hexdigest()
 
 
-def _unpacked(header: dict[str, Any], payload: bytes) -> tuple[ca.Function, ...]:
-    """The functions of a payload that matches its header; ValueError otherwise."""
-    if len(payload) != header.get("length") or zlib.crc32(payload) != header.get("crc32"):
+def _read_header(f: BinaryIO) -> dict[str, Any]:
+    """The header of the open entry f; ValueError when the file has none that reads."""
+    f.seek(0, os.SEEK_END)
+    size = f.tell()
+    if size < TRAILER_DIGITS + 1:
+        raise ValueError("no trailer")
+    f.seek(size - TRAILER_DIGITS - 1)
+    offset = int(f.read(TRAILER_DIGITS))
+    if not 0 <= offset < size - TRAILER_DIGITS - 1:
+        raise ValueError("the trailer points outside the file")
+    f.seek(offset)
+    header = json.loads(f.read(size - TRAILER_DIGITS - 1 - offset))
+    if not isinstance(header, dict) or header.get("format") != FORMAT or header.get("length") != offset:
+        raise ValueError("not an entry of this format")
+    return header
+
+
+def _unpacked(path: Path, f: BinaryIO, header: dict[str, Any]) -> tuple[ca.Function, ...]:
+    """The functions of the open entry f at path, when its payload matches its header;
+    ValueError otherwise."""
+    f.seek(0)
+    if zlib.crc32(f.read(int(header["length"]))) != header.get("crc32"):
         raise ValueError("the payload does not match its header")
-    unpacker = ca.StringDeserializer(payload.decode("ascii"))
+    # A writer may have replaced the file since (os.replace): its entry is as whole as this one.
+    unpacker = ca.FileDeserializer(str(path))
     functions = tuple(unpacker.unpack() for _ in range(int(header["functions"])))
     if not all(isinstance(fn, ca.Function) for fn in functions):
         raise ValueError("the payload holds something else than functions")
@@ -118,14 +142,13 @@ class NlpStore:
         path = self.path_for(key_text)
         try:
             with open(path, "rb") as f:
-                header = json.loads(f.readline())
-                if not isinstance(header, dict) or header.get("format") != FORMAT or header.get("key") != key_text:
+                header = _read_header(f)
+                if header.get("key") != key_text:
                     return None
                 compiled = load_library(library_path(path, int(header["crc32"])), header.get("names") or [])
                 if compiled is not None and len(compiled) == int(header["functions"]):
                     return StoredEntry(header, compiled)
-                payload = f.read()
-            return StoredEntry(header, _unpacked(header, payload))
+                return StoredEntry(header, _unpacked(path, f, header))
         except (OSError, ValueError, KeyError, TypeError, RuntimeError):
             return None
 
@@ -134,7 +157,7 @@ class NlpStore:
         path = self.path_for(key_text)
         try:
             with open(path, "rb") as f:
-                header = json.loads(f.readline())
+                header = _read_header(f)
             return library_path(path, int(header["crc32"])).is_file()
         except (OSError, ValueError, KeyError, TypeError):
             return False
@@ -143,9 +166,8 @@ class NlpStore:
         """Compile one entry of this store to its library (`bomp_core.ocp.nlp_compiled`); raises
         CompileError, or ValueError for an entry that does not read back whole."""
         with open(path, "rb") as f:
-            header = json.loads(f.readline())
-            payload = f.read()
-        functions = _unpacked(header, payload)
+            header = _read_header(f)
+            functions = _unpacked(path, f, header)
         return compile_functions(functions, library_path(path, int(header["crc32"])))
 
     def uncompiled(self) -> list[Path]:
@@ -154,7 +176,7 @@ class NlpStore:
         for path in Path(self.directory).glob(f"{self.stamp}-*{SUFFIX}"):
             try:
                 with open(path, "rb") as f:
-                    header = json.loads(f.readline())
+                    header = _read_header(f)
                 if not library_path(path, int(header["crc32"])).is_file():
                     found.append((path.stat().st_size, path))
             except (OSError, ValueError, KeyError, TypeError):
@@ -166,7 +188,7 @@ class NlpStore:
         packer = ca.StringSerializer()
         for fn in functions:
             packer.pack(fn)
-        payload = packer.encode().encode("ascii")
+        payload = packer.encode().encode("ascii")  # the bytes a FileSerializer writes
         head = dict(header, format=FORMAT, key=key_text, functions=len(functions), length=len(payload),
                     crc32=zlib.crc32(payload), names=[fn.name() for fn in functions])
         target = self.path_for(key_text)
@@ -176,8 +198,9 @@ class NlpStore:
             target.parent.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(prefix=target.name + ".", suffix=".tmp", dir=target.parent)
             with os.fdopen(fd, "wb") as f:
-                f.write(line)
                 f.write(payload)
+                f.write(line)
+                f.write(b"%0*d\n" % (TRAILER_DIGITS, len(payload)))
             os.replace(tmp, target)
             for library in target.parent.glob(f"{target.stem}-*{LIBRARY_SUFFIX}"):
                 library.unlink(missing_ok=True)  # a library of the entry this one replaces

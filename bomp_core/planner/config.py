@@ -46,6 +46,10 @@ DEFAULT_IPOPT: tuple[tuple[str, Any], ...] = (
     ("ipopt.acceptable_iter", 10),
     ("ipopt.max_iter", 3000),
     ("ipopt.linear_solver", "mumps"),
+    # No Lagrangian gradient: it serves only the parameters' multipliers, which nothing reads, and
+    # its construction is most of nlpsol's set-up of a stored NLP.
+    ("no_nlp_grad", True),
+    ("calc_lam_p", False),
 )
 
 

@@ -1,6 +1,7 @@
 """Stored NLPs compiled to machine code (`bomp nlp compile`): a compiled entry loads from its
 library and solves as the unpacked one does; a library that is stale, broken or orphaned is
-never used; the command compiles what is missing and nothing twice."""
+never used; the command compiles what is missing and nothing twice; `bomp nlp list` shows and
+times what is stored."""
 
 from __future__ import annotations
 
@@ -76,3 +77,17 @@ def test_bomp_nlp_compile_compiles_what_is_missing_once(tmp_path, monkeypatch, c
     NlpCache(store, "context").get(("another",) + KEY, toy_nlp)
     assert bomp_main(["nlp", "compile"]) == 1
     assert "not compiled: cannot run 'no-such-compiler'" in capsys.readouterr().out
+
+
+def test_bomp_nlp_list_shows_each_entry_and_times_it(tmp_path, monkeypatch, capsys):
+    store = stored(tmp_path)
+    monkeypatch.setenv(ENV_DIR, str(tmp_path))
+    assert bomp_main(["nlp", "list"]) == 0
+    out = capsys.readouterr().out
+    assert "1 NLPs of this version" in out and "| 3 | 1 | no | not timed |" in out
+    store.compile(entries(tmp_path)[0])
+    entries(tmp_path)[0].with_name("unrelated.nlp").write_bytes(b"not an entry")
+    assert bomp_main(["nlp", "list", "--time"]) == 0
+    out = capsys.readouterr().out
+    assert "1 NLPs of this version" in out and "| 3 | 1 | yes | " in out and "MB/s)" in out
+    assert "does not load" not in out and "made ready in" in out

@@ -1,5 +1,6 @@
-"""`bomp nlp compile`: the NLPs earlier runs stored, compiled to machine code, so that a fresh
-process makes each ready in milliseconds (`bomp_core.ocp.nlp_compiled`)."""
+"""`bomp nlp list`: the NLPs earlier runs stored, and how fast this computer makes each ready;
+`bomp nlp compile`: those NLPs compiled to machine code, so that a fresh process makes each ready
+in milliseconds (`bomp_core.ocp.nlp_compiled`)."""
 
 from __future__ import annotations
 
@@ -8,8 +9,34 @@ import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
-from bomp_core.ocp.nlp_compiled import DEFAULT_COMPILER, ENV_COMPILER, CompileError
+from bomp_core.ocp.nlp import load_nlp
+from bomp_core.ocp.nlp_compiled import DEFAULT_COMPILER, ENV_COMPILER, CompileError, library_path
 from bomp_core.ocp.nlp_store import ENV_DIR, NlpStore, default_directory
+
+
+def _list(args: argparse.Namespace) -> int:
+    store = NlpStore(default_directory())
+    found = store.entries() if store.directory.is_dir() else []
+    print(f"bomp nlp list: {len(found)} NLPs of this version in {store.directory}")
+    if not found:
+        return 0
+    print("| MB | variables | constraints | compiled | ready in |")
+    print("| --- | --- | --- | --- | --- |")
+    total_mb = total_s = 0.0
+    for path, header in found:
+        mb = path.stat().st_size / 1e6
+        compiled = library_path(path, int(header["crc32"])).is_file()
+        ready = "not timed"
+        if args.time:
+            t = time.perf_counter()
+            nlp = load_nlp(store, header["key"])
+            seconds = time.perf_counter() - t
+            ready = f"{seconds:.3f} s ({mb / seconds:.0f} MB/s)" if nlp is not None else "does not load"
+            total_mb, total_s = total_mb + mb, total_s + (seconds if nlp is not None else 0.0)
+        print(f"| {mb:.1f} | {header['nx']} | {header['ng']} | {'yes' if compiled else 'no'} | {ready} |")
+    if total_s > 0:
+        print(f"bomp nlp list: {total_mb:.0f} MB made ready in {total_s:.2f} s ({total_mb / total_s:.0f} MB/s)")
+    return 0
 
 
 def _timed_compile(store: NlpStore, path: Path) -> float:
@@ -51,6 +78,13 @@ def _positive_int(text: str) -> int:
 def add_nlp_parser(sub: argparse._SubParsersAction) -> None:
     nlp = sub.add_parser("nlp", help="the stored NLPs")
     commands = nlp.add_subparsers(dest="nlp_command", required=True)
+    ls = commands.add_parser(
+        "list", help="the stored NLPs of this version (--time: how long each takes to make ready)",
+        description=f"Lists the NLPs that earlier runs stored in ${ENV_DIR} (else $XDG_CACHE_HOME/bomp/nlp) "
+                    "for this version of the code and libraries.")
+    ls.add_argument("--time", action="store_true",
+                    help="load each, as a fresh process would, and print how long that took")
+    ls.set_defaults(func=_list)
     c = commands.add_parser(
         "compile", help="compile the stored NLPs of this version to machine code (fresh processes load them at once)",
         description=f"Compiles every NLP that earlier runs stored in ${ENV_DIR} (else $XDG_CACHE_HOME/bomp/nlp) "

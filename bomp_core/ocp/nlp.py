@@ -286,8 +286,9 @@ def load_nlp(store: NlpStore, key_text: str) -> BuiltNlp | None:
 
 
 # What making an NLP ready costs before this process has measured it: loading a stored entry
-# (CasADi's deserialization and IPOPT's set-up, about 20 MB/s here), or its compiled library, or
-# building one.
+# (CasADi's deserialization and IPOPT's set-up: about 115 MB/s here, and a sixth of that assumed,
+# since a slower or busier computer must not overrun a plan's deadline), or its compiled library,
+# or building one.
 LOAD_BYTES_PER_S = 20e6
 BUILD_GUESS_S = 3.0
 COMPILED_LOAD_S = 0.05  # a compiled entry's library (`bomp_core.ocp.nlp_compiled`), with nlpsol's set-up

@@ -170,18 +170,21 @@ class NlpStore:
             functions = _unpacked(path, f, header)
         return compile_functions(functions, library_path(path, int(header["crc32"])))
 
-    def uncompiled(self) -> list[Path]:
-        """This code version's entries without a library yet, largest first."""
+    def entries(self) -> list[tuple[Path, dict[str, Any]]]:
+        """This code version's entries that read, with their headers, smallest first."""
         found = []
         for path in Path(self.directory).glob(f"{self.stamp}-*{SUFFIX}"):
             try:
                 with open(path, "rb") as f:
-                    header = _read_header(f)
-                if not library_path(path, int(header["crc32"])).is_file():
-                    found.append((path.stat().st_size, path))
+                    found.append((path.stat().st_size, path, _read_header(f)))
             except (OSError, ValueError, KeyError, TypeError):
                 continue
-        return [path for _, path in sorted(found, reverse=True)]
+        return [(path, header) for _, path, header in sorted(found, key=lambda e: (e[0], e[1]))]
+
+    def uncompiled(self) -> list[Path]:
+        """This code version's entries without a library yet, largest first."""
+        return [path for path, header in reversed(self.entries())
+                if not library_path(path, int(header["crc32"])).is_file()]
 
     def save(self, key_text: str, header: dict[str, Any], functions: tuple[ca.Function, ...]) -> bool:
         """Write the entry atomically; False (and nothing written) when the directory refuses it."""

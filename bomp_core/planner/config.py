@@ -94,15 +94,12 @@ class Stage2Config:
     # them in every interval; each refinement round raises the node intervals where validation
     # found contact (and, one level lower, their neighbours) to the next entry, with up to
     # `refine_pool` points in all and `refine_per_segment` in any one mesh segment
-    # (`local_refinement`). Contact too widespread for that means the quick path's stage 2 is in
-    # the wrong place (the thorough path follows); on the thorough path it falls back to the
-    # next entries up to `global_between_max` in every interval. Six a segment hold the first
-    # refinement round wherever contact is (two points in each of a segment's three node
-    # intervals).
+    # (`local_refinement`). Contact too widespread for that means stage 2 is in the wrong place:
+    # the next path follows. Six a segment hold the first refinement round wherever contact is
+    # (two points in each of a segment's three node intervals).
     between: tuple[int, ...] = (1, 3, 7, 15)
     refine_pool: int = 48
     refine_per_segment: int = 6
-    global_between_max: int = 7
     # A caller's initial guess (e.g. the rest of the plan being driven, when replanning) goes
     # straight to stage 2; stage 1 runs only if that does not validate.
     direct: bool = True

@@ -326,7 +326,7 @@ class BompPlanner:
         if not ctx.out_of_time() and first.collides(ctx):
             traj1 = stage1.thorough(ctx, guess, first)
             seed = traj1.on_mesh(stage2.first_mesh(traj1))
-            best, reason = stage2.rounds(ctx, seed, cfg.stage2.between, "stage2-thorough", widen=True)
+            best, reason = stage2.rounds(ctx, seed, cfg.stage2.between, "stage2-thorough")
         if best is not None and best.ok:
             return Solved(best, traj1, PlanStatus.SUCCESS, "validated")
         fallback = ctx.fallback()

@@ -55,7 +55,7 @@ class Stage2:
         return initial_mesh(Mesh.uniform(size, cfg.hp.nodes_per_segment), seed)
 
     def rounds(
-        self, ctx: Context, seed: Trajectory, rounds: tuple[int, ...], name: str = "stage2", widen: bool = False
+        self, ctx: Context, seed: Trajectory, rounds: tuple[int, ...], name: str = "stage2"
     ) -> tuple[Candidate | None, str]:
         """Stage 2 with refinement of the mesh and of the constraint points; the last candidate
         and the reason of a failure.
@@ -63,9 +63,10 @@ class Stage2:
         Where the motion strays from the collocated one (integration error over
         `integration_tolerance_m`), the mesh is refined and the round repeated on it. Where the
         motion touches an obstacle, the next round adds denser constraint points there (the first
-        round has rounds[0] points in every node interval). widen: when contact is too widespread
-        for that, refine in every interval instead of giving up. Refinement stops once a round's
-        solve fails or its result is lost (`LOST_T_FINAL_FACTOR`)."""
+        round has rounds[0] points in every node interval). Refinement stops once a round's solve
+        fails, its result is lost (`LOST_T_FINAL_FACTOR`), or contact is too widespread for the
+        free points: denser points in every interval (twice the NLP) validated on none of the
+        scene sets where that happened (docs/decisions.md, "Measured and not kept")."""
         best: Candidate | None = None
         report: ValidationReport | None = None  # what the next constraint layout answers to
         reason = "stage 2 not run"
@@ -74,7 +75,7 @@ class Stage2:
         while attempt < len(rounds):
             if ctx.out_of_time():
                 return best, "time limit reached"
-            layout = self._round_layout(best.traj if best else None, report, levels, rounds[attempt], attempt, between, widen)
+            layout = self._round_layout(best.traj if best else None, report, levels, rounds[attempt], attempt)
             if layout is None:
                 return best, reason
             between, free = layout
@@ -141,12 +142,12 @@ class Stage2:
 
     def _round_layout(
         self, last: Trajectory | None, report: ValidationReport | None, levels: dict[int, int], density: int,
-        attempt: int, between: int | None, widen: bool,
+        attempt: int,
     ) -> tuple[int, np.ndarray] | None:
         """Constraint points of a round as (points inside every node interval, free points), or
         None to stop: the first round (no report) has `density` in every interval; a refinement
-        round adds free points where the report asks (`local_refinement`) or, once they do not
-        fit the pool and only with widen, `density` in every interval."""
+        round adds free points where the report asks (`local_refinement`), while they fit the
+        pool."""
         cfg = self.config
         base = cfg.stage2.between[0]
         if report is None:
@@ -155,15 +156,12 @@ class Stage2:
         times = [c.time_s for c in report.collisions] + list(report.bound_violation_times_s)
         if not times:
             return None  # denser points cannot fix the goal or a node
-        if between in (None, base):  # no round in every interval denser than the first yet
-            previous = cfg.stage2.between[attempt - 1] if attempt > 0 else base
-            hits = 2.0 * np.array(times) / last.t_final_s - 1.0
-            free = local_refinement(last.tau, hits, levels, density, previous, base, cfg.stage2.refine_pool)
-            if free is not None and Pseudospectral(last.mesh).free_slots(free, cfg.stage2.refine_per_segment) is not None:
-                return base, free
-        if not widen or density > cfg.stage2.global_between_max:
+        previous = cfg.stage2.between[attempt - 1] if attempt > 0 else base
+        hits = 2.0 * np.array(times) / last.t_final_s - 1.0
+        free = local_refinement(last.tau, hits, levels, density, previous, base, cfg.stage2.refine_pool)
+        if free is None or Pseudospectral(last.mesh).free_slots(free, cfg.stage2.refine_per_segment) is None:
             return None
-        return density, np.empty(0)
+        return base, free
 
     def solve(
         self, ctx: Context, seed: Trajectory, between: int, name: str, free_taus: np.ndarray | None = None

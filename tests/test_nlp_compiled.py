@@ -5,6 +5,10 @@ times what is stored."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 
 from bomp_core.cli.main import main as bomp_main
@@ -91,3 +95,13 @@ def test_bomp_nlp_list_shows_each_entry_and_times_it(tmp_path, monkeypatch, caps
     out = capsys.readouterr().out
     assert "1 NLPs of this version" in out and "| 3 | 1 | yes | " in out and "MB/s)" in out
     assert "does not load" not in out and "made ready in" in out
+
+
+def test_a_closed_stdout_ends_a_command_without_a_traceback(tmp_path):
+    stored(tmp_path)
+    env = dict(os.environ, **{ENV_DIR: str(tmp_path)})
+    child = subprocess.Popen([sys.executable, "-m", "bomp_core.cli.main", "nlp", "list"], env=env,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    child.stdout.close()  # before the child writes: its first write meets a closed pipe
+    _, err = child.communicate(timeout=60)
+    assert child.returncode == 1 and b"Traceback" not in err and b"BrokenPipe" not in err

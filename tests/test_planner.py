@@ -240,6 +240,31 @@ def test_local_refinement_puts_points_only_around_the_contact():
     assert local_refinement(tau, spread, {}, density=15, previous=7, base=1, pool=48) is None
 
 
+def test_contact_too_widespread_for_the_free_points_ends_the_refinement():
+    """A refinement round puts free points around the contact; where contact is everywhere there
+    is no round with denser points in every interval (twice the NLP): the next path follows."""
+    from bomp_core.ocp.nlp import NlpCache
+    from bomp_core.planner.config import InitialGuess
+    from bomp_core.planner.guesses import simple_guess
+    from bomp_core.planner.stage2 import Stage2
+    from bomp_core.validation import ValidationReport
+
+    problem = load_scenario(SCENARIO_DIR / "tb3_experiment.yaml")
+    stage2 = Stage2(PlannerConfig(), NlpCache())
+    guess = simple_guess(problem, InitialGuess.LINE, 15, 20.0)
+    seed = guess.on_mesh(stage2.first_mesh(guess))
+
+    def layout(times_s):
+        report = ValidationReport(False, ("bounds",), 1000, 0.01, 0.0, (), 0.5, 0.0, 0.0,
+                                  bound_violation_times_s=tuple(times_s))
+        return stage2._round_layout(seed, report, {}, density=3, attempt=1)
+
+    between, free = layout([10.0])
+    assert between == PlannerConfig().stage2.between[0] and 0 < len(free) <= 6
+    everywhere = seed.t_final_s * 0.5 * (1.0 + 0.5 * (seed.tau[:-1] + seed.tau[1:]))
+    assert layout(everywhere) is None
+
+
 def test_an_overlap_covers_a_constraint_point_only_where_its_samples_do():
     """Stage 2 stops refining where a moving obstacle overlaps the motion at one of its own
     constraint points; a contact between two points is for denser points."""

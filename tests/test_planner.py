@@ -186,6 +186,10 @@ def test_a_stage_1_too_coarse_for_the_path_is_solved_again_on_more_nodes():
     result = BompPlanner(coarse).plan(scene)
     assert result.status == "success" and "with stage 1 on 15 nodes (on 4: " in result.reason
     assert {s.nodes for s in result.stages if s.kind is StageKind.STAGE1} == {4, 15}
+    searches = [s for s in result.stages if s.kind is StageKind.SEARCH and s.nodes in (4, 15)]
+    # the retry times the first search's path on its nodes instead of searching again
+    assert [(s.nodes, s.status) for s in searches] == [(4, "found"), (15, "found earlier")]
+    assert searches[0].iterations > 0 and searches[1].iterations == 0
     assert validate(scene, result.trajectory).ok
     assert replay_drift_m(result.trajectory, scene.vehicle) < 0.01
     without = BompPlanner(dataclasses.replace(coarse, stage1=Stage1Config(nodes=4, retry_nodes=0))).plan(scene)

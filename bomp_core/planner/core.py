@@ -38,7 +38,7 @@ from bomp_core.planner.config import InitialGuess, PlannerConfig
 from bomp_core.planner.context import Budget, Candidate, Context, Solved
 from bomp_core.planner.escape import needs_escape, plan_escaping
 from bomp_core.planner.quick import margin_clearance_m, search_plan
-from bomp_core.planner.guesses import anchored, as_trajectory, default_guess
+from bomp_core.planner.guesses import SearchMemo, anchored, as_trajectory, default_guess
 from bomp_core.planner.result import PlanResult, PlanStatus, StageStats, blocked_result
 from bomp_core.planner.stage1 import Stage1
 from bomp_core.planner.stage2 import Stage2
@@ -136,6 +136,7 @@ class BompPlanner:
         dx, dy = -problem.start.pose.x, -problem.start.pose.y
         local = problem.translated(dx, dy)
         stages: list[StageStats] = []
+        memo = SearchMemo()
         quick = self._yielding_start(problem, budget)
         stages += quick.stages if quick is not None else ()
         if initial_guess is not None:
@@ -143,7 +144,7 @@ class BompPlanner:
         elif quick is not None:  # stage 2 from a drive that already yields, as from a plan being driven
             guess = quick.trajectory.translated(dx, dy)
         else:
-            guess = default_guess(self.config, local, stages, budget)
+            guess = default_guess(self.config, local, stages, budget, memo)
         if guess is None:
             reason = "infeasible: goal unreachable (no passage even for the footprint's inscribed disc)"
             return PlanResult(PlanStatus.FAILED, reason, problem, stages=tuple(stages), total_s=time.perf_counter() - t0,
@@ -155,7 +156,7 @@ class BompPlanner:
             # Stage 2 from the caller's guess (the rest of a plan, from a pose it no longer starts
             # at) did not validate: the whole algorithm from the planner's own guess, as for a new
             # goal (a collision-free search path from where the robot is, not the old plan's).
-            own = default_guess(self.config, local, stages, budget)
+            own = default_guess(self.config, local, stages, budget, memo)
             if own is not None:
                 solved = self._solve_relevant(local, own, stages, budget, False)
         result = self._result(problem, solved, (dx, dy), stages, t0)
@@ -165,7 +166,7 @@ class BompPlanner:
                 result = self._driven_search_instead(problem, result, budget, t0, quick)
         elif (result.status is PlanStatus.FAILED and initial_guess is None
               and self.config.initial_guess is InitialGuess.SEARCH):
-            result = self._instead_of_failure(problem, local, (dx, dy), result, budget, t0, quick)
+            result = self._instead_of_failure(problem, local, (dx, dy), result, budget, t0, quick, memo)
         elif result.status is PlanStatus.FAILED and quick is not None:
             result = self._driven_search_instead(problem, result, budget, t0, quick)
         return result
@@ -184,12 +185,13 @@ class BompPlanner:
 
     def _instead_of_failure(self, problem: PlanningProblem, local: PlanningProblem, shift: tuple[float, float],
                             failed: PlanResult, budget: Budget, t0: float,
-                            quick: PlanResult | None = None) -> PlanResult:
+                            quick: PlanResult | None = None, memo: SearchMemo | None = None) -> PlanResult:
         """Where Algorithm 1 from the search's path failed: the same on `stage1.retry_nodes`
         stage-1 nodes if that validates, else the search's path driven exactly (PARTIAL) if that
-        does, else the failure. quick: that driven path, when already planned."""
+        does, else the failure. quick: that driven path, when already planned; memo: the
+        searches so far."""
         fallback = self._driven_search_instead(problem, failed, budget, t0, quick)
-        finer = self._with_finer_stage1(problem, local, shift, budget, t0)
+        finer = self._with_finer_stage1(problem, local, shift, budget, t0, memo)
         if finer is None:
             return fallback
         if finer.status is PlanStatus.SUCCESS:
@@ -199,14 +201,15 @@ class BompPlanner:
         return replace(fallback, stages=fallback.stages + finer.stages, total_s=time.perf_counter() - t0)
 
     def _with_finer_stage1(self, problem: PlanningProblem, local: PlanningProblem, shift: tuple[float, float],
-                           budget: Budget, t0: float) -> PlanResult | None:
+                           budget: Budget, t0: float, memo: SearchMemo | None = None) -> PlanResult | None:
         """Algorithm 1 once more with `stage1.retry_nodes` stage-1 nodes, from the search's path
-        timed on them; None when there are no more nodes to try or no time left."""
+        (memo's, when it holds it) timed on them; None when there are no more nodes to try or no
+        time left."""
         retry = self._retry_stage1
         if retry is None or budget.spent():
             return None
         stages: list[StageStats] = []
-        guess = default_guess(retry.config, local, stages, budget)
+        guess = default_guess(retry.config, local, stages, budget, memo)
         if guess is None:
             return None
         solved = self._solve_relevant(local, guess, stages, budget, False, retry)

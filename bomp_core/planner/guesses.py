@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -17,38 +17,64 @@ from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.planner.config import InitialGuess, PlannerConfig
 from bomp_core.planner.context import Budget
 from bomp_core.planner.result import StageKind, StageStats
+from bomp_core.search.config import SearchConfig
 from bomp_core.search.hybrid_astar import goal_unreachable
 from bomp_core.search.spacetime import spacetime_guess
-from bomp_core.search.warmstart import search_guess
+from bomp_core.search.warmstart import SearchResult, search_guess, timed_guess
 
 GUESS_SEGMENTS = 64  # the most linear segments a caller's Motion guess is resampled on
 ANCHOR_FADE = 0.3  # fraction of t_f over which a guess's offset from the start fades out
 
 
+@dataclass
+class SearchMemo:
+    """The searches of one plan call, by their settings (None: no path found), so that Algorithm 1
+    again on more stage-1 nodes times the same path on them rather than searching again: among
+    static obstacles the path does not depend on the nodes, and in a large scene its search takes
+    seconds. Among moving ones the timing is the search's own work, and it runs again."""
+
+    paths: dict[SearchConfig, SearchResult | None] = field(default_factory=dict)
+
+
 def default_guess(
-    config: PlannerConfig, problem: PlanningProblem, stages: list[StageStats], budget: Budget = Budget()
+    config: PlannerConfig, problem: PlanningProblem, stages: list[StageStats], budget: Budget = Budget(),
+    memo: SearchMemo | None = None,
 ) -> Trajectory | None:
     """The planner's own τ₀, None when the search proves the goal unreachable. SEARCH is a
     collision-free Hybrid A* path in the right homotopy (timed to yield to moving obstacles,
     `bomp_core.search.spacetime`); LINE runs the body origin along the
     straight segment to the goal (heading turning the short way) at half the speed limit;
-    CONSTANT is the paper's: the start state held, zero controls."""
+    CONSTANT is the paper's: the start state held, zero controls. memo: the plan call's earlier
+    searches of this problem (`SearchMemo`)."""
     kind = config.initial_guess
     if kind is InitialGuess.SEARCH:
+        reuse = memo is not None and not problem.is_dynamic and config.search in memo.paths
         t = time.perf_counter()
-        search = config.search.within(budget.left_s())  # the search shares the plan's time budget
-        guess = spacetime_guess if problem.is_dynamic else search_guess
-        found = guess(problem, config.stage1.nodes, search, stop=budget.spent)
+        if reuse:
+            found = _retimed(memo.paths[config.search], problem, config.stage1.nodes)
+        else:
+            search = config.search.within(budget.left_s())  # the search shares the plan's time budget
+            guess = spacetime_guess if problem.is_dynamic else search_guess
+            found = guess(problem, config.stage1.nodes, search, stop=budget.spent)
+            if memo is not None and not problem.is_dynamic and not budget.spent():
+                memo.paths[config.search] = found[1] if found else None
         status = "found" if found else "no path (straight-line guess instead)"
-        its = found[1].expansions if found else 0
-        stages.append(StageStats("search", None, config.stage1.nodes, its, status,
+        its = found[1].expansions if found and not reuse else 0
+        stages.append(StageStats("search", None, config.stage1.nodes, its, status + (" earlier" if reuse else ""),
                                  time.perf_counter() - t, 0.0, 0, 0, StageKind.SEARCH))
         if found is not None:
             return found[0]
-        if goal_unreachable(problem, config.search):
+        if not reuse and goal_unreachable(problem, config.search):
             return None
         kind = InitialGuess.LINE
     return simple_guess(problem, kind, config.stage1.nodes, config.t_final_guess_s)
+
+
+def _retimed(path: SearchResult | None, problem: PlanningProblem, n_nodes: int) -> tuple[Trajectory, SearchResult] | None:
+    """An earlier search's path timed on n_nodes, as `search_guess` times its own."""
+    if path is None:
+        return None
+    return timed_guess(path, problem.vehicle, n_nodes, problem.beta, start_steer_rad=problem.start.steer_rad), path
 
 
 def simple_guess(problem: PlanningProblem, kind: InitialGuess, n: int, t_final_s: float | None = None) -> Trajectory:

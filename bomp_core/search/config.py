@@ -80,8 +80,10 @@ class SearchConfig:
     # A search that spends its budget without a path (and without proving there is none) is run
     # once more on a lattice this much coarser, for at most coarse_time_limit_s: in a dense room it
     # finds a path in a tenth of the expansions, which the optimizer then shortens (0: no retry).
+    # Of some 90 static scenes (docs/benchmarks.md) two come to it: TPCAP Case19 finds its path in
+    # 1.4–1.6 s, and without one a plan from the straight line ran out of its 30 s.
     coarse_factor: float = 2.0
-    coarse_time_limit_s: float = 1.5
+    coarse_time_limit_s: float = 3.0
     heuristic_weight: float = 2.5  # inflated A*: a first good path fast, not the optimal one
     bidirectional: bool = True  # also grow a tree from the goal (see hybrid_astar)
     clearance: ClearanceConfig = field(default_factory=ClearanceConfig)

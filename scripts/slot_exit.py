@@ -24,15 +24,10 @@ from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.model.scenario import load_scenario
 from bomp_core.search.config import SearchConfig
 from bomp_core.search.pieces import Piece, max_vertex_motion, sample_piece
-from bomp_core.search.tree import Context
+from bomp_core.search.tree import Context, moved
 
 KEY_CELL_M, KEY_HEADING_RAD = 0.02, 0.01  # poses this close count as visited
 MIN_MOVE_M = 0.01
-
-
-def moved(pose: np.ndarray, rel: np.ndarray) -> np.ndarray:
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    return rel @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]) + pose
 
 
 def primitive_free(ctx: Context, pose: np.ndarray) -> bool:

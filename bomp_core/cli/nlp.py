@@ -10,8 +10,8 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 from bomp_core.ocp.nlp import load_nlp
-from bomp_core.ocp.nlp_compiled import DEFAULT_COMPILER, ENV_COMPILER, CompileError, library_path
-from bomp_core.ocp.nlp_store import ENV_DIR, NlpStore, default_directory
+from bomp_core.ocp.nlp_compiled import DEFAULT_COMPILER, ENV_COMPILER, CompileError
+from bomp_core.ocp.nlp_store import ENV_DIR, NlpStore, default_directory, has_library
 
 
 def _list(args: argparse.Namespace) -> int:
@@ -25,7 +25,7 @@ def _list(args: argparse.Namespace) -> int:
     total_mb = total_s = 0.0
     for path, header in found:
         mb = path.stat().st_size / 1e6
-        compiled = library_path(path, int(header["crc32"])).is_file()
+        compiled = has_library(path, header)
         ready = "not timed"
         if args.time:
             t = time.perf_counter()

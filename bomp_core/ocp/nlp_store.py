@@ -36,6 +36,7 @@ FORMAT = 2
 SUFFIX = ".nlp"
 # The trailer: the header's byte offset in the file, as this many ASCII digits and a newline.
 TRAILER_DIGITS = 19
+CRC_CHUNK_BYTES = 1 << 22
 ENV_DIR = "BOMP_NLP_CACHE_DIR"
 # The bomp_core packages whose source shapes a built NLP (symbols, transcription, formulations,
 # the vehicle models and their footprints, the planner's stages, the bench methods' own builds).
@@ -82,7 +83,13 @@ def _unpacked(path: Path, f: BinaryIO, header: dict[str, Any]) -> tuple[ca.Funct
     """The functions of the open entry f at path, when its payload matches its header;
     ValueError otherwise."""
     f.seek(0)
-    if zlib.crc32(f.read(int(header["length"]))) != header.get("crc32"):
+    crc, left = 0, int(header["length"])
+    while left > 0:  # in pieces: CasADi reads the payload itself, from the file
+        piece = f.read(min(left, CRC_CHUNK_BYTES))
+        if not piece:
+            break
+        crc, left = zlib.crc32(piece, crc), left - len(piece)
+    if left or crc != header.get("crc32"):
         raise ValueError("the payload does not match its header")
     # A writer may have replaced the file since (os.replace): its entry is as whole as this one.
     unpacker = ca.FileDeserializer(str(path))
@@ -90,6 +97,11 @@ def _unpacked(path: Path, f: BinaryIO, header: dict[str, Any]) -> tuple[ca.Funct
     if not all(isinstance(fn, ca.Function) for fn in functions):
         raise ValueError("the payload holds something else than functions")
     return functions
+
+
+def has_library(path: Path, header: dict[str, Any]) -> bool:
+    """Whether the entry at path (with its header) has its compiled library."""
+    return library_path(path, int(header["crc32"])).is_file()
 
 
 def _entry_of(library: Path) -> Path:
@@ -158,7 +170,7 @@ class NlpStore:
         try:
             with open(path, "rb") as f:
                 header = _read_header(f)
-            return library_path(path, int(header["crc32"])).is_file()
+            return has_library(path, header)
         except (OSError, ValueError, KeyError, TypeError):
             return False
 
@@ -183,8 +195,7 @@ class NlpStore:
 
     def uncompiled(self) -> list[Path]:
         """This code version's entries without a library yet, largest first."""
-        return [path for path, header in reversed(self.entries())
-                if not library_path(path, int(header["crc32"])).is_file()]
+        return [path for path, header in reversed(self.entries()) if not has_library(path, header)]
 
     def save(self, key_text: str, header: dict[str, Any], functions: tuple[ca.Function, ...]) -> bool:
         """Write the entry atomically; False (and nothing written) when the directory refuses it."""

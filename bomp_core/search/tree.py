@@ -161,7 +161,7 @@ class Tree:
     def _expand(self, idx: int) -> None:
         """Push the collision-free children of node idx; a child at the target is a solution."""
         ctx, node = self.ctx, self.nodes[idx]
-        world = _moved(node.pose, ctx.prim_poses)
+        world = moved(node.pose, ctx.prim_poses)
         ends = np.append(ctx.prim_starts[1:], len(world)) - 1
         blocked = self._blocked(node.pose, world)
         todo = []
@@ -233,7 +233,7 @@ class Tree:
         return out[::-1]
 
 
-def _moved(pose: np.ndarray, rel: np.ndarray) -> np.ndarray:
+def moved(pose: np.ndarray, rel: np.ndarray) -> np.ndarray:
     """Body-frame poses (sampled from the origin) moved to start at pose."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
     out = rel @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])

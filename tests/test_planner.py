@@ -196,6 +196,23 @@ def test_a_stage_1_too_coarse_for_the_path_is_solved_again_on_more_nodes():
     assert without.status != "success"
 
 
+def test_a_search_path_too_long_for_the_stage_1_nodes_goes_to_more_nodes_first():
+    """A search path longer than `stage1.long_path_radii` footprint radii per node interval goes
+    straight to `stage1.retry_nodes`: on 4 nodes tb3_experiment's path is 2.3 radii an interval,
+    so with a limit of 1 the plan validates on 15 at once, from the same path timed on them,
+    and stage 1 never runs on 4; with the default limit it runs on 4 first."""
+    scene = load_scenario(bundled_scenarios("tb3_experiment")[0])
+    long = PlannerConfig(stage1=Stage1Config(nodes=4, retry_nodes=15, long_path_radii=1.0))
+    result = BompPlanner(long).plan(scene)
+    assert result.status == "success" and result.reason == "validated"
+    assert {s.nodes for s in result.stages if s.kind is StageKind.STAGE1} == {15}
+    searches = [(s.nodes, s.status) for s in result.stages if s.kind is StageKind.SEARCH]
+    assert searches == [(4, "found"), (15, "found earlier")]
+    assert validate(scene, result.trajectory).ok
+    short = BompPlanner(dataclasses.replace(long, stage1=Stage1Config(nodes=4, retry_nodes=15))).plan(scene)
+    assert [s.nodes for s in short.stages if s.kind is StageKind.STAGE1][0] == 4
+
+
 def test_cli_time_limit_exit_code(tmp_path, capsys):
     out = tmp_path / "traj.json"
     code = bomp_main(["plan", str(bundled_scenarios("S3C1")[0]), "-o", str(out), "--time-limit", "0.01"])
@@ -303,6 +320,19 @@ def test_refinement_rounds_are_local_and_validate_a_turn_round_parking():
     per_point = len(problem.vehicle.state_names) + 4 * cfg.stage2.slots
     pools = {cfg.stage2.refine_per_segment * size * per_point for size in cfg.hp.sizes}
     assert all(s.n_variables - first.n_variables in pools for s in refine), [s.n_variables for s in refine]
+
+
+def test_a_refinement_round_has_its_own_iteration_cap():
+    """`stage2.refine_max_iter` caps the refinement rounds only: the first round of the turn-round
+    parking takes more iterations than the cap of 3 and converges; its refinement round stops."""
+    from bomp_core.bench.scenes import hard_set
+
+    problem = next(p for p in hard_set() if p.name == "perp04_turn_06")
+    result = BompPlanner(PlannerConfig(stage2=Stage2Config(refine_max_iter=3))).plan(problem)
+    first = next(s for s in result.stages if s.name == "stage2")
+    refine = next(s for s in result.stages if s.name == "stage2-refine1")
+    assert first.status == "Solve_Succeeded" and first.iterations > 3
+    assert (refine.status, refine.iterations) == ("Maximum_Iterations_Exceeded", 3)
 
 
 def test_prebuilt_nlps_serve_the_first_plan_without_a_build():

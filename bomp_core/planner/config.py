@@ -67,6 +67,10 @@ class Stage1Config:
     # (0: never): the paper's 15 cannot follow a long path through clutter, and their motion cuts
     # obstacles between the nodes.
     retry_nodes: int = 30
+    # A search path longer than this many footprint radii per interval of `nodes` goes to
+    # `retry_nodes` first, and `nodes` become the retry: on the room set only the 40- and 50-box
+    # rooms' paths are that long, and there every path on 15 nodes failed.
+    long_path_radii: float = 3.2
     # Each constraint point gets only the obstacles within `slot_horizon` footprint radii of the
     # guess's footprints within ±`slot_window` (fraction of t_f) of the point's time, recomputed
     # from a result (up to `slot_repairs` times per ε) when it comes near another.
@@ -110,6 +114,10 @@ class Stage2Config:
         ("ipopt.max_iter", 150), ("ipopt.mu_strategy", "adaptive"),
         ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),
     )
+    # A refinement round starts from the round before, next to its solution: on the scene sets
+    # those that converged took 20–71 iterations, and one that reached 150 was lost (each of its
+    # iterations costs four of the first round's, on twice the variables).
+    refine_max_iter: int = 100
 
 
 @dataclass(frozen=True)

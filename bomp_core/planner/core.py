@@ -12,7 +12,9 @@ touches an obstacle, stage 2 is solved again with denser constraint points in th
 intervals that touch (`local_refinement`; `stage2.between`, one entry per round). If that quick
 path does not validate, stage 1 is solved again from the initial guess with constraint points
 between its nodes, and stage 2 starts again from it. If that fails too, the whole algorithm runs
-once more on `stage1.retry_nodes` stage-1 nodes. Only a validated motion is reported as a success.
+once more on `stage1.retry_nodes` stage-1 nodes; a search path too long for `stage1.nodes`
+(`stage1.long_path_radii`) goes to them first, and the retry is on `stage1.nodes`. Only a
+validated motion is reported as a success.
 
 The stages live in `stage1` and `stage2`, the initial guesses in `guesses`; this module holds the
 orchestration: the local frame, the obstacles that matter, and the order of the paths.
@@ -151,7 +153,10 @@ class BompPlanner:
                               infeasible=True)
         given = initial_guess is not None or quick is not None
         direct = given and self.config.stage2.direct
-        solved = self._solve_relevant(local, guess, stages, budget, direct)
+        first = None if given else self._stage1_for(local, memo)
+        if first is not None:  # the same path, timed on the nodes that can follow it
+            guess = default_guess(first.config, local, stages, budget, memo)
+        solved = self._solve_relevant(local, guess, stages, budget, direct, first)
         if given and solved.status is PlanStatus.FAILED and not (budget.spent() or solved.out_of_time):
             # Stage 2 from the caller's guess (the rest of a plan, from a pose it no longer starts
             # at) did not validate: the whole algorithm from the planner's own guess, as for a new
@@ -166,7 +171,7 @@ class BompPlanner:
                 result = self._driven_search_instead(problem, result, budget, t0, quick)
         elif (result.status is PlanStatus.FAILED and initial_guess is None
               and self.config.initial_guess is InitialGuess.SEARCH):
-            result = self._instead_of_failure(problem, local, (dx, dy), result, budget, t0, quick, memo)
+            result = self._instead_of_failure(problem, local, (dx, dy), result, budget, t0, quick, memo, first)
         elif result.status is PlanStatus.FAILED and quick is not None:
             result = self._driven_search_instead(problem, result, budget, t0, quick)
         return result
@@ -183,29 +188,42 @@ class BompPlanner:
         quick = self._search_plan(problem, budget)
         return quick if quick.status is PlanStatus.SUCCESS else None
 
+    def _stage1_for(self, local: PlanningProblem, memo: SearchMemo) -> Stage1 | None:
+        """The retry's stage 1 (`stage1.retry_nodes`) when the search's path is longer than
+        `stage1.long_path_radii` footprint radii per interval of `stage1.nodes`: the paper's 15
+        nodes cannot follow it, and Algorithm 1 on them fails there after all its paths (dense
+        rooms, docs/decisions.md). None: the configured stage 1."""
+        cfg = self.config.stage1
+        path = memo.paths.get(self.config.search)
+        if self._retry_stage1 is None or path is None:
+            return None
+        per_interval_m = path.length_m / (cfg.nodes - 1)
+        return self._retry_stage1 if per_interval_m > cfg.long_path_radii * footprint_radius(local.vehicle) else None
+
     def _instead_of_failure(self, problem: PlanningProblem, local: PlanningProblem, shift: tuple[float, float],
-                            failed: PlanResult, budget: Budget, t0: float,
-                            quick: PlanResult | None = None, memo: SearchMemo | None = None) -> PlanResult:
-        """Where Algorithm 1 from the search's path failed: the same on `stage1.retry_nodes`
-        stage-1 nodes if that validates, else the search's path driven exactly (PARTIAL) if that
+                            failed: PlanResult, budget: Budget, t0: float, quick: PlanResult | None = None,
+                            memo: SearchMemo | None = None, first: Stage1 | None = None) -> PlanResult:
+        """Where Algorithm 1 from the search's path failed with stage 1 `first` (None: the
+        configured one): the same with the other node count (`stage1.retry_nodes` or
+        `stage1.nodes`) if that validates, else the search's path driven exactly (PARTIAL) if that
         does, else the failure. quick: that driven path, when already planned; memo: the
         searches so far."""
         fallback = self._driven_search_instead(problem, failed, budget, t0, quick)
-        finer = self._with_finer_stage1(problem, local, shift, budget, t0, memo)
+        other = self._stage1 if first is not None else self._retry_stage1
+        finer = self._with_other_stage1(problem, local, shift, budget, t0, other, memo)
         if finer is None:
             return fallback
         if finer.status is PlanStatus.SUCCESS:
-            reason = (f"validated with stage 1 on {self.config.stage1.retry_nodes} nodes "
-                      f"(on {self.config.stage1.nodes}: {failed.reason})")
+            tried = (first or self._stage1).config.stage1.nodes
+            reason = f"validated with stage 1 on {other.config.stage1.nodes} nodes (on {tried}: {failed.reason})"
             return replace(finer, stages=fallback.stages + finer.stages, reason=reason)
         return replace(fallback, stages=fallback.stages + finer.stages, total_s=time.perf_counter() - t0)
 
-    def _with_finer_stage1(self, problem: PlanningProblem, local: PlanningProblem, shift: tuple[float, float],
-                           budget: Budget, t0: float, memo: SearchMemo | None = None) -> PlanResult | None:
-        """Algorithm 1 once more with `stage1.retry_nodes` stage-1 nodes, from the search's path
-        (memo's, when it holds it) timed on them; None when there are no more nodes to try or no
-        time left."""
-        retry = self._retry_stage1
+    def _with_other_stage1(self, problem: PlanningProblem, local: PlanningProblem, shift: tuple[float, float],
+                           budget: Budget, t0: float, retry: Stage1 | None,
+                           memo: SearchMemo | None = None) -> PlanResult | None:
+        """Algorithm 1 once more with stage 1 `retry`, from the search's path (memo's, when it
+        holds it) timed on its nodes; None when there are no other nodes to try or no time left."""
         if retry is None or budget.spent():
             return None
         stages: list[StageStats] = []

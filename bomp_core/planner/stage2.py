@@ -273,6 +273,8 @@ class Stage2:
             poses = ca.horzcat(poses, ps.states_at_free(draft.syms, draft.builder, per_segment)[:3, :])
         Apmj(cfg.stage2.slots).declare(draft.builder, poses, ctx.center_b, draft.syms.t_final if moving else None)
         options = dict(cfg.solver_options) | dict(cfg.stage2.solver_options)
+        if per_segment:  # only refinement rounds have free points
+            options["ipopt.max_iter"] = cfg.stage2.refine_max_iter
         options |= dict(cfg.moving.stage2_solver_options) if moving else {}
         return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.constraints.bound_between)
 

@@ -197,12 +197,12 @@ def test_a_stage_1_too_coarse_for_the_path_is_solved_again_on_more_nodes():
 
 
 def test_a_search_path_too_long_for_the_stage_1_nodes_goes_to_more_nodes_first():
-    """A search path longer than `stage1.long_path_radii` footprint radii per node interval goes
-    straight to `stage1.retry_nodes`: on 4 nodes tb3_experiment's path is 2.3 radii an interval,
+    """A search path longer than `stage1.long_path_widths` footprint widths per node interval goes
+    straight to `stage1.retry_nodes`: on 4 nodes tb3_experiment's path is 1.8 widths an interval,
     so with a limit of 1 the plan validates on 15 at once, from the same path timed on them,
     and stage 1 never runs on 4; with the default limit it runs on 4 first."""
     scene = load_scenario(bundled_scenarios("tb3_experiment")[0])
-    long = PlannerConfig(stage1=Stage1Config(nodes=4, retry_nodes=15, long_path_radii=1.0))
+    long = PlannerConfig(stage1=Stage1Config(nodes=4, retry_nodes=15, long_path_widths=1.0))
     result = BompPlanner(long).plan(scene)
     assert result.status == "success" and result.reason == "validated"
     assert {s.nodes for s in result.stages if s.kind is StageKind.STAGE1} == {15}

@@ -57,12 +57,12 @@ def _valid(problem: PlanningProblem, result: PlanResult) -> bool:
 def run_library(names: tuple[str, ...], variants: int = 3, fraction: float = 0.1, seed: int = 0,
                 time_limit_s: float = 30.0, planner: BompPlanner | None = None) -> list[LibraryRow]:
     planner = planner or BompPlanner()
-    rng = np.random.default_rng(seed)
+    rng, warm_rng = np.random.default_rng(seed), np.random.default_rng(seed + 1)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for name in names:
             base = load_scenario(bundled_scenarios(name)[0])
-            planner.plan(base, time_limit_s=time_limit_s)  # its NLPs built, as in a warm process
+            _warm_up(planner, base, moved(base, warm_rng, fraction), Path(tmp) / f"{name}-warm.sqlite", time_limit_s)
             for k in range(variants):
                 problem = moved(base, rng, fraction)
                 library = PlanLibrary(Path(tmp) / f"{name}-{k}.sqlite")
@@ -77,6 +77,17 @@ def run_library(names: tuple[str, ...], variants: int = 3, fraction: float = 0.1
                 rows.append(LibraryRow(name, k, t_without, t_with, _t_final(without), _t_final(with_library),
                                        _valid(problem, without), _valid(problem, with_library), hit is not None))
     return rows
+
+
+def _warm_up(planner: BompPlanner, base: PlanningProblem, copy: PlanningProblem, path: Path,
+             time_limit_s: float) -> None:
+    """The NLPs of both ways built, as in a warm process: the scene and a moved copy (drawn
+    apart from the measured ones) planned without and with the library."""
+    library = PlanLibrary(path)
+    plan_with_library(planner, library, base, time_limit_s)
+    planner.plan(copy, time_limit_s=time_limit_s)
+    plan_with_library(planner, library, copy, time_limit_s)
+    library.close()
 
 
 def _t_final(result: PlanResult) -> float:

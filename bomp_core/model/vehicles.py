@@ -161,6 +161,11 @@ def footprint_radius(model: VehicleModel) -> float:
     return float(np.max(np.linalg.norm(footprint_array(model), axis=1)))
 
 
+def footprint_width(model: VehicleModel) -> float:
+    """The footprint's extent across the heading (the body y axis), metres."""
+    return float(np.ptp(footprint_array(model)[:, 1]))
+
+
 # The paper's Table of simulation parameters: l = 2.8, l1 = 0.96 (front), l2 = 0.929 (rear), W = 1.942.
 PAPER_CAR = BicycleModel(
     wheelbase_m=2.8,

@@ -13,7 +13,7 @@ intervals that touch (`local_refinement`; `stage2.between`, one entry per round)
 path does not validate, stage 1 is solved again from the initial guess with constraint points
 between its nodes, and stage 2 starts again from it. If that fails too, the whole algorithm runs
 once more on `stage1.retry_nodes` stage-1 nodes; a search path too long for `stage1.nodes`
-(`stage1.long_path_radii`) goes to them first, and the retry is on `stage1.nodes`. Only a
+(`stage1.long_path_widths`) goes to them first, and the retry is on `stage1.nodes`. Only a
 validated motion is reported as a success.
 
 The stages live in `stage1` and `stage2`, the initial guesses in `guesses`; this module holds the
@@ -31,7 +31,7 @@ import numpy as np
 
 from bomp_core.geometry.motion import ConstantVelocity
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
-from bomp_core.model.vehicles import VehicleModel, footprint_radius
+from bomp_core.model.vehicles import VehicleModel, footprint_radius, footprint_width
 from bomp_core.ocp.nlp import NlpCache, NlpUnaffordable, never
 from bomp_core.ocp.nlp_store import NlpStore
 from bomp_core.ocp.rollout import Motion
@@ -190,15 +190,15 @@ class BompPlanner:
 
     def _stage1_for(self, local: PlanningProblem, memo: SearchMemo) -> Stage1 | None:
         """The retry's stage 1 (`stage1.retry_nodes`) when the search's path is longer than
-        `stage1.long_path_radii` footprint radii per interval of `stage1.nodes`: the paper's 15
+        `stage1.long_path_widths` footprint widths per interval of `stage1.nodes`: the paper's 15
         nodes cannot follow it, and Algorithm 1 on them fails there after all its paths (dense
         rooms, docs/decisions.md). None: the configured stage 1."""
         cfg = self.config.stage1
         path = memo.paths.get(self.config.search)
         if self._retry_stage1 is None or path is None:
             return None
-        per_interval_m = path.length_m / (cfg.nodes - 1)
-        return self._retry_stage1 if per_interval_m > cfg.long_path_radii * footprint_radius(local.vehicle) else None
+        long = path.length_m / (cfg.nodes - 1) > cfg.long_path_widths * footprint_width(local.vehicle)
+        return self._retry_stage1 if long else None
 
     def _instead_of_failure(self, problem: PlanningProblem, local: PlanningProblem, shift: tuple[float, float],
                             failed: PlanResult, budget: Budget, t0: float, quick: PlanResult | None = None,

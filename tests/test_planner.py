@@ -302,6 +302,19 @@ def test_an_overlap_covers_a_constraint_point_only_where_its_samples_do():
     assert not _overlaps_at(at(4.15), t_final, np.empty(0), n_samples)
 
 
+def test_a_round_whose_points_do_not_fit_puts_them_at_the_contact():
+    """Where a refinement round's equally spaced points do not fit the free points, the round
+    puts them at each run of contact samples: its first, middle and last sample."""
+    from bomp_core.planner.stage2 import contact_points
+
+    n_samples = 2001  # sample spacing 0.001 in τ
+    run_a = np.arange(-0.5, -0.49, 0.001)  # 10 samples in a row
+    run_b = np.array([0.3])  # a single sample, well apart
+    points = contact_points(np.concatenate([run_b, run_a]), n_samples)
+    assert np.allclose(points, [run_a[0], run_a[5], run_a[-1], 0.3])
+    assert len(contact_points(np.empty(0), n_samples)) == 0
+
+
 def test_refinement_rounds_are_local_and_validate_a_turn_round_parking():
     """The 4-car turn-round perpendicular parking needs refinement rounds; they run on the small
     free-point NLP (not points in every interval) and the result validates."""

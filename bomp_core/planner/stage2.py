@@ -38,6 +38,9 @@ from bomp_core.validation import ValidationReport, swept_contacts
 LOST_T_FINAL_FACTOR = 1.5
 # Validation samples of an overlap with gaps below this many mean sample spacings are one contact.
 CONTACT_RUN_GAP = 4.0
+# Points at the contact itself mend a graze: on the room sets, rounds from a motion in contact at
+# 0.4–3 % of its samples validated, and from one at 21–25 % (through an obstacle) they stalled.
+CONTACT_POINTS_MAX_SHARE = 0.05
 
 
 class Stage2:
@@ -75,7 +78,8 @@ class Stage2:
         while attempt < len(rounds):
             if ctx.out_of_time():
                 return best, "time limit reached"
-            layout = self._round_layout(best.traj if best else None, report, levels, rounds[attempt], attempt)
+            layout = self._round_layout(best.traj if best else None, report, levels, rounds[attempt], attempt,
+                                        free if attempt else None)
             if layout is None:
                 return best, reason
             between, free = layout
@@ -142,12 +146,14 @@ class Stage2:
 
     def _round_layout(
         self, last: Trajectory | None, report: ValidationReport | None, levels: dict[int, int], density: int,
-        attempt: int,
+        attempt: int, previous_free: np.ndarray | None = None,
     ) -> tuple[int, np.ndarray] | None:
         """Constraint points of a round as (points inside every node interval, free points), or
         None to stop: the first round (no report) has `density` in every interval; a refinement
         round adds free points where the report asks (`local_refinement`), while they fit the
-        pool."""
+        pool. Where those do not fit and the contact is a graze (`CONTACT_POINTS_MAX_SHARE`), the
+        round before's free points (previous_free) and points at the contact itself
+        (`contact_points`) are tried instead."""
         cfg = self.config
         base = cfg.stage2.between[0]
         if report is None:
@@ -159,9 +165,19 @@ class Stage2:
         previous = cfg.stage2.between[attempt - 1] if attempt > 0 else base
         hits = 2.0 * np.array(times) / last.t_final_s - 1.0
         free = local_refinement(last.tau, hits, levels, density, previous, base, cfg.stage2.refine_pool)
-        if free is None or Pseudospectral(last.mesh).free_slots(free, cfg.stage2.refine_per_segment) is None:
+        if self._fits(last, free):
+            return base, free
+        if len(report.collisions) > CONTACT_POINTS_MAX_SHARE * report.n_samples:
             return None
-        return base, free
+        kept = previous_free if previous_free is not None else np.empty(0)
+        free = np.union1d(kept, contact_points(hits, report.n_samples))
+        return (base, free) if self._fits(last, free) else None
+
+    def _fits(self, last: Trajectory, free: np.ndarray | None) -> bool:
+        cfg = self.config.stage2
+        if free is None or len(free) > cfg.refine_pool:
+            return False
+        return Pseudospectral(last.mesh).free_slots(free, cfg.refine_per_segment) is not None
 
     def solve(
         self, ctx: Context, seed: Trajectory, between: int, name: str, free_taus: np.ndarray | None = None
@@ -300,6 +316,17 @@ def local_refinement(
         extra |= {round(float(t), 12) for t in tau[i] + frac * (tau[i + 1] - tau[i])}
     points = np.array(sorted(extra - have))
     return points if len(points) <= pool else None
+
+
+def contact_points(hits: np.ndarray, n_samples: int) -> np.ndarray:
+    """Per run of contact samples hits (τ; a run's gaps are below `CONTACT_RUN_GAP` sample
+    spacings of a validation with n_samples) its first, middle and last sample, sorted."""
+    hits = np.sort(np.asarray(hits, dtype=float))
+    if not len(hits):
+        return hits
+    gap = CONTACT_RUN_GAP * 2.0 / max(n_samples - 1, 1)
+    runs = np.split(hits, np.flatnonzero(np.diff(hits) > gap) + 1)
+    return np.unique(np.concatenate([[r[0], r[len(r) // 2], r[-1]] for r in runs]))
 
 
 def _overlaps_at(taus: np.ndarray, t_final_s: float, hits_s: np.ndarray, n_samples: int) -> bool:

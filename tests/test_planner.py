@@ -302,9 +302,7 @@ def test_an_overlap_covers_a_constraint_point_only_where_its_samples_do():
     assert not _overlaps_at(at(4.15), t_final, np.empty(0), n_samples)
 
 
-def test_a_round_whose_points_do_not_fit_puts_them_at_the_contact():
-    """Where a refinement round's equally spaced points do not fit the free points, the round
-    puts them at each run of contact samples: its first, middle and last sample."""
+def test_contact_points_are_the_ends_and_middle_of_each_run_of_contact():
     from bomp_core.planner.stage2 import contact_points
 
     n_samples = 2001  # sample spacing 0.001 in τ
@@ -313,6 +311,34 @@ def test_a_round_whose_points_do_not_fit_puts_them_at_the_contact():
     points = contact_points(np.concatenate([run_b, run_a]), n_samples)
     assert np.allclose(points, [run_a[0], run_a[5], run_a[-1], 0.3])
     assert len(contact_points(np.empty(0), n_samples)) == 0
+
+
+def test_a_round_whose_points_do_not_fit_puts_them_at_a_graze():
+    """The third refinement round's 7 points an interval do not fit the 6 free points of a
+    segment: at a graze the round keeps the round before's free points and adds three at the
+    contact; where the motion runs through an obstacle (contact at over 5 % of the samples),
+    the rounds end."""
+    from bomp_core.planner.stage2 import CONTACT_POINTS_MAX_SHARE, contact_points
+    from bomp_core.validation import Collision, ValidationReport
+
+    scene = load_scenario(bundled_scenarios("tb3_experiment")[0])
+    planner = BompPlanner()
+    last = planner.plan(scene).collocated
+    n_samples = 4000
+    graze_s = last.t_final_s * (0.4 + 0.001 * np.arange(8))
+
+    def report(times_s):
+        return ValidationReport(False, ("contact",), n_samples, 0.001, 0.0,
+                                tuple(Collision(float(t), 0) for t in times_s), 0.0, 0.0, 0.0)
+
+    previous = np.array([-0.9])
+    between, free = planner._stage2._round_layout(last, report(graze_s), {}, 7, 2, previous)
+    hits = 2.0 * graze_s / last.t_final_s - 1.0
+    assert between == PlannerConfig().stage2.between[0]
+    assert np.allclose(free, np.union1d(previous, contact_points(hits, n_samples))) and len(free) == 4
+    through_s = np.linspace(0.3, 0.5, int(0.1 * n_samples)) * last.t_final_s
+    assert len(through_s) > CONTACT_POINTS_MAX_SHARE * n_samples
+    assert planner._stage2._round_layout(last, report(through_s), {}, 7, 2, previous) is None
 
 
 def test_refinement_rounds_are_local_and_validate_a_turn_round_parking():

@@ -16,7 +16,7 @@ from bomp_core.ocp.nlp_store import ENV_DIR, NlpStore, default_directory, has_li
 
 def _list(args: argparse.Namespace) -> int:
     store = NlpStore(default_directory())
-    found = store.entries() if store.directory.is_dir() else []
+    found = store.entries()
     print(f"bomp nlp list: {len(found)} NLPs of this version in {store.directory}")
     if not found:
         return 0

@@ -73,13 +73,12 @@ class Stage2:
         best: Candidate | None = None
         report: ValidationReport | None = None  # what the next constraint layout answers to
         reason = "stage 2 not run"
-        between, levels = None, {}  # levels: node interval → points inside it
+        between, levels, free = None, {}, np.empty(0)  # levels: node interval → points inside it
         attempt, mesh_round, label = 0, 0, name
         while attempt < len(rounds):
             if ctx.out_of_time():
                 return best, "time limit reached"
-            layout = self._round_layout(best.traj if best else None, report, levels, rounds[attempt], attempt,
-                                        free if attempt else None)
+            layout = self._round_layout(best.traj if best else None, report, levels, rounds[attempt], attempt, free)
             if layout is None:
                 return best, reason
             between, free = layout
@@ -146,7 +145,7 @@ class Stage2:
 
     def _round_layout(
         self, last: Trajectory | None, report: ValidationReport | None, levels: dict[int, int], density: int,
-        attempt: int, previous_free: np.ndarray | None = None,
+        attempt: int, previous_free: np.ndarray = np.empty(0),
     ) -> tuple[int, np.ndarray] | None:
         """Constraint points of a round as (points inside every node interval, free points), or
         None to stop: the first round (no report) has `density` in every interval; a refinement
@@ -169,8 +168,7 @@ class Stage2:
             return base, free
         if len(report.collisions) > CONTACT_POINTS_MAX_SHARE * report.n_samples:
             return None
-        kept = previous_free if previous_free is not None else np.empty(0)
-        free = np.union1d(kept, contact_points(hits, report.n_samples))
+        free = np.union1d(previous_free, contact_points(hits, report.n_samples))
         return (base, free) if self._fits(last, free) else None
 
     def _fits(self, last: Trajectory, free: np.ndarray | None) -> bool:

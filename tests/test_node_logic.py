@@ -22,7 +22,7 @@ from bomp_ros.execution.follower import REST_HANDOVER_WAIT_S, Follower
 from bomp_ros.execution.handover import ANSWER_RESERVE_S, DEFAULT_GUIDED_LEAD_S, DEFAULT_SCRATCH_LEAD_S, STOP_MARGIN_S, LatencyEstimate, Pace
 from bomp_ros.world.odometry import Odometry, odometry_sample
 from bomp_ros.params import ExecutionConfig
-from bomp_ros.planning.requests import PlanOutcome
+from bomp_ros.planning.requests import FIRST_ODOMETRY_WAIT_S, PlanOutcome
 from bomp_ros.status import State
 from bomp_ros.decisions.supervisor import Supervisor
 from bomp_ros.world.obstacles import ObstacleStore, UpdateKind, obstacle_stamp_s
@@ -590,6 +590,34 @@ def test_an_unvalidated_plan_is_never_executed():
     # The planner claims success, but the trajectory misses the goal: validation says no.
     fx = sup.plan_finished(outcome_for(request, traj), 0.1, at_rest(0.0, 0.1))
     assert fx.plan is None and sup.state is State.FAILED
+
+
+def test_a_goal_before_the_first_odometry_waits_for_it_and_is_planned_from_there():
+    traj = line(lambda t: 0.1 + 0.0 * t).translated(0.5, 0.0)
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER, quick_start=False))
+    fx = sup.new_goal(Pose(float(traj.states[0, -1]), 0.0, 0.0), 0.0, None)
+    assert fx.request is None and fx.command == (0.0, 0.0) and sup.state is State.PLANNING
+    assert "first odometry" in sup.reason
+    assert sup.tick(0.05, None).command == (0.0, 0.0) and sup.state is State.PLANNING
+    request = sup.odometry(0.3, at_rest(0.5, 0.3)).request
+    assert request is not None and request.cause == "goal" and request.problem.start.pose.x == 0.5
+    assert sup.plan_finished(outcome_for(request, traj), 0.4, at_rest(0.5, 0.4)).plan is traj
+
+
+def test_a_goal_whose_first_odometry_does_not_come_fails_naming_it():
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER))
+    sup.new_goal(Pose(0.7, 0.0, 0.0), 0.0, None)
+    sup.tick(FIRST_ODOMETRY_WAIT_S - 0.1, None)
+    assert sup.state is State.PLANNING
+    fx = sup.tick(FIRST_ODOMETRY_WAIT_S + 0.1, None)
+    assert sup.state is State.FAILED and fx.command == (0.0, 0.0) and "no odometry received" in sup.reason
+
+
+def test_a_goal_that_waited_for_odometry_is_rejected_when_it_turns_out_too_far():
+    sup = Supervisor(ExecutionConfig(vehicle=BURGER, max_goal_distance_m=1.0))
+    sup.new_goal(Pose(0.7, 0.0, 0.0), 0.0, None)
+    fx = sup.odometry(0.3, at_rest(-2.0, 0.3))
+    assert fx.request is None and sup.state is State.FAILED and "beyond max_goal_distance_m" in sup.reason
 
 
 def test_stale_odometry_while_executing_fails_with_zero():

@@ -15,7 +15,7 @@ from bomp_ros.decisions.effects import ZERO, Effects
 from bomp_ros.execution.follower import Follower, lead_in
 from bomp_ros.decisions.contacts import Contacts, InMotion
 from bomp_ros.execution.handover import ANSWER_RESERVE_S, Handover, LatencyEstimate, SpeedRatio
-from bomp_ros.world.odometry import Odometry, odometry_problem
+from bomp_ros.world.odometry import Odometry, goal_distance_problem, odometry_problem
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.world.plan_check import ObstaclesInForce
 from bomp_ros.planning.requests import Deferred, PlanCause, PlanOutcome, PlanRequest, Requests, planning_goal
@@ -209,6 +209,9 @@ class Replanning(Contacts):
 
     def _start_planning(self, fx: Effects, now_s: float, odom: Odometry, deferred: Deferred) -> Effects:
         cause = deferred.cause
+        far = goal_distance_problem(self.goal.pose, odom, self.config.max_goal_distance_m) if cause is PlanCause.GOAL else ""
+        if far:  # a goal that waited for the robot's first odometry
+            return self._fail(fx, now_s, f"goal rejected: {far}")
         try:
             # From rest, the plan starts when it is ready: the search's path at once. Among moving
             # obstacles it starts when they are where it was planned around (`_accept`): a lead on.

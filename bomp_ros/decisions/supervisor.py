@@ -35,7 +35,7 @@ import numpy as np
 from bomp_core.model.problem import Goal, Pose
 from bomp_core.ocp.rollout import Motion
 from bomp_ros.world.maps import obstacle_label
-from bomp_ros.world.odometry import Odometry, pose_error
+from bomp_ros.world.odometry import Odometry, goal_distance_problem, pose_error
 from bomp_ros.params import ExecutionConfig
 from bomp_ros.world.plan_check import ObstaclesInForce
 from bomp_ros.planning.requests import REST_TIMEOUT_S, PlanCause, PlanOutcome
@@ -85,13 +85,14 @@ class Supervisor(Replanning):
         self.goal_count += 1
         self.replan_count = 0
         self.failures_in_row = 0
-        problem = self._odom_problem(now_s, odom)
+        if odom is None:
+            fx.logs.append((Severity.INFO, f"goal {format_pose(pose)}: waiting for the robot's first odometry"))
+            self._request(fx, now_s, odom, PlanCause.GOAL, None)
+            self.reason = "waiting for the robot's first odometry"
+            return fx
+        problem = self._odom_problem(now_s, odom) or goal_distance_problem(pose, odom, cfg.max_goal_distance_m)
         if problem:
             return self._fail(fx, now_s, f"goal rejected: {problem}")
-        distance = math.hypot(pose.x - odom.pose.x, pose.y - odom.pose.y)
-        if distance > cfg.max_goal_distance_m:
-            return self._fail(fx, now_s, f"goal rejected: {distance:.2f} m away, beyond max_goal_distance_m "
-                                         f"{cfg.max_goal_distance_m}")
         fx.logs.append((Severity.INFO, f"goal {format_pose(pose)}, robot at {format_pose(odom.pose)}: planning"))
         if self._driving:
             self._stop_replan_in_flight()
@@ -180,7 +181,7 @@ class Supervisor(Replanning):
             self._stopped_s = now_s  # at start-up make sure the robot is at rest
         if self.state in ACTIVE:
             problem = self._odom_problem(now_s, odom)
-            if problem:
+            if problem and not self._requests.awaits_first_odometry(now_s, odom):
                 return self._fail(fx, now_s, f"stopped: {problem}")
         if self._driving and self._obstacles.motions:
             self._check_plan(fx, now_s, odom)  # what moves comes nearer the plan tick by tick

@@ -114,6 +114,11 @@ class PlanOutcome:
         return self.result.reason if self.result is not None else self.error
 
 
+# A goal sent as the node and its robot start (a launch file, a script) can come before the robot's
+# first odometry: its request waits this long for it, then the goal fails.
+FIRST_ODOMETRY_WAIT_S = 5.0
+
+
 @dataclass(frozen=True)
 class Deferred:
     """A planning request waiting for the robot to come to rest."""
@@ -147,6 +152,10 @@ class Requests:
 
     def moving(self) -> None:
         self.moving_until_s = math.inf
+
+    def awaits_first_odometry(self, now_s: float, odom: Odometry | None) -> bool:
+        """A request waits for the robot's first odometry, for at most FIRST_ODOMETRY_WAIT_S."""
+        return odom is None and self.deferred is not None and now_s - self.deferred.since_s <= FIRST_ODOMETRY_WAIT_S
 
     def stopped(self, now_s: float) -> None:
         self.moving_until_s = min(self.moving_until_s, now_s)

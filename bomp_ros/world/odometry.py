@@ -57,6 +57,12 @@ def odometry_problem(now_s: float, odom: Odometry | None, timeout_s: float) -> s
     return ""
 
 
+def goal_distance_problem(goal: Pose, odom: Odometry, limit_m: float) -> str:
+    """Why a goal is too far from the robot to plan for ("" when it is not)."""
+    distance = math.hypot(goal.x - odom.pose.x, goal.y - odom.pose.y)
+    return f"{distance:.2f} m away, beyond max_goal_distance_m {limit_m}" if distance > limit_m else ""
+
+
 def pose_error(planned: np.ndarray, actual: Pose) -> tuple[float, float]:
     """Position (m) and absolute heading (rad) error between a planned (x, y, θ) and a pose."""
     return (float(math.hypot(actual.x - planned[0], actual.y - planned[1])),

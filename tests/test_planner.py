@@ -18,6 +18,7 @@ from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.model.scenario import SCENARIO_DIR, bundled_scenarios, load_scenario
 from bomp_core.validation import BOUND_REL_TOL, validate
 from bomp_core.model.vehicles import BURGER
+from bomp_core.bench.scenes import tb3_room
 
 CASES = [p.stem for p in bundled_scenarios("S")] + ["tb3_experiment"]
 
@@ -211,6 +212,17 @@ def test_a_search_path_too_long_for_the_stage_1_nodes_goes_to_more_nodes_first()
     assert validate(scene, result.trajectory).ok
     short = BompPlanner(dataclasses.replace(long, stage1=Stage1Config(nodes=4, retry_nodes=15))).plan(scene)
     assert [s.nodes for s in short.stages if s.kind is StageKind.STAGE1][0] == 4
+
+
+def test_a_plan_that_touches_an_obstacle_it_was_not_planned_against_is_mended_by_stage_2_alone():
+    """A room where the plan among the obstacles near the search's path touches one farther off:
+    stage 2 from that plan, among all of them, validates it; stage 1 does not run again."""
+    scene = dataclasses.replace(tb3_room(20, seed=[0, 20]), name="tb3room20_0")
+    result = BompPlanner().plan(scene, time_limit_s=60.0)
+    assert result.status == "success" and validate(scene, result.trajectory).ok
+    names = [s.name for s in result.stages if s.kind is not StageKind.SEARCH]
+    first = names.index("stage2")
+    assert names[first + 1:] == ["stage2-direct"], names
 
 
 def test_cli_time_limit_exit_code(tmp_path, capsys):

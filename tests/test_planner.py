@@ -386,6 +386,32 @@ def test_a_refinement_round_has_its_own_iteration_cap():
     assert (refine.status, refine.iterations) == ("Maximum_Iterations_Exceeded", 3)
 
 
+def test_a_solve_stops_once_a_variable_passes_the_callers_limit():
+    """`NlpCall.run(stop_above=...)`: min (x − 10)⁴ from 0 (Newton's steps take a third of the
+    way each) stops once x passes 5, with its own status; the next call, without a limit, runs to
+    the optimum."""
+    from bomp_core.ocp.nlp import PASSED_LIMIT, NlpBuilder
+
+    b = NlpBuilder()
+    x = b.var("x", 1)
+    nlp = b.build((x - 10.0) ** 4, "ipopt", {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"})
+    stopped = nlp.new_call().run(stop_above=("x", 5.0))
+    assert stopped.status == PASSED_LIMIT and not stopped.converged and 5.0 < stopped.value("x")[0, 0] < 7.0
+    optimum = nlp.new_call().run()
+    assert optimum.converged and abs(optimum.value("x")[0, 0] - 10.0) < 1e-2
+
+
+def test_a_lost_stage_2_is_stopped_and_a_later_path_validates():
+    """tb3room30_1: stage 2 from the 15-node stage 1 ran t_f off towards its bound, to the
+    iteration cap (150); it stops at `LOST_SOLVE_FACTOR` times its seed's t_f instead, and the
+    plan validates on the paths that follow."""
+    scene = dataclasses.replace(tb3_room(30, seed=[1, 30]), name="tb3room30_1")
+    result = BompPlanner().plan(scene, time_limit_s=60.0)
+    first = next(s for s in result.stages if s.name == "stage2")
+    assert first.status == "Stopped_Past_Limit" and first.iterations < 150
+    assert result.status == "success" and validate(scene, result.trajectory).ok
+
+
 def test_prebuilt_nlps_serve_the_first_plan_without_a_build():
     problem = load_scenario(SCENARIO_DIR / "tb3_experiment.yaml")
     planner = BompPlanner()

@@ -23,6 +23,8 @@ from bomp_core.ocp.nlp_store import NlpStore
 # IPOPT return statuses with a usable solution (IPOPT itself does not count the acceptable level
 # as success).
 CONVERGED_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+# The status of a solve stopped where a variable passed the caller's limit (`NlpCall.run`).
+PASSED_LIMIT = "Stopped_Past_Limit"
 
 
 def never() -> bool:
@@ -32,10 +34,11 @@ def never() -> bool:
 
 class _Deadline(ca.Callback):
     """IPOPT iteration callback that asks the solver to stop once a wall-clock deadline passes,
-    or once the caller cancels the call.
+    once the caller cancels the call, or once the variable `x_index` passes `x_limit`.
 
     A built solver keeps its options for life, so a per-call time budget cannot be an IPOPT
-    option; the callback reads the deadline and `cancelled` set for the current call instead.
+    option; the callback reads the deadline, `cancelled` and the limit set for the current call
+    instead.
     """
 
     def __init__(self, nx: int, ng: int, np_: int) -> None:
@@ -43,6 +46,8 @@ class _Deadline(ca.Callback):
         self._sizes = {"f": 1, "x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "p": np_, "lam_p": np_}
         self.at_s = math.inf
         self.cancelled: Callable[[], bool] = never
+        self.x_index, self.x_limit = 0, math.inf
+        self.passed = False  # whether the last call stopped at x_limit
         self.construct("deadline", {})
 
     def get_n_in(self) -> int:
@@ -61,7 +66,8 @@ class _Deadline(ca.Callback):
         return ca.Sparsity.dense(self._sizes[ca.nlpsol_out(i)], 1)
 
     def eval(self, arg: list) -> list:
-        return [1 if time.perf_counter() > self.at_s or self.cancelled() else 0]
+        self.passed = self.passed or float(arg[0][self.x_index]) > self.x_limit  # arg[0]: the iterate x
+        return [1 if self.passed or time.perf_counter() > self.at_s or self.cancelled() else 0]
 
 
 @dataclass(frozen=True)
@@ -196,12 +202,16 @@ class NlpCall:
             arr = np.broadcast_to(arr, (block.rows, block.cols))
         target[block.slice()] = arr.reshape(-1, order="F")
 
-    def run(self, deadline_s: float = math.inf, cancelled: Callable[[], bool] = never) -> NlpOutcome:
+    def run(self, deadline_s: float = math.inf, cancelled: Callable[[], bool] = never,
+            stop_above: tuple[str, float] | None = None) -> NlpOutcome:
         """Solve; IPOPT stops with User_Requested_Stop once time.perf_counter() passes deadline_s
-        or cancelled() says so (checked at every iteration)."""
+        or cancelled() says so (checked at every iteration). stop_above (a scalar variable's
+        name, a value): stop too once an iterate of it passes the value, status `PASSED_LIMIT`."""
         fn = self.nlp.solver
-        self.nlp.deadline.at_s = deadline_s
-        self.nlp.deadline.cancelled = cancelled
+        deadline = self.nlp.deadline
+        deadline.at_s, deadline.cancelled, deadline.passed = deadline_s, cancelled, False
+        deadline.x_index, deadline.x_limit = (0, math.inf) if stop_above is None else (
+            self.nlp.var_blocks[stop_above[0]].start, stop_above[1])
         sol = fn(x0=self.x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg, p=self.p)
         stats = fn.stats()
         return NlpOutcome(
@@ -209,7 +219,7 @@ class NlpCall:
             lam_g=np.asarray(sol["lam_g"]).ravel(),
             lam_x=np.asarray(sol["lam_x"]).ravel(),
             f=float(sol["f"]),
-            status=str(stats.get("return_status", "unknown")),
+            status=PASSED_LIMIT if deadline.passed else str(stats.get("return_status", "unknown")),
             success=bool(stats.get("success", False)),
             iterations=int(stats.get("iter_count", -1)),
             nlp=self.nlp,

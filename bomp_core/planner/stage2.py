@@ -21,7 +21,7 @@ from bomp_core.collision.makkt import ActiveConstraint, Apmj, PointTimes
 from bomp_core.geometry.motion import polygons_at
 from bomp_core.model.vehicles import footprint_radius
 from bomp_core.ocp.mesh import Mesh, Scheme
-from bomp_core.ocp.nlp import BuiltNlp, NlpCache, NlpOutcome
+from bomp_core.ocp.nlp import PASSED_LIMIT, BuiltNlp, NlpCache, NlpOutcome
 from bomp_core.ocp.refinement import (
     MeshErrors, gear_changes, grown, initial_mesh, method_order, redistributed, segment_errors, structure_size,
 )
@@ -36,6 +36,10 @@ from bomp_core.validation import ValidationReport, swept_contacts
 # A refinement round whose t_f exceeds its seed's by more than this factor was pushed off the
 # seed's path (a detour, or a lost solve), which denser points only make costlier.
 LOST_T_FINAL_FACTOR = 1.5
+# A solve among static obstacles whose t_f iterate passes this many times its seed's is stopped,
+# lost: on 88 scenes of the sets the three stage-2 solves that did (at iterations 32–84) ran on to
+# the iteration cap with t_f near its bound, and none that converged went past 7.9 times.
+LOST_SOLVE_FACTOR = 10.0
 # Validation samples of an overlap with gaps below this many mean sample spacings are one contact.
 CONTACT_RUN_GAP = 4.0
 # Points at the contact itself mend a graze: on the room sets, rounds from a motion in contact at
@@ -87,6 +91,8 @@ class Stage2:
                 # No retry with denser points: each doubles the NLP, and on the scene sets none
                 # converged where the round before had failed.
                 reason = "time limit reached" if ctx.out_of_time() else f"stage 2 solver failed ({out.status})"
+                if out.status == PASSED_LIMIT:
+                    reason = f"stage 2 lost (t_f past {LOST_SOLVE_FACTOR:g} times its seed's)"
                 return best, reason
             lost = traj.t_final_s > LOST_T_FINAL_FACTOR * seed.t_final_s
             best = ctx.check(traj)
@@ -211,7 +217,8 @@ class Stage2:
         if per_segment:
             place_free_points(call, seed, slot_taus, per_segment)
         t = time.perf_counter()
-        out = call.run(ctx.budget.deadline_s, ctx.budget.cancelled)
+        lost = None if problem.is_dynamic else ("tf", LOST_SOLVE_FACTOR * seed.t_final_s)  # measured on static scenes
+        out = call.run(ctx.budget.deadline_s, ctx.budget.cancelled, lost)
         ctx.record(name, StageKind.STAGE2, None, seed.mesh.n_nodes, out, time.perf_counter() - t, build_s)
         if not out.converged:
             return None, out

@@ -214,17 +214,6 @@ def test_a_search_path_too_long_for_the_stage_1_nodes_goes_to_more_nodes_first()
     assert [s.nodes for s in short.stages if s.kind is StageKind.STAGE1][0] == 4
 
 
-def test_a_plan_that_touches_an_obstacle_it_was_not_planned_against_is_mended_by_stage_2_alone():
-    """A room where the plan among the obstacles near the search's path touches one farther off:
-    stage 2 from that plan, among all of them, validates it; stage 1 does not run again."""
-    scene = dataclasses.replace(tb3_room(20, seed=[0, 20]), name="tb3room20_0")
-    result = BompPlanner().plan(scene, time_limit_s=60.0)
-    assert result.status == "success" and validate(scene, result.trajectory).ok
-    names = [s.name for s in result.stages if s.kind is not StageKind.SEARCH]
-    first = names.index("stage2")
-    assert names[first + 1:] == ["stage2-direct"], names
-
-
 def test_cli_time_limit_exit_code(tmp_path, capsys):
     out = tmp_path / "traj.json"
     code = bomp_main(["plan", str(bundled_scenarios("S3C1")[0]), "-o", str(out), "--time-limit", "0.01"])

@@ -288,16 +288,14 @@ class BompPlanner:
         direct: bool, stage1: Stage1 | None = None,
     ) -> Solved:
         """Plan against the obstacles near the guess only (the paper's step-9 idea applied to
-        whole obstacles); obstacles the result then touches are added and the plan is repeated
-        (`_solve_again`)."""
+        whole obstacles); obstacles the result then touches are added and the plan is repeated."""
         included = relevant_obstacles(local, guess, self.config)
-        touched: Trajectory | None = None  # the last result, which touched obstacles it was not planned against
         while True:
             order = sorted(included)
             sub = local.subset(order)
             ctx = Context(sub, stages, budget)
             try:
-                solved = self._solve_again(ctx, guess, direct, stage1, touched)
+                solved = self._solve(ctx, guess, direct, stage1)
             except NlpUnaffordable as exc:  # a budget overrun that no solver iteration could stop
                 return Solved(None, None, PlanStatus.FAILED, f"time limit reached: {exc}", out_of_time=True)
             if solved.best is None or ctx.out_of_time() or order == list(range(len(local.obstacles))):
@@ -311,18 +309,7 @@ class BompPlanner:
                     return replace(solved, best=checked)
                 return Solved(checked, solved.stage1, PlanStatus.FAILED, "validation failed: " + "; ".join(full.reasons))
             included |= missing
-            touched = best.traj
 
-    def _solve_again(self, ctx: Context, guess: Trajectory | Motion, direct: bool, stage1: Stage1 | None,
-                     touched: Trajectory | None) -> Solved:
-        """`_solve`; where a result touched obstacles it was not planned against, first stage 2
-        alone from that result, among them too: it has only to step around what it touched, and
-        the whole algorithm follows when that does not validate."""
-        if touched is not None and self.config.stage2.between:
-            solved = self._solve(ctx, touched, True, stage1)
-            if solved.status is PlanStatus.SUCCESS or ctx.out_of_time():
-                return solved
-        return self._solve(ctx, guess, direct, stage1)
 
     def _solve(self, ctx: Context, guess: Trajectory | Motion, direct: bool = False,
                stage1: Stage1 | None = None) -> Solved:

@@ -217,8 +217,8 @@ class Stage2:
         if per_segment:
             place_free_points(call, seed, slot_taus, per_segment)
         t = time.perf_counter()
-        lost = None if problem.is_dynamic else ("tf", LOST_SOLVE_FACTOR * seed.t_final_s)  # measured on static scenes
-        out = call.run(ctx.budget.deadline_s, ctx.budget.cancelled, lost)
+        stop = None if problem.is_dynamic else ("tf", LOST_SOLVE_FACTOR * seed.t_final_s)  # measured on static scenes
+        out = call.run(ctx.budget.deadline_s, ctx.budget.cancelled, stop)
         ctx.record(name, StageKind.STAGE2, None, seed.mesh.n_nodes, out, time.perf_counter() - t, build_s)
         if not out.converged:
             return None, out

@@ -281,7 +281,10 @@ def test_a_map_update_on_the_remaining_path_causes_a_replan(harness):
     robot, tools = start_on_map(harness, grid)
     goal = SCENE.goal.pose
     robot.send_goal(goal.x, goal.y, goal.theta)
-    harness.driving_for(1.0)
+    # The search's path drives first, and its optimum takes over in motion on another path: the
+    # block goes on the path driven once that is decided (failed optima leave the search's driving).
+    harness.spin_until(lambda: robot.status().get("last_plan_cause") == "optimise"
+                       and robot.status().get("state") == "executing", 30.0, "the optimum's turn")
     n_plans = len(robot.plans)
     block = _block_on_remaining_path(harness, robot, goal)
     updated = OccupancyGrid(grid.data.copy(), grid.resolution_m)

@@ -90,10 +90,9 @@ class Stage2:
             if traj is None:
                 # No retry with denser points: each doubles the NLP, and on the scene sets none
                 # converged where the round before had failed.
-                reason = "time limit reached" if ctx.out_of_time() else f"stage 2 solver failed ({out.status})"
                 if out.status == PASSED_LIMIT:
-                    reason = f"stage 2 lost (t_f past {LOST_SOLVE_FACTOR:g} times its seed's)"
-                return best, reason
+                    return best, f"stage 2 lost (t_f past {LOST_SOLVE_FACTOR:g} times its seed's)"
+                return best, "time limit reached" if ctx.out_of_time() else f"stage 2 solver failed ({out.status})"
             lost = traj.t_final_s > LOST_T_FINAL_FACTOR * seed.t_final_s
             best = ctx.check(traj)
             finer = self._refined_mesh(ctx, best, mesh_round)

@@ -176,7 +176,7 @@ class Replanning(Contacts):
             steer = self._follower.steer_at(t_s)  # the wheels keep their angle while stopped
         return self._request(fx, now_s, odom, cause, guess, steer)
 
-    def _request(self, fx: Effects, now_s: float, odom: Odometry, cause: PlanCause, guess: Motion | None,
+    def _request(self, fx: Effects, now_s: float, odom: Odometry | None, cause: PlanCause, guess: Motion | None,
                  steer_rad: float | None = None) -> Effects:
         """Stop, then plan as soon as odometry shows the robot at rest: a plan from rest starts with
         v(0) = 0 from the pose it is given, so that pose must be where the robot stops, not where

@@ -12,7 +12,7 @@ import sys
 import numpy as np
 
 from bomp_core.cli.main import main as bomp_main
-from bomp_core.ocp.nlp import COMPILED_LOAD_S, NlpCache
+from bomp_core.ocp.nlp_cache import COMPILED_LOAD_S, NlpCache
 from bomp_core.ocp.nlp_compiled import LIBRARY_SUFFIX
 from bomp_core.ocp.nlp_store import ENV_DIR, NlpStore
 from test_nlp_store import KEY, entries, no_build, solve, toy_nlp

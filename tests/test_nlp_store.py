@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from bomp_core.cli.main import main as bomp_main
-from bomp_core.ocp.nlp import (BUILD_GUESS_S, LOAD_BYTES_PER_S, BuiltNlp, NlpBuilder, NlpCache, NlpOutcome,
-                             NlpUnaffordable, load_nlp)
+from bomp_core.ocp.nlp import BuiltNlp, NlpBuilder, NlpOutcome
+from bomp_core.ocp.nlp_cache import BUILD_GUESS_S, LOAD_BYTES_PER_S, NlpCache, NlpUnaffordable, load_nlp
 from bomp_core.ocp import nlp_store
 from bomp_core.ocp.nlp_store import ENV_DIR, SUFFIX, NlpStore, default_directory, source_digest
 from bomp_core.planner.config import DEFAULT_IPOPT
@@ -135,7 +135,8 @@ def test_an_unwritable_directory_only_means_no_cache(tmp_path):
 WRITER = """
 import casadi as ca
 from pathlib import Path
-from bomp_core.ocp.nlp import NlpBuilder, save_nlp
+from bomp_core.ocp.nlp import NlpBuilder
+from bomp_core.ocp.nlp_cache import save_nlp
 from bomp_core.ocp.nlp_store import NlpStore
 b = NlpBuilder()
 x, p = b.var("x", 3), b.par("p", 2)
@@ -288,3 +289,84 @@ def test_other_versions_go_oldest_first_while_the_directory_is_over_its_bound(tm
     NlpCache(store, "context").get(KEY, toy_nlp)  # a save, which prunes
     assert not oldest.exists() and not older.exists()
     assert newest.exists() and ours.exists()
+
+
+def test_a_prefetched_nlp_loads_on_its_own_thread_and_solves_as_the_built_one(tmp_path):
+    store = NlpStore(tmp_path)
+    built, _ = NlpCache(store, "context").get(KEY, toy_nlp)  # stored by another process
+    cache = NlpCache(store, "context")
+    assert not cache.prefetch(("toy", 4))  # nothing stored for it: the caller builds it when it asks
+    assert cache.prefetch(KEY)
+    assert not cache.prefetch(KEY)  # already loading
+    loaded, _ = cache.get(KEY, no_build)
+    assert (cache.loaded, cache.prefetched, cache.built) == (1, 1, 0)
+    assert not cache.prefetch(KEY) and cache.get(KEY, no_build)[1] == 0.0  # in memory
+    a, b = solve(built), solve(loaded)
+    assert (b.status, b.iterations) == (a.status, a.iterations)
+    assert np.allclose(b.x, a.x, rtol=0.0, atol=1e-9)
+    assert solve(loaded, deadline_s=0.0).status == "User_Requested_Stop"
+
+
+def test_a_prefetch_whose_entry_turns_out_damaged_means_a_build(tmp_path):
+    store = NlpStore(tmp_path)
+    NlpCache(store, "context").get(KEY, toy_nlp)
+    (path,) = entries(tmp_path)
+    path.write_bytes(path.read_bytes()[:100])
+    cache = NlpCache(store, "context")
+    assert cache.prefetch(KEY)  # the file is there; whether it reads shows on the thread
+    assert solve(cache.get(KEY, toy_nlp)[0]).converged
+    assert (cache.loaded, cache.prefetched, cache.built) == (0, 0, 1)
+
+
+def test_prefetches_not_started_are_dropped_once_the_owner_cancels_them(tmp_path, monkeypatch):
+    import threading
+
+    store = NlpStore(tmp_path)
+    other = ("toy", 4)
+    for key in (KEY, other):
+        NlpCache(store, "context").get(key, toy_nlp)
+    cache = NlpCache(store, "context")
+    started, release = threading.Event(), threading.Event()
+    load = NlpCache._load
+
+    def held(self, key_text):  # the first load holds the thread until released
+        started.set()
+        release.wait(10.0)
+        return load(self, key_text)
+
+    monkeypatch.setattr(NlpCache, "_load", held)
+    assert cache.prefetch(KEY) and started.wait(10.0)
+    assert cache.prefetch(other)  # queued behind it
+    cache.cancel_prefetches()
+    monkeypatch.setattr(NlpCache, "_load", load)
+    release.set()
+    assert solve(cache.get(KEY, no_build)[0]).converged
+    assert solve(cache.get(other, no_build)[0]).converged  # loaded when asked, on the owner's thread
+    assert (cache.loaded, cache.prefetched, cache.built) == (2, 1, 0)
+
+
+def test_a_get_of_a_prefetch_still_queued_loads_at_once_instead_of_waiting_behind_another(tmp_path, monkeypatch):
+    import threading
+
+    store = NlpStore(tmp_path)
+    other = ("toy", 4)
+    for key in (KEY, other):
+        NlpCache(store, "context").get(key, toy_nlp)
+    cache = NlpCache(store, "context")
+    started, release = threading.Event(), threading.Event()
+    load = NlpCache._load
+
+    def held(self, key_text):  # the first load holds the thread until released
+        started.set()
+        release.wait(10.0)
+        return load(self, key_text)
+
+    monkeypatch.setattr(NlpCache, "_load", held)
+    assert cache.prefetch(KEY) and started.wait(10.0)
+    assert cache.prefetch(other)  # e.g. a stage-1 result's mesh after the guess's
+    monkeypatch.setattr(NlpCache, "_load", load)
+    assert solve(cache.get(other, no_build)[0]).converged
+    assert not release.is_set() and (cache.loaded, cache.prefetched) == (1, 0)  # loaded here, not queued
+    release.set()
+    assert solve(cache.get(KEY, no_build)[0]).converged
+    assert (cache.loaded, cache.prefetched, cache.built) == (2, 1, 0)

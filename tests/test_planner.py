@@ -12,7 +12,7 @@ import pytest
 from bomp_core.cli.main import main as bomp_main
 from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.ocp.mesh import Scheme
-from bomp_core.planner.result import StageKind
+from bomp_core.planner.result import PlanStatus, StageKind
 from bomp_core.planner import BompPlanner, PlannerConfig, Stage1Config, Stage2Config
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.model.scenario import SCENARIO_DIR, bundled_scenarios, load_scenario
@@ -265,7 +265,7 @@ def test_local_refinement_puts_points_only_around_the_contact():
 def test_contact_too_widespread_for_the_free_points_ends_the_refinement():
     """A refinement round puts free points around the contact; where contact is everywhere there
     is no round with denser points in every interval (twice the NLP): the next path follows."""
-    from bomp_core.ocp.nlp import NlpCache
+    from bomp_core.ocp.nlp_cache import NlpCache
     from bomp_core.planner.config import InitialGuess
     from bomp_core.planner.guesses import simple_guess
     from bomp_core.planner.stage2 import Stage2
@@ -415,3 +415,23 @@ def test_prebuilt_nlps_serve_the_first_plan_without_a_build():
 def test_a_misspelt_initial_guess_is_named():
     with pytest.raises(ValueError, match="initial_guess must be one of 'search', 'line', 'constant'"):
         PlannerConfig(initial_guess="serach")
+
+
+def test_a_fresh_planner_loads_the_next_stages_nlps_while_stage_1_solves_and_plans_the_same(tmp_path):
+    """A 20-box room whose first stage 2 is lost, so the thorough path follows: a second planner
+    on the same store has stage 2's NLP, the dense stage 1's and the thorough stage 2's loading
+    on the prefetch thread before it asks for them, and makes the same plan."""
+    from bomp_core.ocp.nlp_store import NlpStore
+
+    problem = tb3_room(20, seed=[2, 20])
+    first = BompPlanner(store=NlpStore(tmp_path))
+    built = first.plan(problem, time_limit_s=120.0)
+    assert first.cache.built >= 4 and first.cache.prefetched == 0  # nothing stored yet to prefetch
+    assert "stage2-thorough" in [s.name for s in built.stages]
+    second = BompPlanner(store=NlpStore(tmp_path))
+    loaded = second.plan(problem, time_limit_s=120.0)
+    assert second.cache.built == 0 and second.cache.prefetched >= 3
+    assert loaded.status is built.status is PlanStatus.SUCCESS
+    assert [(s.name, s.iterations, s.status) for s in loaded.stages] == [(s.name, s.iterations, s.status)
+                                                                          for s in built.stages]
+    assert loaded.trajectory.t_final_s == built.trajectory.t_final_s

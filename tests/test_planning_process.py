@@ -70,7 +70,7 @@ def test_a_call_whose_child_dies_fails_and_the_next_call_starts_a_new_child(plan
 
 
 def test_a_planner_fault_in_the_child_is_raised_here_and_the_child_serves_on(planner):
-    with pytest.raises(PlannerProcessError, match=r"AttributeError: .* \(raised at \w+\.py:\d+ .*< core\.py:\d+ plan\)"):
+    with pytest.raises(PlannerProcessError, match=r"AttributeError: .* \(raised at \w+\.py:\d+ .*< core\.py:\d+ _?plan\)"):
         planner.plan(None)  # type: ignore[arg-type]
     assert planner.plan(SCENE, None, None).status is PlanStatus.SUCCESS
 

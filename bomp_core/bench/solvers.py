@@ -27,7 +27,8 @@ import numpy as np
 from bomp_core.bench.suite import load_cases
 from bomp_core.model.problem import PlanningProblem
 from bomp_core.ocp.mesh import Mesh
-from bomp_core.ocp.nlp import BuiltNlp, NlpCache, NlpCall, NlpOutcome
+from bomp_core.ocp.nlp import BuiltNlp, NlpCall, NlpOutcome
+from bomp_core.ocp.nlp_cache import NlpCache
 from bomp_core.ocp.shared import trajectory_of
 from bomp_core.ocp.staged import StagedNlp, StructureError, fatrop_options
 from bomp_core.planner.config import PlannerConfig

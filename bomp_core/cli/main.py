@@ -68,7 +68,8 @@ def _plan(args: argparse.Namespace) -> int:
         if library is not None:
             print(f"  library: {library.path}, {len(library)} plans; "
                   + (f"started from entry {hit.entry_id} (ends {hit.end_shift_m:.3f} m away)" if hit else "no close entry"))
-        print(f"  NLPs: {cache.loaded} loaded ({cache.compiled} compiled) in {cache.loaded_s:.2f} s, "
+        print(f"  NLPs: {cache.loaded} loaded ({cache.prefetched} ahead of time, {cache.compiled} compiled), "
+              f"waited for {cache.loaded_s:.2f} s, "
               f"{cache.built} built in {cache.built_s:.2f} s "
               f"{where}")
         for s in result.stages:

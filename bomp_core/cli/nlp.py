@@ -9,7 +9,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
-from bomp_core.ocp.nlp import load_nlp
+from bomp_core.ocp.nlp_cache import load_nlp
 from bomp_core.ocp.nlp_compiled import DEFAULT_COMPILER, ENV_COMPILER, CompileError
 from bomp_core.ocp.nlp_store import ENV_DIR, NlpStore, default_directory, has_library
 

@@ -32,7 +32,8 @@ import numpy as np
 from bomp_core.geometry.motion import ConstantVelocity
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.model.vehicles import VehicleModel, footprint_radius, footprint_width
-from bomp_core.ocp.nlp import NlpCache, NlpUnaffordable, never
+from bomp_core.ocp.nlp import never
+from bomp_core.ocp.nlp_cache import NlpCache, NlpUnaffordable
 from bomp_core.ocp.nlp_store import NlpStore
 from bomp_core.ocp.rollout import Motion
 from bomp_core.ocp.trajectory import Trajectory
@@ -40,7 +41,7 @@ from bomp_core.planner.config import InitialGuess, PlannerConfig
 from bomp_core.planner.context import Budget, Candidate, Context, Solved
 from bomp_core.planner.escape import needs_escape, plan_escaping
 from bomp_core.planner.quick import margin_clearance_m, search_plan
-from bomp_core.planner.guesses import SearchMemo, anchored, as_trajectory, default_guess
+from bomp_core.planner.guesses import SearchMemo, anchored, as_trajectory, default_guess, simple_guess
 from bomp_core.planner.result import PlanResult, PlanStatus, StageStats, blocked_result
 from bomp_core.planner.stage1 import Stage1
 from bomp_core.planner.stage2 import Stage2
@@ -52,6 +53,10 @@ AT_ORIGIN = Start(Pose(0.0, 0.0, 0.0))
 # only): 8 is a car in a parking row, its long footprint near every car beside it. A scene that
 # needs more slots than are in memory and has no time to build them pads a wider NLP.
 PREBUILT_SLOTS = (0, 2, 4, 8)
+# Stage 1's t_f against its guess's (the search's path, timed): 0.51–0.96 on the paper's cases,
+# the rooms, the parking rows and TPCAP (68 scenes), median 0.82; the first stage-2 NLP is
+# prefetched for a seed of this much of the guess's t_f (its mesh size right in 52 of the 68).
+STAGE1_T_FINAL_RATIO = 0.8
 
 
 def relevant_obstacles(problem: PlanningProblem, guess: Trajectory | Motion, config: PlannerConfig) -> set[int]:
@@ -126,6 +131,13 @@ class BompPlanner:
         initial_guess: e.g. the rest of the plan being driven; it goes straight to stage 2.
         cancelled: polled while planning; once true the plan ends as if its time limit had come
         (`Budget`). time_limit_s: None takes the config's."""
+        try:
+            return self._plan(problem, initial_guess, time_limit_s, cancelled)
+        finally:
+            self.cache.cancel_prefetches()  # what this plan would have wanted next
+
+    def _plan(self, problem: PlanningProblem, initial_guess: Trajectory | Motion | None,
+              time_limit_s: float | None, cancelled: Callable[[], bool]) -> PlanResult:
         t0 = time.perf_counter()
         time_limit_s = self.config.time_limit_s if time_limit_s is None else time_limit_s
         budget = Budget(t0 + time_limit_s if time_limit_s is not None else math.inf, cancelled)
@@ -146,6 +158,7 @@ class BompPlanner:
         elif quick is not None:  # stage 2 from a drive that already yields, as from a plan being driven
             guess = quick.trajectory.translated(dx, dy)
         else:
+            self._prefetch_stage1(local)  # loads while the search runs
             guess = default_guess(self.config, local, stages, budget, memo)
         if guess is None:
             reason = "infeasible: goal unreachable (no passage even for the footprint's inscribed disc)"
@@ -193,12 +206,28 @@ class BompPlanner:
         `stage1.long_path_widths` footprint widths per interval of `stage1.nodes`: the paper's 15
         nodes cannot follow it, and Algorithm 1 on them fails there after all its paths (dense
         rooms, docs/decisions.md). None: the configured stage 1."""
-        cfg = self.config.stage1
         path = memo.paths.get(self.config.search)
-        if self._retry_stage1 is None or path is None:
+        return self._stage1_for_length(local, path.length_m) if path is not None else None
+
+    def _stage1_for_length(self, local: PlanningProblem, length_m: float) -> Stage1 | None:
+        cfg = self.config.stage1
+        if self._retry_stage1 is None:
             return None
-        long = path.length_m / (cfg.nodes - 1) > cfg.long_path_widths * footprint_width(local.vehicle)
+        long = length_m / (cfg.nodes - 1) > cfg.long_path_widths * footprint_width(local.vehicle)
         return self._retry_stage1 if long else None
+
+    def _prefetch_stage1(self, local: PlanningProblem) -> None:
+        """Start loading the stored stage-1 NLP that the straight line to the goal would take
+        (`Stage1.prefetch`), for the time the search runs. The search's path takes the line's
+        NLP in 38 of 48 scenes of the paper's cases, the parking rows and TPCAP, and in 10 of
+        the 20 rooms (docs/decisions.md, "Loading the next NLPs ahead of time")."""
+        if local.is_dynamic or self.config.initial_guess is not InitialGuess.SEARCH:
+            return
+        line = simple_guess(local, InitialGuess.LINE, self.config.stage1.nodes)
+        stage1 = self._stage1_for_length(local, math.dist(local.start.pose.as_array()[:2],
+                                                          local.goal.pose.as_array()[:2])) or self._stage1
+        sub = local.subset(sorted(relevant_obstacles(local, line, self.config)))
+        stage1.prefetch(Context(sub), line, stage1.config.stage1.between)
 
     def _instead_of_failure(self, problem: PlanningProblem, local: PlanningProblem, shift: tuple[float, float],
                             failed: PlanResult, budget: Budget, t0: float, quick: PlanResult | None = None,
@@ -331,12 +360,19 @@ class BompPlanner:
             return Solved(best, None, PlanStatus.FAILED, reason)  # the caller falls back to its own guess
         # Algorithm 1 as the paper states it: stage 1 stops at the first ε whose trajectory is
         # collision-free at its constraint points; stage 2 and its first refinement rounds follow.
-        first = stage1.run(ctx, guess, cfg.stage1.between, "stage1")
+        # Stored NLPs that come next load on a background thread while stage 1 solves.
+        stage2.prefetch(ctx, STAGE1_T_FINAL_RATIO * guess.t_final_s)
+
+        def ahead(traj: Trajectory) -> None:
+            stage2.prefetch(ctx, traj.t_final_s)
+
+        first = stage1.run(ctx, guess, cfg.stage1.between, "stage1", ahead)
         if first.traj is None:
             out1 = first.out
             why = "time limit reached" if ctx.out_of_time() else f"stage 1 solver failed ({out1.status if out1 else 'not run'})"
             return Solved(None, None, PlanStatus.FAILED, why)
         seed = first.traj.on_mesh(stage2.first_mesh(first.traj))
+        stage1.prefetch_thorough(ctx, guess)
         best, reason = stage2.rounds(ctx, seed, cfg.stage2.between)
         if best is not None and best.ok:
             return Solved(best, first.traj, PlanStatus.SUCCESS, "validated")
@@ -345,7 +381,7 @@ class BompPlanner:
         # starts again from it.
         traj1 = first.traj
         if not ctx.out_of_time() and first.collides(ctx):
-            traj1 = stage1.thorough(ctx, guess, first)
+            traj1 = stage1.thorough(ctx, guess, first, ahead)
             seed = traj1.on_mesh(stage2.first_mesh(traj1))
             best, reason = stage2.rounds(ctx, seed, cfg.stage2.between, "stage2-thorough")
         if best is not None and best.ok:

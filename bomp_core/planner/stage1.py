@@ -19,7 +19,8 @@ from bomp_core.collision.makkt import MakktJ2, PointTimes, SlotLayout
 from bomp_core.geometry.motion import polygons_at
 from bomp_core.model.vehicles import footprint_radius
 from bomp_core.ocp.mesh import Mesh
-from bomp_core.ocp.nlp import BuiltNlp, NlpCache, NlpCall, NlpOutcome
+from bomp_core.ocp.nlp import BuiltNlp, NlpCall, NlpOutcome
+from bomp_core.ocp.nlp_cache import NlpCache
 from bomp_core.ocp.shared import declare_ocp, finish_ocp, seed_ocp, set_ocp_bounds, trajectory_of
 from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.ocp.transcription import Pseudospectral
@@ -29,6 +30,10 @@ from bomp_core.planner.result import StageKind
 from bomp_core.validation import swept_contacts
 
 SLOT_SAMPLES = 121  # footprints along the trajectory from which the slots are chosen
+
+
+def _unwatched(traj: Trajectory) -> None:
+    """The `ahead` of a caller that prefetches nothing."""
 
 
 @dataclass(frozen=True)
@@ -47,7 +52,8 @@ class Stage1:
         self.config = config
         self._cache = cache
 
-    def thorough(self, ctx: Context, guess: Trajectory, first: Stage1Pass) -> Trajectory:
+    def thorough(self, ctx: Context, guess: Trajectory, first: Stage1Pass,
+                 ahead: Callable[[Trajectory], None] = _unwatched) -> Trajectory:
         """Stage 1 once more from the initial guess, with `stage1.dense_between` MAKKT points inside
         every node interval, down the ε sequence to the first result free at all its points; the
         first pass's result when that fails. Not from the first pass's result: it cuts obstacles
@@ -55,12 +61,27 @@ class Stage1:
         cfg = self.config
         if cfg.stage1.dense_between <= cfg.stage1.between:
             return first.traj
-        dense = self.run(ctx, guess, cfg.stage1.dense_between, "stage1-dense")
+        dense = self.run(ctx, guess, cfg.stage1.dense_between, "stage1-dense", ahead)
         return dense.traj if dense.traj is not None else first.traj
 
-    def run(self, ctx: Context, guess: Trajectory, between: int, name: str) -> Stage1Pass:
+    def prefetch_thorough(self, ctx: Context, guess: Trajectory) -> None:
+        """Start loading the stored NLP of `thorough`'s first solve, for a caller that solves
+        stage 2 meanwhile, after which it may need it."""
+        if self.config.stage1.dense_between > self.config.stage1.between:
+            self.prefetch(ctx, guess, self.config.stage1.dense_between)
+
+    def prefetch(self, ctx: Context, guess: Trajectory, between: int) -> None:
+        """Start loading the stored NLP of `run`'s first solve from guess (`NlpCache.prefetch`):
+        its slots come from the guess alone."""
+        mesh = Mesh.single(self.config.stage1.nodes)
+        layout = self.slot_layout(ctx, guess.on_mesh(mesh), Pseudospectral(mesh).constraint_taus(between))
+        self._cache.prefetch(self._key(ctx, between, MakktJ2(layout.slots, max_vertices(ctx.problem))))
+
+    def run(self, ctx: Context, guess: Trajectory, between: int, name: str,
+            ahead: Callable[[Trajectory], None] = _unwatched) -> Stage1Pass:
         """The ε loop on one constraint-point layout, stopping at the first ε whose result is
-        collision-free at the constraint points (the paper's test).
+        collision-free at the constraint points (the paper's test). ahead: told every result
+        (a caller that prefetches what comes next).
 
         When a result comes close to an obstacle its point does not carry, the slots are
         recomputed from that result and the same ε is solved again."""
@@ -86,6 +107,7 @@ class Stage1:
             prev = out
             ctx.stage1_results.append(traj)
             result = Stage1Pass(traj, out)
+            ahead(traj)
             if not self._collides_at(ctx, traj, taus) or ctx.out_of_time():
                 break
             i, repairs = i + 1, 0

@@ -21,7 +21,8 @@ from bomp_core.collision.makkt import ActiveConstraint, Apmj, PointTimes
 from bomp_core.geometry.motion import polygons_at
 from bomp_core.model.vehicles import footprint_radius
 from bomp_core.ocp.mesh import Mesh, Scheme
-from bomp_core.ocp.nlp import PASSED_LIMIT, BuiltNlp, NlpCache, NlpOutcome
+from bomp_core.ocp.nlp import PASSED_LIMIT, BuiltNlp, NlpOutcome
+from bomp_core.ocp.nlp_cache import NlpCache
 from bomp_core.ocp.refinement import (
     MeshErrors, gear_changes, grown, initial_mesh, method_order, redistributed, segment_errors, structure_size,
 )
@@ -55,11 +56,14 @@ class Stage2:
     def first_mesh(self, seed: Trajectory) -> Mesh:
         """Stage 2's first mesh: the paper's single segment, or hp segments of at most
         `hp.segment_s` (as far as the sizes reach) with a break at every gear change of the seed."""
+        structure = self._first_structure(seed.t_final_s)
+        return structure if self.config.mesh is MeshChoice.PAPER else initial_mesh(structure, seed)
+
+    def _first_structure(self, t_final_s: float) -> Mesh:
         cfg = self.config
         if cfg.mesh is MeshChoice.PAPER:
             return Mesh.single(cfg.hp.paper_nodes)
-        size = structure_size(seed.t_final_s, cfg.hp.segment_s, cfg.hp.sizes)
-        return initial_mesh(Mesh.uniform(size, cfg.hp.nodes_per_segment), seed)
+        return Mesh.uniform(structure_size(t_final_s, cfg.hp.segment_s, cfg.hp.sizes), cfg.hp.nodes_per_segment)
 
     def rounds(
         self, ctx: Context, seed: Trajectory, rounds: tuple[int, ...], name: str = "stage2"
@@ -277,12 +281,22 @@ class Stage2:
             meshes = [Mesh.uniform(size, cfg.hp.nodes_per_segment) for size in sorted(cfg.hp.sizes)]
         return [partial(self._nlp, ctx, mesh, cfg.stage2.between[0], 0) for mesh in meshes]
 
+    def prefetch(self, ctx: Context, t_final_s: float) -> None:
+        """Start loading the first round's stored NLP for a seed of this t_f
+        (`NlpCache.prefetch`), for a caller that solves the stage 1 that makes the seed meanwhile."""
+        if self.config.stage2.between:
+            mesh = self._first_structure(t_final_s)
+            self._cache.prefetch(self._key(ctx, mesh, self.config.stage2.between[0], 0))
+
+    def _key(self, ctx: Context, mesh: Mesh, between: int, per_segment: int) -> tuple:
+        key = ("stage2", ctx.problem.vehicle, ctx.problem.beta, mesh.structure, between, per_segment,
+               self.config.stage2.slots)
+        return key + ("moving",) if ctx.problem.is_dynamic else key
+
     def _nlp(self, ctx: Context, mesh: Mesh, between: int, per_segment: int) -> tuple[BuiltNlp, float]:
-        cfg = self.config
         moving = ctx.problem.is_dynamic
-        key = ("stage2", ctx.problem.vehicle, ctx.problem.beta, mesh.structure, between, per_segment, cfg.stage2.slots)
-        key += ("moving",) if moving else ()
-        return self._cache.get(key, lambda: self._build(ctx, mesh, between, per_segment, moving), ctx.budget.left_s())
+        return self._cache.get(self._key(ctx, mesh, between, per_segment),
+                               lambda: self._build(ctx, mesh, between, per_segment, moving), ctx.budget.left_s())
 
     def _build(self, ctx: Context, mesh: Mesh, between: int, per_segment: int, moving: bool) -> BuiltNlp:
         cfg = self.config

@@ -27,7 +27,8 @@ import numpy as np
 from bomp_core.ocp.mesh import Mesh
 from bomp_core.collision.j2 import mj_at_pose
 from bomp_core.collision.peers import AreaCriterion, Pairs, VehicleGeometry
-from bomp_core.ocp.nlp import BuiltNlp, NlpCache
+from bomp_core.ocp.nlp import BuiltNlp
+from bomp_core.ocp.nlp_cache import NlpCache
 from bomp_core.ocp.nlp_store import NlpStore
 from bomp_core.ocp.shared import declare_ocp, finish_ocp, seed_ocp, set_ocp_bounds, trajectory_of
 from bomp_core.planner import (

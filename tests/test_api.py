@@ -40,6 +40,14 @@ def test_a_submodule_loads_without_casadi():
     assert full.stdout.strip() == "True"
 
 
+def test_the_cli_loads_without_scipy_optimize():
+    """Every `bomp plan` imports the CLI; scipy.optimize alone would add a sixth of a second to it,
+    and only a library lookup (and the bench's peers) use it."""
+    code = "import sys, bomp_core.cli.main; print('scipy.optimize' in sys.modules)"
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
+    assert done.stdout.strip() == "False"
+
+
 def test_the_public_callables_are_fully_annotated():
     missing = []
     for name in bomp_core.__all__:

@@ -14,7 +14,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import shapely
-from scipy.optimize import linear_sum_assignment
 
 from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.model.problem import PlanningProblem, Pose
@@ -58,6 +57,9 @@ def same_obstacles(stored: list[np.ndarray], current: list[np.ndarray], toleranc
         return False
     if not stored:
         return True
+    # Here, not at import: scipy.optimize adds 0.17 s to every `bomp plan`, and only a lookup needs it.
+    from scipy.optimize import linear_sum_assignment
+
     a = np.array([o.mean(axis=0) for o in stored])
     b = np.array([o.mean(axis=0) for o in current])
     rows, cols = linear_sum_assignment(np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2))

@@ -370,3 +370,39 @@ def test_a_get_of_a_prefetch_still_queued_loads_at_once_instead_of_waiting_behin
     release.set()
     assert solve(cache.get(KEY, no_build)[0]).converged
     assert (cache.loaded, cache.prefetched, cache.built) == (2, 1, 0)
+
+
+def _plan_in_fork(cache: NlpCache, done) -> None:
+    done.put(solve(cache.get(KEY, no_build)[0]).converged)
+
+
+def test_a_cache_forked_with_a_prefetch_loads_in_the_child_instead_of_waiting_for_a_thread_it_has_not(
+        tmp_path, monkeypatch):
+    import multiprocessing
+    import threading
+
+    store = NlpStore(tmp_path)
+    for key in (KEY, ("toy", 4)):
+        NlpCache(store, "context").get(key, toy_nlp)
+    cache = NlpCache(store, "context")
+    started, release = threading.Event(), threading.Event()
+    load = NlpCache._load
+
+    def held(self, key_text):  # the parent's first load holds its thread until released
+        started.set()
+        release.wait(10.0)
+        return load(self, key_text)
+
+    monkeypatch.setattr(NlpCache, "_load", held)
+    assert cache.prefetch(KEY) and started.wait(10.0)  # loading at the fork: the child asks for it
+    monkeypatch.setattr(NlpCache, "_load", load)
+    fork = multiprocessing.get_context("fork")
+    done = fork.Queue()
+    child = fork.Process(target=_plan_in_fork, args=(cache, done))
+    child.start()
+    child.join(60.0)
+    if child.is_alive():  # it waits for a load that no thread runs
+        child.kill()
+    release.set()
+    assert child.exitcode == 0 and done.get(timeout=1.0) is True
+    assert solve(cache.get(KEY, no_build)[0]).converged and cache.prefetched == 1  # the parent's own

@@ -7,6 +7,7 @@ solve. A stored entry the caller will want soon can be loaded on a background th
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections.abc import Callable, Hashable
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -114,6 +115,7 @@ class NlpCache:
     wanted: dict[Hashable, Callable[[], BuiltNlp]] = field(default_factory=dict)
     _pending: dict[Hashable, tuple[Future[_Loaded], float]] = field(default_factory=dict)
     _loader: ThreadPoolExecutor | None = None
+    _loader_pid: int = 0  # the process whose thread the loader's is
 
     def get(self, key: Hashable, build: Callable[[], BuiltNlp],
             affordable_s: float | None = None) -> tuple[BuiltNlp, float]:
@@ -128,6 +130,7 @@ class NlpCache:
             raise NlpUnaffordable(f"making an NLP ready would take about {cost_s:.1f} s, {affordable_s:.2f} s were left")
         t = time.perf_counter()
         key_text = self._key_text(key)
+        self._drop_inherited_loader()
         pending = self._pending.pop(key, None)
         if pending is not None and pending[0].cancel():
             pending = None  # still queued behind another load: this thread loads it now instead
@@ -156,6 +159,7 @@ class NlpCache:
         CasADi unpacks without holding Python's GIL, and its symbolics are thread-safe
         (`CASADI_WITH_THREADSAFE_SYMBOLICS`), so the load runs beside the owner's solves. False
         when the NLP is in memory or loading, or not stored."""
+        self._drop_inherited_loader()
         if self.store is None or key in self._built or key in self._pending:
             return False
         key_text = self._key_text(key)
@@ -163,6 +167,7 @@ class NlpCache:
             return False
         if self._loader is None:
             self._loader = ThreadPoolExecutor(max_workers=1, thread_name_prefix="bomp-nlp-prefetch")
+            self._loader_pid = os.getpid()
         self._pending[key] = (self._loader.submit(self._load, key_text), time.perf_counter())
         return True
 
@@ -173,6 +178,12 @@ class NlpCache:
         for key, (future, _) in list(self._pending.items()):
             if future.cancel():
                 del self._pending[key]
+
+    def _drop_inherited_loader(self) -> None:
+        """In a process forked from the one that made the loader, its thread is not there: its
+        futures would never finish."""
+        if self._loader is not None and self._loader_pid != os.getpid():
+            self._loader, self._pending = None, {}
 
     def _load(self, key_text: str) -> _Loaded:
         t = time.perf_counter()

@@ -41,7 +41,7 @@ def test_a_submodule_loads_without_casadi():
 
 
 def test_the_cli_loads_without_scipy_optimize():
-    """Every `bomp plan` imports the CLI; scipy.optimize alone would add a sixth of a second to it,
+    """Every `bomp plan` imports the CLI; scipy.optimize alone would add a quarter second to it,
     and only a library lookup (and the bench's peers) use it."""
     code = "import sys, bomp_core.cli.main; print('scipy.optimize' in sys.modules)"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)

@@ -57,7 +57,7 @@ def same_obstacles(stored: list[np.ndarray], current: list[np.ndarray], toleranc
         return False
     if not stored:
         return True
-    # Here, not at import: scipy.optimize adds 0.17 s to every `bomp plan`, and only a lookup needs it.
+    # Here, not at import: scipy.optimize adds 0.25 s to every `bomp plan`, and only a lookup needs it.
     from scipy.optimize import linear_sum_assignment
 
     a = np.array([o.mean(axis=0) for o in stored])

@@ -8,7 +8,9 @@ import json
 import os
 import subprocess
 import sys
+import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import casadi as ca
@@ -51,6 +53,29 @@ def no_build() -> BuiltNlp:
 
 def entries(directory: Path) -> list[Path]:
     return sorted(directory.glob(f"*{SUFFIX}"))
+
+
+def stored_pair(tmp_path: Path) -> tuple[NlpStore, tuple]:
+    """A store that holds KEY and one other key (as another process left them), and that key."""
+    store, other = NlpStore(tmp_path), ("toy", 4)
+    for key in (KEY, other):
+        NlpCache(store, "context").get(key, toy_nlp)
+    return store, other
+
+
+def hold_first_load(monkeypatch) -> tuple[threading.Event, threading.Event, Callable[[], None]]:
+    """Make the next prefetch thread's load wait until released: (started, release, and a call
+    that puts the real load back for the loads after it)."""
+    started, release = threading.Event(), threading.Event()
+    load = NlpCache._load
+
+    def held(self, key_text):
+        started.set()
+        release.wait(10.0)
+        return load(self, key_text)
+
+    monkeypatch.setattr(NlpCache, "_load", held)
+    return started, release, lambda: monkeypatch.setattr(NlpCache, "_load", load)
 
 
 def test_a_loaded_nlp_solves_exactly_as_the_built_one(tmp_path):
@@ -319,26 +344,13 @@ def test_a_prefetch_whose_entry_turns_out_damaged_means_a_build(tmp_path):
 
 
 def test_prefetches_not_started_are_dropped_once_the_owner_cancels_them(tmp_path, monkeypatch):
-    import threading
-
-    store = NlpStore(tmp_path)
-    other = ("toy", 4)
-    for key in (KEY, other):
-        NlpCache(store, "context").get(key, toy_nlp)
+    store, other = stored_pair(tmp_path)
     cache = NlpCache(store, "context")
-    started, release = threading.Event(), threading.Event()
-    load = NlpCache._load
-
-    def held(self, key_text):  # the first load holds the thread until released
-        started.set()
-        release.wait(10.0)
-        return load(self, key_text)
-
-    monkeypatch.setattr(NlpCache, "_load", held)
+    started, release, restore = hold_first_load(monkeypatch)
     assert cache.prefetch(KEY) and started.wait(10.0)
     assert cache.prefetch(other)  # queued behind it
     cache.cancel_prefetches()
-    monkeypatch.setattr(NlpCache, "_load", load)
+    restore()
     release.set()
     assert solve(cache.get(KEY, no_build)[0]).converged
     assert solve(cache.get(other, no_build)[0]).converged  # loaded when asked, on the owner's thread
@@ -346,25 +358,12 @@ def test_prefetches_not_started_are_dropped_once_the_owner_cancels_them(tmp_path
 
 
 def test_a_get_of_a_prefetch_still_queued_loads_at_once_instead_of_waiting_behind_another(tmp_path, monkeypatch):
-    import threading
-
-    store = NlpStore(tmp_path)
-    other = ("toy", 4)
-    for key in (KEY, other):
-        NlpCache(store, "context").get(key, toy_nlp)
+    store, other = stored_pair(tmp_path)
     cache = NlpCache(store, "context")
-    started, release = threading.Event(), threading.Event()
-    load = NlpCache._load
-
-    def held(self, key_text):  # the first load holds the thread until released
-        started.set()
-        release.wait(10.0)
-        return load(self, key_text)
-
-    monkeypatch.setattr(NlpCache, "_load", held)
+    started, release, restore = hold_first_load(monkeypatch)
     assert cache.prefetch(KEY) and started.wait(10.0)
     assert cache.prefetch(other)  # e.g. a stage-1 result's mesh after the guess's
-    monkeypatch.setattr(NlpCache, "_load", load)
+    restore()
     assert solve(cache.get(other, no_build)[0]).converged
     assert not release.is_set() and (cache.loaded, cache.prefetched) == (1, 0)  # loaded here, not queued
     release.set()
@@ -379,23 +378,12 @@ def _plan_in_fork(cache: NlpCache, done) -> None:
 def test_a_cache_forked_with_a_prefetch_loads_in_the_child_instead_of_waiting_for_a_thread_it_has_not(
         tmp_path, monkeypatch):
     import multiprocessing
-    import threading
 
-    store = NlpStore(tmp_path)
-    for key in (KEY, ("toy", 4)):
-        NlpCache(store, "context").get(key, toy_nlp)
+    store, _ = stored_pair(tmp_path)
     cache = NlpCache(store, "context")
-    started, release = threading.Event(), threading.Event()
-    load = NlpCache._load
-
-    def held(self, key_text):  # the parent's first load holds its thread until released
-        started.set()
-        release.wait(10.0)
-        return load(self, key_text)
-
-    monkeypatch.setattr(NlpCache, "_load", held)
+    started, release, restore = hold_first_load(monkeypatch)
     assert cache.prefetch(KEY) and started.wait(10.0)  # loading at the fork: the child asks for it
-    monkeypatch.setattr(NlpCache, "_load", load)
+    restore()
     fork = multiprocessing.get_context("fork")
     done = fork.Queue()
     child = fork.Process(target=_plan_in_fork, args=(cache, done))

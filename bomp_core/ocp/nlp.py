@@ -17,7 +17,6 @@ import casadi as ca
 import numpy as np
 
 
-
 # IPOPT return statuses with a usable solution (IPOPT itself does not count the acceptable level
 # as success).
 CONVERGED_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")

@@ -26,8 +26,9 @@ import numpy as np
 
 from bomp_core.bench.suite import load_cases
 from bomp_core.model.problem import PlanningProblem
+from bomp_core.ocp.blas import ENV_THREADS
 from bomp_core.ocp.mesh import Mesh
-from bomp_core.ocp.nlp import BuiltNlp, NlpCall, NlpOutcome
+from bomp_core.ocp.nlp import BuiltNlp, NlpCall, NlpOutcome, nlpsol
 from bomp_core.ocp.nlp_cache import NlpCache
 from bomp_core.ocp.shared import trajectory_of
 from bomp_core.ocp.staged import StagedNlp, StructureError, fatrop_options
@@ -135,7 +136,7 @@ class _Run:
             self._staged = StagedNlp(cap.nlp, cap.mesh, fatrop_options(cap.options) | fatrop_extra)
         else:
             opts = dict(cap.options, **{"ipopt.linear_solver": solver.value.removeprefix("ipopt-")})
-            self._ipopt = ca.nlpsol(solver.name.lower(), "ipopt", cap.nlp.solver.oracle(), opts)
+            self._ipopt = nlpsol(solver.name.lower(), "ipopt", cap.nlp.solver.oracle(), opts)
         self.build_s = time.perf_counter() - t
 
     def solve(self, cap: Captured) -> tuple[NlpOutcome, float]:
@@ -273,7 +274,7 @@ def main(argv: list[str] | None = None) -> int:
     solvers = tuple(Solver(s) for s in args.solvers.split(","))
     stage1_solvers = tuple(Solver(s) for s in args.stage1_solvers.split(","))
     print(f"load {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}, "
-          f"casadi {ca.__version__}, OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}")
+          f"casadi {ca.__version__}, OPENBLAS_NUM_THREADS={os.environ.get(ENV_THREADS, 'unset (one thread)')}")
     rows: list[StageRow] = []
     for problem, _hard in load_cases(tuple(args.cases.split(","))):
         captured, ctx = capture(problem, cfg)

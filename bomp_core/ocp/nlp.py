@@ -16,6 +16,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from bomp_core.ocp.blas import single_threaded_blas
+
 
 # IPOPT return statuses with a usable solution (IPOPT itself does not count the acceptable level
 # as success).
@@ -121,7 +123,7 @@ class NlpBuilder:
         }
         deadline = Deadline(self._nx, self._ng, self._np)
         return BuiltNlp(
-            solver=ca.nlpsol("bomp", solver, nlp, with_deadline(solver, options, deadline)),
+            solver=nlpsol("bomp", solver, nlp, with_deadline(solver, options, deadline)),
             deadline=deadline,
             var_blocks=dict(self.var_blocks),
             par_blocks=dict(self.par_blocks),
@@ -132,6 +134,14 @@ class NlpBuilder:
             solver_name=solver,
             options=dict(options),
         )
+
+
+def nlpsol(name: str, solver: str, problem: Any, options: dict[str, Any]) -> ca.Function:
+    """CasADi's nlpsol, and its OpenBLAS then on one thread (`bomp_core.ocp.blas`), so that each
+    solve of this project's solvers runs on one core."""
+    fn = ca.nlpsol(name, solver, problem, options)
+    single_threaded_blas()
+    return fn
 
 
 def with_deadline(solver: str, options: dict[str, Any], deadline: Deadline) -> dict[str, Any]:

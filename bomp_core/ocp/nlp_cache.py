@@ -13,9 +13,7 @@ from collections.abc import Callable, Hashable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 
-import casadi as ca
-
-from bomp_core.ocp.nlp import Block, BuiltNlp, Deadline, with_deadline
+from bomp_core.ocp.nlp import Block, BuiltNlp, Deadline, nlpsol, with_deadline
 from bomp_core.ocp.nlp_store import NlpStore
 
 
@@ -58,7 +56,7 @@ def load_nlp(store: NlpStore, key_text: str) -> BuiltNlp | None:
         deadline = Deadline(nx, ng, np_)
         given = {option: fn for (option, _), fn in zip(_DERIVATIVES, derivatives)}
         options = dict(h["options"])
-        solver = ca.nlpsol("bomp", h["solver"], oracle, with_deadline(h["solver"], options, deadline) | given)
+        solver = nlpsol("bomp", h["solver"], oracle, with_deadline(h["solver"], options, deadline) | given)
         return BuiltNlp(solver, deadline, _blocks_of(h["var_blocks"]), _blocks_of(h["par_blocks"]),
                         _blocks_of(h["con_blocks"]), nx, np_, ng, h["solver"], options)
     except (RuntimeError, KeyError, TypeError, ValueError):

@@ -343,12 +343,19 @@ def test_a_prefetch_whose_entry_turns_out_damaged_means_a_build(tmp_path):
     assert (cache.loaded, cache.prefetched, cache.built) == (0, 0, 1)
 
 
-def test_prefetches_not_started_are_dropped_once_the_owner_cancels_them(tmp_path, monkeypatch):
+def queued_behind_a_held_load(tmp_path, monkeypatch):
+    """A cache loading KEY on its thread (held until `release` is set) with `other` queued behind
+    it; `restore` puts the real loader back for what comes next."""
     store, other = stored_pair(tmp_path)
     cache = NlpCache(store, "context")
     started, release, restore = hold_first_load(monkeypatch)
     assert cache.prefetch(KEY) and started.wait(10.0)
-    assert cache.prefetch(other)  # queued behind it
+    assert cache.prefetch(other)  # e.g. a stage-1 result's mesh after the guess's
+    return cache, other, release, restore
+
+
+def test_prefetches_not_started_are_dropped_once_the_owner_cancels_them(tmp_path, monkeypatch):
+    cache, other, release, restore = queued_behind_a_held_load(tmp_path, monkeypatch)
     cache.cancel_prefetches()
     restore()
     release.set()
@@ -358,11 +365,7 @@ def test_prefetches_not_started_are_dropped_once_the_owner_cancels_them(tmp_path
 
 
 def test_a_get_of_a_prefetch_still_queued_loads_at_once_instead_of_waiting_behind_another(tmp_path, monkeypatch):
-    store, other = stored_pair(tmp_path)
-    cache = NlpCache(store, "context")
-    started, release, restore = hold_first_load(monkeypatch)
-    assert cache.prefetch(KEY) and started.wait(10.0)
-    assert cache.prefetch(other)  # e.g. a stage-1 result's mesh after the guess's
+    cache, other, release, restore = queued_behind_a_held_load(tmp_path, monkeypatch)
     restore()
     assert solve(cache.get(other, no_build)[0]).converged
     assert not release.is_set() and (cache.loaded, cache.prefetched) == (1, 0)  # loaded here, not queued

@@ -73,9 +73,8 @@ class Stage1:
     def prefetch(self, ctx: Context, guess: Trajectory, between: int) -> None:
         """Start loading the stored NLP of `run`'s first solve from guess (`NlpCache.prefetch`):
         its slots come from the guess alone."""
-        mesh = Mesh.single(self.config.stage1.nodes)
-        layout = self.slot_layout(ctx, guess.on_mesh(mesh), Pseudospectral(mesh).constraint_taus(between))
-        self._cache.prefetch(self._key(ctx, between, MakktJ2(layout.slots, max_vertices(ctx.problem))))
+        *_, layout = self._first_layout(ctx, guess, between)
+        self._cache.prefetch(self._key(ctx, between, self._exact(ctx, layout)))
 
     def run(self, ctx: Context, guess: Trajectory, between: int, name: str,
             ahead: Callable[[Trajectory], None] = _unwatched) -> Stage1Pass:
@@ -86,10 +85,7 @@ class Stage1:
         When a result comes close to an obstacle its point does not carry, the slots are
         recomputed from that result and the same ε is solved again."""
         cfg = self.config
-        mesh = Mesh.single(cfg.stage1.nodes)
-        taus = Pseudospectral(mesh).constraint_taus(between)
-        seed = guess.on_mesh(mesh)
-        layout = self.slot_layout(ctx, seed, taus)
+        mesh, taus, seed, layout = self._first_layout(ctx, guess, between)
         prev = None
         result = Stage1Pass(None, None)
         repairs, i = 0, 0
@@ -112,6 +108,19 @@ class Stage1:
                 break
             i, repairs = i + 1, 0
         return result
+
+    def _first_layout(self, ctx: Context, guess: Trajectory,
+                      between: int) -> tuple[Mesh, np.ndarray, Trajectory, SlotLayout]:
+        """`run`'s mesh, constraint points, seed and slots before its first solve."""
+        mesh = Mesh.single(self.config.stage1.nodes)
+        taus = Pseudospectral(mesh).constraint_taus(between)
+        seed = guess.on_mesh(mesh)
+        return mesh, taus, seed, self.slot_layout(ctx, seed, taus)
+
+    @staticmethod
+    def _exact(ctx: Context, layout: SlotLayout) -> MakktJ2:
+        """The formulation that carries layout's slots and the scene's widest obstacle."""
+        return MakktJ2(layout.slots, max_vertices(ctx.problem))
 
     def _solve(self, ctx: Context, mesh: Mesh, taus: np.ndarray, between: int, layout: SlotLayout, eps: float,
                prev: NlpOutcome | None, seed: Trajectory, name: str) -> NlpOutcome:
@@ -201,7 +210,7 @@ class Stage1:
         """The layout and its formulation; but when that NLP is not in memory and making it ready
         would not fit in the time left, the narrowest wider one in memory (a scene with more
         obstacles near the path than the prebuilt NLPs carry), the layout padded with empty slots."""
-        exact = MakktJ2(layout.slots, max_vertices(ctx.problem))
+        exact = self._exact(ctx, layout)
         key, left_s = self._key(ctx, between, exact), ctx.budget.left_s()
         if left_s is None or self._cache.cost_s(key) <= left_s:
             return layout, exact

@@ -116,3 +116,31 @@ def test_an_entry_that_leads_nowhere_costs_no_plan(tmp_path, planner, library):
     assert result.ok and validate(moved, result.trajectory).ok
     if hit is None:  # the entry did not validate: the plan came from the planner's own guess
         assert any(s.name == "search" for s in result.stages)
+
+
+def test_a_plan_from_an_entry_that_makes_a_detour_is_checked_against_one_without_it(tmp_path, planner, library):
+    """An entry whose plan takes far longer per metre than the entry's own: the plan without the
+    library is made too, and the shorter of the two is the plan."""
+    moved = scene(start=(0.03, -0.04), goal=(0.98, 0.35))
+    normal, _ = plan_with_library(planner, library, moved)
+    assert not any(s.name == "search" for s in normal.stages)  # in line with its entry: no second plan
+    hasty = PlanLibrary(tmp_path / "hasty.sqlite")
+    hasty.add(scene(), library.lookup(scene()).guess, 0.5)
+    hasty._execute("UPDATE plans SET t_final_s = t_final_s / 2", ())  # an entry twice as fast per metre
+    result, hit = plan_with_library(planner, hasty, moved)
+    names = [s.name for s in result.stages]
+    assert names[0] == "stage2-direct" and "search" in names  # the entry's plan, then the plan without it
+    without = planner.plan(moved)
+    assert result.ok and result.trajectory.t_final_s <= without.trajectory.t_final_s + 1e-6
+    assert (hit is None) == (without.trajectory.t_final_s < normal.trajectory.t_final_s)
+
+
+def test_a_detour_is_time_per_metre_against_the_entry():
+    from bomp_core.library import LibraryHit, detoured
+
+    hit = LibraryHit(1, guess=None, end_shift_m=0.1, stored_t_final_s=10.0, stored_plan_s=1.0, stored_span_m=5.0)
+    far, near = scene(goal=(6.0, 0.0)), scene(goal=(4.0, 0.0))  # 6 m and 4 m from the start
+    assert not detoured(hit, 12.0 * 1.2, far) and detoured(hit, 12.0 * 1.3, far)
+    assert detoured(hit, 12.0, near)  # 3 s a metre against the entry's 2
+    spin = scene(goal=(0.0, 0.0))
+    assert detoured(hit, 1.0, spin) and not detoured(replace(hit, stored_span_m=0.0), 1.0, spin)

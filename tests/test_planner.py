@@ -287,6 +287,25 @@ def test_contact_too_widespread_for_the_free_points_ends_the_refinement():
     assert layout(everywhere) is None
 
 
+def test_a_seed_already_on_a_stage2_mesh_keeps_it():
+    """A stage-2 solution (a library entry) starts stage 2 on the mesh its plan validated on, not
+    on the next size up that its t_f asks for; other seeds get the mesh their t_f asks for."""
+    from bomp_core.ocp.mesh import Mesh
+    from bomp_core.ocp.nlp_cache import NlpCache
+    from bomp_core.planner.config import InitialGuess
+    from bomp_core.planner.guesses import simple_guess
+    from bomp_core.planner.stage2 import Stage2
+
+    problem = load_scenario(SCENARIO_DIR / "tb3_experiment.yaml")
+    stage2 = Stage2(PlannerConfig(), NlpCache())
+    line = simple_guess(problem, InitialGuess.LINE, 15, 11.2)  # 23 segments of 0.5 s: the 32-segment size
+    assert stage2.first_mesh(line).n_segments == 32
+    solved = line.on_mesh(Mesh.uniform(20, PlannerConfig().hp.nodes_per_segment))
+    assert stage2.first_mesh(solved) == solved.mesh
+    linear = line.on_mesh(Mesh.uniform(20, 2))  # a caller's Motion, on linear pieces (`as_trajectory`)
+    assert stage2.first_mesh(linear).n_segments == 32
+
+
 def test_an_overlap_covers_a_constraint_point_only_where_its_samples_do():
     """Stage 2 stops refining where a moving obstacle overlaps the motion at one of its own
     constraint points; a contact between two points is for denser points."""

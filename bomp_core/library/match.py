@@ -37,11 +37,15 @@ def storable(problem: PlanningProblem) -> bool:
     return not problem.is_dynamic and problem.start.v_mps == 0.0 and problem.start.omega_radps == 0.0
 
 
+def span_m(start: Pose, goal: Pose) -> float:
+    """The start-to-goal distance."""
+    return math.hypot(goal.x - start.x, goal.y - start.y)
+
+
 def end_shift_m(stored_start: Pose, stored_goal: Pose, problem: PlanningProblem, config: MatchConfig) -> float | None:
     """How far the new ends are from the stored ones (start + goal, metres), or None when either
     is too far (position or heading) for the stored plan to be a guess."""
-    span = math.hypot(stored_goal.x - stored_start.x, stored_goal.y - stored_start.y)
-    limit = config.end_shift_fraction * span
+    limit = config.end_shift_fraction * span_m(stored_start, stored_goal)
     shifts = []
     for old, new in ((stored_start, problem.start.pose), (stored_goal, problem.goal.pose)):
         d = math.hypot(new.x - old.x, new.y - old.y)

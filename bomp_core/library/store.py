@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bomp_core.library.match import MatchConfig, adapted, end_shift_m, same_obstacles, scene_key, storable
+from bomp_core.library.match import MatchConfig, adapted, end_shift_m, same_obstacles, scene_key, span_m, storable
 from bomp_core.model.problem import PlanningProblem, Pose
 from bomp_core.ocp.mesh import Mesh, Scheme
 from bomp_core.ocp.nlp_store import cache_path
@@ -45,6 +45,7 @@ class LibraryHit:
     end_shift_m: float  # start + goal, from the stored ones
     stored_t_final_s: float
     stored_plan_s: float  # how long the stored plan took to plan without the library
+    stored_span_m: float  # the stored plan's start-to-goal distance
 
 
 class PlanLibrary:
@@ -97,7 +98,7 @@ class PlanLibrary:
             warnings.warn(f"plan library {self.path}: entry {entry_id} skipped ({exc})", RuntimeWarning, stacklevel=2)
             return None
         self._execute("UPDATE plans SET used = ? WHERE id = ?", (time.time(), entry_id))
-        return LibraryHit(entry_id, adapted(traj, s0, g0, problem), shift, t_final, plan_s)
+        return LibraryHit(entry_id, adapted(traj, s0, g0, problem), shift, t_final, plan_s, span_m(s0, g0))
 
     def add(self, problem: PlanningProblem, traj: Trajectory, plan_s: float) -> None:
         """Keep a validated plan (static problems from rest) and how long it took to plan; the

@@ -55,9 +55,19 @@ class Stage2:
 
     def first_mesh(self, seed: Trajectory) -> Mesh:
         """Stage 2's first mesh: the paper's single segment, or hp segments of at most
-        `hp.segment_s` (as far as the sizes reach) with a break at every gear change of the seed."""
+        `hp.segment_s` (as far as the sizes reach) with a break at every gear change of the seed.
+        A seed that is already a stage-2 solution on one of those meshes (a plan library's entry)
+        keeps its own: its plan validated on it, and the size its t_f asks for is often the next
+        one up (its first mesh came from stage 1's shorter t_f), half as many variables again."""
+        if self._is_stage2_mesh(seed.mesh):
+            return seed.mesh
         structure = self._first_structure(seed.t_final_s)
         return structure if self.config.mesh is MeshChoice.PAPER else initial_mesh(structure, seed)
+
+    def _is_stage2_mesh(self, mesh: Mesh) -> bool:
+        hp = self.config.hp
+        return (self.config.mesh is MeshChoice.HP and mesh.scheme is Scheme.LGR and mesh.n_segments in hp.sizes
+                and set(mesh.nodes_per_segment) == {hp.nodes_per_segment})
 
     def _first_structure(self, t_final_s: float) -> Mesh:
         cfg = self.config

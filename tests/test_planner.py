@@ -453,3 +453,32 @@ def test_a_fresh_planner_loads_the_next_stages_nlps_while_stage_1_solves_and_pla
     assert [(s.name, s.iterations, s.status) for s in loaded.stages] == [(s.name, s.iterations, s.status)
                                                                           for s in before.stages]
     assert loaded.trajectory.t_final_s == before.trajectory.t_final_s
+
+
+def test_a_fresh_planner_loads_a_refinement_rounds_nlp_while_the_first_round_solves(monkeypatch):
+    """A 20-box room whose first stage 2 touches a box, so that a refinement round follows: a
+    second planner on the store the first filled asks for that round's NLP to load after the
+    thorough path's stage 1 and before the first round's solve, and makes the same plan."""
+    from bomp_core.ocp.nlp_store import NlpStore, default_directory
+
+    problem = tb3_room(20, seed=[3, 20])
+    first = BompPlanner(store=NlpStore(default_directory()))  # the test run's store
+    before = first.plan(problem, time_limit_s=120.0)
+    assert "stage2-refine1" in [s.name for s in before.stages]
+    second = BompPlanner(store=NlpStore(default_directory()))
+    events = []
+    for name in ("prefetch", "get"):
+        method = getattr(second.cache, name)
+        monkeypatch.setattr(second.cache, name,
+                            lambda key, *rest, name=name, method=method: events.append((name, key)) or method(key, *rest))
+    loaded = second.plan(problem, time_limit_s=120.0)
+    cfg = second.config
+    refine = ("prefetch", "stage2", cfg.stage2.refine_per_segment)
+    order = [(name, key[0], key[5] if key[0] == "stage2" else key[4]) for name, key in events]
+    assert order.index(("prefetch", "stage1", cfg.stage1.dense_between)) < order.index(refine)
+    assert order.index(refine) < order.index(("get", "stage2", 0)) < order.index(("get", "stage2", refine[2]))
+    assert second.cache.built == 0
+    assert loaded.status is before.status is PlanStatus.SUCCESS
+    assert [(s.name, s.iterations, s.status) for s in loaded.stages] == [(s.name, s.iterations, s.status)
+                                                                          for s in before.stages]
+    assert loaded.trajectory.t_final_s == before.trajectory.t_final_s

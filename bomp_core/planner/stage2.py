@@ -56,18 +56,14 @@ class Stage2:
     def first_mesh(self, seed: Trajectory) -> Mesh:
         """Stage 2's first mesh: the paper's single segment, or hp segments of at most
         `hp.segment_s` (as far as the sizes reach) with a break at every gear change of the seed.
-        A seed that is already a stage-2 solution on one of those meshes (a plan library's entry)
-        keeps its own: its plan validated on it, and the size its t_f asks for is often the next
-        one up (its first mesh came from stage 1's shorter t_f), half as many variables again."""
-        if self._is_stage2_mesh(seed.mesh):
-            return seed.mesh
+        A seed that is a stage-2 solution on one of those meshes (a library entry) keeps it: its
+        plan validated on it, and its t_f often asks for the next size up (docs/decisions.md)."""
+        hp, mesh = self.config.hp, seed.mesh
+        if (self.config.mesh is MeshChoice.HP and mesh.scheme is Scheme.LGR and mesh.n_segments in hp.sizes
+                and set(mesh.nodes_per_segment) == {hp.nodes_per_segment}):
+            return mesh
         structure = self._first_structure(seed.t_final_s)
         return structure if self.config.mesh is MeshChoice.PAPER else initial_mesh(structure, seed)
-
-    def _is_stage2_mesh(self, mesh: Mesh) -> bool:
-        hp = self.config.hp
-        return (self.config.mesh is MeshChoice.HP and mesh.scheme is Scheme.LGR and mesh.n_segments in hp.sizes
-                and set(mesh.nodes_per_segment) == {hp.nodes_per_segment})
 
     def _first_structure(self, t_final_s: float) -> Mesh:
         cfg = self.config
@@ -76,7 +72,8 @@ class Stage2:
         return Mesh.uniform(structure_size(t_final_s, cfg.hp.segment_s, cfg.hp.sizes), cfg.hp.nodes_per_segment)
 
     def rounds(
-        self, ctx: Context, seed: Trajectory, rounds: tuple[int, ...], name: str = "stage2"
+        self, ctx: Context, seed: Trajectory, rounds: tuple[int, ...], name: str = "stage2",
+        meanwhile: Callable[[], None] = lambda: None,
     ) -> tuple[Candidate | None, str]:
         """Stage 2 with refinement of the mesh and of the constraint points; the last candidate
         and the reason of a failure.
@@ -87,7 +84,11 @@ class Stage2:
         round has rounds[0] points in every node interval). Refinement stops once a round's solve
         fails, its result is lost (`LOST_T_FINAL_FACTOR`), or contact is too widespread for the
         free points: denser points in every interval (twice the NLP) validated on none of the
-        scene sets where that happened (docs/decisions.md, "Measured and not kept")."""
+        scene sets where that happened (docs/decisions.md, "Measured and not kept").
+        While the first round solves, what the caller loads ahead (meanwhile) loads, then a
+        refinement round's NLP (`prefetch_refinement`)."""
+        meanwhile()
+        self.prefetch_refinement(ctx, seed.mesh, rounds)
         best: Candidate | None = None
         report: ValidationReport | None = None  # what the next constraint layout answers to
         reason = "stage 2 not run"
@@ -111,6 +112,7 @@ class Stage2:
             best = ctx.check(traj)
             finer = self._refined_mesh(ctx, best, mesh_round)
             if finer is not None:  # the same round on a finer mesh, from this solution
+                self.prefetch_refinement(ctx, finer, rounds)
                 seed, mesh_round, label = traj.on_mesh(finer), mesh_round + 1, f"{name}-mesh{mesh_round + 1}"
                 report, between, levels = None, None, {}
                 continue
@@ -297,6 +299,13 @@ class Stage2:
         if self.config.stage2.between:
             mesh = self._first_structure(t_final_s)
             self._cache.prefetch(self._key(ctx, mesh, self.config.stage2.between[0], 0))
+
+    def prefetch_refinement(self, ctx: Context, mesh: Mesh, rounds: tuple[int, ...]) -> None:
+        """Start loading a refinement round's stored NLP on mesh (its free points make it another
+        NLP), when rounds has one (docs/decisions.md, "Loading the next NLPs ahead of time")."""
+        cfg = self.config.stage2
+        if len(rounds) > 1 and cfg.refine_per_segment:
+            self._cache.prefetch(self._key(ctx, mesh, cfg.between[0], cfg.refine_per_segment))
 
     def _key(self, ctx: Context, mesh: Mesh, between: int, per_segment: int) -> tuple:
         key = ("stage2", ctx.problem.vehicle, ctx.problem.beta, mesh.structure, between, per_segment,

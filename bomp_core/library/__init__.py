@@ -24,8 +24,8 @@ MIN_ATTEMPT_S = 1.0
 # A plan from an entry that takes more than this many times the entry's time per metre of
 # start-to-goal distance went to another local optimum than the entry's (the bent entry lay far
 # from one for these ends): the plan without the library is made too, and the shorter kept, so
-# that an entry does not make a plan longer than no entry would. The plans that came out 9-37 %
-# longer than without the library were above it, and all but one of those within 1 % below it
+# that an entry does not make a plan longer than no entry would. The two plans longest against
+# those without the library were above it, and all but one of those within 1 % below it
 # (docs/decisions.md, "Plans from the library").
 DETOUR_FACTOR = 1.25
 

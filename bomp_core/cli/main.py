@@ -67,7 +67,8 @@ def _plan(args: argparse.Namespace) -> int:
         where = f"from {store.directory}" if store is not None else "(no on-disk cache)"
         if library is not None:
             print(f"  library: {library.path}, {len(library)} plans; "
-                  + (f"started from entry {hit.entry_id} (ends {hit.end_shift_m:.3f} m away)" if hit else "no close entry"))
+                  + (f"started from entry {hit.entry_id} (ends {hit.end_shift_m:.3f} m away)" if hit
+                     else "not from an entry (none close enough, or the plan from it failed or was longer)"))
         print(f"  NLPs: {cache.loaded} loaded ({cache.prefetched} ahead of time, {cache.compiled} compiled), "
               f"waited for {cache.loaded_s:.2f} s, "
               f"{cache.built} built in {cache.built_s:.2f} s "

@@ -49,13 +49,11 @@ def plan_with_library(planner: BompPlanner, library: PlanLibrary, problem: Plann
         left = None if time_limit_s is None else max(time_limit_s - (time.perf_counter() - t0), 1e-3)
         fresh = planner.plan(problem, None, left, cancelled)
         tried = attempt.stages if attempt is not None else ()
-        plan_s = fresh.total_s
-        if found and not (fresh.status is PlanStatus.SUCCESS
-                          and fresh.trajectory.t_final_s < attempt.trajectory.t_final_s):
-            result = replace(attempt, stages=tried + fresh.stages, total_s=time.perf_counter() - t0)
-        else:
-            result = replace(fresh, stages=tried + fresh.stages, total_s=time.perf_counter() - t0)
-            hit = None
+        fresh_shorter = (fresh.status is PlanStatus.SUCCESS and found
+                         and fresh.trajectory.t_final_s < attempt.trajectory.t_final_s)
+        kept = attempt if found and not fresh_shorter else fresh
+        result = replace(kept, stages=tried + fresh.stages, total_s=time.perf_counter() - t0)
+        hit, plan_s = (hit if kept is attempt else None), fresh.total_s
     # The collocated optimum, on its own mesh, is what seeds stage 2 best; an escape's is the plan
     # from its end, another problem.
     keep = result.status is PlanStatus.SUCCESS and result.collocated is not None and result.escape is None

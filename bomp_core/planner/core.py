@@ -372,8 +372,8 @@ class BompPlanner:
             why = "time limit reached" if ctx.out_of_time() else f"stage 1 solver failed ({out1.status if out1 else 'not run'})"
             return Solved(None, None, PlanStatus.FAILED, why)
         seed = first.traj.on_mesh(stage2.first_mesh(first.traj))
-        best, reason = stage2.rounds(ctx, seed, cfg.stage2.between,
-                                     meanwhile=lambda: stage1.prefetch_thorough(ctx, guess))
+        stage1.prefetch_thorough(ctx, guess)  # queued before the refinement NLP stage 2 loads ahead
+        best, reason = stage2.rounds(ctx, seed, cfg.stage2.between)
         if best is not None and best.ok:
             return Solved(best, first.traj, PlanStatus.SUCCESS, "validated")
         # Otherwise the thorough path: a stage 1 that still cuts an obstacle between its points is

@@ -72,8 +72,7 @@ class Stage2:
         return Mesh.uniform(structure_size(t_final_s, cfg.hp.segment_s, cfg.hp.sizes), cfg.hp.nodes_per_segment)
 
     def rounds(
-        self, ctx: Context, seed: Trajectory, rounds: tuple[int, ...], name: str = "stage2",
-        meanwhile: Callable[[], None] = lambda: None,
+        self, ctx: Context, seed: Trajectory, rounds: tuple[int, ...], name: str = "stage2"
     ) -> tuple[Candidate | None, str]:
         """Stage 2 with refinement of the mesh and of the constraint points; the last candidate
         and the reason of a failure.
@@ -85,9 +84,8 @@ class Stage2:
         fails, its result is lost (`LOST_T_FINAL_FACTOR`), or contact is too widespread for the
         free points: denser points in every interval (twice the NLP) validated on none of the
         scene sets where that happened (docs/decisions.md, "Measured and not kept").
-        While the first round solves, what the caller loads ahead (meanwhile) loads, then a
-        refinement round's NLP (`prefetch_refinement`)."""
-        meanwhile()
+        A refinement round's NLP loads ahead while the first round solves (`prefetch_refinement`),
+        queued behind what the caller loads ahead."""
         self.prefetch_refinement(ctx, seed.mesh, rounds)
         best: Candidate | None = None
         report: ValidationReport | None = None  # what the next constraint layout answers to

@@ -12,8 +12,12 @@ from bomp_core.cli.main import main as bomp_main
 from bomp_core.ocp.collocation import lgl_nodes
 from bomp_core.geometry.decompose import obstacle_pieces
 from bomp_core.planner import BompPlanner
+from bomp_core.planner.config import InitialGuess
+from bomp_core.planner.context import Context
+from bomp_core.planner.guesses import simple_guess
+from bomp_core.planner.stage1 import Stage1Pass
 from bomp_core.planner.stage2 import Stage2
-from bomp_core.model.problem import endpoint_collision
+from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start, endpoint_collision
 from bomp_core.model.scenario import bundled_scenarios
 from bomp_core.bench.scenes import (
     FAR_OFFSET_M,
@@ -212,6 +216,31 @@ def test_l_corner_that_needs_the_thorough_path_is_planned_and_validated(planner)
     result = planner.plan(problem)
     assert result.ok, result.reason
     assert any(s.name == "stage1-dense" for s in result.stages)
+    report = validate(problem, result.trajectory, max_step_m=0.005, max_heading_step_rad=0.005)
+    assert report.ok and not report.collisions, report.reasons
+
+
+@pytest.mark.parametrize("box_y, crosses", [((-0.2, 0.2), True), ((0.05, 0.4), False)])
+def test_a_stage1_result_crosses_an_obstacle_when_the_footprint_centroid_enters_it(box_y, crosses):
+    """Through a box (the centroid inside it), or along its side (only the footprint's edge in
+    it): both overlap the box, only the first crosses it."""
+    lo, hi = box_y
+    box = np.array([[0.9, lo], [1.1, lo], [1.1, hi], [0.9, hi]])
+    problem = PlanningProblem(BURGER, Start(Pose(0.0, 0.0, 0.0)), Goal(Pose(2.0, 0.0, 0.0)), (box,))
+    line = Stage1Pass(simple_guess(problem, InitialGuess.LINE, 15), None)
+    assert line.collides(Context(problem))
+    assert line.crosses(Context(problem)) is crosses
+
+
+def test_a_stage1_result_through_an_obstacle_goes_to_the_thorough_path_at_once():
+    """A 30-box room whose first stage 1 drives the footprint's centroid through a box: stage 2
+    from it would go astray, so the dense stage 1 comes next, and its plan validates."""
+    problem = tb3_room(30, seed=[2, 30])
+    result = BompPlanner().plan(problem, time_limit_s=60.0)
+    assert result.ok, result.reason
+    names = [s.name for s in result.stages]
+    dense = names.index("stage1-dense")
+    assert "stage1" in names[:dense] and not any(n.startswith("stage2") for n in names[:dense]), names
     report = validate(problem, result.trajectory, max_step_m=0.005, max_heading_step_rad=0.005)
     assert report.ok and not report.collisions, report.reasons
 

@@ -95,6 +95,14 @@ def test_a_crossing_obstacle_is_met_where_it_is_when_the_robot_gets_there():
     assert validate(frozen, motion).ok and shapely_hits(frozen, motion) == 0
 
 
+def test_a_point_is_inside_a_moving_obstacle_where_the_obstacle_is_at_the_points_time():
+    # The box crosses y = 0 from t = 5 s (its lower edge at 0.75 m, coming down at 0.15 m/s).
+    obstacles = problem_with([SQUARE + [0.85, 0.75], SQUARE + [3.0, -0.15]], [ConstantVelocity((0.0, -0.15)),
+                             ConstantVelocity((0.0, 0.0))], 2.0).timed_obstacles()
+    points = np.array([[1.0, 0.0], [1.0, 0.0], [3.1, 0.0], [2.5, 0.0]])
+    assert obstacles.inside(points, np.array([0.0, 6.0, 0.0, 6.0])).tolist() == [False, True, True, False]
+
+
 def test_an_obstacle_that_has_passed_is_clear_and_its_clearance_is_reported():
     passed = problem_with([SQUARE + [0.85, 0.2]], [ConstantVelocity((0.0, 0.3))], 2.0)
     report = validate(passed, straight(2.0))

@@ -409,10 +409,14 @@ def test_a_solve_stops_once_a_variable_passes_the_callers_limit():
     assert optimum.converged and abs(optimum.value("x")[0, 0] - 10.0) < 1e-2
 
 
-def test_a_lost_stage_2_is_stopped_and_a_later_path_validates():
+def test_a_lost_stage_2_is_stopped_and_a_later_path_validates(monkeypatch):
     """tb3room30_1: stage 2 from the 15-node stage 1 ran t_f off towards its bound, to the
     iteration cap (150); it stops at `LOST_SOLVE_FACTOR` times its seed's t_f instead, and the
-    plan validates on the paths that follow."""
+    plan validates on the paths that follow. That stage 1 crosses a box, from which the planner
+    no longer tries stage 2 (`Stage1Pass.crosses`): the test turns that off to get the solve."""
+    from bomp_core.planner.stage1 import Stage1Pass
+
+    monkeypatch.setattr(Stage1Pass, "crosses", lambda self, ctx: False)
     scene = dataclasses.replace(tb3_room(30, seed=[1, 30]), name="tb3room30_1")
     result = BompPlanner().plan(scene, time_limit_s=60.0)
     first = next(s for s in result.stages if s.name == "stage2")

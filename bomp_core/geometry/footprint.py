@@ -295,6 +295,13 @@ class ObstacleSet:
         footprint centre) to each obstacle."""
         return shapely.distance(shapely.points(points)[:, None], self.shapes[None, :])
 
+    def inside(self, points: np.ndarray) -> np.ndarray:
+        """(m,) bool: each of (m, 2) points lies in (or on) some obstacle."""
+        hit = np.zeros(len(points), dtype=bool)
+        if self.obstacles:
+            hit[self._index.query(shapely.points(points), predicate="intersects")[0]] = True
+        return hit
+
     def sweep_contacts(self, path: Sweep) -> Contacts:
         """Samples in contact, judged over the whole motion to the next sample.
 

@@ -97,6 +97,14 @@ class TimedObstacles:
             out[:, self.moving_idx[k]] = one.point_distances(self.relative(k, poses, times_s)[:, :2])[:, 0]
         return out
 
+    def inside(self, points: np.ndarray, times_s: np.ndarray | float) -> np.ndarray:
+        """(m,) bool: each of points (placed in the world) at its time lies in some obstacle."""
+        hit = self.static.inside(points)
+        poses = np.column_stack([points, np.zeros(len(points))])
+        for k, one in enumerate(self.moving):
+            hit |= one.inside(self.relative(k, poses, times_s)[:, :2])
+        return hit
+
     # ------------------------------------------------------------------ sweeps
     def relative_sweep(self, k: int, path: Sweep) -> Sweep:
         """The sweep as the k-th moving obstacle sees it (it stays at its t = 0 polygon)."""

@@ -11,7 +11,8 @@ collocated one, the mesh is refined by the segment errors (`bomp_core.ocp.refine
 touches an obstacle, stage 2 is solved again with denser constraint points in the node
 intervals that touch (`local_refinement`; `stage2.between`, one entry per round). If that quick
 path does not validate, stage 1 is solved again from the initial guess with constraint points
-between its nodes, and stage 2 starts again from it. If that fails too, the whole algorithm runs
+between its nodes, and stage 2 starts again from it; a stage 1 whose footprint centroid crosses
+an obstacle (`Stage1Pass.crosses`) goes to that thorough path at once. If that fails too, the whole algorithm runs
 once more on `stage1.retry_nodes` stage-1 nodes; a search path too long for `stage1.nodes`
 (`stage1.long_path_widths`) goes to them first, and the retry is on `stage1.nodes`. Only a
 validated motion is reported as a success.
@@ -371,9 +372,12 @@ class BompPlanner:
             out1 = first.out
             why = "time limit reached" if ctx.out_of_time() else f"stage 1 solver failed ({out1.status if out1 else 'not run'})"
             return Solved(None, None, PlanStatus.FAILED, why)
-        seed = first.traj.on_mesh(stage2.first_mesh(first.traj))
         stage1.prefetch_thorough(ctx, guess)  # queued before the refinement NLP stage 2 loads ahead
-        best, reason = stage2.rounds(ctx, seed, cfg.stage2.between)
+        if stage1.has_thorough and first.crosses(ctx):  # stage 2 from it goes astray
+            best, reason = None, "stage 1 crosses an obstacle"
+        else:
+            seed = first.traj.on_mesh(stage2.first_mesh(first.traj))
+            best, reason = stage2.rounds(ctx, seed, cfg.stage2.between)
         if best is not None and best.ok:
             return Solved(best, first.traj, PlanStatus.SUCCESS, "validated")
         # Otherwise the thorough path: a stage 1 that still cuts an obstacle between its points is

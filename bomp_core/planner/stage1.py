@@ -16,7 +16,9 @@ import numpy as np
 
 from bomp_core.collision.j2 import mj_kkt_points, to_vehicle_frame
 from bomp_core.collision.makkt import MakktJ2, PointTimes, SlotLayout
+from bomp_core.geometry.footprint import sweep_times
 from bomp_core.geometry.motion import polygons_at
+from bomp_core.geometry.polygons import footprints_at
 from bomp_core.model.vehicles import footprint_radius
 from bomp_core.ocp.mesh import Mesh
 from bomp_core.ocp.nlp import BuiltNlp, NlpCall, NlpOutcome
@@ -30,6 +32,7 @@ from bomp_core.planner.result import StageKind
 from bomp_core.validation import swept_contacts
 
 SLOT_SAMPLES = 121  # footprints along the trajectory from which the slots are chosen
+CROSSING_STEP_M = 0.02  # the footprint centroid's travel between the samples of `crosses`
 
 
 def _unwatched(traj: Trajectory) -> None:
@@ -46,6 +49,19 @@ class Stage1Pass:
         stage 2 from it has failed, so not swept for every ε)."""
         return self.traj is None or bool(swept_contacts(ctx.problem, self.traj))
 
+    def crosses(self, ctx: Context) -> bool:
+        """The footprint's centroid, the J2 frame's origin, enters an obstacle somewhere. There MJ
+        scales the footprint about a point inside the obstacle, so no scaling separates them and
+        the active points stage 2 takes from this pose hold no side of it: on the scene sets,
+        stage 2 from such a result failed every time (docs/decisions.md, "Stage 1 through an
+        obstacle")."""
+        if self.traj is None or not ctx.problem.obstacles:
+            return False
+        times = sweep_times(self.traj, float(np.linalg.norm(ctx.center_b)), CROSSING_STEP_M, np.inf)
+        states, _ = self.traj.at(times)
+        centres = footprints_at(ctx.center_b[None, :], states[:3].T)[:, 0]
+        return bool(ctx.obstacles.inside(centres, times).any())
+
 
 class Stage1:
     def __init__(self, config: PlannerConfig, cache: NlpCache) -> None:
@@ -58,16 +74,20 @@ class Stage1:
         every node interval, down the ε sequence to the first result free at all its points; the
         first pass's result when that fails. Not from the first pass's result: it cuts obstacles
         between nodes, and an ε continuation from it stays in its homotopy."""
-        cfg = self.config
-        if cfg.stage1.dense_between <= cfg.stage1.between:
+        if not self.has_thorough:
             return first.traj
-        dense = self.run(ctx, guess, cfg.stage1.dense_between, "stage1-dense", ahead)
+        dense = self.run(ctx, guess, self.config.stage1.dense_between, "stage1-dense", ahead)
         return dense.traj if dense.traj is not None else first.traj
+
+    @property
+    def has_thorough(self) -> bool:
+        """Whether `thorough` solves anything (`stage1.dense_between` above `stage1.between`)."""
+        return self.config.stage1.dense_between > self.config.stage1.between
 
     def prefetch_thorough(self, ctx: Context, guess: Trajectory) -> None:
         """Start loading the stored NLP of `thorough`'s first solve, for a caller that solves
         stage 2 meanwhile, after which it may need it."""
-        if self.config.stage1.dense_between > self.config.stage1.between:
+        if self.has_thorough:
             self.prefetch(ctx, guess, self.config.stage1.dense_between)
 
     def prefetch(self, ctx: Context, guess: Trajectory, between: int) -> None:

@@ -11,11 +11,11 @@ import shapely
 from bomp_core.cli.main import main as bomp_main
 from bomp_core.ocp.collocation import lgl_nodes
 from bomp_core.geometry.decompose import obstacle_pieces
-from bomp_core.planner import BompPlanner
+from bomp_core.planner import BompPlanner, PlannerConfig
 from bomp_core.planner.config import InitialGuess
 from bomp_core.planner.context import Context
 from bomp_core.planner.guesses import simple_guess
-from bomp_core.planner.stage1 import Stage1Pass
+from bomp_core.planner.stage1 import Stage1, Stage1Pass
 from bomp_core.planner.stage2 import Stage2
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start, endpoint_collision
 from bomp_core.model.scenario import bundled_scenarios
@@ -241,6 +241,25 @@ def test_a_stage1_result_through_an_obstacle_goes_to_the_thorough_path_at_once()
     names = [s.name for s in result.stages]
     dense = names.index("stage1-dense")
     assert "stage1" in names[:dense] and not any(n.startswith("stage2") for n in names[:dense]), names
+    report = validate(problem, result.trajectory, max_step_m=0.005, max_heading_step_rad=0.005)
+    assert report.ok and not report.collisions, report.reasons
+
+
+def test_a_long_path_starts_on_the_retry_nodes_with_points_between_them(monkeypatch):
+    """A 50-box room's search path is too long for 15 stage-1 nodes: the first stage 1 is on 30,
+    with the thorough path's points between them, and its plan validates."""
+    calls, real = [], Stage1.run
+
+    def run(self, ctx, guess, between, name, *rest):
+        calls.append((self.config.stage1.nodes, between, name))
+        return real(self, ctx, guess, between, name, *rest)
+
+    monkeypatch.setattr(Stage1, "run", run)
+    problem = tb3_room(50, seed=[2, 50])
+    result = BompPlanner().plan(problem, time_limit_s=60.0)
+    assert result.ok, result.reason
+    cfg = PlannerConfig().stage1
+    assert calls[0] == (cfg.retry_nodes, cfg.dense_between, "stage1"), calls
     report = validate(problem, result.trajectory, max_step_m=0.005, max_heading_step_rad=0.005)
     assert report.ok and not report.collisions, report.reasons
 

@@ -68,10 +68,10 @@ class Stage1Config:
     # obstacles between the nodes.
     retry_nodes: int = 30
     # A search path longer than this many footprint widths per interval of `nodes` goes to
-    # `retry_nodes` first, and `nodes` become the retry: a body-sized obstacle fits between two
-    # nodes. Of the scene sets only the 40- and 50-box rooms and TPCAP Case19 (on its fine
-    # search path) have paths that long, and there the paths on 15 nodes failed or took 21–31 s
-    # (docs/decisions.md).
+    # `retry_nodes` first, with `dense_between` points between them, and `nodes` become the
+    # retry: a body-sized obstacle fits between two nodes. Of the scene sets only the 40- and
+    # 50-box rooms and TPCAP Case19 (on its fine search path) have paths that long, and there the
+    # paths on 15 nodes failed or took 21–31 s (docs/decisions.md).
     long_path_widths: float = 2.5
     # Each constraint point gets only the obstacles within `slot_horizon` footprint radii of the
     # guess's footprints within ±`slot_window` (fraction of t_f) of the point's time, recomputed

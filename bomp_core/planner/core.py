@@ -12,10 +12,11 @@ touches an obstacle, stage 2 is solved again with denser constraint points in th
 intervals that touch (`local_refinement`; `stage2.between`, one entry per round). If that quick
 path does not validate, stage 1 is solved again from the initial guess with constraint points
 between its nodes, and stage 2 starts again from it; a stage 1 whose footprint centroid crosses
-an obstacle (`Stage1Pass.crosses`) goes to that thorough path at once. If that fails too, the whole algorithm runs
-once more on `stage1.retry_nodes` stage-1 nodes; a search path too long for `stage1.nodes`
-(`stage1.long_path_widths`) goes to them first, and the retry is on `stage1.nodes`. Only a
-validated motion is reported as a success.
+an obstacle (`Stage1Pass.crosses`) goes to that thorough path at once. If that fails too, the
+whole algorithm runs once more on `stage1.retry_nodes` stage-1 nodes; a search path too long
+for `stage1.nodes` (`stage1.long_path_widths`) goes to them first, with `stage1.dense_between`
+points between them, and the retry is on `stage1.nodes`. Only a validated motion is reported as
+a success.
 
 The stages live in `stage1` and `stage2`, the initial guesses in `guesses`; this module holds the
 orchestration: the local frame, the obstacles that matter, and the order of the paths.
@@ -82,8 +83,12 @@ class BompPlanner:
         self.cache = NlpCache(store, self.config.nlp_context())
         self._stage1 = Stage1(self.config, self.cache)
         self._stage2 = Stage2(self.config, self.cache)
-        retry = replace(self.config, stage1=replace(self.config.stage1, nodes=self.config.stage1.retry_nodes))
-        self._retry_stage1 = Stage1(retry, self.cache) if retry.stage1.nodes > self.config.stage1.nodes else None
+        cfg1 = self.config.stage1
+        retry = replace(self.config, stage1=replace(cfg1, nodes=cfg1.retry_nodes))
+        self._retry_stage1 = Stage1(retry, self.cache) if cfg1.retry_nodes > cfg1.nodes else None
+        # A long path's first stage 1 has the thorough path's points between its nodes as well.
+        long = replace(retry, stage1=replace(retry.stage1, between=max(cfg1.between, cfg1.dense_between)))
+        self._long_stage1 = Stage1(long, self.cache) if self._retry_stage1 is not None else None
 
     def prebuild_steps(self, vehicle: VehicleModel, beta: float = 0.5,
                        slot_counts: tuple[int, ...] = PREBUILT_SLOTS, vertices: int = 4,
@@ -203,19 +208,19 @@ class BompPlanner:
         return quick if quick.status is PlanStatus.SUCCESS else None
 
     def _stage1_for(self, local: PlanningProblem, memo: SearchMemo) -> Stage1 | None:
-        """The retry's stage 1 (`stage1.retry_nodes`) when the search's path is longer than
-        `stage1.long_path_widths` footprint widths per interval of `stage1.nodes`: the paper's 15
-        nodes cannot follow it, and Algorithm 1 on them fails there after all its paths (dense
-        rooms, docs/decisions.md). None: the configured stage 1."""
+        """Stage 1 on `stage1.retry_nodes` with `stage1.dense_between` points between them when
+        the search's path is longer than `stage1.long_path_widths` footprint widths per interval
+        of `stage1.nodes`, which cannot follow it (docs/decisions.md, "Stage 1's nodes for a long
+        path"). None: the configured stage 1."""
         path = memo.paths.get(self.config.search)
         return self._stage1_for_length(local, path.length_m) if path is not None else None
 
     def _stage1_for_length(self, local: PlanningProblem, length_m: float) -> Stage1 | None:
         cfg = self.config.stage1
-        if self._retry_stage1 is None:
+        if self._long_stage1 is None:
             return None
         long = length_m / (cfg.nodes - 1) > cfg.long_path_widths * footprint_width(local.vehicle)
-        return self._retry_stage1 if long else None
+        return self._long_stage1 if long else None
 
     def _prefetch_stage1(self, local: PlanningProblem) -> None:
         """Start loading the stored stage-1 NLP that the straight line to the goal would take
@@ -340,7 +345,6 @@ class BompPlanner:
                 return Solved(checked, solved.stage1, PlanStatus.FAILED, "validation failed: " + "; ".join(full.reasons))
             included |= missing
 
-
     def _solve(self, ctx: Context, guess: Trajectory | Motion, direct: bool = False,
                stage1: Stage1 | None = None) -> Solved:
         """The best candidate, the stage-1 trajectory, status and reason, in the local frame.
@@ -367,7 +371,7 @@ class BompPlanner:
         def ahead(traj: Trajectory) -> None:
             stage2.prefetch(ctx, traj.t_final_s)
 
-        first = stage1.run(ctx, guess, cfg.stage1.between, "stage1", ahead)
+        first = stage1.run(ctx, guess, stage1.config.stage1.between, "stage1", ahead)
         if first.traj is None:
             out1 = first.out
             why = "time limit reached" if ctx.out_of_time() else f"stage 1 solver failed ({out1.status if out1 else 'not run'})"

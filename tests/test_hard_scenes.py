@@ -232,6 +232,22 @@ def test_a_stage1_result_crosses_an_obstacle_when_the_footprint_centroid_enters_
     assert line.crosses(Context(problem)) is crosses
 
 
+@pytest.mark.parametrize("stop_crossing", [True, False])
+def test_a_stage1_pass_with_a_thorough_path_after_it_stops_at_a_result_that_crosses(monkeypatch, stop_crossing):
+    """Every result taken to cross: a pass that the thorough path would follow ends at its first
+    result, marked; a pass without that option goes down its ε sequence as before."""
+    box = np.array([[0.9, 0.05], [1.1, 0.05], [1.1, 0.4], [0.9, 0.4]])
+    problem = PlanningProblem(BURGER, Start(Pose(0.0, 0.0, 0.0)), Goal(Pose(2.0, 0.0, 0.0)), (box,))
+    planner = BompPlanner()
+    monkeypatch.setattr(Stage1Pass, "crosses", lambda self, ctx: True)
+    ctx = Context(problem)
+    guess = simple_guess(problem, InitialGuess.LINE, planner.config.stage1.nodes)
+    result = planner._stage1.run(ctx, guess, planner.config.stage1.between, "stage1", stop_crossing=stop_crossing)
+    assert result.traj is not None and result.crossed is stop_crossing
+    if stop_crossing:
+        assert len(ctx.stages) == 1  # the first ε's result
+
+
 def test_a_stage1_result_through_an_obstacle_goes_to_the_thorough_path_at_once():
     """A 30-box room whose first stage 1 drives the footprint's centroid through a box: stage 2
     from it would go astray, so the dense stage 1 comes next, and its plan validates."""

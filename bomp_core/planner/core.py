@@ -12,7 +12,7 @@ touches an obstacle, stage 2 is solved again with denser constraint points in th
 intervals that touch (`local_refinement`; `stage2.between`, one entry per round). If that quick
 path does not validate, stage 1 is solved again from the initial guess with constraint points
 between its nodes, and stage 2 starts again from it; a stage 1 whose footprint centroid crosses
-an obstacle (`Stage1Pass.crosses`) goes to that thorough path at once. If that fails too, the
+an obstacle at any ε (`Stage1Pass.crosses`) goes to that thorough path at once. If that fails too, the
 whole algorithm runs once more on `stage1.retry_nodes` stage-1 nodes; a search path too long
 for `stage1.nodes` (`stage1.long_path_widths`) goes to them first, with `stage1.dense_between`
 points between them, and the retry is on `stage1.nodes`. Only a validated motion is reported as
@@ -371,13 +371,13 @@ class BompPlanner:
         def ahead(traj: Trajectory) -> None:
             stage2.prefetch(ctx, traj.t_final_s)
 
-        first = stage1.run(ctx, guess, stage1.config.stage1.between, "stage1", ahead)
+        first = stage1.run(ctx, guess, stage1.config.stage1.between, "stage1", ahead, stage1.has_thorough)
         if first.traj is None:
             out1 = first.out
             why = "time limit reached" if ctx.out_of_time() else f"stage 1 solver failed ({out1.status if out1 else 'not run'})"
             return Solved(None, None, PlanStatus.FAILED, why)
         stage1.prefetch_thorough(ctx, guess)  # queued before the refinement NLP stage 2 loads ahead
-        if stage1.has_thorough and first.crosses(ctx):  # stage 2 from it goes astray
+        if first.crossed:  # stage 2 from it goes astray
             best, reason = None, "stage 1 crosses an obstacle"
         else:
             seed = first.traj.on_mesh(stage2.first_mesh(first.traj))

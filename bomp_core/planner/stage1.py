@@ -43,6 +43,7 @@ def _unwatched(traj: Trajectory) -> None:
 class Stage1Pass:
     traj: Trajectory | None
     out: NlpOutcome | None  # the last solver outcome (of the failed solve when traj is None)
+    crossed: bool = False  # ended at a result that `crosses` an obstacle (`Stage1.run`'s stop_crossing)
 
     def collides(self, ctx: Context) -> bool:
         """The trajectory overlaps an obstacle somewhere between its points (asked only once
@@ -97,10 +98,12 @@ class Stage1:
         self._cache.prefetch(self._key(ctx, between, self._exact(ctx, layout)))
 
     def run(self, ctx: Context, guess: Trajectory, between: int, name: str,
-            ahead: Callable[[Trajectory], None] = _unwatched) -> Stage1Pass:
+            ahead: Callable[[Trajectory], None] = _unwatched, stop_crossing: bool = False) -> Stage1Pass:
         """The ε loop on one constraint-point layout, stopping at the first ε whose result is
         collision-free at the constraint points (the paper's test). ahead: told every result
-        (a caller that prefetches what comes next).
+        (a caller that prefetches what comes next). stop_crossing: stop at a result that crosses
+        an obstacle, for a caller that then solves stage 1 again (the thorough path): on the
+        scene sets, no stage 2 validated from a pass with such a result at any ε.
 
         When a result comes close to an obstacle its point does not carry, the slots are
         recomputed from that result and the same ε is solved again."""
@@ -123,6 +126,8 @@ class Stage1:
             prev = out
             ctx.stage1_results.append(traj)
             result = Stage1Pass(traj, out)
+            if stop_crossing and result.crosses(ctx):
+                return replace(result, crossed=True)
             ahead(traj)
             if not self._collides_at(ctx, traj, taus) or ctx.out_of_time():
                 break

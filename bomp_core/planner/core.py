@@ -12,11 +12,11 @@ touches an obstacle, stage 2 is solved again with denser constraint points in th
 intervals that touch (`local_refinement`; `stage2.between`, one entry per round). If that quick
 path does not validate, stage 1 is solved again from the initial guess with constraint points
 between its nodes, and stage 2 starts again from it; a stage 1 whose footprint centroid crosses
-an obstacle at any ε (`Stage1Pass.crosses`) goes to that thorough path at once. If that fails too, the
-whole algorithm runs once more on `stage1.retry_nodes` stage-1 nodes; a search path too long
-for `stage1.nodes` (`stage1.long_path_widths`) goes to them first, with `stage1.dense_between`
-points between them, and the retry is on `stage1.nodes`. Only a validated motion is reported as
-a success.
+an obstacle at any ε (`Stage1Pass.crosses`) goes to that thorough path at once. If that fails
+too, the whole algorithm runs once more on `stage1.retry_nodes` stage-1 nodes; a search path too
+long for `stage1.nodes` (`stage1.long_path_widths`) goes to them first, with
+`stage1.dense_between` points between them, and the retry is on `stage1.nodes`. Only a validated
+motion is reported as a success.
 
 The stages live in `stage1` and `stage2`, the initial guesses in `guesses`; this module holds the
 orchestration: the local frame, the obstacles that matter, and the order of the paths.
@@ -388,7 +388,7 @@ class BompPlanner:
         # solved again from the initial guess with MAKKT points between its nodes too, and stage 2
         # starts again from it.
         traj1 = first.traj
-        if not ctx.out_of_time() and first.collides(ctx):
+        if not ctx.out_of_time() and (first.crossed or first.collides(ctx)):
             traj1 = stage1.thorough(ctx, guess, first, ahead)
             seed = traj1.on_mesh(stage2.first_mesh(traj1))
             best, reason = stage2.rounds(ctx, seed, cfg.stage2.between, "stage2-thorough")

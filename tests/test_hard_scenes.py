@@ -235,7 +235,7 @@ def test_a_stage1_result_crosses_an_obstacle_when_the_footprint_centroid_enters_
 @pytest.mark.parametrize("stop_crossing", [True, False])
 def test_a_stage1_pass_with_a_thorough_path_after_it_stops_at_a_result_that_crosses(monkeypatch, stop_crossing):
     """Every result taken to cross: a pass that the thorough path would follow ends at its first
-    result, marked; a pass without that option goes down its ε sequence as before."""
+    result, marked; a pass without that option goes on down its ε sequence (two solves here)."""
     box = np.array([[0.9, 0.05], [1.1, 0.05], [1.1, 0.4], [0.9, 0.4]])
     problem = PlanningProblem(BURGER, Start(Pose(0.0, 0.0, 0.0)), Goal(Pose(2.0, 0.0, 0.0)), (box,))
     planner = BompPlanner()
@@ -244,8 +244,7 @@ def test_a_stage1_pass_with_a_thorough_path_after_it_stops_at_a_result_that_cros
     guess = simple_guess(problem, InitialGuess.LINE, planner.config.stage1.nodes)
     result = planner._stage1.run(ctx, guess, planner.config.stage1.between, "stage1", stop_crossing=stop_crossing)
     assert result.traj is not None and result.crossed is stop_crossing
-    if stop_crossing:
-        assert len(ctx.stages) == 1  # the first ε's result
+    assert (len(ctx.stages) == 1) is stop_crossing, [s.epsilon for s in ctx.stages]
 
 
 def test_a_stage1_result_through_an_obstacle_goes_to_the_thorough_path_at_once():

@@ -304,7 +304,9 @@ def test_a_map_update_on_the_remaining_path_causes_a_replan(harness):
 def _block_on_remaining_path(harness, robot, goal: Pose) -> tuple[slice, slice]:
     """A 3 × 3-cell block on the remaining planned path, well clear of the robot and the goal."""
     poses = harness.path_poses(robot.plans[-1])
-    clear = [p for p in poses if math.hypot(p[0] - robot.pose[0], p[1] - robot.pose[1]) > 0.45
+    here = int(np.argmin(np.hypot(poses[:, 0] - robot.pose[0], poses[:, 1] - robot.pose[1])))
+    # Only the path ahead of the robot: a block behind it, on the part already driven, asks for no replan.
+    clear = [p for p in poses[here:] if math.hypot(p[0] - robot.pose[0], p[1] - robot.pose[1]) > 0.45
              and math.hypot(p[0] - goal.x, p[1] - goal.y) > 0.45]
     assert clear, "the remaining path is too short to block"
     x, y = clear[len(clear) // 2][:2]

@@ -92,18 +92,20 @@ class TimedObstacles:
         out = np.empty((len(points), self.n_obstacles))
         if len(self.static_idx):
             out[:, self.static_idx] = self.static.point_distances(points)
-        poses = np.column_stack([points, np.zeros(len(points))])
         for k, one in enumerate(self.moving):
-            out[:, self.moving_idx[k]] = one.point_distances(self.relative(k, poses, times_s)[:, :2])[:, 0]
+            out[:, self.moving_idx[k]] = one.point_distances(self._relative_points(k, points, times_s))[:, 0]
         return out
 
     def inside(self, points: np.ndarray, times_s: np.ndarray | float) -> np.ndarray:
         """(m,) bool: each of points (placed in the world) at its time lies in some obstacle."""
         hit = self.static.inside(points)
-        poses = np.column_stack([points, np.zeros(len(points))])
         for k, one in enumerate(self.moving):
-            hit |= one.inside(self.relative(k, poses, times_s)[:, :2])
+            hit |= one.inside(self._relative_points(k, points, times_s))
         return hit
+
+    def _relative_points(self, k: int, points: np.ndarray, times_s: np.ndarray | float) -> np.ndarray:
+        """World points at their times in the k-th moving obstacle's frame."""
+        return self.relative(k, np.column_stack([points, np.zeros(len(points))]), times_s)[:, :2]
 
     # ------------------------------------------------------------------ sweeps
     def relative_sweep(self, k: int, path: Sweep) -> Sweep:

@@ -15,7 +15,7 @@ EXTRAS = {
     "bench": ["ompl", "dask", "distributed", "tqdm"],
     "sim": ["pybullet", "rosbags"],
     "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
-    "test": ["pytest", "hypothesis"],
+    "test": ["pytest", "pytest-xdist", "hypothesis"],
 }
 
 setup(

@@ -10,7 +10,9 @@ module's ids come from its DOMAIN_IDS (default DEFAULT_DOMAIN_IDS: 160–219; ot
 other ranges on this machine at the same time), one range per module that runs DDS next to other
 processes, so that modules (and a concurrent `make demo`) never share a domain; the ranges may
 not overlap (`check_domain_ranges`, at collection). Every DDS test takes its domain from the
-`ros_domain` fixture, never a number of its own.
+`ros_domain` fixture, never a number of its own. `make test` runs the modules on two pytest-xdist
+workers (`--dist loadfile`, a module on one worker): each takes every other id of a range
+(`_rotated`), and both share one on-disk NLP cache.
 
 Helpers live beside this file: `ros_harness` (the in-process planner node and fake robot),
 `spinning` (the one `spin_until`), `plans` (straight plans and outcomes for the supervisor),
@@ -91,8 +93,18 @@ def _nlp_cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
     shares one on-disk NLP cache of its own, never the user's ~/.cache: a structure is built once
     per run and loaded by every later process."""
     with pytest.MonkeyPatch.context() as patch:
-        patch.setenv(ENV_DIR, str(tmp_path_factory.mktemp("nlp_cache")))
+        patch.setenv(ENV_DIR, str(_shared_dir(tmp_path_factory, "nlp_cache")))
         yield
+
+
+def _shared_dir(factory: pytest.TempPathFactory, name: str) -> Path:
+    """A directory of this test run; under pytest-xdist one that all its workers share (the parent
+    of each worker's own base directory), so that a structure is built once for all of them."""
+    if os.environ.get("PYTEST_XDIST_WORKER") is None:
+        return factory.mktemp(name)
+    shared = factory.getbasetemp().parent / name
+    shared.mkdir(exist_ok=True)
+    return shared
 
 
 @pytest.fixture(scope="package")
@@ -126,7 +138,12 @@ def ros_domain(request: pytest.FixtureRequest, _domain_pools: dict[range, Iterat
 
 def _rotated(ids: range) -> Iterator[int]:
     """The range from a place set by the PID, so that a concurrent `make demo` (which picks its
-    domain in 80-99 by PID as well) is unlikely to share one."""
+    domain in 80-99 by PID as well) is unlikely to share one. Under pytest-xdist each worker
+    takes every n-th id of it only: modules that share a range (the default one, or one named by
+    several modules) may run on both workers at once."""
+    worker = os.environ.get("PYTEST_XDIST_WORKER")
+    if worker is not None:
+        ids = ids[int(worker.removeprefix("gw")) :: int(os.environ["PYTEST_XDIST_WORKER_COUNT"])]
     first = os.getpid() % len(ids)
     return iter([ids[(first + k) % len(ids)] for k in range(len(ids))])
 

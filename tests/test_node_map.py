@@ -233,7 +233,15 @@ def test_node_plans_on_a_published_map(harness):
     harness.spin_until(lambda: tools.logged(f"-> {len(expected.pieces)} convex pieces"), 5.0, "the map log line")
     goal = SCENE.goal.pose
     robot.send_goal(goal.x, goal.y, goal.theta)
-    harness.wait_state("succeeded", 60.0)
+    outcomes = set()  # (cause, status) of every plan; a later replan may fail and the plan drive on
+
+    def record() -> bool:
+        status = robot.status()
+        outcomes.add((status.get("last_plan_cause"), status.get("last_plan_status")))
+        return status.get("state") in ("succeeded", "failed")
+
+    harness.spin_until(record, 60.0, "the end of the goal")
+    assert robot.status()["state"] == "succeeded"
     harness.spin_for(0.2)
 
     cells = raw_cells(grid)
@@ -243,7 +251,7 @@ def test_node_plans_on_a_published_map(harness):
         poses = harness.path_poses(plan)
         assert_clear_of_cells(poses, cells)
         assert math.hypot(poses[-1, 0] - goal.x, poses[-1, 1] - goal.y) <= 0.05
-    assert robot.status()["last_plan_status"] in ("success", "partial")
+    assert outcomes & {("goal", "success"), ("goal", "partial")}, outcomes
     assert math.hypot(robot.pose[0] - goal.x, robot.pose[1] - goal.y) <= 0.05
     final = harness.integrate_commands(robot.start, robot.commands, robot.commands[-1][0] + 0.1)
     assert math.hypot(final[0] - goal.x, final[1] - goal.y) <= 0.05

@@ -247,6 +247,25 @@ def test_a_stage1_pass_with_a_thorough_path_after_it_stops_at_a_result_that_cros
     assert (len(ctx.stages) == 1) is stop_crossing, [s.epsilon for s in ctx.stages]
 
 
+@pytest.mark.parametrize("crosses", [True, False])
+def test_a_crossing_result_ends_the_pass_before_its_slots_are_repaired(monkeypatch, crosses):
+    """Every result asks for a slot repair here. One that crosses still ends a pass the thorough
+    path follows at once; one that does not is solved again at its ε, with the wider slots."""
+    box = np.array([[0.9, 0.05], [1.1, 0.05], [1.1, 0.4], [0.9, 0.4]])
+    problem = PlanningProblem(BURGER, Start(Pose(0.0, 0.0, 0.0)), Goal(Pose(2.0, 0.0, 0.0)), (box,))
+    planner = BompPlanner()
+    real = Stage1.slot_layout
+    monkeypatch.setattr(Stage1, "slot_layout", lambda self, ctx, traj, taus, previous=None, close_only=False:
+                        real(self, ctx, traj, taus, previous))
+    monkeypatch.setattr(Stage1Pass, "crosses", lambda self, ctx: crosses)
+    ctx = Context(problem)
+    guess = simple_guess(problem, InitialGuess.LINE, planner.config.stage1.nodes)
+    result = planner._stage1.run(ctx, guess, planner.config.stage1.between, "stage1", stop_crossing=True)
+    assert result.traj is not None and result.crossed is crosses
+    epsilons = [s.epsilon for s in ctx.stages]
+    assert (epsilons == epsilons[:1]) if crosses else (epsilons[:2] == [epsilons[0]] * 2), epsilons
+
+
 def test_a_stage1_result_through_an_obstacle_goes_to_the_thorough_path_at_once():
     """A 30-box room whose first stage 1 drives the footprint's centroid through a box: stage 2
     from it would go astray, so the dense stage 1 comes next, and its plan validates."""

@@ -441,9 +441,10 @@ def test_a_misspelt_initial_guess_is_named():
 
 
 def test_a_fresh_planner_loads_the_next_stages_nlps_while_stage_1_solves_and_plans_the_same():
-    """A 20-box room whose first stage 1 crosses a box, so the thorough path follows: a second
-    planner on the store the first filled has the thorough path's stage-1 and stage-2 NLPs
-    loading on the prefetch thread before it asks for them, and makes the same plan."""
+    """A 20-box room whose first stage-1 solve crosses a box, so the thorough path follows at
+    once: a second planner on the store the first filled has the stage-2 NLP loading on the
+    prefetch thread before it asks for it (the thorough stage 1's, wanted at once, loads beside
+    it on the planner's own thread), and makes the same plan."""
     from bomp_core.ocp.nlp_store import NlpStore, default_directory
 
     problem = tb3_room(20, seed=[2, 20])
@@ -452,7 +453,7 @@ def test_a_fresh_planner_loads_the_next_stages_nlps_while_stage_1_solves_and_pla
     assert "stage2-thorough" in [s.name for s in before.stages]
     second = BompPlanner(store=NlpStore(default_directory()))
     loaded = second.plan(problem, time_limit_s=120.0)
-    assert second.cache.built == 0 and second.cache.prefetched >= 2
+    assert second.cache.built == 0 and second.cache.prefetched >= 1
     assert loaded.status is before.status is PlanStatus.SUCCESS
     assert [(s.name, s.iterations, s.status) for s in loaded.stages] == [(s.name, s.iterations, s.status)
                                                                           for s in before.stages]

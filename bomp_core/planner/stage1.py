@@ -102,8 +102,9 @@ class Stage1:
         """The ε loop on one constraint-point layout, stopping at the first ε whose result is
         collision-free at the constraint points (the paper's test). ahead: told every result
         (a caller that prefetches what comes next). stop_crossing: stop at a result that crosses
-        an obstacle, for a caller that then solves stage 1 again (the thorough path): on the
-        scene sets, no stage 2 validated from a pass with such a result at any ε.
+        an obstacle, before any slot repair of it, for a caller that then solves stage 1 again
+        (the thorough path): on the scene sets, no stage 2 validated from a pass with such a
+        result at any ε, nor from one whose crossing result a repair had mended.
 
         When a result comes close to an obstacle its point does not carry, the slots are
         recomputed from that result and the same ε is solved again."""
@@ -119,15 +120,17 @@ class Stage1:
                 # keep the previous ε's trajectory, if any
                 return result if result.traj is not None else replace(result, out=out)
             traj = trajectory_of(ctx.problem.vehicle, out, mesh)
+            solved = Stage1Pass(traj, out)
+            if stop_crossing and solved.crosses(ctx):
+                ctx.stage1_results.append(traj)
+                return replace(solved, crossed=True)
             wider = self.slot_layout(ctx, traj, taus, layout, close_only=True)
             if wider is not None and repairs < cfg.stage1.slot_repairs and not ctx.out_of_time():
                 layout, seed, prev, repairs = wider, traj, None, repairs + 1
                 continue  # the same ε again, with the slots this result needs
             prev = out
             ctx.stage1_results.append(traj)
-            result = Stage1Pass(traj, out)
-            if stop_crossing and result.crosses(ctx):
-                return replace(result, crossed=True)
+            result = solved
             ahead(traj)
             if not self._collides_at(ctx, traj, taus) or ctx.out_of_time():
                 break

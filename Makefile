@@ -25,13 +25,14 @@ $(PKG_STAMP): $(STAMP) $(SOURCES)
 	touch $(PKG_STAMP)
 
 # The whole suite (what .ci/run calls); test-fast only the unit tests (markers: tests/conftest.py).
-# Two pytest-xdist workers, a test module to each in turn: most DDS and simulator tests wait on
-# the clock, and the other worker fills that time (docs/decisions.md, "The suite on two workers").
+# Both on two pytest-xdist workers, a test module to each in turn: most DDS and simulator tests
+# wait on the clock, and the other worker fills that time (docs/decisions.md, "The suite on two
+# workers").
 test: venv
 	$(RUN) -m pytest -q -n 2 --dist loadfile tests
 
 test-fast: venv
-	$(RUN) -m pytest -q -m unit --durations=5 tests
+	$(RUN) -m pytest -q -n 2 --dist loadfile -m unit --durations=5 tests
 
 demo: venv
 	$(RUN) -m sim.demo --out out

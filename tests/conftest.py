@@ -10,9 +10,9 @@ module's ids come from its DOMAIN_IDS (default DEFAULT_DOMAIN_IDS: 160–219; ot
 other ranges on this machine at the same time), one range per module that runs DDS next to other
 processes, so that modules (and a concurrent `make demo`) never share a domain; the ranges may
 not overlap (`check_domain_ranges`, at collection). Every DDS test takes its domain from the
-`ros_domain` fixture, never a number of its own. `make test` runs the modules on two pytest-xdist
-workers (`--dist loadfile`, a module on one worker): each takes every other id of a range
-(`_rotated`), and both share one on-disk NLP cache.
+`ros_domain` fixture, never a number of its own. `make test` and `make test-fast` run the modules
+on two pytest-xdist workers (`--dist loadfile`, a module on one worker): each takes every other
+id of a range (`_rotated`), and both share one on-disk NLP cache.
 
 Helpers live beside this file: `ros_harness` (the in-process planner node and fake robot),
 `spinning` (the one `spin_until`), `plans` (straight plans and outcomes for the supervisor),

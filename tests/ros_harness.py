@@ -118,6 +118,19 @@ class Harness:
         self.spin_until(lambda: self.robot.status().get("state") == state, timeout_s, f"state {state}")
         return self.robot.status()
 
+    def wait_goal_end(self, timeout_s: float) -> tuple[dict[str, str], set[tuple[str | None, str | None]]]:
+        """Spin until the goal succeeds or fails: the last status, and (cause, status) of every
+        plan seen meanwhile (a later replan may fail while the running plan drives on)."""
+        outcomes: set[tuple[str | None, str | None]] = set()
+
+        def ended() -> bool:
+            status = self.robot.status()
+            outcomes.add((status.get("last_plan_cause"), status.get("last_plan_status")))
+            return status.get("state") in ("succeeded", "failed")
+
+        self.spin_until(ended, timeout_s, "the end of the goal")
+        return self.robot.status(), outcomes
+
     # Helpers for the tests, on the fixture's object so that test modules need not import this one.
     integrate_commands = staticmethod(integrate_commands)
     path_poses = staticmethod(path_poses)

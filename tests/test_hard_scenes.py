@@ -232,17 +232,22 @@ def test_a_stage1_result_crosses_an_obstacle_when_the_footprint_centroid_enters_
     assert line.crosses(Context(problem)) is crosses
 
 
+def _pass_by_a_box(stop_crossing: bool) -> tuple[Stage1Pass, Context]:
+    """The first stage-1 pass of a line past a box's side (from 0.05 m off it), and its context."""
+    box = np.array([[0.9, 0.05], [1.1, 0.05], [1.1, 0.4], [0.9, 0.4]])
+    problem = PlanningProblem(BURGER, Start(Pose(0.0, 0.0, 0.0)), Goal(Pose(2.0, 0.0, 0.0)), (box,))
+    planner = BompPlanner()
+    ctx = Context(problem)
+    guess = simple_guess(problem, InitialGuess.LINE, planner.config.stage1.nodes)
+    return planner._stage1.run(ctx, guess, planner.config.stage1.between, "stage1", stop_crossing=stop_crossing), ctx
+
+
 @pytest.mark.parametrize("stop_crossing", [True, False])
 def test_a_stage1_pass_with_a_thorough_path_after_it_stops_at_a_result_that_crosses(monkeypatch, stop_crossing):
     """Every result taken to cross: a pass that the thorough path would follow ends at its first
     result, marked; a pass without that option goes on down its ε sequence (two solves here)."""
-    box = np.array([[0.9, 0.05], [1.1, 0.05], [1.1, 0.4], [0.9, 0.4]])
-    problem = PlanningProblem(BURGER, Start(Pose(0.0, 0.0, 0.0)), Goal(Pose(2.0, 0.0, 0.0)), (box,))
-    planner = BompPlanner()
     monkeypatch.setattr(Stage1Pass, "crosses", lambda self, ctx: True)
-    ctx = Context(problem)
-    guess = simple_guess(problem, InitialGuess.LINE, planner.config.stage1.nodes)
-    result = planner._stage1.run(ctx, guess, planner.config.stage1.between, "stage1", stop_crossing=stop_crossing)
+    result, ctx = _pass_by_a_box(stop_crossing)
     assert result.traj is not None and result.crossed is stop_crossing
     assert (len(ctx.stages) == 1) is stop_crossing, [s.epsilon for s in ctx.stages]
 
@@ -251,16 +256,11 @@ def test_a_stage1_pass_with_a_thorough_path_after_it_stops_at_a_result_that_cros
 def test_a_crossing_result_ends_the_pass_before_its_slots_are_repaired(monkeypatch, crosses):
     """Every result asks for a slot repair here. One that crosses still ends a pass the thorough
     path follows at once; one that does not is solved again at its ε, with the wider slots."""
-    box = np.array([[0.9, 0.05], [1.1, 0.05], [1.1, 0.4], [0.9, 0.4]])
-    problem = PlanningProblem(BURGER, Start(Pose(0.0, 0.0, 0.0)), Goal(Pose(2.0, 0.0, 0.0)), (box,))
-    planner = BompPlanner()
     real = Stage1.slot_layout
     monkeypatch.setattr(Stage1, "slot_layout", lambda self, ctx, traj, taus, previous=None, close_only=False:
                         real(self, ctx, traj, taus, previous))
     monkeypatch.setattr(Stage1Pass, "crosses", lambda self, ctx: crosses)
-    ctx = Context(problem)
-    guess = simple_guess(problem, InitialGuess.LINE, planner.config.stage1.nodes)
-    result = planner._stage1.run(ctx, guess, planner.config.stage1.between, "stage1", stop_crossing=True)
+    result, ctx = _pass_by_a_box(stop_crossing=True)
     assert result.traj is not None and result.crossed is crosses
     epsilons = [s.epsilon for s in ctx.stages]
     assert (epsilons == epsilons[:1]) if crosses else (epsilons[:2] == [epsilons[0]] * 2), epsilons

@@ -93,15 +93,7 @@ def test_runs_on_sim_time(harness):
 def test_with_quick_start_the_robot_moves_on_the_search_path_and_the_optimum_takes_over(harness):
     robot = harness.start((0.0, 0.0, 0.0), quick_start=True, prebuild_nlps=True)
     robot.send_goal(1.0, 0.3, 0.0)
-    plans = set()  # (cause, status) of the plans driven
-
-    def record() -> bool:
-        status = robot.status()
-        plans.add((status.get("last_plan_cause"), status.get("last_plan_status")))
-        return status.get("state") in ("succeeded", "failed")
-
-    harness.spin_until(record, 40.0, "the end of the goal")
-    status = robot.status()
+    status, plans = harness.wait_goal_end(40.0)  # plans: (cause, status) of the plans driven
     assert status["state"] == "succeeded", status
     # First the search's path (validated, not optimised), then its optimum (which replan_count
     # does not count: tests/test_node_logic.py).

@@ -233,15 +233,8 @@ def test_node_plans_on_a_published_map(harness):
     harness.spin_until(lambda: tools.logged(f"-> {len(expected.pieces)} convex pieces"), 5.0, "the map log line")
     goal = SCENE.goal.pose
     robot.send_goal(goal.x, goal.y, goal.theta)
-    outcomes = set()  # (cause, status) of every plan; a later replan may fail and the plan drive on
-
-    def record() -> bool:
-        status = robot.status()
-        outcomes.add((status.get("last_plan_cause"), status.get("last_plan_status")))
-        return status.get("state") in ("succeeded", "failed")
-
-    harness.spin_until(record, 60.0, "the end of the goal")
-    assert robot.status()["state"] == "succeeded"
+    status, outcomes = harness.wait_goal_end(60.0)
+    assert status["state"] == "succeeded"
     harness.spin_for(0.2)
 
     cells = raw_cells(grid)

@@ -25,11 +25,13 @@ $(PKG_STAMP): $(STAMP) $(SOURCES)
 	touch $(PKG_STAMP)
 
 # The whole suite (what .ci/run calls); test-fast only the unit tests (markers: tests/conftest.py).
-# Both on two pytest-xdist workers, a test module to each in turn: most DDS and simulator tests
-# wait on the clock, and the other worker fills that time (docs/decisions.md, "The suite on two
-# workers").
+# Both on two pytest-xdist workers, a test module to each in turn: most DDS tests wait on the
+# clock, and the other worker fills that time. The simulator episodes (`e2e`) run after them on
+# their own, since the other worker's load delays a robot that drives at its real speed
+# (docs/decisions.md, "The suite on two workers").
 test: venv
-	$(RUN) -m pytest -q -n 2 --dist loadfile tests
+	$(RUN) -m pytest -q -n 2 --dist loadfile -m "not e2e" tests
+	$(RUN) -m pytest -q -m e2e tests
 
 test-fast: venv
 	$(RUN) -m pytest -q -n 2 --dist loadfile -m unit --durations=5 tests

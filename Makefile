@@ -25,13 +25,12 @@ $(PKG_STAMP): $(STAMP) $(SOURCES)
 	touch $(PKG_STAMP)
 
 # The whole suite (what .ci/run calls); test-fast only the unit tests (markers: tests/conftest.py).
-# Both on two pytest-xdist workers, a test module to each in turn: most DDS tests wait on the
-# clock, and the other worker fills that time. The simulator episodes (`e2e`) run after them on
-# their own, since the other worker's load delays a robot that drives at its real speed
-# (docs/decisions.md, "The suite on two workers").
+# The tests without DDS on two pytest-xdist workers, a test module to each; then the DDS tests
+# (`ros`, the simulator episodes among them) in one process: the other worker's load delays a
+# robot that drives at its real speed (docs/decisions.md, "The suite on two workers").
 test: venv
-	$(RUN) -m pytest -q -n 2 --dist loadfile -m "not e2e" tests
-	$(RUN) -m pytest -q -m e2e tests
+	$(RUN) -m pytest -q -n 2 --dist loadfile -m "not ros" tests
+	$(RUN) -m pytest -q -m ros tests
 
 test-fast: venv
 	$(RUN) -m pytest -q -n 2 --dist loadfile -m unit --durations=5 tests

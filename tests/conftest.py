@@ -12,7 +12,7 @@ processes, so that modules (and a concurrent `make demo`) never share a domain; 
 not overlap (`check_domain_ranges`, at collection). Every DDS test takes its domain from the
 `ros_domain` fixture, never a number of its own. `make test` and `make test-fast` run the modules
 on two pytest-xdist workers (`--dist loadfile`, a module on one worker): each takes every other
-id of a range (`_rotated`), and both share one on-disk NLP cache. `make test` runs the `e2e`
+id of a range (`_rotated`), and both share one on-disk NLP cache. `make test` runs the `ros`
 modules after the rest, in one process of their own.
 
 Helpers live beside this file: `ros_harness` (the in-process planner node and fake robot),

@@ -13,7 +13,7 @@ from bomp_core.geometry.motion import ConstantVelocity
 from bomp_core.library import PlanLibrary, plan_with_library
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
 from bomp_core.model.vehicles import BURGER, WAFFLE_PI
-from bomp_core.planner import BompPlanner
+from bomp_core.planner import BompPlanner, PlannerConfig, Stage2Config
 from bomp_core.validation import validate
 
 BOX = np.array([[0.4, -0.1], [0.6, -0.1], [0.6, 0.1], [0.4, 0.1]])
@@ -116,6 +116,24 @@ def test_an_entry_that_leads_nowhere_costs_no_plan(tmp_path, planner, library):
     assert result.ok and validate(moved, result.trajectory).ok
     if hit is None:  # the entry did not validate: the plan came from the planner's own guess
         assert any(s.name == "search" for s in result.stages)
+
+
+def test_stage_2_from_an_entry_runs_on_the_direct_solvers_options(library, planner):
+    """Capped at one iteration there, it stops after one and the plan is made from the
+    planner's own guess; on the default tolerance it stops no later than at IPOPT's own, with the same t_f
+    to 0.5 %."""
+    moved = scene(start=(0.03, -0.04), goal=(0.98, 0.35))
+    guess = library.lookup(moved).guess
+    capped = BompPlanner(PlannerConfig(stage2=Stage2Config(direct_solver_options=(("ipopt.max_iter", 1),))))
+    result = capped.plan(moved, guess)
+    first = result.stages[0]
+    assert (first.name, first.iterations, first.status) == ("stage2-direct", 1, "Maximum_Iterations_Exceeded")
+    assert result.ok and any(s.name == "search" for s in result.stages)
+    tight = BompPlanner(PlannerConfig(stage2=Stage2Config(direct_solver_options=())))
+    loose, exact = planner.plan(moved, guess), tight.plan(moved, guess)
+    assert [s.name for s in loose.stages] == [s.name for s in exact.stages] == ["stage2-direct"]
+    assert loose.stages[0].iterations <= exact.stages[0].iterations
+    assert loose.trajectory.t_final_s == pytest.approx(exact.trajectory.t_final_s, rel=0.005)
 
 
 def test_a_plan_from_an_entry_that_makes_a_detour_is_checked_against_one_without_it(tmp_path, planner, library):

@@ -98,6 +98,23 @@ def test_a_loaded_nlp_solves_exactly_as_the_built_one(tmp_path):
     assert solve(loaded).status == a.status
 
 
+def test_a_solver_with_other_options_shares_the_nlp_and_is_made_once(tmp_path):
+    """`BuiltNlp.with_options`: the same functions on a solver of its own options and deadline,
+    for a built NLP and a loaded one alike."""
+    built, _ = NlpCache(NlpStore(tmp_path), "context").get(KEY, toy_nlp)
+    loaded, _ = NlpCache(NlpStore(tmp_path), "context").get(KEY, no_build)
+    for nlp in (built, loaded):
+        full = solve(nlp)
+        capped = nlp.with_options((("ipopt.max_iter", 2),))
+        assert capped is nlp.with_options((("ipopt.max_iter", 2),)) and nlp.with_options(()) is nlp
+        assert capped.options == nlp.options | {"ipopt.max_iter": 2} and capped.var_blocks == nlp.var_blocks
+        short = solve(capped)
+        assert (short.status, short.iterations) == ("Maximum_Iterations_Exceeded", 2) and full.iterations > 2
+        assert solve(capped, deadline_s=0.0).status == "User_Requested_Stop"  # its own deadline callback
+        again = solve(nlp)  # the original keeps its options
+        assert (again.status, again.iterations) == (full.status, full.iterations)
+
+
 def test_another_key_context_or_code_version_is_not_loaded(tmp_path):
     store = NlpStore(tmp_path, code_digest="v1")
     NlpCache(store, "context").get(KEY, toy_nlp)

@@ -136,6 +136,11 @@ class NlpBuilder:
         )
 
 
+# The solver's derivative functions beside its NLP (x, p) -> (f, g): given to nlpsol, they spare
+# it the automatic differentiation, which is most of a build's CasADi time.
+DERIVATIVES = (("grad_f", "nlp_grad_f"), ("jac_g", "nlp_jac_g"), ("hess_lag", "nlp_hess_l"))
+
+
 def nlpsol(name: str, solver: str, problem: Any, options: dict[str, Any]) -> ca.Function:
     """CasADi's nlpsol, and its OpenBLAS then on one thread (`bomp_core.ocp.blas`), so that each
     solve of this project's solvers runs on one core."""
@@ -160,6 +165,23 @@ class BuiltNlp:
     ng: int
     solver_name: str = "ipopt"
     options: dict[str, Any] = field(default_factory=dict)  # as given to nlpsol, without the deadline
+    _variants: dict[tuple[tuple[str, Any], ...], BuiltNlp] = field(default_factory=dict, repr=False)
+
+    def with_options(self, extra: tuple[tuple[str, Any], ...]) -> BuiltNlp:
+        """The same NLP on an IPOPT solver with extra options, made once: it shares this one's
+        functions, so it costs only nlpsol's set-up (a few milliseconds). Other solvers take no
+        options (`finish_ocp`), and keep this one."""
+        if not extra or self.solver_name != "ipopt":
+            return self
+        if extra not in self._variants:
+            options = self.options | dict(extra)
+            deadline = Deadline(self.nx, self.ng, self.np_)
+            given = {option: self.solver.get_function(name) for option, name in DERIVATIVES}
+            solver = nlpsol("bomp", self.solver_name, self.solver.oracle(),
+                            with_deadline(self.solver_name, options, deadline) | given)
+            self._variants[extra] = BuiltNlp(solver, deadline, self.var_blocks, self.par_blocks, self.con_blocks,
+                                             self.nx, self.np_, self.ng, self.solver_name, options)
+        return self._variants[extra]
 
     def new_call(self) -> NlpCall:
         inf = np.inf

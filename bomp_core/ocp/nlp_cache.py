@@ -13,13 +13,8 @@ from collections.abc import Callable, Hashable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 
-from bomp_core.ocp.nlp import Block, BuiltNlp, Deadline, nlpsol, with_deadline
+from bomp_core.ocp.nlp import DERIVATIVES, Block, BuiltNlp, Deadline, nlpsol, with_deadline
 from bomp_core.ocp.nlp_store import NlpStore
-
-
-# The solver's derivative functions saved beside its NLP (x, p) -> (f, g): given to nlpsol, they
-# spare it the automatic differentiation, which is most of a build's CasADi time.
-_DERIVATIVES = (("grad_f", "nlp_grad_f"), ("jac_g", "nlp_jac_g"), ("hess_lag", "nlp_hess_l"))
 
 
 def _blocks_json(blocks: dict[str, Block]) -> dict[str, list[int]]:
@@ -33,7 +28,7 @@ def _blocks_of(doc: dict[str, list[int]]) -> dict[str, Block]:
 def save_nlp(store: NlpStore, key_text: str, nlp: BuiltNlp) -> bool:
     """Put a built NLP in the store (False when its options or the directory do not allow it)."""
     try:
-        functions = (nlp.solver.oracle(),) + tuple(nlp.solver.get_function(name) for _, name in _DERIVATIVES)
+        functions = (nlp.solver.oracle(),) + tuple(nlp.solver.get_function(name) for _, name in DERIVATIVES)
         header = {
             "solver": nlp.solver_name, "options": json.loads(json.dumps(nlp.options)),
             "var_blocks": _blocks_json(nlp.var_blocks), "par_blocks": _blocks_json(nlp.par_blocks),
@@ -47,14 +42,14 @@ def save_nlp(store: NlpStore, key_text: str, nlp: BuiltNlp) -> bool:
 def load_nlp(store: NlpStore, key_text: str) -> BuiltNlp | None:
     """The stored NLP for key_text as a ready solver, or None (missing, unreadable, or refused by nlpsol)."""
     entry = store.load(key_text)
-    if entry is None or len(entry.functions) != 1 + len(_DERIVATIVES):
+    if entry is None or len(entry.functions) != 1 + len(DERIVATIVES):
         return None
     h = entry.header
     try:
         oracle, derivatives = entry.functions[0], entry.functions[1:]
         nx, np_, ng = int(h["nx"]), int(h["np"]), int(h["ng"])
         deadline = Deadline(nx, ng, np_)
-        given = {option: fn for (option, _), fn in zip(_DERIVATIVES, derivatives)}
+        given = {option: fn for (option, _), fn in zip(DERIVATIVES, derivatives)}
         options = dict(h["options"])
         solver = nlpsol("bomp", h["solver"], oracle, with_deadline(h["solver"], options, deadline) | given)
         return BuiltNlp(solver, deadline, _blocks_of(h["var_blocks"]), _blocks_of(h["par_blocks"]),

@@ -359,10 +359,10 @@ class BompPlanner:
         guess = anchored(as_trajectory(guess), ctx.problem)
         if direct and cfg.stage2.between:
             rounds = cfg.stage2.between if ctx.problem.is_dynamic else cfg.stage2.between[:1]
-            best, reason = stage2.rounds(ctx, guess.on_mesh(stage2.first_mesh(guess)), rounds, "stage2-direct")
-            if best is not None and best.ok:
-                return Solved(best, None, PlanStatus.SUCCESS, "validated")
-            return Solved(best, None, PlanStatus.FAILED, reason)  # the caller falls back to its own guess
+            seed = guess.on_mesh(stage2.first_mesh(guess))
+            best, reason = stage2.rounds(ctx, seed, rounds, "stage2-direct", cfg.stage2.direct_solver_options)
+            status = PlanStatus.SUCCESS if best is not None and best.ok else PlanStatus.FAILED
+            return Solved(best, None, status, reason)  # failed: the caller falls back to its own guess
         # Algorithm 1 as the paper states it: stage 1 stops at the first ε whose trajectory is
         # collision-free at its constraint points; stage 2 and its first refinement rounds follow.
         # Stored NLPs that come next load on a background thread while stage 1 solves.

@@ -29,7 +29,7 @@ from bomp_core.ocp.refinement import (
 from bomp_core.ocp.shared import declare_ocp, finish_ocp, place_free_points, seed_ocp, set_ocp_bounds, trajectory_of
 from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.ocp.transcription import Pseudospectral
-from bomp_core.planner.config import MeshChoice, PlannerConfig
+from bomp_core.planner.config import MeshChoice, PlannerConfig, SolverOptions
 from bomp_core.planner.context import Candidate, Context
 from bomp_core.planner.result import StageKind
 from bomp_core.validation import ValidationReport, swept_contacts
@@ -72,10 +72,11 @@ class Stage2:
         return Mesh.uniform(structure_size(t_final_s, cfg.hp.segment_s, cfg.hp.sizes), cfg.hp.nodes_per_segment)
 
     def rounds(
-        self, ctx: Context, seed: Trajectory, rounds: tuple[int, ...], name: str = "stage2"
+        self, ctx: Context, seed: Trajectory, rounds: tuple[int, ...], name: str = "stage2",
+        options: SolverOptions = (),
     ) -> tuple[Candidate | None, str]:
         """Stage 2 with refinement of the mesh and of the constraint points; the last candidate
-        and the reason of a failure.
+        and the reason of a failure. options: IPOPT options of every solve, on top of the NLP's.
 
         Where the motion strays from the collocated one (integration error over
         `integration_tolerance_m`), the mesh is refined and the round repeated on it. Where the
@@ -99,7 +100,7 @@ class Stage2:
             if layout is None:
                 return best, reason
             between, free = layout
-            traj, out = self.solve(ctx, seed, between, label, free)
+            traj, out = self.solve(ctx, seed, between, label, free, options)
             if traj is None:
                 # No retry with denser points: each doubles the NLP, and on the scene sets none
                 # converged where the round before had failed.
@@ -197,7 +198,8 @@ class Stage2:
         return Pseudospectral(last.mesh).free_slots(free, cfg.refine_per_segment) is not None
 
     def solve(
-        self, ctx: Context, seed: Trajectory, between: int, name: str, free_taus: np.ndarray | None = None
+        self, ctx: Context, seed: Trajectory, between: int, name: str, free_taus: np.ndarray | None = None,
+        options: SolverOptions = (),
     ) -> tuple[Trajectory | None, NlpOutcome]:
         """APMJ on the nodes, `between` points inside every node interval and the points
         free_taus (in the NLP's `refine_per_segment` free points of each segment; empty ones
@@ -207,6 +209,7 @@ class Stage2:
         free_taus = np.empty(0) if free_taus is None else free_taus
         per_segment = cfg.stage2.refine_per_segment if len(free_taus) else 0
         nlp, build_s = self._nlp(ctx, seed.mesh, between, per_segment)
+        nlp = nlp.with_options(options)
         ps = Pseudospectral(seed.mesh)
         fixed = ps.constraint_taus(between)
         slots = ps.free_slots(free_taus, per_segment) if per_segment else (np.empty(0), np.empty(0, bool))

@@ -303,8 +303,8 @@ def test_a_failed_thorough_solve_is_not_retried_on_denser_points(planner, monkey
     any scene set: the planner goes on to its next path (more stage-1 nodes, the driven search)."""
     real_solve, labels = Stage2.solve, []
 
-    def thorough_fails(self, ctx, seed, between, name, free_taus=None):
-        traj, out = real_solve(self, ctx, seed, between, name, free_taus)
+    def thorough_fails(self, ctx, seed, between, name, free_taus=None, options=()):
+        traj, out = real_solve(self, ctx, seed, between, name, free_taus, options)
         labels.append(name)
         return (None, out) if name.startswith("stage2-thorough") else (traj, out)
 

@@ -3,12 +3,15 @@
     AMENT_PREFIX_PATH=.venv .venv/bin/python -m sim.bench_replan --replans 20
 
 Runs the real `bomp_planner` node in-process over DDS (localhost only, its own ROS domain) with a
-`sim.kinematic_robot.KinematicRobot` whose wheels are slow by `--speed-error` (odometry reports the
-truth, so it drifts from the open-loop plan and the node replans whenever the error passes its
-tolerance). Goals are repeated from the scene's start until enough replans were seen. The latency is the node's own measurement
-(`last_replan_latency_s` of bomp/status: from the control tick that saw the drift to the publication
-of the new plan, node clock), split into the planner call (`last_plan_time_s`) and the rest (waiting
-for the robot to report rest, queueing). Not a test: it prints a table and exits 0.
+`sim.kinematic_robot.KinematicRobot`. Goals are repeated from the scene's start; on each, once the
+optimum has taken over, the robot is pushed `--push-m` sideways (odometry reports the truth), and
+the node replans in motion from the rest of its plan. A robot whose wheels are slow by
+`--speed-error` drifts too, until the node has learned its speed ratio. The latency is the node's
+own measurement (`last_replan_latency_s` of bomp/status: from the control tick that saw the drift
+to the publication of the new plan, node clock), split into the planner call
+(`last_plan_time_s`) and the rest: a replan in motion is published when it takes over, at a
+handover the node sets ahead of the robot (`bomp_ros.execution.handover`), and one at rest
+waits for the robot to report rest. Not a test: it prints a table and exits 0.
 """
 
 from __future__ import annotations
@@ -97,7 +100,8 @@ def running_scene(scene: PlanningProblem, speed_error: float, domain_id: int, re
         rclpy.shutdown(context=context)
 
 
-def run(replans: int, speed_error: float, domain_id: int, max_goals: int) -> tuple[list[Replan], list[str]]:
+def run(replans: int, speed_error: float, push_m: float, domain_id: int,
+        max_goals: int) -> tuple[list[Replan], list[str]]:
     scene = load_scenario(SCENARIO_DIR / "tb3_experiment.yaml")
     start, goal = scene.start.pose, scene.goal.pose
     outcomes: list[str] = []
@@ -107,6 +111,11 @@ def run(replans: int, speed_error: float, domain_id: int, max_goals: int) -> tup
             spin_until(executor, lambda: False, 0.3)
             robot.send_goal(goal.x, goal.y, goal.theta)
             count = str(len(outcomes) + 1)
+            if push_m and spin_until(executor, lambda: robot.status().get("goal_count") == count
+                                     and robot.status().get("last_plan_cause") == PlanCause.OPTIMISE
+                                     and robot.status().get("state") == "executing", 10.0):
+                spin_until(executor, lambda: False, 0.5)  # on the optimum, in motion
+                robot.inject(0.0, push_m, 0.0)
             spin_until(executor, lambda: robot.status().get("goal_count") == count
                        and robot.status().get("state") in TERMINAL, 90.0)
             outcomes.append(f"{robot.status().get('state')}: {robot.status().get('reason')}")
@@ -128,22 +137,21 @@ def table(replans: list[Replan]) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--replans", type=int, default=20, help="replans to collect (at least)")
-    parser.add_argument("--speed-error", type=float, default=0.15, help="wheel speed shortfall (fraction)")
+    parser.add_argument("--speed-error", type=float, default=0.0, help="wheel speed shortfall (fraction)")
+    parser.add_argument("--push-m", type=float, default=0.04, help="sideways push on each goal's optimum (0: none)")
     parser.add_argument("--domain-id", type=int, default=78, help="ROS domain for this run (localhost only)")
     parser.add_argument("--max-goals", type=int, default=30, help="give up after this many goals")
     args = parser.parse_args(argv)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # read by rmw at init: keep the bench private
-    replans, outcomes = run(args.replans, args.speed_error, args.domain_id, args.max_goals)
+    replans, outcomes = run(args.replans, args.speed_error, args.push_m, args.domain_id, args.max_goals)
     print(f"\nTurtleBot3 scene (tb3_experiment, burger), wheel speed error {args.speed_error:.0%}, "
-          f"{len(outcomes)} goals:")
+          f"a {100 * args.push_m:.0f} cm push a goal, {len(outcomes)} goals:")
     for i, outcome in enumerate(outcomes, 1):
         print(f"  goal {i}: {outcome}")
     if not replans:
         print("no replans observed")
         return 1
     print(table(replans))
-    target = statistics.median(r.latency_s for r in replans) <= 0.2
-    print(f"target median ≤ 200 ms: {'met' if target else 'NOT met'}")
     return 0
 
 

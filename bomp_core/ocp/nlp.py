@@ -153,6 +153,14 @@ def with_deadline(solver: str, options: dict[str, Any], deadline: Deadline) -> d
     return dict(options, iteration_callback=deadline) if solver == "ipopt" else dict(options)
 
 
+def solver_over(solver: str, functions: tuple[ca.Function, ...], options: dict[str, Any],
+                deadline: Deadline) -> ca.Function:
+    """nlpsol over an NLP's functions as `BuiltNlp.functions` gives them (a stored entry's, or a
+    built solver's): nothing is differentiated again."""
+    given = {option: fn for (option, _), fn in zip(DERIVATIVES, functions[1:], strict=True)}
+    return nlpsol("bomp", solver, functions[0], with_deadline(solver, options, deadline) | given)
+
+
 @dataclass
 class BuiltNlp:
     solver: ca.Function
@@ -165,7 +173,7 @@ class BuiltNlp:
     ng: int
     solver_name: str = "ipopt"
     options: dict[str, Any] = field(default_factory=dict)  # as given to nlpsol, without the deadline
-    _variants: dict[tuple[tuple[str, Any], ...], BuiltNlp] = field(default_factory=dict, repr=False)
+    _variants: dict[tuple[tuple[str, Any], ...], BuiltNlp] = field(default_factory=dict, repr=False, compare=False)
 
     def with_options(self, extra: tuple[tuple[str, Any], ...]) -> BuiltNlp:
         """The same NLP on an IPOPT solver with extra options, made once: it shares this one's
@@ -176,12 +184,14 @@ class BuiltNlp:
         if extra not in self._variants:
             options = self.options | dict(extra)
             deadline = Deadline(self.nx, self.ng, self.np_)
-            given = {option: self.solver.get_function(name) for option, name in DERIVATIVES}
-            solver = nlpsol("bomp", self.solver_name, self.solver.oracle(),
-                            with_deadline(self.solver_name, options, deadline) | given)
+            solver = solver_over(self.solver_name, self.functions(), options, deadline)
             self._variants[extra] = BuiltNlp(solver, deadline, self.var_blocks, self.par_blocks, self.con_blocks,
                                              self.nx, self.np_, self.ng, self.solver_name, options)
         return self._variants[extra]
+
+    def functions(self) -> tuple[ca.Function, ...]:
+        """The NLP (x, p) -> (f, g), then its `DERIVATIVES`, as the solver holds them."""
+        return (self.solver.oracle(), *(self.solver.get_function(name) for _, name in DERIVATIVES))
 
     def new_call(self) -> NlpCall:
         inf = np.inf

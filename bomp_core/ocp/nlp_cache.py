@@ -13,7 +13,7 @@ from collections.abc import Callable, Hashable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 
-from bomp_core.ocp.nlp import DERIVATIVES, Block, BuiltNlp, Deadline, nlpsol, with_deadline
+from bomp_core.ocp.nlp import DERIVATIVES, Block, BuiltNlp, Deadline, solver_over
 from bomp_core.ocp.nlp_store import NlpStore
 
 
@@ -28,7 +28,7 @@ def _blocks_of(doc: dict[str, list[int]]) -> dict[str, Block]:
 def save_nlp(store: NlpStore, key_text: str, nlp: BuiltNlp) -> bool:
     """Put a built NLP in the store (False when its options or the directory do not allow it)."""
     try:
-        functions = (nlp.solver.oracle(),) + tuple(nlp.solver.get_function(name) for _, name in DERIVATIVES)
+        functions = nlp.functions()
         header = {
             "solver": nlp.solver_name, "options": json.loads(json.dumps(nlp.options)),
             "var_blocks": _blocks_json(nlp.var_blocks), "par_blocks": _blocks_json(nlp.par_blocks),
@@ -46,12 +46,10 @@ def load_nlp(store: NlpStore, key_text: str) -> BuiltNlp | None:
         return None
     h = entry.header
     try:
-        oracle, derivatives = entry.functions[0], entry.functions[1:]
         nx, np_, ng = int(h["nx"]), int(h["np"]), int(h["ng"])
         deadline = Deadline(nx, ng, np_)
-        given = {option: fn for (option, _), fn in zip(DERIVATIVES, derivatives)}
         options = dict(h["options"])
-        solver = nlpsol("bomp", h["solver"], oracle, with_deadline(h["solver"], options, deadline) | given)
+        solver = solver_over(h["solver"], tuple(entry.functions), options, deadline)
         return BuiltNlp(solver, deadline, _blocks_of(h["var_blocks"]), _blocks_of(h["par_blocks"]),
                         _blocks_of(h["con_blocks"]), nx, np_, ng, h["solver"], options)
     except (RuntimeError, KeyError, TypeError, ValueError):

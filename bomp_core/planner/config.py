@@ -111,10 +111,11 @@ class Stage2Config:
     # A caller's initial guess (e.g. the rest of the plan being driven, when replanning) goes
     # straight to stage 2; stage 1 runs only if that does not validate.
     direct: bool = True
-    # IPOPT options of that direct solve on top of `solver_options`. Its seed is a validated
-    # optimum for nearby ends (a library entry, the plan being driven), and there stage 2 is the
-    # whole plan: at tol 1e-4 instead of 1e-8 it took 23 % fewer iterations on the library bench's
-    # 39 plans, with t_f within 0.32 % (docs/decisions.md, "A direct solve's tolerance").
+    # IPOPT options of that direct solve on top of `solver_options`. Its seed is near the
+    # optimum (a library entry, the plan being driven, the yielding drive among moving
+    # obstacles), and there stage 2 is the whole plan: at tol 1e-4 instead of 1e-8 it took 23 %
+    # fewer iterations on the library bench's 39 plans, with t_f within 0.32 % (docs/decisions.md,
+    # "A direct solve's tolerance").
     direct_solver_options: SolverOptions = (("ipopt.tol", 1e-4),)
     # Stage 2 starts next to its solution and mostly converges in 15–65 iterations, but the same
     # solve can take twice that on another CPU (docs/decisions.md, "Stage 2's iteration cap"); far

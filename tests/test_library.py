@@ -120,8 +120,8 @@ def test_an_entry_that_leads_nowhere_costs_no_plan(tmp_path, planner, library):
 
 def test_stage_2_from_an_entry_runs_on_the_direct_solvers_options(library, planner):
     """Capped at one iteration there, it stops after one and the plan is made from the
-    planner's own guess; on the default tolerance it stops no later than at IPOPT's own, with the same t_f
-    to 0.5 %."""
+    planner's own guess; on the default tolerance it stops no later than at IPOPT's own, with
+    the same t_f to 0.5 %."""
     moved = scene(start=(0.03, -0.04), goal=(0.98, 0.35))
     guess = library.lookup(moved).guess
     capped = BompPlanner(PlannerConfig(stage2=Stage2Config(direct_solver_options=(("ipopt.max_iter", 1),))))

@@ -86,7 +86,7 @@ class Stage1Config:
     # solve spends most of its iterations creeping along a flat objective. The adaptive barrier
     # update without the monotone fallback avoids the stalls of the monotone rule (heavy Hessian
     # regularisation at ε = 0.01) on crowded scenes (docs/decisions.md, "Stage 1's solver options").
-    solver_options: tuple[tuple[str, Any], ...] = (
+    solver_options: SolverOptions = (
         ("ipopt.tol", 1e-2), ("ipopt.constr_viol_tol", 1e-4), ("ipopt.compl_inf_tol", 1e-4),
         ("ipopt.mu_strategy", "adaptive"), ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),
     )
@@ -120,7 +120,7 @@ class Stage2Config:
     # Stage 2 starts next to its solution and mostly converges in 15–65 iterations, but the same
     # solve can take twice that on another CPU (docs/decisions.md, "Stage 2's iteration cap"); far
     # beyond that it is lost, and the thorough path (or the fallback) does better than more of the same.
-    solver_options: tuple[tuple[str, Any], ...] = (
+    solver_options: SolverOptions = (
         ("ipopt.max_iter", 150), ("ipopt.mu_strategy", "adaptive"),
         ("ipopt.adaptive_mu_globalization", "never-monotone-mode"),
     )
@@ -178,7 +178,7 @@ class MovingConfig:
     # (x, y ≥ 0) sit on their bound 0; IPOPT's default push (1e-2) moves every such start off its
     # bound, and the solve then spends iterations coming back (docs/decisions.md, "Stage 2's bound
     # push among moving obstacles").
-    stage2_solver_options: tuple[tuple[str, Any], ...] = (("ipopt.bound_push", 1e-4), ("ipopt.bound_frac", 1e-4))
+    stage2_solver_options: SolverOptions = (("ipopt.bound_push", 1e-4), ("ipopt.bound_frac", 1e-4))
 
 
 @dataclass(frozen=True)
@@ -197,7 +197,7 @@ class PlannerConfig:
     t_final_bounds_s: tuple[float, float] = (0.1, 600.0)
     t_final_guess_s: float | None = None
     solver: str = "ipopt"
-    solver_options: tuple[tuple[str, Any], ...] = DEFAULT_IPOPT  # both stages; each adds its own
+    solver_options: SolverOptions = DEFAULT_IPOPT  # both stages; each adds its own
     stage1: Stage1Config = field(default_factory=Stage1Config)
     stage2: Stage2Config = field(default_factory=Stage2Config)
     constraints: ConstraintConfig = field(default_factory=ConstraintConfig)

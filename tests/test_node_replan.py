@@ -14,7 +14,7 @@ START = (0.0, 0.0, 0.0)
 
 
 def test_drift_beyond_tolerance_replans_in_motion_from_the_drifted_pose(harness):
-    robot = harness.start(START)
+    robot = harness.start(START, prebuild_nlps=True)  # a replan in motion must not wait for NLP builds
     robot.send_goal(0.9, 0.2, 0.0)
     # Quick start: the robot sets off on the search's path, and its optimum takes over at the
     # path's first rest; the drift comes on the optimum.

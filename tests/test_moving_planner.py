@@ -11,13 +11,16 @@ import numpy as np
 import pytest
 import shapely
 
-from bomp_core.bench.moving_scenes import corridor_crossing, corridor_goal_crossing, corridor_head_on, parking_pedestrian
+from bomp_core.bench.moving_scenes import (
+    corridor_crossing, corridor_goal_crossing, corridor_head_on, corridor_slow_ahead, parking_pedestrian,
+)
 from bomp_core.collision.j2 import mj_eval
 from bomp_core.geometry.motion import polygons_at
 from bomp_core.geometry.polygons import footprints_at, halfplanes
 from bomp_core.model.vehicles import footprint_array
 from bomp_core.model.problem import Pose, Start
 from bomp_core.model.scenario import load_scenario, SCENARIO_DIR
+from bomp_core.ocp.nlp import FAR_FROM_FEASIBLE
 from bomp_core.ocp.nlp_store import NlpStore, default_directory
 from bomp_core.planner import core
 from bomp_core.ocp.mesh import Mesh
@@ -39,7 +42,10 @@ def planner() -> BompPlanner:
 
 
 def planned(planner: BompPlanner, problem):
-    result = planner.plan(problem, time_limit_s=TIME_LIMIT_S)
+    return checked(problem, planner.plan(problem, time_limit_s=TIME_LIMIT_S))
+
+
+def checked(problem, result):
     assert result.ok, result.reason
     motion = result.trajectory
     assert validate(problem, motion).ok
@@ -53,6 +59,20 @@ def test_a_crossing_person_is_waited_for_or_passed_behind(planner):
     # Frozen where it stood at t = 0, the same planner drives into it.
     frozen = planner.plan(problem.frozen_at(0.0), time_limit_s=TIME_LIMIT_S)
     assert frozen.ok and not validate(problem, frozen.trajectory).ok
+
+
+def test_a_lost_stage_2_is_stopped_early_and_the_next_path_validates(planner):
+    """corr_slow_3: stage 2 from the yielding drive takes t_f to 17 times its seed's, and on its
+    own runs to its 150 iterations (1.6–1.9 s). No iterate of it comes within 5e-3 of the
+    constraints in 50 (`LOST_FEASIBILITY`), so it stops there, and stage 1's path validates."""
+    from bomp_core.planner.stage2 import LOST_FEASIBILITY
+
+    problem = corridor_slow_ahead(3)
+    result = planner.plan(problem, time_limit_s=TIME_LIMIT_S)
+    direct = next(s for s in result.stages if s.name == "stage2-direct")
+    assert direct.status == FAR_FROM_FEASIBLE and direct.iterations <= LOST_FEASIBILITY.iteration
+    checked(problem, result)
+    assert result.stages[-1].name == "stage2" and result.stages[-1].converged
 
 
 def test_a_box_coming_head_on_in_the_corridor_is_stepped_aside_from(planner):

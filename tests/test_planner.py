@@ -245,7 +245,7 @@ def test_replan_at_the_end_of_a_plan_turns_the_short_way():
 
 def test_local_refinement_puts_points_only_around_the_contact():
     from bomp_core.ocp.collocation import lgl_nodes
-    from bomp_core.planner.stage2 import local_refinement
+    from bomp_core.planner.points import local_refinement
 
     tau = lgl_nodes(30)
     hit = 0.5 * (tau[12] + tau[13]) + 0.1 * (tau[13] - tau[12])  # inside interval 12, off its midpoint
@@ -309,21 +309,21 @@ def test_a_seed_already_on_a_stage2_mesh_keeps_it():
 def test_an_overlap_covers_a_constraint_point_only_where_its_samples_do():
     """Stage 2 stops refining where a moving obstacle overlaps the motion at one of its own
     constraint points; a contact between two points is for denser points."""
-    from bomp_core.planner.stage2 import _overlaps_at
+    from bomp_core.planner.points import overlaps_at
 
     t_final, n_samples = 10.0, 10_001  # a sample every millisecond
     run = np.arange(4.000, 4.300, 0.001)  # one overlap from 4.0 s to 4.3 s
     at = lambda *times_s: 2.0 * np.array(times_s) / t_final - 1.0  # noqa: E731
-    assert _overlaps_at(at(3.0, 4.15, 6.0), t_final, run, n_samples)  # a point inside the run
-    assert _overlaps_at(at(3.9995), t_final, run, n_samples)  # a point at its edge
-    assert not _overlaps_at(at(3.9, 4.4), t_final, run, n_samples)  # the run between two points
+    assert overlaps_at(at(3.0, 4.15, 6.0), t_final, run, n_samples)  # a point inside the run
+    assert overlaps_at(at(3.9995), t_final, run, n_samples)  # a point at its edge
+    assert not overlaps_at(at(3.9, 4.4), t_final, run, n_samples)  # the run between two points
     split = np.concatenate([np.arange(4.0, 4.1, 0.001), np.arange(4.2, 4.3, 0.001)])
-    assert not _overlaps_at(at(4.15), t_final, split, n_samples)  # a point in the gap of two runs
-    assert not _overlaps_at(at(4.15), t_final, np.empty(0), n_samples)
+    assert not overlaps_at(at(4.15), t_final, split, n_samples)  # a point in the gap of two runs
+    assert not overlaps_at(at(4.15), t_final, np.empty(0), n_samples)
 
 
 def test_contact_points_are_the_ends_and_middle_of_each_run_of_contact():
-    from bomp_core.planner.stage2 import contact_points
+    from bomp_core.planner.points import contact_points
 
     n_samples = 2001  # sample spacing 0.001 in τ
     run_a = np.arange(-0.5, -0.49, 0.001)  # 10 samples in a row
@@ -338,7 +338,8 @@ def test_a_round_whose_points_do_not_fit_puts_them_at_a_graze():
     segment: at a graze the round keeps the round before's free points and adds three at the
     contact; where the motion runs through an obstacle (contact at over 5 % of the samples),
     the rounds end."""
-    from bomp_core.planner.stage2 import CONTACT_POINTS_MAX_SHARE, contact_points
+    from bomp_core.planner.points import contact_points
+    from bomp_core.planner.stage2 import CONTACT_POINTS_MAX_SHARE
     from bomp_core.validation import Collision, ValidationReport
 
     scene = load_scenario(bundled_scenarios("tb3_experiment")[0])
@@ -394,33 +395,21 @@ def test_a_refinement_round_has_its_own_iteration_cap():
     assert (refine.status, refine.iterations) == ("Maximum_Iterations_Exceeded", 3)
 
 
-def test_a_solve_stops_once_a_variable_passes_the_callers_limit():
-    """`NlpCall.run(stop_above=...)`: min (x − 10)⁴ from 0 (Newton's steps take a third of the
-    way each) stops once x passes 5, with its own status; the next call, without a limit, runs to
-    the optimum."""
-    from bomp_core.ocp.nlp import PASSED_LIMIT, NlpBuilder
-
-    b = NlpBuilder()
-    x = b.var("x", 1)
-    nlp = b.build((x - 10.0) ** 4, "ipopt", {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"})
-    stopped = nlp.new_call().run(stop_above=("x", 5.0))
-    assert stopped.status == PASSED_LIMIT and not stopped.converged and 5.0 < stopped.value("x")[0, 0] < 7.0
-    optimum = nlp.new_call().run()
-    assert optimum.converged and abs(optimum.value("x")[0, 0] - 10.0) < 1e-2
-
-
 def test_a_lost_stage_2_is_stopped_and_a_later_path_validates(monkeypatch):
     """tb3room30_1: stage 2 from the 15-node stage 1 ran t_f off towards its bound, to the
-    iteration cap (150); it stops at `LOST_SOLVE_FACTOR` times its seed's t_f instead, and the
-    plan validates on the paths that follow. That stage 1 crosses a box, from which the planner
-    no longer tries stage 2 (`Stage1Pass.crosses`): the test turns that off to get the solve."""
+    iteration cap (150); it stops once its first 50 iterates have not come near feasibility
+    (`LOST_FEASIBILITY`) instead, and the plan validates on the paths that follow. That stage 1
+    crosses a box, from which the planner no longer tries stage 2 (`Stage1Pass.crosses`): the
+    test turns that off to get the solve."""
+    from bomp_core.ocp.nlp import FAR_FROM_FEASIBLE
     from bomp_core.planner.stage1 import Stage1Pass
+    from bomp_core.planner.stage2 import LOST_FEASIBILITY
 
     monkeypatch.setattr(Stage1Pass, "crosses", lambda self, ctx: False)
     scene = dataclasses.replace(tb3_room(30, seed=[1, 30]), name="tb3room30_1")
     result = BompPlanner().plan(scene, time_limit_s=60.0)
     first = next(s for s in result.stages if s.name == "stage2")
-    assert first.status == "Stopped_Past_Limit" and first.iterations < 150
+    assert first.status == FAR_FROM_FEASIBLE and first.iterations <= LOST_FEASIBILITY.iteration
     assert result.status == "success" and validate(scene, result.trajectory).ok
 
 

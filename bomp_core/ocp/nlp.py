@@ -22,8 +22,8 @@ from bomp_core.ocp.blas import single_threaded_blas
 # IPOPT return statuses with a usable solution (IPOPT itself does not count the acceptable level
 # as success).
 CONVERGED_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-# The status of a solve stopped where a variable passed the caller's limit (`NlpCall.run`).
-PASSED_LIMIT = "Stopped_Past_Limit"
+# The status of a solve stopped as lost by the caller's `FeasibleBy` rule (`NlpCall.run`).
+FAR_FROM_FEASIBLE = "Stopped_Far_From_Feasible"
 
 
 def never() -> bool:
@@ -31,9 +31,20 @@ def never() -> bool:
     return False
 
 
+@dataclass(frozen=True)
+class FeasibleBy:
+    """A solve is lost when none of its iterates up to `iteration` (IPOPT's iteration callbacks
+    counted from 0, the initial point's) meets every constraint's bounds to within `violation`
+    (the largest amount by which a row is outside its bounds)."""
+
+    iteration: int
+    violation: float
+
+
 class Deadline(ca.Callback):
     """IPOPT iteration callback that asks the solver to stop once a wall-clock deadline passes,
-    once the caller cancels the call, or once the variable `x_index` passes `x_limit`.
+    once the caller cancels the call, or once the call's `FeasibleBy` rule finds it far from
+    feasible.
 
     A built solver keeps its options for life, so a per-call time budget cannot be an IPOPT
     option; the callback reads the deadline, `cancelled` and the limit set for the current call
@@ -45,9 +56,17 @@ class Deadline(ca.Callback):
         self._sizes = {"f": 1, "x": nx, "lam_x": nx, "g": ng, "lam_g": ng, "p": np_, "lam_p": np_}
         self.at_s = math.inf
         self.cancelled: Callable[[], bool] = never
-        self.x_index, self.x_limit = 0, math.inf
-        self.passed = False  # whether the last call stopped at x_limit
+        self.feasible_by: FeasibleBy | None = None
+        self.g_bounds = (np.zeros(ng), np.zeros(ng))
+        self.iteration, self.least_violation = -1, math.inf
+        self.far = False  # whether the last call stopped by its FeasibleBy rule
         self.construct("deadline", {})
+
+    def start(self, deadline_s: float, cancelled: Callable[[], bool], feasible_by: FeasibleBy | None,
+              g_bounds: tuple[np.ndarray, np.ndarray]) -> None:
+        """The rules of the next call."""
+        self.at_s, self.cancelled, self.feasible_by, self.g_bounds = deadline_s, cancelled, feasible_by, g_bounds
+        self.far, self.iteration, self.least_violation = False, -1, math.inf
 
     def get_n_in(self) -> int:
         return ca.nlpsol_n_out()
@@ -65,8 +84,22 @@ class Deadline(ca.Callback):
         return ca.Sparsity.dense(self._sizes[ca.nlpsol_out(i)], 1)
 
     def eval(self, arg: list) -> list:
-        self.passed = self.passed or float(arg[0][self.x_index]) > self.x_limit  # arg[0]: the iterate x
-        return [1 if self.passed or time.perf_counter() > self.at_s or self.cancelled() else 0]
+        self.far = self.far or self._far_from_feasible(arg[2])  # arg[2]: the iterate's constraint values g
+        stop = self.far or time.perf_counter() > self.at_s or self.cancelled()
+        return [1 if stop else 0]
+
+    def _far_from_feasible(self, g: ca.DM) -> bool:
+        """Whether this is the `FeasibleBy` rule's iteration and no iterate up to it has met the
+        rule's violation (the first call is iteration 0, at the initial point)."""
+        self.iteration += 1
+        rule = self.feasible_by
+        if rule is None or self.iteration > rule.iteration:
+            return False
+        values = np.asarray(g).ravel()
+        lbg, ubg = self.g_bounds
+        violation = float(np.max(np.maximum(lbg - values, values - ubg), initial=0.0))
+        self.least_violation = min(self.least_violation, violation)
+        return self.iteration == rule.iteration and self.least_violation > rule.violation
 
 
 @dataclass(frozen=True)
@@ -242,15 +275,13 @@ class NlpCall:
         target[block.slice()] = arr.reshape(-1, order="F")
 
     def run(self, deadline_s: float = math.inf, cancelled: Callable[[], bool] = never,
-            stop_above: tuple[str, float] | None = None) -> NlpOutcome:
+            feasible_by: FeasibleBy | None = None) -> NlpOutcome:
         """Solve; IPOPT stops with User_Requested_Stop once time.perf_counter() passes deadline_s
-        or cancelled() says so (checked at every iteration). stop_above (a scalar variable's
-        name, a value): stop too once an iterate of it passes the value, status `PASSED_LIMIT`."""
+        or cancelled() says so (checked at every iteration); with feasible_by, once that rule finds
+        the solve far from feasible, status `FAR_FROM_FEASIBLE`."""
         fn = self.nlp.solver
         deadline = self.nlp.deadline
-        deadline.at_s, deadline.cancelled, deadline.passed = deadline_s, cancelled, False
-        deadline.x_index, deadline.x_limit = (0, math.inf) if stop_above is None else (
-            self.nlp.var_blocks[stop_above[0]].start, stop_above[1])
+        deadline.start(deadline_s, cancelled, feasible_by, (self.lbg, self.ubg))
         sol = fn(x0=self.x0, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg, p=self.p)
         stats = fn.stats()
         return NlpOutcome(
@@ -258,7 +289,7 @@ class NlpCall:
             lam_g=np.asarray(sol["lam_g"]).ravel(),
             lam_x=np.asarray(sol["lam_x"]).ravel(),
             f=float(sol["f"]),
-            status=PASSED_LIMIT if deadline.passed else str(stats.get("return_status", "unknown")),
+            status=FAR_FROM_FEASIBLE if deadline.far else str(stats.get("return_status", "unknown")),
             success=bool(stats.get("success", False)),
             iterations=int(stats.get("iter_count", -1)),
             nlp=self.nlp,

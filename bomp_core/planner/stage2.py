@@ -21,7 +21,7 @@ from bomp_core.collision.makkt import ActiveConstraint, Apmj, PointTimes
 from bomp_core.geometry.motion import polygons_at
 from bomp_core.model.vehicles import footprint_radius
 from bomp_core.ocp.mesh import Mesh, Scheme
-from bomp_core.ocp.nlp import PASSED_LIMIT, BuiltNlp, NlpOutcome
+from bomp_core.ocp.nlp import FAR_FROM_FEASIBLE, BuiltNlp, FeasibleBy, NlpOutcome
 from bomp_core.ocp.nlp_cache import NlpCache
 from bomp_core.ocp.refinement import (
     MeshErrors, gear_changes, grown, initial_mesh, method_order, redistributed, segment_errors, structure_size,
@@ -31,18 +31,19 @@ from bomp_core.ocp.trajectory import Trajectory
 from bomp_core.ocp.transcription import Pseudospectral
 from bomp_core.planner.config import MeshChoice, PlannerConfig, SolverOptions
 from bomp_core.planner.context import Candidate, Context
+from bomp_core.planner.points import contact_points, local_refinement, overlaps_at
 from bomp_core.planner.result import StageKind
 from bomp_core.validation import ValidationReport, swept_contacts
 
 # A refinement round whose t_f exceeds its seed's by more than this factor was pushed off the
 # seed's path (a detour, or a lost solve), which denser points only make costlier.
 LOST_T_FINAL_FACTOR = 1.5
-# A solve among static obstacles whose t_f iterate passes this many times its seed's is stopped,
-# lost: on 88 scenes of the sets the three stage-2 solves that did (at iterations 32–84) ran on to
-# the iteration cap with t_f near its bound, and none that converged went past 7.9 times.
-LOST_SOLVE_FACTOR = 10.0
-# Validation samples of an overlap with gaps below this many mean sample spacings are one contact.
-CONTACT_RUN_GAP = 4.0
+# A solve none of whose first 50 iterates meets every constraint to within 5e-3 is stopped, lost.
+# Of 165 stage-2 solves (the moving bench's 40 scenes; 90 static ones: the paper's, the rooms,
+# the hard set, TPCAP, the bundled TurtleBot3 scenes) the 156 that converged had met 1.7e-3 by
+# then, and 8 of the 9 that ran on to the cap or to infeasibility had not (1.1e-2 – 6.3e-1 at
+# best), in up to 150 iterations of 17–43 ms: a lost solve takes small steps and restorations.
+LOST_FEASIBILITY = FeasibleBy(50, 5e-3)
 # Points at the contact itself mend a graze: on the room sets, rounds from a motion in contact at
 # 0.4–3 % of its samples validated, and from one at 21–25 % (through an obstacle) they stalled.
 CONTACT_POINTS_MAX_SHARE = 0.05
@@ -104,8 +105,10 @@ class Stage2:
             if traj is None:
                 # No retry with denser points: each doubles the NLP, and on the scene sets none
                 # converged where the round before had failed.
-                if out.status == PASSED_LIMIT:
-                    return best, f"stage 2 lost (t_f past {LOST_SOLVE_FACTOR:g} times its seed's)"
+                if out.status == FAR_FROM_FEASIBLE:
+                    by = LOST_FEASIBILITY
+                    return best, (f"stage 2 lost (no iterate within {by.violation:g} of the constraints "
+                                  f"in {by.iteration} iterations)")
                 return best, "time limit reached" if ctx.out_of_time() else f"stage 2 solver failed ({out.status})"
             lost = traj.t_final_s > LOST_T_FINAL_FACTOR * seed.t_final_s
             best = ctx.check(traj)
@@ -138,7 +141,7 @@ class Stage2:
         hits = np.sort([c.time_s for c in report.collisions
                         if c.overlap and not ctx.problem.motion(c.obstacle).is_static])
         taus = np.concatenate([Pseudospectral(traj.mesh).constraint_taus(between), free])
-        return _overlaps_at(taus, traj.t_final_s, hits, report.n_samples)
+        return overlaps_at(taus, traj.t_final_s, hits, report.n_samples)
 
     def _refined_mesh(self, ctx: Context, cand: Candidate, rounds_done: int) -> Mesh | None:
         """A finer mesh when the candidate's motion strays from its collocation by more than
@@ -233,8 +236,7 @@ class Stage2:
         if per_segment:
             place_free_points(call, seed, slot_taus, per_segment)
         t = time.perf_counter()
-        stop = None if problem.is_dynamic else ("tf", LOST_SOLVE_FACTOR * seed.t_final_s)  # measured on static scenes
-        out = call.run(ctx.budget.deadline_s, ctx.budget.cancelled, stop)
+        out = call.run(ctx.budget.deadline_s, ctx.budget.cancelled, LOST_FEASIBILITY)
         ctx.record(name, StageKind.STAGE2, None, seed.mesh.n_nodes, out, time.perf_counter() - t, build_s)
         if not out.converged:
             return None, out
@@ -331,61 +333,6 @@ class Stage2:
             options["ipopt.max_iter"] = cfg.stage2.refine_max_iter
         options |= dict(cfg.moving.stage2_solver_options) if moving else {}
         return finish_ocp(draft, ctx.problem.vehicle, ctx.problem.beta, cfg.solver, options, cfg.constraints.bound_between)
-
-
-def local_refinement(
-    tau: np.ndarray, hits: np.ndarray, levels: dict[int, int], density: int, previous: int, base: int, pool: int
-) -> np.ndarray | None:
-    """Constraint points for a local refinement round on nodes tau: every node interval that
-    contains one of the times `hits` (in τ) gets `density` equally spaced points inside it, its
-    two neighbours `previous` (the solution moves a little between rounds). levels holds each
-    interval's count across rounds (raised in place; never lowered). Returns the points, sorted,
-    that the base layout (`base` points inside every interval) lacks, or None when they are more
-    than `pool`."""
-    last = len(tau) - 2
-    for i in set(np.clip(np.searchsorted(tau, hits, side="right") - 1, 0, last).tolist()):
-        for j, d in ((i - 1, previous), (i + 1, previous), (i, density)):
-            if 0 <= j <= last:
-                levels[j] = max(levels.get(j, base), d)
-    have = {round(float(t), 12) for t in _between(tau, base)}
-    extra = set()
-    for i, d in levels.items():
-        frac = np.arange(1, d + 1) / (d + 1)
-        extra |= {round(float(t), 12) for t in tau[i] + frac * (tau[i + 1] - tau[i])}
-    points = np.array(sorted(extra - have))
-    return points if len(points) <= pool else None
-
-
-def contact_points(hits: np.ndarray, n_samples: int) -> np.ndarray:
-    """Per run of contact samples hits (τ; a run's gaps are below `CONTACT_RUN_GAP` sample
-    spacings of a validation with n_samples) its first, middle and last sample, sorted."""
-    hits = np.sort(np.asarray(hits, dtype=float))
-    if not len(hits):
-        return hits
-    gap = CONTACT_RUN_GAP * 2.0 / max(n_samples - 1, 1)
-    runs = np.split(hits, np.flatnonzero(np.diff(hits) > gap) + 1)
-    return np.unique(np.concatenate([[r[0], r[len(r) // 2], r[-1]] for r in runs]))
-
-
-def _overlaps_at(taus: np.ndarray, t_final_s: float, hits_s: np.ndarray, n_samples: int) -> bool:
-    """Whether overlap samples at hits_s (s, sorted) cover one of the points taus: at a point, or
-    inside a run of samples whose gaps are below `CONTACT_RUN_GAP` mean sample spacings."""
-    if not len(hits_s):
-        return False
-    times = 0.5 * t_final_s * (taus + 1.0)
-    gap = CONTACT_RUN_GAP * t_final_s / max(n_samples - 1, 1)
-    i = np.searchsorted(hits_s, times)  # hits_s[i - 1] < time ≤ hits_s[i]
-    before, after = hits_s[np.maximum(i - 1, 0)], hits_s[np.minimum(i, len(hits_s) - 1)]
-    inside = (i > 0) & (i < len(hits_s)) & (after - before <= gap)
-    near = np.minimum(np.abs(times - before), np.abs(after - times)) <= gap
-    return bool(np.any(inside | near))
-
-
-def _between(tau: np.ndarray, between: int) -> np.ndarray:
-    """The points tau plus `between` equally spaced points inside every interval between them."""
-    frac = np.arange(1, between + 1) / (between + 1)
-    inner = (tau[:-1, None] + frac[None, :] * np.diff(tau)[:, None]).ravel()
-    return np.sort(np.concatenate([tau, inner]))
 
 
 def _active_weights(a_pts: np.ndarray, b_pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

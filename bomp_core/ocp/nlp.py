@@ -47,8 +47,8 @@ class Deadline(ca.Callback):
     feasible.
 
     A built solver keeps its options for life, so a per-call time budget cannot be an IPOPT
-    option; the callback reads the deadline, `cancelled` and the limit set for the current call
-    instead.
+    option; the callback reads the deadline, `cancelled` and the rule set for the current call
+    (`start`) instead.
     """
 
     def __init__(self, nx: int, ng: int, np_: int) -> None:

@@ -62,4 +62,3 @@ def between_points(tau: np.ndarray, between: int) -> np.ndarray:
     frac = np.arange(1, between + 1) / (between + 1)
     inner = (tau[:-1, None] + frac[None, :] * np.diff(tau)[:, None]).ravel()
     return np.sort(np.concatenate([tau, inner]))
-

@@ -395,6 +395,31 @@ def test_a_refinement_round_has_its_own_iteration_cap():
     assert (refine.status, refine.iterations) == ("Maximum_Iterations_Exceeded", 3)
 
 
+def test_a_solve_far_from_feasible_is_stopped_by_the_callers_rule():
+    """`NlpCall.run(feasible_by=...)`: min x² subject to x² + 1 = 0 (no iterate can come within
+    1 of it) stops at the rule's iteration, with its own status, where IPOPT on its own takes
+    longer to call it infeasible; x² = 4, met within the rule's iterations, solves as without it."""
+    from bomp_core.ocp.nlp import FAR_FROM_FEASIBLE, FeasibleBy, NlpBuilder
+
+    def solve(constraint, objective, x0: float, rule: FeasibleBy | None):
+        b = NlpBuilder()
+        x = b.var("x", 1)
+        b.con("c", constraint(x))
+        options = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"}
+        call = b.build(objective(x), "ipopt", options).new_call()
+        call.set_x0("x", x0)
+        call.set_con_bounds("c", 0.0, 0.0)
+        return call.run(feasible_by=rule)
+
+    never_feasible = (lambda x: x ** 2 + 1.0, lambda x: x ** 2, 3.0)
+    stopped = solve(*never_feasible, FeasibleBy(4, 0.5))
+    assert stopped.status == FAR_FROM_FEASIBLE and not stopped.converged and stopped.iterations <= 4
+    unstopped = solve(*never_feasible, None)
+    assert unstopped.status == "Infeasible_Problem_Detected" and unstopped.iterations > 4
+    feasible = solve(lambda x: x ** 2 - 4.0, lambda x: (x - 3.0) ** 2, 0.5, FeasibleBy(20, 1e-3))
+    assert feasible.converged and abs(feasible.value("x")[0, 0] - 2.0) < 1e-6
+
+
 def test_a_lost_stage_2_is_stopped_and_a_later_path_validates(monkeypatch):
     """tb3room30_1: stage 2 from the 15-node stage 1 ran t_f off towards its bound, to the
     iteration cap (150); it stops once its first 50 iterates have not come near feasibility

@@ -63,14 +63,15 @@ def test_a_crossing_person_is_waited_for_or_passed_behind(planner):
 
 def test_a_lost_stage_2_is_stopped_early_and_the_next_path_validates(planner):
     """corr_slow_3: stage 2 from the yielding drive takes t_f to 17 times its seed's, and on its
-    own runs to its 150 iterations (1.6–1.9 s). No iterate of it comes within 5e-3 of the
-    constraints in 50 (`LOST_FEASIBILITY`), so it stops there, and stage 1's path validates."""
+    own runs to its 150 iterations (1.6–1.9 s). None of its 40th to 50th iterates comes within
+    5e-3 of the constraints (`LOST_FEASIBILITY`), so it stops at the 50th, and stage 1's path
+    validates."""
     from bomp_core.planner.stage2 import LOST_FEASIBILITY
 
     problem = corridor_slow_ahead(3)
     result = planner.plan(problem, time_limit_s=TIME_LIMIT_S)
     direct = next(s for s in result.stages if s.name == "stage2-direct")
-    assert direct.status == FAR_FROM_FEASIBLE and direct.iterations <= LOST_FEASIBILITY.iteration
+    assert direct.status == FAR_FROM_FEASIBLE and direct.iterations <= LOST_FEASIBILITY.last
     checked(problem, result)
     assert result.stages[-1].name == "stage2" and result.stages[-1].converged
 

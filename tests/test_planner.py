@@ -412,18 +412,18 @@ def test_a_solve_far_from_feasible_is_stopped_by_the_callers_rule():
         return call.run(feasible_by=rule)
 
     never_feasible = (lambda x: x ** 2 + 1.0, lambda x: x ** 2, 3.0)
-    stopped = solve(*never_feasible, FeasibleBy(4, 0.5))
+    stopped = solve(*never_feasible, FeasibleBy(0, 4, 0.5))
     assert stopped.status == FAR_FROM_FEASIBLE and not stopped.converged and stopped.iterations <= 4
     unstopped = solve(*never_feasible, None)
     assert unstopped.status == "Infeasible_Problem_Detected" and unstopped.iterations > 4
-    feasible = solve(lambda x: x ** 2 - 4.0, lambda x: (x - 3.0) ** 2, 0.5, FeasibleBy(20, 1e-3))
+    feasible = solve(lambda x: x ** 2 - 4.0, lambda x: (x - 3.0) ** 2, 0.5, FeasibleBy(0, 20, 1e-3))
     assert feasible.converged and abs(feasible.value("x")[0, 0] - 2.0) < 1e-6
 
 
 def test_a_lost_stage_2_is_stopped_and_a_later_path_validates(monkeypatch):
     """tb3room30_1: stage 2 from the 15-node stage 1 ran t_f off towards its bound, to the
-    iteration cap (150); it stops once its first 50 iterates have not come near feasibility
-    (`LOST_FEASIBILITY`) instead, and the plan validates on the paths that follow. That stage 1
+    iteration cap (150); it stops at its 50th iterate, none of the 40th to 50th having come near
+    feasibility (`LOST_FEASIBILITY`), and the plan validates on the paths that follow. That stage 1
     crosses a box, from which the planner no longer tries stage 2 (`Stage1Pass.crosses`): the
     test turns that off to get the solve."""
     from bomp_core.ocp.nlp import FAR_FROM_FEASIBLE
@@ -434,7 +434,7 @@ def test_a_lost_stage_2_is_stopped_and_a_later_path_validates(monkeypatch):
     scene = dataclasses.replace(tb3_room(30, seed=[1, 30]), name="tb3room30_1")
     result = BompPlanner().plan(scene, time_limit_s=60.0)
     first = next(s for s in result.stages if s.name == "stage2")
-    assert first.status == FAR_FROM_FEASIBLE and first.iterations <= LOST_FEASIBILITY.iteration
+    assert first.status == FAR_FROM_FEASIBLE and first.iterations <= LOST_FEASIBILITY.last
     assert result.status == "success" and validate(scene, result.trajectory).ok
 
 

@@ -33,11 +33,13 @@ def never() -> bool:
 
 @dataclass(frozen=True)
 class FeasibleBy:
-    """A solve is lost when none of its iterates up to `iteration` (IPOPT's iteration callbacks
+    """A solve is lost when none of its iterates `first` to `last` (IPOPT's iteration callbacks
     counted from 0, the initial point's) meets every constraint's bounds to within `violation`
-    (the largest amount by which a row is outside its bounds)."""
+    (the largest amount by which a row is outside its bounds). Only those iterates are checked:
+    a solve that ends sooner pays nothing for the rule."""
 
-    iteration: int
+    first: int
+    last: int
     violation: float
 
 
@@ -58,6 +60,7 @@ class Deadline(ca.Callback):
         self.cancelled: Callable[[], bool] = never
         self.feasible_by: FeasibleBy | None = None
         self.g_bounds = (np.zeros(ng), np.zeros(ng))
+        self._g_bounds_dm: tuple[ca.DM, ca.DM] | None = None
         self.iteration, self.least_violation = -1, math.inf
         self.far = False  # whether the last call stopped by its FeasibleBy rule
         self.construct("deadline", {})
@@ -66,7 +69,7 @@ class Deadline(ca.Callback):
               g_bounds: tuple[np.ndarray, np.ndarray]) -> None:
         """The rules of the next call."""
         self.at_s, self.cancelled, self.feasible_by, self.g_bounds = deadline_s, cancelled, feasible_by, g_bounds
-        self.far, self.iteration, self.least_violation = False, -1, math.inf
+        self.far, self.iteration, self.least_violation, self._g_bounds_dm = False, -1, math.inf, None
 
     def get_n_in(self) -> int:
         return ca.nlpsol_n_out()
@@ -89,17 +92,19 @@ class Deadline(ca.Callback):
         return [1 if stop else 0]
 
     def _far_from_feasible(self, g: ca.DM) -> bool:
-        """Whether this is the `FeasibleBy` rule's iteration and no iterate up to it has met the
-        rule's violation (the first call is iteration 0, at the initial point)."""
+        """Whether this is the `FeasibleBy` rule's last iteration and no iterate of its window has
+        met the rule's violation (the first call is iteration 0, at the initial point)."""
         self.iteration += 1
         rule = self.feasible_by
-        if rule is None or self.iteration > rule.iteration:
+        if rule is None or not rule.first <= self.iteration <= rule.last or g.numel() == 0:
             return False
-        values = np.asarray(g).ravel()
-        lbg, ubg = self.g_bounds
-        violation = float(np.max(np.maximum(lbg - values, values - ubg), initial=0.0))
-        self.least_violation = min(self.least_violation, violation)
-        return self.iteration == rule.iteration and self.least_violation > rule.violation
+        if self._g_bounds_dm is None:
+            # In CasADi's arithmetic: g's conversion to numpy alone takes 160–390 µs on 6 000 rows,
+            # this whole test 40 µs.
+            self._g_bounds_dm = (ca.DM(self.g_bounds[0]), ca.DM(self.g_bounds[1]))
+        lbg, ubg = self._g_bounds_dm
+        self.least_violation = min(self.least_violation, float(ca.mmax(ca.fmax(lbg - g, g - ubg))))
+        return self.iteration == rule.last and self.least_violation > rule.violation
 
 
 @dataclass(frozen=True)

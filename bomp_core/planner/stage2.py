@@ -38,12 +38,13 @@ from bomp_core.validation import ValidationReport, swept_contacts
 # A refinement round whose t_f exceeds its seed's by more than this factor was pushed off the
 # seed's path (a detour, or a lost solve), which denser points only make costlier.
 LOST_T_FINAL_FACTOR = 1.5
-# A solve none of whose first 50 iterates meets every constraint to within 5e-3 is stopped, lost.
-# Of 165 stage-2 solves (the moving bench's 40 scenes; 90 static ones: the paper's, the rooms,
-# the hard set, TPCAP, the bundled TurtleBot3 scenes) the 156 that converged had met 1.7e-3 by
-# then, and 8 of the 9 that ran on to the cap or to infeasibility had not (1.1e-2 – 6.3e-1 at
-# best), in up to 150 iterations of 17–43 ms: a lost solve takes small steps and restorations.
-LOST_FEASIBILITY = FeasibleBy(50, 5e-3)
+# A solve none of whose 40th to 50th iterates meets every constraint to within 5e-3 is stopped,
+# lost. Of 165 stage-2 solves (the moving bench's 40 scenes; 90 static ones: the paper's, the
+# rooms, the hard set, TPCAP, the bundled TurtleBot3 scenes) the 156 that converged had all met
+# 2.7e-3 by then (those still running; the static ones 1.5e-4), and 8 of the 9 that ran on to the
+# cap or to infeasibility had not met 1.1e-2, in up to 150 iterations of 17–43 ms: a lost solve
+# takes small steps and restorations.
+LOST_FEASIBILITY = FeasibleBy(40, 50, 5e-3)
 # Points at the contact itself mend a graze: on the room sets, rounds from a motion in contact at
 # 0.4–3 % of its samples validated, and from one at 21–25 % (through an obstacle) they stalled.
 CONTACT_POINTS_MAX_SHARE = 0.05
@@ -107,8 +108,8 @@ class Stage2:
                 # converged where the round before had failed.
                 if out.status == FAR_FROM_FEASIBLE:
                     by = LOST_FEASIBILITY
-                    return best, (f"stage 2 lost (no iterate within {by.violation:g} of the constraints "
-                                  f"in {by.iteration} iterations)")
+                    return best, (f"stage 2 lost (iterates {by.first}–{by.last} all beyond {by.violation:g} "
+                                  "of the constraints)")
                 return best, "time limit reached" if ctx.out_of_time() else f"stage 2 solver failed ({out.status})"
             lost = traj.t_final_s > LOST_T_FINAL_FACTOR * seed.t_final_s
             best = ctx.check(traj)

@@ -17,18 +17,17 @@ import os
 import statistics
 import time
 from collections.abc import Callable, Hashable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from typing import Any
 
 import casadi as ca
-import numpy as np
 
 from bomp_core.bench.suite import load_cases
 from bomp_core.model.problem import PlanningProblem
 from bomp_core.ocp.blas import ENV_THREADS
 from bomp_core.ocp.mesh import Mesh
-from bomp_core.ocp.nlp import BuiltNlp, NlpCall, NlpOutcome, nlpsol
+from bomp_core.ocp.nlp import BuiltNlp, NlpCall, NlpOutcome
 from bomp_core.ocp.nlp_cache import NlpCache
 from bomp_core.ocp.shared import trajectory_of
 from bomp_core.ocp.staged import StagedNlp, StructureError, fatrop_options
@@ -127,7 +126,8 @@ class Solved:
 
 
 class _Run:
-    """One solver built for one NLP (built once, reused for every call of that NLP)."""
+    """One solver made for one NLP (once, reused for every call of that NLP): IPOPT with another
+    linear solver over the NLP's own functions (`BuiltNlp.with_options`), or fatrop."""
 
     def __init__(self, solver: Solver, cap: Captured, fatrop_extra: dict[str, Any]) -> None:
         self.solver = solver
@@ -135,26 +135,13 @@ class _Run:
         if solver is Solver.FATROP:
             self._staged = StagedNlp(cap.nlp, cap.mesh, fatrop_options(cap.options) | fatrop_extra)
         else:
-            opts = dict(cap.options, **{"ipopt.linear_solver": solver.value.removeprefix("ipopt-")})
-            self._ipopt = nlpsol(solver.name.lower(), "ipopt", cap.nlp.solver.oracle(), opts)
+            self._ipopt = cap.nlp.with_options((("ipopt.linear_solver", solver.value.removeprefix("ipopt-")),))
         self.build_s = time.perf_counter() - t
 
     def solve(self, cap: Captured) -> tuple[NlpOutcome, float]:
         t = time.perf_counter()
-        if self.solver is Solver.FATROP:
-            out = self._staged.run(cap.call)
-            return out, time.perf_counter() - t
-        c = cap.call
-        sol = self._ipopt(x0=c.x0, lbx=c.lbx, ubx=c.ubx, lbg=c.lbg, ubg=c.ubg, p=c.p)
-        elapsed = time.perf_counter() - t
-        stats = self._ipopt.stats()
-        out = NlpOutcome(
-            x=np.asarray(sol["x"]).ravel(), lam_g=np.asarray(sol["lam_g"]).ravel(),
-            lam_x=np.asarray(sol["lam_x"]).ravel(), f=float(sol["f"]),
-            status=str(stats.get("return_status", "unknown")), success=bool(stats.get("success", False)),
-            iterations=int(stats.get("iter_count", -1)), nlp=cap.nlp, g=np.asarray(sol["g"]).ravel(),
-        )
-        return out, elapsed
+        out = self._staged.run(cap.call) if self.solver is Solver.FATROP else replace(cap.call, nlp=self._ipopt).run()
+        return out, time.perf_counter() - t
 
 
 def solve_all(captured: list[Captured], solvers: dict[StageKind, tuple[Solver, ...]], repeat: int,

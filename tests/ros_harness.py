@@ -118,6 +118,21 @@ class Harness:
         self.spin_until(lambda: self.robot.status().get("state") == state, timeout_s, f"state {state}")
         return self.robot.status()
 
+    def wait_optimum_driving(self, timeout_s: float) -> Path:
+        """With quick start: spin until the search's path's optimum drives, or the drift replan
+        that superseded it (a loaded machine can stall the command stream long enough for the
+        odometry to drift first), and its Path has come (the status and the Path come on separate
+        topics, in either order); that Path."""
+        def driven() -> bool:
+            status, plans = self.robot.status(), self.robot.plans
+            if (status.get("state") != "executing" or status.get("last_plan_cause") not in ("optimise", "drift")
+                    or status.get("last_plan_status") != "success" or not plans or not plans[-1].poses):
+                return False
+            times = path_times(plans[-1])
+            return abs(times[-1] - times[0] - float(status["plan_duration_s"] or "nan")) < 2e-3
+        self.spin_until(driven, timeout_s, "the optimum to drive")
+        return self.robot.plans[-1]
+
     def wait_goal_end(self, timeout_s: float) -> tuple[dict[str, str], set[tuple[str | None, str | None]]]:
         """Spin until the goal succeeds or fails: the last status, and (cause, status) of every
         plan seen meanwhile (a later replan may fail while the running plan drives on)."""

@@ -19,7 +19,7 @@ import queue
 import numpy as np
 import pytest
 import shapely
-from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg
+from nav_msgs.msg import OccupancyGrid as OccupancyGridMsg, Path
 from rcl_interfaces.msg import Log
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -279,32 +279,33 @@ def test_a_map_in_another_frame_is_rejected(harness):
 
 def test_a_map_update_on_the_remaining_path_causes_a_replan(harness):
     grid = load_map_yaml(ROOM)
-    robot, tools = start_on_map(harness, grid)
+    robot, tools = start_on_map(harness, grid, prebuild_nlps=True)  # replans in motion must not wait for NLP builds
     goal = SCENE.goal.pose
     robot.send_goal(goal.x, goal.y, goal.theta)
     # The search's path drives first, and its optimum takes over in motion on another path: the
-    # block goes on the path driven once that is decided (failed optima leave the search's driving).
-    harness.spin_until(lambda: robot.status().get("last_plan_cause") == "optimise"
-                       and robot.status().get("state") == "executing", 30.0, "the optimum's turn")
+    # block goes on that optimum's remaining path.
+    driven = harness.wait_optimum_driving(30.0)
     n_plans = len(robot.plans)
-    block = _block_on_remaining_path(harness, robot, goal)
+    block = _block_on_remaining_path(harness, robot, goal, driven)
     updated = OccupancyGrid(grid.data.copy(), grid.resolution_m)
     updated.data[block] = 100
     tools.publish(updated)
-    harness.spin_until(lambda: robot.status().get("last_plan_cause") == "obstacle" and len(robot.plans) > n_plans
-                       and robot.status().get("state") == "executing", 30.0, "a plan around the new obstacle")
+    harness.spin_until(lambda: tools.logged("plan accepted (obstacle)") and len(robot.plans) > n_plans, 30.0,
+                       "a plan around the new obstacle")
     assert tools.logged("replanning (obstacle) from rest: the remaining plan now overlaps map piece")
-    new_plan = harness.path_poses(robot.plans[-1])
-    assert_clear_of_cells(new_plan, raw_cells(updated))
     # It starts where the robot came to rest (which, on its own thread, may already be moving on).
-    assert np.allclose(new_plan[0], robot.pose_at(harness.path_times(robot.plans[-1])[0]), atol=0.01)
+    replanned = robot.plans[n_plans]
+    assert np.allclose(harness.path_poses(replanned)[0], robot.pose_at(harness.path_times(replanned)[0]), atol=0.01)
     harness.wait_state("succeeded", 60.0)
     assert math.hypot(robot.pose[0] - goal.x, robot.pose[1] - goal.y) <= 0.05
+    # Every plan since, the search's around the block and its optimum, clears the new cells.
+    for plan in robot.plans[n_plans:]:
+        assert_clear_of_cells(harness.path_poses(plan), raw_cells(updated))
 
 
-def _block_on_remaining_path(harness, robot, goal: Pose) -> tuple[slice, slice]:
-    """A 3 × 3-cell block on the remaining planned path, well clear of the robot and the goal."""
-    poses = harness.path_poses(robot.plans[-1])
+def _block_on_remaining_path(harness, robot, goal: Pose, plan: Path) -> tuple[slice, slice]:
+    """A 3 × 3-cell block on plan's remaining path, well clear of the robot and the goal."""
+    poses = harness.path_poses(plan)
     here = int(np.argmin(np.hypot(poses[:, 0] - robot.pose[0], poses[:, 1] - robot.pose[1])))
     # Only the path ahead of the robot: a block behind it, on the part already driven, asks for no replan.
     clear = [p for p in poses[here:] if math.hypot(p[0] - robot.pose[0], p[1] - robot.pose[1]) > 0.45

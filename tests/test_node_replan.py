@@ -18,8 +18,7 @@ def test_drift_beyond_tolerance_replans_in_motion_from_the_drifted_pose(harness)
     robot.send_goal(0.9, 0.2, 0.0)
     # Quick start: the robot sets off on the search's path, and its optimum takes over at the
     # path's first rest; the drift comes on the optimum.
-    harness.spin_until(lambda: robot.status().get("last_plan_cause") == "optimise"
-                       and robot.status().get("state") == "executing", 10.0, "the optimum to take over")
+    harness.wait_optimum_driving(10.0)
     n_plans = len(robot.plans)
     robot.inject(0.0, 0.06, 0.0)  # 6 cm sideways: three times the replan tolerance
     drifted_at = len(robot.commands)

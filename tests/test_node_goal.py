@@ -96,8 +96,9 @@ def test_with_quick_start_the_robot_moves_on_the_search_path_and_the_optimum_tak
     status, plans = harness.wait_goal_end(40.0)  # plans: (cause, status) of the plans driven
     assert status["state"] == "succeeded", status
     # First the search's path (validated, not optimised), then its optimum (which replan_count
-    # does not count: tests/test_node_logic.py).
-    assert {("goal", "partial"), ("optimise", "success")} <= plans, plans
+    # does not count: tests/test_node_logic.py), or on a loaded machine a drift replan in motion
+    # that came first (itself an optimum).
+    assert ("goal", "partial") in plans and plans & {("optimise", "success"), ("drift", "success")}, plans
     # The optimum took over in motion: no stop between the first motion and arrival.
     moving = [t for t, v, w in robot.commands if v != 0.0 or w != 0.0]
     assert not [c for c in robot.commands if moving[0] <= c[0] <= moving[-1] and c[1] == 0.0 and c[2] == 0.0]

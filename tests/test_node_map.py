@@ -290,16 +290,17 @@ def test_a_map_update_on_the_remaining_path_causes_a_replan(harness):
     updated = OccupancyGrid(grid.data.copy(), grid.resolution_m)
     updated.data[block] = 100
     tools.publish(updated)
-    harness.spin_until(lambda: tools.logged("plan accepted (obstacle)") and len(robot.plans) > n_plans, 30.0,
-                       "a plan around the new obstacle")
+    def since() -> list[Path]:
+        return [plan for plan in robot.plans[n_plans:] if plan.poses]
+    harness.spin_until(lambda: tools.logged("plan accepted (obstacle)") and since(), 30.0, "a plan around the new obstacle")
     assert tools.logged("replanning (obstacle) from rest: the remaining plan now overlaps map piece")
     # It starts where the robot came to rest (which, on its own thread, may already be moving on).
-    replanned = robot.plans[n_plans]
+    replanned = since()[0]
     assert np.allclose(harness.path_poses(replanned)[0], robot.pose_at(harness.path_times(replanned)[0]), atol=0.01)
     harness.wait_state("succeeded", 60.0)
     assert math.hypot(robot.pose[0] - goal.x, robot.pose[1] - goal.y) <= 0.05
     # Every plan since, the search's around the block and its optimum, clears the new cells.
-    for plan in robot.plans[n_plans:]:
+    for plan in since():
         assert_clear_of_cells(harness.path_poses(plan), raw_cells(updated))
 
 

@@ -3,6 +3,7 @@ gear-change segments in TRAJ.json, far-coordinate equivalence, and a 50-obstacle
 and validated. (Time-limit behaviour is tested in test_planner.py.)"""
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from bomp_core.planner.context import Context
 from bomp_core.planner.guesses import simple_guess
 from bomp_core.planner.stage1 import Stage1, Stage1Pass
 from bomp_core.planner.stage2 import Stage2
+from bomp_core.search.config import SearchConfig
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start, endpoint_collision
 from bomp_core.model.scenario import bundled_scenarios
 from bomp_core.bench.scenes import (
@@ -294,6 +296,27 @@ def test_a_long_path_starts_on_the_retry_nodes_with_points_between_them(monkeypa
     assert result.ok, result.reason
     cfg = PlannerConfig().stage1
     assert calls[0] == (cfg.retry_nodes, cfg.dense_between, "stage1"), calls
+    report = validate(problem, result.trajectory, max_step_m=0.005, max_heading_step_rad=0.005)
+    assert report.ok and not report.collisions, report.reasons
+
+
+def test_a_path_only_the_coarser_search_found_starts_stage_1_with_points_between_its_nodes(monkeypatch):
+    """A 20-box room whose fine search spends its budget (in expansions, not seconds): the path
+    of the coarser retry goes through clutter, so the first stage 1 has the thorough path's points
+    between its nodes, and its plan validates."""
+    calls, real = [], Stage1.run
+
+    def run(self, ctx, guess, between, name, *rest):
+        calls.append((self.config.stage1.nodes, between, name))
+        return real(self, ctx, guess, between, name, *rest)
+
+    monkeypatch.setattr(Stage1, "run", run)
+    problem = tb3_room(20, 0, turn_round=True)
+    search = SearchConfig(time_limit_s=math.inf, coarse_time_limit_s=math.inf, max_expansions=2500)
+    result = BompPlanner(PlannerConfig(search=search)).plan(problem, time_limit_s=60.0)
+    assert result.ok, result.reason
+    cfg = PlannerConfig().stage1
+    assert calls[0] == (cfg.nodes, cfg.dense_between, "stage1"), calls
     report = validate(problem, result.trajectory, max_step_m=0.005, max_heading_step_rad=0.005)
     assert report.ok and not report.collisions, report.reasons
 

@@ -293,6 +293,7 @@ def test_a_search_out_of_budget_in_a_dense_room_finds_its_path_on_a_coarser_latt
     found = search_guess(room, 15, budget)
     assert found is not None
     path = found[1]
+    assert path.coarse and not search_guess(room, 15, dataclasses.replace(budget, max_expansions=20000))[1].coarse
     assert path.expansions <= budget.max_expansions
     assert np.allclose(path.poses[0], room.start.pose.as_array())
     end = path.poses[-1]

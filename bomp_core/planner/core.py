@@ -15,11 +15,12 @@ between its nodes, and stage 2 starts again from it; a stage 1 whose footprint c
 an obstacle at any ε (`Stage1Pass.crosses`) goes to that thorough path at once. If that fails
 too, the whole algorithm runs once more on `stage1.retry_nodes` stage-1 nodes; a search path too
 long for `stage1.nodes` (`stage1.long_path_widths`) goes to them first, with
-`stage1.dense_between` points between them, and the retry is on `stage1.nodes`. Only a validated
+`stage1.dense_between` points between them, and the retry is on `stage1.nodes`; a path that only
+the search's coarser retry found starts on `stage1.nodes` with those points. Only a validated
 motion is reported as a success.
 
-The stages live in `stage1` and `stage2`, the initial guesses in `guesses`; this module holds the
-orchestration: the local frame, the obstacles that matter, and the order of the paths.
+The stages live in `stage1` and `stage2`, the initial guesses and the obstacles near them in
+`guesses`; this module holds the orchestration: the local frame and the order of the paths.
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ import numpy as np
 
 from bomp_core.geometry.motion import ConstantVelocity
 from bomp_core.model.problem import Goal, PlanningProblem, Pose, Start
-from bomp_core.model.vehicles import VehicleModel, footprint_radius, footprint_width
+from bomp_core.model.vehicles import VehicleModel, footprint_width
 from bomp_core.ocp.nlp import never
 from bomp_core.ocp.nlp_cache import NlpCache, NlpUnaffordable
 from bomp_core.ocp.nlp_store import NlpStore
@@ -43,13 +44,14 @@ from bomp_core.planner.config import InitialGuess, PlannerConfig
 from bomp_core.planner.context import Budget, Candidate, Context, Solved
 from bomp_core.planner.escape import needs_escape, plan_escaping
 from bomp_core.planner.quick import margin_clearance_m, search_plan
-from bomp_core.planner.guesses import SearchMemo, anchored, as_trajectory, default_guess, simple_guess
+from bomp_core.planner.guesses import (
+    SearchMemo, anchored, as_trajectory, default_guess, relevant_obstacles, simple_guess,
+)
 from bomp_core.planner.result import PlanResult, PlanStatus, StageStats, blocked_result
 from bomp_core.planner.stage1 import Stage1
 from bomp_core.planner.stage2 import Stage2
 from bomp_core.validation import validate
 
-GUESS_SAMPLES = 60
 AT_ORIGIN = Start(Pose(0.0, 0.0, 0.0))
 # Obstacle slots per stage-1 constraint point in the scenes this planner meets most (even counts
 # only): 8 is a car in a parking row, its long footprint near every car beside it. A scene that
@@ -59,19 +61,6 @@ PREBUILT_SLOTS = (0, 2, 4, 8)
 # the rooms, the parking rows and TPCAP (68 scenes), median 0.82; the first stage-2 NLP is
 # prefetched for a seed of this much of the guess's t_f (its mesh size right in 52 of the 68).
 STAGE1_T_FINAL_RATIO = 0.8
-
-
-def relevant_obstacles(problem: PlanningProblem, guess: Trajectory | Motion, config: PlannerConfig) -> set[int]:
-    """Obstacles within `constraints.obstacle_horizon` footprint radii of the guessed footprints:
-    the ones a plan from this guess starts with."""
-    if not problem.obstacles:
-        return set()
-    radii = config.moving.obstacle_horizon if problem.is_dynamic else config.constraints.obstacle_horizon
-    horizon = radii * footprint_radius(problem.vehicle)
-    times = np.linspace(0.0, guess.t_final_s, GUESS_SAMPLES)
-    states, _ = guess.at(times)
-    near = problem.timed_obstacles().distances(states[:3].T, times).min(axis=0) <= horizon
-    return set(np.flatnonzero(near).tolist())
 
 
 class BompPlanner:
@@ -86,9 +75,13 @@ class BompPlanner:
         cfg1 = self.config.stage1
         retry = replace(self.config, stage1=replace(cfg1, nodes=cfg1.retry_nodes))
         self._retry_stage1 = Stage1(retry, self.cache) if cfg1.retry_nodes > cfg1.nodes else None
-        # A long path's first stage 1 has the thorough path's points between its nodes as well.
-        long = replace(retry, stage1=replace(retry.stage1, between=max(cfg1.between, cfg1.dense_between)))
+        # A long path's first stage 1 has the thorough path's points between its nodes as well, and
+        # so has a path only the search's coarser retry found (docs/decisions.md, "Stage 1's nodes
+        # for a long path").
+        dense = max(cfg1.between, cfg1.dense_between)
+        long = replace(retry, stage1=replace(retry.stage1, between=dense))
         self._long_stage1 = Stage1(long, self.cache) if self._retry_stage1 is not None else None
+        self._dense_stage1 = Stage1(replace(self.config, stage1=replace(cfg1, between=dense)), self.cache)
 
     def prebuild_steps(self, vehicle: VehicleModel, beta: float = 0.5,
                        slot_counts: tuple[int, ...] = PREBUILT_SLOTS, vertices: int = 4,
@@ -210,10 +203,13 @@ class BompPlanner:
     def _stage1_for(self, local: PlanningProblem, memo: SearchMemo) -> Stage1 | None:
         """Stage 1 on `stage1.retry_nodes` with `stage1.dense_between` points between them when
         the search's path is longer than `stage1.long_path_widths` footprint widths per interval
-        of `stage1.nodes`, which cannot follow it (docs/decisions.md, "Stage 1's nodes for a long
-        path"). None: the configured stage 1."""
+        of `stage1.nodes`, which cannot follow it; on `stage1.nodes` with those points when only
+        the search's coarser retry found the path, through clutter (docs/decisions.md, "Stage 1's
+        nodes for a long path"). None: the configured stage 1."""
         path = memo.paths.get(self.config.search)
-        return self._stage1_for_length(local, path.length_m) if path is not None else None
+        if path is None:
+            return None
+        return self._stage1_for_length(local, path.length_m) or (self._dense_stage1 if path.coarse else None)
 
     def _stage1_for_length(self, local: PlanningProblem, length_m: float) -> Stage1 | None:
         cfg = self.config.stage1
@@ -244,12 +240,12 @@ class BompPlanner:
         does, else the failure. quick: that driven path, when already planned; memo: the
         searches so far."""
         fallback = self._driven_search_instead(problem, failed, budget, t0, quick)
-        other = self._stage1 if first is not None else self._retry_stage1
+        tried = (first or self._stage1).config.stage1.nodes
+        other = self._stage1 if tried != self.config.stage1.nodes else self._retry_stage1
         finer = self._with_other_stage1(problem, local, shift, budget, t0, other, memo)
         if finer is None:
             return fallback
         if finer.status is PlanStatus.SUCCESS:
-            tried = (first or self._stage1).config.stage1.nodes
             reason = f"validated with stage 1 on {other.config.stage1.nodes} nodes (on {tried}: {failed.reason})"
             return replace(finer, stages=fallback.stages + finer.stages, reason=reason)
         return replace(fallback, stages=fallback.stages + finer.stages, total_s=time.perf_counter() - t0)
@@ -388,7 +384,7 @@ class BompPlanner:
         # solved again from the initial guess with MAKKT points between its nodes too, and stage 2
         # starts again from it.
         traj1 = first.traj
-        if not ctx.out_of_time() and (first.crossed or first.collides(ctx)):
+        if stage1.has_thorough and not ctx.out_of_time() and (first.crossed or first.collides(ctx)):
             traj1 = stage1.thorough(ctx, guess, first, ahead)
             seed = traj1.on_mesh(stage2.first_mesh(traj1))
             best, reason = stage2.rounds(ctx, seed, cfg.stage2.between, "stage2-thorough")

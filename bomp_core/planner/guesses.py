@@ -11,6 +11,7 @@ import numpy as np
 
 from bomp_core.geometry.polygons import wrap_angle
 from bomp_core.model.problem import PlanningProblem
+from bomp_core.model.vehicles import footprint_radius
 from bomp_core.ocp.mesh import Mesh, Scheme
 from bomp_core.ocp.rollout import Motion
 from bomp_core.ocp.trajectory import Trajectory
@@ -24,6 +25,7 @@ from bomp_core.search.warmstart import SearchResult, search_guess, timed_guess
 
 GUESS_SEGMENTS = 64  # the most linear segments a caller's Motion guess is resampled on
 ANCHOR_FADE = 0.3  # fraction of t_f over which a guess's offset from the start fades out
+GUESS_SAMPLES = 60  # footprints along a guess at which `relevant_obstacles` measures
 
 
 @dataclass
@@ -118,3 +120,16 @@ def anchored(guess: Trajectory, problem: PlanningProblem, fade: float = ANCHOR_F
     weight = np.clip(1.0 - 0.5 * (guess.tau + 1.0) / fade, 0.0, 1.0)
     states[:3] += offset[:, None] * weight[None, :]
     return replace(guess, states=states)
+
+
+def relevant_obstacles(problem: PlanningProblem, guess: Trajectory | Motion, config: PlannerConfig) -> set[int]:
+    """Obstacles within `constraints.obstacle_horizon` footprint radii of the guessed footprints:
+    the ones a plan from this guess starts with."""
+    if not problem.obstacles:
+        return set()
+    radii = config.moving.obstacle_horizon if problem.is_dynamic else config.constraints.obstacle_horizon
+    horizon = radii * footprint_radius(problem.vehicle)
+    times = np.linspace(0.0, guess.t_final_s, GUESS_SAMPLES)
+    states, _ = guess.at(times)
+    near = problem.timed_obstacles().distances(states[:3].T, times).min(axis=0) <= horizon
+    return set(np.flatnonzero(near).tolist())

@@ -70,6 +70,7 @@ class SearchResult:
     segments: tuple[Segment, ...]
     expansions: int
     seconds: float
+    coarse: bool = False  # found on the coarser retry's lattice: the fine search spent its budget
 
     @property
     def gear_changes(self) -> int:
@@ -248,12 +249,14 @@ def search_guess(problem: PlanningProblem, n_nodes: int = 15, config: SearchConf
     and that of its coarser retry (`SearchConfig.coarser`), or stop() (`hybrid_astar`) says so."""
     t0 = time.perf_counter()
     path = hybrid_astar(problem, config, stop)
-    if path is None and config.coarse_factor > 1.0 and not (stop and stop()) and not goal_unreachable(problem, config):
+    coarse = (path is None and config.coarse_factor > 1.0 and not (stop and stop())
+              and not goal_unreachable(problem, config))
+    if coarse:
         path = hybrid_astar(problem, config.coarser(), stop)
     if path is None:
         return None
     segments = time_segments(path, problem.vehicle, problem.beta, timing)
     result = SearchResult(path.poses, path.directions, path.curvatures_per_m, path.length_m, segments,
-                          path.expansions, time.perf_counter() - t0)
+                          path.expansions, time.perf_counter() - t0, coarse)
     traj = timed_guess(path, problem.vehicle, n_nodes, problem.beta, timing, problem.start.steer_rad)
     return traj, result

@@ -33,8 +33,7 @@ from bomp_core.ocp.shared import trajectory_of
 from bomp_core.ocp.staged import StagedNlp, StructureError, fatrop_options
 from bomp_core.planner.config import PlannerConfig
 from bomp_core.planner.context import Context
-from bomp_core.planner.guesses import relevant_obstacles
-from bomp_core.planner.guesses import anchored, as_trajectory, default_guess
+from bomp_core.planner.guesses import anchored, as_trajectory, default_guess, relevant_obstacles
 from bomp_core.planner.result import StageKind
 from bomp_core.planner.stage1 import Stage1
 from bomp_core.planner.stage2 import Stage2

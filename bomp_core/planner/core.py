@@ -166,8 +166,8 @@ class BompPlanner:
         given = initial_guess is not None or quick is not None
         direct = given and self.config.stage2.direct
         first = None if given else self._stage1_for(local, memo)
-        if first is not None:  # the same path, timed on the nodes that can follow it
-            guess = default_guess(first.config, local, stages, budget, memo)
+        if first is not None and first.config.stage1.nodes != self.config.stage1.nodes:
+            guess = default_guess(first.config, local, stages, budget, memo)  # the path timed on its nodes
         solved = self._solve_relevant(local, guess, stages, budget, direct, first)
         if given and solved.status is PlanStatus.FAILED and not (budget.spent() or solved.out_of_time):
             # Stage 2 from the caller's guess (the rest of a plan, from a pose it no longer starts

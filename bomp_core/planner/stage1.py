@@ -74,9 +74,8 @@ class Stage1:
         """Stage 1 once more from the initial guess, with `stage1.dense_between` MAKKT points inside
         every node interval, down the ε sequence to the first result free at all its points; the
         first pass's result when that fails. Not from the first pass's result: it cuts obstacles
-        between nodes, and an ε continuation from it stays in its homotopy."""
-        if not self.has_thorough:
-            return first.traj
+        between nodes, and an ε continuation from it stays in its homotopy. Only for a stage 1
+        that `has_thorough`."""
         dense = self.run(ctx, guess, self.config.stage1.dense_between, "stage1-dense", ahead)
         return dense.traj if dense.traj is not None else first.traj
 

@@ -112,6 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--plans", type=Path, help="keep the last pass's plans and scenes here")
     parser.add_argument("--checker", type=Path, help="an independent plan checker: CHECKER SCENE.yaml PLAN.json")
     args = parser.parse_args(argv)
+    if args.checker is not None and not args.checker.is_file():
+        parser.error(f"--checker: no file {args.checker} (the checker's path; it runs with this Python)")
     extra = args.plan_args.split()
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)

@@ -205,12 +205,16 @@ class Mesh:
     def between_nodes(self, between: int) -> np.ndarray:
         """s of the nodes plus `between` equally spaced points inside every node interval,
         ascending. Their interpolation weights do not depend on the breaks."""
-        s = self.node_s
-        if between <= 0:
-            return s
-        frac = np.arange(1, between + 1) / (between + 1)
-        inner = (s[:-1, None] + frac[None, :] * np.diff(s)[:, None]).ravel()
-        return np.sort(np.concatenate([s, inner]))
+        return with_points_between(self.node_s, between)
+
+
+def with_points_between(points: np.ndarray, between: int) -> np.ndarray:
+    """The ascending points plus `between` equally spaced points inside every interval between them."""
+    if between <= 0:
+        return points
+    frac = np.arange(1, between + 1) / (between + 1)
+    inner = (points[:-1, None] + frac[None, :] * np.diff(points)[:, None]).ravel()
+    return np.sort(np.concatenate([points, inner]))
 
 
 def breaks_at(times_s: np.ndarray, structure_segments: int, min_width: float = 0.02) -> np.ndarray:

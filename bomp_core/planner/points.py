@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from bomp_core.ocp.mesh import with_points_between
+
 # Validation samples of an overlap with gaps below this many mean sample spacings are one contact.
 CONTACT_RUN_GAP = 4.0
 
@@ -23,7 +25,7 @@ def local_refinement(
         for j, d in ((i - 1, previous), (i + 1, previous), (i, density)):
             if 0 <= j <= last:
                 levels[j] = max(levels.get(j, base), d)
-    have = {round(float(t), 12) for t in between_points(tau, base)}
+    have = {round(float(t), 12) for t in with_points_between(tau, base)}
     extra = set()
     for i, d in levels.items():
         frac = np.arange(1, d + 1) / (d + 1)
@@ -55,10 +57,3 @@ def overlaps_at(taus: np.ndarray, t_final_s: float, hits_s: np.ndarray, n_sample
     inside = (i > 0) & (i < len(hits_s)) & (after - before <= gap)
     near = np.minimum(np.abs(times - before), np.abs(after - times)) <= gap
     return bool(np.any(inside | near))
-
-
-def between_points(tau: np.ndarray, between: int) -> np.ndarray:
-    """The points tau plus `between` equally spaced points inside every interval between them."""
-    frac = np.arange(1, between + 1) / (between + 1)
-    inner = (tau[:-1, None] + frac[None, :] * np.diff(tau)[:, None]).ravel()
-    return np.sort(np.concatenate([tau, inner]))

@@ -11,12 +11,15 @@ on-disk cache as they do for a user's second plan. A scene counts as valid only 
 exits 0 (a validated plan); "solved in" is the planner's own time, the wall time the process's.
 `--plans OUT` keeps each plan and its scene as YAML (OUT/SET/SCENE.json, .yaml; a TPCAP case
 converted); `--checker` runs an independent checker (`CHECKER SCENE.yaml PLAN.json`, exit 0: the
-plan holds) on every plan of the last pass and counts what it accepts.
+plan holds) on every plan of the last pass and counts what it accepts. A second table splits the
+planners' time over each set by the plans' own stage lists: the search, stage 1, stage 2, the
+waits for NLPs (loads from the cache or builds the plan could not start ahead), and the rest.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import re
 import statistics
 import subprocess
@@ -28,9 +31,11 @@ from pathlib import Path
 
 from bomp_core.bench.scenes import hard_set, far_copy, tb3_room
 from bomp_core.model.scenario import bundled_scenarios, load_scenario, save_scenario
+from bomp_core.planner.result import StageKind
 
 BOMP = Path(sys.executable).with_name("bomp")
 SOLVED = re.compile(r"(?:solved )?in (\d+\.\d+) s")
+PARTS = (*(kind.value for kind in StageKind), "nlp_waits")  # the time table's columns, then "rest"
 ROOM_BOXES = (10, 20, 30, 40, 50)
 
 
@@ -42,6 +47,22 @@ class Run:
     wall_s: float
     line: str
     checked: bool | None = None  # the independent checker's verdict, when it ran
+    parts: dict[str, float] | None = None  # `time_parts` of the plan it wrote, when it wrote one
+
+
+def time_parts(plan: dict) -> dict[str, float] | None:
+    """A written plan's time by `PARTS` (seconds), from its stage list, and "rest", what its
+    total has besides them (validation, set-up); None for a file without a stage list."""
+    stats = plan.get("stats")
+    if not isinstance(stats, dict) or "stages" not in stats:
+        return None
+    parts = dict.fromkeys(PARTS, 0.0)
+    for stage in stats["stages"]:
+        if stage["kind"] in parts:
+            parts[stage["kind"]] += stage["solve_s"]
+        parts["nlp_waits"] += stage["build_s"]
+    parts["rest"] = stats["total_s"] - sum(parts.values())
+    return parts
 
 
 def _write(problems, directory: Path) -> list[Path]:
@@ -64,12 +85,15 @@ def scene_set(name: str, workdir: Path) -> list[Path]:
 
 
 def run_one(path: Path, out: Path, extra: list[str]) -> Run:
+    out.unlink(missing_ok=True)  # an earlier scene's
     start = time.perf_counter()
     proc = subprocess.run([str(BOMP), "plan", str(path), "-o", str(out), *extra], capture_output=True, text=True)
     wall = time.perf_counter() - start
     line = (proc.stdout + proc.stderr).strip().splitlines()[-1] if (proc.stdout + proc.stderr).strip() else ""
     found = SOLVED.search(line)
-    return Run(path.stem, proc.returncode == 0, float(found.group(1)) if found else float("nan"), wall, line)
+    parts = time_parts(json.loads(out.read_text())) if out.is_file() else None
+    return Run(path.stem, proc.returncode == 0, float(found.group(1)) if found else float("nan"), wall, line,
+               parts=parts)
 
 
 def checked(run: Run, scene: Path, plan: Path, keep: Path, checker: Path | None) -> Run:
@@ -104,6 +128,14 @@ def _row(name: str, runs: list[Run]) -> str:
     return f"| {name} | {sum(r.valid for r in runs)}/{len(runs)} | {med:.2f} s | {worst_text} | {wall:.2f} s |{check}"
 
 
+def _parts_row(name: str, runs: list[Run]) -> str:
+    """The set's planning time in all, by `time_parts`, over the runs that wrote a plan."""
+    written = [r.parts for r in runs if r.parts is not None]
+    sums = {part: sum(p[part] for p in written) for part in (*PARTS, "rest")}
+    cells = " | ".join(f"{sums[part]:.2f} s" for part in (*PARTS, "rest"))
+    return f"| {name} | {len(written)} | {cells} | {sum(sums.values()):.2f} s |"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sets", default="paper,rooms,parking", help="comma-separated sets (see the module doc)")
@@ -131,6 +163,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\n{header}\n" + "| --- " * (header.count("|") - 1) + "|")
     for name, set_runs in runs.items():
         print(_row(name.split("=")[0], set_runs))
+    print("\n| set | plans | search | stage 1 | stage 2 | waits for NLPs | the rest | in all |\n" + "| --- " * 8 + "|")
+    for name, set_runs in runs.items():
+        print(_parts_row(name.split("=")[0], set_runs))
     return 0 if all(r.valid for rs in runs.values() for r in rs) else 1
 
 

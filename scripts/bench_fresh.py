@@ -36,6 +36,7 @@ from bomp_core.planner.result import StageKind
 BOMP = Path(sys.executable).with_name("bomp")
 SOLVED = re.compile(r"(?:solved )?in (\d+\.\d+) s")
 PARTS = (*(kind.value for kind in StageKind), "nlp_waits")  # the time table's columns, then "rest"
+PART_LABELS = {"stage1": "stage 1", "stage2": "stage 2", "nlp_waits": "waits for NLPs", "rest": "the rest"}
 ROOM_BOXES = (10, 20, 30, 40, 50)
 
 
@@ -132,8 +133,12 @@ def _parts_row(name: str, runs: list[Run]) -> str:
     """The set's planning time in all, by `time_parts`, over the runs that wrote a plan."""
     written = [r.parts for r in runs if r.parts is not None]
     sums = {part: sum(p[part] for p in written) for part in (*PARTS, "rest")}
-    cells = " | ".join(f"{sums[part]:.2f} s" for part in (*PARTS, "rest"))
+    cells = " | ".join(f"{s:.2f} s" for s in sums.values())
     return f"| {name} | {len(written)} | {cells} | {sum(sums.values()):.2f} s |"
+
+
+def _table_head(columns: list[str]) -> str:
+    return "| " + " | ".join(columns) + " |\n" + "| --- " * len(columns) + "|"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -159,11 +164,12 @@ def main(argv: list[str] | None = None) -> int:
         for r in set_runs:
             verdict = {None: "", True: "  [checker: holds]", False: "  [checker: REJECTED]"}[r.checked]
             print(f"{name.split('=')[0]:<8} {r.scene:<22} wall {r.wall_s:6.2f} s  {r.line}{verdict}")
-    header = "| set | valid | median \"solved in\" | max | process wall median |" + (" checker accepts |" if args.checker else "")
-    print(f"\n{header}\n" + "| --- " * (header.count("|") - 1) + "|")
+    columns = ["set", "valid", "median \"solved in\"", "max", "process wall median"]
+    print("\n" + _table_head(columns + (["checker accepts"] if args.checker else [])))
     for name, set_runs in runs.items():
         print(_row(name.split("=")[0], set_runs))
-    print("\n| set | plans | search | stage 1 | stage 2 | waits for NLPs | the rest | in all |\n" + "| --- " * 8 + "|")
+    parts = [PART_LABELS.get(part, part) for part in (*PARTS, "rest")]
+    print("\n" + _table_head(["set", "plans", *parts, "in all"]))
     for name, set_runs in runs.items():
         print(_parts_row(name.split("=")[0], set_runs))
     return 0 if all(r.valid for rs in runs.values() for r in rs) else 1

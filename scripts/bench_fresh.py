@@ -38,6 +38,7 @@ SOLVED = re.compile(r"(?:solved )?in (\d+\.\d+) s")
 PARTS = (*(kind.value for kind in StageKind), "nlp_waits")  # the time table's columns, then "rest"
 PART_LABELS = {"stage1": "stage 1", "stage2": "stage 2", "nlp_waits": "waits for NLPs", "rest": "the rest"}
 ROOM_BOXES = (10, 20, 30, 40, 50)
+NAMED_SETS = ("paper", "rooms", "parking")
 
 
 @dataclass(frozen=True)
@@ -151,6 +152,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.checker is not None and not args.checker.is_file():
         parser.error(f"--checker: no file {args.checker} (the checker's path; it runs with this Python)")
+    for name in filter(None, args.sets.split(",")):
+        if name not in NAMED_SETS and not Path(name.split("=", 1)[-1]).is_dir():
+            parser.error(f"--sets: {name} is neither {', '.join(NAMED_SETS)} nor a directory of scenes")
     extra = args.plan_args.split()
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)

@@ -61,3 +61,11 @@ def test_the_time_table_adds_up_to_what_the_planner_reports(tmp_path: Path) -> N
 
 def test_a_written_file_without_a_stage_list_has_no_time_parts() -> None:
     assert _script().time_parts({"status": "failed", "reason": "start pose overlaps an obstacle"}) is None
+
+
+def test_a_set_that_is_no_directory_is_refused_naming_the_option(tmp_path: Path) -> None:
+    proc = subprocess.run([sys.executable, str(SCRIPT), "--sets", f"paper,tpcap={tmp_path / 'missing'}"],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "--sets:" in proc.stderr and "missing" in proc.stderr and "Traceback" not in proc.stderr
+    assert "bomp plan" not in proc.stdout  # nothing was planned
